@@ -1,0 +1,33 @@
+# The two commands: `make train` and `make test`. Each creates .venv when missing and installs
+# the project with the pinned constraints; a second run installs nothing.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+CONFIG ?= zoo/ours.yml
+ARGS   ?=
+
+.PHONY: install train test lint bench clean
+
+install: $(STAMP)
+
+$(STAMP): setup.cfg pyproject.toml constraints.txt
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -c constraints.txt -e ".[test]"
+	touch $(STAMP)
+
+train: $(STAMP)
+	$(BIN)/gbsrl train $(CONFIG) $(ARGS)
+
+lint: $(STAMP)
+	$(BIN)/ruff check gbsrl_sb3 envs tests benchmarks
+
+test: $(STAMP) lint
+	$(BIN)/python -m pytest -q $(ARGS)
+
+bench: $(STAMP)
+	for b in benchmarks/*.py; do $(BIN)/python $$b || exit 1; done
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -1,0 +1,92 @@
+"""Robot and LiDAR specifications, and the map between the env's actions and (v, w).
+
+Defaults are the Turtlebot3 Burger profile used by the paper (sec. V).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def _check(cond: bool, where: str, msg: str) -> None:
+    if not cond:
+        raise ValueError(f"{where}: {msg}")
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A differential-drive disk robot with saturated controls (eq. 1)."""
+
+    radius: float = 0.105
+    """Footprint radius in metres (Turtlebot3 Burger: about 0.105 m)."""
+    v_min: float = 0.0
+    """Lowest linear velocity in m/s."""
+    v_max: float = 0.22
+    """Highest linear velocity in m/s."""
+    w_min: float = -2.84
+    """Lowest angular velocity in rad/s."""
+    w_max: float = 2.84
+    """Highest angular velocity in rad/s."""
+
+    def __post_init__(self) -> None:
+        _check(self.radius > 0, "robot.radius", f"must be > 0, got {self.radius}")
+        _check(self.v_min < self.v_max, "robot.v_min/v_max", f"need v_min < v_max, got {self.v_min}, {self.v_max}")
+        _check(self.w_min < self.w_max, "robot.w_min/w_max", f"need w_min < w_max, got {self.w_min}, {self.w_max}")
+
+    @property
+    def low(self) -> np.ndarray:
+        """Lower control bounds (v_min, w_min)."""
+        return np.array([self.v_min, self.w_min])
+
+    @property
+    def high(self) -> np.ndarray:
+        """Upper control bounds (v_max, w_max)."""
+        return np.array([self.v_max, self.w_max])
+
+    def to_unicycle(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Map normalised actions in [-1, 1]^2 to saturated (v, w).
+
+        :param action: ``[..., 2]``; values outside [-1, 1] are clipped (actuator saturation)
+        :return: ``(v, w)``, each ``[...]``
+        """
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        u = self.low + (a + 1.0) * 0.5 * (self.high - self.low)
+        return u[..., 0], u[..., 1]
+
+    def from_unicycle(self, v: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`to_unicycle`: (v, w) to normalised actions.
+
+        :param v: linear velocities ``[...]``
+        :param w: angular velocities ``[...]``
+        :return: ``[..., 2]`` float32 actions in [-1, 1]
+        """
+        u = np.stack([np.asarray(v, dtype=np.float64), np.asarray(w, dtype=np.float64)], axis=-1)
+        a = 2.0 * (u - self.low) / (self.high - self.low) - 1.0
+        return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class LidarSpec:
+    """A 2-D LiDAR laid out as ir-sim does: beams at
+    ``linspace(-fov/2, +fov/2, n_beams)`` relative to the heading, robot's right to left."""
+
+    n_beams: int = 36
+    """Number of beams (36 in the paper)."""
+    fov: float = np.pi
+    """Angular field of view in radians (180 degrees in front of the robot), at most 2 pi."""
+    r_max: float = 3.5
+    """Maximum range R_max in metres; a beam that hits nothing reads r_max."""
+
+    def __post_init__(self) -> None:
+        _check(isinstance(self.n_beams, (int, np.integer)) and self.n_beams >= 1, "lidar.n_beams", f"must be an integer >= 1, got {self.n_beams!r}")
+        _check(0 < self.fov <= 2 * np.pi + 1e-9, "lidar.fov", f"must be in (0, 2 pi], got {self.fov}")
+        _check(self.r_max > 0, "lidar.r_max", f"must be > 0, got {self.r_max}")
+
+    @property
+    def angles(self) -> np.ndarray:
+        """Beam angles in the robot frame, right to left, ``[n_beams]``."""
+        if self.n_beams == 1:
+            return np.zeros(1)
+        return np.linspace(-self.fov / 2, self.fov / 2, self.n_beams)
