@@ -80,7 +80,8 @@ class LidarSpec:
     """Maximum range R_max in metres; a beam that hits nothing reads r_max."""
 
     def __post_init__(self) -> None:
-        _check(isinstance(self.n_beams, (int, np.integer)) and self.n_beams >= 1, "lidar.n_beams", f"must be an integer >= 1, got {self.n_beams!r}")
+        ok = isinstance(self.n_beams, (int, np.integer)) and self.n_beams >= 1
+        _check(ok, "lidar.n_beams", f"must be an integer >= 1, got {self.n_beams!r}")
         _check(0 < self.fov <= 2 * np.pi + 1e-9, "lidar.fov", f"must be in (0, 2 pi], got {self.fov}")
         _check(self.r_max > 0, "lidar.r_max", f"must be > 0, got {self.r_max}")
 

@@ -110,7 +110,7 @@ class ObsLayout:
         """
         # size = n^2 + n * (node_dim + POSE_DIM + 2), solve the quadratic for n
         b = n_beams + STATE_DIM + GOAL_DIM + POSE_DIM + 2
-        n = int(round((-b + np.sqrt(b * b + 4 * size)) / 2))
+        n = round((-b + np.sqrt(b * b + 4 * size)) / 2)
         if n < 1 or cls(n, n_beams).size != size:
             raise ValueError(
                 f"an observation of size {size} matches no ObsLayout with n_beams={n_beams}; "
@@ -128,7 +128,7 @@ class ObsLayout:
         if obs.shape[-1] != self.size:
             raise ValueError(f"observation rows have length {obs.shape[-1]}, {self} expects {self.size}")
         n, batch = self.n_max, obs.shape[:-1]
-        cuts = np.cumsum((0,) + self._sizes)
+        cuts = np.cumsum((0, *self._sizes))
         blocks = [obs[..., cuts[k] : cuts[k + 1]] for k in range(5)]
         return ObsParts(
             nodes=blocks[0].reshape(*batch, n, self.node_dim),

@@ -1,0 +1,283 @@
+"""Cooperative navigation of N differential-drive robots with LiDAR (paper sec. III-IV-A).
+
+| Import             | ``from envs import coop_nav_v0``                         |
+|--------------------|----------------------------------------------------------|
+| Agents             | ``robot_0`` ... ``robot_{N-1}``, N = 1 .. n_max            |
+| Action shape       | ``(2,)`` in [-1, 1]: normalised (v, w)                    |
+| Observation shape  | ``(ObsLayout(n_max, n_beams).size,)`` (456 for 8 x 36)    |
+| Parallel API       | yes; AEC through ``coop_nav_v0.env()``                    |
+
+Observations
+    One flat row per robot laid out by :class:`gbsrl_sb3.layout.ObsLayout`, ego first:
+    for every slot the node (LiDAR / R_max; x, y about the world centre / half the world
+    size; theta / pi; v / v_max; w / w_max; goal dx, dy in that robot's frame / half the world
+    size and goal bearing / pi), the relative pose E_ij in the ego's frame (same scales), the
+    R_c mask M_i of eq. (9), the presence mask and the R_c adjacency among all robots.
+    The paper's actor input zeta_i omits the goal; a navigation policy cannot work without
+    it, so the node includes it for the actor too.
+
+Actions
+    ``a in [-1, 1]^2`` maps affinely to ``v in [v_min, v_max]`` and ``w in [w_min, w_max]``
+    (Turtlebot3 Burger: [0, 0.22] m/s, [-2.84, 2.84] rad/s); values outside are clipped
+    (actuator saturation). The pose is integrated exactly along the arc of eq. (1).
+
+Rewards
+    Eq. (2)-(6) per robot with the coefficients of :class:`envs.scenario.RewardConfig`.
+    Arrival bonus once, collision penalty for each robot involved; own, mean and max distance
+    reduction; tiered LiDAR penalty; |w|, spin and stagnation penalties. A robot that had
+    already arrived keeps only the team terms (its own terms are zero: it cannot act).
+
+Episode end
+    Termination for all robots at the first collision (robot-robot, robot-obstacle or
+    robot-wall), or when every robot has arrived (success). Truncation for all at T_max
+    steps (timeout); ``info["TimeLimit.truncated"]`` is then True so that SB3 bootstraps
+    through SuperSuit's vector env. An arrived robot stops (its actions are ignored) and stays
+    in the world as an obstacle. The agent set never changes within an episode.
+
+Info (per robot, every step; ``reset`` returns empty infos, since SuperSuit's vector env
+merges the reset infos over the last step's at an automatic reset)
+    ``arrived``, ``collided``, ``collided_with`` (robot name, obstacle name, ``wall`` or ""),
+    ``dist_to_goal``, ``min_lidar`` (metres). On the last step also ``outcome``
+    (``success`` / ``collision`` / ``timeout``), ``episode_length``, ``team_return`` (sum
+    over steps of the mean reward) and ``min_separation`` (smallest centre distance between
+    two robots during the episode).
+
+Arguments
+    ``parallel_env(scenario="random", render_mode=None, **overrides)``: a scenario name,
+    a scenario YAML file or an ir-sim world file; overrides are keys of
+    :class:`envs.scenario.ScenarioConfig` (``n_agents=6``, ``arrival_distance=1.0``,
+    ``reward={"beta_C": -20}``, ...).
+
+Version History
+    v0: initial release.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+
+from envs.geometry import cast_rays, integrate_unicycle, point_segment_distance, relative_poses
+from envs.layouts import World, check_world, make_world
+from envs.scenario import ScenarioConfig, load_scenario
+from gbsrl_sb3.layout import ObsLayout
+
+
+class CoopNavEnv(ParallelEnv):
+    """PettingZoo ParallelEnv of the cooperative-navigation task (see the module docstring).
+
+    :param scenario: scenario name, scenario YAML path or ir-sim world path
+    :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
+    :param overrides: keys of :class:`envs.scenario.ScenarioConfig` that win over the file
+    """
+
+    metadata = {"name": "coop_nav_v0", "render_modes": ["human", "rgb_array"], "is_parallelizable": True, "render_fps": 10}
+
+    def __init__(self, scenario: str = "random", render_mode: str | None = None, **overrides: Any) -> None:
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode: {render_mode!r} is not one of {[None, *self.metadata['render_modes']]}")
+        cfg = scenario if isinstance(scenario, ScenarioConfig) else load_scenario(scenario, **overrides)
+        self.config: ScenarioConfig = cfg
+        self.render_mode = render_mode
+        self.robot, self.lidar, self.dt = cfg.robot, cfg.lidar, cfg.dt
+        self.layout = ObsLayout(cfg.n_max, cfg.lidar.n_beams)
+        n = cfg.n_agents
+        self.possible_agents = [f"robot_{i}" for i in range(n)]
+        self.agents: list[str] = []
+        self._obs_space = spaces.Box(-np.inf, np.inf, (self.layout.size,), np.float32)
+        self._act_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        # slot order of every ego: itself first, then the others by index
+        self._order = np.array([[i] + [j for j in range(n) if j != i] for i in range(n)], dtype=np.int64)  # [N, N]
+        self._pos_scale = 0.5 * max(cfg.width, cfg.height)
+        self._centre = np.array([cfg.width / 2, cfg.height / 2])
+        self._v_scale = max(abs(cfg.robot.v_min), abs(cfg.robot.v_max))
+        self._w_scale = max(abs(cfg.robot.w_min), abs(cfg.robot.w_max))
+        self.np_random, self.np_random_seed = seeding.np_random(None)
+        if cfg.layout == "fixed":
+            check_world(make_world(cfg, self.np_random), cfg, where=str(scenario))
+        self.world: World | None = None
+        self._fig = None
+        self.screen_flags: np.ndarray | None = None
+        """Set by a safety-screen wrapper: ``[N]`` robots whose action it changed, drawn in renders."""
+
+    # --- PettingZoo API ----------------------------------------------------------------
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self._obs_space
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self._act_space
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        if seed is not None:
+            self.np_random, self.np_random_seed = seeding.np_random(seed)
+        cfg, n = self.config, self.config.n_agents
+        self.world = make_world(cfg, self.np_random)
+        self.agents = list(self.possible_agents)
+        self.pose = self.world.starts.astype(np.float64).copy()  # [N, 3]
+        self.vel = np.zeros((n, 2))  # [N, 2] last executed (v, w)
+        self.arrived = np.zeros(n, dtype=bool)
+        self.collided_with = [""] * n
+        self.t = 0
+        self.team_return = 0.0
+        self.screen_flags = None
+        self.dist = np.linalg.norm(self.world.goals - self.pose[:, :2], axis=1)  # [N]
+        self._sense()
+        self.min_separation = float(self._sep.min()) if n > 1 else np.inf
+        obs = self._observe()
+        # empty reset infos: SuperSuit merges them over the last step's infos at auto-reset
+        return dict(zip(self.agents, obs)), {agent: {} for agent in self.agents}
+
+    def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode: call reset() first")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise KeyError(f"actions: no action for {missing}; every robot acts every step (arrived ones are ignored)")
+        cfg, rc = self.config, self.config.reward
+        a = np.stack([np.asarray(actions[agent], dtype=np.float64).reshape(2) for agent in self.agents])  # [N, 2]
+        v, w = self.robot.to_unicycle(a)  # [N], [N]
+        was_arrived = self.arrived.copy()
+        v, w = np.where(was_arrived, 0.0, v), np.where(was_arrived, 0.0, w)
+        self.vel = np.column_stack([v, w])
+        self.pose = integrate_unicycle(self.pose, v, w, self.dt)
+        self.t += 1
+        dist_new = np.linalg.norm(self.world.goals - self.pose[:, :2], axis=1)
+        delta = np.where(was_arrived, 0.0, self.dist - dist_new)  # [N] distance reduction
+        self.dist = dist_new
+        self._sense()
+        collided = self._collisions()
+        newly = ~was_arrived & (dist_new <= cfg.arrival_distance) & ~collided
+        self.arrived |= newly
+        self.min_separation = min(self.min_separation, float(self._sep.min()) if len(self._sep) else np.inf)
+
+        # reward eq. (2)-(6)
+        own = ~was_arrived
+        l_min = self._ranges.min(axis=1)  # [N]
+        r_task = rc.beta_A * newly + rc.beta_C * collided
+        r_nav = (rc.w0 * delta - rc.w1 * own + rc.w2 * delta.mean() + rc.w3 * delta.max()
+                 + rc.w4 * self.arrived.any() * delta)
+        r_obs = np.select([l_min < rc.l0, l_min < rc.l1, l_min < rc.l2], [rc.beta1, rc.beta2, rc.beta3], 0.0) * own
+        spin = (v < rc.spin_v * self.robot.v_max) & (np.abs(w) > rc.spin_w * self._w_scale)
+        stagnant = v < rc.stagnation_v * self.robot.v_max
+        r_motion = (rc.beta_w * np.abs(w) + rc.beta_S * spin + rc.beta_st * stagnant) * own
+        reward = r_task + r_nav + r_obs + r_motion  # [N]
+        self.team_return += float(reward.mean())
+
+        done = bool(collided.any() or self.arrived.all())
+        timeout = not done and self.t >= cfg.t_max
+        obs = self._observe()
+        infos = self._infos(collided)
+        if done or timeout:
+            outcome = "collision" if collided.any() else ("success" if done else "timeout")
+            for info in infos.values():
+                info.update(outcome=outcome, episode_length=self.t, team_return=self.team_return,
+                            min_separation=self.min_separation, **{"TimeLimit.truncated": timeout})
+        agents = self.agents
+        result = (dict(zip(agents, obs)), dict(zip(agents, reward.tolist())), dict.fromkeys(agents, done),
+                  dict.fromkeys(agents, timeout), infos)
+        if done or timeout:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return result
+
+    def render(self) -> np.ndarray | None:
+        """Draw robots, headings, goals, obstacles, LiDAR rays, communication edges and the
+        robots whose action a screen changed. ``rgb_array`` returns ``[H, W, 3]`` uint8."""
+        if self.render_mode is None:
+            import gymnasium
+
+            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        from envs.rendering import draw
+
+        frame, self._fig = draw(self, self._fig, show=self.render_mode == "human")
+        return frame if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        if self._fig is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._fig)
+            self._fig = None
+
+    def state(self) -> np.ndarray:
+        """Global state: every robot's pose, velocity, goal and arrival flag, ``[N * 8]``."""
+        return np.column_stack([self.pose, self.vel, self.world.goals, self.arrived]).astype(np.float32).ravel()
+
+    # --- internals ---------------------------------------------------------------------
+    def _sense(self) -> None:
+        """LiDAR ranges and pairwise distances for the current poses."""
+        w, n = self.world, self.config.n_agents
+        robots = np.column_stack([self.pose[:, :2], np.full(n, self.robot.radius)])  # [N, 3]
+        circles = np.concatenate([w.circles, robots])  # [C + N, 3]
+        mask = np.ones((n, len(circles)), dtype=bool)
+        mask[np.arange(n), len(w.circles) + np.arange(n)] = False  # a robot does not see itself
+        angles = self.pose[:, 2:3] + self.lidar.angles  # [N, B]
+        self._ranges = cast_rays(self.pose[:, :2], angles, w.segments, circles, self.lidar.r_max, mask)  # [N, B]
+        diff = self.pose[:, None, :2] - self.pose[None, :, :2]  # [N, N, 2]
+        self._dists = np.sqrt((diff * diff).sum(-1))  # [N, N]
+        self._sep = self._dists[np.triu_indices(n, 1)]
+
+    def _collisions(self) -> np.ndarray:
+        """Which robots touch another robot, an obstacle or a wall; records with what."""
+        w, n, r = self.world, self.config.n_agents, self.robot.radius
+        hit = np.zeros(n, dtype=bool)
+        names = [""] * n
+        pos = self.pose[:, :2]
+        if len(w.segments):
+            dseg = point_segment_distance(pos, w.segments)  # [N, S]
+            k = dseg.argmin(axis=1)
+            for i in np.flatnonzero(dseg[np.arange(n), k] < r):
+                hit[i], names[i] = True, w.shape_names[w.segment_owner[k[i]]]
+        if len(w.circles):
+            dc = np.linalg.norm(pos[:, None] - w.circles[None, :, :2], axis=-1) - w.circles[:, 2]  # [N, C]
+            k = dc.argmin(axis=1)
+            for i in np.flatnonzero(dc[np.arange(n), k] < r):
+                hit[i], names[i] = True, w.circle_names[k[i]]
+        close = self._dists + np.eye(n) * 1e9 < 2 * r  # [N, N]
+        for i, j in zip(*np.nonzero(close)):
+            hit[i], names[i] = True, self.possible_agents[j]
+        self.collided_with = names
+        return hit
+
+    def _observe(self) -> np.ndarray:
+        """Observation rows of all robots, ``[N, layout.size]`` float32."""
+        cfg, lay, n = self.config, self.layout, self.config.n_agents
+        x, y, th = self.pose[:, 0], self.pose[:, 1], self.pose[:, 2]
+        g = self.world.goals - self.pose[:, :2]  # [N, 2]
+        c, s = np.cos(th), np.sin(th)
+        gx, gy = c * g[:, 0] + s * g[:, 1], -s * g[:, 0] + c * g[:, 1]  # goal in own frame
+        node = np.column_stack([
+            self._ranges / self.lidar.r_max,
+            (x - self._centre[0]) / self._pos_scale, (y - self._centre[1]) / self._pos_scale, th / np.pi,
+            self.vel[:, 0] / self._v_scale, self.vel[:, 1] / self._w_scale,
+            gx / self._pos_scale, gy / self._pos_scale, np.arctan2(gy, gx) / np.pi,
+        ])  # [N, node_dim]
+        E = relative_poses(self.pose) / np.array([self._pos_scale, self._pos_scale, np.pi])  # [N, N, 3]
+        adj = self._dists <= cfg.comm_range  # [N, N], diagonal True
+        o = self._order  # [N, N]
+        nodes = np.zeros((n, lay.n_max, lay.node_dim))
+        nodes[:, :n] = node[o]
+        poses = np.zeros((n, lay.n_max, 3))
+        poses[:, :n] = E[np.arange(n)[:, None], o]
+        adjacency = np.zeros((n, lay.n_max, lay.n_max), dtype=bool)
+        adjacency[:, :n, :n] = adj[o[:, :, None], o[:, None, :]]
+        present = np.zeros((n, lay.n_max), dtype=bool)
+        present[:, :n] = True
+        return lay.build(nodes, poses, adjacency[:, 0], present, adjacency)
+
+    def _infos(self, collided: np.ndarray) -> dict[str, dict]:
+        l_min = self._ranges.min(axis=1)
+        return {
+            agent: {"arrived": bool(self.arrived[i]), "collided": bool(collided[i]), "collided_with": self.collided_with[i],
+                    "dist_to_goal": float(self.dist[i]), "min_lidar": float(l_min[i])}
+            for i, agent in enumerate(self.possible_agents)
+        }
+
+
+__all__ = ["CoopNavEnv"]

@@ -1,0 +1,173 @@
+"""Pure, batch-first numpy geometry for the navigation env: kinematics, ray casting, distances.
+
+Shapes use R robots, B beams, S segments and C circles. Obstacles are reduced to two
+primitives: line segments (walls, polygon and rectangle edges, linestrings) and circles
+(round obstacles and the robots themselves).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Wrap angles to [-pi, pi).
+
+    :param a: angles in radians, any shape
+    :return: wrapped angles, same shape
+    """
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def integrate_unicycle(pose: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
+    """Exact integration of eq. (1) for constant (v, w) over dt.
+
+    The robot moves along a circular arc; its chord has length ``v dt sinc(w dt / 2)`` and points
+    along ``theta + w dt / 2``. This form is exact for every w, including w = 0, with no
+    branch and no division by a small w.
+
+    :param pose: ``[R, 3]`` poses (x, y, theta)
+    :param v: ``[R]`` linear velocities
+    :param w: ``[R]`` angular velocities
+    :param dt: time step in seconds
+    :return: ``[R, 3]`` poses after dt, theta wrapped to [-pi, pi)
+    """
+    half = 0.5 * w * dt  # [R]
+    chord = v * dt * np.sinc(half / np.pi)  # [R]  np.sinc(x) = sin(pi x) / (pi x)
+    heading = pose[:, 2] + half  # [R]
+    out = np.empty_like(pose)
+    out[:, 0] = pose[:, 0] + chord * np.cos(heading)
+    out[:, 1] = pose[:, 1] + chord * np.sin(heading)
+    out[:, 2] = wrap_angle(pose[:, 2] + w * dt)
+    return out
+
+
+def cast_rays(
+    origins: np.ndarray,
+    angles: np.ndarray,
+    segments: np.ndarray,
+    circles: np.ndarray,
+    r_max: float,
+    circle_mask: np.ndarray | None = None,
+) -> np.ndarray:
+    """Range of the first hit of every ray, vectorised over robots x beams x shapes.
+
+    :param origins: ``[R, 2]`` ray origins (the robots' centres)
+    :param angles: ``[R, B]`` absolute beam directions in radians
+    :param segments: ``[S, 2, 2]`` segments (endpoints a, b)
+    :param circles: ``[C, 3]`` circles (x, y, radius)
+    :param r_max: maximum range; a ray that hits nothing within it reads r_max
+    :param circle_mask: optional ``[R, C]`` boolean, False for circles a ray must ignore
+        (a robot's own footprint)
+    :return: ``[R, B]`` ranges in [0, r_max]
+    """
+    dx, dy = np.cos(angles), np.sin(angles)  # [R, B]
+    px, py = origins[:, 0:1], origins[:, 1:2]  # [R, 1]
+    best = np.full(angles.shape, float(r_max))  # [R, B]
+    if len(segments):
+        ax, ay = segments[:, 0, 0], segments[:, 0, 1]  # [S]
+        ex, ey = segments[:, 1, 0] - ax, segments[:, 1, 1] - ay  # [S]
+        wx, wy = ax - px, ay - py  # [R, S]
+        num_t = (wx * ey - wy * ex)[:, None, :]  # [R, 1, S]
+        dxe, dye = dx[:, :, None], dy[:, :, None]  # [R, B, 1]
+        denom = dxe * ey - dye * ex  # [R, B, S]
+        num_s = wx[:, None, :] * dye - wy[:, None, :] * dxe  # [R, B, S]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = num_t / denom  # [R, B, S]
+            s = num_s / denom  # [R, B, S]
+        hit = (t >= 0) & (s >= 0) & (s <= 1)  # [R, B, S], NaN / inf compare False
+        best = np.minimum(best, np.where(hit, t, np.inf).min(axis=2))
+    if len(circles):
+        rx, ry = circles[:, 0] - px, circles[:, 1] - py  # [R, C]
+        proj = dx[:, :, None] * rx[:, None, :] + dy[:, :, None] * ry[:, None, :]  # [R, B, C]
+        perp2 = (rx * rx + ry * ry)[:, None, :] - proj * proj  # [R, B, C]
+        disc = circles[:, 2] ** 2 - perp2  # [R, B, C]
+        root = np.sqrt(np.maximum(disc, 0.0))  # [R, B, C]
+        near, far = proj - root, proj + root  # [R, B, C]
+        hit = (disc >= 0) & (far >= 0)  # [R, B, C]
+        if circle_mask is not None:
+            hit &= circle_mask[:, None, :]
+        # an origin inside a circle reads 0
+        best = np.minimum(best, np.where(hit, np.maximum(near, 0.0), np.inf).min(axis=2))
+    return best
+
+
+def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """Euclidean distance of every point to every segment.
+
+    :param points: ``[P, 2]``
+    :param segments: ``[S, 2, 2]``
+    :return: ``[P, S]`` distances
+    """
+    a = segments[:, 0]  # [S, 2]
+    e = segments[:, 1] - a  # [S, 2]
+    rel = points[:, None, :] - a[None]  # [P, S, 2]
+    len2 = np.maximum((e * e).sum(-1), 1e-12)  # [S]
+    s = np.clip((rel * e).sum(-1) / len2, 0.0, 1.0)  # [P, S]
+    diff = rel - s[..., None] * e  # [P, S, 2]
+    return np.sqrt((diff * diff).sum(-1))
+
+
+def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Even-odd rule point-in-polygon test.
+
+    :param points: ``[P, 2]``
+    :param polygon: ``[K, 2]`` vertices of a simple closed polygon (not repeated at the end)
+    :return: ``[P]`` boolean, True inside
+    """
+    x, y = points[:, 0:1], points[:, 1:2]  # [P, 1]
+    x0, y0 = polygon[:, 0], polygon[:, 1]  # [K]
+    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)  # [K]
+    crosses = (y0 > y) != (y1 > y)  # [P, K]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_at = x0 + (y - y0) * (x1 - x0) / (y1 - y0)  # [P, K]
+    return ((crosses & (x < x_at)).sum(axis=1) % 2) == 1
+
+
+def polygon_segments(vertices: np.ndarray, closed: bool = True) -> np.ndarray:
+    """Edges of a polygon (closed) or a linestring (open).
+
+    :param vertices: ``[K, 2]``
+    :param closed: join the last vertex to the first
+    :return: ``[K, 2, 2]`` if closed else ``[K - 1, 2, 2]``
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    nxt = np.roll(v, -1, axis=0) if closed else v[1:]
+    start = v if closed else v[:-1]
+    return np.stack([start, nxt], axis=1)
+
+
+def rectangle_vertices(x: float, y: float, theta: float, length: float, width: float) -> np.ndarray:
+    """Corners of a rectangle with ``length`` along its body x axis and ``width`` along y.
+
+    :return: ``[4, 2]`` vertices, counter-clockwise
+    """
+    hx, hy = 0.5 * length, 0.5 * width
+    body = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
+    return transform_points(body, x, y, theta)
+
+
+def transform_points(points: np.ndarray, x: float, y: float, theta: float) -> np.ndarray:
+    """Body-frame points to the world frame for a body at pose (x, y, theta).
+
+    :param points: ``[K, 2]``
+    :return: ``[K, 2]``
+    """
+    c, s = np.cos(theta), np.sin(theta)
+    p = np.asarray(points, dtype=np.float64)
+    return np.stack([x + c * p[:, 0] - s * p[:, 1], y + s * p[:, 0] + c * p[:, 1]], axis=1)
+
+
+def relative_poses(pose: np.ndarray) -> np.ndarray:
+    """E_ij: the pose of j in the frame of i (sec. IV-C).
+
+    :param pose: ``[R, 3]`` world poses
+    :return: ``[R, R, 3]`` (dx_ij, dy_ij, dtheta_ij) with E_ii = 0
+    """
+    d = pose[None, :, :2] - pose[:, None, :2]  # [R, R, 2]
+    c, s = np.cos(pose[:, 2])[:, None], np.sin(pose[:, 2])[:, None]  # [R, 1]
+    out = np.empty((len(pose), len(pose), 3))
+    out[..., 0] = c * d[..., 0] + s * d[..., 1]
+    out[..., 1] = -s * d[..., 0] + c * d[..., 1]
+    out[..., 2] = wrap_angle(pose[None, :, 2] - pose[:, None, 2])
+    return out

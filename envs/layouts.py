@@ -1,0 +1,228 @@
+"""Layout families: each draws one episode's starts, goals and obstacles (a :class:`World`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from envs.geometry import point_segment_distance, points_in_polygon, polygon_segments, rectangle_vertices
+from envs.scenario import FixedObstacle, ScenarioConfig
+
+
+@dataclass
+class World:
+    """One episode's static content. Obstacles are reduced to circles and segments."""
+
+    starts: np.ndarray
+    """``[N, 3]`` start poses (x, y, theta)."""
+    goals: np.ndarray
+    """``[N, 2]`` goal positions."""
+    circles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    """``[C, 3]`` round obstacles (x, y, radius)."""
+    polygons: list[np.ndarray] = field(default_factory=list)
+    """Closed polygons ``[K, 2]`` (rectangles included), for drawing and inside tests."""
+    lines: list[np.ndarray] = field(default_factory=list)
+    """Open linestrings ``[K, 2]`` (walls)."""
+    circle_names: list[str] = field(default_factory=list)
+    """Name of every circle, reported on collision."""
+    shape_names: list[str] = field(default_factory=list)
+    """Name of every polygon, then every linestring."""
+
+    def __post_init__(self) -> None:
+        segs, owner = [], []
+        for k, poly in enumerate(self.polygons):
+            segs.append(polygon_segments(poly, closed=True))
+            owner += [k] * len(poly)
+        for k, line in enumerate(self.lines):
+            segs.append(polygon_segments(line, closed=False))
+            owner += [len(self.polygons) + k] * (len(line) - 1)
+        self.segments = np.concatenate(segs) if segs else np.zeros((0, 2, 2))  # [S, 2, 2]
+        self.segment_owner = np.asarray(owner, dtype=np.int64)  # [S]
+
+    def clearance(self, points: np.ndarray) -> np.ndarray:
+        """Distance from each point to the nearest obstacle surface, negative inside one.
+
+        :param points: ``[P, 2]``
+        :return: ``[P]``
+        """
+        d = np.full(len(points), np.inf)
+        if len(self.circles):
+            dc = np.linalg.norm(points[:, None] - self.circles[None, :, :2], axis=-1) - self.circles[:, 2]
+            d = np.minimum(d, dc.min(axis=1))
+        if len(self.segments):
+            d = np.minimum(d, point_segment_distance(points, self.segments).min(axis=1))
+        for poly in self.polygons:
+            d = np.where(points_in_polygon(points, poly), -np.abs(d), d)
+        return d
+
+
+def _walls(cfg: ScenarioConfig) -> list[np.ndarray]:
+    w, h = cfg.width, cfg.height
+    return [np.array([[0.0, 0.0], [w, 0.0], [w, h], [0.0, h], [0.0, 0.0]])] if cfg.boundary_walls else []
+
+
+def _names(cfg: ScenarioConfig, polygons: list) -> list[str]:
+    return [f"obstacle_{k}" for k in range(len(polygons))] + (["wall"] if cfg.boundary_walls else [])
+
+
+def _heading_to(starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    d = goals - starts[:, :2]
+    return np.arctan2(d[:, 1], d[:, 0])
+
+
+def _random(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
+    p, r, n = cfg.random, cfg.robot.radius, cfg.n_agents
+    lo, hi = np.array([0.0, 0.0]), np.array([cfg.width, cfg.height])
+    # obstacles: bounding disks (centre, radius) kept passage apart and clear of the walls
+    disks: list[tuple[np.ndarray, float]] = []
+    circles, polygons = [], []
+    kinds = ["circle"] * p.n_circles + ["rectangle"] * p.n_rectangles
+    for kind in kinds:
+        for _ in range(p.max_tries):
+            if kind == "circle":
+                rad = 0.5 * rng.uniform(*p.size)
+                bound = rad
+            else:
+                length, width = rng.uniform(*p.size, size=2)
+                bound = 0.5 * np.hypot(length, width)
+            centre = rng.uniform(lo + bound + p.passage, hi - bound - p.passage)
+            if all(np.linalg.norm(centre - c) >= bound + b + p.passage for c, b in disks):
+                break
+        else:
+            raise ValueError(f"random: could not place {len(kinds)} obstacles in {p.max_tries} tries; "
+                             "use fewer or smaller obstacles, a smaller passage or a larger world")
+        disks.append((centre, bound))
+        if kind == "circle":
+            circles.append([centre[0], centre[1], rad])
+        else:
+            polygons.append(rectangle_vertices(centre[0], centre[1], rng.uniform(-np.pi, np.pi), length, width))
+    base = World(np.zeros((0, 3)), np.zeros((0, 2)), np.array(circles).reshape(-1, 3), polygons, _walls(cfg))
+    margin = r + p.clearance
+    starts, goals = np.zeros((n, 2)), np.zeros((n, 2))
+    for i in range(n):
+        for _ in range(p.max_tries):
+            s, g = rng.uniform(lo + margin, hi - margin, size=(2, 2))
+            dist = np.linalg.norm(g - s)
+            if not p.min_goal_distance <= dist <= p.max_goal_distance:
+                continue
+            if base.clearance(np.stack([s, g])).min() < margin:
+                continue
+            sep = 2 * r + p.clearance
+            if i and (np.linalg.norm(starts[:i] - s, axis=1).min() < sep or np.linalg.norm(goals[:i] - g, axis=1).min() < sep):
+                continue
+            starts[i], goals[i] = s, g
+            break
+        else:
+            raise ValueError(f"random: could not place robot {i}'s start and goal in {p.max_tries} tries; "
+                             "use fewer robots, a larger world or a smaller random.min_goal_distance")
+    theta = rng.uniform(-np.pi, np.pi, size=n)
+    return World(np.column_stack([starts, theta]), goals, base.circles, polygons, base.lines,
+                 [f"circle_{k}" for k in range(len(circles))], _names(cfg, polygons))
+
+
+def _swap(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
+    n, p = cfg.n_agents, cfg.swap
+    centre = np.array([cfg.width / 2, cfg.height / 2])
+    phi = 2 * np.pi * np.arange(n) / n + rng.uniform(-p.jitter, p.jitter)
+    ring = np.column_stack([np.cos(phi), np.sin(phi)])
+    starts, goals = centre + p.radius * ring, centre - p.radius * ring
+    circles = np.array([[centre[0], centre[1], p.pillar]]) if p.pillar > 0 else np.zeros((0, 3))
+    return World(np.column_stack([starts, _heading_to(np.column_stack([starts, phi]), goals)]), goals,
+                 circles, [], _walls(cfg), ["pillar"] * len(circles), _names(cfg, []))
+
+
+def _corridor(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
+    n, p, r = cfg.n_agents, cfg.corridor, cfg.robot.radius
+    xm, ym = cfg.width / 2, cfg.height / 2
+    x0, x1 = xm - p.length / 2, xm + p.length / 2
+    walls = [np.array([[x0, 0.0], [x1, 0.0], [x1, ym - p.gap / 2], [x0, ym - p.gap / 2]]),
+             np.array([[x0, ym + p.gap / 2], [x1, ym + p.gap / 2], [x1, cfg.height], [x0, cfg.height]])]
+    left = np.arange(n) % 2 == 0
+    k = np.arange(n) // 2
+    n_rows = int(np.ceil(n / 2))
+    ys = ym + (k - (n_rows - 1) / 2) * max(4 * r, min(0.8, (cfg.height - 2 * p.margin) / max(n_rows, 1)))
+    ys = ys + rng.uniform(-0.05, 0.05, size=n)
+    sx = np.where(left, p.margin, cfg.width - p.margin)
+    gx = np.where(left, cfg.width - p.margin, p.margin)
+    starts, goals = np.column_stack([sx, ys]), np.column_stack([gx, ys[::-1] if n > 1 else ys])
+    theta = np.where(left, 0.0, np.pi)
+    return World(np.column_stack([starts, theta]), goals, np.zeros((0, 3)), walls, _walls(cfg),
+                 [], ["corridor_wall_s", "corridor_wall_n"] + (["wall"] if cfg.boundary_walls else []))
+
+
+def _sudden_stop(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
+    n, p = cfg.n_agents, cfg.sudden_stop
+    ym = cfg.height / 2 + rng.uniform(-0.1, 0.1)
+    # robot 0 leads the column along +x and robot i starts i spacings behind it. Goals are
+    # ordered the same way along the line: the leader stops first, right in the trailing
+    # robots' straight path (paper Fig. 3), and every follower has to get past it.
+    i = np.arange(n)
+    head = p.margin + (n - 1) * p.spacing
+    starts = np.column_stack([head - i * p.spacing, np.full(n, ym), np.zeros(n)])
+    span = cfg.width - p.margin - head
+    goals = np.column_stack([head + span * (i + 1) / n, ym + np.where(i % 2 == 0, 0.0, p.lateral)])
+    return World(starts, goals, np.zeros((0, 3)), [], _walls(cfg), [], _names(cfg, []))
+
+
+def _fixed(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
+    robots = cfg.fixed.robots[: cfg.n_agents]
+    circles, polygons, lines, cnames, pnames, lnames = [], [], [], [], [], []
+    for k, ob in enumerate(cfg.fixed.obstacles):
+        name = ob.name or f"obstacle_{k}"
+        if ob.shape == "circle":
+            circles.append([*ob.center, ob.radius])
+            cnames.append(name)
+        elif ob.shape == "rectangle":
+            polygons.append(rectangle_vertices(*ob.center, ob.theta, ob.length, ob.width))
+            pnames.append(name)
+        elif ob.shape == "polygon":
+            polygons.append(np.asarray(ob.vertices, dtype=np.float64))
+            pnames.append(name)
+        else:
+            lines.append(np.asarray(ob.vertices, dtype=np.float64))
+            lnames.append(name)
+    lines += _walls(cfg)
+    lnames += ["wall"] if cfg.boundary_walls else []
+    return World(np.array([rb.start for rb in robots], dtype=np.float64).reshape(-1, 3),
+                 np.array([rb.goal for rb in robots], dtype=np.float64).reshape(-1, 2),
+                 np.array(circles, dtype=np.float64).reshape(-1, 3), polygons, lines, cnames, pnames + lnames)
+
+
+GENERATORS = {"random": _random, "swap": _swap, "corridor": _corridor, "sudden_stop": _sudden_stop, "fixed": _fixed}
+
+
+def make_world(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
+    """Draw one episode's world for a scenario.
+
+    :param cfg: the scenario
+    :param rng: the env's random generator (the only source of randomness)
+    :return: starts, goals and obstacles
+    """
+    return GENERATORS[cfg.layout](cfg, rng)
+
+
+def check_world(world: World, cfg: ScenarioConfig, where: str) -> None:
+    """Reject impossible worlds: a start or goal inside or touching an obstacle, robots
+    overlapping at the start, positions outside the world.
+
+    :param world: the world to check
+    :param cfg: its scenario
+    :param where: file name for messages
+    """
+    r = cfg.robot.radius
+    for key, pts in (("start", world.starts[:, :2]), ("goal", world.goals)):
+        clear = world.clearance(pts)
+        for i in np.flatnonzero(clear < (r if key == "start" else 0.0)):
+            raise ValueError(f"{where}: fixed.robots[{i}].{key}: {pts[i].tolist()} lies inside or within the robot "
+                             f"radius {r} of an obstacle")
+        outside = (pts < 0).any(axis=1) | (pts[:, 0] > cfg.width) | (pts[:, 1] > cfg.height)
+        for i in np.flatnonzero(outside):
+            raise ValueError(f"{where}: fixed.robots[{i}].{key}: {pts[i].tolist()} lies outside the "
+                             f"{cfg.width} x {cfg.height} world")
+    d = np.linalg.norm(world.starts[:, None, :2] - world.starts[None, :, :2], axis=-1) + np.eye(len(world.starts)) * 1e9
+    for i, j in zip(*np.nonzero(np.triu(d < 2 * r))):
+        raise ValueError(f"{where}: fixed.robots[{i}].start and fixed.robots[{j}].start overlap (closer than 2 x radius)")
+
+
+__all__ = ["GENERATORS", "FixedObstacle", "World", "check_world", "make_world"]

@@ -1,0 +1,306 @@
+"""Scenario configuration: world, robots, LiDAR, reward (eq. 2-6) and the layout family.
+
+A scenario is a YAML file under ``envs/scenarios/`` (``random``, ``swap``, ``corridor``,
+``sudden_stop``), any YAML path in the same format, or a world in ir-sim's YAML format
+(detected by its top-level ``world`` / ``robot`` keys, see :mod:`envs.irsim`). Keyword
+overrides win over file values; nested mappings (``reward``, ``robot``, ...) merge.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from envs.spec import LidarSpec, RobotSpec
+from gbsrl_sb3.dataclass_io import from_dict, merge
+
+SCENARIO_DIR = Path(__file__).parent / "scenarios"
+LAYOUTS = ("random", "swap", "corridor", "sudden_stop", "fixed")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Coefficients of the reward eq. (2)-(6). The paper gives no values: these are ours."""
+
+    beta_A: float = 10.0
+    """Arrival bonus, paid once on the step a robot arrives (eq. 3)."""
+    beta_C: float = -10.0
+    """Collision penalty for each robot that collides (eq. 3)."""
+    w0: float = 10.0
+    """Weight of the robot's own distance reduction Delta d_i (eq. 4), per metre."""
+    w1: float = 0.01
+    """Step cost subtracted every step (eq. 4)."""
+    w2: float = 2.0
+    """Weight of the team's mean distance reduction (eq. 4)."""
+    w3: float = 1.0
+    """Weight of the team's maximum distance reduction (eq. 4)."""
+    w4: float = 5.0
+    """Extra weight of Delta d_i once any robot has arrived (eq. 4)."""
+    l0: float = 0.2
+    """Innermost LiDAR tier in metres from the robot centre (eq. 5)."""
+    l1: float = 0.3
+    """Middle LiDAR tier (eq. 5)."""
+    l2: float = 0.45
+    """Outer LiDAR tier (eq. 5)."""
+    beta1: float = -0.3
+    """Penalty for l_min < l0 (eq. 5)."""
+    beta2: float = -0.1
+    """Penalty for l0 <= l_min < l1 (eq. 5)."""
+    beta3: float = -0.03
+    """Penalty for l1 <= l_min < l2 (eq. 5)."""
+    beta_w: float = -0.02
+    """Penalty per rad/s of |w| (eq. 6)."""
+    beta_S: float = -0.05
+    """Spin penalty: v below ``spin_v`` x v_max while |w| is above ``spin_w`` x w_max (eq. 6)."""
+    beta_st: float = -0.02
+    """Stagnation penalty: a robot not yet arrived with v below ``stagnation_v`` x v_max (eq. 6)."""
+    spin_v: float = 0.1
+    """Fraction of v_max below which a turning robot counts as spinning."""
+    spin_w: float = 0.5
+    """Fraction of w_max above which a slow robot counts as spinning."""
+    stagnation_v: float = 0.2
+    """Fraction of v_max below which a robot counts as stagnating."""
+
+    def __post_init__(self) -> None:
+        if not (0 <= self.l0 <= self.l1 <= self.l2):
+            raise ValueError(f"reward.l0/l1/l2 must satisfy 0 <= l0 <= l1 <= l2, got {self.l0}, {self.l1}, {self.l2}")
+        if not (self.beta1 <= self.beta2 <= self.beta3 <= 0):
+            raise ValueError(
+                f"reward.beta1/beta2/beta3 must satisfy beta1 <= beta2 <= beta3 <= 0 (eq. 5), "
+                f"got {self.beta1}, {self.beta2}, {self.beta3}"
+            )
+
+
+@dataclass(frozen=True)
+class RandomLayout:
+    """Random starts, goals and obstacles with feasible placement.
+
+    Obstacles are placed so that their bounding disks, inflated by ``passage`` / 2, are
+    disjoint and clear of the walls: the free space is then connected for a robot narrower
+    than ``passage``, so every goal is reachable. Starts and goals keep ``clearance`` from
+    every obstacle and ``2 * radius + clearance`` from each other.
+    """
+
+    n_circles: int = 2
+    """Number of round obstacles."""
+    n_rectangles: int = 2
+    """Number of rotated rectangular obstacles."""
+    size: tuple[float, float] = (0.3, 0.8)
+    """Range of obstacle sizes: circle diameter, rectangle side lengths (metres)."""
+    passage: float = 0.6
+    """Minimum free gap between any two obstacles and between obstacles and walls."""
+    clearance: float = 0.25
+    """Minimum gap between a start or goal and any obstacle or wall."""
+    min_goal_distance: float = 2.0
+    """Minimum start-to-goal distance."""
+    max_goal_distance: float = 5.0
+    """Maximum start-to-goal distance."""
+    max_tries: int = 2000
+    """Rejection-sampling attempts before giving up with an error."""
+
+    def __post_init__(self) -> None:
+        if self.n_circles < 0 or self.n_rectangles < 0:
+            raise ValueError("random.n_circles / n_rectangles must be >= 0")
+        if not 0 < self.size[0] <= self.size[1]:
+            raise ValueError(f"random.size must be 0 < low <= high, got {self.size}")
+        if not 0 < self.min_goal_distance <= self.max_goal_distance:
+            raise ValueError("random.min_goal_distance must be > 0 and <= random.max_goal_distance")
+
+
+@dataclass(frozen=True)
+class SwapLayout:
+    """Antipodal swap: robots evenly spaced on a circle, each goal diametrically opposite."""
+
+    radius: float = 2.2
+    """Radius of the circle in metres (centred in the world)."""
+    jitter: float = 0.2
+    """Random rotation of the whole formation, in radians (uniform in +-jitter)."""
+    pillar: float = 0.0
+    """Radius of an optional pillar in the centre (0 = none)."""
+
+
+@dataclass(frozen=True)
+class CorridorLayout:
+    """A narrow corridor through a wall across the world; half the robots cross each way."""
+
+    gap: float = 0.8
+    """Width of the corridor in metres."""
+    length: float = 1.0
+    """Length of the corridor (thickness of the wall) in metres."""
+    margin: float = 1.0
+    """Distance of the start and goal rows from the world's left / right edges."""
+
+
+@dataclass(frozen=True)
+class SuddenStopLayout:
+    """Robots in a column: the leaders' goals lie on the trailing robots' straight path
+    (paper Fig. 3), so trailing robots meet robots that have just stopped."""
+
+    spacing: float = 0.7
+    """Distance between consecutive robots in the column and between consecutive goals."""
+    lateral: float = 0.5
+    """Lateral offset between the column and the goals of alternate robots."""
+    margin: float = 0.8
+    """Distance of the column's tail from the world's left edge."""
+
+
+@dataclass(frozen=True)
+class FixedRobot:
+    """One robot of a fixed layout."""
+
+    start: tuple[float, float, float]
+    """Start pose (x, y, theta)."""
+    goal: tuple[float, float]
+    """Goal position (x, y)."""
+
+
+@dataclass(frozen=True)
+class FixedObstacle:
+    """One obstacle of a fixed layout (world coordinates)."""
+
+    shape: str
+    """``circle``, ``rectangle``, ``polygon`` or ``linestring``."""
+    name: str = ""
+    """Name reported in ``info['collided_with']``."""
+    center: tuple[float, float] = (0.0, 0.0)
+    """Centre of a circle or rectangle."""
+    radius: float = 0.0
+    """Radius of a circle."""
+    length: float = 0.0
+    """Rectangle side along its body x axis."""
+    width: float = 0.0
+    """Rectangle side along its body y axis."""
+    theta: float = 0.0
+    """Rectangle heading in radians."""
+    vertices: list[tuple[float, float]] = field(default_factory=list)
+    """Vertices of a polygon (closed) or linestring (open)."""
+
+    def __post_init__(self) -> None:
+        shapes = ("circle", "rectangle", "polygon", "linestring")
+        if self.shape not in shapes:
+            raise ValueError(f"shape: {self.shape!r} is not one of {shapes}")
+        if self.shape == "circle" and self.radius <= 0:
+            raise ValueError(f"radius: a circle needs radius > 0, got {self.radius}")
+        if self.shape == "rectangle" and (self.length <= 0 or self.width <= 0):
+            raise ValueError(f"length/width: a rectangle needs both > 0, got {self.length}, {self.width}")
+        need = {"polygon": 3, "linestring": 2}.get(self.shape, 0)
+        if len(self.vertices) < need:
+            raise ValueError(f"vertices: a {self.shape} needs at least {need}, got {len(self.vertices)}")
+
+
+@dataclass(frozen=True)
+class FixedLayout:
+    """Starts, goals and obstacles given explicitly (also what ir-sim worlds load into)."""
+
+    robots: list[FixedRobot] = field(default_factory=list)
+    """The robots, in agent order."""
+    obstacles: list[FixedObstacle] = field(default_factory=list)
+    """The static obstacles."""
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """Everything that defines a cooperative-navigation task."""
+
+    name: str = "random"
+    """Scenario name, shown in renders and logs."""
+    layout: str = "random"
+    """Layout family: ``random``, ``swap``, ``corridor``, ``sudden_stop`` or ``fixed``."""
+    n_agents: int = 4
+    """Number of robots N (1 <= N <= n_max)."""
+    n_max: int = 8
+    """Number of observation slots N_max: policies built for n_max run with any N <= n_max."""
+    width: float = 6.0
+    """World width in metres (x from 0 to width)."""
+    height: float = 6.0
+    """World height in metres (y from 0 to height)."""
+    boundary_walls: bool = True
+    """Whether the world's border is a wall (ir-sim worlds declare their walls instead)."""
+    dt: float = 0.1
+    """Control period in seconds."""
+    t_max: int = 400
+    """Episode length T_max in steps; reaching it is a timeout (truncation)."""
+    arrival_distance: float = 0.3
+    """A robot has arrived once this close to its goal (1.0 / 0.8 / 0.3 m in table I)."""
+    comm_range: float = 2.0
+    """Communication range R_c: edge (i, j) iff ||p_i - p_j|| <= R_c."""
+    robot: RobotSpec = field(default_factory=RobotSpec)
+    """Robot footprint and actuator limits (shared by all robots)."""
+    lidar: LidarSpec = field(default_factory=LidarSpec)
+    """LiDAR geometry (shared by all robots)."""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """Reward coefficients."""
+    random: RandomLayout = field(default_factory=RandomLayout)
+    """Parameters of the ``random`` layout."""
+    swap: SwapLayout = field(default_factory=SwapLayout)
+    """Parameters of the ``swap`` layout."""
+    corridor: CorridorLayout = field(default_factory=CorridorLayout)
+    """Parameters of the ``corridor`` layout."""
+    sudden_stop: SuddenStopLayout = field(default_factory=SuddenStopLayout)
+    """Parameters of the ``sudden_stop`` layout."""
+    fixed: FixedLayout = field(default_factory=FixedLayout)
+    """Parameters of the ``fixed`` layout."""
+
+    def __post_init__(self) -> None:
+        if self.layout not in LAYOUTS:
+            raise ValueError(f"layout: {self.layout!r} is not one of {LAYOUTS}")
+        if not self.n_max >= 1:
+            raise ValueError(f"n_max: must be >= 1, got {self.n_max}")
+        if not 1 <= self.n_agents <= self.n_max:
+            raise ValueError(f"n_agents: must be between 1 and n_max={self.n_max}, got {self.n_agents}")
+        if self.layout == "fixed" and len(self.fixed.robots) < self.n_agents:
+            raise ValueError(f"n_agents: the fixed layout has {len(self.fixed.robots)} robots, n_agents is {self.n_agents}")
+        for key in ("width", "height", "dt", "arrival_distance", "comm_range"):
+            if getattr(self, key) <= 0:
+                raise ValueError(f"{key}: must be > 0, got {getattr(self, key)}")
+        if self.t_max < 1:
+            raise ValueError(f"t_max: must be >= 1, got {self.t_max}")
+
+
+def scenario_names() -> list[str]:
+    """Names of the scenario files shipped under ``envs/scenarios``."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
+
+
+def read_yaml(path: Path) -> dict:
+    """Read a YAML mapping, with an error naming the file.
+
+    :param path: the file
+    :return: its top-level mapping
+    """
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such scenario file")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise ValueError(f"{path}: not valid YAML: {err}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
+    return data
+
+
+def load_scenario(scenario: str | Path = "random", **overrides: Any) -> ScenarioConfig:
+    """Resolve a scenario name or file, apply keyword overrides, validate.
+
+    :param scenario: a shipped name (see :func:`scenario_names`) or a path to a YAML file in
+        this format or in ir-sim's world format
+    :param overrides: top-level keys of :class:`ScenarioConfig`; mappings merge into the file's
+    :return: the validated configuration
+    """
+    from envs.irsim import irsim_to_scenario, is_irsim_world
+
+    path = Path(scenario)
+    if path.suffix not in (".yaml", ".yml"):
+        if str(scenario) not in scenario_names():
+            raise ValueError(f"scenario: {scenario!r} is neither a file nor one of {scenario_names()}")
+        path = SCENARIO_DIR / f"{scenario}.yaml"
+    data = read_yaml(path)
+    if is_irsim_world(data):
+        data = irsim_to_scenario(data, where=str(path))
+    data = merge(data, {k: v for k, v in overrides.items() if v is not None})
+    if data.get("layout") == "fixed" and "n_agents" not in data:
+        data["n_agents"] = len(data.get("fixed", {}).get("robots", []))
+    return from_dict(ScenarioConfig, data, where=str(path))

@@ -1,0 +1,64 @@
+"""The shared-parameter vector env: PettingZoo worlds -> SuperSuit -> one SB3 row per robot.
+
+SuperSuit's ``pettingzoo_env_to_vec_env_v1`` turns a world's N robots into N rows and
+``concat_vec_envs_v1`` stacks several worlds. Two of its traps are handled here (see
+``PITFALLS.md``): SB3's ``seed()`` reaches ``ConcatVecEnv``, which has none, so
+:class:`SeededSB3VecEnv` keeps the seed for the next reset; and timeouts are marked by the
+env itself (``info["TimeLimit.truncated"]``), which SuperSuit passes through, so PPO
+bootstraps on them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import supersuit as ss
+from pettingzoo import ParallelEnv
+from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
+
+
+class SeededSB3VecEnv(SB3VecEnvWrapper):
+    """SuperSuit's SB3 wrapper with a working ``seed``: world k of the stack is reset with
+    ``seed + k`` at the next :meth:`reset`, so ``PPO(..., seed=s)`` is reproducible.
+
+    :param venv: SuperSuit's ``ConcatVecEnv``
+    """
+
+    def __init__(self, venv: Any) -> None:
+        super().__init__(venv)
+        self._next_seed: int | None = None
+
+    def seed(self, seed: int | None = None) -> list[int | None]:
+        self._next_seed = seed
+        return [None if seed is None else seed + k for k in range(self.num_envs)]
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> np.ndarray:
+        if seed is not None:
+            self._next_seed = seed
+        observations, self.reset_infos = self.venv.reset(seed=self._next_seed, options=options)
+        self._next_seed = None
+        return observations
+
+
+def make_vec_env(env_fn: Callable[[], ParallelEnv], n_worlds: int = 1, seed: int | None = None) -> SeededSB3VecEnv:
+    """Stack ``n_worlds`` copies of a ParallelEnv as one SB3 VecEnv with a row per robot.
+
+    Rows are ordered world by world, robot by robot: row ``k * N + i`` is robot i of world k.
+
+    :param env_fn: builds one world, e.g. ``lambda: coop_nav_v0.parallel_env(n_agents=4)``
+    :param n_worlds: number of worlds stepped in this process
+    :param seed: seed for the first reset (world k gets ``seed + k``); None = unseeded
+    :return: an SB3 VecEnv of ``n_worlds * N`` rows
+    """
+    if not isinstance(n_worlds, int) or n_worlds < 1:
+        raise ValueError(f"n_worlds: must be an integer >= 1, got {n_worlds!r}")
+    par_env = env_fn()
+    if not isinstance(par_env, ParallelEnv):
+        raise TypeError(f"env_fn must build a pettingzoo ParallelEnv, got {type(par_env).__name__}")
+    markov = ss.pettingzoo_env_to_vec_env_v1(par_env)
+    concat = ss.concat_vec_envs_v1(markov, n_worlds, num_cpus=0, base_class="gymnasium")
+    venv = SeededSB3VecEnv(concat)
+    venv.seed(seed)
+    return venv
