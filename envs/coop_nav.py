@@ -96,6 +96,14 @@ class CoopNavEnv(ParallelEnv):
         self._centre = np.array([cfg.width / 2, cfg.height / 2])
         self._v_scale = max(abs(cfg.robot.v_min), abs(cfg.robot.v_max))
         self._w_scale = max(abs(cfg.robot.w_min), abs(cfg.robot.w_max))
+        self._beams = cfg.lidar.angles  # [B]
+        self._pairs = np.triu_indices(n, 1)  # robot pairs i < j
+        self._rows = np.arange(n)[:, None]  # [N, 1]
+        self._u_low, self._u_half = cfg.robot.low, 0.5 * (cfg.robot.high - cfg.robot.low)
+        self._E_scale = np.array([self._pos_scale, self._pos_scale, np.pi])
+        self._tiers = np.array([cfg.reward.l0, cfg.reward.l1, cfg.reward.l2])
+        self._tier_penalty = np.array([cfg.reward.beta1, cfg.reward.beta2, cfg.reward.beta3, 0.0])
+        self._self_mask = None  # [N, C + N], built per world in reset
         self.np_random, self.np_random_seed = seeding.np_random(None)
         if cfg.layout == "fixed":
             check_world(make_world(cfg, self.np_random), cfg, where=str(scenario))
@@ -116,6 +124,11 @@ class CoopNavEnv(ParallelEnv):
             self.np_random, self.np_random_seed = seeding.np_random(seed)
         cfg, n = self.config, self.config.n_agents
         self.world = make_world(cfg, self.np_random)
+        n_c = len(self.world.circles)
+        self._circles = np.concatenate([self.world.circles, np.zeros((n, 3))])  # [C + N, 3] obstacles, then robots
+        self._circles[n_c:, 2] = self.robot.radius
+        self._self_mask = np.ones((n, n_c + n), dtype=bool)
+        self._self_mask[np.arange(n), n_c + np.arange(n)] = False  # a robot does not see itself
         self.agents = list(self.possible_agents)
         self.pose = self.world.starts.astype(np.float64).copy()  # [N, 3]
         self.vel = np.zeros((n, 2))  # [N, 2] last executed (v, w)
@@ -138,34 +151,37 @@ class CoopNavEnv(ParallelEnv):
         if missing:
             raise KeyError(f"actions: no action for {missing}; every robot acts every step (arrived ones are ignored)")
         cfg, rc = self.config, self.config.reward
-        a = np.stack([np.asarray(actions[agent], dtype=np.float64).reshape(2) for agent in self.agents])  # [N, 2]
-        v, w = self.robot.to_unicycle(a)  # [N], [N]
+        a = np.array([actions[agent] for agent in self.agents], dtype=np.float64).reshape(-1, 2)  # [N, 2]
+        u = self._u_low + (np.clip(a, -1.0, 1.0) + 1.0) * self._u_half  # [N, 2] saturated (v, w)
         was_arrived = self.arrived.copy()
-        v, w = np.where(was_arrived, 0.0, v), np.where(was_arrived, 0.0, w)
-        self.vel = np.column_stack([v, w])
+        u[was_arrived] = 0.0  # arrived robots stop and stay
+        self.vel = u
+        v, w = u[:, 0], u[:, 1]
         self.pose = integrate_unicycle(self.pose, v, w, self.dt)
         self.t += 1
-        dist_new = np.linalg.norm(self.world.goals - self.pose[:, :2], axis=1)
-        delta = np.where(was_arrived, 0.0, self.dist - dist_new)  # [N] distance reduction
+        g = self.world.goals - self.pose[:, :2]
+        dist_new = np.sqrt((g * g).sum(1))  # [N]
+        delta = (self.dist - dist_new) * ~was_arrived  # [N] distance reduction
         self.dist = dist_new
         self._sense()
         collided = self._collisions()
         newly = ~was_arrived & (dist_new <= cfg.arrival_distance) & ~collided
         self.arrived |= newly
-        self.min_separation = min(self.min_separation, float(self._sep.min()) if len(self._sep) else np.inf)
+        if len(self._sep):
+            self.min_separation = min(self.min_separation, float(self._sep.min()))
 
-        # reward eq. (2)-(6)
+        # reward eq. (2)-(6); a robot that had arrived keeps only the team terms
         own = ~was_arrived
         l_min = self._ranges.min(axis=1)  # [N]
         r_task = rc.beta_A * newly + rc.beta_C * collided
-        r_nav = (rc.w0 * delta - rc.w1 * own + rc.w2 * delta.mean() + rc.w3 * delta.max()
-                 + rc.w4 * self.arrived.any() * delta)
-        r_obs = np.select([l_min < rc.l0, l_min < rc.l1, l_min < rc.l2], [rc.beta1, rc.beta2, rc.beta3], 0.0) * own
-        spin = (v < rc.spin_v * self.robot.v_max) & (np.abs(w) > rc.spin_w * self._w_scale)
-        stagnant = v < rc.stagnation_v * self.robot.v_max
-        r_motion = (rc.beta_w * np.abs(w) + rc.beta_S * spin + rc.beta_st * stagnant) * own
-        reward = r_task + r_nav + r_obs + r_motion  # [N]
-        self.team_return += float(reward.mean())
+        r_nav = rc.w0 * delta - rc.w1 * own + rc.w2 * delta.sum() / len(delta) + rc.w3 * delta.max()
+        r_nav += rc.w4 * self.arrived.any() * delta
+        r_obs = self._tier_penalty[np.searchsorted(self._tiers, l_min, side="right")]  # eq. (5)
+        slow = v < rc.spin_v * self.robot.v_max
+        r_motion = rc.beta_w * np.abs(w) + rc.beta_S * (slow & (np.abs(w) > rc.spin_w * self._w_scale))
+        r_motion += rc.beta_st * (v < rc.stagnation_v * self.robot.v_max)
+        reward = r_task + r_nav + (r_obs + r_motion) * own  # [N]
+        self.team_return += float(reward.sum()) / len(reward)
 
         done = bool(collided.any() or self.arrived.all())
         timeout = not done and self.t >= cfg.t_max
@@ -212,64 +228,61 @@ class CoopNavEnv(ParallelEnv):
     # --- internals ---------------------------------------------------------------------
     def _sense(self) -> None:
         """LiDAR ranges and pairwise distances for the current poses."""
-        w, n = self.world, self.config.n_agents
-        robots = np.column_stack([self.pose[:, :2], np.full(n, self.robot.radius)])  # [N, 3]
-        circles = np.concatenate([w.circles, robots])  # [C + N, 3]
-        mask = np.ones((n, len(circles)), dtype=bool)
-        mask[np.arange(n), len(w.circles) + np.arange(n)] = False  # a robot does not see itself
-        angles = self.pose[:, 2:3] + self.lidar.angles  # [N, B]
-        self._ranges = cast_rays(self.pose[:, :2], angles, w.segments, circles, self.lidar.r_max, mask)  # [N, B]
-        diff = self.pose[:, None, :2] - self.pose[None, :, :2]  # [N, N, 2]
+        n, pos = self.config.n_agents, self.pose[:, :2]
+        self._circles[-n:, :2] = pos
+        angles = self.pose[:, 2:3] + self._beams  # [N, B]
+        self._ranges = cast_rays(pos, angles, self.world.segments, self._circles, self.lidar.r_max, self._self_mask)
+        diff = pos[:, None] - pos[None]  # [N, N, 2]
         self._dists = np.sqrt((diff * diff).sum(-1))  # [N, N]
-        self._sep = self._dists[np.triu_indices(n, 1)]
+        self._sep = self._dists[self._pairs]
 
     def _collisions(self) -> np.ndarray:
         """Which robots touch another robot, an obstacle or a wall; records with what."""
         w, n, r = self.world, self.config.n_agents, self.robot.radius
-        hit = np.zeros(n, dtype=bool)
-        names = [""] * n
         pos = self.pose[:, :2]
-        if len(w.segments):
-            dseg = point_segment_distance(pos, w.segments)  # [N, S]
-            k = dseg.argmin(axis=1)
-            for i in np.flatnonzero(dseg[np.arange(n), k] < r):
-                hit[i], names[i] = True, w.shape_names[w.segment_owner[k[i]]]
+        d_seg = point_segment_distance(pos, w.segments) if len(w.segments) else np.full((n, 1), np.inf)  # [N, S]
+        rel = pos[:, None] - w.circles[None, :, :2]  # [N, C, 2]
+        d_circ = np.sqrt((rel * rel).sum(-1)) - w.circles[:, 2]  # [N, C]
+        close = self._dists < 2 * r  # [N, N], diagonal True
+        hit = (d_seg.min(axis=1) < r) | (close.sum(axis=1) > 1)
         if len(w.circles):
-            dc = np.linalg.norm(pos[:, None] - w.circles[None, :, :2], axis=-1) - w.circles[:, 2]  # [N, C]
-            k = dc.argmin(axis=1)
-            for i in np.flatnonzero(dc[np.arange(n), k] < r):
-                hit[i], names[i] = True, w.circle_names[k[i]]
-        close = self._dists + np.eye(n) * 1e9 < 2 * r  # [N, N]
-        for i, j in zip(*np.nonzero(close)):
-            hit[i], names[i] = True, self.possible_agents[j]
+            hit |= d_circ.min(axis=1) < r
+        names = [""] * n
+        for i in np.flatnonzero(hit):  # only on the (rare, final) collision step
+            others = [self.possible_agents[j] for j in np.flatnonzero(close[i]) if j != i]
+            segs = [w.shape_names[w.segment_owner[k]] for k in np.flatnonzero(d_seg[i] < r)] if len(w.segments) else []
+            names[i] = ", ".join(others + segs + [w.circle_names[k] for k in np.flatnonzero(d_circ[i] < r)])
         self.collided_with = names
         return hit
 
     def _observe(self) -> np.ndarray:
-        """Observation rows of all robots, ``[N, layout.size]`` float32."""
-        cfg, lay, n = self.config, self.layout, self.config.n_agents
-        x, y, th = self.pose[:, 0], self.pose[:, 1], self.pose[:, 2]
-        g = self.world.goals - self.pose[:, :2]  # [N, 2]
+        """Observation rows of all robots, ``[N, layout.size]`` float32, written in place
+        through the layout's views (padding stays zero)."""
+        lay, n, nb = self.layout, self.config.n_agents, self.lidar.n_beams
+        th = self.pose[:, 2]
         c, s = np.cos(th), np.sin(th)
+        g = self.world.goals - self.pose[:, :2]  # [N, 2]
         gx, gy = c * g[:, 0] + s * g[:, 1], -s * g[:, 0] + c * g[:, 1]  # goal in own frame
-        node = np.column_stack([
-            self._ranges / self.lidar.r_max,
-            (x - self._centre[0]) / self._pos_scale, (y - self._centre[1]) / self._pos_scale, th / np.pi,
-            self.vel[:, 0] / self._v_scale, self.vel[:, 1] / self._w_scale,
-            gx / self._pos_scale, gy / self._pos_scale, np.arctan2(gy, gx) / np.pi,
-        ])  # [N, node_dim]
-        E = relative_poses(self.pose) / np.array([self._pos_scale, self._pos_scale, np.pi])  # [N, N, 3]
-        adj = self._dists <= cfg.comm_range  # [N, N], diagonal True
-        o = self._order  # [N, N]
-        nodes = np.zeros((n, lay.n_max, lay.node_dim))
-        nodes[:, :n] = node[o]
-        poses = np.zeros((n, lay.n_max, 3))
-        poses[:, :n] = E[np.arange(n)[:, None], o]
-        adjacency = np.zeros((n, lay.n_max, lay.n_max), dtype=bool)
-        adjacency[:, :n, :n] = adj[o[:, :, None], o[:, None, :]]
-        present = np.zeros((n, lay.n_max), dtype=bool)
-        present[:, :n] = True
-        return lay.build(nodes, poses, adjacency[:, 0], present, adjacency)
+        node = np.empty((n, lay.node_dim))  # [N, node_dim]
+        node[:, :nb] = self._ranges / self.lidar.r_max
+        node[:, nb : nb + 2] = (self.pose[:, :2] - self._centre) / self._pos_scale
+        node[:, nb + 2] = th / np.pi
+        node[:, nb + 3] = self.vel[:, 0] / self._v_scale
+        node[:, nb + 4] = self.vel[:, 1] / self._w_scale
+        node[:, nb + 5] = gx / self._pos_scale
+        node[:, nb + 6] = gy / self._pos_scale
+        node[:, nb + 7] = np.arctan2(gy, gx) / np.pi
+        E = relative_poses(self.pose) / self._E_scale  # [N, N, 3]
+        adj = self._dists <= self.config.comm_range  # [N, N], diagonal True
+        o = self._order  # [N, N] slot j of ego i is robot o[i, j]
+        out = np.zeros((n, lay.size), dtype=np.float32)
+        parts = lay.split(out)
+        parts.nodes[:, :n] = node[o]
+        parts.poses[:, :n] = E[self._rows, o]
+        parts.adjacency[:, :n, :n] = adj[o[:, :, None], o[:, None, :]]
+        parts.comm[:, :n] = adj[self._rows, o]
+        parts.present[:, :n] = 1.0
+        return out
 
     def _infos(self, collided: np.ndarray) -> dict[str, dict]:
         l_min = self._ranges.min(axis=1)

@@ -33,7 +33,8 @@ def integrate_unicycle(pose: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float
     :return: ``[R, 3]`` poses after dt, theta wrapped to [-pi, pi)
     """
     half = 0.5 * w * dt  # [R]
-    chord = v * dt * np.sinc(half / np.pi)  # [R]  np.sinc(x) = sin(pi x) / (pi x)
+    sinc = np.divide(np.sin(half), half, out=np.ones_like(half), where=half != 0)  # [R] sin(x) / x
+    chord = v * dt * sinc  # [R]
     heading = pose[:, 2] + half  # [R]
     out = np.empty_like(pose)
     out[:, 0] = pose[:, 0] + chord * np.cos(heading)
@@ -52,6 +53,11 @@ def cast_rays(
 ) -> np.ndarray:
     """Range of the first hit of every ray, vectorised over robots x beams x shapes.
 
+    A ray p + t d meets the segment a + s e where ``t = (w x e) / (d x e)`` and
+    ``s = (w x d) / (d x e)`` with w = a - p, 0 <= s <= 1; it meets a circle (c, r) at
+    ``t = d.(c - p) - sqrt(r^2 - |c - p|^2 + (d.(c - p))^2)``. The cost is a fixed number of
+    numpy calls whatever the number of shapes.
+
     :param origins: ``[R, 2]`` ray origins (the robots' centres)
     :param angles: ``[R, B]`` absolute beam directions in radians
     :param segments: ``[S, 2, 2]`` segments (endpoints a, b)
@@ -61,35 +67,33 @@ def cast_rays(
         (a robot's own footprint)
     :return: ``[R, B]`` ranges in [0, r_max]
     """
-    dx, dy = np.cos(angles), np.sin(angles)  # [R, B]
-    px, py = origins[:, 0:1], origins[:, 1:2]  # [R, 1]
-    best = np.full(angles.shape, float(r_max))  # [R, B]
+    dx, dy = np.cos(angles)[..., None], np.sin(angles)[..., None]  # [R, B, 1]
+    hits = []
     if len(segments):
         ax, ay = segments[:, 0, 0], segments[:, 0, 1]  # [S]
         ex, ey = segments[:, 1, 0] - ax, segments[:, 1, 1] - ay  # [S]
-        wx, wy = ax - px, ay - py  # [R, S]
-        num_t = (wx * ey - wy * ex)[:, None, :]  # [R, 1, S]
-        dxe, dye = dx[:, :, None], dy[:, :, None]  # [R, B, 1]
-        denom = dxe * ey - dye * ex  # [R, B, S]
-        num_s = wx[:, None, :] * dye - wy[:, None, :] * dxe  # [R, B, S]
+        wx, wy = (ax - origins[:, 0:1])[:, None], (ay - origins[:, 1:2])[:, None]  # [R, 1, S]
+        denom = dx * ey - dy * ex  # [R, B, S]   d x e
         with np.errstate(divide="ignore", invalid="ignore"):
-            t = num_t / denom  # [R, B, S]
-            s = num_s / denom  # [R, B, S]
-        hit = (t >= 0) & (s >= 0) & (s <= 1)  # [R, B, S], NaN / inf compare False
-        best = np.minimum(best, np.where(hit, t, np.inf).min(axis=2))
+            inv = 1.0 / denom  # [R, B, S]
+        t = (wx * ey - wy * ex) * inv  # [R, B, S]   (w x e) / (d x e)
+        s = (wx * dy - wy * dx) * inv  # [R, B, S]   (w x d) / (d x e)
+        t[~((t >= 0) & (np.abs(s - 0.5) <= 0.5))] = np.inf  # NaN / inf compare False: parallel rays miss
+        hits.append(t)
     if len(circles):
-        rx, ry = circles[:, 0] - px, circles[:, 1] - py  # [R, C]
-        proj = dx[:, :, None] * rx[:, None, :] + dy[:, :, None] * ry[:, None, :]  # [R, B, C]
-        perp2 = (rx * rx + ry * ry)[:, None, :] - proj * proj  # [R, B, C]
-        disc = circles[:, 2] ** 2 - perp2  # [R, B, C]
-        root = np.sqrt(np.maximum(disc, 0.0))  # [R, B, C]
-        near, far = proj - root, proj + root  # [R, B, C]
-        hit = (disc >= 0) & (far >= 0)  # [R, B, C]
+        rx, ry = (circles[:, 0] - origins[:, 0:1])[:, None], (circles[:, 1] - origins[:, 1:2])[:, None]  # [R, 1, C]
+        proj = dx * rx + dy * ry  # [R, B, C]
+        r2 = circles[:, 2] ** 2
         if circle_mask is not None:
-            hit &= circle_mask[:, None, :]
-        # an origin inside a circle reads 0
-        best = np.minimum(best, np.where(hit, np.maximum(near, 0.0), np.inf).min(axis=2))
-    return best
+            r2 = np.where(circle_mask, r2, -1.0)[:, None]  # [R, 1, C] ignored circles never intersect
+        disc = r2 - rx * rx - ry * ry + proj * proj  # [R, B, C]
+        root = np.sqrt(np.maximum(disc, 0.0))  # [R, B, C]
+        t = np.maximum(proj - root, 0.0)  # [R, B, C] an origin inside a circle reads 0
+        t[(disc < 0) | (proj + root < 0)] = np.inf
+        hits.append(t)
+    if not hits:
+        return np.full(angles.shape, float(r_max))
+    return np.minimum(np.concatenate(hits, axis=2).min(axis=2), r_max)
 
 
 def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:

@@ -301,6 +301,6 @@ def load_scenario(scenario: str | Path = "random", **overrides: Any) -> Scenario
     if is_irsim_world(data):
         data = irsim_to_scenario(data, where=str(path))
     data = merge(data, {k: v for k, v in overrides.items() if v is not None})
-    if data.get("layout") == "fixed" and "n_agents" not in data:
+    if data.get("layout") == "fixed" and "n_agents" not in overrides:
         data["n_agents"] = len(data.get("fixed", {}).get("robots", []))
     return from_dict(ScenarioConfig, data, where=str(path))

@@ -22,7 +22,9 @@ def suggest(key: str, allowed: typing.Iterable[str]) -> str:
     :param allowed: valid keys
     :return: a sentence fragment to append to an error message
     """
-    close = difflib.get_close_matches(key, list(allowed), n=1, cutoff=0.5)
+    allowed = list(allowed)
+    same_case = [a for a in allowed if a.lower() == key.lower()]
+    close = same_case or difflib.get_close_matches(key, allowed, n=1, cutoff=0.5)
     return f"; did you mean {close[0]!r}?" if close else ""
 
 
