@@ -96,7 +96,7 @@ class CoopNavEnv(ParallelEnv):
         self._centre = np.array([cfg.width / 2, cfg.height / 2])
         self._v_scale = max(abs(cfg.robot.v_min), abs(cfg.robot.v_max))
         self._w_scale = max(abs(cfg.robot.w_min), abs(cfg.robot.w_max))
-        self._beams = cfg.lidar.angles  # [B]
+        self._beams = cfg.lidar.angles.astype(np.float32)  # [B]
         self._pairs = np.triu_indices(n, 1)  # robot pairs i < j
         self._rows = np.arange(n)[:, None]  # [N, 1]
         self._u_low, self._u_half = cfg.robot.low, 0.5 * (cfg.robot.high - cfg.robot.low)
@@ -104,6 +104,11 @@ class CoopNavEnv(ParallelEnv):
         self._tiers = np.array([cfg.reward.l0, cfg.reward.l1, cfg.reward.l2])
         self._tier_penalty = np.array([cfg.reward.beta1, cfg.reward.beta2, cfg.reward.beta3, 0.0])
         self._self_mask = None  # [N, C + N], built per world in reset
+        self._vel_scale = np.array([self._v_scale, self._w_scale])
+        self._gather = self._gather_index()  # [N, layout.size]
+        rc = cfg.reward
+        self._spin_v, self._spin_w = rc.spin_v * cfg.robot.v_max, rc.spin_w * self._w_scale
+        self._stag_v = rc.stagnation_v * cfg.robot.v_max
         self.np_random, self.np_random_seed = seeding.np_random(None)
         if cfg.layout == "fixed":
             check_world(make_world(cfg, self.np_random), cfg, where=str(scenario))
@@ -125,8 +130,10 @@ class CoopNavEnv(ParallelEnv):
         cfg, n = self.config, self.config.n_agents
         self.world = make_world(cfg, self.np_random)
         n_c = len(self.world.circles)
-        self._circles = np.concatenate([self.world.circles, np.zeros((n, 3))])  # [C + N, 3] obstacles, then robots
-        self._circles[n_c:, 2] = self.robot.radius
+        # the LiDAR runs in float32 (ranges to about a micrometre): a quarter faster
+        self._segments32 = self.world.segments.astype(np.float32)  # [S, 2, 2]
+        self._circles = np.concatenate([self.world.circles, np.zeros((n, 3))]).astype(np.float32)  # [C + N, 3]
+        self._circles[n_c:, 2] = self.robot.radius  # obstacles, then the robots
         self._self_mask = np.ones((n, n_c + n), dtype=bool)
         self._self_mask[np.arange(n), n_c + np.arange(n)] = False  # a robot does not see itself
         self.agents = list(self.possible_agents)
@@ -152,7 +159,7 @@ class CoopNavEnv(ParallelEnv):
             raise KeyError(f"actions: no action for {missing}; every robot acts every step (arrived ones are ignored)")
         cfg, rc = self.config, self.config.reward
         a = np.array([actions[agent] for agent in self.agents], dtype=np.float64).reshape(-1, 2)  # [N, 2]
-        u = self._u_low + (np.clip(a, -1.0, 1.0) + 1.0) * self._u_half  # [N, 2] saturated (v, w)
+        u = self._u_low + (np.minimum(np.maximum(a, -1.0), 1.0) + 1.0) * self._u_half  # [N, 2] saturated (v, w)
         was_arrived = self.arrived.copy()
         u[was_arrived] = 0.0  # arrived robots stop and stay
         self.vel = u
@@ -172,18 +179,18 @@ class CoopNavEnv(ParallelEnv):
 
         # reward eq. (2)-(6); a robot that had arrived keeps only the team terms
         own = ~was_arrived
-        l_min = self._ranges.min(axis=1)  # [N]
+        self._l_min = l_min = self._ranges.min(axis=1)  # [N]
         r_task = rc.beta_A * newly + rc.beta_C * collided
-        r_nav = rc.w0 * delta - rc.w1 * own + rc.w2 * delta.sum() / len(delta) + rc.w3 * delta.max()
-        r_nav += rc.w4 * self.arrived.any() * delta
+        team = rc.w2 * delta.sum() / len(delta) + rc.w3 * delta.max()
+        r_nav = (rc.w0 + rc.w4 * self.arrived.any()) * delta - rc.w1 * own + team
         r_obs = self._tier_penalty[np.searchsorted(self._tiers, l_min, side="right")]  # eq. (5)
-        slow = v < rc.spin_v * self.robot.v_max
-        r_motion = rc.beta_w * np.abs(w) + rc.beta_S * (slow & (np.abs(w) > rc.spin_w * self._w_scale))
-        r_motion += rc.beta_st * (v < rc.stagnation_v * self.robot.v_max)
+        aw = np.abs(w)
+        r_motion = rc.beta_w * aw + rc.beta_S * ((v < self._spin_v) & (aw > self._spin_w)) + rc.beta_st * (v < self._stag_v)
         reward = r_task + r_nav + (r_obs + r_motion) * own  # [N]
-        self.team_return += float(reward.sum()) / len(reward)
+        reward_list = reward.tolist()
+        self.team_return += sum(reward_list) / len(reward_list)
 
-        done = bool(collided.any() or self.arrived.all())
+        done = bool(collided.any()) or bool(self.arrived.all())
         timeout = not done and self.t >= cfg.t_max
         obs = self._observe()
         infos = self._infos(collided)
@@ -193,7 +200,7 @@ class CoopNavEnv(ParallelEnv):
                 info.update(outcome=outcome, episode_length=self.t, team_return=self.team_return,
                             min_separation=self.min_separation, **{"TimeLimit.truncated": timeout})
         agents = self.agents
-        result = (dict(zip(agents, obs)), dict(zip(agents, reward.tolist())), dict.fromkeys(agents, done),
+        result = (dict(zip(agents, obs)), dict(zip(agents, reward_list)), dict.fromkeys(agents, done),
                   dict.fromkeys(agents, timeout), infos)
         if done or timeout:
             self.agents = []
@@ -230,8 +237,9 @@ class CoopNavEnv(ParallelEnv):
         """LiDAR ranges and pairwise distances for the current poses."""
         n, pos = self.config.n_agents, self.pose[:, :2]
         self._circles[-n:, :2] = pos
-        angles = self.pose[:, 2:3] + self._beams  # [N, B]
-        self._ranges = cast_rays(pos, angles, self.world.segments, self._circles, self.lidar.r_max, self._self_mask)
+        pose32 = self.pose.astype(np.float32)
+        angles = pose32[:, 2:3] + self._beams  # [N, B]
+        self._ranges = cast_rays(pose32[:, :2], angles, self._segments32, self._circles, self.lidar.r_max, self._self_mask)
         diff = pos[:, None] - pos[None]  # [N, N, 2]
         self._dists = np.sqrt((diff * diff).sum(-1))  # [N, N]
         self._sep = self._dists[self._pairs]
@@ -248,49 +256,60 @@ class CoopNavEnv(ParallelEnv):
         if len(w.circles):
             hit |= d_circ.min(axis=1) < r
         names = [""] * n
-        for i in np.flatnonzero(hit):  # only on the (rare, final) collision step
+        for i in np.flatnonzero(hit) if hit.any() else ():  # only on the (final) collision step
             others = [self.possible_agents[j] for j in np.flatnonzero(close[i]) if j != i]
             segs = [w.shape_names[w.segment_owner[k]] for k in np.flatnonzero(d_seg[i] < r)] if len(w.segments) else []
             names[i] = ", ".join(others + segs + [w.circle_names[k] for k in np.flatnonzero(d_circ[i] < r)])
         self.collided_with = names
         return hit
 
+    def _gather_index(self) -> np.ndarray:
+        """Index of every entry of every observation row into the flat source vector
+        ``[node (N x node_dim), E (N x N x 3), adjacency (N x N), 1, 0]`` of :meth:`_observe`,
+        written through the layout's views: ego-first slot order, zero padding.
+
+        :return: ``[N, layout.size]`` int64
+        """
+        lay, n = self.layout, self.config.n_agents
+        f, o = lay.node_dim, self._order  # o[i, j]: robot in slot j of ego i
+        e0, a0 = n * f, n * f + 3 * n * n
+        one, zero = a0 + n * n, a0 + n * n + 1
+        idx = np.full((n, lay.size), zero, dtype=np.int64)
+        p = lay.split(idx)
+        p.nodes[:, :n] = o[:, :, None] * f + np.arange(f)
+        p.poses[:, :n] = e0 + (self._rows[:, :, None] * n + o[:, :, None]) * 3 + np.arange(3)
+        p.comm[:, :n] = a0 + self._rows * n + o
+        p.present[:, :n] = one
+        p.adjacency[:, :n, :n] = a0 + o[:, :, None] * n + o[:, None, :]
+        return idx
+
     def _observe(self) -> np.ndarray:
-        """Observation rows of all robots, ``[N, layout.size]`` float32, written in place
-        through the layout's views (padding stays zero)."""
-        lay, n, nb = self.layout, self.config.n_agents, self.lidar.n_beams
+        """Observation rows of all robots, ``[N, layout.size]`` float32: the per-robot nodes,
+        the relative poses and the R_c adjacency are computed once, then every row is one
+        gather from them (see :meth:`_gather_index`)."""
+        n, nb = self.config.n_agents, self.lidar.n_beams
         th = self.pose[:, 2]
         c, s = np.cos(th), np.sin(th)
         g = self.world.goals - self.pose[:, :2]  # [N, 2]
         gx, gy = c * g[:, 0] + s * g[:, 1], -s * g[:, 0] + c * g[:, 1]  # goal in own frame
-        node = np.empty((n, lay.node_dim))  # [N, node_dim]
+        node = np.empty((n, self.layout.node_dim))  # [N, node_dim]
         node[:, :nb] = self._ranges / self.lidar.r_max
         node[:, nb : nb + 2] = (self.pose[:, :2] - self._centre) / self._pos_scale
         node[:, nb + 2] = th / np.pi
-        node[:, nb + 3] = self.vel[:, 0] / self._v_scale
-        node[:, nb + 4] = self.vel[:, 1] / self._w_scale
+        node[:, nb + 3 : nb + 5] = self.vel / self._vel_scale
         node[:, nb + 5] = gx / self._pos_scale
         node[:, nb + 6] = gy / self._pos_scale
         node[:, nb + 7] = np.arctan2(gy, gx) / np.pi
         E = relative_poses(self.pose) / self._E_scale  # [N, N, 3]
         adj = self._dists <= self.config.comm_range  # [N, N], diagonal True
-        o = self._order  # [N, N] slot j of ego i is robot o[i, j]
-        out = np.zeros((n, lay.size), dtype=np.float32)
-        parts = lay.split(out)
-        parts.nodes[:, :n] = node[o]
-        parts.poses[:, :n] = E[self._rows, o]
-        parts.adjacency[:, :n, :n] = adj[o[:, :, None], o[:, None, :]]
-        parts.comm[:, :n] = adj[self._rows, o]
-        parts.present[:, :n] = 1.0
-        return out
+        src = np.concatenate([node.ravel(), E.ravel(), adj.ravel(), (1.0, 0.0)], dtype=np.float32)
+        return src[self._gather]
 
     def _infos(self, collided: np.ndarray) -> dict[str, dict]:
-        l_min = self._ranges.min(axis=1)
-        return {
-            agent: {"arrived": bool(self.arrived[i]), "collided": bool(collided[i]), "collided_with": self.collided_with[i],
-                    "dist_to_goal": float(self.dist[i]), "min_lidar": float(l_min[i])}
-            for i, agent in enumerate(self.possible_agents)
-        }
+        rows = zip(self.possible_agents, self.arrived.tolist(), collided.tolist(), self.collided_with,
+                   self.dist.tolist(), self._l_min.tolist())
+        return {agent: {"arrived": arr, "collided": col, "collided_with": what, "dist_to_goal": d, "min_lidar": lm}
+                for agent, arr, col, what, d, lm in rows}
 
 
 __all__ = ["CoopNavEnv"]

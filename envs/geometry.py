@@ -67,33 +67,36 @@ def cast_rays(
         (a robot's own footprint)
     :return: ``[R, B]`` ranges in [0, r_max]
     """
-    dx, dy = np.cos(angles)[..., None], np.sin(angles)[..., None]  # [R, B, 1]
+    # shapes on the leading axis: the final min is then an elementwise reduction
+    dx, dy = np.cos(angles), np.sin(angles)  # [R, B]
     hits = []
     if len(segments):
-        ax, ay = segments[:, 0, 0], segments[:, 0, 1]  # [S]
-        ex, ey = segments[:, 1, 0] - ax, segments[:, 1, 1] - ay  # [S]
-        wx, wy = (ax - origins[:, 0:1])[:, None], (ay - origins[:, 1:2])[:, None]  # [R, 1, S]
-        denom = dx * ey - dy * ex  # [R, B, S]   d x e
+        ax, ay = segments[:, 0, 0, None, None], segments[:, 0, 1, None, None]  # [S, 1, 1]
+        ex, ey = segments[:, 1, 0, None, None] - ax, segments[:, 1, 1, None, None] - ay  # [S, 1, 1]
+        wx, wy = ax - origins[:, 0, None], ay - origins[:, 1, None]  # [S, R, 1]
+        denom = dx * ey - dy * ex  # [S, R, B]   d x e
         with np.errstate(divide="ignore", invalid="ignore"):
-            inv = 1.0 / denom  # [R, B, S]
-        t = (wx * ey - wy * ex) * inv  # [R, B, S]   (w x e) / (d x e)
-        s = (wx * dy - wy * dx) * inv  # [R, B, S]   (w x d) / (d x e)
+            inv = 1.0 / denom  # [S, R, B]
+        t = (wx * ey - wy * ex) * inv  # [S, R, B]   (w x e) / (d x e)
+        s = (wx * dy - wy * dx) * inv  # [S, R, B]   (w x d) / (d x e)
         t[~((t >= 0) & (np.abs(s - 0.5) <= 0.5))] = np.inf  # NaN / inf compare False: parallel rays miss
         hits.append(t)
     if len(circles):
-        rx, ry = (circles[:, 0] - origins[:, 0:1])[:, None], (circles[:, 1] - origins[:, 1:2])[:, None]  # [R, 1, C]
-        proj = dx * rx + dy * ry  # [R, B, C]
-        r2 = circles[:, 2] ** 2
+        rx, ry = circles[:, 0, None] - origins[:, 0], circles[:, 1, None] - origins[:, 1]  # [C, R]
+        r2 = circles[:, 2, None] ** 2  # [C, 1]
         if circle_mask is not None:
-            r2 = np.where(circle_mask, r2, -1.0)[:, None]  # [R, 1, C] ignored circles never intersect
-        disc = r2 - rx * rx - ry * ry + proj * proj  # [R, B, C]
-        root = np.sqrt(np.maximum(disc, 0.0))  # [R, B, C]
-        t = np.maximum(proj - root, 0.0)  # [R, B, C] an origin inside a circle reads 0
+            r2 = np.where(circle_mask.T, r2, -1.0)  # [C, R] ignored circles never intersect
+        rx, ry = rx[..., None], ry[..., None]  # [C, R, 1]
+        proj = dx * rx + dy * ry  # [C, R, B]
+        disc = (r2[..., None] - rx * rx - ry * ry) + proj * proj  # [C, R, B]
+        root = np.sqrt(np.maximum(disc, 0.0))  # [C, R, B]
+        t = np.maximum(proj - root, 0.0)  # [C, R, B] an origin inside a circle reads 0
         t[(disc < 0) | (proj + root < 0)] = np.inf
         hits.append(t)
-    if not hits:
-        return np.full(angles.shape, float(r_max))
-    return np.minimum(np.concatenate(hits, axis=2).min(axis=2), r_max)
+    best = np.full(angles.shape, r_max, dtype=angles.dtype)  # [R, B]
+    for t in hits:
+        np.minimum(best, t.min(axis=0), out=best)
+    return best
 
 
 def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
@@ -103,13 +106,12 @@ def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarr
     :param segments: ``[S, 2, 2]``
     :return: ``[P, S]`` distances
     """
-    a = segments[:, 0]  # [S, 2]
-    e = segments[:, 1] - a  # [S, 2]
-    rel = points[:, None, :] - a[None]  # [P, S, 2]
-    len2 = np.maximum((e * e).sum(-1), 1e-12)  # [S]
-    s = np.clip((rel * e).sum(-1) / len2, 0.0, 1.0)  # [P, S]
-    diff = rel - s[..., None] * e  # [P, S, 2]
-    return np.sqrt((diff * diff).sum(-1))
+    ax, ay = segments[:, 0, 0], segments[:, 0, 1]  # [S]
+    ex, ey = segments[:, 1, 0] - ax, segments[:, 1, 1] - ay  # [S]
+    rx, ry = points[:, 0, None] - ax, points[:, 1, None] - ay  # [P, S]
+    s = np.clip((rx * ex + ry * ey) / np.maximum(ex * ex + ey * ey, 1e-12), 0.0, 1.0)  # [P, S]
+    dx, dy = rx - s * ex, ry - s * ey  # [P, S]
+    return np.sqrt(dx * dx + dy * dy)
 
 
 def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
@@ -168,10 +170,8 @@ def relative_poses(pose: np.ndarray) -> np.ndarray:
     :param pose: ``[R, 3]`` world poses
     :return: ``[R, R, 3]`` (dx_ij, dy_ij, dtheta_ij) with E_ii = 0
     """
-    d = pose[None, :, :2] - pose[:, None, :2]  # [R, R, 2]
-    c, s = np.cos(pose[:, 2])[:, None], np.sin(pose[:, 2])[:, None]  # [R, 1]
-    out = np.empty((len(pose), len(pose), 3))
-    out[..., 0] = c * d[..., 0] + s * d[..., 1]
-    out[..., 1] = -s * d[..., 0] + c * d[..., 1]
-    out[..., 2] = wrap_angle(pose[None, :, 2] - pose[:, None, 2])
-    return out
+    dx = pose[None, :, 0] - pose[:, 0, None]  # [R, R]
+    dy = pose[None, :, 1] - pose[:, 1, None]  # [R, R]
+    c, s = np.cos(pose[:, 2, None]), np.sin(pose[:, 2, None])  # [R, 1]
+    dth = pose[None, :, 2] - pose[:, 2, None]  # [R, R]
+    return np.stack([c * dx + s * dy, c * dy - s * dx, (dth + np.pi) % (2 * np.pi) - np.pi], axis=-1)

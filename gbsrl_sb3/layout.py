@@ -24,6 +24,7 @@ The env builds rows with :meth:`ObsLayout.build`; policies slice them with
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -95,6 +96,10 @@ class ObsLayout:
         n = self.n_max
         return (n * self.node_dim, n * POSE_DIM, n, n, n * n)
 
+    @functools.cached_property
+    def _cuts(self) -> tuple[int, ...]:
+        return tuple(int(c) for c in np.cumsum((0, *self._sizes)))
+
     @property
     def size(self) -> int:
         """Length of one flat observation row."""
@@ -128,8 +133,8 @@ class ObsLayout:
         if obs.shape[-1] != self.size:
             raise ValueError(f"observation rows have length {obs.shape[-1]}, {self} expects {self.size}")
         n, batch = self.n_max, obs.shape[:-1]
-        cuts = np.cumsum((0, *self._sizes))
-        blocks = [obs[..., cuts[k] : cuts[k + 1]] for k in range(5)]
+        c = self._cuts
+        blocks = [obs[..., c[k] : c[k + 1]] for k in range(5)]
         return ObsParts(
             nodes=blocks[0].reshape(*batch, n, self.node_dim),
             poses=blocks[1].reshape(*batch, n, POSE_DIM),
