@@ -166,8 +166,7 @@ class CoopNavEnv(ParallelEnv):
         v, w = u[:, 0], u[:, 1]
         self.pose = integrate_unicycle(self.pose, v, w, self.dt)
         self.t += 1
-        g = self.world.goals - self.pose[:, :2]
-        dist_new = np.sqrt((g * g).sum(1))  # [N]
+        dist_new = np.hypot(self.world.goals[:, 0] - self.pose[:, 0], self.world.goals[:, 1] - self.pose[:, 1])  # [N]
         delta = (self.dist - dist_new) * ~was_arrived  # [N] distance reduction
         self.dist = dist_new
         self._sense()
@@ -240,8 +239,7 @@ class CoopNavEnv(ParallelEnv):
         pose32 = self.pose.astype(np.float32)
         angles = pose32[:, 2:3] + self._beams  # [N, B]
         self._ranges = cast_rays(pose32[:, :2], angles, self._segments32, self._circles, self.lidar.r_max, self._self_mask)
-        diff = pos[:, None] - pos[None]  # [N, N, 2]
-        self._dists = np.sqrt((diff * diff).sum(-1))  # [N, N]
+        self._dists = np.hypot(pos[:, 0, None] - pos[:, 0], pos[:, 1, None] - pos[:, 1])  # [N, N]
         self._sep = self._dists[self._pairs]
 
     def _collisions(self) -> np.ndarray:
@@ -249,8 +247,7 @@ class CoopNavEnv(ParallelEnv):
         w, n, r = self.world, self.config.n_agents, self.robot.radius
         pos = self.pose[:, :2]
         d_seg = point_segment_distance(pos, w.segments) if len(w.segments) else np.full((n, 1), np.inf)  # [N, S]
-        rel = pos[:, None] - w.circles[None, :, :2]  # [N, C, 2]
-        d_circ = np.sqrt((rel * rel).sum(-1)) - w.circles[:, 2]  # [N, C]
+        d_circ = np.hypot(pos[:, 0, None] - w.circles[:, 0], pos[:, 1, None] - w.circles[:, 1]) - w.circles[:, 2]  # [N, C]
         close = self._dists < 2 * r  # [N, N], diagonal True
         hit = (d_seg.min(axis=1) < r) | (close.sum(axis=1) > 1)
         if len(w.circles):

@@ -109,7 +109,7 @@ def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarr
     ax, ay = segments[:, 0, 0], segments[:, 0, 1]  # [S]
     ex, ey = segments[:, 1, 0] - ax, segments[:, 1, 1] - ay  # [S]
     rx, ry = points[:, 0, None] - ax, points[:, 1, None] - ay  # [P, S]
-    s = np.clip((rx * ex + ry * ey) / np.maximum(ex * ex + ey * ey, 1e-12), 0.0, 1.0)  # [P, S]
+    s = np.minimum(np.maximum((rx * ex + ry * ey) / np.maximum(ex * ex + ey * ey, 1e-12), 0.0), 1.0)  # [P, S]
     dx, dy = rx - s * ex, ry - s * ey  # [P, S]
     return np.sqrt(dx * dx + dy * dy)
 

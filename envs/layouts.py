@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -87,7 +88,7 @@ def _random(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
                 length, width = rng.uniform(*p.size, size=2)
                 bound = 0.5 * np.hypot(length, width)
             centre = rng.uniform(lo + bound + p.passage, hi - bound - p.passage)
-            if all(np.linalg.norm(centre - c) >= bound + b + p.passage for c, b in disks):
+            if all(math.dist(centre, c) >= bound + b + p.passage for c, b in disks):
                 break
         else:
             raise ValueError(f"random: could not place {len(kinds)} obstacles in {p.max_tries} tries; "
@@ -98,24 +99,23 @@ def _random(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
         else:
             polygons.append(rectangle_vertices(centre[0], centre[1], rng.uniform(-np.pi, np.pi), length, width))
     base = World(np.zeros((0, 3)), np.zeros((0, 2)), np.array(circles).reshape(-1, 3), polygons, _walls(cfg))
-    margin = r + p.clearance
-    starts, goals = np.zeros((n, 2)), np.zeros((n, 2))
-    for i in range(n):
-        for _ in range(p.max_tries):
-            s, g = rng.uniform(lo + margin, hi - margin, size=(2, 2))
-            dist = np.linalg.norm(g - s)
-            if not p.min_goal_distance <= dist <= p.max_goal_distance:
-                continue
-            if base.clearance(np.stack([s, g])).min() < margin:
-                continue
-            sep = 2 * r + p.clearance
-            if i and (np.linalg.norm(starts[:i] - s, axis=1).min() < sep or np.linalg.norm(goals[:i] - g, axis=1).min() < sep):
-                continue
-            starts[i], goals[i] = s, g
-            break
-        else:
-            raise ValueError(f"random: could not place robot {i}'s start and goal in {p.max_tries} tries; "
+    margin, sep = r + p.clearance, 2 * r + p.clearance
+    starts, goals, k, drawn = np.zeros((n, 2)), np.zeros((n, 2)), 0, 0
+    while k < n:  # rejection sampling, a batch of candidate (start, goal) pairs at a time
+        if drawn >= p.max_tries:
+            raise ValueError(f"random: could not place robot {k}'s start and goal in {p.max_tries} tries; "
                              "use fewer robots, a larger world or a smaller random.min_goal_distance")
+        cand = rng.uniform(lo + margin, hi - margin, size=(64, 2, 2))  # [K, start / goal, xy]
+        drawn += 64
+        dist = np.linalg.norm(cand[:, 1] - cand[:, 0], axis=1)
+        clear = base.clearance(cand.reshape(-1, 2)).reshape(-1, 2).min(axis=1)
+        for s, g in cand[(dist >= p.min_goal_distance) & (dist <= p.max_goal_distance) & (clear >= margin)]:
+            if k and (np.linalg.norm(starts[:k] - s, axis=1).min() < sep or np.linalg.norm(goals[:k] - g, axis=1).min() < sep):
+                continue
+            starts[k], goals[k] = s, g
+            k += 1
+            if k == n:
+                break
     theta = rng.uniform(-np.pi, np.pi, size=n)
     return World(np.column_stack([starts, theta]), goals, base.circles, polygons, base.lines,
                  [f"circle_{k}" for k in range(len(circles))], _names(cfg, polygons))
