@@ -1,0 +1,168 @@
+"""Learning-curve plots from fake run dirs: grouping by config, smoothing, the common grid, errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from PIL import Image
+
+from gbsrl_sb3.plotting import learning_curves, plot_learning_curves, read_monitor, rolling_mean
+
+HEADER = "timesteps,r,l,t,outcome,min_separation,intervention_rate"
+
+
+def write_run(root: Path, dirname: str, name: str, seed: int, timesteps, returns, outcomes=None, n_agents: int = 4) -> Path:
+    """A run dir with config.yml and monitor.csv in the `gbsrl train` format."""
+    run = root / dirname
+    run.mkdir(parents=True)
+    (run / "config.yml").write_text(yaml.safe_dump({"name": name, "seed": seed, "env": {"n_agents": n_agents}}))
+    outcomes = outcomes or ["timeout"] * len(timesteps)
+    lines = ["#" + json.dumps({"t_start": 1700000000.0, "n_worlds": 2, "n_agents": n_agents}), HEADER]
+    for k, (ts, r, outcome) in enumerate(zip(timesteps, returns, outcomes)):
+        lines.append(f"{ts},{r},{ts // (2 * n_agents)},{0.1 * k:.3f},{outcome},{'inf' if k == 0 else 0.5},")
+    (run / "monitor.csv").write_text("\n".join(lines) + "\n")
+    return run
+
+
+@pytest.fixture
+def runs(tmp_path):
+    """Two configs: `ours` with three seeds of different lengths, `mappo` with one."""
+    rng = np.random.default_rng(0)
+    out = []
+    for seed, n in zip((1, 2, 3), (60, 80, 100)):
+        ts = np.arange(1, n + 1) * 400
+        out.append(write_run(tmp_path, f"ours_s{seed}", "ours", seed, ts, np.linspace(-5, 5, n) + rng.normal(0, 1, n),
+                             rng.choice(["success", "collision", "timeout"], n).tolist()))
+    out.append(write_run(tmp_path, "mappo_s1", "mappo", 1, np.arange(1, 51) * 500, rng.normal(0, 1, 50)))
+    return out
+
+
+def test_png_written_and_decodable(runs, tmp_path):
+    out = plot_learning_curves(runs, tmp_path / "plots" / "curves.png", smooth=5, title="Fig. 2a")
+    assert out == tmp_path / "plots" / "curves.png" and out.stat().st_size > 0
+    with Image.open(out) as image:
+        image.verify()
+    with Image.open(out) as image:
+        assert image.format == "PNG" and image.size[0] > image.size[1] > 0  # two panels side by side
+    assert [p.name for p in out.parent.iterdir()] == ["curves.png"]  # no temporary file left
+
+
+def test_single_panel_needs_no_outcome(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.yml").write_text("name: ours\nseed: 0\nenv: {n_agents: 2}\n")
+    (run / "monitor.csv").write_text("#{}\ntimesteps,r,l,t\n10,1.0,5,0.1\n20,2.0,5,0.2\n")
+    out = plot_learning_curves([run], tmp_path / "one.png", success_panel=False)
+    with Image.open(out) as image:
+        image.verify()
+    with pytest.raises(ValueError, match=r"missing column.*'outcome'"):
+        plot_learning_curves([run], tmp_path / "two.png")
+
+
+def test_mean_of_two_seeds_on_common_grid(tmp_path):
+    a = write_run(tmp_path, "a", "ours", 0, [10, 20, 30, 40], [0.0, 1.0, 2.0, 3.0])
+    b = write_run(tmp_path, "b", "ours", 1, [10, 20, 30], [2.0, 3.0, 4.0])
+    c = write_run(tmp_path, "c", "mappo", 0, [10, 20], [7.0, 9.0])
+    curves = learning_curves([a, b, c], smooth=1, x_points=3)
+    assert list(curves) == ["ours", "mappo"]
+    ours = curves["ours"]
+    assert ours.n_seeds == 2 and ours.seeds == [0, 1] and ours.run_dirs == [a, b]
+    np.testing.assert_allclose(ours.timesteps, [10, 20, 30])  # up to the shortest run
+    np.testing.assert_allclose(ours.values, [[0, 1, 2], [2, 3, 4]])
+    np.testing.assert_allclose(ours.mean, [1, 2, 3])
+    np.testing.assert_allclose(ours.low, [0, 1, 2])
+    np.testing.assert_allclose(ours.high, [2, 3, 4])
+    np.testing.assert_allclose(ours.std, [1, 1, 1])
+    np.testing.assert_allclose(curves["mappo"].timesteps, [10, 15, 20])
+    np.testing.assert_allclose(curves["mappo"].mean, [7, 8, 9])  # linear interpolation
+
+
+def test_smoothing_before_averaging(tmp_path):
+    a = write_run(tmp_path, "a", "ours", 0, [10, 20, 30, 40], [0.0, 2.0, 4.0, 6.0])
+    curve = learning_curves([a], smooth=2, x_points=4)["ours"]
+    np.testing.assert_allclose(curve.mean, [0, 1, 3, 5])
+
+
+def test_success_rate_curve(tmp_path):
+    a = write_run(tmp_path, "a", "ours", 0, [10, 20, 30, 40], [0] * 4, ["success", "collision", "success", "success"])
+    curve = learning_curves([a], smooth=2, x_points=4, metric="success")["ours"]
+    np.testing.assert_allclose(curve.mean, [1.0, 0.5, 0.5, 1.0])
+
+
+def test_rolling_mean_hand_computed():
+    np.testing.assert_allclose(rolling_mean(np.array([3.0, 1.0, 2.0, 6.0]), 3), [3.0, 2.0, 2.0, 3.0])
+    np.testing.assert_allclose(rolling_mean(np.array([3.0, 1.0]), 10), [3.0, 2.0])
+
+
+def test_read_monitor_sorts_and_keeps_metadata(tmp_path):
+    run = write_run(tmp_path, "a", "ours", 0, [30, 10, 20], [3.0, 1.0, 2.0])
+    monitor = read_monitor(run)
+    assert monitor.metadata["n_worlds"] == 2 and len(monitor) == 3
+    np.testing.assert_array_equal(monitor.columns["timesteps"], [10, 20, 30])
+    np.testing.assert_array_equal(monitor.columns["r"], [1, 2, 3])
+
+
+def test_incomplete_last_row_is_dropped_with_warning(tmp_path):
+    run = write_run(tmp_path, "a", "ours", 0, [10, 20], [1.0, 2.0])
+    with (run / "monitor.csv").open("a") as f:
+        f.write("30,3.")
+    with pytest.warns(UserWarning, match="incomplete last row"):
+        monitor = read_monitor(run)
+    assert len(monitor) == 2
+
+
+def test_duplicate_seed_warns(tmp_path):
+    a = write_run(tmp_path, "a", "ours", 0, [10, 20], [1.0, 2.0])
+    b = write_run(tmp_path, "b", "ours", 0, [10, 20], [1.0, 2.0])
+    with pytest.warns(UserWarning, match="share a seed"):
+        learning_curves([a, b])
+
+
+@pytest.mark.parametrize(
+    ("content", "error", "match"),
+    [
+        (None, FileNotFoundError, r"run_x: no monitor\.csv"),
+        ("", ValueError, "empty monitor"),
+        ('#{"t_start": 0}\n', ValueError, "empty monitor"),
+        ('#{"t_start": 0}\n' + HEADER + "\n", ValueError, "no episodes"),
+        ("#{}\ntimesteps,l,t,outcome\n10,5,0.1,success\n", ValueError, r"run_x/monitor\.csv: missing column.*'r'"),
+        ("#{}\ntimesteps,r,outcome\n10,abc,success\n20,1,success\n", ValueError, "data row 1"),
+        ("#{}\ntimesteps,r,outcome\n10,nan,success\n20,1,success\n", ValueError, "'r' must be a finite"),
+    ],
+)
+def test_bad_monitor_errors(tmp_path, content, error, match):
+    run = tmp_path / "run_x"
+    run.mkdir()
+    (run / "config.yml").write_text("name: ours\nseed: 0\nenv: {n_agents: 2}\n")
+    if content is not None:
+        (run / "monitor.csv").write_text(content)
+    with pytest.raises(error, match=match):
+        plot_learning_curves([run], tmp_path / "out.png")
+    assert not (tmp_path / "out.png").exists()
+
+
+def test_missing_config_and_run_dir(tmp_path, runs):
+    (runs[0] / "config.yml").unlink()
+    with pytest.raises(FileNotFoundError, match=r"ours_s1: no config\.yml"):
+        learning_curves(runs)
+    with pytest.raises(FileNotFoundError, match="no such run dir"):
+        learning_curves([tmp_path / "nowhere"])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [({"smooth": 0}, "smooth"), ({"x_points": 1}, "x_points"), ({"out": "curves.xyz"}, "unknown image format")],
+)
+def test_bad_settings(runs, tmp_path, kwargs, match):
+    kwargs = {"out": tmp_path / "c.png", **kwargs}
+    with pytest.raises(ValueError, match=match):
+        plot_learning_curves(runs, **kwargs)
+
+
+def test_no_run_dirs(tmp_path):
+    with pytest.raises(ValueError, match="no run dirs"):
+        plot_learning_curves([], tmp_path / "c.png")
