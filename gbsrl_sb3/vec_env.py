@@ -3,7 +3,8 @@
 SuperSuit's ``pettingzoo_env_to_vec_env_v1`` turns a world's N robots into N rows and
 ``concat_vec_envs_v1`` stacks several worlds. Two of its traps are handled here (see
 ``PITFALLS.md``): SB3's ``seed()`` reaches ``ConcatVecEnv``, which has none, so
-:class:`SeededSB3VecEnv` keeps the seed for the next reset; and timeouts are marked by the
+:class:`SeededSB3VecEnv` keeps the seed for the next reset (and answers SB3's
+``get_attr("render_mode")``); and timeouts are marked by the
 env itself (``info["TimeLimit.truncated"]``), which SuperSuit passes through, so PPO
 bootstraps on them.
 """
@@ -33,6 +34,12 @@ class SeededSB3VecEnv(SB3VecEnvWrapper):
     def seed(self, seed: int | None = None) -> list[int | None]:
         self._next_seed = seed
         return [None if seed is None else seed + k for k in range(self.num_envs)]
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        # SuperSuit's ConcatVecEnv has no get_attr("render_mode"), which SB3's VecEnvWrapper asks for
+        if attr_name == "render_mode":
+            return [self.render_mode] * self.num_envs
+        return super().get_attr(attr_name, indices)
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> np.ndarray:
         if seed is not None:

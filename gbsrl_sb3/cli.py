@@ -1,0 +1,134 @@
+"""The ``gbsrl`` command (also ``python -m gbsrl_sb3``): train, evaluate, plot, table, render."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+
+def _train(args: argparse.Namespace) -> None:
+    from gbsrl_sb3.config import load_config
+    from gbsrl_sb3.train import train
+
+    overrides = list(args.set)
+    if args.timesteps is not None:
+        overrides.append(f"n_timesteps={args.timesteps}")
+    if args.seed is not None:
+        overrides.append(f"seed={args.seed}")
+    cfg = load_config(args.config, overrides)
+    run_dir = Path(args.run_dir) if args.run_dir else Path("runs") / cfg.name / f"seed{cfg.seed}"
+    command = "gbsrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    final = train(cfg, run_dir, resume=args.resume, progress_bar=not args.no_progress, command=command)
+    print(f"trained {cfg.name} for {cfg.n_timesteps} timesteps: {final}")
+
+
+def _evaluate(args: argparse.Namespace) -> None:
+    from gbsrl_sb3.evaluate import evaluate_run
+
+    rows = evaluate_run(args.run_dir, episodes=args.episodes, arrivals=args.arrival, n_agents=args.n_agents, out=args.out)
+    print(f"{'N':>3} {'arrival':>8} {'success':>8} {'collision':>10} {'timeout':>8} {'steps':>7} {'interv.':>8}")
+    for r in rows:
+        print(f"{r['n_agents']:>3} {r['arrival_distance']:>8.2f} {r['success_rate']:>8.0%} {r['collision_rate']:>10.0%} "
+              f"{r['timeout_rate']:>8.0%} {r['avg_steps']:>7.1f} {r['intervention_rate']:>8.1%}")
+
+
+def _plot(args: argparse.Namespace) -> None:
+    from gbsrl_sb3.plotting import plot_learning_curves
+
+    print(plot_learning_curves(args.run_dirs, args.output, smooth=args.smooth, title=args.title))
+
+
+def _table(args: argparse.Namespace) -> None:
+    from gbsrl_sb3.tables import build_tables
+
+    for path in build_tables(args.run_dirs, args.output).values():
+        print(path)
+
+
+def _render(args: argparse.Namespace) -> None:
+    from envs import coop_nav_v0
+    from envs.rendering import episode_gif
+
+    overrides = {k: v for k, v in (("n_agents", args.n_agents), ("arrival_distance", args.arrival)) if v is not None}
+    policy = None
+    if args.run_dir:
+        import numpy as np
+
+        from gbsrl_sb3.evaluate import load_run, make_actor
+        from gbsrl_sb3.train import make_env_fn
+
+        cfg, model = load_run(args.run_dir)
+        env = make_env_fn(cfg, render_mode="rgb_array", **overrides)()
+        act = make_actor(model, cfg, env)
+
+        def policy(obs: dict) -> dict:
+            actions, intervened = act(np.stack(list(obs.values())))
+            env.screen_flags = intervened
+            return dict(zip(obs, actions))
+    else:
+        env = coop_nav_v0.parallel_env(args.scenario, render_mode="rgb_array", **overrides)
+    info = episode_gif(env, args.output, policy=policy, seed=args.seed, max_steps=args.max_steps)
+    print(f"{args.output}: {info.get('outcome', 'cut short')} after {info.get('episode_length', args.max_steps)} steps")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``gbsrl``."""
+    parser = argparse.ArgumentParser(prog="gbsrl", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("train", help="train one zoo config into a run dir")
+    p.add_argument("config", help="a zoo YAML file, e.g. zoo/ours.yml")
+    p.add_argument("--timesteps", type=int, help="override n_timesteps (agent-steps)")
+    p.add_argument("--seed", type=int, help="override seed")
+    p.add_argument("--run-dir", help="default: runs/<name>/seed<seed>")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config key, dotted, value as YAML (e.g. hyperparams.n_steps=64); repeatable")
+    p.add_argument("--resume", action="store_true", help="continue the run dir from its last checkpoint")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(func=_train)
+
+    p = sub.add_parser("evaluate", help="the evaluation protocol on a run dir: writes eval.csv")
+    p.add_argument("run_dir")
+    p.add_argument("--episodes", type=int, default=100, help="trials per (N, arrival distance)")
+    p.add_argument("--arrival", type=float, nargs="+", default=[1.0, 0.8, 0.3], help="arrival distances in metres")
+    p.add_argument("--n-agents", type=int, nargs="+", help="robot counts (default: the training N)")
+    p.add_argument("--out", help="output CSV (default: RUN_DIR/eval.csv)")
+    p.set_defaults(func=_evaluate)
+
+    p = sub.add_parser("plot", help="learning curves of run dirs, one line per config")
+    p.add_argument("run_dirs", nargs="+")
+    p.add_argument("-o", "--output", required=True, help="PNG file")
+    p.add_argument("--smooth", type=int, default=20, help="rolling mean over this many episodes")
+    p.add_argument("--title")
+    p.set_defaults(func=_plot)
+
+    p = sub.add_parser("table", help="the paper's tables I and II from evaluated run dirs")
+    p.add_argument("run_dirs", nargs="+")
+    p.add_argument("-o", "--output", required=True, help="CSV file (the scalability table and Markdown go beside it)")
+    p.set_defaults(func=_table)
+
+    p = sub.add_parser("render", help="write a GIF of one episode")
+    p.add_argument("--run-dir", help="play the run's final policy (default: random actions)")
+    p.add_argument("--scenario", default="random", help="scenario name or YAML file (without --run-dir)")
+    p.add_argument("--n-agents", type=int)
+    p.add_argument("--arrival", type=float)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--max-steps", type=int)
+    p.add_argument("-o", "--output", required=True, help="GIF file")
+    p.set_defaults(func=_render)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``gbsrl`` console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (ValueError, TypeError, FileNotFoundError, FileExistsError) as err:
+        raise SystemExit(f"gbsrl {args.command}: {err}") from None
+
+
+if __name__ == "__main__":
+    main()

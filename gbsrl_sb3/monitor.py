@@ -1,0 +1,102 @@
+"""Episode statistics per world, not per agent row.
+
+SB3's ``VecMonitor`` over the shared-parameter vector env would record each world's episode
+once per robot, with per-robot rewards (``PITFALLS.md``). :class:`WorldMonitor` groups the
+rows of each world (row ``k * N + i`` is robot i of world k), records one episode per world
+with the team return and the outcome the env reports in its last-step info, and gives SB3
+exactly one ``info["episode"]`` per world episode (on the world's first row), so that
+``rollout/ep_rew_mean`` is the mean team return.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+
+COLUMNS = ("timesteps", "r", "l", "t", "outcome", "min_separation", "intervention_rate")
+"""Columns of ``monitor.csv``: SB3 timesteps (agent-steps) at the episode's end, team return,
+length in env steps, wall seconds since the start, outcome, the smallest centre distance
+between two robots, and the share of robot-steps whose action the screen changed."""
+
+
+class WorldMonitor(VecEnvWrapper):
+    """One record per world episode: team return, length, outcome, safety figures.
+
+    :param venv: the vector env, ``n_worlds * n_agents`` rows, world by world
+    :param n_agents: robots per world
+    :param filename: ``monitor.csv`` to write (None: keep in memory only)
+    :param start_timesteps: timesteps already done (a resumed run); rows of ``filename``
+        recorded after that point are dropped, the others kept
+    """
+
+    def __init__(self, venv: VecEnv, n_agents: int, filename: str | Path | None = None, start_timesteps: int = 0) -> None:
+        super().__init__(venv)
+        if venv.num_envs % n_agents:
+            raise ValueError(f"n_agents: {venv.num_envs} rows do not split into worlds of {n_agents}")
+        self.n_agents, self.n_worlds = n_agents, venv.num_envs // n_agents
+        self.timesteps = start_timesteps
+        self.t_start = time.time()
+        self.episodes: list[dict] = []
+        self._interventions = np.zeros(self.n_worlds)
+        self._file = None
+        if filename is not None:
+            self._open(Path(filename), start_timesteps)
+
+    def _open(self, path: Path, start: int) -> None:
+        kept: list[dict] = []
+        if start and path.exists():
+            from gbsrl_sb3.results import read_monitor
+
+            meta, rows = read_monitor(path)
+            self.t_start = time.time() - float(rows[-1]["t"]) if rows else self.t_start
+            kept = [r for r in rows if int(r["timesteps"]) <= start]
+        self._file = path.open("w", newline="")
+        meta = {"t_start": self.t_start, "n_worlds": self.n_worlds, "n_agents": self.n_agents}
+        self._file.write("#" + json.dumps(meta) + "\n")
+        self._writer = csv.DictWriter(self._file, fieldnames=COLUMNS)
+        self._writer.writeheader()
+        self._writer.writerows(kept)
+        self._file.flush()
+
+    def reset(self) -> np.ndarray:
+        self._interventions[:] = 0
+        return self.venv.reset()
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self.timesteps += self.num_envs
+        if "cblf_intervened" in infos[0]:
+            hit = np.fromiter((info["cblf_intervened"] for info in infos), dtype=bool, count=self.num_envs)
+            self._interventions += hit.reshape(self.n_worlds, self.n_agents).sum(axis=1)
+        for k in np.flatnonzero(dones[:: self.n_agents]):
+            info = infos[k * self.n_agents]
+            length = int(info.get("episode_length", 0))
+            screened = "cblf_intervened" in info
+            record = {
+                "timesteps": self.timesteps,
+                "r": float(info.get("team_return", np.nan)),
+                "l": length,
+                "t": round(time.time() - self.t_start, 3),
+                "outcome": info.get("outcome", ""),
+                "min_separation": float(info.get("min_separation", np.nan)),
+                "intervention_rate": self._interventions[k] / (length * self.n_agents) if screened and length else np.nan,
+            }
+            self._interventions[k] = 0
+            self.episodes.append(record)
+            info["episode"] = {"r": record["r"], "l": length, "t": record["t"]}
+            info["is_success"] = record["outcome"] == "success"
+            if self._file is not None:
+                self._writer.writerow(record)
+                self._file.flush()
+        return obs, rewards, dones, infos
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+        super().close()

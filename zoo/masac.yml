@@ -1,0 +1,27 @@
+# MASAC baseline: SB3 SAC with parameter sharing (one row per robot, one shared actor and twin
+# critics), no safety screen. How it differs from the original MASAC: SB3's replay buffer samples
+# rows independently and its ContinuousCritic sees the row's observation and only the row's own
+# action, never the joint action. The row holds every present robot's node (a centralised view
+# of the state) but not the others' actions, so the critic is "centralised state, own action".
+name: masac
+algo: stable_baselines3.SAC
+policy: MlpPolicy
+n_timesteps: 2000000
+n_envs: 8
+seed: 0
+env:
+  scenario: random
+  n_agents: 4
+screen: null
+checkpoint_freq: 100000
+hyperparams:
+  buffer_size: 300000
+  learning_starts: 10000
+  batch_size: 256
+  train_freq: 4
+  gradient_steps: 4
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  tau: 0.005
+policy_kwargs:
+  net_arch: [256, 256]

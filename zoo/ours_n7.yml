@@ -1,0 +1,29 @@
+# Scalability (table II): the method trained with N = 7 robots.
+name: ours_n7
+algo: stable_baselines3.PPO
+policy: gbsrl_sb3.policies.GraphActorCriticPolicy
+n_timesteps: 2000000
+n_envs: 8
+seed: 0
+env:
+  scenario: random
+  n_agents: 7
+screen: {}                    # CBLFConfig defaults; e.g. {r_safe: 0.2, horizon_steps: 10}
+normalize_reward: true
+checkpoint_freq: 100000
+hyperparams:
+  n_steps: 256
+  batch_size: 2048
+  n_epochs: 5
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+policy_kwargs:
+  actor: attention
+  critic: gat
+  d_model: 64
+  n_heads: 4
+  gat_layers: 2
