@@ -1,0 +1,155 @@
+"""Cost of GraphActorCriticPolicy against SB3's MlpPolicy on the same env, in one run.
+
+Prints, per policy: parameters, forward + backward time of one PPO minibatch (evaluate_actions,
+the PPO loss, backward), rollout forward time for one vector step, and PPO training throughput
+in agent-steps/s (rollouts + updates), with ratios to MlpPolicy. Target: graph throughput
+>= 60 % of MlpPolicy's.
+
+    python benchmarks/policy_cost.py                      # fake env: random rows, no physics (worst case)
+    python benchmarks/policy_cost.py --env coop_nav       # the project env through SuperSuit
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+
+from gbsrl_sb3.layout import ObsLayout
+from gbsrl_sb3.policies import GraphActorCriticPolicy
+
+th.set_num_threads(1)
+
+
+class RowPoolEnv(gym.Env):
+    """Replays random, geometrically consistent ObsLayout rows: almost free to step, so the
+    policy's cost dominates (the worst case for the graph policy)."""
+
+    def __init__(self, layout: ObsLayout, seed: int = 0, pool: int = 512) -> None:
+        self.layout = layout
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (layout.size,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        rng = np.random.default_rng(seed)
+        n_max = layout.n_max
+        present = np.arange(n_max)[None] < rng.integers(1, n_max + 1, pool)[:, None]  # [P, N]
+        p = rng.uniform(0.0, 4.0, (pool, n_max, 2)) * present[..., None]  # [P, N, 2]
+        dist = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1)  # [P, N, N]
+        adjacency = (dist <= 2.0) & present[:, :, None] & present[:, None]  # [P, N, N]
+        nodes = rng.normal(size=(pool, n_max, layout.node_dim)) * present[..., None]
+        poses = np.concatenate([p - p[:, :1], np.zeros((pool, n_max, 1))], -1) * present[..., None]
+        self.rows = layout.build(nodes, poses, adjacency[:, 0], present, adjacency)
+        self.rng, self._t = rng, 0
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self._t = 0
+        return self.rows[self.rng.integers(len(self.rows))], {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self._t += 1
+        reward = -float(np.square(action).mean())
+        return self.rows[self.rng.integers(len(self.rows))], reward, False, self._t >= 100, {}
+
+
+def make_env(name: str, n_rows: int) -> tuple[VecEnv, ObsLayout]:
+    if name == "fake":
+        layout = ObsLayout(8, 36)
+        return DummyVecEnv([lambda k=k: RowPoolEnv(layout, seed=k) for k in range(n_rows)]), layout
+    from envs import coop_nav_v0
+    from gbsrl_sb3.vec_env import make_vec_env
+
+    n_agents = 4
+    layout = coop_nav_v0.parallel_env(scenario="random", n_agents=n_agents).layout
+    venv = make_vec_env(
+        lambda: coop_nav_v0.parallel_env(scenario="random", n_agents=n_agents), max(1, n_rows // n_agents), seed=0
+    )
+    return venv, layout
+
+
+def minibatch_ms(model: PPO, obs: th.Tensor, actions: th.Tensor, reps: int) -> float:
+    """Median forward + backward time of one PPO minibatch, in ms."""
+    policy, times = model.policy, []
+    for k in range(reps + 3):
+        t0 = time.perf_counter()
+        values, log_prob, entropy = policy.evaluate_actions(obs, actions)
+        loss = -(log_prob * th.exp(log_prob.detach())).mean() + values.pow(2).mean() - 0.01 * entropy.mean()
+        policy.optimizer.zero_grad()
+        loss.backward()
+        if k >= 3:
+            times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times))
+
+
+def rollout_ms(model: PPO, obs: th.Tensor, reps: int) -> float:
+    """Median time of one rollout forward (actions, values, log-probs) for one vector step, in ms."""
+    times = []
+    for k in range(reps + 3):
+        t0 = time.perf_counter()
+        with th.no_grad():
+            model.policy(obs)
+        if k >= 3:
+            times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", choices=["fake", "coop_nav"], default="fake")
+    parser.add_argument("--rows", type=int, default=16, help="agent rows per vector step")
+    parser.add_argument("--steps", type=int, default=8192, help="agent-steps of PPO training per policy")
+    parser.add_argument("--batch", type=int, default=256, help="PPO minibatch size")
+    parser.add_argument("--reps", type=int, default=50)
+    args = parser.parse_args()
+
+    venv, layout = make_env(args.env, args.rows)
+    n_steps = max(args.batch // venv.num_envs, 8) * 4
+    variants: list[tuple[str, Any, dict]] = [
+        ("MlpPolicy", "MlpPolicy", {}),
+        ("graph attention+gat (default)", GraphActorCriticPolicy, dict(layout=layout)),
+        ("graph attention+gat 2 layers", GraphActorCriticPolicy, dict(layout=layout, gat_layers=2)),
+        ("graph mlp+mlp", GraphActorCriticPolicy, dict(layout=layout, actor="mlp", critic="mlp")),
+    ]
+    rng = np.random.default_rng(0)
+    obs_np = venv.reset()
+    pool = np.concatenate([obs_np] * (args.batch // len(obs_np) + 1))[: args.batch]
+    batch_obs = th.as_tensor(pool)
+    batch_act = th.as_tensor(rng.uniform(-1, 1, (args.batch, 2)), dtype=th.float32)
+    step_obs = th.as_tensor(obs_np)
+
+    results = []
+    for name, policy, kwargs in variants:
+        th.manual_seed(0)
+        model = PPO(
+            policy, venv, n_steps=n_steps, batch_size=args.batch, n_epochs=10, policy_kwargs=kwargs, seed=0, device="cpu"
+        )
+        n_params = sum(p.numel() for p in model.policy.parameters())
+        mb = minibatch_ms(model, batch_obs, batch_act, args.reps)
+        ro = rollout_ms(model, step_obs, args.reps)
+        model.learn(n_steps * venv.num_envs)  # warm-up iteration
+        t0 = time.perf_counter()
+        model.learn(args.steps, reset_num_timesteps=False)
+        steps = model.num_timesteps - n_steps * venv.num_envs
+        results.append((name, n_params, mb, ro, steps / (time.perf_counter() - t0)))
+
+    base = results[0]
+    print(
+        f"env={args.env} {layout} rows/step={venv.num_envs} minibatch={args.batch} n_steps={n_steps} "
+        f"n_epochs=10 torch threads={th.get_num_threads()}"
+    )
+    header = ("policy", "params", "fwd+bwd ms/minibatch", "x Mlp", "rollout ms/step", "x Mlp", "agent-steps/s", "% of Mlp")
+    widths = (32, 8, 21, 7, 16, 7, 14, 9)
+    print("".join(f"{h:<{w}}" if k == 0 else f"{h:>{w}}" for k, (h, w) in enumerate(zip(header, widths))))
+    for name, n_params, mb, ro, sps in results:
+        x_mb, x_ro, x_sps = mb / base[2], ro / base[3], sps / base[4]
+        cells = (name, n_params, f"{mb:.2f}", f"{x_mb:.2f}", f"{ro:.3f}", f"{x_ro:.2f}", f"{sps:.0f}", f"{x_sps:.0%}")
+        print("".join(f"{c:<{w}}" if k == 0 else f"{c!s:>{w}}" for k, (c, w) in enumerate(zip(cells, widths))))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,268 @@
+"""Centralised critics: the dense multi-head GAT critic (sec. IV-D, eq. 11) and its MLP ablation.
+
+Both read the *global* part of one agent's row (the nodes ``h_j`` of all present slots and the
+``R_c`` topology) and return features of the ego for the value head. The value is read at the ego
+node (slot 0). Padded slots never influence anything: their features are zeroed before use,
+they are masked out of every softmax and their outputs are zeroed.
+
+Note on eq. (11): as printed, ``pi_ij = v_att^T LeakyReLU([W h_i || W h_j])`` splits into
+``f(h_i) + g(h_j)``, and the ``f(h_i)`` term cancels in the softmax over ``j``: every node would
+rank its neighbours identically. We use the original GAT score (Velickovic et al. 2018, PyG's
+``GATConv``), ``LeakyReLU(a^T [W h_i || W h_j])``, which keeps the dependence on ``i``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch as th
+from torch import nn
+from torch.nn import functional as F
+
+from gbsrl_sb3.actor import NEG
+
+
+class _ContiguousPermute(th.autograd.Function):
+    """``x.permute(dims).contiguous()`` whose gradient is contiguous too."""
+
+    @staticmethod
+    def forward(ctx: Any, x: th.Tensor, dims: tuple[int, ...]) -> th.Tensor:
+        ctx.inverse = tuple(sorted(range(len(dims)), key=dims.__getitem__))
+        return x.permute(dims).contiguous()
+
+    @staticmethod
+    def backward(ctx: Any, grad: th.Tensor) -> tuple[th.Tensor, None]:
+        return grad.permute(ctx.inverse).contiguous(), None
+
+
+def permute_contiguous(x: th.Tensor, *dims: int) -> th.Tensor:
+    """Permute into a contiguous tensor, with a contiguous gradient in backward.
+
+    The GAT softmax runs over rows of only N_max (8) entries, which CPU kernels handle slowly;
+    :class:`DenseGATLayer` moves the batch to the innermost dimension for it ("batch-last")
+    and back. A plain ``permute`` would hand strided gradients to the neighbouring batched
+    matmuls, whose backward then falls back to one small matmul per sample.
+
+    :param x: tensor
+    :param dims: the permutation, as for :meth:`torch.Tensor.permute`
+    :return: contiguous ``x.permute(dims)``
+    """
+    return _ContiguousPermute.apply(x, dims)
+
+
+def node_keep(present: th.Tensor) -> th.Tensor:
+    """Float 0/1 node mask of the critic: the present slots, the ego (slot 0) always included.
+
+    :param present: ``[B, N]`` 0/1 presence mask
+    :return: ``[B, N]`` float
+    """
+    keep = present.clone()  # [B, N]
+    keep[:, 0] = 1.0
+    return keep
+
+
+class DenseGATLayer(nn.Module):
+    """Dense multi-head graph attention layer, eq. (11) (GAT, https://arxiv.org/abs/1710.10903).
+
+    .. math::
+        \\mathbf{x}^h_j &= \\mathbf{W}^h \\mathbf{h}_j \\\\
+        \\pi^h_{ij} &= \\operatorname{LeakyReLU}\\big(
+            \\mathbf{a}^{h\\top}_{dst} \\mathbf{x}^h_i + \\mathbf{a}^{h\\top}_{src} \\mathbf{x}^h_j\\big) \\\\
+        \\omega^h_{ij} &= \\frac{\\exp(\\pi^h_{ij})}{\\sum_{k \\in \\mathcal{N}_i \\cup \\{i\\}} \\exp(\\pi^h_{ik})} \\\\
+        \\mathbf{h}'_i &= \\sigma\\Big(\\big\\Vert_{h=1}^{H} \\sum_{j \\in \\mathcal{N}_i \\cup \\{i\\}}
+            \\omega^h_{ij} \\mathbf{x}^h_j + \\mathbf{b}\\Big)
+
+    (heads averaged instead of concatenated when ``concat=False``). Self-loops are added to the
+    adjacency before the masked softmax, so every row has at least one finite logit; rows and
+    columns of masked (padded) nodes are removed from the adjacency and their outputs are zero.
+    The scores use ``a^T W h = (a^T W) h`` (one matmul with ``W``); when only the first
+    ``n_query`` nodes are wanted, the neighbours are pooled before the projection
+    (``sum_j omega_ij W h_j = W sum_j omega_ij h_j``), which skips ``W h_j`` for every node.
+
+    Shapes:
+        - **input:** node features ``[B, N, F]``, adjacency ``[B, N, N]`` (nonzero = edge ``j -> i``
+          in row ``i``), node mask ``[B, N]``
+        - **output:** ``[B, N_q, H * C]`` (``concat=True``) or ``[B, N_q, C]``, where ``N_q = N``
+          or the first ``n_query`` nodes
+
+    :param in_channels: input size F
+    :param out_channels: size C of each head
+    :param heads: number of heads H
+    :param concat: concatenate the heads (True) or average them (False)
+    :param negative_slope: LeakyReLU slope of the score
+    :param activation_fn: the nonlinearity sigma of eq. (11); None for identity
+    """
+
+    def __init__(
+        self,
+        in_channels: int,
+        out_channels: int,
+        heads: int = 1,
+        concat: bool = True,
+        negative_slope: float = 0.2,
+        activation_fn: type[nn.Module] | None = None,
+    ) -> None:
+        super().__init__()
+        self.in_channels, self.out_channels, self.heads = in_channels, out_channels, heads
+        self.concat, self.negative_slope = concat, negative_slope
+        self.lin = nn.Linear(in_channels, heads * out_channels, bias=False)
+        self.att = nn.Parameter(th.empty(2, heads, out_channels))  # (a_src, a_dst) per head
+        self.bias = nn.Parameter(th.zeros(heads * out_channels if concat else out_channels))
+        self.act = activation_fn() if activation_fn is not None else nn.Identity()
+        self.reset_parameters()
+
+    @property
+    def out_dim(self) -> int:
+        """Output size per node."""
+        return self.heads * self.out_channels if self.concat else self.out_channels
+
+    def reset_parameters(self) -> None:
+        """Glorot init as in GAT / PyG."""
+        nn.init.xavier_uniform_(self.lin.weight)
+        for a in self.att.data:  # a_src, a_dst as in PyG: Glorot over [H, C]
+            nn.init.xavier_uniform_(a)
+        nn.init.zeros_(self.bias)
+
+    def forward(self, x: th.Tensor, adj: th.Tensor, node_mask: th.Tensor, n_query: int | None = None) -> th.Tensor:
+        """
+        :param x: ``[B, N, F]`` node features (masked nodes are zeroed here)
+        :param adj: ``[B, N, N]`` adjacency, 0/1 or boolean, self-loops optional
+        :param node_mask: ``[B, N]`` boolean or 0/1, True for real nodes
+        :param n_query: compute the outputs of the first ``n_query`` nodes only (e.g. 1 for the
+            ego in the last layer); all nodes still act as neighbours
+        :return: ``[B, N_q, H * C]`` or ``[B, N_q, C]``
+        """
+        b, n, f = x.shape
+        nq = n if n_query is None else n_query
+        hd, c = self.heads, self.out_channels
+        keep = node_mask.to(x.dtype)  # [B, N]
+        edge = adj[:, :nq].to(x.dtype) * keep[:, :nq, None] * keep[:, None, :]  # [B, N_q, N]
+        edge.diagonal(dim1=1, dim2=2).fill_(1.0)  # [B, N_q, N]   + self-loops (i, i)
+        x = x * keep.unsqueeze(-1)  # [B, N, F]   masked nodes are zero
+        w = self.lin.weight.view(hd, c, f)  # [H, C, F]
+        w_att = th.bmm(self.att.transpose(0, 1), w).transpose(0, 1).reshape(2 * hd, f)  # [2 H, F]   (a_src^T W ; a_dst^T W)
+        project_first = nq == n
+        if project_first:  # all nodes are queries: W h_j once per node, scores in the same matmul
+            xw_alpha = F.linear(x, th.cat([self.lin.weight, w_att]))  # [B, N, H C + 2 H]
+            xw, alpha = xw_alpha.split([hd * c, 2 * hd], dim=-1)  # [B, N, H C], [B, N, 2 H]
+        else:
+            alpha = F.linear(x, w_att)  # [B, N, 2 H]
+        # scores and softmax with the batch innermost (short rows of N are slow on CPU)
+        alpha_src, alpha_dst = permute_contiguous(alpha, 2, 1, 0).split(hd)  # [H, N, B] each
+        pi = F.leaky_relu(alpha_dst[:, :nq, None] + alpha_src[:, None], self.negative_slope)  # [H, N_q, N, B]
+        m = (edge.permute(1, 2, 0) - 1.0) * NEG  # [N_q, N, B]   0 on edges, -inf (finite) elsewhere
+        omega = th.softmax(pi + m, dim=2)  # [H, N_q, N, B]   self-loops: no empty row
+        omega = permute_contiguous(omega, 3, 0, 1, 2)  # [B, H, N_q, N]
+        if project_first:
+            out = (omega @ xw.view(b, n, hd, c).transpose(1, 2)).transpose(1, 2)  # [B, N_q, H, C]
+        else:  # few queries: sum_j omega_ij W h_j = W sum_j omega_ij h_j, pool first, then project
+            x_bar = th.bmm(omega.reshape(b, hd * nq, n), x)  # [B, H N_q, F]
+            xw_bar = F.linear(x_bar, self.lin.weight).view(b, hd, nq, hd, c)  # [B, H, N_q, H, C]   every head's W
+            out = xw_bar.diagonal(dim1=1, dim2=3).permute(0, 1, 3, 2)  # [B, N_q, H, C]   head h's W_h on its pool
+        out = out.reshape(b, nq, hd * c) if self.concat else out.mean(dim=2)  # [B, N_q, H C] or [B, N_q, C]
+        out = self.act(out + self.bias)  # [B, N_q, out_dim]
+        return out * keep[:, :nq, None]  # [B, N_q, out_dim]   padded nodes output 0
+
+    def extra_repr(self) -> str:
+        return f"{self.in_channels}, {self.out_channels}, heads={self.heads}, concat={self.concat}"
+
+
+class GATCritic(nn.Module):
+    """Centralised GAT critic of sec. IV-D: a stack of :class:`DenseGATLayer` over all present
+    nodes with the ``R_c`` topology as edges, read at the ego node (slot 0).
+
+    Every layer has ``n_heads`` heads of width ``d_model / n_heads``, concatenated, followed by
+    the activation (sigma of eq. 11). Only the ego's output is computed in the last layer.
+
+    Shapes:
+        - **input:** nodes ``[B, N, F]``, present ``[B, N]``, adjacency ``[B, N, N]``
+        - **output:** ``[B, d_model]``, the ego's ``h'_i``
+
+    :param node_dim: size F of a node (44 for 36 beams)
+    :param d_model: output size of every layer
+    :param n_heads: heads per layer; must divide ``d_model``
+    :param n_layers: number of GAT layers (1 = 1-hop, 2 = 2-hop neighbourhood of the ego)
+    :param activation_fn: sigma of eq. (11)
+    """
+
+    def __init__(
+        self,
+        node_dim: int,
+        d_model: int = 64,
+        n_heads: int = 4,
+        n_layers: int = 1,
+        activation_fn: type[nn.Module] = nn.Tanh,
+    ) -> None:
+        super().__init__()
+        if d_model < 1 or n_heads < 1 or d_model % n_heads != 0:
+            raise ValueError(f"GATCritic: n_heads must divide d_model, got d_model={d_model}, n_heads={n_heads}")
+        if n_layers < 1:
+            raise ValueError(f"GATCritic: gat_layers must be >= 1, got {n_layers}")
+        self.d_model = d_model
+        dims = [node_dim] + [d_model] * n_layers
+        self.layers = nn.ModuleList(
+            DenseGATLayer(dims[k], d_model // n_heads, heads=n_heads, concat=True, activation_fn=activation_fn)
+            for k in range(n_layers)
+        )
+
+    @property
+    def features_dim(self) -> int:
+        """Size of the ego's output."""
+        return self.d_model
+
+    def forward(self, nodes: th.Tensor, present: th.Tensor, adjacency: th.Tensor) -> th.Tensor:
+        """
+        :param nodes: ``[B, N, F]`` node features h_j
+        :param present: ``[B, N]`` presence mask as 0/1
+        :param adjacency: ``[B, N, N]`` R_c topology as 0/1
+        :return: ``[B, d_model]`` the ego's features
+        """
+        keep = node_keep(present)  # [B, N]
+        x = nodes  # [B, N, F]
+        for layer in self.layers[:-1]:
+            x = layer(x, adjacency, keep)  # [B, N, D]
+        return self.layers[-1](x, adjacency, keep, n_query=1)[:, 0]  # [B, D]
+
+
+class MlpCritic(nn.Module):
+    """MLP ablation of the GAT critic ("without GAT critic"): a MAPPO-style centralised critic.
+
+    One Linear + activation over the whole row's global part: the nodes of all present slots
+    (zeros for padding) and the presence mask.
+
+    .. math::
+        \\text{out}_i = \\sigma\\big(W [\\,m_j \\mathbf{h}_j \\Vert m_j\\,]_{j=1}^{N} + b\\big), \\quad m_j = \\text{present}_j
+
+    Shapes:
+        - **input:** nodes ``[B, N, F]``, present ``[B, N]``, adjacency ``[B, N, N]`` (unused)
+        - **output:** ``[B, d_model]``
+
+    :param node_dim: size F of a node
+    :param n_max: number of slots N
+    :param d_model: output size
+    :param activation_fn: activation class
+    """
+
+    def __init__(self, node_dim: int, n_max: int, d_model: int = 64, activation_fn: type[nn.Module] = nn.Tanh) -> None:
+        super().__init__()
+        self.node_dim, self.n_max, self.d_model = node_dim, n_max, d_model
+        self.net = nn.Sequential(nn.Linear(n_max * (node_dim + 1), d_model), activation_fn())
+
+    @property
+    def features_dim(self) -> int:
+        """Output size."""
+        return self.d_model
+
+    def forward(self, nodes: th.Tensor, present: th.Tensor, adjacency: th.Tensor) -> th.Tensor:
+        """
+        :param nodes: ``[B, N, F]``
+        :param present: ``[B, N]``
+        :param adjacency: ``[B, N, N]`` (unused: the MLP sees the positions in the nodes)
+        :return: ``[B, d_model]``
+        """
+        keep = node_keep(present).unsqueeze(-1)  # [B, N, 1]
+        x = th.cat([nodes * keep, keep], dim=-1)  # [B, N, F + 1]   padding is zero
+        return self.net(x.flatten(1))  # [B, D]
+
+    def extra_repr(self) -> str:
+        return f"node_dim={self.node_dim}, n_max={self.n_max}, out={self.d_model}"

@@ -1,0 +1,355 @@
+"""SB3 policy with the attention actor (sec. IV-C) and the GAT critic (sec. IV-D).
+
+How it plugs into SB3's :class:`~stable_baselines3.common.policies.ActorCriticPolicy`
+(``share_features_extractor=False``, so SB3 itself routes the actor and the critic)::
+
+    obs row ─▶ pi_features_extractor = GraphFeaturesExtractor  (attention / MLP actor, decentralised)
+            │      └▶ mlp_extractor.policy_net (net_arch["pi"]) ─▶ action_net ─▶ Gaussian u_t
+            └▶ vf_features_extractor = GraphCriticExtractor    (GAT / MLP critic, centralised)
+                   └▶ mlp_extractor.value_net  (net_arch["vf"]) ─▶ value_net  ─▶ V(s) at the ego
+
+Both extractors read the raw row through :class:`~gbsrl_sb3.layout.ObsLayout`. Usage::
+
+    from stable_baselines3 import PPO
+    from gbsrl_sb3.policies import GraphActorCriticPolicy
+
+    model = PPO(GraphActorCriticPolicy, venv, policy_kwargs=dict(n_beams=36, actor="attention", critic="gat"))
+
+:class:`GraphFeaturesExtractor` is a plain ``BaseFeaturesExtractor`` and works on its own with
+any SB3 algorithm, e.g. ``SAC("MlpPolicy", env, policy_kwargs=dict(features_extractor_class=
+GraphFeaturesExtractor, features_extractor_kwargs=dict(n_beams=36)))``. SAC / TD3 then give their
+critics an attention extractor too: a decentralised critic that sees the comm-masked
+neighbourhood only (and the row's own action), not the GAT critic.
+"""
+
+from __future__ import annotations
+
+import difflib
+from typing import Any
+
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.type_aliases import Schedule
+from stable_baselines3.common.utils import get_device
+from torch import nn
+
+from gbsrl_sb3.actor import AttentionActor, MlpActor
+from gbsrl_sb3.critic import GATCritic, MlpCritic
+from gbsrl_sb3.layout import ObsLayout
+
+ACTORS = ("attention", "mlp")
+"""Values of ``actor``: the attention actor of sec. IV-C or its MLP ablation."""
+CRITICS = ("gat", "mlp")
+"""Values of ``critic``: the GAT critic of sec. IV-D or its MLP ablation."""
+
+
+def _check_choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
+    if value not in allowed:
+        close = difflib.get_close_matches(str(value), allowed, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ValueError(f"policy_kwargs: {name}={value!r} is not one of {list(allowed)}{hint}")
+    return value
+
+
+def resolve_layout(observation_space: spaces.Space, layout: ObsLayout | None, n_beams: int | None) -> ObsLayout:
+    """The observation layout of a flat Box space, given or recovered from its size.
+
+    :param observation_space: the (per-agent) observation space, a 1-D ``Box``
+    :param layout: the layout, or None to recover it with :meth:`ObsLayout.from_size`
+    :param n_beams: LiDAR beams per robot, used when ``layout`` is None (36 if None)
+    :return: a layout whose ``size`` matches the space
+    """
+    if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
+        raise TypeError(f"graph policies need a flat 1-D Box observation space (ObsLayout rows), got {observation_space}")
+    size = observation_space.shape[0]
+    if layout is None:
+        return ObsLayout.from_size(size, 36 if n_beams is None else n_beams)
+    if not isinstance(layout, ObsLayout):
+        raise TypeError(f"policy_kwargs: layout must be a gbsrl_sb3.layout.ObsLayout, got {type(layout).__name__}")
+    if n_beams is not None and n_beams != layout.n_beams:
+        raise ValueError(f"policy_kwargs: n_beams={n_beams} contradicts layout={layout}; pass only one of them")
+    if layout.size != size:
+        raise ValueError(
+            f"policy_kwargs: {layout} has rows of size {layout.size} but the observation space has size {size}; "
+            f"pass the env's layout, or only n_beams to recover it"
+        )
+    return layout
+
+
+class GraphFeaturesExtractor(BaseFeaturesExtractor):
+    """The decentralised actor of sec. IV-C as an SB3 features extractor.
+
+    Outputs ``z_local,i || z_coord,i`` (``2 * d_model`` features) of the ego from the ego's node
+    and the nodes / poses of the neighbours inside its communication mask (eq. 9, 10); every
+    other slot has exactly zero influence. Works with any SB3 algorithm through
+    ``policy_kwargs=dict(features_extractor_class=GraphFeaturesExtractor, features_extractor_kwargs=...)``.
+
+    :param observation_space: a flat Box of ObsLayout rows
+    :param layout: the observation layout; None recovers it from the space's size and ``n_beams``
+    :param n_beams: LiDAR beams per robot, when ``layout`` is None (default 36)
+    :param actor: ``"attention"`` (:class:`~gbsrl_sb3.actor.AttentionActor`) or ``"mlp"``
+        (:class:`~gbsrl_sb3.actor.MlpActor`, the ablation)
+    :param d_model: width of ``z_local`` and ``z_coord``
+    :param n_heads: attention heads (must divide ``d_model``)
+    :param local_layers: Linear layers computing ``z_local``: 1 = the paper's ``Linear(zeta)``,
+        k > 1 adds k - 1 hidden Linear + activation layers
+    :param activation_fn: activation class (hidden local layers of the attention actor, the MLP actor)
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        layout: ObsLayout | None = None,
+        n_beams: int | None = None,
+        actor: str = "attention",
+        d_model: int = 64,
+        n_heads: int = 4,
+        local_layers: int = 1,
+        activation_fn: type[nn.Module] = nn.Tanh,
+    ) -> None:
+        layout = resolve_layout(observation_space, layout, n_beams)
+        _check_choice("actor", actor, ACTORS)
+        net: AttentionActor | MlpActor
+        if actor == "attention":
+            net = AttentionActor(layout.node_dim, d_model, n_heads, local_layers, activation_fn)
+        else:
+            net = MlpActor(layout.node_dim, layout.n_max, d_model, activation_fn)
+        super().__init__(observation_space, net.features_dim)
+        self.layout, self.kind, self.net = layout, actor, net
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        """
+        :param observations: ``[B, layout.size]`` rows
+        :return: ``[B, features_dim]``
+        """
+        parts = self.layout.split(observations)
+        return self.net(parts.nodes, parts.poses, parts.comm, parts.present)  # [B, 2 D]
+
+    def extra_repr(self) -> str:
+        lay = self.layout
+        return f"actor={self.kind!r}, n_max={lay.n_max}, n_beams={lay.n_beams}, features_dim={self.features_dim}"
+
+
+class GraphCriticExtractor(BaseFeaturesExtractor):
+    """The centralised critic of sec. IV-D as an SB3 features extractor: the ego's features
+    from the nodes of all present agents and the R_c topology (eq. 11).
+
+    :param observation_space: a flat Box of ObsLayout rows
+    :param layout: the observation layout; None recovers it from the space's size and ``n_beams``
+    :param n_beams: LiDAR beams per robot, when ``layout`` is None (default 36)
+    :param critic: ``"gat"`` (:class:`~gbsrl_sb3.critic.GATCritic`) or ``"mlp"``
+        (:class:`~gbsrl_sb3.critic.MlpCritic`, MAPPO-style ablation)
+    :param d_model: output width
+    :param n_heads: GAT heads (must divide ``d_model``)
+    :param gat_layers: number of GAT layers (1 = eq. 11 once, over the ego's R_c neighbours;
+        2 = a 2-hop receptive field, about 1.7x the cost of the policy's minibatch)
+    :param activation_fn: activation class (sigma of eq. 11)
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        layout: ObsLayout | None = None,
+        n_beams: int | None = None,
+        critic: str = "gat",
+        d_model: int = 64,
+        n_heads: int = 4,
+        gat_layers: int = 1,
+        activation_fn: type[nn.Module] = nn.Tanh,
+    ) -> None:
+        layout = resolve_layout(observation_space, layout, n_beams)
+        _check_choice("critic", critic, CRITICS)
+        net: GATCritic | MlpCritic
+        if critic == "gat":
+            net = GATCritic(layout.node_dim, d_model, n_heads, gat_layers, activation_fn)
+        else:
+            net = MlpCritic(layout.node_dim, layout.n_max, d_model, activation_fn)
+        super().__init__(observation_space, net.features_dim)
+        self.layout, self.kind, self.net = layout, critic, net
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        """
+        :param observations: ``[B, layout.size]`` rows
+        :return: ``[B, features_dim]``
+        """
+        parts = self.layout.split(observations)
+        return self.net(parts.nodes, parts.present, parts.adjacency)  # [B, D]
+
+    def extra_repr(self) -> str:
+        lay = self.layout
+        return f"critic={self.kind!r}, n_max={lay.n_max}, n_beams={lay.n_beams}, features_dim={self.features_dim}"
+
+
+class GraphMlpExtractor(nn.Module):
+    """SB3's :class:`~stable_baselines3.common.torch_layers.MlpExtractor` for actor and critic
+    features of different sizes: the MLP heads after the two extractors.
+
+    :param feature_dim_pi: size of the actor's features
+    :param feature_dim_vf: size of the critic's features
+    :param net_arch: ``dict(pi=[...], vf=[...])`` or one list for both, as in SB3
+    :param activation_fn: activation class
+    :param device: torch device
+    """
+
+    def __init__(
+        self,
+        feature_dim_pi: int,
+        feature_dim_vf: int,
+        net_arch: list[int] | dict[str, list[int]],
+        activation_fn: type[nn.Module],
+        device: th.device | str = "auto",
+    ) -> None:
+        super().__init__()
+        arch = net_arch if isinstance(net_arch, dict) else dict(pi=net_arch, vf=net_arch)
+        unknown = set(arch) - {"pi", "vf"}
+        if unknown:
+            raise ValueError(f"policy_kwargs: net_arch keys must be 'pi' and 'vf', got {sorted(unknown)}")
+
+        def mlp(in_dim: int, sizes: list[int]) -> tuple[nn.Sequential, int]:
+            layers: list[nn.Module] = []
+            for size in sizes:
+                layers += [nn.Linear(in_dim, size), activation_fn()]
+                in_dim = size
+            return nn.Sequential(*layers), in_dim
+
+        self.policy_net, self.latent_dim_pi = mlp(feature_dim_pi, list(arch.get("pi", [])))
+        self.value_net, self.latent_dim_vf = mlp(feature_dim_vf, list(arch.get("vf", [])))
+        self.to(get_device(device))
+
+    def forward(self, features: tuple[th.Tensor, th.Tensor]) -> tuple[th.Tensor, th.Tensor]:
+        """
+        :param features: ``(actor features, critic features)``
+        :return: ``(latent_pi, latent_vf)``
+        """
+        return self.forward_actor(features[0]), self.forward_critic(features[1])
+
+    def forward_actor(self, features: th.Tensor) -> th.Tensor:
+        return self.policy_net(features)
+
+    def forward_critic(self, features: th.Tensor) -> th.Tensor:
+        return self.value_net(features)
+
+
+class GraphActorCriticPolicy(ActorCriticPolicy):
+    """Actor-critic policy of the paper: attention actor (sec. IV-C), GAT critic (sec. IV-D).
+
+    The actor (:class:`GraphFeaturesExtractor`, then ``net_arch["pi"]`` and the Gaussian head)
+    is decentralised: it reads the ego and its neighbours inside ``R_c``. The critic
+    (:class:`GraphCriticExtractor`, then ``net_arch["vf"]`` and a linear value) is centralised:
+    it reads all present agents of the row. Weights are shared by all agents (one row per
+    agent). Everything else (``log_std_init``, ``ortho_init``, ``use_sde``, optimizer ...) is
+    SB3's; orthogonal init covers both extractors (gain sqrt 2), the GAT attention vectors keep
+    their Glorot init.
+
+    Default sizes (36 beams, F = 44, ``d_model=64``, ``n_heads=4``)::
+
+        actor   z_local = Linear(44 -> 64) of every slot; Q = W^Q z_ego, K = W^K z_local (64 -> 4 x 16);
+                V = W^V E (3 -> 4 x 16, no bias); 4-head masked attention (eq. 10) -> z_coord (64)
+                [z_local,ego || z_coord] (128) -> Linear 64, tanh -> Linear 64, tanh -> Linear 2 (mean), log_std
+        critic  1 GAT layer (eq. 11): W (44 -> 4 x 16), a_src, a_dst, self-loops, tanh -> ego (64)
+                -> Linear 64, tanh -> Linear 64, tanh -> Linear 1
+
+    :param observation_space: a flat Box of :class:`~gbsrl_sb3.layout.ObsLayout` rows
+    :param action_space: the action space
+    :param lr_schedule: learning rate schedule
+    :param net_arch: MLP heads after the extractors, SB3 format (default ``dict(pi=[64, 64], vf=[64, 64])``)
+    :param activation_fn: activation of the extractors and heads
+    :param layout: the observation layout; None recovers it from the space's size and ``n_beams``
+    :param n_beams: LiDAR beams per robot, when ``layout`` is None (default 36)
+    :param actor: ``"attention"`` or ``"mlp"`` (ablation "without attention actor")
+    :param critic: ``"gat"`` or ``"mlp"`` (ablation "without GAT critic", MAPPO-style)
+    :param d_model: width of ``z_local``, ``z_coord`` and of the GAT layers
+    :param n_heads: heads of the actor's attention and of each GAT layer (must divide ``d_model``)
+    :param gat_layers: number of GAT layers of the critic (1 = the paper's single layer)
+    :param local_layers: Linear layers computing ``z_local`` (1 = the paper's ``Linear(zeta)``)
+    :param share_features_extractor: must stay False (the actor and the critic read the row
+        through different extractors)
+    :param kwargs: the other arguments of :class:`~stable_baselines3.common.policies.ActorCriticPolicy`
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        lr_schedule: Schedule,
+        net_arch: list[int] | dict[str, list[int]] | None = None,
+        activation_fn: type[nn.Module] = nn.Tanh,
+        *,
+        layout: ObsLayout | None = None,
+        n_beams: int | None = None,
+        actor: str = "attention",
+        critic: str = "gat",
+        d_model: int = 64,
+        n_heads: int = 4,
+        gat_layers: int = 1,
+        local_layers: int = 1,
+        share_features_extractor: bool = False,
+        **kwargs: Any,
+    ) -> None:
+        for key in ("features_extractor_class", "features_extractor_kwargs"):
+            if key in kwargs:
+                raise TypeError(
+                    f"GraphActorCriticPolicy builds its own extractors, do not pass {key}; "
+                    "use actor=, critic=, d_model=, n_heads=, gat_layers= in policy_kwargs"
+                )
+        if share_features_extractor:
+            raise ValueError(
+                "GraphActorCriticPolicy needs share_features_extractor=False: "
+                "the actor and the critic read the row through different extractors"
+            )
+        self.layout = resolve_layout(observation_space, layout, n_beams)
+        self.actor_kind = _check_choice("actor", actor, ACTORS)
+        self.critic_kind = _check_choice("critic", critic, CRITICS)
+        self.d_model, self.n_heads, self.gat_layers, self.local_layers = d_model, n_heads, gat_layers, local_layers
+        common = dict(layout=self.layout, d_model=d_model, n_heads=n_heads, activation_fn=activation_fn)
+        # read by _build, which ActorCriticPolicy.__init__ calls
+        self._critic_kwargs = dict(critic=critic, gat_layers=gat_layers, **common)
+        super().__init__(
+            observation_space,
+            action_space,
+            lr_schedule,
+            net_arch=net_arch,
+            activation_fn=activation_fn,
+            features_extractor_class=GraphFeaturesExtractor,
+            features_extractor_kwargs=dict(actor=actor, local_layers=local_layers, **common),
+            share_features_extractor=False,
+            **kwargs,
+        )
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        # ActorCriticPolicy made vf_features_extractor with features_extractor_class (the actor):
+        # the critic reads the row through its own extractor. Replaced before SB3 builds the
+        # heads, applies the orthogonal init and makes the optimizer.
+        self.vf_features_extractor = GraphCriticExtractor(self.observation_space, **self._critic_kwargs)
+        super()._build(lr_schedule)
+
+    def _build_mlp_extractor(self) -> None:
+        self.mlp_extractor = GraphMlpExtractor(
+            self.pi_features_extractor.features_dim,
+            self.vf_features_extractor.features_dim,
+            net_arch=self.net_arch,
+            activation_fn=self.activation_fn,
+            device=self.device,
+        )
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        del data["features_extractor_class"], data["features_extractor_kwargs"]
+        data.update(
+            layout=self.layout,
+            actor=self.actor_kind,
+            critic=self.critic_kind,
+            d_model=self.d_model,
+            n_heads=self.n_heads,
+            gat_layers=self.gat_layers,
+            local_layers=self.local_layers,
+        )
+        return data
+
+    def extra_repr(self) -> str:
+        return (
+            f"actor={self.actor_kind!r}, critic={self.critic_kind!r}, n_max={self.layout.n_max}, "
+            f"n_beams={self.layout.n_beams}, d_model={self.d_model}, n_heads={self.n_heads}, gat_layers={self.gat_layers}"
+        )

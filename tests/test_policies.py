@@ -1,0 +1,481 @@
+"""Tests of the attention actor, the GAT critic and GraphActorCriticPolicy (sec. IV-C, IV-D)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from gbsrl_sb3.actor import AttentionActor, actor_keep
+from gbsrl_sb3.critic import DenseGATLayer
+from gbsrl_sb3.layout import ObsLayout
+from gbsrl_sb3.policies import GraphActorCriticPolicy, GraphCriticExtractor, GraphFeaturesExtractor
+
+th.set_num_threads(1)
+
+LAYOUT = ObsLayout(n_max=5, n_beams=8)
+"""Small layout for most tests (node_dim 16)."""
+R_C = 1.5
+"""Communication radius of the fake geometry."""
+VARIANTS = [("attention", "gat"), ("attention", "mlp"), ("mlp", "gat"), ("mlp", "mlp")]
+
+
+# --- fake geometry ---------------------------------------------------------------------------
+def geometry(p: np.ndarray, theta: np.ndarray, present: np.ndarray, r_c: float = R_C) -> tuple[np.ndarray, ...]:
+    """Poses, comm and adjacency blocks from positions ``[B, N, 2]`` and headings ``[B, N]``."""
+    dist = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1)  # [B, N, N]
+    adjacency = (dist <= r_c) & present[:, :, None] & present[:, None]  # [B, N, N]
+    comm = adjacency[:, 0].copy()  # [B, N]
+    rel = p - p[:, :1]  # [B, N, 2]
+    c, s = np.cos(theta[:, :1]), np.sin(theta[:, :1])  # [B, 1]
+    dtheta = np.angle(np.exp(1j * (theta - theta[:, :1])))  # [B, N]
+    poses = np.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1], dtheta], -1)  # [B, N, 3]
+    return poses * present[..., None], comm, adjacency
+
+
+def random_blocks(layout: ObsLayout, batch: int, n: int | np.ndarray, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Random blocks of ``batch`` rows with ``n`` agents each (an int or one per row)."""
+    n_max = layout.n_max
+    n = np.broadcast_to(np.asarray(n), (batch,))
+    present = np.arange(n_max)[None] < n[:, None]  # [B, N]
+    p = rng.uniform(0.0, 3.0, (batch, n_max, 2)) * present[..., None]
+    theta = rng.uniform(-math.pi, math.pi, (batch, n_max)) * present
+    poses, comm, adjacency = geometry(p, theta, present)
+    nodes = rng.normal(size=(batch, n_max, layout.node_dim))
+    nodes[..., layout.lidar_slice] = rng.uniform(0.0, 1.0, (batch, n_max, layout.n_beams))
+    nodes[..., layout.state_slice][..., :3] = np.concatenate([p, theta[..., None]], -1)
+    nodes *= present[..., None]
+    return dict(nodes=nodes, poses=poses, comm=comm, present=present, adjacency=adjacency)
+
+
+def rows(layout: ObsLayout, blocks: dict[str, np.ndarray]) -> th.Tensor:
+    return th.as_tensor(layout.build(**blocks))
+
+
+def spaces_for(layout: ObsLayout) -> tuple[gym.spaces.Box, gym.spaces.Box]:
+    return gym.spaces.Box(-np.inf, np.inf, (layout.size,), np.float32), gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+
+def make_policy(layout: ObsLayout = LAYOUT, actor: str = "attention", critic: str = "gat", **kwargs) -> GraphActorCriticPolicy:
+    obs_space, act_space = spaces_for(layout)
+    return GraphActorCriticPolicy(obs_space, act_space, lambda _: 3e-4, layout=layout, actor=actor, critic=critic, **kwargs)
+
+
+def dist_and_value(policy: GraphActorCriticPolicy, obs: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+    with th.no_grad():
+        d = policy.get_distribution(obs).distribution
+        return d.mean, d.stddev, policy.predict_values(obs)
+
+
+class TrackEnv(gym.Env):
+    """Toy task on ObsLayout rows: the action should equal the ego's relative goal (dx_g, dy_g),
+    which lies in [-1, 1]^2. Each step draws a fresh random geometry; 16 steps per episode."""
+
+    def __init__(self, layout: ObsLayout = LAYOUT) -> None:
+        self.layout = layout
+        self.observation_space, self.action_space = spaces_for(layout)
+        self.rng = np.random.default_rng(0)
+        self._t = 0
+
+    def _obs(self) -> np.ndarray:
+        blocks = random_blocks(self.layout, 1, self.rng.integers(1, self.layout.n_max + 1), self.rng)
+        self.target = self.rng.uniform(-1.0, 1.0, 2)
+        blocks["nodes"][0, 0, self.layout.goal_slice][:2] = self.target
+        return self.layout.build(**blocks)[0]
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        self._t = 0
+        return self._obs(), {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        reward = -float(np.mean((np.clip(action, -1, 1) - self.target) ** 2))
+        self._t += 1
+        return self._obs(), reward, False, self._t >= 16, {}
+
+
+def tracking_error(model: PPO, rng: np.random.Generator, n_obs: int = 256) -> float:
+    env = TrackEnv(model.policy.layout)
+    env.rng = rng
+    errs = []
+    for _ in range(n_obs):
+        obs = env._obs()
+        action, _ = model.predict(obs, deterministic=True)
+        errs.append(np.mean((np.clip(action, -1, 1) - env.target) ** 2))
+    return float(np.mean(errs))
+
+
+# --- modules --------------------------------------------------------------------------------
+def gat_reference(layer: DenseGATLayer, x: th.Tensor, adj: th.Tensor, mask: th.Tensor) -> th.Tensor:
+    """Eq. (11) node by node, edge by edge."""
+    b_size, n, _ = x.shape
+    hd, c = layer.heads, layer.out_channels
+    w = layer.lin.weight.view(hd, c, -1)
+    a_src, a_dst = layer.att[0], layer.att[1]
+    out = th.zeros(b_size, n, layer.out_dim, dtype=x.dtype)
+    for b in range(b_size):
+        for i in range(n):
+            if not mask[b, i]:
+                continue
+            nbrs = [j for j in range(n) if j == i or (adj[b, i, j] and mask[b, j])]
+            heads = []
+            for h in range(hd):
+                xs = {j: w[h] @ x[b, j] for j in nbrs}
+                scores = th.stack([th.nn.functional.leaky_relu(a_dst[h] @ xs[i] + a_src[h] @ xs[j], 0.2) for j in nbrs])
+                alpha = th.softmax(scores, 0)
+                heads.append(sum(alpha[k] * xs[j] for k, j in enumerate(nbrs)))
+            agg = th.cat(heads) if layer.concat else th.stack(heads).mean(0)
+            out[b, i] = layer.act(agg + layer.bias)
+    return out
+
+
+@pytest.mark.parametrize("concat", [True, False])
+@pytest.mark.parametrize("n_query", [None, 1])
+def test_dense_gat_matches_loop_reference(concat: bool, n_query: int | None) -> None:
+    th.manual_seed(0)
+    rng = np.random.default_rng(0)
+    layer = DenseGATLayer(6, 4, heads=3, concat=concat, activation_fn=th.nn.ELU).double()
+    with th.no_grad():
+        layer.bias.normal_()
+    x = th.randn(7, 5, 6, dtype=th.float64)
+    adj = th.as_tensor(rng.random((7, 5, 5)) < 0.5)  # directed, no self-loops on purpose
+    mask = th.as_tensor(rng.random((7, 5)) < 0.7)
+    mask[:, 0] = True
+    got = layer(x, adj, mask, n_query=n_query)
+    want = gat_reference(layer, x, adj, mask)[:, : n_query or 5]
+    assert got.shape == want.shape
+    assert th.allclose(got, want, atol=1e-10)
+    assert th.all(got[~mask[:, : n_query or 5]] == 0)
+
+
+@pytest.mark.parametrize("local_layers", [1, 2])
+def test_attention_actor_matches_loop_reference(local_layers: int) -> None:
+    """Eq. (10) with explicit per-slot keys and values, against the reassociated module."""
+    th.manual_seed(0)
+    rng = np.random.default_rng(1)
+    actor = AttentionActor(LAYOUT.node_dim, d_model=8, n_heads=2, local_layers=local_layers).double()
+    b = random_blocks(LAYOUT, 6, rng.integers(1, LAYOUT.n_max + 1, 6), rng)
+    nodes, poses, comm, present = (th.as_tensor(b[k]).double() for k in ("nodes", "poses", "comm", "present"))
+    got = actor(nodes, poses, comm, present)
+    for r in range(6):
+        nbrs = [j for j in range(LAYOUT.n_max) if j == 0 or (comm[r, j] and present[r, j])]
+        z = actor.local(nodes[r, nbrs])  # [n_i, D]
+        heads = []
+        for h in range(2):
+            sl = slice(4 * h, 4 * h + 4)
+            q = (actor.w_q.weight @ z[0])[sl]
+            k = (z @ actor.w_k.weight.T)[:, sl]
+            v = (poses[r, nbrs] @ actor.w_v.weight.T)[:, sl]
+            heads.append(th.softmax(k @ q / 2.0, 0) @ v)
+        assert th.allclose(got[r], th.cat([z[0], *heads]), atol=1e-10)
+
+
+def test_actor_keep_always_keeps_the_ego() -> None:
+    comm = th.tensor([[0.0, 1.0, 1.0], [1.0, 0.0, 1.0]])
+    present = th.tensor([[0.0, 1.0, 0.0], [1.0, 1.0, 1.0]])
+    assert actor_keep(comm, present).tolist() == [[1.0, 1.0, 0.0], [1.0, 0.0, 1.0]]
+
+
+# --- policy: shapes, invariances, masking ------------------------------------------------------
+@pytest.mark.parametrize("actor,critic", VARIANTS)
+@pytest.mark.parametrize("batch", [1, 64])
+def test_shapes_and_dtypes_for_every_n(actor: str, critic: str, batch: int) -> None:
+    th.manual_seed(0)
+    rng = np.random.default_rng(0)
+    policy = make_policy(actor=actor, critic=critic)
+    for n in range(1, LAYOUT.n_max + 1):  # built for N_max, runs with 1..N_max present
+        obs = rows(LAYOUT, random_blocks(LAYOUT, batch, n, rng))
+        with th.no_grad():
+            actions, values, log_prob = policy(obs)
+            values2, log_prob2, entropy = policy.evaluate_actions(obs, actions)
+        assert actions.shape == (batch, 2) and values.shape == (batch, 1) and log_prob.shape == (batch,)
+        assert entropy is not None and entropy.shape == (batch,)
+        for t in (actions, values, log_prob, values2, log_prob2):
+            assert t.dtype == th.float32 and th.isfinite(t).all()
+        assert th.allclose(values, values2) and th.allclose(log_prob, log_prob2)
+        np_actions, _ = policy.predict(obs.numpy(), deterministic=True)
+        assert np_actions.shape == (batch, 2) and np_actions.dtype == np.float32
+
+
+def test_default_layout_shapes() -> None:
+    """The paper's sizes: 36 beams (44-d nodes), N_max = 8, layout recovered from n_beams."""
+    layout = ObsLayout(8, 36)
+    obs_space, act_space = spaces_for(layout)
+    policy = GraphActorCriticPolicy(obs_space, act_space, lambda _: 3e-4, n_beams=36)
+    assert policy.layout == layout
+    obs = rows(layout, random_blocks(layout, 3, [1, 5, 8], np.random.default_rng(0)))
+    mean, _, value = dist_and_value(policy, obs)
+    assert mean.shape == (3, 2) and value.shape == (3, 1)
+    assert policy.pi_features_extractor.features_dim == 128 and policy.vf_features_extractor.features_dim == 64
+
+
+def permute_slots(blocks: dict[str, np.ndarray], perm: np.ndarray) -> dict[str, np.ndarray]:
+    """Permute the non-ego slots; ``perm`` is a permutation of 1..N-1."""
+    idx = np.concatenate([[0], perm])
+    return dict(
+        nodes=blocks["nodes"][:, idx],
+        poses=blocks["poses"][:, idx],
+        comm=blocks["comm"][:, idx],
+        present=blocks["present"][:, idx],
+        adjacency=blocks["adjacency"][:, idx][:, :, idx],
+    )
+
+
+@pytest.mark.parametrize("gat_layers", [1, 2])
+def test_permutation_of_non_ego_slots(gat_layers: int) -> None:
+    th.manual_seed(0)
+    rng = np.random.default_rng(0)
+    policy = make_policy(gat_layers=gat_layers)
+    blocks = random_blocks(LAYOUT, 32, rng.integers(1, LAYOUT.n_max + 1, 32), rng)
+    base = dist_and_value(policy, rows(LAYOUT, blocks))
+    for _ in range(3):  # also moves padding in between real agents
+        perm = rng.permutation(np.arange(1, LAYOUT.n_max))
+        for a, b in zip(base, dist_and_value(policy, rows(LAYOUT, permute_slots(blocks, perm)))):
+            assert th.allclose(a, b, atol=1e-6)
+
+
+def blocks_with_far_slot(rng: np.random.Generator, batch: int = 16) -> tuple[dict[str, np.ndarray], int]:
+    """Rows with 4 agents where slot 2 is present but outside R_c of the ego."""
+    blocks = random_blocks(LAYOUT, batch, 4, rng)
+    p = blocks["nodes"][..., LAYOUT.state_slice][..., :2].copy()  # [B, N, 2]
+    theta = blocks["nodes"][..., LAYOUT.state_slice][..., 2].copy()
+    p[:, 2] = p[:, 0] + [10.0, 0.0]
+    blocks["nodes"][..., LAYOUT.state_slice][..., :2] = p * blocks["present"][..., None]
+    blocks["poses"], blocks["comm"], blocks["adjacency"] = geometry(p, theta, blocks["present"])
+    assert not blocks["comm"][:, 2].any() and blocks["present"][:, 2].all()
+    return blocks, 2
+
+
+@pytest.mark.parametrize("actor", ["attention", "mlp"])
+def test_actor_ignores_slots_outside_comm(actor: str) -> None:
+    th.manual_seed(0)
+    rng = np.random.default_rng(0)
+    policy = make_policy(actor=actor)
+    blocks, far = blocks_with_far_slot(rng)
+    mean, std, _ = dist_and_value(policy, rows(LAYOUT, blocks))
+    changed = {k: v.copy() for k, v in blocks.items()}
+    changed["nodes"][:, far] = rng.normal(size=changed["nodes"][:, far].shape) * 100
+    changed["poses"][:, far] = rng.normal(size=changed["poses"][:, far].shape) * 100
+    mean2, std2, _ = dist_and_value(policy, rows(LAYOUT, changed))
+    assert th.equal(mean, mean2) and th.equal(std, std2)
+    # ... but a neighbour inside R_c does matter
+    near = int(np.flatnonzero(blocks["comm"][0, 1:])[0]) + 1 if blocks["comm"][0, 1:].any() else None
+    if near is not None:
+        changed["nodes"][0, near] += 1.0
+        assert not th.equal(mean[0], dist_and_value(policy, rows(LAYOUT, changed))[0][0])
+
+
+@pytest.mark.parametrize("actor,critic", VARIANTS)
+def test_padded_slots_change_nothing(actor: str, critic: str) -> None:
+    th.manual_seed(0)
+    rng = np.random.default_rng(0)
+    policy = make_policy(actor=actor, critic=critic)
+    blocks = random_blocks(LAYOUT, 16, 3, rng)  # slots 3, 4 are padding
+    base = dist_and_value(policy, rows(LAYOUT, blocks))
+    garbage = {k: v.astype(np.float32) for k, v in blocks.items()}
+    garbage["nodes"][:, 3] = rng.normal(size=garbage["nodes"][:, 3].shape) * 1e3
+    garbage["nodes"][:, 4] = 1e30
+    garbage["poses"][:, 3:] = -1e30
+    garbage["comm"][:, 3:] = 1.0  # a wrong comm bit for a padded slot is ignored too
+    garbage["adjacency"][:, 3:, :] = 1.0
+    garbage["adjacency"][:, :, 3:] = 1.0
+    for a, b in zip(base, dist_and_value(policy, rows(LAYOUT, garbage))):
+        assert th.isfinite(b).all() and th.equal(a, b)
+
+
+def chain_blocks(rng: np.random.Generator, batch: int = 8) -> dict[str, np.ndarray]:
+    """Rows with 3 agents in a line, 1 m apart: slot 1 is the ego's neighbour, slot 2 only slot 1's."""
+    blocks = random_blocks(LAYOUT, batch, 3, rng)
+    p = np.zeros((batch, LAYOUT.n_max, 2))
+    p[:, :3, 0] = [0.0, 1.0, 2.0]
+    p[:, :3] += rng.uniform(0.0, 2.0, (batch, 1, 2))
+    theta = np.zeros((batch, LAYOUT.n_max))
+    blocks["poses"], blocks["comm"], blocks["adjacency"] = geometry(p, theta, blocks["present"])
+    assert blocks["comm"][:, 1].all() and not blocks["comm"][:, 2].any() and blocks["adjacency"][:, 1, 2].all()
+    return blocks
+
+
+@pytest.mark.parametrize("critic,gat_layers,sees_slot_2", [("gat", 1, False), ("gat", 2, True), ("mlp", 1, True)])
+def test_critic_receptive_field(critic: str, gat_layers: int, sees_slot_2: bool) -> None:
+    """The critic reads its neighbours; one GAT layer stops at R_c, two reach the 2-hop slot."""
+    th.manual_seed(0)
+    rng = np.random.default_rng(0)
+    policy = make_policy(critic=critic, gat_layers=gat_layers)
+    blocks = chain_blocks(rng)
+    value = dist_and_value(policy, rows(LAYOUT, blocks))[2]
+    for slot, changes in ((1, True), (2, sees_slot_2)):
+        changed = {k: v.copy() for k, v in blocks.items()}
+        changed["nodes"][:, slot] += rng.normal(size=changed["nodes"][:, slot].shape)
+        assert th.equal(value, dist_and_value(policy, rows(LAYOUT, changed))[2]) != changes, slot
+
+
+@pytest.mark.parametrize("actor,critic", VARIANTS)
+def test_no_nan_without_neighbours(actor: str, critic: str) -> None:
+    th.manual_seed(0)
+    policy = make_policy(actor=actor, critic=critic)
+    rng = np.random.default_rng(0)
+    alone = random_blocks(LAYOUT, 4, 1, rng)
+    isolated = random_blocks(LAYOUT, 4, 4, rng)
+    isolated["comm"][:, 1:] = False
+    isolated["adjacency"][:] = np.eye(LAYOUT.n_max, dtype=bool) & isolated["present"][:, None]
+    zeros = th.zeros(2, LAYOUT.size)  # not even the ego marked present
+    for obs in (rows(LAYOUT, alone), rows(LAYOUT, isolated), zeros):
+        for t in dist_and_value(policy, obs):
+            assert th.isfinite(t).all()
+
+
+@pytest.mark.parametrize(
+    "actor,critic,extra", [(a, c, {}) for a, c in VARIANTS] + [("attention", "gat", dict(gat_layers=2, local_layers=2))]
+)
+def test_gradients_reach_every_parameter(actor: str, critic: str, extra: dict) -> None:
+    th.manual_seed(0)
+    rng = np.random.default_rng(0)
+    policy = make_policy(actor=actor, critic=critic, **extra)
+    obs = rows(LAYOUT, random_blocks(LAYOUT, 64, rng.integers(2, LAYOUT.n_max + 1, 64), rng))
+    actions = th.as_tensor(rng.uniform(-1, 1, (64, 2)), dtype=th.float32)
+    values, log_prob, entropy = policy.evaluate_actions(obs, actions)
+    (values.pow(2).mean() - log_prob.mean() - entropy.mean()).backward()
+    for name, param in policy.named_parameters():
+        assert param.grad is not None, name
+        assert param.grad.abs().sum() > 0, name
+
+
+# --- SB3 integration ----------------------------------------------------------------------------
+def test_repr_shows_sizes() -> None:
+    text = repr(make_policy())
+    for part in ("actor='attention'", "critic='gat'", "n_max=5", "n_beams=8", "d_model=64", "heads=4", "d_k=16"):
+        assert part in text
+
+
+def test_ortho_init_follows_sb3() -> None:
+    th.manual_seed(0)
+    policy = make_policy()
+    w = policy.pi_features_extractor.net.w_k.weight
+    assert th.allclose(w @ w.T, 2.0 * th.eye(w.shape[0]), atol=1e-4)  # orthogonal, gain sqrt(2)
+    assert policy.action_net.weight.abs().max() < 0.05  # gain 0.01
+    assert policy.pi_features_extractor is not policy.vf_features_extractor
+
+
+@pytest.mark.parametrize("actor,critic", [("attention", "gat"), ("mlp", "mlp")])
+def test_ppo_save_load_round_trip(tmp_path, actor: str, critic: str) -> None:
+    venv = DummyVecEnv([TrackEnv, TrackEnv])
+    kwargs = dict(layout=LAYOUT, actor=actor, critic=critic, d_model=16, n_heads=2, gat_layers=1, net_arch=[32])
+    model = PPO(GraphActorCriticPolicy, venv, n_steps=16, batch_size=16, n_epochs=1, policy_kwargs=kwargs, seed=0)
+    model.learn(32)
+    model.save(tmp_path / "model.zip")
+    loaded = PPO.load(tmp_path / "model.zip")  # no custom_objects
+    obs = rows(LAYOUT, random_blocks(LAYOUT, 8, [1, 2, 3, 4, 5, 5, 2, 1], np.random.default_rng(0))).numpy()
+    a1, _ = model.predict(obs, deterministic=True)
+    a2, _ = loaded.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(a1, a2)
+    assert loaded.policy.layout == LAYOUT and loaded.policy.actor_kind == actor and loaded.policy.critic_kind == critic
+    # the policy alone, through SB3's BasePolicy.save / load
+    model.policy.save(tmp_path / "policy.pt")
+    policy = GraphActorCriticPolicy.load(tmp_path / "policy.pt")
+    np.testing.assert_array_equal(policy.predict(obs, deterministic=True)[0], a1)
+    obs_t = th.as_tensor(obs)
+    assert th.equal(policy.predict_values(obs_t), model.policy.predict_values(obs_t))
+
+
+def test_bad_policy_kwargs_say_what_is_allowed() -> None:
+    obs_space, act_space = spaces_for(LAYOUT)
+    with pytest.raises(ValueError, match="did you mean 'attention'"):
+        make_policy(actor="atention")
+    with pytest.raises(ValueError, match=r"critic='gcn' is not one of \['gat', 'mlp'\]"):
+        make_policy(critic="gcn")
+    with pytest.raises(ValueError, match="share_features_extractor=False"):
+        make_policy(share_features_extractor=True)
+    with pytest.raises(TypeError, match="builds its own extractors"):
+        make_policy(features_extractor_class=GraphFeaturesExtractor)
+    with pytest.raises(ValueError, match="n_heads must divide d_model"):
+        make_policy(d_model=30, n_heads=4)
+    with pytest.raises(ValueError, match="rows of size"):
+        GraphActorCriticPolicy(obs_space, act_space, lambda _: 3e-4, layout=ObsLayout(6, 8))
+    with pytest.raises(ValueError, match="contradicts"):
+        GraphActorCriticPolicy(obs_space, act_space, lambda _: 3e-4, layout=LAYOUT, n_beams=36)
+    with pytest.raises(ValueError, match="matches no ObsLayout"):
+        GraphActorCriticPolicy(obs_space, act_space, lambda _: 3e-4, n_beams=36)
+    with pytest.raises(TypeError, match="flat 1-D Box"):
+        GraphFeaturesExtractor(gym.spaces.Discrete(3))
+
+
+def test_extractors_standalone_and_with_sac() -> None:
+    obs_space, _ = spaces_for(LAYOUT)
+    obs = rows(LAYOUT, random_blocks(LAYOUT, 4, 3, np.random.default_rng(0)))
+    assert GraphFeaturesExtractor(obs_space, n_beams=8)(obs).shape == (4, 128)
+    assert GraphCriticExtractor(obs_space, n_beams=8, gat_layers=1)(obs).shape == (4, 64)
+    kwargs = dict(features_extractor_class=GraphFeaturesExtractor, features_extractor_kwargs=dict(n_beams=8, d_model=16))
+    model = SAC("MlpPolicy", TrackEnv(), learning_starts=16, batch_size=16, policy_kwargs=kwargs)
+    model.learn(48)
+    assert isinstance(model.actor.features_extractor, GraphFeaturesExtractor)
+
+
+def test_ppo_learns_tracking_task() -> None:
+    """A few thousand steps on the toy task: the deterministic action error drops clearly."""
+    th.manual_seed(0)
+    venv = DummyVecEnv([TrackEnv for _ in range(4)])
+    for k, env in enumerate(venv.envs):
+        env.unwrapped.rng = np.random.default_rng(k)
+    model = PPO(
+        GraphActorCriticPolicy,
+        venv,
+        n_steps=128,
+        batch_size=128,
+        n_epochs=5,
+        learning_rate=1e-3,
+        policy_kwargs=dict(layout=LAYOUT, d_model=32, net_arch=[64]),
+        seed=0,
+    )
+    before = tracking_error(model, np.random.default_rng(123))
+    model.learn(4096)
+    after = tracking_error(model, np.random.default_rng(123))
+    assert after < 0.6 * before, (before, after)
+
+
+class RolloutRewards(BaseCallback):
+    """Mean reward of every PPO rollout."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.means: list[float] = []
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        self.means.append(float(self.model.rollout_buffer.rewards.mean()))
+
+
+def test_ppo_learns_on_coop_nav() -> None:
+    """PPO with the graph policy on the project env (SuperSuit, one row per robot): the mean
+    step reward of the rollouts rises within ~12k agent-steps."""
+    coop_nav = pytest.importorskip("envs.coop_nav_v0")
+    vec_env = pytest.importorskip("gbsrl_sb3.vec_env")
+    th.manual_seed(0)
+
+    def make() -> Any:
+        return coop_nav.parallel_env(scenario="random", n_agents=3)
+
+    venv = vec_env.make_vec_env(make, n_worlds=2, seed=0)
+    model = PPO(
+        GraphActorCriticPolicy,
+        venv,
+        n_steps=256,
+        batch_size=256,
+        n_epochs=5,
+        policy_kwargs=dict(layout=make().layout),
+        seed=0,
+    )
+    callback = RolloutRewards()
+    model.learn(12 * 1024, callback=callback)
+    first, last = callback.means[0], np.mean(callback.means[-2:])
+    assert last > first + 0.05, callback.means
