@@ -1,0 +1,624 @@
+r"""LiDAR-based CBLF safety screen (paper sec. IV-B, eq. 7-9): pure, batched numpy.
+
+The screen maps the policy's nominal action :math:`u_t = (v_t, \omega_t)` to a verified
+action :math:`u_t^*`. Everything works in the robot's current frame: the robot (and the
+LiDAR) at the origin, heading +x, beams at the angles ``phi`` of the scan, right to left.
+
+Prediction, eq. (7)
+    :func:`predict_arc`: the pose after ``tau`` seconds of constant (v, w), on the arc for
+    ``|w| >= epsilon`` and on the straight line otherwise. The screen checks the predicted
+    centre after every step ``tau_k = k dt``, ``k = 1 .. n``, of the horizon ``Delta T = n dt``
+    (the *checkpoints*), not only at the horizon.
+
+Known free space (the "wedge model")
+    Between two neighbouring beams ``phi_j < phi_{j+1}`` (gap ``Delta_j``) the free space is
+    taken to be the circular sector of radius
+
+    .. math:: m_j = \max\big(\min(d_j, d_{j+1}) \cos(\Delta_j / 2),\ r_{robot}\big)
+
+    with ``d_j`` the range of beam j. A straight edge that crosses both beams comes no nearer than
+    ``min(d) cos(Delta/2)`` inside the wedge (equal when it is perpendicular to the wedge's
+    bisector: a wall straight ahead between two beams is seen exactly), and so does an edge
+    that ends between them (a box corner, the end of a wall) - which is why this, and not the
+    segment between the two hits, is the model. The ``r_robot`` floor says that the robot's
+    own footprint is free. An obstacle that pokes between two beams nearer than that (thinner
+    than the beam spacing at its range, or a sharp corner pointing at the robot)
+    is what no sampled scan can exclude: the margins below absorb small ones. A 360-degree scan
+    (``fov = 2 pi``) also has the wedge from its last beam round to its first; otherwise the
+    directions outside ``[phi_0, phi_last]`` form the *blind cone*.
+
+Safety value, eq. (8)
+    :func:`safety_value`. At checkpoint k the robot claims a disk of radius
+
+    .. math:: \rho_k = r_{robot} + |v| \Delta t + [k = 1]\, v_{obs} \Delta t, \qquad
+              \rho_n \leftarrow \max(\rho_n, r_{safe})
+
+    ``|v| dt`` covers the footprint between two checkpoints (the centre is never farther than one
+    step's arc length from the next checkpoint), so the checkpoint disks contain the whole swept
+    footprint: a safe end disk beyond a thin obstacle is not safe. ``v_obs dt``
+    (``obstacle_speed``) keeps two screened robots from stepping into the same gap. The horizon
+    disk is the paper's safety disk ``C(s_{t+n}, r_safe)``. For a disk of centre ``c`` (bearing
+    ``alpha``) and radius ``rho``:
+
+    * ``d_outer(phi)`` is the far root of the ray-circle intersection,
+      ``t(phi) = c.u + sqrt(rho^2 - |c|^2 + (c.u)^2)`` with ``u = (cos phi, sin phi)``: the
+      farthest point of the disk on the beam, conservative against the near root. ``t`` is
+      largest towards ``c`` and decreases away from it, so the farthest point of the disk inside
+      a wedge lies on the wedge's ray nearest ``alpha``: ``|c| + rho`` in the wedge that holds
+      ``alpha``, ``max(t(phi_j), t(phi_{j+1}))`` in the others. This is how the beams adjacent to
+      the sector enter: a disk lying *between* two beams, met by neither, is checked against
+      both through its far extent ``|c| + rho``.
+    * ``Phi_sector`` is the set of beams whose ray meets the disk (angular half-width
+      ``asin(rho / |c|)`` around ``alpha``), plus the two bounding the wedge that holds
+      ``alpha``. When ``|c| <= rho`` the disk contains the robot and every beam meets it; no
+      special case is needed.
+    * per beam, the free radius is the smaller ``m`` of the wedges beside it,
+      ``M_i = min(m_{i-1}, m_i)``, so that
+      ``min_j (m_j - max(t_j, t_{j+1})) = min_i (M_i - t_i)``: eq. (8) with ``d_LiDAR(phi_i)``
+      replaced by its conservative ``M_i``.
+
+    .. math:: h = \min_k \min\Big(R_{max} - (|c_k| + \rho_k),\ \min_{\phi_i \in \Phi_{sector}}
+              (M_i - t_k(\phi_i)),\ m_{j^*} - (|c_k| + \rho_k)\Big)
+
+    ``h`` is in metres and always finite (a ray that misses counts as ``+1e9``). ``h >= 0`` means
+    that the swept footprint and the horizon disk lie in the known free space wherever the
+    LiDAR sees. With ``v = 0`` every checkpoint is the origin: ``h >= 0`` exactly when the scan
+    is clear by ``r_safe`` over the field of view.
+
+Blind cone
+    The parts of the disks in the blind cone cannot be observed, and the paper's "every part of
+    the sector inside the field of view" would reject every slow action (its disks contain the
+    robot, hence all directions). Only the executed first step matters there (every later one
+    is screened again, on a scan that sees where the robot turned): its footprint
+    ``(c_1, r_robot)`` may reach into the cone no farther than the current footprint plus the
+    rear swing of a forward step, ``r_robot (1 / cos(|w| dt / 2) - 1)`` (1.1 mm at 2.84 rad/s
+    and 0.1 s). This rejects backward motion and, for LiDARs narrower than 180 degrees, forward
+    motion whose front sweeps into unseen space. For a LiDAR that covers the front half-plane,
+    a robot that cannot reverse and ``|w| dt / 2 <= pi / 3`` the condition always holds and is
+    skipped. A violation enters ``h`` as its (negative) depth; a satisfied condition does not
+    enter (its slack is no clearance). A numerical slack of ``1e-9`` m on ``r_robot`` keeps
+    ``v = 0`` from being rejected by rounding.
+
+Screening, eq. (9)
+    :func:`screen`. The nominal action is first saturated to the actuator box; if its ``h >= 0``
+    it is returned unchanged (bitwise, when it was inside the box). Otherwise the candidates are
+    ``v in {f v_t : f in v_factors}`` (default ``{v_t, 0.8 v_t}``) times the beam-aligned set
+    ``Omega_align``: on an arc the chord over the horizon points along ``w Delta T / 2``, so
+    ``w = 2 phi / Delta T`` aligns the predicted displacement with beam ``phi`` (clipped to
+    ``[w_min, w_max]``, duplicates dropped). The feasible candidate nearest to ``u_t`` in
+    normalised units (``dv / (v_max - v_min)``, ``dw / (w_max - w_min)``) wins. For a fixed v that
+    is the search expanding outward from the beam nearest the nominal direction
+    ``w_t Delta T / 2``; exact ties go to the earlier v factor, then to the beam on the right.
+
+    Fallback: when no candidate is feasible the robot stops and turns in place as asked,
+    ``u* = (clip(0, v_min, v_max), w_t)`` (w saturated). A disk robot turning in place keeps
+    its footprint, so it cannot run into a static obstacle whatever the scan says, and the
+    policy keeps control of the turn, which is how it gets out. The fallback is explicit, not
+    chosen through ``h``; its reported ``h`` is computed honestly and is negative when even
+    stopping cannot be verified (an obstacle already inside ``r_safe``).
+
+Guarantee and its limits: the executed step keeps the footprint off every static obstacle that
+respects the wedge model and off every other screened robot moving no faster than
+``obstacle_speed``; beyond that the screen is as good as the scan. Only the first step of each
+verified plan is executed; the screen runs again on the next scan.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+import numpy as np
+
+_TOL = 1e-9
+"""Numerical slack in metres added to the footprint where it is the known free radius."""
+_MISS = -1e9
+"""Far extent of a ray that misses a disk: finite, so that no inf / NaN appears."""
+_TWO_PI = 2.0 * np.pi
+
+
+def _fail(name: str, msg: str) -> None:
+    raise ValueError(f"CBLFConfig.{name}: {msg}")
+
+
+def _real(name: str, value: Any) -> float:
+    """A finite real number, or a ValueError naming the field."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not np.isfinite(value):
+        _fail(name, f"must be a finite number, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class _Beams:
+    """Beam geometry derived from a config (internal)."""
+
+    phi: np.ndarray  # [n_b] beam angles, ascending
+    cos_half_gap: np.ndarray  # [W] cos(Delta_j / 2) of every wedge
+    wraps: bool  # a wedge joins the last beam to the first (360-degree scan)
+    uv: np.ndarray  # [2, n_b] unit vectors of the beams
+    uv_edge: np.ndarray  # [2, 2] unit vectors of the first and last beams (edges of the blind cone)
+    steps: np.ndarray  # [n] checkpoint steps 1 .. n
+    cone_vacuous: bool  # the blind-cone condition holds for every admissible action (no need to check it)
+    f_cand: np.ndarray  # [F A] v factor of every candidate, factor-major
+    w_cand: np.ndarray  # [F A] w of every candidate: Omega_align (eq. 9) for every factor
+
+
+@dataclass(frozen=True)
+class CBLFConfig:
+    """Settings of the CBLF screen (paper sec. IV-B). See the module docstring for the geometry.
+
+    Beam angles come either from ``n_beams`` and ``fov`` (ir-sim's layout
+    ``linspace(-fov/2, +fov/2, n_beams)``, robot's right to left) or from ``beam_angles``.
+    """
+
+    r_safe: float = 0.2
+    """Radius of the safety disk C(s_{t+n}, r_safe) of eq. (8) around the predicted centre, metres; >= robot_radius."""
+    robot_radius: float = 0.105
+    """Radius of the robot's disk footprint in metres (Turtlebot3 Burger: 0.105)."""
+    horizon_steps: int = 10
+    """Number n of env steps in the prediction horizon Delta T = n dt of eq. (7)."""
+    dt: float = 0.1
+    """Env time step in seconds (one checkpoint per step)."""
+    n_beams: int | None = None
+    """Number of LiDAR beams (default 36); with ``beam_angles`` it must match their count or be None."""
+    fov: float | None = None
+    """Field of view in radians, up to 2 pi (default pi). With ``beam_angles`` it defaults to their
+    span; 2 pi makes the last and first beams neighbours (a 360-degree scan)."""
+    beam_angles: tuple[float, ...] | None = None
+    """Explicit beam angles in radians in the robot frame, strictly increasing, spanning at most 2 pi."""
+    r_max: float = 3.5
+    """Maximum LiDAR range R_max in metres; a beam that hits nothing reads r_max."""
+    v_min: float = 0.0
+    """Lowest linear velocity in m/s."""
+    v_max: float = 0.22
+    """Highest linear velocity in m/s."""
+    w_min: float = -2.84
+    """Lowest angular velocity in rad/s."""
+    w_max: float = 2.84
+    """Highest angular velocity in rad/s."""
+    v_factors: tuple[float, ...] = (1.0, 0.8)
+    """Candidate linear velocities as fractions of v_t, eq. (9): {v_t, 0.8 v_t}."""
+    epsilon: float = 0.01
+    """|w| below which eq. (7) uses the straight-line branch, rad/s."""
+    obstacle_speed: float = 0.0
+    """Fastest speed of any obstacle in m/s (other robots count); the first checkpoint grows by
+    obstacle_speed * dt. 0 for a static world; :meth:`from_specs` uses the robot's v_max."""
+    _beams: _Beams = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__  # frozen dataclass: normalise fields in place
+        for name in ("r_safe", "robot_radius", "dt", "r_max", "v_min", "v_max", "w_min", "w_max", "epsilon", "obstacle_speed"):
+            set_(self, name, _real(name, getattr(self, name)))
+        if self.robot_radius <= 0:
+            _fail("robot_radius", f"must be > 0, got {self.robot_radius}")
+        if self.r_safe < self.robot_radius:
+            msg = f"must be >= robot_radius ({self.robot_radius}), got {self.r_safe}: the safety disk must contain the robot"
+            _fail("r_safe", msg)
+        n = self.horizon_steps
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            _fail("horizon_steps", f"must be an integer >= 1, got {n!r}")
+        set_(self, "horizon_steps", int(n))
+        if self.dt <= 0:
+            _fail("dt", f"must be > 0 seconds, got {self.dt}")
+        if self.r_max <= 0:
+            _fail("r_max", f"must be > 0 metres, got {self.r_max}")
+        if not self.v_min < self.v_max:
+            _fail("v_min", f"need v_min < v_max, got v_min={self.v_min}, v_max={self.v_max}")
+        if not self.w_min < self.w_max:
+            _fail("w_min", f"need w_min < w_max, got w_min={self.w_min}, w_max={self.w_max}")
+        if self.epsilon <= 0:
+            _fail("epsilon", f"must be > 0, got {self.epsilon}")
+        if self.obstacle_speed < 0:
+            _fail("obstacle_speed", f"must be >= 0 m/s, got {self.obstacle_speed}")
+        try:
+            factors = tuple(_real("v_factors", f) for f in self.v_factors)
+        except TypeError:
+            _fail("v_factors", f"must be a sequence of numbers, got {self.v_factors!r}")
+        if not factors or min(factors) < 0:
+            _fail("v_factors", f"must be a non-empty sequence of numbers >= 0, got {self.v_factors!r}")
+        set_(self, "v_factors", factors)
+        self._set_beams()
+        if not self.v_min <= 0.0 <= self.v_max:
+            warnings.warn(
+                f"CBLFConfig: v range [{self.v_min}, {self.v_max}] excludes 0, so the fallback cannot stop the robot "
+                "and is not guaranteed safe"
+            )
+
+    def _set_beams(self) -> None:
+        set_ = object.__setattr__
+        if self.beam_angles is None:
+            n = 36 if self.n_beams is None else self.n_beams
+            if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+                _fail("n_beams", f"must be an integer >= 1, got {n!r}")
+            fov = np.pi if self.fov is None else _real("fov", self.fov)
+            if not 0 < fov <= _TWO_PI + 1e-9:
+                _fail("fov", f"must be in (0, 2 pi] radians, got {fov}")
+            phi = np.zeros(1) if n == 1 else np.linspace(-fov / 2, fov / 2, int(n))
+        else:
+            try:
+                phi = np.asarray(self.beam_angles, dtype=np.float64)
+            except (TypeError, ValueError):
+                _fail("beam_angles", f"must be a sequence of angles in radians, got {self.beam_angles!r}")
+            if phi.ndim != 1 or phi.size < 1 or not np.all(np.isfinite(phi)):
+                _fail("beam_angles", f"must be a non-empty 1-D sequence of finite angles, got {self.beam_angles!r}")
+            if np.any(np.diff(phi) <= 0):
+                _fail("beam_angles", "must be strictly increasing (robot's right to left)")
+            span = float(phi[-1] - phi[0])
+            if span > _TWO_PI + 1e-9:
+                _fail("beam_angles", f"must span at most 2 pi, they span {span:.6g} rad")
+            if self.n_beams is not None and self.n_beams != phi.size:
+                _fail("n_beams", f"is {self.n_beams} but beam_angles has {phi.size} angles; give one of them")
+            fov = span if self.fov is None else _real("fov", self.fov)
+            if not span - 1e-9 <= fov <= _TWO_PI + 1e-9:
+                _fail("fov", f"must lie in [span of beam_angles = {span:.6g}, 2 pi], got {fov}")
+            n = phi.size
+        set_(self, "n_beams", int(n))
+        set_(self, "fov", float(fov))
+        set_(self, "beam_angles", tuple(float(p) for p in phi))
+        wraps = bool(fov >= _TWO_PI - 1e-9)
+        gaps = np.diff(phi)  # [n_b - 1]
+        if n == 1:
+            gaps = np.array([_TWO_PI if wraps else 0.0])  # one wedge: the beam itself (or the whole turn)
+        elif wraps:
+            gaps = np.append(gaps, max(_TWO_PI - (phi[-1] - phi[0]), 0.0))
+        w_align = np.unique(np.clip(2.0 * phi / self.horizon, self.w_min, self.w_max))  # [A] eq. (9), ascending
+        uv = np.stack([np.cos(phi), np.sin(phi)])  # [2, n_b]
+        steps = np.arange(1, self.horizon_steps + 1)
+        # a LiDAR over the front half-plane sees every forward step except its rear swing, which
+        # _blind_cone admits (chord bearings below pi / 3): nothing to check unless v can be < 0
+        turn = max(abs(self.w_min), abs(self.w_max)) * self.dt / 2
+        vacuous = wraps or (phi[-1] - phi[0] >= np.pi - 1e-9 and self.v_min >= 0.0 and turn <= np.pi / 3)
+        f_cand = np.repeat(self.v_factors, w_align.size)  # [F A]
+        w_cand = np.tile(w_align, len(self.v_factors))  # [F A]
+        beams = _Beams(phi, np.cos(gaps / 2), wraps, uv, uv[:, [0, -1]], steps, vacuous, f_cand, w_cand)
+        set_(self, "_beams", beams)
+
+    @classmethod
+    def from_specs(cls, robot: Any, lidar: Any, dt: float, **overrides: Any) -> CBLFConfig:
+        """Build the config from the env's specs.
+
+        :param robot: an :class:`envs.spec.RobotSpec` (radius and actuator limits)
+        :param lidar: an :class:`envs.spec.LidarSpec` (beams, field of view, R_max)
+        :param dt: the env's time step in seconds
+        :param overrides: any other field (``r_safe``, ``horizon_steps``, ...); ``obstacle_speed``
+            defaults to ``robot.v_max`` (a world of identical screened robots)
+        :return: the config
+        """
+        kwargs = dict(
+            robot_radius=robot.radius, v_min=robot.v_min, v_max=robot.v_max, w_min=robot.w_min, w_max=robot.w_max,
+            n_beams=lidar.n_beams, fov=lidar.fov, r_max=lidar.r_max, dt=dt, obstacle_speed=robot.v_max,
+        )
+        kwargs.update(overrides)
+        return cls(**kwargs)
+
+    @property
+    def horizon(self) -> float:
+        """Prediction horizon Delta T = n dt of eq. (7), seconds."""
+        return self.horizon_steps * self.dt
+
+    @property
+    def angles(self) -> np.ndarray:
+        """Beam angles in the robot frame, right to left, ``[n_beams]`` (a copy)."""
+        return self._beams.phi.copy()
+
+    def __repr__(self) -> str:
+        b = self._beams
+        beams = f"{self.n_beams} beams over {np.degrees(self.fov):.1f} deg" + (" (360)" if b.wraps else "")
+        return (
+            f"CBLFConfig(r_safe={self.r_safe:g}, robot_radius={self.robot_radius:g}, "
+            f"horizon={self.horizon_steps}x{self.dt:g}s, {beams}, r_max={self.r_max:g}, "
+            f"v=[{self.v_min:g}, {self.v_max:g}], w=[{self.w_min:g}, {self.w_max:g}], "
+            f"v_factors={self.v_factors}, epsilon={self.epsilon:g}, obstacle_speed={self.obstacle_speed:g})"
+        )
+
+
+# --- eq. (7) ------------------------------------------------------------------------------
+def predict_arc(x: Any, y: Any, theta: Any, v: Any, w: Any, horizon: Any, epsilon: float = 0.01) -> tuple:
+    r"""Pose after ``horizon`` seconds of constant (v, w), eq. (7).
+
+    For ``|w| >= epsilon`` the arc
+    :math:`x' = x + \frac{v}{w}(\sin(\theta + w \Delta T) - \sin\theta)`,
+    :math:`y' = y - \frac{v}{w}(\cos(\theta + w \Delta T) - \cos\theta)`,
+    :math:`\theta' = \theta + w \Delta T`; otherwise the straight line
+    :math:`(x + v \Delta T \cos\theta,\ y + v \Delta T \sin\theta,\ \theta)` (the paper keeps theta
+    in this branch). The arc is evaluated in its chord form ``L = v dT sinc(w dT / 2)`` along
+    ``theta + w dT / 2``, which equals eq. (7) without its cancellation for small w.
+
+    :param x: positions ``[...]`` (all arguments broadcast together)
+    :param y: positions ``[...]``
+    :param theta: headings ``[...]``, radians
+    :param v: linear velocities ``[...]``
+    :param w: angular velocities ``[...]``
+    :param horizon: Delta T in seconds ``[...]`` (scalar or array)
+    :param epsilon: threshold of the straight-line branch
+    :return: ``(x', y', theta')``, each of the broadcast shape
+    """
+    w = np.asarray(w, dtype=np.float64)
+    half = np.where(np.abs(w) >= epsilon, 0.5 * w * horizon, 0.0)  # [...] half the heading change
+    chord = np.asarray(v, dtype=np.float64) * horizon * np.sinc(half / np.pi)  # [...] np.sinc(x) = sin(pi x) / (pi x)
+    heading = np.asarray(theta, dtype=np.float64) + half  # [...] chord direction
+    return x + chord * np.cos(heading), y + chord * np.sin(heading), theta + 2.0 * half
+
+
+# --- eq. (8) ------------------------------------------------------------------------------
+def _check_scan(ranges: Any, config: CBLFConfig) -> np.ndarray:
+    """Ranges as ``[B, n_b]`` float64 in [0, r_max]; NaN reads as 0 (unknown = blocked)."""
+    r = np.asarray(ranges, dtype=np.float64)
+    if r.ndim != 2 or r.shape[1] != config.n_beams:
+        shape = r.shape if r.ndim else "a scalar"
+        raise ValueError(
+            f"scan of shape {shape} does not match the config: expected [rows, {config.n_beams}] ranges in metres "
+            f"(CBLFConfig.n_beams / beam_angles)"
+        )
+    return np.fmin(np.fmax(r, 0.0), config.r_max)  # fmax / fmin drop NaN: NaN -> 0
+
+
+class _Free(NamedTuple):
+    """Known free space of a batch of scans (wedge model)."""
+
+    wedge: np.ndarray
+    """``[B, W]`` free radius m_j of every wedge."""
+    beam: np.ndarray
+    """``[B, n_b]`` the smaller free radius of the (one or two) wedges beside every beam."""
+
+
+def _free_space(r: np.ndarray, config: CBLFConfig) -> _Free:
+    """Free radii of the wedges of scans ``r`` ``[B, n_b]`` (module docstring, wedge model)."""
+    b = config._beams
+    if r.shape[1] == 1:
+        near = r  # [B, 1]
+    else:
+        near = np.minimum(r[:, :-1], r[:, 1:])  # [B, n_b - 1]
+        if b.wraps:
+            near = np.concatenate([near, np.minimum(r[:, -1:], r[:, :1])], axis=1)  # [B, n_b]
+    m = np.maximum(near * b.cos_half_gap, config.robot_radius + _TOL)  # [B, W]
+    if r.shape[1] == 1:
+        return _Free(m, m)
+    left = np.concatenate([m[:, -1:] if b.wraps else m[:, :1], m[:, : r.shape[1] - 1]], axis=1)  # [B, n_b] wedge on the right
+    right = m[:, : r.shape[1]] if b.wraps else np.concatenate([m, m[:, -1:]], axis=1)  # [B, n_b] wedge on the left
+    return _Free(m, np.minimum(left, right))
+
+
+def _take(free: _Free, rows: np.ndarray) -> _Free:
+    """The rows ``rows`` of a batch of free spaces."""
+    return _Free(free.wedge[rows], free.beam[rows])
+
+
+def _far_extent(cu: np.ndarray, rho2_minus_d2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Far root t of the ray-circle intersection and where the ray misses the disk (or meets it
+    only behind the robot). Works in place on ``cu`` (a fresh array).
+
+    :param cu: ``[..., k]`` projection c.u of the centre on the rays
+    :param rho2_minus_d2: ``[..., 1]`` rho^2 - |c|^2
+    :return: ``(t, miss)``, each ``[..., k]``
+    """
+    disc = cu * cu  # [..., k]
+    disc += rho2_minus_d2
+    miss = disc < 0.0  # [..., k]
+    np.maximum(disc, 0.0, out=disc)
+    np.sqrt(disc, out=disc)
+    disc += cu  # [..., k] t, the far root
+    miss |= disc < 0.0
+    return disc, miss
+
+
+def _h_disks(free: _Free, cx: np.ndarray, cy: np.ndarray, rho: np.ndarray, config: CBLFConfig) -> np.ndarray:
+    """Eq. (8) for disks (c, rho) over the field of view, against the scans of their rows.
+
+    :param free: free space of B scans
+    :param cx: ``[B, M]`` disk centres in the robot frame
+    :param cy: ``[B, M]``
+    :param rho: ``[B, M]`` disk radii
+    :return: ``[B, M]`` h in metres
+    """
+    b = config._beams
+    bsz, n_d = cx.shape
+    d2 = cx * cx + cy * cy  # [B, M]
+    far = np.sqrt(d2) + rho  # [B, M] farthest point of the disk from the robot
+    cu = (np.stack((cx, cy), axis=-1).reshape(-1, 2) @ b.uv).reshape(bsz, n_d, -1)  # [B, M, n_b] c.u of every beam
+    t, miss = _far_extent(cu, (rho * rho - d2)[..., None])  # [B, M, n_b] d_outer along every beam
+    # min over wedges of m_j - max(t_j, t_j+1) = min over beams of (smaller m beside the beam) - t
+    val = np.subtract(free.beam[:, None, :], t, out=t)  # [B, M, n_b]
+    np.copyto(val, -_MISS, where=miss)
+    h = val.min(axis=-1)  # [B, M]
+    # the wedge holding the bearing alpha of c holds the disk's farthest point, |c| + rho
+    alpha = np.arctan2(cy, cx)  # [B, M]
+    alpha -= b.phi[0]
+    np.mod(alpha, _TWO_PI, out=alpha)
+    alpha += b.phi[0]  # [B, M] in [phi_0, phi_0 + 2 pi)
+    j = np.searchsorted(b.phi, alpha, side="right") - 1  # [B, M] in [0, n_b - 1]
+    n_w = free.wedge.shape[1]
+    term = free.wedge[np.arange(bsz)[:, None], np.minimum(j, n_w - 1)] - far  # [B, M]
+    if not b.wraps:
+        np.copyto(term, -_MISS, where=j == b.phi.size - 1)  # alpha in the blind cone: no wedge holds it
+    np.minimum(h, term, out=h)
+    return np.minimum(h, config.r_max - far, out=h)  # [B, M] with eq. (8)'s first term
+
+
+def _blind_cone(cx: np.ndarray, cy: np.ndarray, w: np.ndarray, config: CBLFConfig) -> np.ndarray:
+    """Blind-cone condition for footprints after one step: the footprint (c, r_robot) may reach
+    into the blind cone no farther than the current footprint plus the rear swing of the step.
+
+    :param cx: ``[B, M]`` footprint centres after one step, robot frame
+    :param cy: ``[B, M]``
+    :param w: ``[B, M]`` angular velocities of the step
+    :return: ``[B, M]`` the (negative) violation in metres, ``1e9`` where the condition holds
+    """
+    b, rr = config._beams, config.robot_radius
+    d2 = cx * cx + cy * cy  # [B, M]
+    cu = np.stack((cx, cy), axis=-1) @ b.uv_edge  # [B, M, 2] c.u of the first and last beams
+    t, miss = _far_extent(cu, (rr * rr - d2)[..., None])  # [B, M, 2]
+    np.copyto(t, _MISS, where=miss)
+    d_cone = t.max(axis=-1)  # [B, M] far extent of the footprint beyond the edge beams
+    alpha = np.arctan2(cy, cx)  # [B, M]
+    alpha -= b.phi[0]
+    np.mod(alpha, _TWO_PI, out=alpha)
+    np.copyto(d_cone, np.sqrt(d2) + rr, where=alpha > b.phi[-1] - b.phi[0])  # centre in the cone
+    half_turn = np.minimum(np.abs(w) * (0.5 * config.dt), np.pi / 3)  # [B, M]
+    slack = rr * (1.0 / np.cos(half_turn))  # [B, M] r_robot + the largest rear swing of a forward step
+    slack += _TOL
+    slack -= d_cone  # no clearance (0 for v = 0): it enters h only when violated
+    np.copyto(slack, -_MISS, where=slack >= 0.0)
+    return slack
+
+
+def _checkpoints(v: np.ndarray, w: np.ndarray, config: CBLFConfig, k: np.ndarray) -> tuple:
+    """Checkpoint disks of actions: centres after k dt (eq. 7, from the robot's frame), radii rho_k.
+
+    :param v: ``[B, M]`` linear velocities
+    :param w: ``[B, M]`` angular velocities
+    :param k: ``[K]`` the steps to check, ascending, in ``1 .. n``
+    :return: ``(cx, cy, rho)``, each ``[B, M, K]``
+    """
+    n, dt = config.horizon_steps, config.dt
+    tau = k * dt  # [K]
+    half = np.where(np.abs(w) >= config.epsilon, 0.5 * w, 0.0)[..., None] * tau  # [B, M, K] eq. (7) branches
+    sin, cos = np.sin(half), np.cos(half)
+    chord = np.divide(sin, half, out=np.ones_like(half), where=half != 0.0)  # [B, M, K] sinc
+    chord *= v[..., None] * tau  # [B, M, K] chord length along the heading half
+    rho = (config.robot_radius + np.abs(v) * dt)[..., None] + config.obstacle_speed * dt * (k == 1)  # [B, M, K] sweep
+    if k[-1] == n:
+        np.maximum(rho[..., -1], config.r_safe, out=rho[..., -1])  # horizon disk C(s_{t+n}, r_safe)
+    return chord * cos, chord * sin, rho
+
+
+def _h_actions(free: _Free, v: np.ndarray, w: np.ndarray, config: CBLFConfig, steps: np.ndarray | None = None) -> np.ndarray:
+    """h of actions ``[B, M]`` against the free space of their rows: min over the checkpoints
+    ``steps`` (default all), with the blind-cone condition at the first one when it is among them."""
+    bsz, n_act = v.shape
+    steps = config._beams.steps if steps is None else steps  # [K]
+    cx, cy, rho = _checkpoints(v, w, config, steps)  # [B, M, K]
+    h = _h_disks(free, cx.reshape(bsz, -1), cy.reshape(bsz, -1), rho.reshape(bsz, -1), config)  # [B, M K]
+    h = h.reshape(bsz, n_act, -1).min(axis=-1)  # [B, M]
+    if steps[0] == 1 and not config._beams.cone_vacuous:
+        np.minimum(h, _blind_cone(cx[..., 0], cy[..., 0], w, config), out=h)
+    return h
+
+
+def _as_rows(ranges: Any, v: Any, w: Any, config: CBLFConfig) -> tuple:
+    """Scan ``[B, n_b]`` and actions ``[B, ...]``; a single scan ``[n_b]`` with actions ``[...]``."""
+    r = np.asarray(ranges, dtype=np.float64)
+    single = r.ndim == 1
+    if single:
+        r = r[None]
+    v = np.asarray(v, dtype=np.float64)
+    w = np.asarray(w, dtype=np.float64)
+    if single:
+        v, w = v[None], w[None]
+    if v.shape != w.shape or v.ndim < 1 or v.shape[0] != r.shape[0]:
+        raise ValueError(
+            f"actions v {v.shape} and w {w.shape} must have the same shape, starting with the scan's rows "
+            f"({r.shape[0]}); the scan has shape {r.shape}"
+        )
+    return _check_scan(r, config), v, w, single
+
+
+def safety_value(ranges: Any, v: Any, w: Any, config: CBLFConfig) -> np.ndarray:
+    """The CBLF safety value h of eq. (8), over the whole horizon (see the module docstring).
+
+    :param ranges: ``[B, n_beams]`` LiDAR ranges in metres (one scan ``[n_beams]`` is accepted)
+    :param v: ``[B]`` or ``[B, M]`` linear velocities (M actions per row), not saturated here
+    :param w: same shape as v, angular velocities
+    :param config: the screen's settings
+    :return: h in metres, same shape as v; the action is verified safe iff h >= 0
+    """
+    r, v, w, single = _as_rows(ranges, v, w, config)
+    shape = v.shape
+    h = _h_actions(_free_space(r, config), v.reshape(shape[0], -1), w.reshape(shape[0], -1), config).reshape(shape)
+    return h[0] if single else h
+
+
+# --- eq. (9) ------------------------------------------------------------------------------
+def candidates(v: Any, w: Any, config: CBLFConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The candidate set U_cand of eq. (9) for saturated nominal actions.
+
+    :param v: ``[B]`` nominal linear velocities (inside the limits)
+    :param w: ``[B]`` nominal angular velocities (unused: Omega_align does not depend on it)
+    :param config: the screen's settings
+    :return: ``(v_c, w_c)``, each ``[B, F * A]``: factor-major, beams right to left
+    """
+    b = config._beams
+    v_c = np.clip(np.asarray(v, dtype=np.float64)[:, None] * b.f_cand, config.v_min, config.v_max)  # [B, F A]
+    return v_c, np.broadcast_to(b.w_cand, v_c.shape)
+
+
+def _h_staged(free: _Free, v: np.ndarray, w: np.ndarray, config: CBLFConfig, chunk: int) -> np.ndarray:
+    """h of candidates ``[P, C]`` (columns nearest first), exact up to each row's nearest feasible
+    one and negative elsewhere. The horizon disk alone (a necessary condition) screens all of
+    them; the other checkpoints are checked for ``chunk`` survivors per row at a time, in order,
+    until the row has a feasible candidate."""
+    steps = config._beams.steps
+    h = _h_actions(free, v, w, config, steps[-1:])  # [P, C]
+    if steps.size == 1:
+        return h
+    surv = h >= 0.0  # [P, C]
+    order = np.argsort(~surv, axis=1, kind="stable")  # [P, C] survivors first, nearest first
+    n_surv = surv.sum(axis=1)  # [P]
+    out = np.full_like(h, -1.0)  # [P, C] -1: infeasible or not verified
+    live = np.flatnonzero(n_surv > 0)  # [L] rows still searching
+    for lo in range(0, v.shape[1], chunk):
+        if live.size == 0:
+            break
+        cols = order[live, lo : lo + chunk]  # [L, k]
+        r_ = live[:, None]
+        hk = _h_actions(_take(free, live), v[r_, cols], w[r_, cols], config, steps[:-1])  # [L, k]
+        np.minimum(hk, h[r_, cols], out=hk)
+        hk[lo + np.arange(cols.shape[1]) >= n_surv[live, None]] = -1.0  # past the row's last survivor
+        out[r_, cols] = hk
+        live = live[(hk < 0.0).all(axis=1) & (n_surv[live] > lo + chunk)]
+    return out
+
+
+def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig, chunk: int = 8) -> tuple:
+    """Screen nominal actions, eq. (9): keep the safe ones, replace the others by the nearest
+    feasible candidate, else by the fallback (stop, turn as asked).
+
+    The search runs in order of distance: the horizon disk alone (a necessary condition) is
+    checked for every candidate in one call, then the other checkpoints for ``chunk`` of each
+    row's nearest survivors at a time, until the row has a feasible one (numpy calls cost more
+    than the arithmetic here, so few and large). The result is the exact argmin of eq. (9).
+
+    :param ranges: ``[B, n_beams]`` LiDAR ranges in metres (one scan ``[n_beams]`` is accepted)
+    :param v: ``[B]`` nominal linear velocities
+    :param w: ``[B]`` nominal angular velocities
+    :param config: the screen's settings
+    :param chunk: horizon-feasible candidates per row checked in full per round
+    :return: ``(v*, w*, intervened, h)``, each ``[B]``: the executed action (inside the limits),
+        whether the nominal action failed the check (the screen then chose), and h of the executed one
+    """
+    r, v, w, single = _as_rows(ranges, v, w, config)
+    if v.ndim != 1:
+        raise ValueError(f"screen takes one action per row, got v of shape {v.shape}")
+    v0 = np.clip(v, config.v_min, config.v_max)  # [B] actuator saturation
+    w0 = np.clip(w, config.w_min, config.w_max)  # [B]
+    free = _free_space(r, config)
+    h = _h_actions(free, v0[:, None], w0[:, None], config)[:, 0]  # [B]
+    intervened = h < 0.0  # [B]
+    v_out, w_out, h_out = v0.copy(), w0.copy(), h.copy()
+    rows = np.flatnonzero(intervened)  # [R]
+    if rows.size:
+        fr = _take(free, rows)
+        v_c, w_c = candidates(v0[rows], w0[rows], config)  # [R, C]
+        dist = ((v_c - v0[rows, None]) / (config.v_max - config.v_min)) ** 2
+        dist += ((w_c - w0[rows, None]) / (config.w_max - config.w_min)) ** 2  # [R, C]
+        order = np.argsort(dist, axis=1, kind="stable")  # [R, C] nearest first, ties in candidate order
+        v_c = np.take_along_axis(v_c, order, axis=1)  # [R, C] sorted
+        w_c = np.take_along_axis(w_c, order, axis=1)
+        h_c = _h_staged(fr, v_c, w_c, config, chunk)  # [R, C] exact up to the nearest feasible, else < 0
+        ok = h_c >= 0.0  # [R, C]
+        hit = ok.any(axis=1)  # [R]
+        first = np.argmax(ok, axis=1)  # [R] nearest feasible
+        sel, fb = rows[hit], rows[~hit]
+        v_out[sel] = v_c[hit, first[hit]]
+        w_out[sel] = w_c[hit, first[hit]]
+        h_out[sel] = h_c[hit, first[hit]]
+        if fb.size:  # fallback: stop and turn in place as asked
+            v_out[fb] = np.clip(0.0, config.v_min, config.v_max)
+            h_out[fb] = _h_actions(_take(free, fb), v_out[fb, None], w_out[fb, None], config)[:, 0]
+    if single:
+        return v_out[0], w_out[0], intervened[0], h_out[0]
+    return v_out, w_out, intervened, h_out
+
+
+__all__ = ["CBLFConfig", "candidates", "predict_arc", "safety_value", "screen"]

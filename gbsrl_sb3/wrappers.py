@@ -1,0 +1,312 @@
+"""The CBLF safety screen (:mod:`gbsrl_sb3.cblf`, paper sec. IV-B) as env wrappers.
+
+Two wrappers over one core: :class:`CBLFActionWrapper` for any single-robot ``gymnasium``
+env, and :class:`CBLFVecEnvWrapper` for an SB3 ``VecEnv`` whose rows are robots (the
+shared-parameter vector env of :mod:`gbsrl_sb3.vec_env`), screened in one batched call per
+step. The env-specific parts are passed in:
+
+* ``scan_fn(obs, info) -> ranges``: the latest LiDAR scan in metres, ``[n_beams]`` for one
+  robot (``obs`` and ``info`` from the last ``reset`` / ``step``), ``[n_envs, n_beams]`` for a
+  VecEnv (``obs`` ``[n_envs, ...]`` and the list of infos);
+* ``to_unicycle(action) -> (v, w)`` and ``from_unicycle(v, w) -> action``: the map between the
+  env's actions and the unicycle command, batched over leading dimensions;
+* a :class:`gbsrl_sb3.cblf.CBLFConfig` (beams, limits, radii, horizon).
+
+For ``envs.coop_nav_v0`` (and any env exposing ``layout``, ``robot``, ``lidar`` and ``dt``) all
+of them default to :func:`coop_nav_defaults` and :meth:`CBLFConfig.from_specs`.
+
+Both wrappers put ``cblf_intervened`` (bool: the nominal action failed the check and the screen
+chose the executed one) and ``cblf_h`` (float, h of eq. 8 of the executed action, metres;
+negative only when the fallback stop could not be verified either) into every step's info, and
+count ``n_steps``, ``n_interventions`` and ``intervention_rate`` since construction.
+
+.. note:: An RL algorithm on top stores the *policy's* action (PPO keeps ``u_t`` and its
+   log-probability in the rollout buffer), while the env executes the screened ``u_t*``. That
+   is intended (DESIGN.md, "Data flow"): the screen is part of the environment seen by the policy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+
+from gbsrl_sb3.cblf import CBLFConfig, screen
+
+ScanFn = Callable[[Any, Any], np.ndarray]
+ToUnicycle = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+FromUnicycle = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+_SPEC_ATTRS = ("layout", "robot", "lidar", "dt")
+_CHAIN = ("unwrapped", "env", "venv", "par_env", "envs", "vec_envs")
+
+
+def coop_nav_defaults(layout: Any, robot: Any, lidar: Any) -> tuple[ScanFn, ToUnicycle, FromUnicycle]:
+    """``scan_fn``, ``to_unicycle``, ``from_unicycle`` for ``envs.coop_nav_v0``'s rows.
+
+    The ego's ranges are slot 0's LiDAR block of the :class:`gbsrl_sb3.layout.ObsLayout` row,
+    normalised by R_max; actions in [-1, 1]^2 map affinely to (v, w) (``RobotSpec``).
+
+    :param layout: the env's :class:`gbsrl_sb3.layout.ObsLayout`
+    :param robot: the env's :class:`envs.spec.RobotSpec`
+    :param lidar: the env's :class:`envs.spec.LidarSpec`
+    :return: ``(scan_fn, to_unicycle, from_unicycle)``
+    """
+    r_max = float(lidar.r_max)
+
+    def scan_fn(obs: Any, info: Any = None) -> np.ndarray:
+        return layout.split(np.asarray(obs)).nodes[..., 0, layout.lidar_slice] * r_max  # [..., n_beams] metres
+
+    return scan_fn, robot.to_unicycle, robot.from_unicycle
+
+
+def _find_specs(root: Any, max_depth: int = 6) -> Any | None:
+    """The first object with ``layout``, ``robot``, ``lidar`` and ``dt`` in a chain of wrappers
+    (gymnasium ``env`` / ``unwrapped``, SB3 ``venv`` / ``envs``, SuperSuit ``vec_envs`` / ``par_env``)."""
+    frontier, seen = [root], set()
+    for _ in range(max_depth):
+        nxt = []
+        for obj in frontier:
+            if obj is None or id(obj) in seen:
+                continue
+            seen.add(id(obj))
+            if all(hasattr(obj, a) for a in _SPEC_ATTRS):
+                return obj
+            for name in _CHAIN:
+                child = getattr(obj, "__dict__", {}).get(name) if name != "unwrapped" else getattr(obj, name, None)
+                if isinstance(child, (list, tuple)):
+                    child = child[0] if child else None
+                nxt.append(child)
+        frontier = nxt
+    return None
+
+
+def _resolve(
+    who: str, env: Any, config: CBLFConfig | None, scan_fn: Any, to_unicycle: Any, from_unicycle: Any
+) -> tuple[CBLFConfig, ScanFn, ToUnicycle, FromUnicycle]:
+    """Fill in the defaults from the env's specs, or say what to pass."""
+    if config is not None and not isinstance(config, CBLFConfig):
+        raise TypeError(f"{who}: config must be a gbsrl_sb3.cblf.CBLFConfig, got {type(config).__name__}")
+    if config is not None and None not in (scan_fn, to_unicycle, from_unicycle):
+        return config, scan_fn, to_unicycle, from_unicycle
+    specs = _find_specs(env)
+    if specs is None:
+        missing = [n for n, f in (("config", config), ("scan_fn", scan_fn), ("to_unicycle", to_unicycle),
+                                  ("from_unicycle", from_unicycle)) if f is None]
+        raise ValueError(
+            f"{who}: pass {', '.join(missing)}: the env exposes no layout / robot / lidar / dt to build them "
+            "from (the defaults exist for envs.coop_nav_v0)"
+        )
+    d_scan, d_to, d_from = coop_nav_defaults(specs.layout, specs.robot, specs.lidar)
+    if config is None:
+        config = CBLFConfig.from_specs(specs.robot, specs.lidar, specs.dt)
+    return config, scan_fn or d_scan, to_unicycle or d_to, from_unicycle or d_from
+
+
+def _check_box(who: str, space: Any, default_map: bool) -> None:
+    if not isinstance(space, gym.spaces.Box):
+        raise TypeError(f"{who} needs a Box action space (continuous (v, w) commands), got {space!r}")
+    if default_map and space.shape != (2,):
+        raise TypeError(
+            f"{who}: the default action map needs a Box of shape (2,) (normalised v, w), got shape {space.shape}; "
+            "pass to_unicycle= and from_unicycle="
+        )
+
+
+def _flag_targets(root: Any) -> list[Any]:
+    """Objects with a ``screen_flags`` attribute (``envs.coop_nav`` draws them), in row order."""
+    found, frontier, seen = [], [root], set()
+    for _ in range(6):
+        nxt = []
+        for obj in frontier:
+            if obj is None or id(obj) in seen:
+                continue
+            seen.add(id(obj))
+            if "screen_flags" in getattr(obj, "__dict__", {}):
+                found.append(obj)
+                continue
+            for name in _CHAIN:
+                child = getattr(obj, "__dict__", {}).get(name)
+                nxt.extend(child if isinstance(child, (list, tuple)) else [child])
+        frontier = nxt
+    return found
+
+
+class CBLFActionWrapper(gym.ActionWrapper):
+    """Screen a single robot's actions with the CBLF (paper eq. 7-9) before the env executes them.
+
+    The wrapper keeps the observation and info of the last ``reset`` / ``step`` and reads the
+    scan from them with ``scan_fn``. A safe action is passed through unchanged (the same
+    object); a screened one is ``from_unicycle(v*, w*)``. PPO (or any algorithm) stores the
+    policy's action, the env executes the screened one: intended, see the module docstring.
+
+    :param env: a gymnasium env with a Box action space
+    :param config: the screen's settings; None = ``CBLFConfig.from_specs(env.robot, env.lidar, env.dt)``
+    :param scan_fn: ``(obs, info) -> [n_beams]`` ranges in metres; None = the coop_nav layout
+    :param to_unicycle: ``action -> (v, w)``; None = ``env.robot.to_unicycle``
+    :param from_unicycle: ``(v, w) -> action``; None = ``env.robot.from_unicycle``
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        config: CBLFConfig | None = None,
+        scan_fn: ScanFn | None = None,
+        to_unicycle: ToUnicycle | None = None,
+        from_unicycle: FromUnicycle | None = None,
+    ) -> None:
+        _check_box(type(self).__name__, env.action_space, to_unicycle is None)
+        super().__init__(env)
+        self.config, self.scan_fn, self.to_unicycle, self.from_unicycle = _resolve(
+            type(self).__name__, env, config, scan_fn, to_unicycle, from_unicycle
+        )
+        self._last: tuple[Any, Any] | None = None
+        self._flags = _flag_targets(env)
+        self.n_steps = 0
+        """Actions screened since construction."""
+        self.n_interventions = 0
+        """Of those, the ones whose nominal action failed the check."""
+        self.last_intervened = False
+        self.last_h = 0.0
+
+    @property
+    def intervention_rate(self) -> float:
+        """Fraction of screened actions the screen replaced (0 before the first step)."""
+        return self.n_interventions / self.n_steps if self.n_steps else 0.0
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict]:
+        obs, info = self.env.reset(**kwargs)
+        self._last = (obs, info)
+        return obs, info
+
+    def action(self, action: Any) -> Any:
+        """The screened action for the latest scan (eq. 9)."""
+        if self._last is None:
+            raise RuntimeError(f"{type(self).__name__}: call reset() before step(): the screen needs a scan")
+        ranges = np.asarray(self.scan_fn(*self._last), dtype=np.float64).reshape(-1)  # [n_beams]
+        v, w = self.to_unicycle(np.asarray(action))
+        v_s, w_s, intervened, h = screen(ranges, np.asarray(v, dtype=np.float64).reshape(()),
+                                         np.asarray(w, dtype=np.float64).reshape(()), self.config)
+        self.last_intervened, self.last_h = bool(intervened), float(h)
+        self.n_steps += 1
+        self.n_interventions += self.last_intervened
+        for target in self._flags:
+            target.screen_flags = np.array([self.last_intervened])
+        if not self.last_intervened:
+            return action
+        out = np.asarray(self.from_unicycle(v_s, w_s))
+        return out.astype(self.action_space.dtype, copy=False)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        obs, reward, terminated, truncated, info = self.env.step(self.action(action))
+        info = {**info, "cblf_intervened": self.last_intervened, "cblf_h": self.last_h}
+        self._last = (obs, info)
+        return obs, reward, terminated, truncated, info
+
+    def __repr__(self) -> str:
+        c = self.config
+        return (
+            f"<{type(self).__name__}{self.env} r_safe={c.r_safe:g} horizon={c.horizon_steps}x{c.dt:g}s "
+            f"beams={c.n_beams} interventions={self.n_interventions}/{self.n_steps}>"
+        )
+
+
+class CBLFVecEnvWrapper(VecEnvWrapper):
+    """Screen every row of an SB3 VecEnv with the CBLF (paper eq. 7-9): one batched call per step.
+
+    Each row is one robot (SuperSuit's vector env of :mod:`gbsrl_sb3.vec_env`, or a
+    ``DummyVecEnv`` of single-robot envs). Safe rows keep their actions bitwise; the others get
+    ``from_unicycle(v*, w*)``. PPO stores the policy's actions, the env executes the screened
+    ones: intended, see the module docstring.
+
+    :param venv: the VecEnv, Box action space
+    :param config: the screen's settings; None = from the env's ``robot``, ``lidar``, ``dt``
+    :param scan_fn: ``(obs [n_envs, ...], infos) -> [n_envs, n_beams]`` ranges in metres;
+        None = the coop_nav layout
+    :param to_unicycle: ``actions [n_envs, ...] -> (v, w)``; None = ``robot.to_unicycle``
+    :param from_unicycle: ``(v, w) -> actions``; None = ``robot.from_unicycle``
+    """
+
+    def __init__(
+        self,
+        venv: VecEnv,
+        config: CBLFConfig | None = None,
+        scan_fn: ScanFn | None = None,
+        to_unicycle: ToUnicycle | None = None,
+        from_unicycle: FromUnicycle | None = None,
+    ) -> None:
+        if not isinstance(venv, VecEnv):
+            raise TypeError(f"{type(self).__name__} wraps an SB3 VecEnv, got {type(venv).__name__}")
+        _check_box(type(self).__name__, venv.action_space, to_unicycle is None)
+        super().__init__(venv)
+        self.config, self.scan_fn, self.to_unicycle, self.from_unicycle = _resolve(
+            type(self).__name__, venv, config, scan_fn, to_unicycle, from_unicycle
+        )
+        self._obs: Any = None
+        self._infos: list[dict] = [{} for _ in range(self.num_envs)]
+        self._flags = _flag_targets(venv)
+        self.last_intervened = np.zeros(self.num_envs, dtype=bool)
+        """``[n_envs]`` rows the screen changed at the last step."""
+        self.last_h = np.zeros(self.num_envs)
+        """``[n_envs]`` h of the actions executed at the last step."""
+        self.n_steps = 0
+        """Row-steps (agent-steps) screened since construction."""
+        self.n_interventions = 0
+        """Of those, the ones whose nominal action failed the check."""
+
+    @property
+    def intervention_rate(self) -> float:
+        """Fraction of row-steps the screen replaced (0 before the first step)."""
+        return self.n_interventions / self.n_steps if self.n_steps else 0.0
+
+    def reset(self) -> Any:
+        obs = self.venv.reset()
+        self._obs = obs
+        self._infos = list(getattr(self.venv, "reset_infos", None) or [{} for _ in range(self.num_envs)])
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        if self._obs is None:
+            raise RuntimeError(f"{type(self).__name__}: call reset() before step(): the screen needs a scan")
+        actions = np.asarray(actions)
+        ranges = np.asarray(self.scan_fn(self._obs, self._infos), dtype=np.float64)  # [n_envs, n_beams]
+        v, w = self.to_unicycle(actions)  # [n_envs] each
+        v_s, w_s, intervened, h = screen(ranges, v, w, self.config)
+        out = actions
+        if intervened.any():
+            out = actions.copy()
+            out[intervened] = np.asarray(self.from_unicycle(v_s[intervened], w_s[intervened]), dtype=actions.dtype)
+        self.last_intervened, self.last_h = intervened, h
+        self.n_steps += self.num_envs
+        self.n_interventions += int(intervened.sum())
+        self._set_flags(intervened)
+        self.venv.step_async(out)
+
+    def step_wait(self) -> tuple:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        for info, iv, h in zip(infos, self.last_intervened.tolist(), self.last_h.tolist()):
+            info["cblf_intervened"] = iv
+            info["cblf_h"] = h
+        self._obs, self._infos = obs, infos
+        return obs, rewards, dones, infos
+
+    def _set_flags(self, intervened: np.ndarray) -> None:
+        """Tell each world which of its robots were screened (for its renders)."""
+        start = 0
+        for target in self._flags:
+            n = len(getattr(target, "possible_agents", [None]))
+            target.screen_flags = intervened[start : start + n].copy()
+            start += n
+
+    def __repr__(self) -> str:
+        c = self.config
+        return (
+            f"{type(self).__name__}(n_envs={self.num_envs}, r_safe={c.r_safe:g}, horizon={c.horizon_steps}x{c.dt:g}s, "
+            f"beams={c.n_beams}, interventions={self.n_interventions}/{self.n_steps})"
+        )
+
+
+__all__ = ["CBLFActionWrapper", "CBLFVecEnvWrapper", "coop_nav_defaults"]

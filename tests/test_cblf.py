@@ -1,0 +1,394 @@
+"""Tests of the CBLF safety screen core (paper sec. IV-B, eq. 7-9): gbsrl_sb3.cblf."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from envs.spec import LidarSpec, RobotSpec
+from gbsrl_sb3.cblf import CBLFConfig, candidates, predict_arc, safety_value, screen
+
+CFG = CBLFConfig()
+"""Turtlebot3 defaults: 36 beams over 180 deg, r_safe 0.2, 10 x 0.1 s horizon."""
+SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def wall_ahead(config: CBLFConfig, dist: float) -> np.ndarray:
+    """Ranges ``[n_beams]`` of a straight wall perpendicular to the heading at ``dist``."""
+    cos = np.cos(config.angles)
+    with np.errstate(divide="ignore"):
+        r = np.where(cos > 1e-12, dist / np.where(cos > 1e-12, cos, 1.0), np.inf)
+    return np.minimum(r, config.r_max)
+
+
+def wall_left(config: CBLFConfig, y: float) -> np.ndarray:
+    """Ranges of a straight wall parallel to the heading, ``y`` to the robot's left."""
+    sin = np.sin(config.angles)
+    r = np.where(sin > 1e-12, y / np.where(sin > 1e-12, sin, 1.0), np.inf)
+    return np.minimum(r, config.r_max)
+
+
+def paper_arc(x, y, theta, v, w, T):
+    """Eq. (7) literally (both branches)."""
+    if abs(w) >= 0.01:
+        return (x - v / w * math.sin(theta) + v / w * math.sin(theta + w * T),
+                y + v / w * math.cos(theta) - v / w * math.cos(theta + w * T), theta + w * T)
+    return x + v * T * math.cos(theta), y + v * T * math.sin(theta), theta
+
+
+# --- eq. (7) ----------------------------------------------------------------------------------
+@given(x=st.floats(-5, 5), y=st.floats(-5, 5), theta=st.floats(-4, 4), v=st.floats(-1, 1),
+       w=st.floats(-5, 5), T=st.floats(0, 3))
+@SETTINGS
+def test_predict_arc_matches_eq7(x, y, theta, v, w, T):
+    got = predict_arc(x, y, theta, v, w, T)
+    want = paper_arc(x, y, theta, v, w, T)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("v, w, T", [(0.22, 2.84, 1.0), (0.1, -1.0, 2.0), (0.5, 0.3, 0.7)])
+def test_predict_arc_closed_form_circle(v, w, T):
+    """The arc is a circle of radius v / w about (0, v / w); a full turn returns to the start."""
+    x, y, th = predict_arc(0.0, 0.0, 0.0, v, w, T)
+    assert math.hypot(x, y - v / w) == pytest.approx(abs(v / w), abs=1e-12)
+    assert th == pytest.approx(w * T)
+    x, y, _ = predict_arc(1.0, 2.0, 0.3, v, w, 2 * math.pi / abs(w))
+    assert (x, y) == (pytest.approx(1.0, abs=1e-12), pytest.approx(2.0, abs=1e-12))
+
+
+@pytest.mark.parametrize("v, T", [(0.22, 1.0), (1.0, 3.0)])
+def test_predict_arc_branches_continuous_near_epsilon(v, T):
+    """Just below epsilon the straight branch (theta kept, as in the paper); just above, the arc.
+    The gap is the arc's sagitta, at most v T (eps T) / 2, and the heading jumps by eps T."""
+    eps = 0.01
+    xs, ys, ts = predict_arc(0.0, 0.0, 0.0, v, eps * (1 - 1e-9), T)
+    xa, ya, ta = predict_arc(0.0, 0.0, 0.0, v, eps, T)
+    assert (xs, ys, ts) == (pytest.approx(v * T), 0.0, 0.0)
+    assert math.hypot(xa - xs, ya - ys) <= v * T * eps * T / 2 + 1e-12
+    assert ta - ts == pytest.approx(eps * T)
+
+
+def test_predict_arc_batched_shapes():
+    v = np.linspace(0, 0.2, 6).reshape(2, 3)
+    w = np.array([0.0, 0.005, 1.0])
+    x, y, th = predict_arc(0.0, 0.0, 0.0, v, w, np.array([[0.5], [1.0]]))
+    assert x.shape == y.shape == th.shape == (2, 3)
+    assert np.all(np.isfinite(x))
+
+
+# --- eq. (8): hand-computed cases ---------------------------------------------------------------
+@pytest.mark.parametrize("n_beams", [36, 37])
+@pytest.mark.parametrize("v", [0.22, 0.1])
+@pytest.mark.parametrize("margin", [-0.05, -1e-4, 1e-4, 0.05, 1.0])
+def test_wall_ahead_intervenes_exactly_when_the_disk_reaches_it(n_beams, v, margin):
+    """Straight at a wall: the horizon disk reaches D = v dT + r_safe. With no beam straight ahead
+    the wedge model is exact for the wall (perpendicular to the wedge's bisector): h = D_wall - D.
+    With one, the wedges beside it see the wall at D_wall cos(gap / 2) (conservative)."""
+    cfg = CBLFConfig(n_beams=n_beams)
+    reach = v * cfg.horizon + cfg.r_safe
+    ranges = wall_ahead(cfg, reach + margin)
+    seen = (reach + margin) * (1.0 if n_beams % 2 == 0 else math.cos(math.pi / (n_beams - 1) / 2))
+    assert safety_value(ranges, v, 0.0, cfg) == pytest.approx(seen - reach, abs=1e-12)
+    v_s, w_s, intervened, h = screen(ranges, v, 0.0, cfg)
+    assert intervened == (seen < reach)
+    assert h >= 0 or v_s == 0.0
+    if seen > reach:
+        assert (v_s, w_s) == (v, 0.0)
+
+
+@pytest.mark.parametrize("inside", [True, False])
+@pytest.mark.parametrize("v", [0.22, 0.05])
+def test_side_wall_just_inside_and_just_outside_the_disk(inside, v):
+    """A wall parallel to the path: the swept disks reach y = max(r_safe, r_robot + v dt). Just
+    inside is unsafe; outside is safe once past the wedge model's cost on a slanted wall (each
+    wedge takes the wall's distance at its farther beam: about 2 cm here at 0.22 m/s)."""
+    reach = max(CFG.r_safe, CFG.robot_radius + v * CFG.dt)
+    y = reach - 1e-4 if inside else reach + 0.025
+    h = safety_value(wall_left(CFG, y), v, 0.0, CFG)
+    assert (h < 0) == inside
+
+
+def test_disk_between_two_beams_is_checked():
+    """Four beams 60 deg apart: a small disk straight ahead meets no beam, yet a wall just
+    short of it makes it unsafe (far extent |c| + rho in the wedge that holds it)."""
+    cfg = CBLFConfig(n_beams=4, r_safe=0.1, robot_radius=0.05, v_max=1.0, horizon_steps=10)
+    far = 1.0 * cfg.horizon + max(cfg.r_safe, cfg.robot_radius + 1.0 * cfg.dt)  # 1.15
+    assert math.asin(0.1 / 1.0) < math.radians(30)  # no beam meets the horizon disk
+    assert safety_value(wall_ahead(cfg, far - 0.01), 1.0, 0.0, cfg) == pytest.approx(-0.01)
+    assert safety_value(wall_ahead(cfg, far + 0.01), 1.0, 0.0, cfg) == pytest.approx(0.01)
+
+
+def test_swept_path_catches_an_obstacle_the_end_disk_misses():
+    """A long arc around a small obstacle on the path: the end disk is clear (its sector does
+    not reach the obstacle's beams) but the swept checkpoints hit it."""
+    cfg = CBLFConfig(n_beams=72, fov=2 * np.pi, horizon_steps=30, r_safe=0.15, robot_radius=0.1)
+    v, w = 0.22, 1.0
+    mid = 0.75  # bearing of the arc's midpoint, rad
+    xm, ym, _ = predict_arc(0.0, 0.0, 0.0, v, w, cfg.horizon / 2)
+    xe, ye, _ = predict_arc(0.0, 0.0, 0.0, v, w, cfg.horizon)
+    ranges = np.full(cfg.n_beams, cfg.r_max)
+    blob = np.abs(cfg.angles - mid) < math.radians(8)
+    ranges[blob] = math.hypot(xm, ym)
+    end_sector = math.asin(cfg.r_safe / math.hypot(xe, ye))
+    assert abs(math.atan2(ye, xe) - mid) - end_sector > math.radians(8 + 10)  # end disk clear
+    assert safety_value(ranges, v, w, cfg) < 0
+    assert safety_value(np.full(cfg.n_beams, cfg.r_max), v, w, cfg) > 0
+
+
+@pytest.mark.parametrize("w", [0.0, 1.0, -2.84])
+def test_stop_is_safe_iff_clear_by_r_safe_over_the_fov(w):
+    open_space = np.full(CFG.n_beams, CFG.r_max)
+    assert safety_value(open_space, 0.0, w, CFG) == pytest.approx(CFG.r_max * math.cos(math.pi / 70) - CFG.r_safe)
+    assert safety_value(wall_ahead(CFG, CFG.r_safe + 0.01), 0.0, w, CFG) == pytest.approx(0.01)
+    assert safety_value(wall_ahead(CFG, CFG.r_safe - 0.01), 0.0, w, CFG) == pytest.approx(-0.01)
+
+
+@pytest.mark.parametrize("v, w", [(0.01, 2.84), (0.149, 2.84), (0.22, -1.5), (0.0, 2.84)])
+def test_forward_turns_pass_the_blind_cone_of_a_180_deg_lidar(v, w):
+    assert safety_value(np.full(CFG.n_beams, CFG.r_max), v, w, CFG) > 0
+
+
+@pytest.mark.parametrize("fov, v, safe", [(np.pi, -0.1, False), (2 * np.pi, -0.1, True), (np.pi / 2, 0.2, False),
+                                          (np.pi / 2, 0.0, True)])
+def test_blind_cone(fov, v, safe):
+    """Reversing into the unseen half-plane is unsafe, with a 360-degree LiDAR it is not; a
+    90-degree LiDAR cannot see the space its front shoulders sweep when driving forward."""
+    cfg = CBLFConfig(fov=fov, v_min=-0.2)
+    h = safety_value(np.full(cfg.n_beams, cfg.r_max), v, 0.0, cfg)
+    assert (h >= 0) == safe
+
+
+def test_single_beam_lidar():
+    cfg = CBLFConfig(n_beams=1)
+    assert safety_value(np.array([3.5]), 0.0, 0.0, cfg) >= 0  # stop: the footprint is free
+    assert safety_value(np.array([3.5]), 0.1, 0.0, cfg) < 0  # moving: its sides are unseen
+
+
+# --- eq. (8) against a direct evaluation of the definition ---------------------------------------
+def reference_h(ranges, v, w, cfg: CBLFConfig) -> float:
+    """h by brute force: for every checkpoint disk, the far extent t(psi) on a dense fan of rays
+    (beam angles and the disk's bearing included) against the free radius of the wedge each ray
+    lies in (the smaller one on a beam); the blind cone at the first checkpoint."""
+    phi, rr = cfg.angles, cfg.robot_radius
+    wraps = cfg.fov >= 2 * np.pi - 1e-9
+    r = np.clip(np.nan_to_num(ranges, nan=0.0), 0, cfg.r_max)
+    lo, hi = list(phi[:-1]), list(phi[1:])
+    rad = [min(r[i], r[i + 1]) * math.cos((hi[i] - lo[i]) / 2) for i in range(len(lo))]
+    if wraps or len(phi) == 1:
+        gap = 2 * np.pi - (phi[-1] - phi[0]) if wraps else 0.0
+        lo.append(phi[-1])
+        hi.append(phi[-1] + gap)
+        rad.append(min(r[-1], r[0]) * math.cos(gap / 2))
+    rad = [max(m, rr + 1e-9) for m in rad]
+    best = np.inf
+    for k in range(1, cfg.horizon_steps + 1):
+        cx, cy, _ = paper_arc(0.0, 0.0, 0.0, v, w, k * cfg.dt)
+        rho = rr + abs(v) * cfg.dt + (cfg.obstacle_speed * cfg.dt if k == 1 else 0.0)
+        if k == cfg.horizon_steps:
+            rho = max(rho, cfg.r_safe)
+        d = math.hypot(cx, cy)
+        best = min(best, cfg.r_max - d - rho)
+        psis = np.concatenate([np.linspace(-np.pi, 3 * np.pi, 8001), phi, phi + 2 * np.pi, [math.atan2(cy, cx)],
+                               [math.atan2(cy, cx) + 2 * np.pi]])
+        cu = cx * np.cos(psis) + cy * np.sin(psis)
+        disc = cu**2 + rho**2 - d**2
+        t = cu + np.sqrt(np.maximum(disc, 0))
+        for a, b, m in zip(lo, hi, rad):
+            inside = (psis >= a - 1e-12) & (psis <= b + 1e-12) & (disc >= 0) & (t >= 0)
+            if inside.any():
+                best = min(best, m - t[inside].max())
+        if k == 1 and not wraps:  # always: where the screen skips it, it must hold
+            blind = (psis >= phi[-1] - 1e-12) & (psis <= phi[0] + 2 * np.pi + 1e-12)
+            disc_r = cu**2 + rr**2 - d**2
+            t_r = cu + np.sqrt(np.maximum(disc_r, 0))
+            sel = blind & (disc_r >= 0) & (t_r >= 0)
+            swing = rr * (1 / math.cos(min(abs(w) * cfg.dt / 2, np.pi / 3)) - 1)
+            if sel.any() and t_r[sel].max() > rr + swing + 1e-9:
+                best = min(best, rr + swing + 1e-9 - t_r[sel].max())
+    return best
+
+
+@st.composite
+def scan_cases(draw, max_beams=40):
+    n = draw(st.integers(1, max_beams))
+    fov = draw(st.sampled_from([np.pi, 2 * np.pi, np.pi / 2, 1.5 * np.pi, 0.3]))
+    cfg = CBLFConfig(n_beams=n, fov=fov, horizon_steps=draw(st.integers(1, 12)), v_min=draw(st.sampled_from([0.0, -0.2])),
+                     r_safe=draw(st.floats(0.105, 0.5)), obstacle_speed=draw(st.sampled_from([0.0, 0.22])))
+    ranges = np.array(draw(st.lists(st.floats(0.0, cfg.r_max), min_size=n, max_size=n)))
+    v = draw(st.floats(-0.3, 0.3))
+    w = draw(st.floats(-3.0, 3.0))
+    return cfg, ranges, v, w
+
+
+@given(case=scan_cases())
+@SETTINGS
+def test_safety_value_matches_brute_force(case):
+    cfg, ranges, v, w = case
+    v = float(np.clip(v, cfg.v_min, cfg.v_max))
+    h = float(safety_value(ranges, v, w, cfg))
+    ref = reference_h(ranges, v, w, cfg)
+    assert h <= ref + 1e-9  # never less conservative than the definition
+    if ref < 1e8:
+        assert h >= ref - 1e-5  # and not more, up to the fan's resolution (blind-cone depth only)
+
+
+# --- eq. (9): properties ---------------------------------------------------------------------
+def distance(v, w, v0, w0, cfg):
+    return ((v - v0) / (cfg.v_max - cfg.v_min)) ** 2 + ((w - w0) / (cfg.w_max - cfg.w_min)) ** 2
+
+
+@given(case=scan_cases(), rows=st.integers(1, 4))
+@SETTINGS
+def test_screen_properties(case, rows):
+    """Limits respected, safe actions unchanged, the nearest feasible candidate else the fallback,
+    h of the executed action, no NaN."""
+    cfg, ranges, v, w = case
+    scans = np.stack([ranges * f for f in np.linspace(1.0, 0.5, rows)])  # [rows, n]
+    v_in = np.full(rows, v)
+    w_in = np.linspace(w, -w, rows)
+    v_s, w_s, intervened, h = screen(scans, v_in, w_in, cfg)
+    assert v_s.shape == w_s.shape == intervened.shape == h.shape == (rows,)
+    assert np.all(np.isfinite(v_s)) and np.all(np.isfinite(w_s)) and np.all(np.isfinite(h))
+    assert np.all((cfg.v_min <= v_s) & (v_s <= cfg.v_max) & (cfg.w_min <= w_s) & (w_s <= cfg.w_max))
+    v0, w0 = np.clip(v_in, cfg.v_min, cfg.v_max), np.clip(w_in, cfg.w_min, cfg.w_max)
+    h0 = safety_value(scans, v0, w0, cfg)
+    np.testing.assert_array_equal(intervened, h0 < 0)
+    np.testing.assert_array_equal(h, safety_value(scans, v_s, w_s, cfg))
+    safe = ~intervened
+    assert np.array_equal(v_s[safe], v0[safe]) and np.array_equal(w_s[safe], w0[safe])  # bitwise
+    v_c, w_c = candidates(v0, w0, cfg)  # [rows, C]
+    h_c = safety_value(scans, v_c, w_c, cfg)
+    for i in np.flatnonzero(intervened):
+        feasible = h_c[i] >= 0
+        if feasible.any():
+            assert h[i] >= 0
+            assert np.any((v_c[i] == v_s[i]) & (w_c[i] == w_s[i]) & feasible)
+            assert distance(v_s[i], w_s[i], v0[i], w0[i], cfg) <= distance(v_c[i, feasible], w_c[i, feasible], v0[i], w0[i],
+                                                                            cfg).min() + 1e-15
+        else:
+            assert (v_s[i], w_s[i]) == (np.clip(0.0, cfg.v_min, cfg.v_max), w0[i])  # stop, turn as asked
+
+
+@given(n=st.integers(1, 64), fov=st.floats(0.05, 2 * np.pi), data=st.data())
+@SETTINGS
+def test_screen_nan_free_for_any_scan(n, fov, data):
+    cfg = CBLFConfig(n_beams=n, fov=fov)
+    ranges = np.array(data.draw(st.lists(st.floats(0.0, cfg.r_max) | st.just(math.nan), min_size=n, max_size=n)))
+    v, w = data.draw(st.floats(-10, 10)), data.draw(st.floats(-10, 10))
+    out = screen(ranges[None], np.array([v]), np.array([w]), cfg)
+    assert all(np.all(np.isfinite(np.asarray(x, dtype=float))) for x in out)
+
+
+def test_screen_keeps_inputs_inside_the_box_bitwise():
+    v = np.array([0.1, 0.1234567890123, 0.3])
+    w = np.array([0.5, -2.0, 5.0])
+    v_s, w_s, intervened, _ = screen(np.full((3, CFG.n_beams), CFG.r_max), v, w, CFG)
+    assert not intervened.any()
+    assert v_s[1] == v[1] and w_s[1] == w[1]
+    assert (v_s[2], w_s[2]) == (CFG.v_max, CFG.w_max)  # saturated
+
+
+def test_screen_turns_into_a_side_gap():
+    """A wall ahead and a close wall on the right, an opening on the left: the screen turns left."""
+    phi = CFG.angles
+    ranges = wall_ahead(CFG, 0.35)
+    ranges[phi < np.radians(-20)] = 0.25
+    ranges[(phi > np.radians(20)) & (phi < np.radians(70))] = CFG.r_max
+    v_s, w_s, intervened, h = screen(ranges, CFG.v_max, 0.0, CFG)
+    assert intervened and h >= 0 and v_s > 0 and w_s > 0
+
+
+def test_screen_falls_back_to_turning_in_place():
+    ranges = wall_ahead(CFG, 0.15)  # inside r_safe already: nothing is verifiable
+    v_s, w_s, intervened, h = screen(ranges, 0.2, 1.3, CFG)
+    assert intervened and (v_s, w_s) == (0.0, 1.3) and h < 0
+
+
+def test_candidates_are_beam_aligned():
+    v_c, w_c = candidates(np.array([0.2]), np.array([0.0]), CFG)
+    assert set(np.round(v_c[0], 12)) == {0.2, 0.16}
+    w_beam = np.clip(2 * CFG.angles / CFG.horizon, CFG.w_min, CFG.w_max)
+    assert set(np.round(w_c[0], 12)) == set(np.round(w_beam, 12))
+    # an unclipped candidate's chord over the horizon points along its beam
+    x, y, _ = predict_arc(0.0, 0.0, 0.0, 0.2, w_c[0, 20], CFG.horizon)
+    assert math.atan2(y, x) == pytest.approx(w_c[0, 20] * CFG.horizon / 2)
+    assert np.any(np.isclose(w_c[0, 20] * CFG.horizon / 2, CFG.angles))
+
+
+# --- config ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(r_safe=0.05), r"CBLFConfig\.r_safe: must be >= robot_radius"),
+    (dict(robot_radius=0.0, r_safe=0.1), r"CBLFConfig\.robot_radius: must be > 0"),
+    (dict(horizon_steps=0), r"CBLFConfig\.horizon_steps: must be an integer >= 1"),
+    (dict(horizon_steps=2.5), r"CBLFConfig\.horizon_steps"),
+    (dict(dt=0.0), r"CBLFConfig\.dt: must be > 0"),
+    (dict(dt=float("nan")), r"CBLFConfig\.dt: must be a finite number"),
+    (dict(r_max=-1.0), r"CBLFConfig\.r_max"),
+    (dict(v_min=0.3), r"CBLFConfig\.v_min: need v_min < v_max"),
+    (dict(w_min=3.0), r"CBLFConfig\.w_min: need w_min < w_max"),
+    (dict(n_beams=0), r"CBLFConfig\.n_beams: must be an integer >= 1"),
+    (dict(fov=7.0), r"CBLFConfig\.fov: must be in \(0, 2 pi\]"),
+    (dict(fov=0.0), r"CBLFConfig\.fov"),
+    (dict(beam_angles=(0.0, 0.0, 1.0)), r"CBLFConfig\.beam_angles: must be strictly increasing"),
+    (dict(beam_angles=(-4.0, 4.0)), r"CBLFConfig\.beam_angles: must span at most 2 pi"),
+    (dict(beam_angles=(0.0, 1.0), n_beams=3), r"CBLFConfig\.n_beams: is 3 but beam_angles has 2"),
+    (dict(beam_angles=(0.0, 1.0), fov=0.5), r"CBLFConfig\.fov: must lie in"),
+    (dict(beam_angles="abc"), r"CBLFConfig\.beam_angles"),
+    (dict(v_factors=()), r"CBLFConfig\.v_factors"),
+    (dict(v_factors=(1.0, -0.5)), r"CBLFConfig\.v_factors"),
+    (dict(epsilon=0.0), r"CBLFConfig\.epsilon"),
+    (dict(obstacle_speed=-1.0), r"CBLFConfig\.obstacle_speed"),
+])
+def test_config_validation(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        CBLFConfig(**kwargs)
+
+
+def test_config_warns_when_the_fallback_cannot_stop():
+    with pytest.warns(UserWarning, match="fallback cannot stop"):
+        CBLFConfig(v_min=0.05)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        CBLFConfig()
+
+
+def test_config_beams_and_repr():
+    assert CFG.n_beams == 36 and CFG.fov == pytest.approx(np.pi)
+    np.testing.assert_allclose(CFG.angles, LidarSpec().angles)
+    explicit = CBLFConfig(beam_angles=(-1.0, 0.0, 1.0))
+    assert explicit.n_beams == 3 and explicit.fov == pytest.approx(2.0)
+    full = CBLFConfig(beam_angles=tuple(np.linspace(-np.pi, np.pi, 8, endpoint=False)), fov=2 * np.pi)
+    assert "(360)" in repr(full)
+    text = repr(CFG)
+    for part in ("r_safe=0.2", "robot_radius=0.105", "horizon=10x0.1s", "36 beams over 180.0 deg", "v_factors=(1.0, 0.8)"):
+        assert part in text
+    assert CBLFConfig(r_safe=0.3) != CFG and CBLFConfig() == CFG
+
+
+def test_config_from_specs():
+    robot = RobotSpec(radius=0.15, v_max=0.5, w_min=-1.0, w_max=1.0)
+    lidar = LidarSpec(n_beams=24, fov=2 * np.pi, r_max=5.0)
+    cfg = CBLFConfig.from_specs(robot, lidar, 0.05, r_safe=0.3, horizon_steps=4)
+    assert (cfg.robot_radius, cfg.v_max, cfg.w_min, cfg.n_beams, cfg.r_max, cfg.dt) == (0.15, 0.5, -1.0, 24, 5.0, 0.05)
+    assert (cfg.r_safe, cfg.horizon_steps, cfg.obstacle_speed) == (0.3, 4, 0.5)
+    with pytest.raises(ValueError, match="r_safe"):
+        CBLFConfig.from_specs(RobotSpec(radius=0.3), lidar, 0.1)
+
+
+@pytest.mark.parametrize("shape", [(35,), (2, 35), (2, 36, 1)])
+def test_scan_that_does_not_match_the_config(shape):
+    with pytest.raises(ValueError, match=r"does not match the config: expected \[rows, 36\]"):
+        screen(np.ones(shape), np.zeros(shape[0] if len(shape) > 1 else ()), np.zeros(shape[0] if len(shape) > 1 else ()), CFG)
+
+
+def test_actions_that_do_not_match_the_rows():
+    with pytest.raises(ValueError, match="same shape, starting with the scan's rows"):
+        safety_value(np.ones((2, 36)), np.zeros(3), np.zeros(3), CFG)
+    with pytest.raises(ValueError, match="one action per row"):
+        screen(np.ones((2, 36)), np.zeros((2, 2)), np.zeros((2, 2)), CFG)
+

@@ -1,0 +1,349 @@
+"""Tests of the CBLF screen wrappers (gbsrl_sb3.wrappers) on a small self-made env and on
+envs.coop_nav_v0."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from stable_baselines3.common.env_checker import check_env
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from envs.spec import LidarSpec, RobotSpec
+from gbsrl_sb3.cblf import CBLFConfig, screen
+from gbsrl_sb3.layout import ObsLayout
+from gbsrl_sb3.wrappers import CBLFActionWrapper, CBLFVecEnvWrapper, coop_nav_defaults
+
+HAS_COOP_NAV = importlib.util.find_spec("envs.coop_nav_v0") is not None
+needs_coop_nav = pytest.mark.skipif(not HAS_COOP_NAV, reason="envs/coop_nav_v0.py is not in the tree")
+
+
+class BoxRobotEnv(gym.Env):
+    """A disk robot in a square box with round obstacles and an analytic 180-degree LiDAR.
+
+    Observation: ranges / R_max, then (x, y, theta); ``info["ranges"]`` has the ranges in
+    metres. Action: [-1, 1]^2 -> (v, w) as RobotSpec. Exact arc kinematics over dt = 0.1 s.
+    Terminates on collision (``info["collision"]``), truncates after ``t_max`` steps.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, size: float = 3.0, n_obstacles: int = 4, t_max: int = 150) -> None:
+        self.robot, self.lidar, self.dt = RobotSpec(), LidarSpec(), 0.1
+        self.size, self.n_obstacles, self.t_max = size, n_obstacles, t_max
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self.lidar.n_beams + 3,), np.float32)
+
+    def _ranges(self) -> np.ndarray:
+        x, y, th = self.pose
+        ang = th + self.lidar.angles  # [B]
+        dx, dy = np.cos(ang), np.sin(ang)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tx = np.where(dx > 0, (self.size - x) / dx, np.where(dx < 0, -x / dx, np.inf))
+            ty = np.where(dy > 0, (self.size - y) / dy, np.where(dy < 0, -y / dy, np.inf))
+        t = np.minimum(tx, ty)  # [B] walls
+        for cx, cy, rad in self.obstacles:
+            b = dx * (cx - x) + dy * (cy - y)
+            disc = b * b - ((cx - x) ** 2 + (cy - y) ** 2 - rad * rad)
+            near = b - np.sqrt(np.maximum(disc, 0.0))
+            t = np.where((disc >= 0) & (near > 0), np.minimum(t, near), t)
+        return np.minimum(t, self.lidar.r_max)
+
+    def _clearance(self, x: float, y: float) -> float:
+        walls = min(x, y, self.size - x, self.size - y)
+        circles = [math.hypot(x - cx, y - cy) - r for cx, cy, r in self.obstacles]
+        return min([walls, *circles])
+
+    def _obs(self) -> tuple[np.ndarray, dict]:
+        r = self._ranges()
+        return np.concatenate([r / self.lidar.r_max, self.pose]).astype(np.float32), {"ranges": r}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        rng = self.np_random
+        self.obstacles = [(*rng.uniform(0.5, self.size - 0.5, 2), rng.uniform(0.15, 0.35)) for _ in range(self.n_obstacles)]
+        while True:
+            x, y = rng.uniform(0.3, self.size - 0.3, 2)
+            if self._clearance(x, y) > 0.35:
+                break
+        self.pose = np.array([x, y, rng.uniform(-np.pi, np.pi)])
+        self.t = 0
+        return self._obs()
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        v, w = self.robot.to_unicycle(action)
+        half = 0.5 * w * self.dt
+        chord = v * self.dt * (np.sin(half) / half if half != 0 else 1.0)
+        x, y, th = self.pose
+        self.pose = np.array([x + chord * np.cos(th + half), y + chord * np.sin(th + half), th + 2 * half])
+        self.t += 1
+        collision = self._clearance(*self.pose[:2]) < self.robot.radius
+        obs, info = self._obs()
+        info["collision"] = bool(collision)
+        return obs, float(v), bool(collision), self.t >= self.t_max, info
+
+
+def ranges_of(obs, info):
+    return info["ranges"]
+
+
+def vec_ranges_of(obs, infos):
+    return np.asarray(obs)[:, :36] * 3.5
+
+
+CONFIG = CBLFConfig.from_specs(RobotSpec(), LidarSpec(), 0.1, obstacle_speed=0.0)
+TO_U, FROM_U = RobotSpec().to_unicycle, RobotSpec().from_unicycle
+
+
+def wrapped(env: gym.Env | None = None) -> CBLFActionWrapper:
+    return CBLFActionWrapper(env or BoxRobotEnv(), CONFIG, ranges_of, TO_U, FROM_U)
+
+
+def run_random(env: gym.Env, episodes: int, seed: int) -> tuple[int, int]:
+    """Collisions and steps of a uniformly random policy."""
+    rng = np.random.default_rng(seed)
+    collisions = steps = 0
+    for ep in range(episodes):
+        env.reset(seed=seed + ep)
+        done = False
+        while not done:
+            _, _, term, trunc, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+            collisions += info["collision"]
+            steps += 1
+            done = term or trunc
+    return collisions, steps
+
+
+# --- single-robot wrapper --------------------------------------------------------------------
+def test_action_wrapper_passes_check_env():
+    check_env(wrapped(), warn=False)
+
+
+def test_screen_prevents_every_collision_of_a_random_policy():
+    unscreened, _ = run_random(BoxRobotEnv(), 15, seed=0)
+    env = wrapped()
+    screened, steps = run_random(env, 15, seed=0)
+    assert unscreened >= 5
+    assert screened == 0
+    assert env.n_steps == steps and 0 < env.n_interventions < steps
+    assert env.intervention_rate == pytest.approx(env.n_interventions / steps)
+
+
+def test_action_wrapper_info_and_passthrough():
+    env = wrapped()
+    assert env.intervention_rate == 0.0
+    env.reset(seed=3)
+    action = np.array([0.0, 0.1], dtype=np.float32)
+    assert env.action(action) is action or env.last_intervened  # a safe action: the same object
+    _, _, _, _, info = env.step(action)
+    assert isinstance(info["cblf_intervened"], bool) and isinstance(info["cblf_h"], float)
+    assert "ranges" in info  # the env's own keys stay
+    text = repr(env)
+    assert "CBLFActionWrapper" in text and "r_safe=0.2" in text and "interventions=" in text
+
+
+def test_action_wrapper_screens_like_the_core():
+    env = wrapped()
+    _, info = env.reset(seed=1)
+    rng = np.random.default_rng(1)
+    for _ in range(100):
+        a = rng.uniform(-1, 1, 2).astype(np.float32)
+        v, w = TO_U(a)
+        v_s, w_s, intervened, h = screen(info["ranges"], v, w, CONFIG)
+        out = env.action(a)
+        assert env.last_intervened == intervened and env.last_h == pytest.approx(h)
+        np.testing.assert_array_equal(out, FROM_U(v_s, w_s) if intervened else a)
+        assert out.dtype == np.float32 and np.all(np.abs(out) <= 1)
+        _, _, term, trunc, info = env.step(a)
+        if term or trunc:
+            _, info = env.reset()
+
+
+def test_action_wrapper_needs_reset_first():
+    with pytest.raises(RuntimeError, match=r"call reset\(\) before step\(\)"):
+        wrapped().step(np.zeros(2, dtype=np.float32))
+
+
+class DiscreteEnv(BoxRobotEnv):
+    def __init__(self) -> None:
+        super().__init__()
+        self.action_space = gym.spaces.Discrete(3)
+
+
+class WideEnv(BoxRobotEnv):
+    def __init__(self) -> None:
+        super().__init__()
+        self.action_space = gym.spaces.Box(-1, 1, (3,), np.float32)
+
+
+def test_action_wrapper_type_checks_the_action_space():
+    with pytest.raises(TypeError, match=r"needs a Box action space.*Discrete\(3\)"):
+        CBLFActionWrapper(DiscreteEnv(), CONFIG, ranges_of, TO_U, FROM_U)
+    with pytest.raises(TypeError, match=r"shape \(2,\).*got shape \(3,\).*pass to_unicycle= and from_unicycle="):
+        CBLFActionWrapper(WideEnv(), CONFIG, ranges_of)
+    CBLFActionWrapper(WideEnv(), CONFIG, ranges_of, lambda a: (a[..., 0], a[..., 1]), lambda v, w: np.stack([v, w, v]))
+
+
+@pytest.mark.parametrize("missing", ["config", "scan_fn", "to_unicycle"])
+def test_wrappers_say_what_to_pass_without_specs(missing):
+    kwargs = dict(config=CONFIG, scan_fn=ranges_of, to_unicycle=TO_U, from_unicycle=FROM_U)
+    kwargs[missing] = None
+    bare = BoxRobotEnv()  # has robot, lidar and dt, but no observation layout
+    with pytest.raises(ValueError, match=rf"pass .*{missing}.*no layout / robot / lidar / dt"):
+        CBLFActionWrapper(bare, **kwargs)
+    with pytest.raises(ValueError, match=rf"pass .*{missing}"):
+        CBLFVecEnvWrapper(DummyVecEnv([lambda: bare]), **kwargs)
+
+
+def test_a_scan_of_the_wrong_size_is_a_clear_error():
+    env = CBLFActionWrapper(BoxRobotEnv(), CBLFConfig(n_beams=24), ranges_of, TO_U, FROM_U)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"expected \[rows, 24\]"):
+        env.step(np.zeros(2, dtype=np.float32))
+
+
+def test_config_must_be_a_cblf_config():
+    with pytest.raises(TypeError, match=r"config must be a gbsrl_sb3\.cblf\.CBLFConfig"):
+        CBLFActionWrapper(BoxRobotEnv(), {"r_safe": 0.2}, ranges_of, TO_U, FROM_U)
+
+
+# --- VecEnv wrapper --------------------------------------------------------------------------
+class Recorder(DummyVecEnv):
+    """A DummyVecEnv that keeps the actions it was sent."""
+
+    def step_async(self, actions):
+        self.sent = actions
+        super().step_async(actions)
+
+
+def make_vec(n: int = 4) -> CBLFVecEnvWrapper:
+    return CBLFVecEnvWrapper(Recorder([BoxRobotEnv for _ in range(n)]), CONFIG, vec_ranges_of, TO_U, FROM_U)
+
+
+def test_vec_wrapper_screens_rows_in_one_call_like_the_core():
+    venv = make_vec()
+    venv.seed(0)
+    obs = venv.reset()
+    rng = np.random.default_rng(0)
+    collisions = 0
+    for _ in range(300):
+        a = rng.uniform(-1, 1, (4, 2)).astype(np.float32)
+        v, w = TO_U(a)
+        v_s, w_s, intervened, h = screen(vec_ranges_of(obs, None), v, w, CONFIG)
+        obs, _, _, infos = venv.step(a)
+        np.testing.assert_array_equal(venv.venv.sent[intervened], FROM_U(v_s[intervened], w_s[intervened]))
+        np.testing.assert_array_equal(venv.venv.sent[~intervened], a[~intervened])
+        np.testing.assert_array_equal(venv.last_intervened, intervened)
+        np.testing.assert_allclose(venv.last_h, h)
+        for i, info in enumerate(infos):
+            assert info["cblf_intervened"] == bool(intervened[i]) and info["cblf_h"] == pytest.approx(h[i])
+            collisions += info["collision"]
+    assert collisions == 0
+    assert venv.n_steps == 1200 and 0 < venv.n_interventions < 1200
+    assert venv.intervention_rate == pytest.approx(venv.n_interventions / 1200)
+    assert "CBLFVecEnvWrapper(n_envs=4" in repr(venv)
+
+
+def test_vec_wrapper_keeps_safe_rows_bitwise():
+    inner = Recorder([BoxRobotEnv for _ in range(3)])
+    venv = CBLFVecEnvWrapper(inner, CONFIG, vec_ranges_of, TO_U, FROM_U)
+    venv.reset()
+    a = np.array([[0.1234567, 0.001], [-0.999, 0.0], [0.3, -0.25]], dtype=np.float32)
+    venv.step(a)
+    safe = ~venv.last_intervened
+    assert safe.any()
+    np.testing.assert_array_equal(inner.sent[safe], a[safe])
+    assert inner.sent.dtype == np.float32
+
+
+def test_vec_wrapper_type_checks():
+    with pytest.raises(TypeError, match="wraps an SB3 VecEnv, got BoxRobotEnv"):
+        CBLFVecEnvWrapper(BoxRobotEnv(), CONFIG, vec_ranges_of, TO_U, FROM_U)
+    with pytest.raises(TypeError, match="needs a Box action space"):
+        CBLFVecEnvWrapper(DummyVecEnv([DiscreteEnv]), CONFIG, vec_ranges_of, TO_U, FROM_U)
+    with pytest.raises(RuntimeError, match=r"call reset\(\)"):
+        make_vec().step(np.zeros((4, 2), dtype=np.float32))
+
+
+# --- defaults for the coop_nav layout ------------------------------------------------------------
+def test_coop_nav_defaults_read_the_ego_lidar():
+    layout, robot, lidar = ObsLayout(n_max=3, n_beams=36), RobotSpec(), LidarSpec()
+    rng = np.random.default_rng(0)
+    nodes = rng.uniform(0, 1, (5, 3, layout.node_dim))
+    rows = layout.build(nodes, np.zeros((5, 3, 3)), np.ones((5, 3)), np.ones((5, 3)), np.ones((5, 3, 3)))
+    scan_fn, to_u, from_u = coop_nav_defaults(layout, robot, lidar)
+    np.testing.assert_allclose(scan_fn(rows, None), nodes[:, 0, :36].astype(np.float32) * 3.5, rtol=1e-6)
+    assert scan_fn(rows[0], {}).shape == (36,)
+    assert to_u is not None and from_u is not None
+    np.testing.assert_allclose(to_u(from_u(np.array(0.1), np.array(-1.0))), (0.1, -1.0), atol=1e-6)
+
+
+@needs_coop_nav
+def test_coop_nav_single_robot_defaults_and_check_env():
+    from envs import coop_nav_v0
+
+    env = CBLFActionWrapper(coop_nav_v0.single_robot_env("random", t_max=50))
+    assert env.config == CBLFConfig.from_specs(env.unwrapped.robot, env.unwrapped.lidar, env.unwrapped.dt)
+    check_env(env, warn=False)
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(env.action_space.sample())
+    assert {"cblf_intervened", "cblf_h", "min_lidar"} <= set(info)
+
+
+def coop_nav_collisions(n_agents: int, screened: bool, steps: int, scenario: str = "random",
+                        t_max: int = 80) -> tuple[int, int, int]:
+    """(collision episodes, episodes, interventions) of a random policy on 4 worlds."""
+    from envs import coop_nav_v0
+    from gbsrl_sb3.vec_env import make_vec_env
+
+    venv = make_vec_env(lambda: coop_nav_v0.parallel_env(scenario, n_agents=n_agents, t_max=t_max), 4, seed=0)
+    if screened:
+        venv = CBLFVecEnvWrapper(venv)
+    venv.reset()
+    rng = np.random.default_rng(0)
+    collisions = episodes = 0
+    for _ in range(steps):
+        _, _, dones, infos = venv.step(rng.uniform(-1, 1, (venv.num_envs, 2)).astype(np.float32))
+        for i in range(0, venv.num_envs, n_agents):  # one row per world
+            if dones[i]:
+                episodes += 1
+                collisions += infos[i]["outcome"] == "collision"
+    return collisions, episodes, venv.n_interventions if screened else 0
+
+
+@needs_coop_nav
+@pytest.mark.parametrize("scenario, n_agents", [("random", 1), ("random", 4), ("corridor", 4)])
+def test_coop_nav_random_policy_never_collides_with_the_screen(scenario, n_agents):
+    """Static obstacles (and, with 4 robots, each other): a random policy collides in many of
+    some 75 seeded episodes without the screen, in none with it."""
+    bad, episodes, _ = coop_nav_collisions(n_agents, False, 1500, scenario)
+    assert bad >= 10 and episodes >= bad
+    bad, episodes, interventions = coop_nav_collisions(n_agents, True, 1500, scenario)
+    assert bad == 0 and episodes >= 60 and interventions > 0
+
+
+@needs_coop_nav
+@pytest.mark.parametrize("scenario", ["sudden_stop", "swap"])
+def test_coop_nav_random_policy_never_collides_with_the_screen_longer_episodes(scenario):
+    """Robots that meet (swap) or stop in each other's way (sudden stop) need longer episodes."""
+    bad, episodes, interventions = coop_nav_collisions(4, True, 3000, scenario, t_max=200)
+    assert bad == 0 and episodes >= 56 and interventions > 0
+
+
+@needs_coop_nav
+def test_coop_nav_vec_wrapper_defaults_and_screen_flags():
+    from envs import coop_nav_v0
+    from gbsrl_sb3.vec_env import make_vec_env
+
+    venv = CBLFVecEnvWrapper(make_vec_env(lambda: coop_nav_v0.parallel_env("random", n_agents=3), 2, seed=0))
+    par = venv.venv.venv.vec_envs[0].par_env
+    assert venv.config == CBLFConfig.from_specs(par.robot, par.lidar, par.dt)
+    venv.reset()
+    for _ in range(30):
+        venv.step(np.tile([1.0, 0.0], (6, 1)).astype(np.float32))  # full speed ahead
+    flags = np.concatenate([e.par_env.screen_flags for e in venv.venv.venv.vec_envs])
+    np.testing.assert_array_equal(flags, venv.last_intervened)
+    assert venv.n_interventions > 0
