@@ -7,6 +7,7 @@ in agent-steps/s (rollouts + updates), with ratios to MlpPolicy. Target: graph t
 
     python benchmarks/policy_cost.py                      # fake env: random rows, no physics (worst case)
     python benchmarks/policy_cost.py --env coop_nav       # the project env through SuperSuit
+    python benchmarks/policy_cost.py --env coop_nav --rows 32 --n-steps 256 --batch 2048 --epochs 5   # zoo/ours.yml
 """
 
 from __future__ import annotations
@@ -104,11 +105,13 @@ def main() -> None:
     parser.add_argument("--rows", type=int, default=16, help="agent rows per vector step")
     parser.add_argument("--steps", type=int, default=8192, help="agent-steps of PPO training per policy")
     parser.add_argument("--batch", type=int, default=256, help="PPO minibatch size")
-    parser.add_argument("--reps", type=int, default=50)
+    parser.add_argument("--epochs", type=int, default=10, help="PPO n_epochs")
+    parser.add_argument("--n-steps", type=int, default=0, help="PPO n_steps (0: 4 minibatches per rollout)")
+    parser.add_argument("--reps", type=int, default=50, help="repetitions of the minibatch / rollout timings")
     args = parser.parse_args()
 
     venv, layout = make_env(args.env, args.rows)
-    n_steps = max(args.batch // venv.num_envs, 8) * 4
+    n_steps = args.n_steps or max(args.batch // venv.num_envs, 8) * 4
     variants: list[tuple[str, Any, dict]] = [
         ("MlpPolicy", "MlpPolicy", {}),
         ("graph attention+gat (default)", GraphActorCriticPolicy, dict(layout=layout)),
@@ -125,9 +128,8 @@ def main() -> None:
     results = []
     for name, policy, kwargs in variants:
         th.manual_seed(0)
-        model = PPO(
-            policy, venv, n_steps=n_steps, batch_size=args.batch, n_epochs=10, policy_kwargs=kwargs, seed=0, device="cpu"
-        )
+        ppo_kwargs = dict(n_steps=n_steps, batch_size=args.batch, n_epochs=args.epochs, seed=0, device="cpu")
+        model = PPO(policy, venv, policy_kwargs=kwargs, **ppo_kwargs)
         n_params = sum(p.numel() for p in model.policy.parameters())
         mb = minibatch_ms(model, batch_obs, batch_act, args.reps)
         ro = rollout_ms(model, step_obs, args.reps)
@@ -140,7 +142,7 @@ def main() -> None:
     base = results[0]
     print(
         f"env={args.env} {layout} rows/step={venv.num_envs} minibatch={args.batch} n_steps={n_steps} "
-        f"n_epochs=10 torch threads={th.get_num_threads()}"
+        f"n_epochs={args.epochs} torch threads={th.get_num_threads()}"
     )
     header = ("policy", "params", "fwd+bwd ms/minibatch", "x Mlp", "rollout ms/step", "x Mlp", "agent-steps/s", "% of Mlp")
     widths = (32, 8, 21, 7, 16, 7, 14, 9)
