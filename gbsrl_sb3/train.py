@@ -243,8 +243,13 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_
 
             dim = venv.action_space.shape[0]
             extra["action_noise"] = NormalActionNoise(np.zeros(dim), np.full(dim, cfg.action_noise_std))
-        model = algo(policy, venv, seed=cfg.seed, device=cfg.device, verbose=0,
-                     policy_kwargs=resolve_policy_kwargs(cfg.policy_kwargs), **cfg.hyperparams, **extra)
+        policy_kwargs = resolve_policy_kwargs(cfg.policy_kwargs)
+        from gbsrl_sb3.policies import GraphActorCriticPolicy
+
+        if isinstance(policy, type) and issubclass(policy, GraphActorCriticPolicy):
+            policy_kwargs.setdefault("layout", probe.layout)  # the env's layout, whatever its beam count
+        model = algo(policy, venv, seed=cfg.seed, device=cfg.device, verbose=0, policy_kwargs=policy_kwargs,
+                     **cfg.hyperparams, **extra)
     model.set_logger(configure(str(run_dir), ["csv"]))
     t0 = time.time()
     try:
