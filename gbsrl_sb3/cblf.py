@@ -138,7 +138,9 @@ class _Beams:
     wraps: bool  # a wedge joins the last beam to the first (360-degree scan)
     uv: np.ndarray  # [2, n_b] unit vectors of the beams
     uv_edge: np.ndarray  # [2, 2] unit vectors of the first and last beams (edges of the blind cone)
-    steps: np.ndarray  # [n] checkpoint steps 1 .. n
+    tau: np.ndarray  # [n] checkpoint times k dt, k = 1 .. n
+    bump: np.ndarray  # [n] obstacle_speed dt at k = 1, else 0
+    phi_rel: np.ndarray  # [n_b] beam angles from the first beam
     cone_vacuous: bool  # the blind-cone condition holds for every admissible action (no need to check it)
     f_cand: np.ndarray  # [F A] v factor of every candidate, factor-major
     w_cand: np.ndarray  # [F A] w of every candidate: Omega_align (eq. 9) for every factor
@@ -201,8 +203,8 @@ class CBLFConfig:
         set_(self, "horizon_steps", int(n))
         if self.dt <= 0:
             _fail("dt", f"must be > 0 seconds, got {self.dt}")
-        if self.r_max <= 0:
-            _fail("r_max", f"must be > 0 metres, got {self.r_max}")
+        if self.r_max <= self.r_safe:
+            _fail("r_max", f"must exceed r_safe ({self.r_safe}) metres, got {self.r_max}: nothing could be verified")
         if not self.v_min < self.v_max:
             _fail("v_min", f"need v_min < v_max, got v_min={self.v_min}, v_max={self.v_max}")
         if not self.w_min < self.w_max:
@@ -265,13 +267,14 @@ class CBLFConfig:
         w_align = np.unique(np.clip(2.0 * phi / self.horizon, self.w_min, self.w_max))  # [A] eq. (9), ascending
         uv = np.stack([np.cos(phi), np.sin(phi)])  # [2, n_b]
         steps = np.arange(1, self.horizon_steps + 1)
+        tau, bump = steps * self.dt, self.obstacle_speed * self.dt * (steps == 1)
         # a LiDAR over the front half-plane sees every forward step except its rear swing, which
         # _blind_cone admits (chord bearings below pi / 3): nothing to check unless v can be < 0
         turn = max(abs(self.w_min), abs(self.w_max)) * self.dt / 2
         vacuous = wraps or (phi[-1] - phi[0] >= np.pi - 1e-9 and self.v_min >= 0.0 and turn <= np.pi / 3)
         f_cand = np.repeat(self.v_factors, w_align.size)  # [F A]
         w_cand = np.tile(w_align, len(self.v_factors))  # [F A]
-        beams = _Beams(phi, np.cos(gaps / 2), wraps, uv, uv[:, [0, -1]], steps, vacuous, f_cand, w_cand)
+        beams = _Beams(phi, np.cos(gaps / 2), wraps, uv, uv[:, [0, -1]], tau, bump, phi - phi[0], vacuous, f_cand, w_cand)
         set_(self, "_beams", beams)
 
     @classmethod
@@ -403,58 +406,54 @@ def _far_extent(cu: np.ndarray, rho2_minus_d2: np.ndarray) -> tuple[np.ndarray, 
     return disc, miss
 
 
-def _h_disks(free: _Free, cx: np.ndarray, cy: np.ndarray, rho: np.ndarray, config: CBLFConfig) -> np.ndarray:
-    """Eq. (8) for disks (c, rho) over the field of view, against the scans of their rows.
+def _h_disks(free: _Free, row: np.ndarray, c: np.ndarray, rho: np.ndarray, config: CBLFConfig) -> np.ndarray:
+    """Eq. (8) for disks (c, rho) over the field of view, each against the scan of its row.
 
     :param free: free space of B scans
-    :param cx: ``[B, M]`` disk centres in the robot frame
-    :param cy: ``[B, M]``
-    :param rho: ``[B, M]`` disk radii
-    :return: ``[B, M]`` h in metres
+    :param row: ``[D]`` scan (row of ``free``) of every disk
+    :param c: ``[D]`` complex disk centres ``x + i y`` in the robot frame (contiguous)
+    :param rho: ``[D]`` disk radii
+    :return: ``[D]`` h in metres
     """
     b = config._beams
-    bsz, n_d = cx.shape
-    d2 = cx * cx + cy * cy  # [B, M]
-    far = np.sqrt(d2) + rho  # [B, M] farthest point of the disk from the robot
-    cu = (np.stack((cx, cy), axis=-1).reshape(-1, 2) @ b.uv).reshape(bsz, n_d, -1)  # [B, M, n_b] c.u of every beam
-    t, miss = _far_extent(cu, (rho * rho - d2)[..., None])  # [B, M, n_b] d_outer along every beam
+    d = np.abs(c)  # [D]
+    far = d + rho  # [D] farthest point of the disk from the robot
+    cu = c.view(np.float64).reshape(-1, 2) @ b.uv  # [D, n_b] c.u of every beam
+    t, miss = _far_extent(cu, (rho * rho - d * d)[:, None])  # [D, n_b] d_outer along every beam
     # min over wedges of m_j - max(t_j, t_j+1) = min over beams of (smaller m beside the beam) - t
-    val = np.subtract(free.beam[:, None, :], t, out=t)  # [B, M, n_b]
+    val = np.subtract(free.beam[row], t, out=t)  # [D, n_b]
     np.copyto(val, -_MISS, where=miss)
-    h = val.min(axis=-1)  # [B, M]
+    h = val.min(axis=-1)  # [D]
     # the wedge holding the bearing alpha of c holds the disk's farthest point, |c| + rho
-    alpha = np.arctan2(cy, cx)  # [B, M]
+    alpha = np.angle(c)  # [D]
     alpha -= b.phi[0]
-    np.mod(alpha, _TWO_PI, out=alpha)
-    alpha += b.phi[0]  # [B, M] in [phi_0, phi_0 + 2 pi)
-    j = np.searchsorted(b.phi, alpha, side="right") - 1  # [B, M] in [0, n_b - 1]
-    n_w = free.wedge.shape[1]
-    term = free.wedge[np.arange(bsz)[:, None], np.minimum(j, n_w - 1)] - far  # [B, M]
+    np.mod(alpha, _TWO_PI, out=alpha)  # [D] in [0, 2 pi) from the first beam
+    j = np.searchsorted(b.phi_rel, alpha, side="right") - 1  # [D] in [0, n_b - 1]
+    term = free.wedge[row, np.minimum(j, free.wedge.shape[1] - 1)]  # [D] m_j* (<= R_max)
     if not b.wraps:
-        np.copyto(term, -_MISS, where=j == b.phi.size - 1)  # alpha in the blind cone: no wedge holds it
-    np.minimum(h, term, out=h)
-    return np.minimum(h, config.r_max - far, out=h)  # [B, M] with eq. (8)'s first term
+        np.copyto(term, config.r_max, where=j == b.phi.size - 1)  # alpha in the blind cone: no wedge holds it
+    term -= far  # [D] also eq. (8)'s first term, R_max - (|c| + rho), since every m <= R_max
+    return np.minimum(h, term, out=h)
 
 
-def _blind_cone(cx: np.ndarray, cy: np.ndarray, w: np.ndarray, config: CBLFConfig) -> np.ndarray:
+def _blind_cone(c: np.ndarray, w: np.ndarray, config: CBLFConfig) -> np.ndarray:
     """Blind-cone condition for footprints after one step: the footprint (c, r_robot) may reach
     into the blind cone no farther than the current footprint plus the rear swing of the step.
 
-    :param cx: ``[B, M]`` footprint centres after one step, robot frame
-    :param cy: ``[B, M]``
+    :param c: ``[B, M]`` complex footprint centres after one step, robot frame
     :param w: ``[B, M]`` angular velocities of the step
     :return: ``[B, M]`` the (negative) violation in metres, ``1e9`` where the condition holds
     """
     b, rr = config._beams, config.robot_radius
-    d2 = cx * cx + cy * cy  # [B, M]
-    cu = np.stack((cx, cy), axis=-1) @ b.uv_edge  # [B, M, 2] c.u of the first and last beams
-    t, miss = _far_extent(cu, (rr * rr - d2)[..., None])  # [B, M, 2]
+    d = np.abs(c)  # [B, M]
+    cu = np.stack((c.real, c.imag), axis=-1) @ b.uv_edge  # [B, M, 2] c.u of the first and last beams
+    t, miss = _far_extent(cu, (rr * rr - d * d)[..., None])  # [B, M, 2]
     np.copyto(t, _MISS, where=miss)
     d_cone = t.max(axis=-1)  # [B, M] far extent of the footprint beyond the edge beams
-    alpha = np.arctan2(cy, cx)  # [B, M]
+    alpha = np.angle(c)  # [B, M]
     alpha -= b.phi[0]
     np.mod(alpha, _TWO_PI, out=alpha)
-    np.copyto(d_cone, np.sqrt(d2) + rr, where=alpha > b.phi[-1] - b.phi[0])  # centre in the cone
+    np.copyto(d_cone, d + rr, where=alpha > b.phi_rel[-1])  # centre in the cone
     half_turn = np.minimum(np.abs(w) * (0.5 * config.dt), np.pi / 3)  # [B, M]
     slack = rr * (1.0 / np.cos(half_turn))  # [B, M] r_robot + the largest rear swing of a forward step
     slack += _TOL
@@ -463,36 +462,46 @@ def _blind_cone(cx: np.ndarray, cy: np.ndarray, w: np.ndarray, config: CBLFConfi
     return slack
 
 
-def _checkpoints(v: np.ndarray, w: np.ndarray, config: CBLFConfig, k: np.ndarray) -> tuple:
+def _checkpoints(v: np.ndarray, w: np.ndarray, config: CBLFConfig, horizon_only: bool) -> tuple[np.ndarray, np.ndarray]:
     """Checkpoint disks of actions: centres after k dt (eq. 7, from the robot's frame), radii rho_k.
 
     :param v: ``[B, M]`` linear velocities
     :param w: ``[B, M]`` angular velocities
-    :param k: ``[K]`` the steps to check, ascending, in ``1 .. n``
-    :return: ``(cx, cy, rho)``, each ``[B, M, K]``
+    :param horizon_only: only k = n, else k = 1 .. n
+    :return: ``(c, rho)``, each ``[B, M, K]``: complex centres ``x + i y`` and radii
     """
-    n, dt = config.horizon_steps, config.dt
-    tau = k * dt  # [K]
+    b = config._beams
+    tau, bump = (b.tau[-1:], b.bump[-1:]) if horizon_only else (b.tau, b.bump)  # [K]
     half = np.where(np.abs(w) >= config.epsilon, 0.5 * w, 0.0)[..., None] * tau  # [B, M, K] eq. (7) branches
-    sin, cos = np.sin(half), np.cos(half)
-    chord = np.divide(sin, half, out=np.ones_like(half), where=half != 0.0)  # [B, M, K] sinc
-    chord *= v[..., None] * tau  # [B, M, K] chord length along the heading half
-    rho = (config.robot_radius + np.abs(v) * dt)[..., None] + config.obstacle_speed * dt * (k == 1)  # [B, M, K] sweep
-    if k[-1] == n:
-        np.maximum(rho[..., -1], config.r_safe, out=rho[..., -1])  # horizon disk C(s_{t+n}, r_safe)
-    return chord * cos, chord * sin, rho
+    turn = np.exp(1j * half)  # [B, M, K] direction of the chord, theta + w tau / 2
+    chord = np.divide(turn.imag, half, out=np.ones_like(half), where=half != 0.0)  # [B, M, K] sinc
+    chord *= v[..., None] * tau  # [B, M, K] chord length
+    rho = (config.robot_radius + np.abs(v) * config.dt)[..., None] + bump  # [B, M, K] sweep radius
+    np.maximum(rho[..., -1], config.r_safe, out=rho[..., -1])  # horizon disk C(s_{t+n}, r_safe)
+    return turn * chord, rho
 
 
-def _h_actions(free: _Free, v: np.ndarray, w: np.ndarray, config: CBLFConfig, steps: np.ndarray | None = None) -> np.ndarray:
+def _h_actions(free: _Free, v: np.ndarray, w: np.ndarray, config: CBLFConfig, horizon_only: bool = False) -> np.ndarray:
     """h of actions ``[B, M]`` against the free space of their rows: min over the checkpoints
-    ``steps`` (default all), with the blind-cone condition at the first one when it is among them."""
+    (only the horizon disk if ``horizon_only``), with the blind-cone condition at the first.
+
+    A checkpoint disk inside the horizon disk is skipped: h is monotone under inclusion (each
+    wedge's farthest point of a sub-disk is no farther), so it cannot lower the minimum.
+    """
     bsz, n_act = v.shape
-    steps = config._beams.steps if steps is None else steps  # [K]
-    cx, cy, rho = _checkpoints(v, w, config, steps)  # [B, M, K]
-    h = _h_disks(free, cx.reshape(bsz, -1), cy.reshape(bsz, -1), rho.reshape(bsz, -1), config)  # [B, M K]
-    h = h.reshape(bsz, n_act, -1).min(axis=-1)  # [B, M]
-    if steps[0] == 1 and not config._beams.cone_vacuous:
-        np.minimum(h, _blind_cone(cx[..., 0], cy[..., 0], w, config), out=h)
+    c, rho = _checkpoints(v, w, config, horizon_only)  # [B, M, K]
+    if c.shape[-1] == 1:
+        row = np.repeat(np.arange(bsz), n_act)  # [B M]
+        h = _h_disks(free, row, c.ravel(), rho.ravel(), config).reshape(bsz, n_act)  # [B, M]
+    else:
+        keep = np.abs(c - c[..., -1:]) + rho > rho[..., -1:]  # [B, M, K] not inside the horizon disk
+        keep[..., -1] = True
+        row = np.broadcast_to(np.arange(bsz)[:, None, None], keep.shape)[keep]  # [D]
+        h = _h_disks(free, row, c[keep], rho[keep], config)  # [D], action by action
+        starts = np.concatenate(([0], np.cumsum(keep.sum(axis=-1).ravel())[:-1]))  # [B M] first disk of each action
+        h = np.minimum.reduceat(h, starts).reshape(bsz, n_act)  # [B, M]
+    if (c.shape[-1] > 1 or config.horizon_steps == 1) and not config._beams.cone_vacuous:
+        np.minimum(h, _blind_cone(c[..., 0], w, config), out=h)
     return h
 
 
@@ -530,11 +539,11 @@ def safety_value(ranges: Any, v: Any, w: Any, config: CBLFConfig) -> np.ndarray:
 
 
 # --- eq. (9) ------------------------------------------------------------------------------
-def candidates(v: Any, w: Any, config: CBLFConfig) -> tuple[np.ndarray, np.ndarray]:
-    """The candidate set U_cand of eq. (9) for saturated nominal actions.
+def candidates(v: Any, config: CBLFConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The candidate set U_cand of eq. (9) for saturated nominal actions (Omega_align does not
+    depend on the nominal w; only the order of the search does).
 
     :param v: ``[B]`` nominal linear velocities (inside the limits)
-    :param w: ``[B]`` nominal angular velocities (unused: Omega_align does not depend on it)
     :param config: the screen's settings
     :return: ``(v_c, w_c)``, each ``[B, F * A]``: factor-major, beams right to left
     """
@@ -543,47 +552,54 @@ def candidates(v: Any, w: Any, config: CBLFConfig) -> tuple[np.ndarray, np.ndarr
     return v_c, np.broadcast_to(b.w_cand, v_c.shape)
 
 
-def _h_staged(free: _Free, v: np.ndarray, w: np.ndarray, config: CBLFConfig, chunk: int) -> np.ndarray:
+def _h_staged(free: _Free, v: np.ndarray, w: np.ndarray, v_fb: np.ndarray, w_fb: np.ndarray, config: CBLFConfig,
+              chunk: int) -> tuple[np.ndarray, np.ndarray]:
     """h of candidates ``[P, C]`` (columns nearest first), exact up to each row's nearest feasible
-    one and negative elsewhere. The horizon disk alone (a necessary condition) screens all of
-    them; the other checkpoints are checked for ``chunk`` survivors per row at a time, in order,
-    until the row has a feasible candidate."""
-    steps = config._beams.steps
-    h = _h_actions(free, v, w, config, steps[-1:])  # [P, C]
-    if steps.size == 1:
-        return h
+    one and negative elsewhere, and h of the fallback actions ``[P]``.
+
+    The horizon disk alone (a necessary condition) screens all candidates; the other
+    checkpoints are checked for the nearest survivors of each row, ``chunk`` of them (with the
+    fallback, in the same call), then 4 times as many, ..., until the row has a feasible
+    candidate (almost always its first survivor).
+    """
+    h = _h_actions(free, v, w, config, horizon_only=True)  # [P, C]
     surv = h >= 0.0  # [P, C]
     order = np.argsort(~surv, axis=1, kind="stable")  # [P, C] survivors first, nearest first
     n_surv = surv.sum(axis=1)  # [P]
     out = np.full_like(h, -1.0)  # [P, C] -1: infeasible or not verified
-    live = np.flatnonzero(n_surv > 0)  # [L] rows still searching
-    for lo in range(0, v.shape[1], chunk):
-        if live.size == 0:
-            break
+    live, lo = np.arange(h.shape[0]), 0  # [L] rows still searching
+    h_fb = None
+    while live.size:
         cols = order[live, lo : lo + chunk]  # [L, k]
         r_ = live[:, None]
-        hk = _h_actions(_take(free, live), v[r_, cols], w[r_, cols], config, steps[:-1])  # [L, k]
-        np.minimum(hk, h[r_, cols], out=hk)
+        vk, wk = v[r_, cols], w[r_, cols]  # [L, k]
+        if h_fb is None:  # first round: every row, and the fallback
+            vk, wk = np.concatenate([vk, v_fb[:, None]], axis=1), np.concatenate([wk, w_fb[:, None]], axis=1)
+        hk = _h_actions(_take(free, live), vk, wk, config)  # [L, k (+ 1)]
+        if h_fb is None:
+            h_fb, hk = hk[:, -1], hk[:, :-1]
         hk[lo + np.arange(cols.shape[1]) >= n_surv[live, None]] = -1.0  # past the row's last survivor
         out[r_, cols] = hk
-        live = live[(hk < 0.0).all(axis=1) & (n_surv[live] > lo + chunk)]
-    return out
+        lo, chunk = lo + chunk, 4 * chunk
+        live = live[(hk < 0.0).all(axis=1) & (n_surv[live] > lo)]
+    return out, h_fb
 
 
-def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig, chunk: int = 8) -> tuple:
+def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig, chunk: int = 2) -> tuple:
     """Screen nominal actions, eq. (9): keep the safe ones, replace the others by the nearest
     feasible candidate, else by the fallback (stop, turn as asked).
 
     The search runs in order of distance: the horizon disk alone (a necessary condition) is
-    checked for every candidate in one call, then the other checkpoints for ``chunk`` of each
-    row's nearest survivors at a time, until the row has a feasible one (numpy calls cost more
-    than the arithmetic here, so few and large). The result is the exact argmin of eq. (9).
+    checked for every candidate in one call, then the other checkpoints for each row's
+    ``chunk`` nearest survivors, then 4 times as many, ..., until the row has a feasible one
+    (numpy calls cost more than the arithmetic here, so few and large). The result is the
+    exact argmin of eq. (9).
 
     :param ranges: ``[B, n_beams]`` LiDAR ranges in metres (one scan ``[n_beams]`` is accepted)
     :param v: ``[B]`` nominal linear velocities
     :param w: ``[B]`` nominal angular velocities
     :param config: the screen's settings
-    :param chunk: horizon-feasible candidates per row checked in full per round
+    :param chunk: horizon-feasible candidates per row checked in full in the first round
     :return: ``(v*, w*, intervened, h)``, each ``[B]``: the executed action (inside the limits),
         whether the nominal action failed the check (the screen then chose), and h of the executed one
     """
@@ -599,13 +615,14 @@ def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig, chunk: int = 8) -> t
     rows = np.flatnonzero(intervened)  # [R]
     if rows.size:
         fr = _take(free, rows)
-        v_c, w_c = candidates(v0[rows], w0[rows], config)  # [R, C]
+        v_c, w_c = candidates(v0[rows], config)  # [R, C]
         dist = ((v_c - v0[rows, None]) / (config.v_max - config.v_min)) ** 2
         dist += ((w_c - w0[rows, None]) / (config.w_max - config.w_min)) ** 2  # [R, C]
         order = np.argsort(dist, axis=1, kind="stable")  # [R, C] nearest first, ties in candidate order
         v_c = np.take_along_axis(v_c, order, axis=1)  # [R, C] sorted
         w_c = np.take_along_axis(w_c, order, axis=1)
-        h_c = _h_staged(fr, v_c, w_c, config, chunk)  # [R, C] exact up to the nearest feasible, else < 0
+        v_fb = np.full(rows.size, np.clip(0.0, config.v_min, config.v_max))  # [R] fallback: stop and turn as asked
+        h_c, h_fb = _h_staged(fr, v_c, w_c, v_fb, w0[rows], config, chunk)  # [R, C] exact up to the nearest feasible
         ok = h_c >= 0.0  # [R, C]
         hit = ok.any(axis=1)  # [R]
         first = np.argmax(ok, axis=1)  # [R] nearest feasible
@@ -613,9 +630,8 @@ def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig, chunk: int = 8) -> t
         v_out[sel] = v_c[hit, first[hit]]
         w_out[sel] = w_c[hit, first[hit]]
         h_out[sel] = h_c[hit, first[hit]]
-        if fb.size:  # fallback: stop and turn in place as asked
-            v_out[fb] = np.clip(0.0, config.v_min, config.v_max)
-            h_out[fb] = _h_actions(_take(free, fb), v_out[fb, None], w_out[fb, None], config)[:, 0]
+        v_out[fb] = v_fb[~hit]
+        h_out[fb] = h_fb[~hit]
     if single:
         return v_out[0], w_out[0], intervened[0], h_out[0]
     return v_out, w_out, intervened, h_out

@@ -261,7 +261,7 @@ def test_screen_properties(case, rows):
     np.testing.assert_array_equal(h, safety_value(scans, v_s, w_s, cfg))
     safe = ~intervened
     assert np.array_equal(v_s[safe], v0[safe]) and np.array_equal(w_s[safe], w0[safe])  # bitwise
-    v_c, w_c = candidates(v0, w0, cfg)  # [rows, C]
+    v_c, w_c = candidates(v0, cfg)  # [rows, C]
     h_c = safety_value(scans, v_c, w_c, cfg)
     for i in np.flatnonzero(intervened):
         feasible = h_c[i] >= 0
@@ -310,7 +310,7 @@ def test_screen_falls_back_to_turning_in_place():
 
 
 def test_candidates_are_beam_aligned():
-    v_c, w_c = candidates(np.array([0.2]), np.array([0.0]), CFG)
+    v_c, w_c = candidates(np.array([0.2]), CFG)
     assert set(np.round(v_c[0], 12)) == {0.2, 0.16}
     w_beam = np.clip(2 * CFG.angles / CFG.horizon, CFG.w_min, CFG.w_max)
     assert set(np.round(w_c[0], 12)) == set(np.round(w_beam, 12))
@@ -329,6 +329,7 @@ def test_candidates_are_beam_aligned():
     (dict(dt=0.0), r"CBLFConfig\.dt: must be > 0"),
     (dict(dt=float("nan")), r"CBLFConfig\.dt: must be a finite number"),
     (dict(r_max=-1.0), r"CBLFConfig\.r_max"),
+    (dict(r_max=0.15), r"CBLFConfig\.r_max: must exceed r_safe"),
     (dict(v_min=0.3), r"CBLFConfig\.v_min: need v_min < v_max"),
     (dict(w_min=3.0), r"CBLFConfig\.w_min: need w_min < w_max"),
     (dict(n_beams=0), r"CBLFConfig\.n_beams: must be an integer >= 1"),
