@@ -266,6 +266,7 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         obs = self.venv.reset()
         self._obs = obs
         self._infos = list(getattr(self.venv, "reset_infos", None) or [{} for _ in range(self.num_envs)])
+        self.reset_infos = self._infos  # SB3's place for the infos of a reset
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:

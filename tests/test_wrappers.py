@@ -259,6 +259,12 @@ def test_vec_wrapper_keeps_safe_rows_bitwise():
     assert inner.sent.dtype == np.float32
 
 
+def test_vec_wrapper_passes_reset_infos_through():
+    venv = make_vec(2)
+    venv.reset()
+    assert len(venv.reset_infos) == 2 and "ranges" in venv.reset_infos[0]
+
+
 def test_vec_wrapper_type_checks():
     with pytest.raises(TypeError, match="wraps an SB3 VecEnv, got BoxRobotEnv"):
         CBLFVecEnvWrapper(BoxRobotEnv(), CONFIG, vec_ranges_of, TO_U, FROM_U)
