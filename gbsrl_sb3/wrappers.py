@@ -27,7 +27,7 @@ count ``n_steps``, ``n_interventions`` and ``intervention_rate`` since construct
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import gymnasium as gym
@@ -41,7 +41,8 @@ ToUnicycle = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 FromUnicycle = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 _SPEC_ATTRS = ("layout", "robot", "lidar", "dt")
-_CHAIN = ("unwrapped", "env", "venv", "par_env", "envs", "vec_envs")
+_CHAIN = ("env", "venv", "par_env", "envs", "vec_envs")
+_MAX_DEPTH = 8
 
 
 def coop_nav_defaults(layout: Any, robot: Any, lidar: Any) -> tuple[ScanFn, ToUnicycle, FromUnicycle]:
@@ -63,25 +64,28 @@ def coop_nav_defaults(layout: Any, robot: Any, lidar: Any) -> tuple[ScanFn, ToUn
     return scan_fn, robot.to_unicycle, robot.from_unicycle
 
 
-def _find_specs(root: Any, max_depth: int = 6) -> Any | None:
-    """The first object with ``layout``, ``robot``, ``lidar`` and ``dt`` in a chain of wrappers
-    (gymnasium ``env`` / ``unwrapped``, SB3 ``venv`` / ``envs``, SuperSuit ``vec_envs`` / ``par_env``)."""
+def _walk(root: Any, stop: Callable[[Any], bool] = lambda obj: False) -> Iterator[Any]:
+    """Objects reachable from ``root`` through wrapper attributes (gymnasium ``env``, SB3 ``venv``
+    / ``envs``, SuperSuit ``vec_envs`` / ``par_env``), breadth first, lists in order; does not
+    look inside an object for which ``stop`` is true."""
     frontier, seen = [root], set()
-    for _ in range(max_depth):
+    for _ in range(_MAX_DEPTH):
         nxt = []
         for obj in frontier:
             if obj is None or id(obj) in seen:
                 continue
             seen.add(id(obj))
-            if all(hasattr(obj, a) for a in _SPEC_ATTRS):
-                return obj
-            for name in _CHAIN:
-                child = getattr(obj, "__dict__", {}).get(name) if name != "unwrapped" else getattr(obj, name, None)
-                if isinstance(child, (list, tuple)):
-                    child = child[0] if child else None
-                nxt.append(child)
+            yield obj
+            if not stop(obj):
+                for name in _CHAIN:
+                    child = getattr(obj, "__dict__", {}).get(name)
+                    nxt.extend(child if isinstance(child, (list, tuple)) else [child])
         frontier = nxt
-    return None
+
+
+def _find_specs(root: Any) -> Any | None:
+    """The first object with ``layout``, ``robot``, ``lidar`` and ``dt`` under ``root``."""
+    return next((obj for obj in _walk(root) if all(hasattr(obj, a) for a in _SPEC_ATTRS)), None)
 
 
 def _resolve(
@@ -118,21 +122,10 @@ def _check_box(who: str, space: Any, default_map: bool) -> None:
 
 def _flag_targets(root: Any) -> list[Any]:
     """Objects with a ``screen_flags`` attribute (``envs.coop_nav`` draws them), in row order."""
-    found, frontier, seen = [], [root], set()
-    for _ in range(6):
-        nxt = []
-        for obj in frontier:
-            if obj is None or id(obj) in seen:
-                continue
-            seen.add(id(obj))
-            if "screen_flags" in getattr(obj, "__dict__", {}):
-                found.append(obj)
-                continue
-            for name in _CHAIN:
-                child = getattr(obj, "__dict__", {}).get(name)
-                nxt.extend(child if isinstance(child, (list, tuple)) else [child])
-        frontier = nxt
-    return found
+    def flagged(obj: Any) -> bool:
+        return "screen_flags" in getattr(obj, "__dict__", {})
+
+    return [obj for obj in _walk(root, stop=flagged) if flagged(obj)]
 
 
 class CBLFActionWrapper(gym.ActionWrapper):

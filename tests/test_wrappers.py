@@ -297,6 +297,7 @@ def test_coop_nav_single_robot_defaults_and_check_env():
     env.reset(seed=0)
     _, _, _, _, info = env.step(env.action_space.sample())
     assert {"cblf_intervened", "cblf_h", "min_lidar"} <= set(info)
+    assert env.unwrapped.par_env.screen_flags.tolist() == [info["cblf_intervened"]]  # drawn by the env's render
 
 
 def coop_nav_collisions(n_agents: int, screened: bool, steps: int, scenario: str = "random",
