@@ -337,11 +337,22 @@ def predict_arc(x: Any, y: Any, theta: Any, v: Any, w: Any, horizon: Any, epsilo
     :param epsilon: threshold of the straight-line branch
     :return: ``(x', y', theta')``, each of the broadcast shape
     """
-    w = np.asarray(w, dtype=np.float64)
-    half = np.where(np.abs(w) >= epsilon, 0.5 * w * horizon, 0.0)  # [...] half the heading change
-    chord = np.asarray(v, dtype=np.float64) * horizon * np.sinc(half / np.pi)  # [...] np.sinc(x) = sin(pi x) / (pi x)
-    heading = np.asarray(theta, dtype=np.float64) + half  # [...] chord direction
-    return x + chord * np.cos(heading), y + chord * np.sin(heading), theta + 2.0 * half
+    theta = np.asarray(theta, dtype=np.float64)
+    chord, half = _arc(np.asarray(v, dtype=np.float64), np.asarray(w, dtype=np.float64), horizon, epsilon)
+    chord = chord * np.exp(1j * theta)  # [...] in the world frame
+    return x + chord.real, y + chord.imag, theta + 2.0 * half
+
+
+def _arc(v: np.ndarray, w: np.ndarray, tau: Any, epsilon: float) -> tuple[np.ndarray, np.ndarray]:
+    """Displacement after ``tau`` seconds from heading 0, eq. (7), as complex ``x + i y``, and half
+    the heading change: the chord ``v tau sinc(w tau / 2)`` along ``w tau / 2`` (0 when |w| < epsilon).
+
+    :return: ``(chord, half)``, each of the broadcast shape of v, w and tau
+    """
+    half = np.where(np.abs(w) >= epsilon, 0.5 * w, 0.0) * tau  # [...] eq. (7) branches
+    turn = np.exp(1j * half)  # [...] direction of the chord
+    sinc = np.divide(turn.imag, half, out=np.ones_like(half), where=half != 0.0)  # [...] sin(half) / half
+    return turn * (sinc * (v * tau)), half
 
 
 # --- eq. (8) ------------------------------------------------------------------------------
@@ -406,6 +417,13 @@ def _far_extent(cu: np.ndarray, rho2_minus_d2: np.ndarray) -> tuple[np.ndarray, 
     return disc, miss
 
 
+def _bearing(c: np.ndarray, b: _Beams) -> np.ndarray:
+    """Bearings of points ``c`` (complex) counter-clockwise from the first beam, in [0, 2 pi)."""
+    alpha = np.angle(c)
+    alpha -= b.phi[0]
+    return np.mod(alpha, _TWO_PI, out=alpha)
+
+
 def _h_disks(free: _Free, row: np.ndarray, c: np.ndarray, rho: np.ndarray, config: CBLFConfig) -> np.ndarray:
     """Eq. (8) for disks (c, rho) over the field of view, each against the scan of its row.
 
@@ -425,10 +443,7 @@ def _h_disks(free: _Free, row: np.ndarray, c: np.ndarray, rho: np.ndarray, confi
     np.copyto(val, -_MISS, where=miss)
     h = val.min(axis=-1)  # [D]
     # the wedge holding the bearing alpha of c holds the disk's farthest point, |c| + rho
-    alpha = np.angle(c)  # [D]
-    alpha -= b.phi[0]
-    np.mod(alpha, _TWO_PI, out=alpha)  # [D] in [0, 2 pi) from the first beam
-    j = np.searchsorted(b.phi_rel, alpha, side="right") - 1  # [D] in [0, n_b - 1]
+    j = np.searchsorted(b.phi_rel, _bearing(c, b), side="right") - 1  # [D] in [0, n_b - 1]
     term = free.wedge[row, np.minimum(j, free.wedge.shape[1] - 1)]  # [D] m_j* (<= R_max)
     if not b.wraps:
         np.copyto(term, config.r_max, where=j == b.phi.size - 1)  # alpha in the blind cone: no wedge holds it
@@ -450,10 +465,7 @@ def _blind_cone(c: np.ndarray, w: np.ndarray, config: CBLFConfig) -> np.ndarray:
     t, miss = _far_extent(cu, (rr * rr - d * d)[..., None])  # [B, M, 2]
     np.copyto(t, _MISS, where=miss)
     d_cone = t.max(axis=-1)  # [B, M] far extent of the footprint beyond the edge beams
-    alpha = np.angle(c)  # [B, M]
-    alpha -= b.phi[0]
-    np.mod(alpha, _TWO_PI, out=alpha)
-    np.copyto(d_cone, d + rr, where=alpha > b.phi_rel[-1])  # centre in the cone
+    np.copyto(d_cone, d + rr, where=_bearing(c, b) > b.phi_rel[-1])  # centre in the cone
     half_turn = np.minimum(np.abs(w) * (0.5 * config.dt), np.pi / 3)  # [B, M]
     slack = rr * (1.0 / np.cos(half_turn))  # [B, M] r_robot + the largest rear swing of a forward step
     slack += _TOL
@@ -472,13 +484,10 @@ def _checkpoints(v: np.ndarray, w: np.ndarray, config: CBLFConfig, horizon_only:
     """
     b = config._beams
     tau, bump = (b.tau[-1:], b.bump[-1:]) if horizon_only else (b.tau, b.bump)  # [K]
-    half = np.where(np.abs(w) >= config.epsilon, 0.5 * w, 0.0)[..., None] * tau  # [B, M, K] eq. (7) branches
-    turn = np.exp(1j * half)  # [B, M, K] direction of the chord, theta + w tau / 2
-    chord = np.divide(turn.imag, half, out=np.ones_like(half), where=half != 0.0)  # [B, M, K] sinc
-    chord *= v[..., None] * tau  # [B, M, K] chord length
+    c, _ = _arc(v[..., None], w[..., None], tau, config.epsilon)  # [B, M, K]
     rho = (config.robot_radius + np.abs(v) * config.dt)[..., None] + bump  # [B, M, K] sweep radius
     np.maximum(rho[..., -1], config.r_safe, out=rho[..., -1])  # horizon disk C(s_{t+n}, r_safe)
-    return turn * chord, rho
+    return c, rho
 
 
 def _h_actions(free: _Free, v: np.ndarray, w: np.ndarray, config: CBLFConfig, horizon_only: bool = False) -> np.ndarray:
