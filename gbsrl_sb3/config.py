@@ -151,7 +151,10 @@ def validate(cfg: TrainConfig, where: str) -> None:
         if key in cfg.policy_kwargs:
             import_path(cfg.policy_kwargs[key], f"{where}: policy_kwargs.{key}")
     env = dict(cfg.env)
-    scenario = load_scenario(env.pop("scenario"), **env)
+    try:
+        scenario = load_scenario(env.pop("scenario"), **env)
+    except (TypeError, ValueError, FileNotFoundError) as err:
+        raise type(err)(f"{where}: env: {err}") from None
     if cfg.screen is not None:
         try:
             CBLFConfig.from_specs(scenario.robot, scenario.lidar, scenario.dt, **cfg.screen)

@@ -97,6 +97,11 @@ def _convert(value: Any, tp: Any, where: str) -> Any:  # noqa: C901  (one branch
     return value
 
 
+def _child(where: str, key: str) -> str:
+    """``file: key`` below a file name, ``file: key.sub`` deeper."""
+    return f"{where}.{key}" if ": " in where else f"{where}: {key}"
+
+
 def from_dict(cls: type[T], data: dict, where: str = "config") -> T:
     """Build the dataclass ``cls`` from ``data``, recursively.
 
@@ -110,7 +115,7 @@ def from_dict(cls: type[T], data: dict, where: str = "config") -> T:
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     check_keys(data, fields, where)
     hints = typing.get_type_hints(cls)
-    kwargs = {k: _convert(v, hints[k], f"{where}.{k}") for k, v in data.items()}
+    kwargs = {k: _convert(v, hints[k], _child(where, k)) for k, v in data.items()}
     try:
         return cls(**kwargs)
     except ValueError as err:

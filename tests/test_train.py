@@ -30,7 +30,7 @@ TINY = {  # a few hundred steps, whatever the algorithm
 def tiny(path: Path, timesteps: int = 256, **extra: str) -> list[str]:
     algo = yaml.safe_load(path.read_text())["algo"]
     sets = TINY.get(algo, TINY["off_policy"])
-    return [*sets, "n_envs=1", f"n_timesteps={timesteps}", "checkpoint_freq=128", "env.t_max=60",
+    return [*sets, "n_envs=1", f"n_timesteps={timesteps}", "checkpoint_freq=128", "env.t_max=30",
             "policy_kwargs.d_model=16" if algo.endswith("PPO") else "policy_kwargs.net_arch=[32, 32]",
             *[f"{k}={v}" for k, v in extra.items()]]
 
