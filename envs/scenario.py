@@ -12,10 +12,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from envs.spec import LidarSpec, RobotSpec
-from gbsrl_sb3.dataclass_io import from_dict, merge
+from gbsrl_sb3.dataclass_io import from_dict, merge, read_yaml_mapping
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 LAYOUTS = ("random", "swap", "corridor", "sudden_stop", "fixed")
@@ -265,23 +263,6 @@ def scenario_names() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
 
 
-def read_yaml(path: Path) -> dict:
-    """Read a YAML mapping, with an error naming the file.
-
-    :param path: the file
-    :return: its top-level mapping
-    """
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such scenario file")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise ValueError(f"{path}: not valid YAML: {err}") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
-    return data
-
-
 def load_scenario(scenario: str | Path = "random", **overrides: Any) -> ScenarioConfig:
     """Resolve a scenario name or file, apply keyword overrides, validate.
 
@@ -297,7 +278,7 @@ def load_scenario(scenario: str | Path = "random", **overrides: Any) -> Scenario
         if str(scenario) not in scenario_names():
             raise ValueError(f"scenario: {scenario!r} is neither a file nor one of {scenario_names()}")
         path = SCENARIO_DIR / f"{scenario}.yaml"
-    data = read_yaml(path)
+    data = read_yaml_mapping(path, "scenario file")
     if is_irsim_world(data):
         data = irsim_to_scenario(data, where=str(path))
     data = merge(data, {k: v for k, v in overrides.items() if v is not None})

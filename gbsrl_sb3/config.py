@@ -24,7 +24,7 @@ from typing import Any
 
 import yaml
 
-from gbsrl_sb3.dataclass_io import check_keys, from_dict, merge
+from gbsrl_sb3.dataclass_io import check_keys, from_dict, merge, read_yaml_mapping
 
 POLICY_CLASS_KEYS = ("activation_fn", "features_extractor_class", "optimizer_class")
 """``policy_kwargs`` keys whose value is a class given by import path."""
@@ -115,14 +115,7 @@ def load_config(path: str | Path, overrides: list[str] = ()) -> TrainConfig:
     :return: the validated configuration
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such config file")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise ValueError(f"{path}: not valid YAML: {err}") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: expected a mapping at the top level")
+    data = read_yaml_mapping(path, "config file")
     data.setdefault("name", path.stem)
     for assignment in overrides:
         data = set_dotted(data, assignment)

@@ -1,7 +1,8 @@
 """Map plain YAML / dict data onto typed dataclasses, with errors that name the key.
 
 ``from_dict(Config, data, where="zoo/ours.yml")`` builds nested dataclasses field by field,
-checks types, and rejects unknown keys with the nearest valid key as a suggestion.
+checks types, and rejects unknown keys with the nearest valid key as a suggestion;
+:func:`read_yaml_mapping` reads the YAML file such data comes from.
 """
 
 from __future__ import annotations
@@ -10,9 +11,33 @@ import dataclasses
 import difflib
 import types
 import typing
+from pathlib import Path
 from typing import Any, TypeVar, Union
 
+import yaml
+
 T = TypeVar("T")
+
+
+def read_yaml_mapping(path: str | Path, what: str = "file") -> dict:
+    """Read a YAML file whose top level is a mapping, with errors that name the file.
+
+    :param path: the file
+    :param what: what the file is, for the missing-file message (``no such {what}``)
+    :return: its top-level mapping
+    :raises FileNotFoundError: when there is no such file
+    :raises ValueError: when the file is not valid YAML or its top level is not a mapping
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such {what}")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise ValueError(f"{path}: not valid YAML: {err}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
+    return data
 
 
 def suggest(key: str, allowed: typing.Iterable[str]) -> str:

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,7 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from gbsrl_sb3.tables import atomic_write, read_run_config, unique_run_dirs
+from gbsrl_sb3.results import atomic_write, split_monitor
+from gbsrl_sb3.tables import read_run_config, unique_run_dirs
 
 MONITOR_FILE = "monitor.csv"
 #: the monitor columns each metric needs
@@ -103,18 +103,6 @@ class Curve:
 
 
 # --- reading -----------------------------------------------------------------------------------
-def _split_metadata(lines: list[str], path: Path) -> tuple[dict[str, Any], list[str]]:
-    """Separate SB3's ``#{json}`` first line from the CSV lines."""
-    if not lines or not lines[0].startswith("#"):
-        return {}, lines
-    try:
-        metadata = json.loads(lines[0][1:])
-    except json.JSONDecodeError:
-        warnings.warn(f"{path}: first line is a comment but not JSON metadata; ignoring it")
-        metadata = {}
-    return (metadata if isinstance(metadata, dict) else {}), lines[1:]
-
-
 def _parse_rows(rows: list[list[str]], header: list[str], needed: tuple[str, ...], path: Path) -> dict[str, list]:
     """Columns of ``needed`` as lists; a malformed *last* row (being written) is dropped with a warning."""
     index = {column: header.index(column) for column in needed}
@@ -137,6 +125,9 @@ def _parse_rows(rows: list[list[str]], header: list[str], needed: tuple[str, ...
 def read_monitor(run_dir: str | Path, columns: tuple[str, ...] = ("timesteps", "r", "outcome")) -> Monitor:
     """Read a run dir's ``monitor.csv`` (a ``#{json}`` comment line, a header, one row per world episode).
 
+    The metadata line is parsed by :func:`gbsrl_sb3.results.split_monitor` (here leniently: a
+    missing one gives empty metadata, an unreadable one a warning); this adds typed columns and checks.
+
     :param run_dir: a run dir written by ``gbsrl train``
     :param columns: the columns that must be present; ``outcome`` is kept as strings, the others as floats
     :return: the episodes, sorted by ``timesteps`` (stable)
@@ -148,8 +139,8 @@ def read_monitor(run_dir: str | Path, columns: tuple[str, ...] = ("timesteps", "
     if not path.is_file():
         where = f"{run_dir}: no such run dir" if not run_dir.is_dir() else f"{run_dir}: no {MONITOR_FILE}"
         raise FileNotFoundError(f"{where} (written by `gbsrl train` once the first episode ends)")
-    metadata, lines = _split_metadata(path.read_text().splitlines(), path)
-    table = [row for row in csv.reader(io.StringIO("\n".join(lines))) if row]
+    metadata, text = split_monitor(path.read_text(), path, strict=False)
+    table = [row for row in csv.reader(io.StringIO(text)) if row]
     if not table:
         raise ValueError(f"{path}: empty monitor (no CSV header, no episodes); has training finished an episode yet?")
     header = [c.strip() for c in table[0]]
@@ -305,4 +296,4 @@ def plot_learning_curves(
     axes[0].legend(title=f"config (shaded: {SPREAD})", fontsize="small", title_fontsize="small")
     if title:
         fig.suptitle(title)
-    return atomic_write(out, lambda f: fig.savefig(f, format=fmt, dpi=dpi))
+    return atomic_write(out, lambda f: fig.savefig(f, format=fmt, dpi=dpi), mode="wb")

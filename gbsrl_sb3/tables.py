@@ -18,25 +18,23 @@ seeds is the plain mean over the runs of a config that have the cell; ``steps`` 
 the config has one. Every file is written atomically (temporary file, then rename), and all
 three are computed before the first is written, so a bad input leaves nothing behind.
 
-The run-dir helpers :func:`read_run_config` and :func:`atomic_write` are shared with
-:mod:`gbsrl_sb3.plotting`.
+The run-dir helpers :func:`read_run_config` and :func:`unique_run_dirs` are shared with
+:mod:`gbsrl_sb3.plotting`; files are written with :func:`gbsrl_sb3.results.atomic_write`.
 """
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import io
 import math
-import os
-import tempfile
 import warnings
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
-import yaml
+from gbsrl_sb3.dataclass_io import read_yaml_mapping
+from gbsrl_sb3.results import atomic_write
 
 EVAL_FILE = "eval.csv"
 CONFIG_FILE = "config.yml"
@@ -71,12 +69,7 @@ def read_run_config(run_dir: str | Path) -> dict[str, Any]:
     path = run_dir / CONFIG_FILE
     if not path.is_file():
         raise FileNotFoundError(f"{run_dir}: no {CONFIG_FILE} (is this a run dir written by `gbsrl train`?)")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise ValueError(f"{path}: not valid YAML: {err}") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
+    data = read_yaml_mapping(path, CONFIG_FILE)
     if not isinstance(data.get("name"), str) or not data["name"]:
         raise ValueError(f"{path}: key 'name' must be a non-empty string (the config name), got {data.get('name')!r}")
     return data
@@ -116,42 +109,6 @@ def unique_run_dirs(run_dirs: Iterable[str | Path]) -> list[Path]:
     if not seen:
         raise ValueError("no run dirs given; pass at least one run dir written by `gbsrl train`")
     return list(seen.values())
-
-
-def atomic_write(path: str | Path, write: Callable[[BinaryIO], None]) -> Path:
-    """Write a file through a temporary file in the same folder, then rename it into place.
-
-    Readers never see a half-written file, and a failure leaves the old file (or none).
-
-    :param path: destination; missing parent folders are created
-    :param write: called with the open binary temporary file
-    :return: ``path``
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-    return path
-
-
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    """:func:`atomic_write` for UTF-8 text.
-
-    :param path: destination
-    :param text: the whole content
-    :return: ``path``
-    """
-    return atomic_write(path, lambda f: f.write(text.encode("utf-8")))
 
 
 # --- reading eval.csv --------------------------------------------------------------------------
@@ -443,4 +400,4 @@ def build_tables(run_dirs: Iterable[str | Path], out: str | Path) -> dict[str, P
         "scalability": to_csv(*table2),
         "markdown": to_markdown(table1, table2, [run.run_dir for run in runs]),
     }
-    return {key: atomic_write_text(paths[key], text) for key, text in texts.items()}
+    return {key: atomic_write(paths[key], text) for key, text in texts.items()}
