@@ -13,10 +13,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from gbsrl_sb3.config import TrainConfig, import_path
-from gbsrl_sb3.dataclass_io import from_dict
+from gbsrl_sb3.dataclass_io import from_dict, read_yaml_mapping
 from gbsrl_sb3.results import write_csv
 from gbsrl_sb3.train import make_env_fn, screen_config
 
@@ -42,7 +41,7 @@ def load_run(run_dir: str | Path) -> tuple[TrainConfig, Any]:
     for name in ("config.yml", "model.zip"):
         if not (run_dir / name).is_file():
             raise FileNotFoundError(f"{run_dir}: no {name}; is this a finished `gbsrl train` run dir?")
-    cfg = from_dict(TrainConfig, yaml.safe_load((run_dir / "config.yml").read_text()), where=str(run_dir / "config.yml"))
+    cfg = from_dict(TrainConfig, read_yaml_mapping(run_dir / "config.yml"), where=str(run_dir / "config.yml"))
     model = import_path(cfg.algo, "algo").load(run_dir / "model.zip", device="cpu")
     return cfg, model
 

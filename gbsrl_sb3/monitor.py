@@ -14,6 +14,7 @@ import csv
 import json
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
@@ -48,20 +49,25 @@ class WorldMonitor(VecEnvWrapper):
             self._open(Path(filename), start_timesteps)
 
     def _open(self, path: Path, start: int) -> None:
+        from gbsrl_sb3.results import atomic_write, read_monitor
+
         kept: list[dict] = []
         if start and path.exists():
-            from gbsrl_sb3.results import read_monitor
-
-            meta, rows = read_monitor(path)
+            _, rows = read_monitor(path)
+            rows = [r for r in rows if None not in r.values()]  # a row cut short by a kill is dropped
             self.t_start = time.time() - float(rows[-1]["t"]) if rows else self.t_start
             kept = [r for r in rows if int(r["timesteps"]) <= start]
-        self._file = path.open("w", newline="")
         meta = {"t_start": self.t_start, "n_worlds": self.n_worlds, "n_agents": self.n_agents}
-        self._file.write("#" + json.dumps(meta) + "\n")
+
+        def write(f: Any) -> None:
+            f.write("#" + json.dumps(meta) + "\n")
+            writer = csv.DictWriter(f, fieldnames=COLUMNS)
+            writer.writeheader()
+            writer.writerows(kept)
+
+        atomic_write(path, write)  # the earlier rows are replaced only once the new file is complete
+        self._file = path.open("a", newline="")
         self._writer = csv.DictWriter(self._file, fieldnames=COLUMNS)
-        self._writer.writeheader()
-        self._writer.writerows(kept)
-        self._file.flush()
 
     def reset(self) -> np.ndarray:
         self._interventions[:] = 0

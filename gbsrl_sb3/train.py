@@ -33,6 +33,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
 
 from envs import coop_nav_v0
 from gbsrl_sb3.config import TrainConfig, import_path, resolve_policy_kwargs
+from gbsrl_sb3.dataclass_io import read_yaml_mapping
 from gbsrl_sb3.monitor import WorldMonitor
 from gbsrl_sb3.results import atomic_write
 from gbsrl_sb3.vec_env import make_vec_env
@@ -201,7 +202,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_
         raise FileExistsError(f"--run-dir: {run_dir} already holds a run; pass --resume to continue it "
                               "or choose another --run-dir")
     if resume:
-        saved, now = yaml.safe_load((run_dir / "config.yml").read_text()), cfg.to_dict()
+        saved, now = read_yaml_mapping(run_dir / "config.yml", "config file"), cfg.to_dict()
         changed = sorted(k for k in set(saved) | set(now) if k != "n_timesteps" and saved.get(k) != now.get(k))
         if changed:
             raise ValueError(f"--resume: {', '.join(changed)} differ from {run_dir / 'config.yml'}; "

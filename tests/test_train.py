@@ -236,3 +236,15 @@ def test_missing_config_file_and_cli_error(tmp_path):
     res = gbsrl("train", str(ROOT / "zoo" / "ours.yml"), "--set", "hyperparams.n_step=3")
     assert res.returncode != 0 and "did you mean 'n_steps'" in res.stderr
     assert not (ROOT / "runs" / "ours").exists() or any((ROOT / "runs" / "ours").iterdir())  # nothing half-made
+
+
+def test_resume_drops_a_row_cut_short_by_a_kill(tmp_path):
+    path = ROOT / "zoo" / "mappo.yml"
+    run = tmp_path / "run"
+    train(load_config(path, tiny(path, 256)), run, progress_bar=False)
+    with (run / "monitor.csv").open("a") as f:
+        f.write("999,1.5")  # a kill in the middle of a row
+    train(load_config(path, tiny(path, 384)), run, resume=True, progress_bar=False)
+    _, rows = read_monitor(run / "monitor.csv")
+    assert rows and all(None not in r.values() for r in rows)
+    assert "999" not in [r["timesteps"] for r in rows]
