@@ -90,10 +90,12 @@ Screening, eq. (9)
     is the search expanding outward from the beam nearest the nominal direction
     ``w_t Delta T / 2``; exact ties go to the earlier v factor, then to the beam on the right.
 
-    Fallback: when no candidate is feasible the robot stops and turns in place as asked,
-    ``u* = (clip(0, v_min, v_max), w_t)`` (w saturated). A disk robot turning in place keeps
-    its footprint, so it cannot run into a static obstacle whatever the scan says, and the
-    policy keeps control of the turn, which is how it gets out. The fallback is explicit, not
+    Fallback: when no candidate is feasible the robot stops and turns in place,
+    ``u* = (clip(0, v_min, v_max), w_fb)``. A disk robot turning in place keeps its footprint,
+    so it cannot run into a static obstacle whatever the scan says. ``w_fb`` turns toward the
+    beam with the most free space (``fallback_turn="open"``, the default: two robots stopped
+    face to face then turn away from each other instead of waiting forever for the other to
+    move), or is the policy's own w, saturated (``fallback_turn="nominal"``). The fallback is explicit, not
     chosen through ``h``; its reported ``h`` is computed honestly and is negative when even
     stopping cannot be verified (an obstacle already inside ``r_safe``).
 
@@ -186,6 +188,10 @@ class CBLFConfig:
     obstacle_speed: float = 0.0
     """Fastest speed of any obstacle in m/s (other robots count); the first checkpoint grows by
     obstacle_speed * dt. 0 for a static world; :meth:`from_specs` uses the robot's v_max."""
+    fallback_turn: str = "open"
+    """Turn of the fallback stop: ``"open"`` turns toward the beam with the most free space
+    (``w = 2 phi / Delta T``, clipped), which breaks face-to-face deadlocks; ``"nominal"`` keeps
+    the policy's w."""
     _beams: _Beams = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -211,6 +217,8 @@ class CBLFConfig:
             _fail("w_min", f"need w_min < w_max, got w_min={self.w_min}, w_max={self.w_max}")
         if self.epsilon <= 0:
             _fail("epsilon", f"must be > 0, got {self.epsilon}")
+        if self.fallback_turn not in ("open", "nominal"):
+            _fail("fallback_turn", f"must be 'open' or 'nominal', got {self.fallback_turn!r}")
         if self.obstacle_speed < 0:
             _fail("obstacle_speed", f"must be >= 0 m/s, got {self.obstacle_speed}")
         try:
@@ -312,7 +320,8 @@ class CBLFConfig:
             f"CBLFConfig(r_safe={self.r_safe:g}, robot_radius={self.robot_radius:g}, "
             f"horizon={self.horizon_steps}x{self.dt:g}s, {beams}, r_max={self.r_max:g}, "
             f"v=[{self.v_min:g}, {self.v_max:g}], w=[{self.w_min:g}, {self.w_max:g}], "
-            f"v_factors={self.v_factors}, epsilon={self.epsilon:g}, obstacle_speed={self.obstacle_speed:g})"
+            f"v_factors={self.v_factors}, epsilon={self.epsilon:g}, obstacle_speed={self.obstacle_speed:g}, "
+            f"fallback_turn={self.fallback_turn!r})"
         )
 
 
@@ -594,9 +603,24 @@ def _h_staged(free: _Free, v: np.ndarray, w: np.ndarray, v_fb: np.ndarray, w_fb:
     return out, h_fb
 
 
+def _fallback_turn(free: _Free, w: np.ndarray, config: CBLFConfig) -> np.ndarray:
+    """w of the fallback stop: toward the beam beside the most free space (``"open"``), or the
+    saturated nominal w (``"nominal"``).
+
+    :param free: free space of the rows
+    :param w: ``[R]`` saturated nominal angular velocities
+    :param config: the screen's settings
+    :return: ``[R]`` angular velocities inside the limits
+    """
+    if config.fallback_turn == "nominal":
+        return w
+    phi = config.angles[np.argmax(free.beam, axis=1)]  # [R] most open beam
+    return np.clip(2.0 * phi / config.horizon, config.w_min, config.w_max)
+
+
 def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig, chunk: int = 2) -> tuple:
     """Screen nominal actions, eq. (9): keep the safe ones, replace the others by the nearest
-    feasible candidate, else by the fallback (stop, turn as asked).
+    feasible candidate, else by the fallback (stop, turn toward open space or as asked).
 
     The search runs in order of distance: the horizon disk alone (a necessary condition) is
     checked for every candidate in one call, then the other checkpoints for each row's
@@ -630,8 +654,9 @@ def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig, chunk: int = 2) -> t
         order = np.argsort(dist, axis=1, kind="stable")  # [R, C] nearest first, ties in candidate order
         v_c = np.take_along_axis(v_c, order, axis=1)  # [R, C] sorted
         w_c = np.take_along_axis(w_c, order, axis=1)
-        v_fb = np.full(rows.size, np.clip(0.0, config.v_min, config.v_max))  # [R] fallback: stop and turn as asked
-        h_c, h_fb = _h_staged(fr, v_c, w_c, v_fb, w0[rows], config, chunk)  # [R, C] exact up to the nearest feasible
+        v_fb = np.full(rows.size, np.clip(0.0, config.v_min, config.v_max))  # [R] fallback: stop and turn
+        w_fb = _fallback_turn(fr, w0[rows], config)  # [R]
+        h_c, h_fb = _h_staged(fr, v_c, w_c, v_fb, w_fb, config, chunk)  # [R, C] exact up to the nearest feasible
         ok = h_c >= 0.0  # [R, C]
         hit = ok.any(axis=1)  # [R]
         first = np.argmax(ok, axis=1)  # [R] nearest feasible
@@ -640,6 +665,7 @@ def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig, chunk: int = 2) -> t
         w_out[sel] = w_c[hit, first[hit]]
         h_out[sel] = h_c[hit, first[hit]]
         v_out[fb] = v_fb[~hit]
+        w_out[fb] = w_fb[~hit]
         h_out[fb] = h_fb[~hit]
     if single:
         return v_out[0], w_out[0], intervened[0], h_out[0]

@@ -46,43 +46,46 @@ def load_run(run_dir: str | Path) -> tuple[TrainConfig, Any]:
     return cfg, model
 
 
-def make_actor(model: Any, cfg: TrainConfig, probe: Any):
-    """The deployed controller of a run: deterministic policy, then the configuration's screen.
+def make_actor(model: Any, cfg: TrainConfig, probe: Any, deterministic: bool = True):
+    """The deployed controller of a run: the policy, then the configuration's screen.
 
     :param model: an SB3 model
     :param cfg: its configuration
     :param probe: one world of the env (for the screen's specs)
+    :param deterministic: act with the policy's mean action (else sample it)
     :return: ``act(rows) -> (executed actions [R, 2], intervened [R] or None)``
     """
     screen_cfg = screen_config(cfg, probe)
     if screen_cfg is None:
-        return lambda rows: (model.predict(rows, deterministic=True)[0], None)
+        return lambda rows: (model.predict(rows, deterministic=deterministic)[0], None)
     from gbsrl_sb3.cblf import screen
     from gbsrl_sb3.wrappers import coop_nav_defaults
 
     scan_fn, to_unicycle, from_unicycle = coop_nav_defaults(probe.layout, probe.robot, probe.lidar)
 
     def act(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        v, w = to_unicycle(model.predict(rows, deterministic=True)[0])
+        v, w = to_unicycle(model.predict(rows, deterministic=deterministic)[0])
         v, w, intervened, _ = screen(scan_fn(rows, None), v, w, screen_cfg)
         return from_unicycle(v, w), intervened
 
     return act
 
 
-def run_trials(model: Any, cfg: TrainConfig, seeds: Sequence[int], n_parallel: int = 10, **env_overrides: Any) -> list[dict]:
+def run_trials(model: Any, cfg: TrainConfig, seeds: Sequence[int], n_parallel: int = 10, deterministic: bool = True,
+               **env_overrides: Any) -> list[dict]:
     """Play one episode per seed, ``n_parallel`` worlds at a time, one policy call per step.
 
     :param model: an SB3 model (``predict``)
     :param cfg: its configuration (env and screen)
     :param seeds: reset seed of each trial
     :param n_parallel: worlds stepped together
+    :param deterministic: act with the policy's mean action (else sample it, with SB3's global RNG)
     :param env_overrides: scenario keys (``n_agents``, ``arrival_distance`` ...)
     :return: one record per trial, in seed order
     """
     env_fn = make_env_fn(cfg, **env_overrides)
     envs = [env_fn() for _ in range(min(n_parallel, len(seeds)))]
-    act = make_actor(model, cfg, envs[0])
+    act = make_actor(model, cfg, envs[0], deterministic)
     screened = cfg.screen is not None
     pending = list(enumerate(seeds))[::-1]
     active: dict[int, dict] = {}  # env index -> trial state

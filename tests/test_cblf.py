@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 
@@ -271,7 +272,8 @@ def test_screen_properties(case, rows):
             assert distance(v_s[i], w_s[i], v0[i], w0[i], cfg) <= distance(v_c[i, feasible], w_c[i, feasible], v0[i], w0[i],
                                                                             cfg).min() + 1e-15
         else:
-            assert (v_s[i], w_s[i]) == (np.clip(0.0, cfg.v_min, cfg.v_max), w0[i])  # stop, turn as asked
+            assert v_s[i] == np.clip(0.0, cfg.v_min, cfg.v_max)  # stop, and turn toward a beam
+            assert np.any(np.isclose(w_s[i], np.clip(2 * cfg.angles / cfg.horizon, cfg.w_min, cfg.w_max), rtol=0, atol=1e-12))
 
 
 @given(n=st.integers(1, 64), fov=st.floats(0.05, 2 * np.pi), data=st.data())
@@ -305,8 +307,10 @@ def test_screen_turns_into_a_side_gap():
 
 def test_screen_falls_back_to_turning_in_place():
     ranges = wall_ahead(CFG, 0.15)  # inside r_safe already: nothing is verifiable
-    v_s, w_s, intervened, h = screen(ranges, 0.2, 1.3, CFG)
+    v_s, w_s, intervened, h = screen(ranges, 0.2, 1.3, dataclasses.replace(CFG, fallback_turn="nominal"))
     assert intervened and (v_s, w_s) == (0.0, 1.3) and h < 0
+    v_s, w_s, intervened, h = screen(ranges, 0.2, 1.3, CFG)  # "open": toward a side beam, the farthest wall
+    assert intervened and v_s == 0.0 and abs(w_s) == CFG.w_max and h < 0
 
 
 def test_candidates_are_beam_aligned():
@@ -393,3 +397,23 @@ def test_actions_that_do_not_match_the_rows():
     with pytest.raises(ValueError, match="one action per row"):
         screen(np.ones((2, 36)), np.zeros((2, 2)), np.zeros((2, 2)), CFG)
 
+
+
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_fallback_turns_toward_open_space(side):
+    # blocked 0.15 m all around the front, except the beams on one side, which are clear:
+    # no candidate is feasible, so the robot stops and turns toward the open side
+    cfg = CBLFConfig(n_beams=36, fov=np.pi)
+    ranges = np.full(36, 0.15)
+    open_side = cfg.angles * side > 1.2
+    ranges[open_side] = 3.5
+    v, w, intervened, _ = screen(ranges, 0.22, 0.0, cfg)
+    assert intervened and v == 0.0 and w * side > 1.0
+    nominal = CBLFConfig(n_beams=36, fov=np.pi, fallback_turn="nominal")
+    v, w, intervened, _ = screen(ranges, 0.22, 0.3, nominal)
+    assert intervened and v == 0.0 and w == 0.3
+
+
+def test_fallback_turn_validated():
+    with pytest.raises(ValueError, match="fallback_turn"):
+        CBLFConfig(fallback_turn="left")
