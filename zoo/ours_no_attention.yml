@@ -8,7 +8,8 @@ seed: 0
 env:
   scenario: random
   n_agents: 4
-screen: {}                    # CBLFConfig defaults; e.g. {r_safe: 0.2, horizon_steps: 10}
+screen:                       # gbsrl_sb3.cblf.CBLFConfig keys; the rest are its defaults
+  horizon_steps: 5            # Delta T = 0.5 s (10 steps: twice the interventions, more deadlocks)
 normalize_reward: true
 checkpoint_freq: 100000
 hyperparams:
