@@ -9,7 +9,7 @@ env:
   scenario: random
   n_agents: 5
 screen:                       # gbsrl_sb3.cblf.CBLFConfig keys; the rest are its defaults
-  horizon_steps: 5            # Delta T = 0.5 s (10 steps: twice the interventions, more deadlocks)
+  horizon_steps: 5            # Delta T = 0.5 s (with 10 steps: more interventions and timeouts)
 normalize_reward: true
 checkpoint_freq: 100000
 hyperparams:
