@@ -77,6 +77,8 @@ def episode_gif(
     seed: int = 0,
     max_steps: int | None = None,
     every: int = 2,
+    strip: str | Path | None = None,
+    strip_frames: int = 5,
 ) -> dict:
     """Run one episode and write it as a GIF.
 
@@ -86,6 +88,8 @@ def episode_gif(
     :param seed: reset seed
     :param max_steps: stop early after this many steps
     :param every: keep one frame in ``every``
+    :param strip: also write a PNG strip of ``strip_frames`` evenly spaced frames (first and last included)
+    :param strip_frames: frames in the strip
     :return: the last step's info of the first robot (outcome, length, ...)
     """
     from PIL import Image
@@ -109,4 +113,10 @@ def episode_gif(
     images[0].save(tmp, save_all=True, append_images=images[1:], duration=int(1000 * every / env.metadata["render_fps"]),
                    loop=0)
     tmp.replace(path)
+    if strip is not None:
+        picks = np.linspace(0, len(frames) - 1, min(strip_frames, len(frames))).round().astype(int)
+        row = np.concatenate([frames[k] for k in picks], axis=1)  # [H, k W, 3]
+        from gbsrl_sb3.results import atomic_write
+
+        atomic_write(strip, lambda f: Image.fromarray(row).save(f, format="PNG"), mode="wb")
     return last

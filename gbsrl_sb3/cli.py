@@ -69,7 +69,8 @@ def _render(args: argparse.Namespace) -> None:
             return dict(zip(obs, actions))
     else:
         env = coop_nav_v0.parallel_env(args.scenario, render_mode="rgb_array", **overrides)
-    info = episode_gif(env, args.output, policy=policy, seed=args.seed, max_steps=args.max_steps)
+    info = episode_gif(env, args.output, policy=policy, seed=args.seed, max_steps=args.max_steps, every=args.every,
+                       strip=args.strip)
     print(f"{args.output}: {info.get('outcome', 'cut short')} after {info.get('episode_length', args.max_steps)} steps")
 
 
@@ -116,6 +117,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--arrival", type=float)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-steps", type=int)
+    p.add_argument("--every", type=int, default=2, help="keep one frame in this many")
+    p.add_argument("--strip", help="also write a PNG strip of 5 frames of the episode")
     p.add_argument("-o", "--output", required=True, help="GIF file")
     p.set_defaults(func=_render)
     return parser

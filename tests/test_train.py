@@ -192,8 +192,11 @@ def test_cli_render_gif(trained, tmp_path):
     assert res.returncode == 0, res.stderr
     with Image.open(gif) as im:
         assert im.n_frames >= 2
-    res = gbsrl("render", "--scenario", "swap", "--max-steps", "4", "-o", str(tmp_path / "r.gif"))
+    res = gbsrl("render", "--scenario", "swap", "--max-steps", "4", "--every", "1", "--strip", str(tmp_path / "s.png"),
+                "-o", str(tmp_path / "r.gif"))
     assert res.returncode == 0, res.stderr
+    with Image.open(tmp_path / "s.png") as im:
+        assert im.size[0] == 5 * im.size[1]  # five square frames side by side
 
 
 def test_cli_train_short(tmp_path):
