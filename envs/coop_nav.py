@@ -61,7 +61,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from envs.geometry import cast_rays, integrate_unicycle, point_segment_distance, relative_poses
+from envs.geometry import cast_rays, integrate_unicycle, point_segment_distance, relative_pose_components
 from envs.layouts import World, check_world, make_world
 from envs.scenario import ScenarioConfig, load_scenario
 from gbsrl_sb3.layout import ObsLayout
@@ -100,7 +100,6 @@ class CoopNavEnv(ParallelEnv):
         self._pairs = np.triu_indices(n, 1)  # robot pairs i < j
         self._rows = np.arange(n)[:, None]  # [N, 1]
         self._u_low, self._u_half = cfg.robot.low, 0.5 * (cfg.robot.high - cfg.robot.low)
-        self._E_scale = np.array([self._pos_scale, self._pos_scale, np.pi])
         self._tiers = np.array([cfg.reward.l0, cfg.reward.l1, cfg.reward.l2])
         self._tier_penalty = np.array([cfg.reward.beta1, cfg.reward.beta2, cfg.reward.beta3, 0.0])
         self._self_mask = None  # [N, C + N], built per world in reset
@@ -261,45 +260,50 @@ class CoopNavEnv(ParallelEnv):
         return hit
 
     def _gather_index(self) -> np.ndarray:
-        """Index of every entry of every observation row into the flat source vector
-        ``[node (N x node_dim), E (N x N x 3), adjacency (N x N), 1, 0]`` of :meth:`_observe`,
-        written through the layout's views: ego-first slot order, zero padding.
+        """Index of every entry of every observation row into the flat source vector of
+        :meth:`_observe`, written through the layout's views (ego-first slot order, zero padding).
+
+        The source is ``[ranges (N x n_beams), 8 state / goal columns (N each), E_x, E_y,
+        E_theta (N x N each), adjacency (N x N), 1, 0]``: columns, so that building it is a
+        single concatenation.
 
         :return: ``[N, layout.size]`` int64
         """
-        lay, n = self.layout, self.config.n_agents
-        f, o = lay.node_dim, self._order  # o[i, j]: robot in slot j of ego i
-        e0, a0 = n * f, n * f + 3 * n * n
+        lay, n, nb = self.layout, self.config.n_agents, self.lidar.n_beams
+        o, rows = self._order, self._rows  # o[i, j]: robot in slot j of ego i
+        cols = n * nb + n * np.arange(lay.node_dim - nb)  # start of each state / goal column
+        e0 = n * lay.node_dim  # start of E_x; E_y and E_theta follow, N x N each
+        a0 = e0 + 3 * n * n
         one, zero = a0 + n * n, a0 + n * n + 1
         idx = np.full((n, lay.size), zero, dtype=np.int64)
         p = lay.split(idx)
-        p.nodes[:, :n] = o[:, :, None] * f + np.arange(f)
-        p.poses[:, :n] = e0 + (self._rows[:, :, None] * n + o[:, :, None]) * 3 + np.arange(3)
-        p.comm[:, :n] = a0 + self._rows * n + o
+        p.nodes[:, :n, :nb] = o[:, :, None] * nb + np.arange(nb)
+        p.nodes[:, :n, nb:] = cols + o[:, :, None]
+        p.poses[:, :n] = e0 + n * n * np.arange(3) + (rows * n + o)[:, :, None]
+        p.comm[:, :n] = a0 + rows * n + o
         p.present[:, :n] = one
         p.adjacency[:, :n, :n] = a0 + o[:, :, None] * n + o[:, None, :]
         return idx
 
     def _observe(self) -> np.ndarray:
-        """Observation rows of all robots, ``[N, layout.size]`` float32: the per-robot nodes,
-        the relative poses and the R_c adjacency are computed once, then every row is one
-        gather from them (see :meth:`_gather_index`)."""
-        n, nb = self.config.n_agents, self.lidar.n_beams
-        th = self.pose[:, 2]
+        """Observation rows of all robots, ``[N, layout.size]`` float32: the per-robot node
+        columns, the relative poses E_ij and the R_c adjacency are computed once, then every
+        row is one gather from them (see :meth:`_gather_index`)."""
+        x, y, th = self.pose[:, 0], self.pose[:, 1], self.pose[:, 2]
         c, s = np.cos(th), np.sin(th)
-        g = self.world.goals - self.pose[:, :2]  # [N, 2]
-        gx, gy = c * g[:, 0] + s * g[:, 1], -s * g[:, 0] + c * g[:, 1]  # goal in own frame
-        node = np.empty((n, self.layout.node_dim))  # [N, node_dim]
-        node[:, :nb] = self._ranges / self.lidar.r_max
-        node[:, nb : nb + 2] = (self.pose[:, :2] - self._centre) / self._pos_scale
-        node[:, nb + 2] = th / np.pi
-        node[:, nb + 3 : nb + 5] = self.vel / self._vel_scale
-        node[:, nb + 5] = gx / self._pos_scale
-        node[:, nb + 6] = gy / self._pos_scale
-        node[:, nb + 7] = np.arctan2(gy, gx) / np.pi
-        E = relative_poses(self.pose) / self._E_scale  # [N, N, 3]
-        adj = self._dists <= self.config.comm_range  # [N, N], diagonal True
-        src = np.concatenate([node.ravel(), E.ravel(), adj.ravel(), (1.0, 0.0)], dtype=np.float32)
+        gx, gy = self.world.goals[:, 0] - x, self.world.goals[:, 1] - y  # [N]
+        gx, gy = c * gx + s * gy, c * gy - s * gx  # goal in own frame
+        ex, ey, eth = relative_pose_components(self.pose)  # [N, N] each: E_ij of sec. IV-C, j in i's frame
+        k = 1.0 / self._pos_scale
+        src = np.concatenate([
+            (self._ranges / self.lidar.r_max).ravel(),
+            (x - self._centre[0]) * k, (y - self._centre[1]) * k, th / np.pi,
+            self.vel[:, 0] / self._v_scale, self.vel[:, 1] / self._w_scale,
+            gx * k, gy * k, np.arctan2(gy, gx) / np.pi,
+            (ex * k).ravel(), (ey * k).ravel(), (eth / np.pi).ravel(),
+            (self._dists <= self.config.comm_range).ravel(),  # [N x N], diagonal True
+            (1.0, 0.0),
+        ], dtype=np.float32)
         return src[self._gather]
 
     def _infos(self, collided: np.ndarray) -> dict[str, dict]:

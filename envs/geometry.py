@@ -164,14 +164,22 @@ def transform_points(points: np.ndarray, x: float, y: float, theta: float) -> np
     return np.stack([x + c * p[:, 0] - s * p[:, 1], y + s * p[:, 0] + c * p[:, 1]], axis=1)
 
 
+def relative_pose_components(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """E_ij: the pose of j in the frame of i (sec. IV-C), as three ``[R, R]`` arrays.
+
+    :param pose: ``[R, 3]`` world poses
+    :return: ``(dx_ij, dy_ij, dtheta_ij)``, each ``[R, R]``, zero on the diagonal
+    """
+    x, y, th = pose[:, 0], pose[:, 1], pose[:, 2]
+    dx, dy = x[None, :] - x[:, None], y[None, :] - y[:, None]  # [R, R] world frame
+    c, s = np.cos(th)[:, None], np.sin(th)[:, None]  # [R, 1]
+    return c * dx + s * dy, c * dy - s * dx, wrap_angle(th[None, :] - th[:, None])
+
+
 def relative_poses(pose: np.ndarray) -> np.ndarray:
     """E_ij: the pose of j in the frame of i (sec. IV-C).
 
     :param pose: ``[R, 3]`` world poses
     :return: ``[R, R, 3]`` (dx_ij, dy_ij, dtheta_ij) with E_ii = 0
     """
-    dx = pose[None, :, 0] - pose[:, 0, None]  # [R, R]
-    dy = pose[None, :, 1] - pose[:, 1, None]  # [R, R]
-    c, s = np.cos(pose[:, 2, None]), np.sin(pose[:, 2, None])  # [R, 1]
-    dth = pose[None, :, 2] - pose[:, 2, None]  # [R, R]
-    return np.stack([c * dx + s * dy, c * dy - s * dx, (dth + np.pi) % (2 * np.pi) - np.pi], axis=-1)
+    return np.stack(relative_pose_components(pose), axis=-1)
