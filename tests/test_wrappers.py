@@ -301,12 +301,12 @@ def test_coop_nav_single_robot_defaults_and_check_env():
 
 
 def coop_nav_collisions(n_agents: int, screened: bool, steps: int, scenario: str = "random",
-                        t_max: int = 80) -> tuple[int, int, int]:
-    """(collision episodes, episodes, interventions) of a random policy on 4 worlds."""
+                        t_max: int = 80, n_worlds: int = 4) -> tuple[int, int, int]:
+    """(collision episodes, episodes, interventions) of a random policy on ``n_worlds`` worlds."""
     from envs import coop_nav_v0
     from gbsrl_sb3.vec_env import make_vec_env
 
-    venv = make_vec_env(lambda: coop_nav_v0.parallel_env(scenario, n_agents=n_agents, t_max=t_max), 4, seed=0)
+    venv = make_vec_env(lambda: coop_nav_v0.parallel_env(scenario, n_agents=n_agents, t_max=t_max), n_worlds, seed=0)
     if screened:
         venv = CBLFVecEnvWrapper(venv)
     venv.reset()
@@ -354,3 +354,14 @@ def test_coop_nav_vec_wrapper_defaults_and_screen_flags():
     flags = np.concatenate([e.par_env.screen_flags for e in venv.venv.venv.vec_envs])
     np.testing.assert_array_equal(flags, venv.last_intervened)
     assert venv.n_interventions > 0
+
+
+@needs_coop_nav
+@pytest.mark.slow
+def test_coop_nav_random_policy_zero_collisions_over_1000_static_episodes():
+    """Issue 3's bar: a uniformly random policy among static obstacles (one robot per world,
+    random layouts) never collides in 1,000+ seeded episodes with the screen; without it, it often does."""
+    bad, episodes, _ = coop_nav_collisions(1, False, 6300, "random", t_max=100, n_worlds=16)
+    assert episodes >= 1000 and bad >= 50
+    bad, episodes, interventions = coop_nav_collisions(1, True, 6300, "random", t_max=100, n_worlds=16)
+    assert episodes >= 1000 and bad == 0 and interventions > 0
