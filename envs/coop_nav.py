@@ -40,7 +40,7 @@ merges the reset infos over the last step's at an automatic reset)
     ``dist_to_goal``, ``min_lidar`` (metres). On the last step also ``outcome``
     (``success`` / ``collision`` / ``timeout``), ``episode_length``, ``team_return`` (sum
     over steps of the mean reward) and ``min_separation`` (smallest centre distance between
-    two robots during the episode).
+    two robots during the episode, nan with one robot).
 
 Arguments
     ``parallel_env(scenario="random", render_mode=None, **overrides)``: a scenario name,
@@ -109,8 +109,8 @@ class CoopNavEnv(ParallelEnv):
         self._spin_v, self._spin_w = rc.spin_v * cfg.robot.v_max, rc.spin_w * self._w_scale
         self._stag_v = rc.stagnation_v * cfg.robot.v_max
         self.np_random, self.np_random_seed = seeding.np_random(None)
-        if cfg.layout == "fixed":
-            check_world(make_world(cfg, self.np_random), cfg, where=str(scenario))
+        if cfg.layout != "random":  # random worlds are valid by construction; the others by their parameters
+            check_world(make_world(cfg, np.random.default_rng(0)), cfg, where=str(scenario))
         self.world: World | None = None
         self._fig = None
         self.screen_flags: np.ndarray | None = None
@@ -145,7 +145,7 @@ class CoopNavEnv(ParallelEnv):
         self.screen_flags = None
         self.dist = np.linalg.norm(self.world.goals - self.pose[:, :2], axis=1)  # [N]
         self._sense()
-        self.min_separation = float(self._sep.min()) if n > 1 else np.inf
+        self.min_separation = float(self._sep.min()) if n > 1 else float("nan")  # no pair with one robot
         obs = self._observe()
         # empty reset infos: SuperSuit merges them over the last step's infos at auto-reset
         return dict(zip(self.agents, obs)), {agent: {} for agent in self.agents}

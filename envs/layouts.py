@@ -161,6 +161,9 @@ def _sudden_stop(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
     head = p.margin + (n - 1) * p.spacing
     starts = np.column_stack([head - i * p.spacing, np.full(n, ym), np.zeros(n)])
     span = cfg.width - p.margin - head
+    if span <= 0:
+        raise ValueError(f"sudden_stop: a column of {n} robots {p.spacing} m apart leaves no room for goals in a "
+                         f"{cfg.width} m wide world; use a larger width or a smaller sudden_stop.spacing / margin")
     goals = np.column_stack([head + span * (i + 1) / n, ym + np.where(i % 2 == 0, 0.0, p.lateral)])
     return World(starts, goals, np.zeros((0, 3)), [], _walls(cfg), [], _names(cfg, []))
 
@@ -211,18 +214,22 @@ def check_world(world: World, cfg: ScenarioConfig, where: str) -> None:
     :param where: file name for messages
     """
     r = cfg.robot.radius
+
+    def name(i: int, key: str) -> str:
+        return f"fixed.robots[{i}].{key}" if cfg.layout == "fixed" else f"{cfg.layout} layout: robot {i}'s {key}"
+
     for key, pts in (("start", world.starts[:, :2]), ("goal", world.goals)):
         clear = world.clearance(pts)
         for i in np.flatnonzero(clear < (r if key == "start" else 0.0)):
-            raise ValueError(f"{where}: fixed.robots[{i}].{key}: {pts[i].tolist()} lies inside or within the robot "
+            raise ValueError(f"{where}: {name(i, key)}: {pts[i].round(3).tolist()} lies inside or within the robot "
                              f"radius {r} of an obstacle")
         outside = (pts < 0).any(axis=1) | (pts[:, 0] > cfg.width) | (pts[:, 1] > cfg.height)
         for i in np.flatnonzero(outside):
-            raise ValueError(f"{where}: fixed.robots[{i}].{key}: {pts[i].tolist()} lies outside the "
+            raise ValueError(f"{where}: {name(i, key)}: {pts[i].round(3).tolist()} lies outside the "
                              f"{cfg.width} x {cfg.height} world")
     d = np.linalg.norm(world.starts[:, None, :2] - world.starts[None, :, :2], axis=-1) + np.eye(len(world.starts)) * 1e9
     for i, j in zip(*np.nonzero(np.triu(d < 2 * r))):
-        raise ValueError(f"{where}: fixed.robots[{i}].start and fixed.robots[{j}].start overlap (closer than 2 x radius)")
+        raise ValueError(f"{where}: {name(i, 'start')} and {name(j, 'start')} overlap (closer than 2 x radius)")
 
 
 __all__ = ["GENERATORS", "FixedObstacle", "World", "check_world", "make_world"]

@@ -281,7 +281,8 @@ def load_scenario(scenario: str | Path = "random", **overrides: Any) -> Scenario
     data = read_yaml_mapping(path, "scenario file")
     if is_irsim_world(data):
         data = irsim_to_scenario(data, where=str(path))
+    file_n = data.get("layout") == "fixed" and "n_agents" in data  # a fixed-layout file may use fewer robots
     data = merge(data, {k: v for k, v in overrides.items() if v is not None})
-    if data.get("layout") == "fixed" and "n_agents" not in overrides:
+    if data.get("layout") == "fixed" and "n_agents" not in overrides and not file_n:
         data["n_agents"] = len(data.get("fixed", {}).get("robots", []))
     return from_dict(ScenarioConfig, data, where=str(path))

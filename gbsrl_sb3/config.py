@@ -138,8 +138,12 @@ def validate(cfg: TrainConfig, where: str) -> None:
     algo = import_path(cfg.algo, f"{where}: algo")
     if "." in cfg.policy:
         import_path(cfg.policy, f"{where}: policy")
-    allowed = set(inspect.signature(algo.__init__).parameters) - {"self", "policy", "env", "policy_kwargs", "seed", "device"}
+    params = set(inspect.signature(algo.__init__).parameters)
+    # set by the toolkit itself: policy, env, policy_kwargs, seed, device, verbose (and action_noise)
+    allowed = params - {"self", "policy", "env", "policy_kwargs", "seed", "device", "verbose", "action_noise"}
     check_keys(cfg.hyperparams, allowed, f"{where}: hyperparams")
+    if cfg.action_noise_std is not None and "action_noise" not in params:
+        raise ValueError(f"{where}: action_noise_std: {cfg.algo} takes no action noise (only off-policy algorithms do)")
     for key in POLICY_CLASS_KEYS:
         if key in cfg.policy_kwargs:
             import_path(cfg.policy_kwargs[key], f"{where}: policy_kwargs.{key}")

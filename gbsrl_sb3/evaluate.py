@@ -136,7 +136,7 @@ def summarise(trials: list[dict], screened: bool) -> dict[str, float]:
         "collision_rate": float((outcomes == "collision").mean()),
         "timeout_rate": float((outcomes == "timeout").mean()),
         "avg_steps": float(lengths[ok].mean()) if ok.any() else float("nan"),
-        "min_separation": float(np.mean([t["min_separation"] for t in trials])),
+        "min_separation": float(np.mean([t["min_separation"] for t in trials])),  # nan for N = 1
         "intervention_rate": float(sum(t["interventions"] for t in trials) / max(1, sum(t["moving_steps"] for t in trials)))
         if screened else float("nan"),
     }

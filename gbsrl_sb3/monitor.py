@@ -22,7 +22,8 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 COLUMNS = ("timesteps", "r", "l", "t", "outcome", "min_separation", "intervention_rate")
 """Columns of ``monitor.csv``: SB3 timesteps (agent-steps) at the episode's end, team return,
 length in env steps, wall seconds since the start, outcome, the smallest centre distance
-between two robots, and the share of robot-steps whose action the screen changed."""
+between two robots (nan with one robot), and the share of the steps of robots not yet arrived
+whose action the screen changed (nan without a screen)."""
 
 
 class WorldMonitor(VecEnvWrapper):
@@ -43,13 +44,23 @@ class WorldMonitor(VecEnvWrapper):
         self.timesteps = start_timesteps
         self.t_start = time.time()
         self.episodes: list[dict] = []
-        self._interventions = np.zeros(self.n_worlds)
+        self._interventions = np.zeros(self.n_worlds)  # screened steps of moving robots, per world
+        self._moving = np.zeros(self.n_worlds)  # steps of robots not yet arrived, per world
+        self._arrived = np.zeros(self.num_envs, dtype=bool)  # [rows] arrived before the current step
         self._file = None
         if filename is not None:
-            self._open(Path(filename), start_timesteps)
+            self.start_file(Path(filename), start_timesteps)
 
-    def _open(self, path: Path, start: int) -> None:
+    def start_file(self, path: Path, start: int = 0) -> None:
+        """Start writing ``monitor.csv``; on a resumed run (``start`` > 0) the rows recorded up
+        to ``start`` timesteps are kept (a row cut short by a kill is dropped), the rest replaced.
+
+        :param path: the file
+        :param start: timesteps already done
+        """
         from gbsrl_sb3.results import atomic_write, read_monitor
+
+        self.timesteps = start
 
         kept: list[dict] = []
         if start and path.exists():
@@ -71,14 +82,20 @@ class WorldMonitor(VecEnvWrapper):
 
     def reset(self) -> np.ndarray:
         self._interventions[:] = 0
+        self._moving[:] = 0
+        self._arrived[:] = False
         return self.venv.reset()
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
         self.timesteps += self.num_envs
-        if "cblf_intervened" in infos[0]:
+        if "cblf_intervened" in infos[0]:  # the rate counts robots that could still move, as evaluation does
             hit = np.fromiter((info["cblf_intervened"] for info in infos), dtype=bool, count=self.num_envs)
-            self._interventions += hit.reshape(self.n_worlds, self.n_agents).sum(axis=1)
+            moving = ~self._arrived
+            self._interventions += (hit & moving).reshape(self.n_worlds, self.n_agents).sum(axis=1)
+            self._moving += moving.reshape(self.n_worlds, self.n_agents).sum(axis=1)
+            self._arrived = np.fromiter((info.get("arrived", False) for info in infos), dtype=bool, count=self.num_envs)
+            self._arrived &= ~dones.astype(bool)  # a new episode starts with nobody arrived
         for k in np.flatnonzero(dones[:: self.n_agents]):
             info = infos[k * self.n_agents]
             length = int(info.get("episode_length", 0))
@@ -90,9 +107,9 @@ class WorldMonitor(VecEnvWrapper):
                 "t": round(time.time() - self.t_start, 3),
                 "outcome": info.get("outcome", ""),
                 "min_separation": float(info.get("min_separation", np.nan)),
-                "intervention_rate": self._interventions[k] / (length * self.n_agents) if screened and length else np.nan,
+                "intervention_rate": self._interventions[k] / self._moving[k] if screened and self._moving[k] else np.nan,
             }
-            self._interventions[k] = 0
+            self._interventions[k] = self._moving[k] = 0
             self.episodes.append(record)
             info["episode"] = {"r": record["r"], "l": length, "t": record["t"]}
             info["is_success"] = record["outcome"] == "success"

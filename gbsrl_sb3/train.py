@@ -22,6 +22,7 @@ import re
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -146,16 +147,17 @@ def vecnormalize_path(model_path: Path) -> Path:
 
 
 def save_model(model: Any, path: Path) -> None:
-    """Save a model (and its VecNormalize stats beside it) atomically."""
+    """Save a model (and its VecNormalize stats beside it) atomically; the stats are written
+    first, so a model zip on disk always has its stats."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp.zip")
-    model.save(tmp)
-    os.replace(tmp, path)
     norm = model.get_vec_normalize_env()
     if norm is not None:
         tmp_pkl = path.with_name(f".{path.stem}.tmp.pkl")
         norm.save(tmp_pkl)
         os.replace(tmp_pkl, vecnormalize_path(path))
+    tmp = path.with_name(f".{path.stem}.tmp.zip")
+    model.save(tmp)
+    os.replace(tmp, path)
 
 
 def git_commit() -> str:
@@ -183,6 +185,31 @@ def versions() -> dict[str, str]:
     return {"python": platform.python_version(), **{m.__name__: m.__version__ for m in mods}}
 
 
+def make_model(cfg: TrainConfig, algo: type, venv: VecEnv, probe: Any) -> Any:
+    """A new SB3 model of a configuration (graph policies get the env's layout).
+
+    :param cfg: the configuration
+    :param algo: its algorithm class
+    :param venv: the training env
+    :param probe: one world of the env
+    :return: the model
+    """
+    policy = import_path(cfg.policy, "policy") if "." in cfg.policy else cfg.policy
+    extra = {}
+    if cfg.action_noise_std is not None:
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        dim = venv.action_space.shape[0]
+        extra["action_noise"] = NormalActionNoise(np.zeros(dim), np.full(dim, cfg.action_noise_std))
+    policy_kwargs = resolve_policy_kwargs(cfg.policy_kwargs)
+    from gbsrl_sb3.policies import GraphActorCriticPolicy
+
+    if isinstance(policy, type) and issubclass(policy, GraphActorCriticPolicy):
+        policy_kwargs.setdefault("layout", probe.layout)  # the env's layout, whatever its beam count
+    return algo(policy, venv, seed=cfg.seed, device=cfg.device, verbose=0, policy_kwargs=policy_kwargs,
+                **cfg.hyperparams, **extra)
+
+
 def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_bar: bool = True,
           command: str | None = None) -> Path:
     """Train one configuration into a run dir.
@@ -207,50 +234,45 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_
         if changed:
             raise ValueError(f"--resume: {', '.join(changed)} differ from {run_dir / 'config.yml'}; "
                              "only n_timesteps may change")
+    # everything that can fail on a bad config is built before the run dir is touched
+    start = found[-1][0] if resume else 0
+    seed = cfg.seed + start  # a resumed segment continues with fresh worlds and noise, not a replay
+    venv, probe = build_vec_env(cfg, cfg.n_envs, seed)
+    monitor = venv = WorldMonitor(venv, probe.config.n_agents)
+    algo = import_path(cfg.algo, "algo")
+    if cfg.normalize_reward:
+        stats = vecnormalize_path(found[-1][1]) if resume else None
+        if stats is not None and not stats.exists():
+            raise FileNotFoundError(f"--resume: {stats} is missing; the checkpoint's reward statistics are needed")
+        venv = (VecNormalize.load(str(stats), venv) if stats is not None
+                else VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=cfg.hyperparams.get("gamma", 0.99)))
+    if resume:
+        model = algo.load(found[-1][1], env=venv, device=cfg.device)
+        model.set_random_seed(seed)
+        if hasattr(model, "replay_buffer"):
+            warnings.warn("--resume: SB3 does not save replay buffers; the buffer refills before updates resume")
+            model.learning_starts = model.num_timesteps + cfg.hyperparams.get("learning_starts", 100)
+    else:
+        model = make_model(cfg, algo, venv, probe)
+
     run_dir.mkdir(parents=True, exist_ok=True)
     atomic_write(run_dir / "config.yml", yaml.safe_dump(cfg.to_dict(), sort_keys=False))
     meta_path = run_dir / "meta.json"
     meta = json.loads(meta_path.read_text()) if resume and meta_path.exists() else {}
     meta.setdefault("segments", []).append({
         "command": command or " ".join(sys.argv), "commit": git_commit(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "resumed_from": found[-1][0] if resume else None, "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+        "resumed_from": start if resume else None, "machine": f"{platform.machine()}, {os.cpu_count()} cores",
         "versions": versions(),
     })
     atomic_write(meta_path, json.dumps(meta, indent=2))
-
-    start = found[-1][0] if resume else 0
-    venv, probe = build_vec_env(cfg, cfg.n_envs, cfg.seed)
-    venv = WorldMonitor(venv, probe.config.n_agents, run_dir / "monitor.csv", start_timesteps=start)
-    algo = import_path(cfg.algo, "algo")
-    if cfg.normalize_reward:
-        gamma = cfg.hyperparams.get("gamma", 0.99)
-        if resume and vecnormalize_path(found[-1][1]).exists():
-            venv = VecNormalize.load(str(vecnormalize_path(found[-1][1])), venv)
-        else:
-            venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=gamma)
+    monitor.start_file(run_dir / "monitor.csv", start)
     if resume:
-        model = algo.load(found[-1][1], env=venv, device=cfg.device)
         for k in range(1, 1000):
             old = run_dir / f"progress.{k}.csv"
             if not old.exists():
                 if (run_dir / "progress.csv").exists():
                     os.replace(run_dir / "progress.csv", old)
                 break
-    else:
-        policy = import_path(cfg.policy, "policy") if "." in cfg.policy else cfg.policy
-        extra = {}
-        if cfg.action_noise_std is not None:
-            from stable_baselines3.common.noise import NormalActionNoise
-
-            dim = venv.action_space.shape[0]
-            extra["action_noise"] = NormalActionNoise(np.zeros(dim), np.full(dim, cfg.action_noise_std))
-        policy_kwargs = resolve_policy_kwargs(cfg.policy_kwargs)
-        from gbsrl_sb3.policies import GraphActorCriticPolicy
-
-        if isinstance(policy, type) and issubclass(policy, GraphActorCriticPolicy):
-            policy_kwargs.setdefault("layout", probe.layout)  # the env's layout, whatever its beam count
-        model = algo(policy, venv, seed=cfg.seed, device=cfg.device, verbose=0, policy_kwargs=policy_kwargs,
-                     **cfg.hyperparams, **extra)
     model.set_logger(configure(str(run_dir), ["csv"]))
     t0 = time.time()
     try:

@@ -56,7 +56,7 @@ def make_vec_env(env_fn: Callable[[], ParallelEnv], n_worlds: int = 1, seed: int
 
     :param env_fn: builds one world, e.g. ``lambda: coop_nav_v0.parallel_env(n_agents=4)``
     :param n_worlds: number of worlds stepped in this process
-    :param seed: seed for the first reset (world k gets ``seed + k``); None = unseeded
+    :param seed: seed for the first reset (world k gets ``seed + k``); None = a fresh random seed
     :return: an SB3 VecEnv of ``n_worlds * N`` rows
     """
     if not isinstance(n_worlds, int) or n_worlds < 1:
@@ -67,5 +67,7 @@ def make_vec_env(env_fn: Callable[[], ParallelEnv], n_worlds: int = 1, seed: int
     markov = ss.pettingzoo_env_to_vec_env_v1(par_env)
     concat = ss.concat_vec_envs_v1(markov, n_worlds, num_cpus=0, base_class="gymnasium")
     venv = SeededSB3VecEnv(concat)
-    venv.seed(seed)
+    # SuperSuit clones the first world, random state included: unseeded copies would replay
+    # each other's episodes, so an unseeded stack draws a fresh seed for its first reset
+    venv.seed(int(np.random.SeedSequence().entropy % 2**31) if seed is None else seed)
     return venv

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from pettingzoo.test import api_test, parallel_api_test
 from stable_baselines3.common.env_checker import check_env
@@ -396,3 +397,37 @@ def test_render_rgb_array_and_gif(tmp_path):
     with Image.open(out) as gif:
         assert gif.n_frames >= 2
     env.close()
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"scenario": "sudden_stop", "n_agents": 8, "width": 6.0}, "sudden_stop"),
+        ({"scenario": "swap", "width": 3.0, "height": 3.0}, "swap layout: robot 0's start"),
+    ],
+)
+def test_generated_layouts_are_checked(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        coop_nav_v0.parallel_env(**kwargs)
+
+
+def test_fixed_layout_file_keeps_its_own_n_agents(tmp_path):
+    path = tmp_path / "two.yaml"
+    path.write_text(yaml.safe_dump({"layout": "fixed", "n_agents": 1, "boundary_walls": False, "fixed": {"robots": [
+        {"start": [1, 1, 0], "goal": [2, 2]}, {"start": [3, 3, 0], "goal": [4, 4]}]}}))
+    assert coop_nav_v0.parallel_env(str(path)).possible_agents == ["robot_0"]
+    assert len(coop_nav_v0.parallel_env(str(path), n_agents=2).possible_agents) == 2
+
+
+def test_unseeded_vec_env_worlds_differ():
+    venv = make_vec_env(lambda: coop_nav_v0.parallel_env(n_agents=2), 3, seed=None)
+    obs = venv.reset()
+    assert not np.allclose(obs[0], obs[2]) and not np.allclose(obs[2], obs[4])
+
+
+def test_single_robot_min_separation_is_nan():
+    env = coop_nav_v0.parallel_env(n_agents=1, t_max=2)
+    env.reset(seed=0)
+    for _ in range(2):
+        _, _, _, _, info = env.step({"robot_0": STILL})
+    assert np.isnan(info["robot_0"]["min_separation"])

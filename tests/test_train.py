@@ -219,6 +219,8 @@ def test_cli_train_short(tmp_path):
         ({"env": {"scenario": "random", "reward": {"beta_x": 1}}}, "beta_x"),
         ({"screen": {"r_safe": 0.01}}, "screen"),
         ({"policy_kwargs": {"activation_fn": "torch.nn.Relu"}}, "activation_fn"),
+        ({"hyperparams": {"verbose": 1}}, "hyperparams: unknown key 'verbose'"),
+        ({"action_noise_std": 0.1}, "action_noise_std: stable_baselines3.PPO takes no action noise"),
     ],
 )
 def test_bad_config_names_file_and_key(tmp_path, edit, match):
@@ -251,3 +253,11 @@ def test_resume_drops_a_row_cut_short_by_a_kill(tmp_path):
     _, rows = read_monitor(run / "monitor.csv")
     assert rows and all(None not in r.values() for r in rows)
     assert "999" not in [r["timesteps"] for r in rows]
+
+
+def test_a_model_that_cannot_be_built_leaves_no_run_dir(tmp_path):
+    path = ROOT / "zoo" / "ours.yml"
+    cfg = load_config(path, [*tiny(path), "policy_kwargs.actor=attn"])
+    with pytest.raises(ValueError, match="did you mean 'attention'"):
+        train(cfg, tmp_path / "run", progress_bar=False)
+    assert not (tmp_path / "run").exists()
