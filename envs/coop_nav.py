@@ -99,7 +99,6 @@ class CoopNavEnv(ParallelEnv):
         self._beams = cfg.lidar.angles.astype(np.float32)  # [B]
         self._pairs = np.triu_indices(n, 1)  # robot pairs i < j
         self._rows = np.arange(n)[:, None]  # [N, 1]
-        self._u_low, self._u_half = cfg.robot.low, 0.5 * (cfg.robot.high - cfg.robot.low)
         self._tiers = np.array([cfg.reward.l0, cfg.reward.l1, cfg.reward.l2])
         self._tier_penalty = np.array([cfg.reward.beta1, cfg.reward.beta2, cfg.reward.beta3, 0.0])
         self._self_mask = None  # [N, C + N], built per world in reset
@@ -158,7 +157,7 @@ class CoopNavEnv(ParallelEnv):
             raise KeyError(f"actions: no action for {missing}; every robot acts every step (arrived ones are ignored)")
         cfg, rc = self.config, self.config.reward
         a = np.array([actions[agent] for agent in self.agents], dtype=np.float64).reshape(-1, 2)  # [N, 2]
-        u = self._u_low + (np.minimum(np.maximum(a, -1.0), 1.0) + 1.0) * self._u_half  # [N, 2] saturated (v, w)
+        u = self.robot.saturate(a)  # [N, 2] saturated (v, w)
         was_arrived = self.arrived.copy()
         u[was_arrived] = 0.0  # arrived robots stop and stay
         self.vel = u

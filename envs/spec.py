@@ -5,6 +5,7 @@ Defaults are the Turtlebot3 Burger profile used by the paper (sec. V).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,15 +36,28 @@ class RobotSpec:
         _check(self.v_min < self.v_max, "robot.v_min/v_max", f"need v_min < v_max, got {self.v_min}, {self.v_max}")
         _check(self.w_min < self.w_max, "robot.w_min/w_max", f"need w_min < w_max, got {self.w_min}, {self.w_max}")
 
-    @property
+    @functools.cached_property
     def low(self) -> np.ndarray:
         """Lower control bounds (v_min, w_min)."""
         return np.array([self.v_min, self.w_min])
 
-    @property
+    @functools.cached_property
     def high(self) -> np.ndarray:
         """Upper control bounds (v_max, w_max)."""
         return np.array([self.v_max, self.w_max])
+
+    @functools.cached_property
+    def _half_range(self) -> np.ndarray:
+        return 0.5 * (self.high - self.low)
+
+    def saturate(self, action: np.ndarray) -> np.ndarray:
+        """Map normalised actions in [-1, 1]^2 to saturated (v, w), stacked.
+
+        :param action: ``[..., 2]``; values outside [-1, 1] are clipped (actuator saturation)
+        :return: ``[..., 2]`` float64 (v, w)
+        """
+        a = np.minimum(np.maximum(np.asarray(action, dtype=np.float64), -1.0), 1.0)
+        return self.low + (a + 1.0) * self._half_range
 
     def to_unicycle(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Map normalised actions in [-1, 1]^2 to saturated (v, w).
@@ -51,8 +65,7 @@ class RobotSpec:
         :param action: ``[..., 2]``; values outside [-1, 1] are clipped (actuator saturation)
         :return: ``(v, w)``, each ``[...]``
         """
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-        u = self.low + (a + 1.0) * 0.5 * (self.high - self.low)
+        u = self.saturate(action)
         return u[..., 0], u[..., 1]
 
     def from_unicycle(self, v: np.ndarray, w: np.ndarray) -> np.ndarray:

@@ -58,15 +58,14 @@ def make_actor(model: Any, cfg: TrainConfig, probe: Any, deterministic: bool = T
     screen_cfg = screen_config(cfg, probe)
     if screen_cfg is None:
         return lambda rows: (model.predict(rows, deterministic=deterministic)[0], None)
-    from gbsrl_sb3.cblf import screen
-    from gbsrl_sb3.wrappers import coop_nav_defaults
+    from gbsrl_sb3.wrappers import coop_nav_defaults, screen_rows
 
     scan_fn, to_unicycle, from_unicycle = coop_nav_defaults(probe.layout, probe.robot, probe.lidar)
 
     def act(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        v, w = to_unicycle(model.predict(rows, deterministic=deterministic)[0])
-        v, w, intervened, _ = screen(scan_fn(rows, None), v, w, screen_cfg)
-        return from_unicycle(v, w), intervened
+        actions = model.predict(rows, deterministic=deterministic)[0]
+        executed, intervened, _ = screen_rows(actions, scan_fn(rows, None), screen_cfg, to_unicycle, from_unicycle)
+        return executed, intervened
 
     return act
 

@@ -64,6 +64,27 @@ def coop_nav_defaults(layout: Any, robot: Any, lidar: Any) -> tuple[ScanFn, ToUn
     return scan_fn, robot.to_unicycle, robot.from_unicycle
 
 
+def screen_rows(actions: np.ndarray, ranges: Any, config: CBLFConfig, to_unicycle: ToUnicycle,
+                from_unicycle: FromUnicycle) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Screen a batch of env actions: the rows the screen changed are replaced, the others are
+    returned bitwise unchanged.
+
+    :param actions: ``[B, ...]`` the policy's actions in the env's action space
+    :param ranges: ``[B, n_beams]`` LiDAR ranges in metres
+    :param config: the screen's settings
+    :param to_unicycle: env action -> (v, w)
+    :param from_unicycle: (v, w) -> env action
+    :return: ``(executed actions, intervened [B], h [B])``
+    """
+    v, w = to_unicycle(actions)  # [B] each
+    v_s, w_s, intervened, h = screen(np.asarray(ranges, dtype=np.float64), v, w, config)
+    out = actions
+    if intervened.any():
+        out = actions.copy()
+        out[intervened] = np.asarray(from_unicycle(v_s[intervened], w_s[intervened]), dtype=actions.dtype)
+    return out, intervened, h
+
+
 def _walk(root: Any, stop: Callable[[Any], bool] = lambda obj: False) -> Iterator[Any]:
     """Objects reachable from ``root`` through wrapper attributes (gymnasium ``env``, SB3 ``venv``
     / ``envs``, SuperSuit ``vec_envs`` / ``par_env``), breadth first, lists in order; does not
@@ -265,14 +286,8 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
     def step_async(self, actions: np.ndarray) -> None:
         if self._obs is None:
             raise RuntimeError(f"{type(self).__name__}: call reset() before step(): the screen needs a scan")
-        actions = np.asarray(actions)
-        ranges = np.asarray(self.scan_fn(self._obs, self._infos), dtype=np.float64)  # [n_envs, n_beams]
-        v, w = self.to_unicycle(actions)  # [n_envs] each
-        v_s, w_s, intervened, h = screen(ranges, v, w, self.config)
-        out = actions
-        if intervened.any():
-            out = actions.copy()
-            out[intervened] = np.asarray(self.from_unicycle(v_s[intervened], w_s[intervened]), dtype=actions.dtype)
+        ranges = self.scan_fn(self._obs, self._infos)  # [n_envs, n_beams]
+        out, intervened, h = screen_rows(np.asarray(actions), ranges, self.config, self.to_unicycle, self.from_unicycle)
         self.last_intervened, self.last_h = intervened, h
         self.n_steps += self.num_envs
         self.n_interventions += int(intervened.sum())
