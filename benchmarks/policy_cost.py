@@ -23,7 +23,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from gbsrl_sb3.layout import ObsLayout
-from gbsrl_sb3.policies import GraphActorCriticPolicy
+from gbsrl_sb3.nn.policies import GraphActorCriticPolicy
 
 th.set_num_threads(1)
 

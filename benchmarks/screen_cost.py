@@ -19,7 +19,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 
 from envs.spec import LidarSpec, RobotSpec
-from gbsrl_sb3.cblf import CBLFConfig, screen
+from gbsrl_sb3.safety.cblf import CBLFConfig, screen
 
 ROWS = 32
 
@@ -54,13 +54,13 @@ def env_run(steps: int) -> tuple[float, float, float] | None:
         from envs import coop_nav_v0
     except ImportError:
         return None
+    from gbsrl_sb3.safety.adapter import ScreenAdapter, env_specs
     from gbsrl_sb3.vec_env import make_vec_env
-    from gbsrl_sb3.wrappers import coop_nav_defaults
 
     venv = make_vec_env(lambda: coop_nav_v0.parallel_env(n_agents=4), ROWS // 4, seed=0)
-    par = venv.venv.vec_envs[0].par_env
-    config = CBLFConfig.from_specs(par.robot, par.lidar, par.dt)
-    scan_fn, to_unicycle, from_unicycle = coop_nav_defaults(par.layout, par.robot, par.lidar)
+    config = CBLFConfig.from_env(venv)
+    adapter = ScreenAdapter.from_specs(env_specs(venv))
+    scan_fn, to_unicycle, from_unicycle = adapter.scan_fn, adapter.to_unicycle, adapter.from_unicycle
     obs = venv.reset()
     rng = np.random.default_rng(0)
     t_screen = t_env = 0.0

@@ -62,8 +62,8 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from envs.geometry import cast_rays, integrate_unicycle, point_segment_distance, relative_pose_components
-from envs.layouts import World, check_world, make_world
 from envs.scenario import ScenarioConfig, load_scenario
+from envs.worlds import World, check_world, make_world
 from gbsrl_sb3.layout import ObsLayout
 
 

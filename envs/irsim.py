@@ -1,7 +1,7 @@
 """Read worlds written in ir-sim's YAML format (the simulator of the paper, ir-sim 2.x).
 
 Only the subset that describes a static cooperative-navigation world is read; any other
-key is an error that names it. See ``shared/irsim_sample_world.yaml`` for an example:
+key is an error that names it. ``tests/data/irsim_world.yaml`` is an example:
 
 - ``world``: ``width``, ``height``, ``step_time``, ``offset``, ``collision_mode``
   (accepted; in this env the first collision always ends the episode)

@@ -116,7 +116,7 @@ def episode_gif(
     if strip is not None:
         picks = np.linspace(0, len(frames) - 1, min(strip_frames, len(frames))).round().astype(int)
         row = np.concatenate([frames[k] for k in picks], axis=1)  # [H, k W, 3]
-        from gbsrl_sb3.results import atomic_write
+        from gbsrl_sb3.atomic import atomic_write
 
         atomic_write(strip, lambda f: Image.fromarray(row).save(f, format="PNG"), mode="wb")
     return last

@@ -9,8 +9,8 @@ from pathlib import Path
 
 
 def _train(args: argparse.Namespace) -> None:
-    from gbsrl_sb3.config import load_config
-    from gbsrl_sb3.train import train
+    from gbsrl_sb3.run.config import load_config
+    from gbsrl_sb3.run.train import train
 
     overrides = list(args.set)
     if args.timesteps is not None:
@@ -25,7 +25,7 @@ def _train(args: argparse.Namespace) -> None:
 
 
 def _evaluate(args: argparse.Namespace) -> None:
-    from gbsrl_sb3.evaluate import evaluate_run
+    from gbsrl_sb3.run.evaluate import evaluate_run
 
     rows = evaluate_run(args.run_dir, episodes=args.episodes, arrivals=args.arrival, n_agents=args.n_agents, out=args.out)
     print(f"{'N':>3} {'arrival':>8} {'success':>8} {'collision':>10} {'timeout':>8} {'steps':>7} {'interv.':>8}")
@@ -35,13 +35,13 @@ def _evaluate(args: argparse.Namespace) -> None:
 
 
 def _plot(args: argparse.Namespace) -> None:
-    from gbsrl_sb3.plotting import plot_learning_curves
+    from gbsrl_sb3.report.plots import plot_learning_curves
 
     print(plot_learning_curves(args.run_dirs, args.output, smooth=args.smooth, title=args.title))
 
 
 def _table(args: argparse.Namespace) -> None:
-    from gbsrl_sb3.tables import build_tables
+    from gbsrl_sb3.report.tables import build_tables
 
     for path in build_tables(args.run_dirs, args.output).values():
         print(path)
@@ -56,16 +56,15 @@ def _render(args: argparse.Namespace) -> None:
     if args.run_dir:
         import numpy as np
 
-        from gbsrl_sb3.evaluate import load_run, make_actor
-        from gbsrl_sb3.train import make_env_fn
+        from gbsrl_sb3.run.build import load_trained, make_controller, make_env_fn
 
-        cfg, model = load_run(args.run_dir)
+        cfg, model = load_trained(args.run_dir)
         env = make_env_fn(cfg, render_mode="rgb_array", **overrides)()
-        act = make_actor(model, cfg, env)
+        act = make_controller(model, cfg, env)
 
         def policy(obs: dict) -> dict:
             actions, intervened = act(np.stack(list(obs.values())))
-            env.screen_flags = intervened
+            env.screen_flags = intervened  # drawn as a red outline
             return dict(zip(obs, actions))
     else:
         env = coop_nav_v0.parallel_env(args.scenario, render_mode="rgb_array", **overrides)
@@ -107,7 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("table", help="the paper's tables I and II from evaluated run dirs")
     p.add_argument("run_dirs", nargs="+")
-    p.add_argument("-o", "--output", required=True, help="CSV file (the scalability table and Markdown go beside it)")
+    p.add_argument("-o", "--output", required=True, help="folder for table1.csv, table2.csv and tables.md")
     p.set_defaults(func=_table)
 
     p = sub.add_parser("render", help="write a GIF of one episode")

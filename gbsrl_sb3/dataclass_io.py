@@ -84,8 +84,8 @@ def _convert(value: Any, tp: Any, where: str) -> Any:  # noqa: C901  (one branch
             try:
                 return _convert(value, arg, where)
             except (TypeError, ValueError) as err:
-                errors.append(str(err))
-        raise TypeError(f"{where}: {value!r} matches none of {tp}")
+                errors.append(str(err).removeprefix(f"{where}: "))
+        raise TypeError(f"{where}: {value!r} matches none of {_type_name(tp)}: {'; '.join(errors)}")
     if dataclasses.is_dataclass(tp):
         if isinstance(value, tp):
             return value
@@ -120,6 +120,14 @@ def _convert(value: Any, tp: Any, where: str) -> Any:  # noqa: C901  (one branch
             raise TypeError(f"{where}: expected {tp.__name__}, got {type(value).__name__} {value!r}")
         return value
     return value
+
+
+def _type_name(tp: Any) -> str:
+    """``int | None`` rather than ``typing.Optional[int]``."""
+    args = typing.get_args(tp)
+    if typing.get_origin(tp) in (Union, types.UnionType):
+        return " | ".join(_type_name(a) for a in args)
+    return "None" if tp is type(None) else getattr(tp, "__name__", str(tp))
 
 
 def _child(where: str, key: str) -> str:

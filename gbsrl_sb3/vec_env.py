@@ -2,9 +2,9 @@
 
 SuperSuit's ``pettingzoo_env_to_vec_env_v1`` turns a world's N robots into N rows and
 ``concat_vec_envs_v1`` stacks several worlds. Two of its traps are handled here (see
-``PITFALLS.md``): SB3's ``seed()`` reaches ``ConcatVecEnv``, which has none, so
+``docs/pitfalls.md``): SB3's ``seed()`` reaches ``ConcatVecEnv``, which has none, so
 :class:`SeededSB3VecEnv` keeps the seed for the next reset (and answers SB3's
-``get_attr("render_mode")``); and timeouts are marked by the
+``get_attr`` for the attributes every world shares, see :data:`WORLD_ATTRS`); and timeouts are marked by the
 env itself (``info["TimeLimit.truncated"]``), which SuperSuit passes through, so PPO
 bootstraps on them.
 """
@@ -19,16 +19,23 @@ import supersuit as ss
 from pettingzoo import ParallelEnv
 from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
 
+WORLD_ATTRS = ("render_mode", "layout", "robot", "lidar", "dt", "config")
+"""Attributes that every world of a stack shares, answered by ``get_attr`` from the first world:
+``render_mode`` (SB3's VecEnvWrapper asks for it) and the specs the screen reads
+(:func:`gbsrl_sb3.safety.adapter.env_specs`)."""
+
 
 class SeededSB3VecEnv(SB3VecEnvWrapper):
     """SuperSuit's SB3 wrapper with a working ``seed``: world k of the stack is reset with
     ``seed + k`` at the next :meth:`reset`, so ``PPO(..., seed=s)`` is reproducible.
 
     :param venv: SuperSuit's ``ConcatVecEnv``
+    :param world: one world of the stack (a ParallelEnv), for :data:`WORLD_ATTRS`
     """
 
-    def __init__(self, venv: Any) -> None:
+    def __init__(self, venv: Any, world: ParallelEnv | None = None) -> None:
         super().__init__(venv)
+        self.world = world
         self._next_seed: int | None = None
 
     def seed(self, seed: int | None = None) -> list[int | None]:
@@ -36,9 +43,11 @@ class SeededSB3VecEnv(SB3VecEnvWrapper):
         return [None if seed is None else seed + k for k in range(self.num_envs)]
 
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
-        # SuperSuit's ConcatVecEnv has no get_attr("render_mode"), which SB3's VecEnvWrapper asks for
+        # SuperSuit's ConcatVecEnv has no get_attr; the attributes all worlds share come from one of them
         if attr_name == "render_mode":
-            return [self.render_mode] * self.num_envs
+            return [self.render_mode] * len(self._get_indices(indices))
+        if attr_name in WORLD_ATTRS and self.world is not None:
+            return [getattr(self.world.unwrapped, attr_name)] * len(self._get_indices(indices))
         return super().get_attr(attr_name, indices)
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> np.ndarray:
@@ -66,7 +75,7 @@ def make_vec_env(env_fn: Callable[[], ParallelEnv], n_worlds: int = 1, seed: int
         raise TypeError(f"env_fn must build a pettingzoo ParallelEnv, got {type(par_env).__name__}")
     markov = ss.pettingzoo_env_to_vec_env_v1(par_env)
     concat = ss.concat_vec_envs_v1(markov, n_worlds, num_cpus=0, base_class="gymnasium")
-    venv = SeededSB3VecEnv(concat)
+    venv = SeededSB3VecEnv(concat, par_env)
     # SuperSuit clones the first world, random state included: unseeded copies would replay
     # each other's episodes, so an unseeded stack draws a fresh seed for its first reset
     venv.seed(int(np.random.SeedSequence().entropy % 2**31) if seed is None else seed)

@@ -18,7 +18,7 @@ for n in ours mappo ours_no_cblf ours_no_attention ours_no_gat; do
      results/runs/$n/seed0/
 done
 runs=(results/runs/{ours,mappo,ours_no_cblf,ours_no_attention,ours_no_gat}/seed0)
-.venv/bin/gbsrl table "${runs[@]}" -o results/table1.csv
+.venv/bin/gbsrl table "${runs[@]}" -o results
 .venv/bin/gbsrl plot "${runs[@]}" -o results/learning_curves.png --title "random scenario, N=4, 2M agent-steps each"
 .venv/bin/gbsrl render --run-dir runs/ours/seed0 --seed 1000000 --arrival 1.0 --every 5 \
     --strip results/episode_ours_strip.png -o results/episode_ours.gif

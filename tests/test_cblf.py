@@ -1,4 +1,4 @@
-"""Tests of the CBLF safety screen core (paper sec. IV-B, eq. 7-9): gbsrl_sb3.cblf."""
+"""Tests of the CBLF safety screen core (paper sec. IV-B, eq. 7-9): gbsrl_sb3.safety.cblf."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from envs.spec import LidarSpec, RobotSpec
-from gbsrl_sb3.cblf import CBLFConfig, candidates, predict_arc, safety_value, screen
+from gbsrl_sb3.safety.cblf import CBLFConfig, candidates, predict_arc, safety_value, screen
 
 CFG = CBLFConfig()
 """Turtlebot3 defaults: 36 beams over 180 deg, r_safe 0.2, 10 x 0.1 s horizon."""

@@ -17,7 +17,7 @@ from envs.scenario import load_scenario, scenario_names
 from gbsrl_sb3.layout import ObsLayout
 from gbsrl_sb3.vec_env import make_vec_env
 
-SAMPLE = Path(__file__).resolve().parents[2] / "shared" / "irsim_sample_world.yaml"
+SAMPLE = Path(__file__).resolve().parent / "data" / "irsim_world.yaml"
 STILL = np.array([-1.0, 0.0], dtype=np.float32)  # v = v_min = 0, w = 0
 
 
@@ -310,10 +310,13 @@ def test_irsim_sample_world_loads():
     env.reset(seed=0)
     assert env.possible_agents == ["robot_0", "robot_1"]
     assert env.config.arrival_distance == 0.3 and env.config.width == 8.0 and not env.config.boundary_walls
-    assert sorted(env.world.shape_names) == sorted(["crate", "wedge", "wall_s", "wall_e", "wall_n", "wall_w"])
+    assert sorted(env.world.shape_names) == sorted(["box", "ramp", "wall_south", "wall_east", "wall_north", "wall_west"])
     np.testing.assert_allclose(env.world.starts[1], [1.0, 5.0, -0.5])
-    crate = env.world.polygons[env.world.shape_names.index("crate")]
-    np.testing.assert_allclose(crate.mean(axis=0), [2.5, 4.2])  # rectangle placed by its state
+    box = env.world.polygons[env.world.shape_names.index("box")]
+    np.testing.assert_allclose(box.mean(axis=0), [2.6, 4.3])  # rectangle placed by its state
+    ramp = env.world.polygons[env.world.shape_names.index("ramp")]
+    c, s = np.cos(0.2), np.sin(0.2)
+    np.testing.assert_allclose(ramp[1], [5.3 + 1.1 * c, 0.7 + 1.1 * s])  # polygon vertices rotated, then moved
     parallel_api_test(env, num_cycles=50)
 
 

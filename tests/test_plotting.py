@@ -10,7 +10,8 @@ import pytest
 import yaml
 from PIL import Image
 
-from gbsrl_sb3.plotting import learning_curves, plot_learning_curves, read_monitor, rolling_mean
+from gbsrl_sb3.report.plots import learning_curves, plot_learning_curves, rolling_mean
+from gbsrl_sb3.run.rundir import read_monitor
 
 HEADER = "timesteps,r,l,t,outcome,min_separation,intervention_rate"
 

@@ -13,10 +13,10 @@ from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from gbsrl_sb3.actor import AttentionActor, actor_keep
-from gbsrl_sb3.critic import DenseGATLayer
 from gbsrl_sb3.layout import ObsLayout
-from gbsrl_sb3.policies import GraphActorCriticPolicy, GraphCriticExtractor, GraphFeaturesExtractor
+from gbsrl_sb3.nn.actor import AttentionActor, actor_keep
+from gbsrl_sb3.nn.critic import DenseGATLayer
+from gbsrl_sb3.nn.policies import GraphActorCriticPolicy, GraphActorExtractor, GraphCriticExtractor
 
 th.set_num_threads(1)
 
@@ -395,7 +395,7 @@ def test_bad_policy_kwargs_say_what_is_allowed() -> None:
     with pytest.raises(ValueError, match="share_features_extractor=False"):
         make_policy(share_features_extractor=True)
     with pytest.raises(TypeError, match="builds its own extractors"):
-        make_policy(features_extractor_class=GraphFeaturesExtractor)
+        make_policy(features_extractor_class=GraphActorExtractor)
     with pytest.raises(ValueError, match="n_heads must divide d_model"):
         make_policy(d_model=30, n_heads=4)
     with pytest.raises(ValueError, match="rows of size"):
@@ -405,18 +405,18 @@ def test_bad_policy_kwargs_say_what_is_allowed() -> None:
     with pytest.raises(ValueError, match="matches no ObsLayout"):
         GraphActorCriticPolicy(obs_space, act_space, lambda _: 3e-4, n_beams=36)
     with pytest.raises(TypeError, match="flat 1-D Box"):
-        GraphFeaturesExtractor(gym.spaces.Discrete(3))
+        GraphActorExtractor(gym.spaces.Discrete(3))
 
 
 def test_extractors_standalone_and_with_sac() -> None:
     obs_space, _ = spaces_for(LAYOUT)
     obs = rows(LAYOUT, random_blocks(LAYOUT, 4, 3, np.random.default_rng(0)))
-    assert GraphFeaturesExtractor(obs_space, n_beams=8)(obs).shape == (4, 128)
+    assert GraphActorExtractor(obs_space, n_beams=8)(obs).shape == (4, 128)
     assert GraphCriticExtractor(obs_space, n_beams=8, gat_layers=1)(obs).shape == (4, 64)
-    kwargs = dict(features_extractor_class=GraphFeaturesExtractor, features_extractor_kwargs=dict(n_beams=8, d_model=16))
+    kwargs = dict(features_extractor_class=GraphActorExtractor, features_extractor_kwargs=dict(n_beams=8, d_model=16))
     model = SAC("MlpPolicy", TrackEnv(), learning_starts=16, batch_size=16, policy_kwargs=kwargs)
     model.learn(48)
-    assert isinstance(model.actor.features_extractor, GraphFeaturesExtractor)
+    assert isinstance(model.actor.features_extractor, GraphActorExtractor)
 
 
 def test_ppo_learns_tracking_task() -> None:

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from gbsrl_sb3.tables import build_tables, output_paths, read_eval
+from gbsrl_sb3.report.tables import build_tables, output_paths
+from gbsrl_sb3.run.rundir import read_eval
 
 COLUMNS = ("config", "seed", "n_agents", "arrival_distance", "episodes", "success_rate", "collision_rate", "timeout_rate",
            "avg_steps", "min_separation", "intervention_rate")
@@ -49,8 +50,8 @@ def runs(tmp_path):
 
 
 def test_table1_columns_and_means(runs, tmp_path):
-    paths = build_tables(runs, tmp_path / "results" / "table1.csv")
-    assert paths == output_paths(tmp_path / "results" / "table1.csv")
+    paths = build_tables(runs, tmp_path / "results")
+    assert paths == output_paths(tmp_path / "results")
     rows = read_csv(paths["table1"])
     assert list(rows[0]) == ["config", "n_agents", "n_seeds",
                              "success@1.0", "collisions@1.0", "steps@1.0",
@@ -70,9 +71,9 @@ def test_table1_columns_and_means(runs, tmp_path):
 
 
 def test_table2_rows(runs, tmp_path):
-    paths = build_tables(runs, tmp_path / "table1.csv")
-    assert paths["scalability"] == tmp_path / "table1_scalability.csv"
-    rows = read_csv(paths["scalability"])
+    paths = build_tables(runs, tmp_path)
+    assert paths["table2"] == tmp_path / "table2.csv"
+    rows = read_csv(paths["table2"])
     assert list(rows[0]) == ["config", "n_agents", "arrival_distance", "n_seeds", "success", "collisions", "timeouts"]
     assert [(r["config"], r["n_agents"]) for r in rows] == [("ours", "4"), ("ours", "5"), ("ours", "6"), ("mappo", "4")]
     six = rows[2]
@@ -83,19 +84,19 @@ def test_table2_rows(runs, tmp_path):
 
 
 def test_markdown(runs, tmp_path):
-    md = build_tables(runs, tmp_path / "table1.csv")["markdown"]
-    assert md == tmp_path / "table1.md"
+    md = build_tables(runs, tmp_path)["markdown"]
+    assert md == tmp_path / "tables.md"
     text = md.read_text()
     assert "| ours | 4 | 2 | 98% | 1% | 125 | 97% | 0% | 140 | 95% | 0% | 162 |" in text
     assert "| mappo | 4 | 1 | 50% | 25% | 200 | - | - | - | 0% | 50% | - |" in text
     assert "| ours | 6 | 1 m | 2 | 84% | 0% | 16% |" in text
     assert "Success ↑ @ 1.0 m" in text and "Timeouts ↓" in text
-    assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == ["table1.csv", "table1.md", "table1_scalability.csv"]
+    assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == ["table1.csv", "table2.csv", "tables.md"]
 
 
 def test_scalability_falls_back_to_largest_distance(tmp_path):
     run = write_run(tmp_path, "r", "ours", 0, [(4, 0.8, 1.0, 0.0, 100.0), (4, 0.3, 0.5, 0.0, 90.0), (8, 0.8, 0.7, 0.1, 99.0)])
-    rows = read_csv(build_tables([run], tmp_path / "t.csv")["scalability"])
+    rows = read_csv(build_tables([run], tmp_path / "t")["table2"])
     got = [(r["n_agents"], float(r["arrival_distance"]), float(r["success"])) for r in rows]
     assert got == [("4", 0.8, 1.0), ("8", 0.8, 0.7)]
 
@@ -104,9 +105,9 @@ def test_run_without_training_n_rows_is_left_out_of_table1(tmp_path):
     a = write_run(tmp_path, "a", "ours", 0, [(4, 1.0, 1.0, 0.0, 100.0)])
     b = write_run(tmp_path, "b", "mappo", 0, [(8, 1.0, 0.5, 0.0, 100.0)])
     with pytest.warns(UserWarning, match="no rows at the training N=4"):
-        paths = build_tables([a, b], tmp_path / "t.csv")
+        paths = build_tables([a, b], tmp_path / "t")
     assert [r["config"] for r in read_csv(paths["table1"])] == ["ours"]
-    assert [r["config"] for r in read_csv(paths["scalability"])] == ["ours", "mappo"]
+    assert [r["config"] for r in read_csv(paths["table2"])] == ["ours", "mappo"]
 
 
 def test_read_eval_rounds_distances(tmp_path):
@@ -130,7 +131,7 @@ def test_missing_files_and_columns(tmp_path, edit, error, match):
     run = write_run(tmp_path, "run_x", "ours", 0, [(4, 1.0, 1.0, 0.0, 100.0)])
     edit(run)
     with pytest.raises(error, match=match):
-        build_tables([run], tmp_path / "out" / "t.csv")
+        build_tables([run], tmp_path / "out")
     assert not (tmp_path / "out").exists()  # nothing half-written
 
 
@@ -146,11 +147,12 @@ def test_missing_files_and_columns(tmp_path, edit, error, match):
 def test_bad_values(tmp_path, rows, match):
     run = write_run(tmp_path, "run_x", "ours", 0, rows)
     with pytest.raises(ValueError, match=match):
-        build_tables([run], tmp_path / "t.csv")
+        build_tables([run], tmp_path / "t")
 
 
 def test_bad_output_and_no_runs(tmp_path, runs):
-    with pytest.raises(ValueError, match=r"expected a \.csv"):
+    (tmp_path / "t.md").write_text("a file")
+    with pytest.raises(ValueError, match="expected a folder"):
         build_tables(runs, tmp_path / "t.md")
     with pytest.raises(ValueError, match="no run dirs"):
-        build_tables([], tmp_path / "t.csv")
+        build_tables([], tmp_path / "t")

@@ -12,10 +12,10 @@ import pytest
 import yaml
 
 from envs import coop_nav_v0
-from gbsrl_sb3.config import load_config
-from gbsrl_sb3.monitor import WorldMonitor
-from gbsrl_sb3.results import read_csv, read_monitor
-from gbsrl_sb3.train import checkpoints, train
+from gbsrl_sb3.run.config import load_config
+from gbsrl_sb3.run.monitor import WorldMonitor
+from gbsrl_sb3.run.rundir import checkpoints, read_csv, read_monitor_rows
+from gbsrl_sb3.run.train import train
 from gbsrl_sb3.vec_env import make_vec_env
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -27,10 +27,16 @@ TINY = {  # a few hundred steps, whatever the algorithm
 }
 
 
+def monitor_file(path: Path) -> tuple[dict, list[dict]]:
+    """A monitor.csv's metadata and rows (as mappings of strings)."""
+    raw = read_monitor_rows(path)
+    return raw.metadata, raw.dicts()
+
+
 def tiny(path: Path, timesteps: int = 256, **extra: str) -> list[str]:
     algo = yaml.safe_load(path.read_text())["algo"]
     sets = TINY.get(algo, TINY["off_policy"])
-    return [*sets, "n_envs=1", f"n_timesteps={timesteps}", "checkpoint_freq=128", "env.t_max=30",
+    return [*sets, "n_worlds=1", f"n_timesteps={timesteps}", "checkpoint_freq=128", "env.t_max=30",
             "policy_kwargs.d_model=16" if algo.endswith("PPO") else "policy_kwargs.net_arch=[32, 32]",
             *[f"{k}={v}" for k, v in extra.items()]]
 
@@ -59,7 +65,7 @@ def test_every_zoo_config_trains_and_saves(path, tmp_path):
     cfg = load_config(path, tiny(path))
     final = train(cfg, tmp_path / "run", progress_bar=False)
     assert final.is_file() and (tmp_path / "run" / "config.yml").is_file()
-    meta, rows = read_monitor(tmp_path / "run" / "monitor.csv")
+    meta, rows = monitor_file(tmp_path / "run" / "monitor.csv")
     assert meta["n_agents"] == cfg.env.get("n_agents", 4)
     assert rows and all(r["outcome"] in ("success", "collision", "timeout") for r in rows)
     assert checkpoints(tmp_path / "run")
@@ -82,7 +88,7 @@ def test_run_dir_contents(trained):
     assert seg["commit"] and seg["versions"]["stable_baselines3"] and seg["timesteps"] >= 384
     rows = read_csv(run / "progress.csv")
     assert "screen/intervention_rate" in rows[-1] and float(rows[-1]["time/total_timesteps"]) >= 384
-    _, episodes = read_monitor(run / "monitor.csv")
+    _, episodes = monitor_file(run / "monitor.csv")
     rates = [float(e["intervention_rate"]) for e in episodes]
     assert all(0.0 <= r <= 1.0 for r in rates)
 
@@ -98,7 +104,7 @@ def test_resume_continues_timestep_count(tmp_path):
     assert steps == [128, 256, 384, 512]
     seg = json.loads((run / "meta.json").read_text())["segments"]
     assert len(seg) == 2 and seg[1]["resumed_from"] == 256 and seg[1]["timesteps"] >= 512
-    _, rows = read_monitor(run / "monitor.csv")
+    _, rows = monitor_file(run / "monitor.csv")
     t = [int(r["timesteps"]) for r in rows]
     assert t == sorted(t)
     assert (run / "progress.1.csv").is_file()  # the first segment's log is kept
@@ -177,10 +183,9 @@ def test_cli_evaluate_plot_table(trained, tmp_path):
     with Image.open(png) as im:
         im.verify()
 
-    csv_out = tmp_path / "table1.csv"
-    res = gbsrl("table", *map(str, trained.values()), "-o", str(csv_out))
+    res = gbsrl("table", *map(str, trained.values()), "-o", str(tmp_path / "tables"))
     assert res.returncode == 0, res.stderr
-    table = read_csv(csv_out)
+    table = read_csv(tmp_path / "tables" / "table1.csv")
     assert {r["config"] for r in table} == {"ours", "mappo"}
 
 
@@ -212,7 +217,7 @@ def test_cli_train_short(tmp_path):
     "edit, match",
     [
         ({"n_timestep": 5}, "unknown key 'n_timestep'; did you mean 'n_timesteps'"),
-        ({"n_envs": "four"}, "n_envs: expected an integer"),
+        ({"n_worlds": "four"}, "n_worlds: expected an integer"),
         ({"algo": "stable_baselines3.PPOO"}, "cannot import 'stable_baselines3.PPOO'"),
         ({"hyperparams": {"n_step": 64}}, "hyperparams: unknown key 'n_step'; did you mean 'n_steps'"),
         ({"env": {"scenario": "random", "n_agents": 12}}, "n_agents"),
@@ -233,6 +238,29 @@ def test_bad_config_names_file_and_key(tmp_path, edit, match):
     assert "bad.yml" in str(err.value)
 
 
+def test_old_key_n_envs_is_read_as_n_worlds(tmp_path):
+    data = yaml.safe_load((ROOT / "zoo" / "ours.yml").read_text())
+    data["n_envs"] = data.pop("n_worlds") // 2
+    path = tmp_path / "old.yml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.warns(FutureWarning, match=r"old\.yml: 'n_envs' is now called 'n_worlds'"):
+        assert load_config(path).n_worlds == 4
+    data["n_worlds"] = 2
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ValueError, match="both 'n_envs' and 'n_worlds'"):
+        load_config(path)
+
+
+def test_a_run_dir_of_version_0_1_still_evaluates(tmp_path):
+    """The committed run dir was written before the rename (n_envs, gbsrl_sb3.policies)."""
+    from gbsrl_sb3.run.build import load_trained
+
+    run = ROOT / "results" / "runs" / "ours" / "seed0"
+    assert "n_envs" in (run / "config.yml").read_text()
+    cfg, model = load_trained(run)
+    assert cfg.n_worlds == 8 and type(model.policy).__module__ == "gbsrl_sb3.nn.policies"
+
+
 def test_missing_config_file_and_cli_error(tmp_path):
     with pytest.raises(FileNotFoundError, match=r"nope\.yml"):
         load_config(tmp_path / "nope.yml")
@@ -250,7 +278,7 @@ def test_resume_drops_a_row_cut_short_by_a_kill(tmp_path):
     with (run / "monitor.csv").open("a") as f:
         f.write("999,1.5")  # a kill in the middle of a row
     train(load_config(path, tiny(path, 384)), run, resume=True, progress_bar=False)
-    _, rows = read_monitor(run / "monitor.csv")
+    _, rows = monitor_file(run / "monitor.csv")
     assert rows and all(None not in r.values() for r in rows)
     assert "999" not in [r["timesteps"] for r in rows]
 

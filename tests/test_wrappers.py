@@ -1,4 +1,4 @@
-"""Tests of the CBLF screen wrappers (gbsrl_sb3.wrappers) on a small self-made env and on
+"""Tests of the CBLF screen wrappers (gbsrl_sb3.safety.wrappers) on a small self-made env and on
 envs.coop_nav_v0."""
 
 from __future__ import annotations
@@ -13,9 +13,10 @@ from stable_baselines3.common.env_checker import check_env
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from envs.spec import LidarSpec, RobotSpec
-from gbsrl_sb3.cblf import CBLFConfig, screen
 from gbsrl_sb3.layout import ObsLayout
-from gbsrl_sb3.wrappers import CBLFActionWrapper, CBLFVecEnvWrapper, coop_nav_defaults
+from gbsrl_sb3.safety.adapter import ScreenAdapter, env_specs
+from gbsrl_sb3.safety.cblf import CBLFConfig, screen
+from gbsrl_sb3.safety.wrappers import CBLFActionWrapper, CBLFVecEnvWrapper
 
 HAS_COOP_NAV = importlib.util.find_spec("envs.coop_nav_v0") is not None
 needs_coop_nav = pytest.mark.skipif(not HAS_COOP_NAV, reason="envs/coop_nav_v0.py is not in the tree")
@@ -206,7 +207,7 @@ def test_a_scan_of_the_wrong_size_is_a_clear_error():
 
 
 def test_config_must_be_a_cblf_config():
-    with pytest.raises(TypeError, match=r"config must be a gbsrl_sb3\.cblf\.CBLFConfig"):
+    with pytest.raises(TypeError, match=r"config must be a gbsrl_sb3\.safety\.cblf\.CBLFConfig"):
         CBLFActionWrapper(BoxRobotEnv(), {"r_safe": 0.2}, ranges_of, TO_U, FROM_U)
 
 
@@ -244,7 +245,7 @@ def test_vec_wrapper_screens_rows_in_one_call_like_the_core():
     assert collisions == 0
     assert venv.n_steps == 1200 and 0 < venv.n_interventions < 1200
     assert venv.intervention_rate == pytest.approx(venv.n_interventions / 1200)
-    assert "CBLFVecEnvWrapper(n_envs=4" in repr(venv)
+    assert "CBLFVecEnvWrapper(num_envs=4" in repr(venv)
 
 
 def test_vec_wrapper_keeps_safe_rows_bitwise():
@@ -275,12 +276,13 @@ def test_vec_wrapper_type_checks():
 
 
 # --- defaults for the coop_nav layout ------------------------------------------------------------
-def test_coop_nav_defaults_read_the_ego_lidar():
+def test_layout_adapter_reads_the_ego_lidar():
     layout, robot, lidar = ObsLayout(n_max=3, n_beams=36), RobotSpec(), LidarSpec()
     rng = np.random.default_rng(0)
     nodes = rng.uniform(0, 1, (5, 3, layout.node_dim))
     rows = layout.build(nodes, np.zeros((5, 3, 3)), np.ones((5, 3)), np.ones((5, 3)), np.ones((5, 3, 3)))
-    scan_fn, to_u, from_u = coop_nav_defaults(layout, robot, lidar)
+    adapter = ScreenAdapter.for_layout(layout, robot, lidar)
+    scan_fn, to_u, from_u = adapter.scan_fn, adapter.to_unicycle, adapter.from_unicycle
     np.testing.assert_allclose(scan_fn(rows, None), nodes[:, 0, :36].astype(np.float32) * 3.5, rtol=1e-6)
     assert scan_fn(rows[0], {}).shape == (36,)
     assert to_u is not None and from_u is not None
@@ -297,7 +299,7 @@ def test_coop_nav_single_robot_defaults_and_check_env():
     env.reset(seed=0)
     _, _, _, _, info = env.step(env.action_space.sample())
     assert {"cblf_intervened", "cblf_h", "min_lidar"} <= set(info)
-    assert env.unwrapped.par_env.screen_flags.tolist() == [info["cblf_intervened"]]  # drawn by the env's render
+    assert env.unwrapped.par_env.screen_flags is None  # the wrapper never writes to the env it wraps
 
 
 def coop_nav_collisions(n_agents: int, screened: bool, steps: int, scenario: str = "random",
@@ -341,19 +343,28 @@ def test_coop_nav_random_policy_never_collides_with_the_screen_longer_episodes(s
 
 
 @needs_coop_nav
-def test_coop_nav_vec_wrapper_defaults_and_screen_flags():
+def test_coop_nav_vec_wrapper_defaults_come_from_the_first_world():
     from envs import coop_nav_v0
     from gbsrl_sb3.vec_env import make_vec_env
 
-    venv = CBLFVecEnvWrapper(make_vec_env(lambda: coop_nav_v0.parallel_env("random", n_agents=3), 2, seed=0))
-    par = venv.venv.venv.vec_envs[0].par_env
-    assert venv.config == CBLFConfig.from_specs(par.robot, par.lidar, par.dt)
+    base = make_vec_env(lambda: coop_nav_v0.parallel_env("random", n_agents=3, lidar={"n_beams": 24}), 2, seed=0)
+    venv = CBLFVecEnvWrapper(base)
+    specs = env_specs(base)
+    assert specs.lidar.n_beams == 24 and specs.layout.n_beams == 24
+    assert venv.config == CBLFConfig.from_specs(specs.robot, specs.lidar, specs.dt) == CBLFConfig.from_env(base)
     venv.reset()
     for _ in range(30):
         venv.step(np.tile([1.0, 0.0], (6, 1)).astype(np.float32))  # full speed ahead
-    flags = np.concatenate([e.par_env.screen_flags for e in venv.venv.venv.vec_envs])
-    np.testing.assert_array_equal(flags, venv.last_intervened)
     assert venv.n_interventions > 0
+    assert all(e.par_env.screen_flags is None for e in base.venv.vec_envs)  # nothing written into the worlds
+
+
+def test_foreign_env_without_specs_says_what_to_pass():
+    assert env_specs(BoxRobotEnv()) is None
+    with pytest.raises(ValueError, match="pass config, scan_fn, to_unicycle, from_unicycle: the env offers no layout"):
+        CBLFActionWrapper(BoxRobotEnv())
+    with pytest.raises(ValueError, match="offers no layout / robot / lidar / dt"):
+        CBLFConfig.from_env(DummyVecEnv([BoxRobotEnv]))
 
 
 @needs_coop_nav

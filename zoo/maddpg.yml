@@ -7,7 +7,7 @@ name: maddpg
 algo: stable_baselines3.DDPG
 policy: MlpPolicy
 n_timesteps: 2000000
-n_envs: 8
+n_worlds: 8
 seed: 0
 env:
   scenario: random

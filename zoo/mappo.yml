@@ -3,9 +3,9 @@
 # (reward) normalisation, few epochs, a large batch, orthogonal init; no safety screen.
 name: mappo
 algo: stable_baselines3.PPO
-policy: gbsrl_sb3.policies.GraphActorCriticPolicy
+policy: gbsrl_sb3.nn.policies.GraphActorCriticPolicy
 n_timesteps: 2000000
-n_envs: 8
+n_worlds: 8
 seed: 0
 env:
   scenario: random

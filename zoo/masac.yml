@@ -7,7 +7,7 @@ name: masac
 algo: stable_baselines3.SAC
 policy: MlpPolicy
 n_timesteps: 2000000
-n_envs: 8
+n_worlds: 8
 seed: 0
 env:
   scenario: random

@@ -7,7 +7,7 @@ name: matd3
 algo: stable_baselines3.TD3
 policy: MlpPolicy
 n_timesteps: 2000000
-n_envs: 8
+n_worlds: 8
 seed: 0
 env:
   scenario: random

@@ -3,14 +3,14 @@
 # PPO stores the policy's nominal action u_t; the env executes the screened u_t*.
 name: ours
 algo: stable_baselines3.PPO
-policy: gbsrl_sb3.policies.GraphActorCriticPolicy
+policy: gbsrl_sb3.nn.policies.GraphActorCriticPolicy
 n_timesteps: 2000000
-n_envs: 8
+n_worlds: 8
 seed: 0
 env:
   scenario: random
   n_agents: 4
-screen:                       # gbsrl_sb3.cblf.CBLFConfig keys; the rest are its defaults
+screen:                       # gbsrl_sb3.safety.cblf.CBLFConfig keys; the rest are its defaults
   horizon_steps: 5            # Delta T = 0.5 s (with 10 steps: more interventions and timeouts)
 normalize_reward: true
 checkpoint_freq: 100000

@@ -1,9 +1,9 @@
 # Ablation "w/o CBLF screening": the method without the safety screen.
 name: ours_no_cblf
 algo: stable_baselines3.PPO
-policy: gbsrl_sb3.policies.GraphActorCriticPolicy
+policy: gbsrl_sb3.nn.policies.GraphActorCriticPolicy
 n_timesteps: 2000000
-n_envs: 8
+n_worlds: 8
 seed: 0
 env:
   scenario: random

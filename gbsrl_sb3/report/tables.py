@@ -1,16 +1,16 @@
 """The paper's result tables (Table I and Table II) as CSV and Markdown, from run dirs' ``eval.csv``.
 
-``build_tables(run_dirs, "results/table1.csv")`` reads every run's ``eval.csv`` (written by
+``build_tables(run_dirs, "results")`` reads every run's ``eval.csv`` (written by
 ``gbsrl evaluate``: one row per (n_agents, arrival_distance)) and its ``config.yml``, averages
 the runs of one config (same ``config`` name) over seeds, and writes
 
 - ``table1.csv`` (Table I): one row per config at its *training* N (``env.n_agents`` in its
   ``config.yml``); columns ``config, n_agents, n_seeds`` then, for every arrival distance
   present (largest first), ``success@D, collisions@D, steps@D``;
-- ``table1_scalability.csv`` (Table II): one row per (config, N) for every N evaluated, at
+- ``table2.csv`` (Table II): one row per (config, N) for every N evaluated, at
   arrival distance 1.0 where the config has it (else its largest); columns ``config, n_agents,
   arrival_distance, n_seeds, success, collisions, timeouts``;
-- ``table1.md``: both tables rendered like the paper (``99%``, steps rounded).
+- ``tables.md``: both tables rendered like the paper (``99%``, steps rounded).
 
 Rates are fractions in [0, 1] in the CSVs and percentages in the Markdown. Aggregation over
 seeds is the plain mean over the runs of a config that have the cell; ``steps`` (mean length of
@@ -18,8 +18,7 @@ seeds is the plain mean over the runs of a config that have the cell; ``steps`` 
 the config has one. Every file is written atomically (temporary file, then rename), and all
 three are computed before the first is written, so a bad input leaves nothing behind.
 
-The run-dir helpers :func:`read_run_config` and :func:`unique_run_dirs` are shared with
-:mod:`gbsrl_sb3.plotting`; files are written with :func:`gbsrl_sb3.results.atomic_write`.
+Run dirs are read, and files written, through :mod:`gbsrl_sb3.run.rundir`.
 """
 
 from __future__ import annotations
@@ -33,159 +32,24 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from gbsrl_sb3.dataclass_io import read_yaml_mapping
-from gbsrl_sb3.results import atomic_write
+from gbsrl_sb3.atomic import atomic_write
+from gbsrl_sb3.run.rundir import (
+    CONFIG_FILE,
+    EVAL_FILE,
+    read_eval,
+    read_run_config,
+    training_n_agents,
+    unique_run_dirs,
+)
 
-EVAL_FILE = "eval.csv"
-CONFIG_FILE = "config.yml"
-#: eval.csv columns the tables need; ``seed``, ``episodes``, ``min_separation`` and
-#: ``intervention_rate`` are read when present but not required.
-EVAL_COLUMNS = ("config", "n_agents", "arrival_distance", "success_rate", "collision_rate", "timeout_rate", "avg_steps")
 #: Table I metrics: (column prefix, eval.csv column, Markdown header)
 TABLE1_METRICS = (("success", "success_rate", "Success ↑"), ("collisions", "collision_rate", "Collisions ↓"),
                   ("steps", "avg_steps", "Steps ↓"))
 #: Table II metrics: (column, eval.csv column, Markdown header)
 TABLE2_METRICS = (("success", "success_rate", "Success ↑"), ("collisions", "collision_rate", "Collisions ↓"),
                   ("timeouts", "timeout_rate", "Timeouts ↓"))
-RATE_COLUMNS = ("success_rate", "collision_rate", "timeout_rate")
-#: numeric eval.csv columns kept in :attr:`EvalRow.metrics` (other columns are ignored)
-METRIC_COLUMNS = (*RATE_COLUMNS, "avg_steps", "episodes", "min_separation", "intervention_rate")
 #: Table II is reported at this arrival distance when a config was evaluated there (paper: 1 m).
 SCALABILITY_DISTANCE = 1.0
-
-
-# --- run-dir helpers (shared with plotting) ---------------------------------------------------
-def read_run_config(run_dir: str | Path) -> dict[str, Any]:
-    """Read a run dir's ``config.yml`` and check that it names its config.
-
-    :param run_dir: a run dir written by ``gbsrl train``
-    :return: the resolved training config (a mapping with at least ``name``)
-    :raises FileNotFoundError: when the run dir or its ``config.yml`` is missing
-    :raises ValueError: when the file is not a YAML mapping with a string ``name``
-    """
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        raise FileNotFoundError(f"{run_dir}: no such run dir")
-    path = run_dir / CONFIG_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{run_dir}: no {CONFIG_FILE} (is this a run dir written by `gbsrl train`?)")
-    data = read_yaml_mapping(path, CONFIG_FILE)
-    if not isinstance(data.get("name"), str) or not data["name"]:
-        raise ValueError(f"{path}: key 'name' must be a non-empty string (the config name), got {data.get('name')!r}")
-    return data
-
-
-def training_n_agents(config: dict[str, Any], run_dir: str | Path) -> int:
-    """The number of robots a run was trained with (``env.n_agents`` of its ``config.yml``).
-
-    :param config: the mapping returned by :func:`read_run_config`
-    :param run_dir: the run dir, for the message
-    :return: N at training time
-    :raises ValueError: when ``env.n_agents`` is missing or not a positive integer
-    """
-    env = config.get("env")
-    n = env.get("n_agents") if isinstance(env, dict) else None
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ValueError(f"{Path(run_dir) / CONFIG_FILE}: key 'env.n_agents' must be a positive integer, got {n!r}")
-    return n
-
-
-def unique_run_dirs(run_dirs: Iterable[str | Path]) -> list[Path]:
-    """The run dirs in the given order, without repeats (a repeat is warned about and dropped).
-
-    :param run_dirs: run dirs as given on the command line
-    :return: distinct paths, first occurrence kept
-    :raises ValueError: when no run dir is given
-    """
-    if isinstance(run_dirs, (str, Path)):
-        run_dirs = [run_dirs]
-    seen: dict[Path, Path] = {}
-    for run_dir in map(Path, run_dirs):
-        key = run_dir.resolve()
-        if key in seen:
-            warnings.warn(f"{run_dir}: run dir given twice; using it once")
-            continue
-        seen[key] = run_dir
-    if not seen:
-        raise ValueError("no run dirs given; pass at least one run dir written by `gbsrl train`")
-    return list(seen.values())
-
-
-# --- reading eval.csv --------------------------------------------------------------------------
-@dataclass(frozen=True)
-class EvalRow:
-    """One row of a run's ``eval.csv``: the metrics at one (N, arrival distance)."""
-
-    config: str
-    """config name (``config`` column)"""
-    n_agents: int
-    """number of robots in the evaluation"""
-    arrival_distance: float
-    """arrival distance in metres (rounded to 6 decimals so equal values group together)"""
-    metrics: dict[str, float]
-    """``success_rate``, ``collision_rate``, ``timeout_rate``, ``avg_steps`` and those of the optional
-    ``episodes``, ``min_separation``, ``intervention_rate`` that the file has"""
-
-
-def _parse_float(text: str, where: str, column: str) -> float:
-    """A float from a CSV cell (empty means nan), with an error naming file, line and column."""
-    text = text.strip()
-    if text == "":
-        return math.nan
-    try:
-        return float(text)
-    except ValueError:
-        raise ValueError(f"{where}: column {column!r}: expected a number, got {text!r}") from None
-
-
-def _parse_eval_row(row: dict[str, str], where: str) -> EvalRow:
-    """Convert and check one ``eval.csv`` row."""
-    row = {column: text or "" for column, text in row.items() if column is not None}  # short rows: None cells
-    metrics = {column: _parse_float(row[column], where, column) for column in METRIC_COLUMNS if column in row}
-    for column in RATE_COLUMNS:
-        value = metrics[column]
-        if not 0.0 <= value <= 1.0:
-            raise ValueError(f"{where}: column {column!r} must be a fraction in [0, 1], got {row[column]!r}")
-    n = _parse_float(row["n_agents"], where, "n_agents")
-    if not (n >= 1 and float(n).is_integer()):
-        raise ValueError(f"{where}: column 'n_agents' must be a positive integer, got {row['n_agents']!r}")
-    d = _parse_float(row["arrival_distance"], where, "arrival_distance")
-    if not d > 0:
-        raise ValueError(f"{where}: column 'arrival_distance' must be a positive number, got {row['arrival_distance']!r}")
-    if not row["config"].strip():
-        raise ValueError(f"{where}: column 'config' is empty")
-    return EvalRow(config=row["config"].strip(), n_agents=int(n), arrival_distance=round(d, 6), metrics=metrics)
-
-
-def read_eval(run_dir: str | Path) -> list[EvalRow]:
-    """Read a run dir's ``eval.csv``.
-
-    :param run_dir: a run dir evaluated by ``gbsrl evaluate``
-    :return: its rows, in file order
-    :raises FileNotFoundError: when ``eval.csv`` is missing
-    :raises ValueError: for a missing column, a bad value, no rows, or a repeated (N, distance)
-    """
-    run_dir = Path(run_dir)
-    path = run_dir / EVAL_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{run_dir}: no {EVAL_FILE} (run `gbsrl evaluate {run_dir}` first)")
-    with path.open(newline="") as f:
-        reader = csv.DictReader(f)
-        columns = reader.fieldnames or []
-        missing = [c for c in EVAL_COLUMNS if c not in columns]
-        if missing:
-            found = ", ".join(columns) or "none"
-            raise ValueError(f"{path}: missing column(s) {', '.join(map(repr, missing))} (found: {found})")
-        rows = [_parse_eval_row(row, f"{path}, line {reader.line_num}") for row in reader]
-    if not rows:
-        raise ValueError(f"{path}: no rows (the evaluation wrote a header only)")
-    seen = set()
-    for row in rows:
-        key = (row.n_agents, row.arrival_distance)
-        if key in seen:
-            raise ValueError(f"{path}: two rows for n_agents={key[0]}, arrival_distance={key[1]}; expected one per pair")
-        seen.add(key)
-    return rows
 
 
 @dataclass
@@ -202,7 +66,7 @@ class EvaluatedRun:
     """metrics per (n_agents, arrival_distance)"""
 
 
-def load_run(run_dir: str | Path) -> EvaluatedRun:
+def read_evaluated_run(run_dir: str | Path) -> EvaluatedRun:
     """Read a run's ``config.yml`` and ``eval.csv``.
 
     :param run_dir: a trained and evaluated run dir
@@ -258,7 +122,7 @@ def _distance_label(d: float) -> str:
 def table1_rows(runs: Sequence[EvaluatedRun]) -> tuple[list[str], list[dict[str, Any]]]:
     """Table I: one row per config at its training N, metric columns per arrival distance.
 
-    :param runs: evaluated runs (see :func:`load_run`)
+    :param runs: evaluated runs (see :func:`read_evaluated_run`)
     :return: the column names and the rows (missing cells are nan)
     """
     distances = sorted({d for run in runs for (n, d) in run.cells if n == run.train_n}, reverse=True)
@@ -290,7 +154,7 @@ def table1_rows(runs: Sequence[EvaluatedRun]) -> tuple[list[str], list[dict[str,
 def table2_rows(runs: Sequence[EvaluatedRun]) -> tuple[list[str], list[dict[str, Any]]]:
     """Table II: one row per (config, N) at arrival distance 1.0 (or the config's largest).
 
-    :param runs: evaluated runs (see :func:`load_run`)
+    :param runs: evaluated runs (see :func:`read_evaluated_run`)
     :return: the column names and the rows, configs in input order, N ascending
     """
     columns = ["config", "n_agents", "arrival_distance", "n_seeds"] + [column for column, _, _ in TABLE2_METRICS]
@@ -369,35 +233,38 @@ def to_markdown(table1: tuple[list[str], list[dict]], table2: tuple[list[str], l
     return "\n".join(lines)
 
 
-def output_paths(out: str | Path) -> dict[str, Path]:
-    """Where :func:`build_tables` writes, given the Table I path.
+TABLE_FILES = {"table1": "table1.csv", "table2": "table2.csv", "markdown": "tables.md"}
+"""What :func:`build_tables` writes into its output folder."""
 
-    :param out: the Table I CSV path, e.g. ``results/table1.csv``
-    :return: ``{"table1": .../table1.csv, "scalability": .../table1_scalability.csv, "markdown": .../table1.md}``
-    :raises ValueError: when ``out`` does not end in ``.csv``
+
+def output_paths(out_dir: str | Path) -> dict[str, Path]:
+    """Where :func:`build_tables` writes, given the output folder.
+
+    :param out_dir: a folder, e.g. ``results``
+    :return: ``{"table1": out_dir/table1.csv, "table2": out_dir/table2.csv, "markdown": out_dir/tables.md}``
+    :raises ValueError: when ``out_dir`` is an existing file
     """
-    out = Path(out)
-    if out.suffix.lower() != ".csv":
-        raise ValueError(f"output {out}: expected a .csv file name (e.g. results/table1.csv)")
-    return {"table1": out, "scalability": out.with_name(f"{out.stem}_scalability.csv"), "markdown": out.with_suffix(".md")}
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ValueError(f"--output {out_dir}: expected a folder for table1.csv, table2.csv and tables.md, got a file")
+    return {key: out_dir / name for key, name in TABLE_FILES.items()}
 
 
-def build_tables(run_dirs: Iterable[str | Path], out: str | Path) -> dict[str, Path]:
+def build_tables(run_dirs: Iterable[str | Path], out_dir: str | Path) -> dict[str, Path]:
     """Build the paper's Table I and Table II from evaluated run dirs.
 
     :param run_dirs: run dirs, each with ``config.yml`` and ``eval.csv``; their order is the row order
-    :param out: Table I CSV path; Table II goes to ``<stem>_scalability.csv`` and the Markdown of
-        both to ``<stem>.md`` beside it
-    :return: the written paths, keyed ``table1``, ``scalability``, ``markdown``
+    :param out_dir: the folder for ``table1.csv``, ``table2.csv`` and ``tables.md`` (both tables in Markdown)
+    :return: the written paths, keyed ``table1``, ``table2``, ``markdown``
     :raises FileNotFoundError: when a run dir, its ``config.yml`` or its ``eval.csv`` is missing
     :raises ValueError: for a missing column or a bad value (the message names the file)
     """
-    paths = output_paths(out)
-    runs = [load_run(run_dir) for run_dir in unique_run_dirs(run_dirs)]
+    paths = output_paths(out_dir)
+    runs = [read_evaluated_run(run_dir) for run_dir in unique_run_dirs(run_dirs)]
     table1, table2 = table1_rows(runs), table2_rows(runs)
     texts = {
         "table1": to_csv(*table1),
-        "scalability": to_csv(*table2),
+        "table2": to_csv(*table2),
         "markdown": to_markdown(table1, table2, [run.run_dir for run in runs]),
     }
     return {key: atomic_write(paths[key], text) for key, text in texts.items()}

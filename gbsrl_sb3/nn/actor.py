@@ -15,7 +15,7 @@ multiplications rather than boolean indexing.
 
 The paper's local input ``zeta_i`` (LiDAR + own state) omits the relative goal, which cannot
 work for navigation: here ``zeta_j`` is the full node ``h_j`` of the layout (LiDAR, own state and
-relative goal), see DESIGN.md.
+relative goal), see ``docs/deviations.md``.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Episode statistics per world, not per agent row.
 
 SB3's ``VecMonitor`` over the shared-parameter vector env would record each world's episode
-once per robot, with per-robot rewards (``PITFALLS.md``). :class:`WorldMonitor` groups the
+once per robot, with per-robot rewards (``docs/pitfalls.md``). :class:`WorldMonitor` groups the
 rows of each world (row ``k * N + i`` is robot i of world k), records one episode per world
 with the team return and the outcome the env reports in its last-step info, and gives SB3
 exactly one ``info["episode"]`` per world episode (on the world's first row), so that
@@ -19,11 +19,29 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-COLUMNS = ("timesteps", "r", "l", "t", "outcome", "min_separation", "intervention_rate")
-"""Columns of ``monitor.csv``: SB3 timesteps (agent-steps) at the episode's end, team return,
-length in env steps, wall seconds since the start, outcome, the smallest centre distance
-between two robots (nan with one robot), and the share of the steps of robots not yet arrived
-whose action the screen changed (nan without a screen)."""
+from gbsrl_sb3.atomic import atomic_write
+from gbsrl_sb3.run.rundir import MONITOR_COLUMNS, read_monitor_rows
+
+
+def count_interventions(intervened: np.ndarray, arrived: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One step's contribution to the intervention rate, per world.
+
+    The intervention rate of an episode (or of many) is the share of the steps of robots not yet
+    arrived whose action the screen changed: an arrived robot stands still whatever it is told,
+    so its steps count neither way. Training (:class:`WorldMonitor`) and evaluation
+    (:mod:`gbsrl_sb3.run.evaluate`) both count with this function.
+
+    :param intervened: ``[W, N]`` the screen changed the robot's action this step
+    :param arrived: ``[W, N]`` the robot had arrived before this step
+    :return: ``(interventions [W], moving robot-steps [W])``
+    """
+    moving = ~arrived
+    return (intervened & moving).sum(axis=-1), moving.sum(axis=-1)
+
+
+def intervention_rate(interventions: float, moving_steps: float) -> float:
+    """``interventions / moving_steps``, nan when no robot could move (see :func:`count_interventions`)."""
+    return float(interventions / moving_steps) if moving_steps else float("nan")
 
 
 class WorldMonitor(VecEnvWrapper):
@@ -58,27 +76,23 @@ class WorldMonitor(VecEnvWrapper):
         :param path: the file
         :param start: timesteps already done
         """
-        from gbsrl_sb3.results import atomic_write, read_monitor
-
         self.timesteps = start
-
         kept: list[dict] = []
         if start and path.exists():
-            _, rows = read_monitor(path)
-            rows = [r for r in rows if None not in r.values()]  # a row cut short by a kill is dropped
+            rows = read_monitor_rows(path).dicts()  # a row cut short by a kill is dropped
             self.t_start = time.time() - float(rows[-1]["t"]) if rows else self.t_start
             kept = [r for r in rows if int(r["timesteps"]) <= start]
         meta = {"t_start": self.t_start, "n_worlds": self.n_worlds, "n_agents": self.n_agents}
 
         def write(f: Any) -> None:
             f.write("#" + json.dumps(meta) + "\n")
-            writer = csv.DictWriter(f, fieldnames=COLUMNS)
+            writer = csv.DictWriter(f, fieldnames=MONITOR_COLUMNS)
             writer.writeheader()
             writer.writerows(kept)
 
         atomic_write(path, write)  # the earlier rows are replaced only once the new file is complete
         self._file = path.open("a", newline="")
-        self._writer = csv.DictWriter(self._file, fieldnames=COLUMNS)
+        self._writer = csv.DictWriter(self._file, fieldnames=MONITOR_COLUMNS)
 
     def reset(self) -> np.ndarray:
         self._interventions[:] = 0
@@ -91,9 +105,10 @@ class WorldMonitor(VecEnvWrapper):
         self.timesteps += self.num_envs
         if "cblf_intervened" in infos[0]:  # the rate counts robots that could still move, as evaluation does
             hit = np.fromiter((info["cblf_intervened"] for info in infos), dtype=bool, count=self.num_envs)
-            moving = ~self._arrived
-            self._interventions += (hit & moving).reshape(self.n_worlds, self.n_agents).sum(axis=1)
-            self._moving += moving.reshape(self.n_worlds, self.n_agents).sum(axis=1)
+            shape = (self.n_worlds, self.n_agents)
+            hits, moving = count_interventions(hit.reshape(shape), self._arrived.reshape(shape))
+            self._interventions += hits
+            self._moving += moving
             self._arrived = np.fromiter((info.get("arrived", False) for info in infos), dtype=bool, count=self.num_envs)
             self._arrived &= ~dones.astype(bool)  # a new episode starts with nobody arrived
         for k in np.flatnonzero(dones[:: self.n_agents]):
@@ -107,7 +122,7 @@ class WorldMonitor(VecEnvWrapper):
                 "t": round(time.time() - self.t_start, 3),
                 "outcome": info.get("outcome", ""),
                 "min_separation": float(info.get("min_separation", np.nan)),
-                "intervention_rate": self._interventions[k] / self._moving[k] if screened and self._moving[k] else np.nan,
+                "intervention_rate": intervention_rate(self._interventions[k], self._moving[k]) if screened else np.nan,
             }
             self._interventions[k] = self._moving[k] = 0
             self.episodes.append(record)

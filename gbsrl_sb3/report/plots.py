@@ -22,8 +22,6 @@ the file is written atomically (temporary file, then rename).
 
 from __future__ import annotations
 
-import csv
-import io
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,32 +29,14 @@ from typing import Any
 
 import numpy as np
 
-from gbsrl_sb3.results import atomic_write, split_monitor
-from gbsrl_sb3.tables import read_run_config, unique_run_dirs
+from gbsrl_sb3.atomic import atomic_write
+from gbsrl_sb3.run.rundir import Monitor, read_monitor, read_run_config, unique_run_dirs
 
-MONITOR_FILE = "monitor.csv"
 #: the monitor columns each metric needs
 METRIC_COLUMNS = {"return": ("timesteps", "r"), "success": ("timesteps", "outcome")}
-#: columns that must hold finite numbers (``min_separation`` may be inf, ``intervention_rate`` nan)
-FINITE_COLUMNS = frozenset({"timesteps", "r"})
 AXIS_LABELS = {"return": "team episode return", "success": "success rate (rolling share of episodes)"}
 X_LABEL = "timesteps (agent-steps)"
 SPREAD = "min-max over seeds"
-
-
-@dataclass
-class Monitor:
-    """A run's ``monitor.csv``: one entry per world episode, sorted by ``timesteps``."""
-
-    run_dir: Path
-    """the run dir it was read from"""
-    metadata: dict[str, Any]
-    """the JSON of the ``#`` comment line (empty when there is none)"""
-    columns: dict[str, np.ndarray]
-    """numeric columns as float arrays ``[E]``; ``outcome`` as a string array ``[E]``"""
-
-    def __len__(self) -> int:
-        return len(self.columns["timesteps"])
 
 
 @dataclass
@@ -100,65 +80,6 @@ class Curve:
     def std(self) -> np.ndarray:
         """Standard deviation over seeds ``[X]`` (population, ``ddof=0``)."""
         return self.values.std(axis=0)
-
-
-# --- reading -----------------------------------------------------------------------------------
-def _parse_rows(rows: list[list[str]], header: list[str], needed: tuple[str, ...], path: Path) -> dict[str, list]:
-    """Columns of ``needed`` as lists; a malformed *last* row (being written) is dropped with a warning."""
-    index = {column: header.index(column) for column in needed}
-    out: dict[str, list] = {column: [] for column in needed}
-    for k, row in enumerate(rows):
-        try:
-            if len(row) != len(header):
-                raise ValueError(f"{len(row)} fields, header has {len(header)}")
-            values = {c: (row[i].strip() if c == "outcome" else float(row[i].strip() or "nan")) for c, i in index.items()}
-        except ValueError as err:
-            if k == len(rows) - 1:
-                warnings.warn(f"{path}: dropping an incomplete last row ({err}); is training still writing it?")
-                break
-            raise ValueError(f"{path}, data row {k + 1}: {err}") from None
-        for column, value in values.items():
-            out[column].append(value)
-    return out
-
-
-def read_monitor(run_dir: str | Path, columns: tuple[str, ...] = ("timesteps", "r", "outcome")) -> Monitor:
-    """Read a run dir's ``monitor.csv`` (a ``#{json}`` comment line, a header, one row per world episode).
-
-    The metadata line is parsed by :func:`gbsrl_sb3.results.split_monitor` (here leniently: a
-    missing one gives empty metadata, an unreadable one a warning); this adds typed columns and checks.
-
-    :param run_dir: a run dir written by ``gbsrl train``
-    :param columns: the columns that must be present; ``outcome`` is kept as strings, the others as floats
-    :return: the episodes, sorted by ``timesteps`` (stable)
-    :raises FileNotFoundError: when the run dir or its ``monitor.csv`` is missing
-    :raises ValueError: when the file has no header, no episodes, misses a column or holds a bad value
-    """
-    run_dir = Path(run_dir)
-    path = run_dir / MONITOR_FILE
-    if not path.is_file():
-        where = f"{run_dir}: no such run dir" if not run_dir.is_dir() else f"{run_dir}: no {MONITOR_FILE}"
-        raise FileNotFoundError(f"{where} (written by `gbsrl train` once the first episode ends)")
-    metadata, text = split_monitor(path.read_text(), path, strict=False)
-    table = [row for row in csv.reader(io.StringIO(text)) if row]
-    if not table:
-        raise ValueError(f"{path}: empty monitor (no CSV header, no episodes); has training finished an episode yet?")
-    header = [c.strip() for c in table[0]]
-    missing = [c for c in columns if c not in header]
-    if missing:
-        raise ValueError(f"{path}: missing column(s) {', '.join(map(repr, missing))} (found: {', '.join(header)})")
-    data = _parse_rows(table[1:], header, columns, path)
-    if not data[columns[0]]:
-        raise ValueError(f"{path}: no episodes yet (header only); has training finished an episode?")
-    arrays = {c: np.asarray(v, dtype=str if c == "outcome" else np.float64) for c, v in data.items()}
-    for column in FINITE_COLUMNS.intersection(arrays):
-        bad = np.flatnonzero(~np.isfinite(arrays[column]))
-        if bad.size:
-            raise ValueError(f"{path}, data row {bad[0] + 1}: column {column!r} must be a finite number")
-    if "timesteps" in arrays:
-        order = np.argsort(arrays["timesteps"], kind="stable")
-        arrays = {c: v[order] for c, v in arrays.items()}
-    return Monitor(run_dir, metadata, arrays)
 
 
 # --- curves ------------------------------------------------------------------------------------

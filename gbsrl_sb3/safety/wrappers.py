@@ -1,4 +1,4 @@
-"""The CBLF safety screen (:mod:`gbsrl_sb3.cblf`, paper sec. IV-B) as env wrappers.
+"""The CBLF safety screen (:mod:`gbsrl_sb3.safety.cblf`, paper sec. IV-B) as env wrappers.
 
 Two wrappers over one core: :class:`CBLFActionWrapper` for any single-robot ``gymnasium``
 env, and :class:`CBLFVecEnvWrapper` for an SB3 ``VecEnv`` whose rows are robots (the
@@ -6,14 +6,16 @@ shared-parameter vector env of :mod:`gbsrl_sb3.vec_env`), screened in one batche
 step. The env-specific parts are passed in:
 
 * ``scan_fn(obs, info) -> ranges``: the latest LiDAR scan in metres, ``[n_beams]`` for one
-  robot (``obs`` and ``info`` from the last ``reset`` / ``step``), ``[n_envs, n_beams]`` for a
-  VecEnv (``obs`` ``[n_envs, ...]`` and the list of infos);
+  robot (``obs`` and ``info`` from the last ``reset`` / ``step``), ``[num_envs, n_beams]`` for a
+  VecEnv (``obs`` ``[num_envs, ...]`` and the list of infos);
 * ``to_unicycle(action) -> (v, w)`` and ``from_unicycle(v, w) -> action``: the map between the
   env's actions and the unicycle command, batched over leading dimensions;
-* a :class:`gbsrl_sb3.cblf.CBLFConfig` (beams, limits, radii, horizon).
+* a :class:`gbsrl_sb3.safety.cblf.CBLFConfig` (beams, limits, radii, horizon).
 
-For ``envs.coop_nav_v0`` (and any env exposing ``layout``, ``robot``, ``lidar`` and ``dt``) all
-of them default to :func:`coop_nav_defaults` and :meth:`CBLFConfig.from_specs`.
+What is not passed is built from the specs the env offers (``layout``, ``robot``, ``lidar``,
+``dt``; ``envs.coop_nav_v0`` offers them): :func:`gbsrl_sb3.safety.adapter.env_specs` says where
+they are read, :class:`~gbsrl_sb3.safety.adapter.ScreenAdapter` and
+:meth:`CBLFConfig.from_env` build the defaults. The wrappers never write to the env they wrap.
 
 Both wrappers put ``cblf_intervened`` (bool: the nominal action failed the check and the screen
 chose the executed one) and ``cblf_h`` (float, h of eq. 8 of the executed action, metres;
@@ -22,46 +24,19 @@ count ``n_steps``, ``n_interventions`` and ``intervention_rate`` since construct
 
 .. note:: An RL algorithm on top stores the *policy's* action (PPO keeps ``u_t`` and its
    log-probability in the rollout buffer), while the env executes the screened ``u_t*``. That
-   is intended (DESIGN.md, "Data flow"): the screen is part of the environment seen by the policy.
+   is intended (``docs/design.md``, "Data flow"): the screen is part of the environment seen by the policy.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from gbsrl_sb3.cblf import CBLFConfig, screen
-
-ScanFn = Callable[[Any, Any], np.ndarray]
-ToUnicycle = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
-FromUnicycle = Callable[[np.ndarray, np.ndarray], np.ndarray]
-
-_SPEC_ATTRS = ("layout", "robot", "lidar", "dt")
-_CHAIN = ("env", "venv", "par_env", "envs", "vec_envs")
-_MAX_DEPTH = 8
-
-
-def coop_nav_defaults(layout: Any, robot: Any, lidar: Any) -> tuple[ScanFn, ToUnicycle, FromUnicycle]:
-    """``scan_fn``, ``to_unicycle``, ``from_unicycle`` for ``envs.coop_nav_v0``'s rows.
-
-    The ego's ranges are slot 0's LiDAR block of the :class:`gbsrl_sb3.layout.ObsLayout` row,
-    normalised by R_max; actions in [-1, 1]^2 map affinely to (v, w) (``RobotSpec``).
-
-    :param layout: the env's :class:`gbsrl_sb3.layout.ObsLayout`
-    :param robot: the env's :class:`envs.spec.RobotSpec`
-    :param lidar: the env's :class:`envs.spec.LidarSpec`
-    :return: ``(scan_fn, to_unicycle, from_unicycle)``
-    """
-    r_max = float(lidar.r_max)
-
-    def scan_fn(obs: Any, info: Any = None) -> np.ndarray:
-        return layout.split(np.asarray(obs)).nodes[..., 0, layout.lidar_slice] * r_max  # [..., n_beams] metres
-
-    return scan_fn, robot.to_unicycle, robot.from_unicycle
+from gbsrl_sb3.safety.adapter import SPEC_ATTRS, FromUnicycle, ScanFn, ScreenAdapter, ToUnicycle, env_specs
+from gbsrl_sb3.safety.cblf import CBLFConfig, screen
 
 
 def screen_rows(actions: np.ndarray, ranges: Any, config: CBLFConfig, to_unicycle: ToUnicycle,
@@ -85,50 +60,27 @@ def screen_rows(actions: np.ndarray, ranges: Any, config: CBLFConfig, to_unicycl
     return out, intervened, h
 
 
-def _walk(root: Any, stop: Callable[[Any], bool] = lambda obj: False) -> Iterator[Any]:
-    """Objects reachable from ``root`` through wrapper attributes (gymnasium ``env``, SB3 ``venv``
-    / ``envs``, SuperSuit ``vec_envs`` / ``par_env``), breadth first, lists in order; does not
-    look inside an object for which ``stop`` is true."""
-    frontier, seen = [root], set()
-    for _ in range(_MAX_DEPTH):
-        nxt = []
-        for obj in frontier:
-            if obj is None or id(obj) in seen:
-                continue
-            seen.add(id(obj))
-            yield obj
-            if not stop(obj):
-                for name in _CHAIN:
-                    child = getattr(obj, "__dict__", {}).get(name)
-                    nxt.extend(child if isinstance(child, (list, tuple)) else [child])
-        frontier = nxt
-
-
-def _find_specs(root: Any) -> Any | None:
-    """The first object with ``layout``, ``robot``, ``lidar`` and ``dt`` under ``root``."""
-    return next((obj for obj in _walk(root) if all(hasattr(obj, a) for a in _SPEC_ATTRS)), None)
-
-
 def _resolve(
     who: str, env: Any, config: CBLFConfig | None, scan_fn: Any, to_unicycle: Any, from_unicycle: Any
 ) -> tuple[CBLFConfig, ScanFn, ToUnicycle, FromUnicycle]:
-    """Fill in the defaults from the env's specs, or say what to pass."""
+    """Fill in what was not passed from the specs the env offers (:func:`~gbsrl_sb3.safety.adapter.env_specs`),
+    or say what to pass."""
     if config is not None and not isinstance(config, CBLFConfig):
-        raise TypeError(f"{who}: config must be a gbsrl_sb3.cblf.CBLFConfig, got {type(config).__name__}")
+        raise TypeError(f"{who}: config must be a gbsrl_sb3.safety.cblf.CBLFConfig, got {type(config).__name__}")
     if config is not None and None not in (scan_fn, to_unicycle, from_unicycle):
         return config, scan_fn, to_unicycle, from_unicycle
-    specs = _find_specs(env)
+    specs = env_specs(env)
     if specs is None:
         missing = [n for n, f in (("config", config), ("scan_fn", scan_fn), ("to_unicycle", to_unicycle),
                                   ("from_unicycle", from_unicycle)) if f is None]
         raise ValueError(
-            f"{who}: pass {', '.join(missing)}: the env exposes no layout / robot / lidar / dt to build them "
-            "from (the defaults exist for envs.coop_nav_v0)"
+            f"{who}: pass {', '.join(missing)}: the env offers no {' / '.join(SPEC_ATTRS)} to build them from "
+            "(envs.coop_nav_v0 does; see gbsrl_sb3.safety.adapter)"
         )
-    d_scan, d_to, d_from = coop_nav_defaults(specs.layout, specs.robot, specs.lidar)
+    adapter = ScreenAdapter.from_specs(specs)
     if config is None:
         config = CBLFConfig.from_specs(specs.robot, specs.lidar, specs.dt)
-    return config, scan_fn or d_scan, to_unicycle or d_to, from_unicycle or d_from
+    return config, scan_fn or adapter.scan_fn, to_unicycle or adapter.to_unicycle, from_unicycle or adapter.from_unicycle
 
 
 def _check_box(who: str, space: Any, default_map: bool) -> None:
@@ -139,14 +91,6 @@ def _check_box(who: str, space: Any, default_map: bool) -> None:
             f"{who}: the default action map needs a Box of shape (2,) (normalised v, w), got shape {space.shape}; "
             "pass to_unicycle= and from_unicycle="
         )
-
-
-def _flag_targets(root: Any) -> list[Any]:
-    """Objects with a ``screen_flags`` attribute (``envs.coop_nav`` draws them), in row order."""
-    def flagged(obj: Any) -> bool:
-        return "screen_flags" in getattr(obj, "__dict__", {})
-
-    return [obj for obj in _walk(root, stop=flagged) if flagged(obj)]
 
 
 class CBLFActionWrapper(gym.ActionWrapper):
@@ -178,7 +122,6 @@ class CBLFActionWrapper(gym.ActionWrapper):
             type(self).__name__, env, config, scan_fn, to_unicycle, from_unicycle
         )
         self._last: tuple[Any, Any] | None = None
-        self._flags = _flag_targets(env)
         self.n_steps = 0
         """Actions screened since construction."""
         self.n_interventions = 0
@@ -207,8 +150,6 @@ class CBLFActionWrapper(gym.ActionWrapper):
         self.last_intervened, self.last_h = bool(intervened), float(h)
         self.n_steps += 1
         self.n_interventions += self.last_intervened
-        for target in self._flags:
-            target.screen_flags = np.array([self.last_intervened])
         if not self.last_intervened:
             return action
         out = np.asarray(self.from_unicycle(v_s, w_s))
@@ -238,9 +179,9 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
 
     :param venv: the VecEnv, Box action space
     :param config: the screen's settings; None = from the env's ``robot``, ``lidar``, ``dt``
-    :param scan_fn: ``(obs [n_envs, ...], infos) -> [n_envs, n_beams]`` ranges in metres;
+    :param scan_fn: ``(obs [num_envs, ...], infos) -> [num_envs, n_beams]`` ranges in metres;
         None = the coop_nav layout
-    :param to_unicycle: ``actions [n_envs, ...] -> (v, w)``; None = ``robot.to_unicycle``
+    :param to_unicycle: ``actions [num_envs, ...] -> (v, w)``; None = ``robot.to_unicycle``
     :param from_unicycle: ``(v, w) -> actions``; None = ``robot.from_unicycle``
     """
 
@@ -261,11 +202,10 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         )
         self._obs: Any = None
         self._infos: list[dict] = [{} for _ in range(self.num_envs)]
-        self._flags = _flag_targets(venv)
         self.last_intervened = np.zeros(self.num_envs, dtype=bool)
-        """``[n_envs]`` rows the screen changed at the last step."""
+        """``[num_envs]`` rows the screen changed at the last step."""
         self.last_h = np.zeros(self.num_envs)
-        """``[n_envs]`` h of the actions executed at the last step."""
+        """``[num_envs]`` h of the actions executed at the last step."""
         self.n_steps = 0
         """Row-steps (agent-steps) screened since construction."""
         self.n_interventions = 0
@@ -286,12 +226,11 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
     def step_async(self, actions: np.ndarray) -> None:
         if self._obs is None:
             raise RuntimeError(f"{type(self).__name__}: call reset() before step(): the screen needs a scan")
-        ranges = self.scan_fn(self._obs, self._infos)  # [n_envs, n_beams]
+        ranges = self.scan_fn(self._obs, self._infos)  # [num_envs, n_beams]
         out, intervened, h = screen_rows(np.asarray(actions), ranges, self.config, self.to_unicycle, self.from_unicycle)
         self.last_intervened, self.last_h = intervened, h
         self.n_steps += self.num_envs
         self.n_interventions += int(intervened.sum())
-        self._set_flags(intervened)
         self.venv.step_async(out)
 
     def step_wait(self) -> tuple:
@@ -302,20 +241,12 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         self._obs, self._infos = obs, infos
         return obs, rewards, dones, infos
 
-    def _set_flags(self, intervened: np.ndarray) -> None:
-        """Tell each world which of its robots were screened (for its renders)."""
-        start = 0
-        for target in self._flags:
-            n = len(getattr(target, "possible_agents", [None]))
-            target.screen_flags = intervened[start : start + n].copy()
-            start += n
-
     def __repr__(self) -> str:
         c = self.config
         return (
-            f"{type(self).__name__}(n_envs={self.num_envs}, r_safe={c.r_safe:g}, horizon={c.horizon_steps}x{c.dt:g}s, "
+            f"{type(self).__name__}(num_envs={self.num_envs}, r_safe={c.r_safe:g}, horizon={c.horizon_steps}x{c.dt:g}s, "
             f"beams={c.n_beams}, interventions={self.n_interventions}/{self.n_steps})"
         )
 
 
-__all__ = ["CBLFActionWrapper", "CBLFVecEnvWrapper", "coop_nav_defaults"]
+__all__ = ["CBLFActionWrapper", "CBLFVecEnvWrapper", "screen_rows"]

@@ -3,7 +3,7 @@
 How it plugs into SB3's :class:`~stable_baselines3.common.policies.ActorCriticPolicy`
 (``share_features_extractor=False``, so SB3 itself routes the actor and the critic)::
 
-    obs row ─▶ pi_features_extractor = GraphFeaturesExtractor  (attention / MLP actor, decentralised)
+    obs row ─▶ pi_features_extractor = GraphActorExtractor     (attention / MLP actor, decentralised)
             │      └▶ mlp_extractor.policy_net (net_arch["pi"]) ─▶ action_net ─▶ Gaussian u_t
             └▶ vf_features_extractor = GraphCriticExtractor    (GAT / MLP critic, centralised)
                    └▶ mlp_extractor.value_net  (net_arch["vf"]) ─▶ value_net  ─▶ V(s) at the ego
@@ -11,13 +11,13 @@ How it plugs into SB3's :class:`~stable_baselines3.common.policies.ActorCriticPo
 Both extractors read the raw row through :class:`~gbsrl_sb3.layout.ObsLayout`. Usage::
 
     from stable_baselines3 import PPO
-    from gbsrl_sb3.policies import GraphActorCriticPolicy
+    from gbsrl_sb3.nn.policies import GraphActorCriticPolicy
 
     model = PPO(GraphActorCriticPolicy, venv, policy_kwargs=dict(n_beams=36, actor="attention", critic="gat"))
 
-:class:`GraphFeaturesExtractor` is a plain ``BaseFeaturesExtractor`` and works on its own with
+:class:`GraphActorExtractor` is a plain ``BaseFeaturesExtractor`` and works on its own with
 any SB3 algorithm, e.g. ``SAC("MlpPolicy", env, policy_kwargs=dict(features_extractor_class=
-GraphFeaturesExtractor, features_extractor_kwargs=dict(n_beams=36)))``. SAC / TD3 then give their
+GraphActorExtractor, features_extractor_kwargs=dict(n_beams=36)))``. SAC / TD3 then give their
 critics an attention extractor too: a decentralised critic that sees the comm-masked
 neighbourhood only (and the row's own action), not the GAT critic.
 """
@@ -35,9 +35,9 @@ from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import get_device
 from torch import nn
 
-from gbsrl_sb3.actor import AttentionActor, MlpActor
-from gbsrl_sb3.critic import GATCritic, MlpCritic
 from gbsrl_sb3.layout import ObsLayout
+from gbsrl_sb3.nn.actor import AttentionActor, MlpActor
+from gbsrl_sb3.nn.critic import GATCritic, MlpCritic
 
 ACTORS = ("attention", "mlp")
 """Values of ``actor``: the attention actor of sec. IV-C or its MLP ablation."""
@@ -78,19 +78,48 @@ def resolve_layout(observation_space: spaces.Space, layout: ObsLayout | None, n_
     return layout
 
 
-class GraphFeaturesExtractor(BaseFeaturesExtractor):
+class _GraphExtractor(BaseFeaturesExtractor):
+    """An SB3 features extractor holding one graph network that reads ObsLayout rows.
+
+    The actor and critic extractors differ only in the network they build (``make_net``) and
+    in which blocks of the row it reads (:meth:`forward` of each subclass).
+
+    :param observation_space: a flat Box of ObsLayout rows
+    :param layout: the observation layout; None recovers it from the space's size and ``n_beams``
+    :param n_beams: LiDAR beams per robot, when ``layout`` is None (default 36)
+    :param role: ``"actor"`` or ``"critic"``, for messages and ``repr``
+    :param kind: the network's name, one of ``choices``
+    :param choices: the allowed names
+    :param make_net: ``make_net(layout, kind) -> nn.Module`` with a ``features_dim``
+    """
+
+    def __init__(self, observation_space: spaces.Space, layout: ObsLayout | None, n_beams: int | None, role: str,
+                 kind: str, choices: tuple[str, ...], make_net: Any) -> None:
+        layout = resolve_layout(observation_space, layout, n_beams)
+        _check_choice(role, kind, choices)
+        net = make_net(layout, kind)
+        super().__init__(observation_space, net.features_dim)
+        self.layout, self.role, self.kind, self.net = layout, role, kind, net
+
+    def extra_repr(self) -> str:
+        lay = self.layout
+        return f"{self.role}={self.kind!r}, n_max={lay.n_max}, n_beams={lay.n_beams}, features_dim={self.features_dim}"
+
+
+class GraphActorExtractor(_GraphExtractor):
     """The decentralised actor of sec. IV-C as an SB3 features extractor.
 
     Outputs ``z_local,i || z_coord,i`` (``2 * d_model`` features) of the ego from the ego's node
     and the nodes / poses of the neighbours inside its communication mask (eq. 9, 10); every
     other slot has exactly zero influence. Works with any SB3 algorithm through
-    ``policy_kwargs=dict(features_extractor_class=GraphFeaturesExtractor, features_extractor_kwargs=...)``.
+    ``policy_kwargs=dict(features_extractor_class=GraphActorExtractor, features_extractor_kwargs=...)``.
+    (Called ``GraphFeaturesExtractor`` before version 0.2; that name still works, with a warning.)
 
     :param observation_space: a flat Box of ObsLayout rows
     :param layout: the observation layout; None recovers it from the space's size and ``n_beams``
     :param n_beams: LiDAR beams per robot, when ``layout`` is None (default 36)
-    :param actor: ``"attention"`` (:class:`~gbsrl_sb3.actor.AttentionActor`) or ``"mlp"``
-        (:class:`~gbsrl_sb3.actor.MlpActor`, the ablation)
+    :param actor: ``"attention"`` (:class:`~gbsrl_sb3.nn.actor.AttentionActor`) or ``"mlp"``
+        (:class:`~gbsrl_sb3.nn.actor.MlpActor`, the ablation)
     :param d_model: width of ``z_local`` and ``z_coord``
     :param n_heads: attention heads (must divide ``d_model``)
     :param local_layers: Linear layers computing ``z_local``: 1 = the paper's ``Linear(zeta)``,
@@ -109,15 +138,12 @@ class GraphFeaturesExtractor(BaseFeaturesExtractor):
         local_layers: int = 1,
         activation_fn: type[nn.Module] = nn.Tanh,
     ) -> None:
-        layout = resolve_layout(observation_space, layout, n_beams)
-        _check_choice("actor", actor, ACTORS)
-        net: AttentionActor | MlpActor
-        if actor == "attention":
-            net = AttentionActor(layout.node_dim, d_model, n_heads, local_layers, activation_fn)
-        else:
-            net = MlpActor(layout.node_dim, layout.n_max, d_model, activation_fn)
-        super().__init__(observation_space, net.features_dim)
-        self.layout, self.kind, self.net = layout, actor, net
+        def make_net(lay: ObsLayout, kind: str) -> nn.Module:
+            if kind == "attention":
+                return AttentionActor(lay.node_dim, d_model, n_heads, local_layers, activation_fn)
+            return MlpActor(lay.node_dim, lay.n_max, d_model, activation_fn)
+
+        super().__init__(observation_space, layout, n_beams, "actor", actor, ACTORS, make_net)
 
     def forward(self, observations: th.Tensor) -> th.Tensor:
         """
@@ -127,20 +153,16 @@ class GraphFeaturesExtractor(BaseFeaturesExtractor):
         parts = self.layout.split(observations)
         return self.net(parts.nodes, parts.poses, parts.comm, parts.present)  # [B, 2 D]
 
-    def extra_repr(self) -> str:
-        lay = self.layout
-        return f"actor={self.kind!r}, n_max={lay.n_max}, n_beams={lay.n_beams}, features_dim={self.features_dim}"
 
-
-class GraphCriticExtractor(BaseFeaturesExtractor):
+class GraphCriticExtractor(_GraphExtractor):
     """The centralised critic of sec. IV-D as an SB3 features extractor: the ego's features
     from the nodes of all present agents and the R_c topology (eq. 11).
 
     :param observation_space: a flat Box of ObsLayout rows
     :param layout: the observation layout; None recovers it from the space's size and ``n_beams``
     :param n_beams: LiDAR beams per robot, when ``layout`` is None (default 36)
-    :param critic: ``"gat"`` (:class:`~gbsrl_sb3.critic.GATCritic`) or ``"mlp"``
-        (:class:`~gbsrl_sb3.critic.MlpCritic`, MAPPO-style ablation)
+    :param critic: ``"gat"`` (:class:`~gbsrl_sb3.nn.critic.GATCritic`) or ``"mlp"``
+        (:class:`~gbsrl_sb3.nn.critic.MlpCritic`, MAPPO-style ablation)
     :param d_model: output width
     :param n_heads: GAT heads (must divide ``d_model``)
     :param gat_layers: number of GAT layers (1 = eq. 11 once, over the ego's R_c neighbours;
@@ -159,15 +181,12 @@ class GraphCriticExtractor(BaseFeaturesExtractor):
         gat_layers: int = 1,
         activation_fn: type[nn.Module] = nn.Tanh,
     ) -> None:
-        layout = resolve_layout(observation_space, layout, n_beams)
-        _check_choice("critic", critic, CRITICS)
-        net: GATCritic | MlpCritic
-        if critic == "gat":
-            net = GATCritic(layout.node_dim, d_model, n_heads, gat_layers, activation_fn)
-        else:
-            net = MlpCritic(layout.node_dim, layout.n_max, d_model, activation_fn)
-        super().__init__(observation_space, net.features_dim)
-        self.layout, self.kind, self.net = layout, critic, net
+        def make_net(lay: ObsLayout, kind: str) -> nn.Module:
+            if kind == "gat":
+                return GATCritic(lay.node_dim, d_model, n_heads, gat_layers, activation_fn)
+            return MlpCritic(lay.node_dim, lay.n_max, d_model, activation_fn)
+
+        super().__init__(observation_space, layout, n_beams, "critic", critic, CRITICS, make_net)
 
     def forward(self, observations: th.Tensor) -> th.Tensor:
         """
@@ -176,10 +195,6 @@ class GraphCriticExtractor(BaseFeaturesExtractor):
         """
         parts = self.layout.split(observations)
         return self.net(parts.nodes, parts.present, parts.adjacency)  # [B, D]
-
-    def extra_repr(self) -> str:
-        lay = self.layout
-        return f"critic={self.kind!r}, n_max={lay.n_max}, n_beams={lay.n_beams}, features_dim={self.features_dim}"
 
 
 class GraphMlpExtractor(nn.Module):
@@ -235,7 +250,7 @@ class GraphMlpExtractor(nn.Module):
 class GraphActorCriticPolicy(ActorCriticPolicy):
     """Actor-critic policy of the paper: attention actor (sec. IV-C), GAT critic (sec. IV-D).
 
-    The actor (:class:`GraphFeaturesExtractor`, then ``net_arch["pi"]`` and the Gaussian head)
+    The actor (:class:`GraphActorExtractor`, then ``net_arch["pi"]`` and the Gaussian head)
     is decentralised: it reads the ego and its neighbours inside ``R_c``. The critic
     (:class:`GraphCriticExtractor`, then ``net_arch["vf"]`` and a linear value) is centralised:
     it reads all present agents of the row. Weights are shared by all agents (one row per
@@ -312,7 +327,7 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
             lr_schedule,
             net_arch=net_arch,
             activation_fn=activation_fn,
-            features_extractor_class=GraphFeaturesExtractor,
+            features_extractor_class=GraphActorExtractor,
             features_extractor_kwargs=dict(actor=actor, local_layers=local_layers, **common),
             share_features_extractor=False,
             **kwargs,
@@ -353,3 +368,16 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
             f"actor={self.actor_kind!r}, critic={self.critic_kind!r}, n_max={self.layout.n_max}, "
             f"n_beams={self.layout.n_beams}, d_model={self.d_model}, n_heads={self.n_heads}, gat_layers={self.gat_layers}"
         )
+
+
+_RENAMED = {"GraphFeaturesExtractor": "GraphActorExtractor"}
+
+
+def __getattr__(name: str) -> Any:
+    """Names of version 0.1, with a ``DeprecationWarning`` (PEP 562)."""
+    if name in _RENAMED:
+        import warnings
+
+        warnings.warn(f"gbsrl_sb3.nn.policies.{name} is now {_RENAMED[name]}", DeprecationWarning, stacklevel=2)
+        return globals()[_RENAMED[name]]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

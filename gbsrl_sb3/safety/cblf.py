@@ -303,6 +303,22 @@ class CBLFConfig:
         kwargs.update(overrides)
         return cls(**kwargs)
 
+    @classmethod
+    def from_env(cls, env: Any, **overrides: Any) -> CBLFConfig:
+        """Build the config from the specs an env offers (:func:`gbsrl_sb3.safety.adapter.env_specs`).
+
+        :param env: a gymnasium, PettingZoo or SB3 vector env offering ``robot``, ``lidar``, ``dt``
+        :param overrides: as in :meth:`from_specs`
+        :return: the config
+        """
+        from gbsrl_sb3.safety.adapter import SPEC_ATTRS, env_specs
+
+        specs = env_specs(env)
+        if specs is None:
+            raise ValueError(f"CBLFConfig.from_env: {type(env).__name__} offers no {' / '.join(SPEC_ATTRS)}; "
+                             "build the config with CBLFConfig(...) or CBLFConfig.from_specs(robot, lidar, dt)")
+        return cls.from_specs(specs.robot, specs.lidar, specs.dt, **overrides)
+
     @property
     def horizon(self) -> float:
         """Prediction horizon Delta T = n dt of eq. (7), seconds."""

@@ -1,15 +1,15 @@
 """Training configurations: one YAML file per runnable configuration under ``zoo/``.
 
-The format follows RL Baselines3 Zoo where it fits (``n_timesteps``, ``n_envs``,
-``policy_kwargs``, algorithm hyperparameters) with classes named by import path::
+The format follows RL Baselines3 Zoo where it fits (``n_timesteps``, ``policy_kwargs``,
+algorithm hyperparameters) with classes named by import path::
 
     name: ours
     algo: stable_baselines3.PPO
-    policy: gbsrl_sb3.policies.GraphActorCriticPolicy
+    policy: gbsrl_sb3.nn.policies.GraphActorCriticPolicy
     n_timesteps: 2000000
-    n_envs: 8                 # worlds stepped per process; SB3 rows = n_envs x n_agents
+    n_worlds: 8               # worlds stepped per process; SB3 rows = n_worlds x n_agents
     env: {scenario: random, n_agents: 4}
-    screen: {r_safe: 0.2}     # CBLF screen settings (gbsrl_sb3.cblf.CBLFConfig); null = none
+    screen: {r_safe: 0.2}     # CBLF screen settings (gbsrl_sb3.safety.cblf.CBLFConfig); null = none
     hyperparams: {n_steps: 256, batch_size: 1024}
     policy_kwargs: {actor: attention, critic: gat}
 """
@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,18 +39,19 @@ class TrainConfig:
     """Configuration name: the label of its curves and table rows."""
     algo: str = "stable_baselines3.PPO"
     """Algorithm class by import path (any SB3 algorithm)."""
-    policy: str = "gbsrl_sb3.policies.GraphActorCriticPolicy"
+    policy: str = "gbsrl_sb3.nn.policies.GraphActorCriticPolicy"
     """Policy class by import path, or an SB3 alias such as ``MlpPolicy``."""
     n_timesteps: int = 1_000_000
     """Training budget in SB3 timesteps, i.e. agent-steps (rows stepped)."""
-    n_envs: int = 8
-    """Number of worlds stepped in the training process."""
+    n_worlds: int = 8
+    """Number of worlds stepped in the training process (SB3 rows = ``n_worlds`` x ``env.n_agents``).
+    RL Zoo calls this ``n_envs``; that key is still read, with a warning."""
     seed: int = 0
     """Seed of the algorithm, the networks and the worlds' first resets."""
     env: dict[str, Any] = field(default_factory=lambda: {"scenario": "random"})
     """``scenario`` (name or YAML path) plus any key of :class:`envs.scenario.ScenarioConfig`."""
     screen: dict[str, Any] | None = None
-    """CBLF screen settings (keys of :class:`gbsrl_sb3.cblf.CBLFConfig`), or None for no screen."""
+    """CBLF screen settings (keys of :class:`gbsrl_sb3.safety.cblf.CBLFConfig`), or None for no screen."""
     hyperparams: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments of the algorithm (``n_steps``, ``batch_size``, ``learning_rate`` ...)."""
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -64,7 +66,7 @@ class TrainConfig:
     """Torch device."""
 
     def __post_init__(self) -> None:
-        for key in ("n_timesteps", "n_envs", "checkpoint_freq"):
+        for key in ("n_timesteps", "n_worlds", "checkpoint_freq"):
             if getattr(self, key) < 1:
                 raise ValueError(f"{key}: must be >= 1, got {getattr(self, key)}")
         if "scenario" not in self.env:
@@ -107,6 +109,40 @@ def set_dotted(data: dict, assignment: str) -> dict:
     return merge(data, node)
 
 
+RENAMED = {"n_envs": "n_worlds"}
+"""Keys of configuration 0.1 -> their names now."""
+
+
+def upgrade_keys(data: dict, where: str, warn: bool = True) -> dict:
+    """A config mapping with renamed keys (:data:`RENAMED`) under their new names.
+
+    :param data: the mapping read from a file
+    :param where: the file, for messages
+    :param warn: warn about each old key (a user's file); run dirs written by 0.1 are upgraded silently
+    :return: the upgraded mapping (a copy)
+    """
+    out = dict(data)
+    for old, new in RENAMED.items():
+        if old not in out:
+            continue
+        if new in out:
+            raise ValueError(f"{where}: both {old!r} and {new!r} are given; {old!r} is the old name of {new!r}, keep one")
+        if warn:
+            warnings.warn(f"{where}: {old!r} is now called {new!r}; please rename it", FutureWarning, stacklevel=3)
+        out[new] = out.pop(old)
+    return out
+
+
+def read_run_config_file(path: str | Path) -> TrainConfig:
+    """The :class:`TrainConfig` of a run dir's ``config.yml`` (also one written by version 0.1).
+
+    :param path: the file
+    :return: the configuration, as it was trained
+    """
+    data = upgrade_keys(read_yaml_mapping(path, "config file"), str(path), warn=False)
+    return from_dict(TrainConfig, data, where=str(path))
+
+
 def load_config(path: str | Path, overrides: list[str] = ()) -> TrainConfig:
     """Read and validate a zoo config.
 
@@ -119,6 +155,7 @@ def load_config(path: str | Path, overrides: list[str] = ()) -> TrainConfig:
     data.setdefault("name", path.stem)
     for assignment in overrides:
         data = set_dotted(data, assignment)
+    data = upgrade_keys(data, str(path))
     cfg = from_dict(TrainConfig, data, where=str(path))
     validate(cfg, str(path))
     return cfg
@@ -133,7 +170,7 @@ def validate(cfg: TrainConfig, where: str) -> None:
     :param where: the file name for messages
     """
     from envs.scenario import load_scenario
-    from gbsrl_sb3.cblf import CBLFConfig
+    from gbsrl_sb3.safety.cblf import CBLFConfig
 
     algo = import_path(cfg.algo, f"{where}: algo")
     if "." in cfg.policy:

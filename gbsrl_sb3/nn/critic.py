@@ -19,7 +19,7 @@ import torch as th
 from torch import nn
 from torch.nn import functional as F
 
-from gbsrl_sb3.actor import NEG
+from gbsrl_sb3.nn.actor import NEG
 
 
 class _ContiguousPermute(th.autograd.Function):

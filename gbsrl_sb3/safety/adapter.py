@@ -1,0 +1,108 @@
+"""How the screen reads an env: its specs, where the scan is, how actions map to (v, w).
+
+The screen (``gbsrl_sb3.safety``) needs four things from an env, and nothing else:
+
+* a :class:`gbsrl_sb3.safety.cblf.CBLFConfig` (beams, limits, radii, horizon);
+* ``scan_fn(obs, info) -> ranges``: the latest LiDAR scan in metres;
+* ``to_unicycle(action) -> (v, w)`` and ``from_unicycle(v, w) -> action``, batched over leading
+  dimensions.
+
+A user's own env passes all four to the wrappers. An env can instead *offer its specs*: four
+attributes on its unwrapped env, ``layout`` (a :class:`gbsrl_sb3.layout.ObsLayout`: the ego's
+scan is slot 0's LiDAR block, normalised by ``lidar.r_max``), ``robot`` (radius, limits,
+``to_unicycle`` / ``from_unicycle``), ``lidar`` (``n_beams``, ``fov``, ``r_max``) and ``dt``.
+``envs.coop_nav_v0`` does. :func:`env_specs` reads them from exactly one place per kind of env:
+
+* a gymnasium env or a PettingZoo env: ``env.unwrapped``;
+* an SB3 VecEnv: ``venv.get_attr(name, indices=[0])``, SB3's own way to ask the first env
+  (``gbsrl_sb3.vec_env.make_vec_env`` answers it from its first world; ``DummyVecEnv``
+  asks its gymnasium env, which forwards to ``unwrapped``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+ScanFn = Callable[[Any, Any], np.ndarray]
+ToUnicycle = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+FromUnicycle = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+SPEC_ATTRS = ("layout", "robot", "lidar", "dt")
+"""The attributes an env offers the screen (see the module docstring)."""
+
+
+@dataclass(frozen=True)
+class EnvSpecs:
+    """What an env offers the screen."""
+
+    layout: Any
+    """the observation layout (:class:`gbsrl_sb3.layout.ObsLayout`)"""
+    robot: Any
+    """the robot: ``radius``, ``v_min`` .. ``w_max``, ``to_unicycle``, ``from_unicycle`` (``envs.spec.RobotSpec``)"""
+    lidar: Any
+    """the LiDAR: ``n_beams``, ``fov``, ``r_max`` (``envs.spec.LidarSpec``)"""
+    dt: float
+    """the control period in seconds"""
+
+
+def _is_vec_env(env: Any) -> bool:
+    """An SB3 VecEnv (duck-typed, so that this module needs no SB3)."""
+    return hasattr(env, "num_envs") and hasattr(env, "get_attr") and hasattr(env, "step_async")
+
+
+def env_specs(env: Any) -> EnvSpecs | None:
+    """The specs an env offers the screen, or None when it offers none.
+
+    :param env: a gymnasium env, a PettingZoo env or an SB3 VecEnv
+    :return: the specs (see the module docstring for where they are read)
+    """
+    if _is_vec_env(env):
+        try:
+            values = [env.get_attr(name, indices=[0])[0] for name in SPEC_ATTRS]
+        except AttributeError:
+            return None
+    else:
+        base = getattr(env, "unwrapped", env)
+        if not all(hasattr(base, name) for name in SPEC_ATTRS):
+            return None
+        values = [getattr(base, name) for name in SPEC_ATTRS]
+    return EnvSpecs(*values)
+
+
+@dataclass(frozen=True)
+class ScreenAdapter:
+    """The env-specific maps of the screen: where the scan is, how actions map to (v, w)."""
+
+    scan_fn: ScanFn
+    """``(obs, info) -> ranges`` in metres, ``[..., n_beams]``"""
+    to_unicycle: ToUnicycle
+    """``actions [..., A] -> (v [...], w [...])``"""
+    from_unicycle: FromUnicycle
+    """``(v, w) -> actions [..., A]``"""
+
+    @classmethod
+    def for_layout(cls, layout: Any, robot: Any, lidar: Any) -> ScreenAdapter:
+        """The maps for rows laid out by an :class:`~gbsrl_sb3.layout.ObsLayout` (``envs.coop_nav_v0``).
+
+        The ego's ranges are slot 0's LiDAR block of the row, normalised by R_max; actions in
+        [-1, 1]^2 map affinely to (v, w) (``robot.to_unicycle`` / ``robot.from_unicycle``).
+
+        :param layout: the env's observation layout
+        :param robot: the env's robot spec
+        :param lidar: the env's LiDAR spec
+        """
+        r_max = float(lidar.r_max)
+
+        def scan_fn(obs: Any, info: Any = None) -> np.ndarray:
+            return layout.split(np.asarray(obs)).nodes[..., 0, layout.lidar_slice] * r_max  # [..., n_beams] metres
+
+        return cls(scan_fn, robot.to_unicycle, robot.from_unicycle)
+
+    @classmethod
+    def from_specs(cls, specs: EnvSpecs) -> ScreenAdapter:
+        """The maps of an env that offers its specs (:func:`env_specs`)."""
+        return cls.for_layout(specs.layout, specs.robot, specs.lidar)
