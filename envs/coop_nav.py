@@ -152,11 +152,8 @@ class CoopNavEnv(ParallelEnv):
     def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
             raise RuntimeError("step() called on a finished episode: call reset() first")
-        missing = [a for a in self.agents if a not in actions]
-        if missing:
-            raise KeyError(f"actions: no action for {missing}; every robot acts every step (arrived ones are ignored)")
+        a = self._action_array(actions)  # [N, 2]
         cfg, rc = self.config, self.config.reward
-        a = np.array([actions[agent] for agent in self.agents], dtype=np.float64).reshape(-1, 2)  # [N, 2]
         u = self.robot.saturate(a)  # [N, 2] saturated (v, w)
         was_arrived = self.arrived.copy()
         u[was_arrived] = 0.0  # arrived robots stop and stay
@@ -230,6 +227,37 @@ class CoopNavEnv(ParallelEnv):
         return np.column_stack([self.pose, self.vel, self.world.goals, self.arrived]).astype(np.float32).ravel()
 
     # --- internals ---------------------------------------------------------------------
+    def _action_array(self, actions: dict[str, Any]) -> np.ndarray:
+        """The actions as ``[N, 2]`` float64 in agent order, or an error naming the robot.
+
+        Rule: every robot gets an action of shape (2,) every step (an arrived robot's is
+        ignored); values outside [-1, 1], infinities included, saturate; NaN is refused, so that
+        no NaN ever reaches the world state (a screen in front replaces it, see
+        ``gbsrl_sb3.safety.cblf.screen``).
+        """
+        if len(actions) != len(self.agents) or any(agent not in actions for agent in self.agents):
+            missing = [agent for agent in self.agents if agent not in actions]
+            extra = [agent for agent in actions if agent not in self.agents]
+            raise KeyError(f"actions: no action for {missing}, unknown agents {extra}; every robot of "
+                           f"{self.agents} acts every step (arrived ones are ignored)")
+        reason = "ragged"
+        try:
+            a = np.array([actions[agent] for agent in self.agents], dtype=np.float64)  # [N, 2]
+        except (TypeError, ValueError) as err:
+            a, reason = None, str(err)
+        if a is None or a.shape != (len(self.agents), 2):
+            for agent in self.agents:
+                shape = np.shape(actions[agent])
+                if shape != (2,):
+                    raise ValueError(f"actions[{agent!r}]: expected shape (2,) (normalised v, w), got {shape}")
+            raise ValueError(f"actions: cannot read them as numbers ({reason})")
+        nan = np.isnan(a).any(axis=1)
+        if nan.any():
+            agent = self.agents[int(np.argmax(nan))]
+            raise ValueError(f"actions[{agent!r}]: {actions[agent]!r} contains NaN; NaN actions are refused "
+                             "(infinite ones saturate); put the safety screen in front to replace them")
+        return a
+
     def _sense(self) -> None:
         """LiDAR ranges and pairwise distances for the current poses."""
         n, pos = self.config.n_agents, self.pose[:, :2]

@@ -43,6 +43,27 @@ def is_irsim_world(data: dict) -> bool:
     return "world" in data or "robot" in data
 
 
+def _num(value: Any, where: str) -> float:
+    """A finite number from the file, or a ValueError naming the key."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise ValueError(f"{where}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def _nums(values: Any, where: str) -> list[float]:
+    """A list of finite numbers from the file."""
+    if not isinstance(values, (list, tuple)):
+        raise ValueError(f"{where}: expected a list of numbers, got {values!r}")
+    return [_num(v, f"{where}[{i}]") for i, v in enumerate(values)]
+
+
+def _count(value: Any, where: str) -> int:
+    """A positive integer from the file (36.7 beams is an error, not 36)."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{where}: expected a positive integer, got {value!r}")
+    return value
+
+
 def _lidar(sensors: Any, where: str) -> dict:
     if not isinstance(sensors, list) or len(sensors) != 1 or not isinstance(sensors[0], dict):
         raise ValueError(f"{where}.sensors: expected exactly one lidar2d sensor")
@@ -52,10 +73,12 @@ def _lidar(sensors: Any, where: str) -> dict:
         raise ValueError(f"{where}.sensors[0].name: only 'lidar2d' is supported, got {lidar.get('name')!r}")
     if lidar.get("noise", False):
         raise ValueError(f"{where}.sensors[0].noise: noisy LiDAR is not supported, use False")
-    if float(lidar.get("range_min", 0.0)) != 0.0:
-        raise ValueError(f"{where}.sensors[0].range_min: only 0 is supported")
-    return {"n_beams": int(lidar.get("number", 36)), "fov": float(lidar.get("angle_range", np.pi)),
-            "r_max": float(lidar.get("range_max", 3.5))}
+    at = f"{where}.sensors[0]"
+    if _num(lidar.get("range_min", 0.0), f"{at}.range_min") != 0.0:
+        raise ValueError(f"{at}.range_min: only 0 is supported")
+    return {"n_beams": _count(lidar.get("number", 36), f"{at}.number"),
+            "fov": _num(lidar.get("angle_range", np.pi), f"{at}.angle_range"),
+            "r_max": _num(lidar.get("range_max", 3.5), f"{at}.range_max")}
 
 
 def _robot(entry: dict, where: str) -> tuple[dict, dict, dict, float | None]:
@@ -70,14 +93,16 @@ def _robot(entry: dict, where: str) -> tuple[dict, dict, dict, float | None]:
     for key in ("state", "goal"):
         if key not in entry:
             raise ValueError(f"{where}: missing key {key!r}")
-    state = [float(v) for v in entry["state"]] + [0.0] * (3 - len(entry["state"]))
-    robot = {"start": state[:3], "goal": [float(v) for v in entry["goal"][:2]]}
-    vmin, vmax = entry.get("vel_min", [0.0, -2.84]), entry.get("vel_max", [0.22, 2.84])
-    spec = {"radius": float(shape.get("radius", 0.105)), "v_min": float(vmin[0]), "v_max": float(vmax[0]),
-            "w_min": float(vmin[1]), "w_max": float(vmax[1])}
+    state = _nums(entry["state"], f"{where}.state")
+    state += [0.0] * (3 - len(state))
+    robot = {"start": state[:3], "goal": _nums(entry["goal"], f"{where}.goal")[:2]}
+    vmin = _nums(entry.get("vel_min", [0.0, -2.84]), f"{where}.vel_min")
+    vmax = _nums(entry.get("vel_max", [0.22, 2.84]), f"{where}.vel_max")
+    spec = {"radius": _num(shape.get("radius", 0.105), f"{where}.shape.radius"), "v_min": vmin[0], "v_max": vmax[0],
+            "w_min": vmin[1], "w_max": vmax[1]}
     lidar = _lidar(entry.get("sensors", [{"name": "lidar2d"}]), where)
     threshold = entry.get("goal_threshold")
-    return robot, spec, lidar, None if threshold is None else float(threshold)
+    return robot, spec, lidar, None if threshold is None else _num(threshold, f"{where}.goal_threshold")
 
 
 def _obstacle(entry: dict, where: str) -> dict:
@@ -87,18 +112,23 @@ def _obstacle(entry: dict, where: str) -> dict:
         raise ValueError(f"{where}.shape: expected a mapping with name in {sorted(SHAPE_KEYS)}, got {shape!r}")
     kind = shape["name"]
     check_keys(shape, SHAPE_KEYS[kind], f"{where}.shape")
-    x, y, theta = ([float(v) for v in entry.get("state", [0.0, 0.0, 0.0])] + [0.0, 0.0, 0.0])[:3]
+    x, y, theta = [*_nums(entry.get("state", [0.0, 0.0, 0.0]), f"{where}.state"), 0.0, 0.0, 0.0][:3]
     name = str(entry.get("name", ""))
     if kind == "circle":
-        return {"shape": "circle", "name": name, "center": [x, y], "radius": float(shape.get("radius", 0.0))}
+        radius = _num(shape.get("radius", 0.0), f"{where}.shape.radius")
+        return {"shape": "circle", "name": name, "center": [x, y], "radius": radius}
     if kind == "rectangle":
         # stored as a polygon so the heading is applied once, here
-        length, width = float(shape.get("length", 0.0)), float(shape.get("width", 0.0))
+        length = _num(shape.get("length", 0.0), f"{where}.shape.length")
+        width = _num(shape.get("width", 0.0), f"{where}.shape.width")
         if length <= 0 or width <= 0:
             raise ValueError(f"{where}.shape: a rectangle needs length > 0 and width > 0, got {length}, {width}")
         vertices = rectangle_vertices(x, y, theta, length, width)
         return {"shape": "polygon", "name": name, "vertices": vertices.tolist()}
-    vertices = transform_points(np.asarray(shape.get("vertices", []), dtype=np.float64).reshape(-1, 2), x, y, theta)
+    points = [_nums(p, f"{where}.shape.vertices[{i}]") for i, p in enumerate(shape.get("vertices", []))]
+    if any(len(p) != 2 for p in points):
+        raise ValueError(f"{where}.shape.vertices: expected [x, y] pairs, got {shape.get('vertices')!r}")
+    vertices = transform_points(np.asarray(points, dtype=np.float64).reshape(-1, 2), x, y, theta)
     return {"shape": kind, "name": name, "vertices": vertices.tolist()}
 
 
@@ -112,7 +142,7 @@ def irsim_to_scenario(data: dict, where: str = "world.yaml") -> dict:
     check_keys(data, ("world", "robot", "obstacle"), where)
     world = data.get("world", {})
     check_keys(world, WORLD_KEYS, f"{where}: world")
-    offset = [float(v) for v in world.get("offset", [0.0, 0.0])]
+    offset = _nums(world.get("offset", [0.0, 0.0]), f"{where}: world.offset")
     if offset != [0.0, 0.0]:
         raise ValueError(f"{where}: world.offset: only [0, 0] is supported, got {offset}")
     robots_in = data.get("robot", [])
@@ -135,9 +165,9 @@ def irsim_to_scenario(data: dict, where: str = "world.yaml") -> dict:
         "layout": "fixed",
         "n_agents": len(robots),
         "n_max": max(8, len(robots)),
-        "width": float(world.get("width", 10.0)),
-        "height": float(world.get("height", 10.0)),
-        "dt": float(world.get("step_time", 0.1)),
+        "width": _num(world.get("width", 10.0), f"{where}: world.width"),
+        "height": _num(world.get("height", 10.0), f"{where}: world.height"),
+        "dt": _num(world.get("step_time", 0.1), f"{where}: world.step_time"),
         "boundary_walls": False,
         "robot": specs[0],
         "lidar": lidars[0],

@@ -10,6 +10,7 @@ from pathlib import Path
 
 def _train(args: argparse.Namespace) -> None:
     from gbsrl_sb3.run.config import load_config
+    from gbsrl_sb3.run.rundir import MODEL_FILE, model_timesteps
     from gbsrl_sb3.run.train import train
 
     overrides = list(args.set)
@@ -20,8 +21,13 @@ def _train(args: argparse.Namespace) -> None:
     cfg = load_config(args.config, overrides)
     run_dir = Path(args.run_dir) if args.run_dir else Path("runs") / cfg.name / f"seed{cfg.seed}"
     command = "gbsrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    final = train(cfg, run_dir, resume=args.resume, progress_bar=not args.no_progress, command=command)
-    print(f"trained {cfg.name} for {cfg.n_timesteps} timesteps: {final}")
+    try:
+        final = train(cfg, run_dir, resume=args.resume, progress_bar=not args.no_progress, command=command)
+    except KeyboardInterrupt:
+        saved = run_dir / MODEL_FILE
+        done = f"{model_timesteps(saved)} timesteps saved in {saved}" if saved.is_file() else "nothing saved"
+        raise SystemExit(f"gbsrl train: interrupted; {done}; continue with --resume") from None
+    print(f"{cfg.name}: {model_timesteps(final)} timesteps, model in {final}")
 
 
 def _evaluate(args: argparse.Namespace) -> None:

@@ -19,12 +19,15 @@ SB3 or torch: the report layer reads run dirs through this module alone.
 from __future__ import annotations
 
 import csv
+import fcntl
 import io
 import json
 import math
+import os
 import pickle
 import re
 import warnings
+import zipfile
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,6 +46,7 @@ CHECKPOINT_DIR = "checkpoints"
 MODEL_FILE = "model.zip"
 EVAL_FILE = "eval.csv"
 EVAL_EPISODES_FILE = "eval_episodes.csv"
+LOCK_FILE = ".lock"
 
 MONITOR_COLUMNS = ("timesteps", "r", "l", "t", "outcome", "min_separation", "intervention_rate")
 """Columns of ``monitor.csv``: SB3 timesteps (agent-steps) at the episode's end, team return,
@@ -118,6 +122,97 @@ def checkpoints(run_dir: str | Path) -> list[tuple[int, Path]]:
 def checkpoint_path(run_dir: str | Path, timesteps: int) -> Path:
     """The checkpoint file of a run dir at ``timesteps``."""
     return Path(run_dir) / CHECKPOINT_DIR / f"model_{int(timesteps)}.zip"
+
+
+def model_timesteps(path: str | Path) -> int:
+    """The ``num_timesteps`` an SB3 model zip was saved at, read from its ``data`` entry (no torch).
+
+    :param path: the ``.zip``
+    :raises ValueError: when the file is not a readable SB3 zip
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return int(json.loads(archive.read("data"))["num_timesteps"])
+    except (OSError, zipfile.BadZipFile, KeyError, ValueError, TypeError) as err:
+        raise ValueError(f"{path}: not a readable SB3 model ({type(err).__name__}: {err})") from None
+
+
+def saved_models(run_dir: str | Path) -> list[tuple[int, Path]]:
+    """The final model and the checkpoints of a run dir, newest first, as (timesteps, path).
+
+    The final ``model.zip`` (a finished or an interrupted run) comes before a checkpoint of the
+    same timesteps. An unreadable ``model.zip`` is left out with a warning (its checkpoints remain).
+    """
+    found = [(t, 0, p) for t, p in checkpoints(run_dir)]
+    final = Path(run_dir) / MODEL_FILE
+    if final.is_file():
+        try:
+            found.append((model_timesteps(final), 1, final))
+        except ValueError as err:
+            warnings.warn(f"{err}; using the checkpoints")
+    return [(t, p) for t, _, p in sorted(found, reverse=True)]
+
+
+def holds_a_run(run_dir: str | Path) -> bool:
+    """Whether ``gbsrl train`` has written into this run dir (a config, a checkpoint or a model)."""
+    run_dir = Path(run_dir)
+    return (run_dir / CONFIG_FILE).exists() or (run_dir / MODEL_FILE).exists() or bool(checkpoints(run_dir))
+
+
+def mark_eval_stale(run_dir: str | Path) -> list[Path]:
+    """Rename ``eval.csv`` and ``eval_episodes.csv`` to ``*.stale.csv``: they describe a model that is being replaced.
+
+    :return: the new paths of the files that were there
+    """
+    moved = []
+    for name in (EVAL_FILE, EVAL_EPISODES_FILE):
+        path = Path(run_dir) / name
+        if path.exists():
+            stale = path.with_name(path.name.replace(".csv", ".stale.csv"))
+            os.replace(path, stale)
+            moved.append(stale)
+    return moved
+
+
+class RunDirBusy(FileExistsError):
+    """Another process owns the run dir."""
+
+
+class RunDirLock:
+    """Exclusive ownership of a run dir by one process, as a context manager.
+
+    An advisory ``flock`` on ``<run_dir>/.lock``: the operating system releases it when the
+    process ends, however it ends (a crash or ``kill -9`` leaves no stuck lock). The file holds the
+    owner's pid, for the message another process gets.
+
+    :param run_dir: the run dir (created if missing)
+    """
+
+    def __init__(self, run_dir: str | Path) -> None:
+        self.run_dir = Path(run_dir)
+        self._fd: int | None = None
+
+    def __enter__(self) -> RunDirLock:
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        path = self.run_dir / LOCK_FILE
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            owner = os.read(fd, 32).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
+            raise RunDirBusy(f"--run-dir: {self.run_dir} is in use by another process (pid {owner}); "
+                             "wait for it to finish or choose another --run-dir") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._fd is not None:
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
 
 
 # --- reading -----------------------------------------------------------------------------------

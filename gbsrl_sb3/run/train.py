@@ -3,8 +3,9 @@
 ``train(cfg, run_dir)`` fills a run dir (its files: :mod:`gbsrl_sb3.run.rundir`) with the
 configuration, provenance (command, commit, versions, machine, times), SB3's progress log, the
 per-world-episode monitor, a checkpoint every ``checkpoint_freq`` timesteps and the final model.
-Every file is written atomically; ``resume=True`` continues from the last checkpoint with the
-same timestep count. The builders it uses are in :mod:`gbsrl_sb3.run.build`.
+Every file is written atomically; one process owns a run dir at a time; ``resume=True``
+continues from the newest saved state with the same timestep count (see :func:`train`).
+The builders it uses are in :mod:`gbsrl_sb3.run.build`.
 """
 
 from __future__ import annotations
@@ -29,14 +30,19 @@ from gbsrl_sb3.run.build import build_vec_env, make_model
 from gbsrl_sb3.run.config import TrainConfig, import_path, read_run_config_file
 from gbsrl_sb3.run.monitor import WorldMonitor
 from gbsrl_sb3.run.rundir import (
+    CHECKPOINT_DIR,
     CONFIG_FILE,
+    LOCK_FILE,
     META_FILE,
     MODEL_FILE,
     MONITOR_FILE,
     PROGRESS_FILE,
+    RunDirLock,
     checkpoint_path,
-    checkpoints,
+    holds_a_run,
+    mark_eval_stale,
     save_model,
+    saved_models,
     vecnormalize_path,
     write_json,
 )
@@ -115,52 +121,104 @@ def versions() -> dict[str, str]:
     return {"python": platform.python_version(), **{m.__name__: m.__version__ for m in mods}}
 
 
+def _load_newest(algo: type, saved: list[tuple[int, Path]], venv: VecEnv, device: str) -> tuple[int, Path, Any]:
+    """Load the newest saved model that loads; a corrupt one is skipped with a warning."""
+    for k, (timesteps, path) in enumerate(saved):
+        try:
+            return timesteps, path, algo.load(path, env=venv, device=device)
+        except Exception as err:  # a truncated or corrupt zip fails in many ways inside SB3 / torch
+            nxt = f"falling back to {saved[k + 1][1].name}" if k + 1 < len(saved) else "no older one is left"
+            warnings.warn(f"--resume: {path} does not load ({type(err).__name__}: {err}); {nxt}")
+    raise FileNotFoundError(f"--resume: no saved model of {saved[0][1].parent} loads")
+
+
 def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_bar: bool = True,
-          command: str | None = None) -> Path:
+          command: str | None = None, verbose: int = 1) -> Path:
     """Train one configuration into a run dir.
+
+    One process owns a run dir at a time (:class:`~gbsrl_sb3.run.rundir.RunDirLock`); a second
+    one gets :class:`~gbsrl_sb3.run.rundir.RunDirBusy`. Everything that can fail on a bad
+    configuration is built before the run dir is touched.
+
+    ``resume=True`` continues from the newest complete state, the final (or interrupted) model or
+    the newest checkpoint, skipping one that does not load; it is a no-op when that state has
+    reached ``n_timesteps`` already. An ``eval.csv`` of the model being replaced is renamed
+    ``eval.stale.csv``. Ctrl-C (``KeyboardInterrupt``) saves the current model as ``model.zip``,
+    marks the segment ``interrupted`` in ``meta.json`` and re-raises; ``--resume`` continues it.
 
     :param cfg: the configuration (see :func:`gbsrl_sb3.run.config.load_config`)
     :param run_dir: where everything is written
-    :param resume: continue from the run dir's last checkpoint
+    :param resume: continue the run in ``run_dir``
     :param progress_bar: show SB3's progress bar
     :param command: the command line to record (default: this process's)
+    :param verbose: 1 prints one line when resuming, skipping or interrupted; 0 prints nothing
     :return: the final model's path
     """
     run_dir = Path(run_dir)
-    found = checkpoints(run_dir)
-    if resume and not found:
-        raise FileNotFoundError(f"--resume: {run_dir} has no checkpoint to resume from (looked in {run_dir / 'checkpoints'})")
-    if not resume and (found or (run_dir / MODEL_FILE).exists()):
+    say = print if verbose else (lambda *_: None)
+    created = not run_dir.exists()
+    with RunDirLock(run_dir):
+        try:
+            return _train_locked(cfg, run_dir, resume, progress_bar, command, say)
+        except BaseException:
+            if created and {p.name for p in run_dir.iterdir()} <= {LOCK_FILE}:  # a bad config leaves nothing behind
+                (run_dir / LOCK_FILE).unlink(missing_ok=True)
+                run_dir.rmdir()
+            raise
+
+
+def _train_locked(cfg: TrainConfig, run_dir: Path, resume: bool, progress_bar: bool, command: str | None,
+                  say: Any) -> Path:
+    """:func:`train` once the run dir's lock is held."""
+    saved = saved_models(run_dir)
+    if resume and not saved and not (run_dir / CONFIG_FILE).exists():
+        raise FileNotFoundError(f"--resume: {run_dir} has no checkpoint to resume from "
+                                f"(looked in {run_dir / CHECKPOINT_DIR})")
+    if not resume and holds_a_run(run_dir):
         raise FileExistsError(f"--run-dir: {run_dir} already holds a run; pass --resume to continue it "
                               "or choose another --run-dir")
     if resume:
-        saved, now = read_run_config_file(run_dir / CONFIG_FILE).to_dict(), cfg.to_dict()
-        changed = sorted(k for k in set(saved) | set(now) if k != "n_timesteps" and saved.get(k) != now.get(k))
+        saved_cfg, now = read_run_config_file(run_dir / CONFIG_FILE).to_dict(), cfg.to_dict()
+        changed = sorted(k for k in set(saved_cfg) | set(now) if k != "n_timesteps" and saved_cfg.get(k) != now.get(k))
         if changed:
             raise ValueError(f"--resume: {', '.join(changed)} differ from {run_dir / CONFIG_FILE}; "
                              "only n_timesteps may change")
-    # everything that can fail on a bad config is built before the run dir is touched
-    start = found[-1][0] if resume else 0
-    seed = cfg.seed + start  # a resumed segment continues with fresh worlds and noise, not a replay
-    venv, probe = build_vec_env(cfg, cfg.n_worlds, seed)
-    monitor = venv = WorldMonitor(venv, probe.config.n_agents)
+        if saved and saved[0][0] >= cfg.n_timesteps:
+            say(f"{run_dir}: already trained to {saved[0][0]} timesteps (n_timesteps={cfg.n_timesteps}); "
+                "nothing to do (raise --timesteps to train further)")
+            return saved[0][1]
+
+    # everything that can fail on a bad config is built before anything is written
     algo = import_path(cfg.algo, "algo")
-    if cfg.normalize_reward:
-        stats = vecnormalize_path(found[-1][1]) if resume else None
-        if stats is not None and not stats.exists():
-            raise FileNotFoundError(f"--resume: {stats} is missing; the checkpoint's reward statistics are needed")
-        venv = (VecNormalize.load(str(stats), venv) if stats is not None
-                else VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=cfg.hyperparams.get("gamma", 0.99)))
-    if resume:
-        model = algo.load(found[-1][1], env=venv, device=cfg.device)
-        model.set_random_seed(seed)
+    start = saved[0][0] if resume and saved else 0
+    venv, probe = build_vec_env(cfg, cfg.n_worlds, cfg.seed + start)  # a resumed segment: fresh worlds, not a replay
+    monitor = venv = WorldMonitor(venv, probe.config.n_agents)
+    if resume and saved:
+        start, from_path, model = _load_newest(algo, saved, venv, cfg.device)
+        if cfg.normalize_reward:
+            stats = vecnormalize_path(from_path)
+            if not stats.exists():
+                raise FileNotFoundError(f"--resume: {stats} is missing; the model's reward statistics are needed")
+            venv = VecNormalize.load(str(stats), venv)
+            model.set_env(venv)
+        model.set_random_seed(cfg.seed + start)
         if hasattr(model, "replay_buffer"):
             warnings.warn("--resume: SB3 does not save replay buffers; the buffer refills before updates resume")
             model.learning_starts = model.num_timesteps + cfg.hyperparams.get("learning_starts", 100)
+        say(f"{run_dir}: resuming from {from_path.relative_to(run_dir)} at {start} timesteps")
     else:
+        start = 0
+        if cfg.normalize_reward:
+            venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=cfg.hyperparams.get("gamma", 0.99))
         model = make_model(cfg, algo, venv, probe)
+    return _train_segment(cfg, run_dir, model, venv, monitor, start, resume and bool(saved), progress_bar, command, say)
 
-    run_dir.mkdir(parents=True, exist_ok=True)
+
+def _train_segment(cfg: TrainConfig, run_dir: Path, model: Any, venv: VecEnv, monitor: WorldMonitor, start: int,
+                   resume: bool, progress_bar: bool, command: str | None, say: Any) -> Path:
+    """Write the run dir's provenance, learn, and save; the caller holds the run dir's lock."""
+    for stale in mark_eval_stale(run_dir):
+        say(f"{run_dir}: the model changes; the old evaluation is kept as {stale.name}")
     atomic_write(run_dir / CONFIG_FILE, yaml.safe_dump(cfg.to_dict(), sort_keys=False))
     meta_path = run_dir / META_FILE
     meta = json.loads(meta_path.read_text()) if resume and meta_path.exists() else {}
@@ -180,14 +238,21 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_
                 break
     model.set_logger(configure(str(run_dir), ["csv"]))
     t0 = time.time()
+    final = run_dir / MODEL_FILE
+    interrupted = False
     try:
         model.learn(cfg.n_timesteps - model.num_timesteps, callback=CheckpointAndLog(run_dir, cfg.checkpoint_freq),
                     progress_bar=progress_bar, reset_num_timesteps=not resume)
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
     finally:
-        venv.close()
-    final = run_dir / MODEL_FILE
-    save_model(model, final)
-    meta["segments"][-1].update(finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), wall_seconds=round(time.time() - t0, 1),
-                                timesteps=int(model.num_timesteps))
-    write_json(meta_path, meta)
+        try:
+            save_model(model, final)  # on Ctrl-C too: the newest state, resumable
+            meta["segments"][-1].update(finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                                        wall_seconds=round(time.time() - t0, 1), timesteps=int(model.num_timesteps),
+                                        interrupted=interrupted)
+            write_json(meta_path, meta)
+        finally:
+            venv.close()
     return final

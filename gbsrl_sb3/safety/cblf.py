@@ -651,17 +651,26 @@ def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig, chunk: int = 2) -> t
     :param chunk: horizon-feasible candidates per row checked in full in the first round
     :return: ``(v*, w*, intervened, h)``, each ``[B]``: the executed action (inside the limits),
         whether the nominal action failed the check (the screen then chose), and h of the executed one
+
+    A NaN in a nominal action fails the check: that row is screened as if its nominal action
+    were the stop ``(clip(0, v_min, v_max), 0)`` and is reported as intervened, so a NaN never
+    reaches the env. Infinite values are saturated to the limits like any other.
     """
     r, v, w, single = _as_rows(ranges, v, w, config)
     if v.ndim != 1:
         raise ValueError(f"screen takes one action per row, got v of shape {v.shape}")
-    v0 = np.clip(v, config.v_min, config.v_max)  # [B] actuator saturation
+    v0 = np.clip(v, config.v_min, config.v_max)  # [B] actuator saturation (+-inf clip to the limits)
     w0 = np.clip(w, config.w_min, config.w_max)  # [B]
+    bad = np.isnan(v0) | np.isnan(w0)  # [B] a NaN command is never executed
+    if bad.any():
+        v0 = np.where(bad, np.clip(0.0, config.v_min, config.v_max), v0)  # screened from a stop
+        w0 = np.where(bad, 0.0, w0)
     free = _free_space(r, config)
     h = _h_actions(free, v0[:, None], w0[:, None], config)[:, 0]  # [B]
-    intervened = h < 0.0  # [B]
+    unsafe = h < 0.0  # [B]
+    intervened = unsafe | bad  # [B]
     v_out, w_out, h_out = v0.copy(), w0.copy(), h.copy()
-    rows = np.flatnonzero(intervened)  # [R]
+    rows = np.flatnonzero(unsafe)  # [R]
     if rows.size:
         fr = _take(free, rows)
         v_c, w_c = candidates(v0[rows], config)  # [R, C]
