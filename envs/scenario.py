@@ -256,6 +256,10 @@ class ScenarioConfig:
                 raise ValueError(f"{key}: must be > 0, got {getattr(self, key)}")
         if self.t_max < 1:
             raise ValueError(f"t_max: must be >= 1, got {self.t_max}")
+        room = 2 * (self.random.clearance + self.robot.radius)
+        if self.layout == "random" and min(self.width, self.height) <= room:
+            raise ValueError(f"width/height: a random world needs both > 2 (random.clearance + robot.radius) = {room:g} m, "
+                             f"got {self.width:g} x {self.height:g}")
 
 
 def scenario_names() -> list[str]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -285,7 +286,10 @@ def test_resume_drops_a_row_cut_short_by_a_kill(tmp_path):
 
 def test_a_model_that_cannot_be_built_leaves_no_run_dir(tmp_path):
     path = ROOT / "zoo" / "ours.yml"
-    cfg = load_config(path, [*tiny(path), "policy_kwargs.actor=attn"])
+    with pytest.raises(ValueError, match=r"ours\.yml: policy_kwargs: actor='attn'.*did you mean 'attention'"):
+        load_config(path, [*tiny(path), "policy_kwargs.actor=attn"])
+    cfg = load_config(path, tiny(path))  # the same mistake past the config check: train() still leaves nothing
+    cfg = dataclasses.replace(cfg, policy_kwargs={**cfg.policy_kwargs, "actor": "attn"})
     with pytest.raises(ValueError, match="did you mean 'attention'"):
         train(cfg, tmp_path / "run", progress_bar=False)
     assert not (tmp_path / "run").exists()

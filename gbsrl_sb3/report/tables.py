@@ -60,6 +60,8 @@ class EvaluatedRun:
     """the run dir"""
     name: str
     """config name used for grouping (``config`` column of ``eval.csv``)"""
+    seed: Any
+    """``seed`` of its ``config.yml``"""
     train_n: int
     """N at training time (``env.n_agents``)"""
     cells: dict[tuple[int, float], dict[str, float]]
@@ -83,8 +85,35 @@ def read_evaluated_run(run_dir: str | Path) -> EvaluatedRun:
         raise ValueError(f"{run_dir / EVAL_FILE}: column 'config' holds several names {sorted(names)}; expected one per run")
     name = names.pop()
     if name != config["name"]:
-        warnings.warn(f"{run_dir}: {EVAL_FILE} says config {name!r} but {CONFIG_FILE} says {config['name']!r}; using {name!r}")
-    return EvaluatedRun(run_dir, name, train_n, {(r.n_agents, r.arrival_distance): r.metrics for r in rows})
+        raise ValueError(f"{run_dir}: {EVAL_FILE} says config {name!r} but {CONFIG_FILE} says {config['name']!r}; "
+                         f"was eval.csv copied from another run? Re-run `gbsrl evaluate {run_dir}`")
+    seeds = {row.seed for row in rows if row.seed is not None}
+    if seeds and seeds != {config.get("seed")}:
+        raise ValueError(f"{run_dir}: {EVAL_FILE} is of seed(s) {sorted(seeds)} but {CONFIG_FILE} says seed "
+                         f"{config.get('seed')!r}; re-run `gbsrl evaluate {run_dir}`")
+    return EvaluatedRun(run_dir, name, config.get("seed"), train_n,
+                        {(r.n_agents, r.arrival_distance): r.metrics for r in rows})
+
+
+def drop_duplicate_runs(runs: Sequence[EvaluatedRun]) -> list[EvaluatedRun]:
+    """One run per (config, seed): a copy of a run dir is not a second seed.
+
+    :param runs: evaluated runs
+    :return: the runs, a repeat with identical evaluation dropped with a warning
+    :raises ValueError: when two runs claim the same config and seed but were evaluated differently
+    """
+    kept: dict[tuple[str, Any], EvaluatedRun] = {}
+    for run in runs:
+        key = (run.name, run.seed)
+        if key not in kept:
+            kept[key] = run
+        elif kept[key].cells == run.cells:
+            warnings.warn(f"{run.run_dir}: same config {run.name!r} and seed {run.seed} as {kept[key].run_dir} with the "
+                          "same evaluation: a copy; counted once")
+        else:
+            raise ValueError(f"{run.run_dir} and {kept[key].run_dir}: both config {run.name!r} seed {run.seed} but their "
+                             "evaluations differ; one seed cannot count twice (give each run its own seed)")
+    return list(kept.values())
 
 
 # --- aggregation -------------------------------------------------------------------------------
@@ -260,7 +289,7 @@ def build_tables(run_dirs: Iterable[str | Path], out_dir: str | Path) -> dict[st
     :raises ValueError: for a missing column or a bad value (the message names the file)
     """
     paths = output_paths(out_dir)
-    runs = [read_evaluated_run(run_dir) for run_dir in unique_run_dirs(run_dirs)]
+    runs = drop_duplicate_runs([read_evaluated_run(run_dir) for run_dir in unique_run_dirs(run_dirs)])
     table1, table2 = table1_rows(runs), table2_rows(runs)
     texts = {
         "table1": to_csv(*table1),

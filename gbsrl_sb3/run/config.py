@@ -16,8 +16,10 @@ algorithm hyperparameters) with classes named by import path::
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import inspect
+import math
 import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -25,7 +27,7 @@ from typing import Any
 
 import yaml
 
-from gbsrl_sb3.dataclass_io import check_keys, from_dict, merge, read_yaml_mapping
+from gbsrl_sb3.dataclass_io import check_keys, from_dict, merge, read_yaml_mapping, suggest
 
 POLICY_CLASS_KEYS = ("activation_fn", "features_extractor_class", "optimizer_class")
 """``policy_kwargs`` keys whose value is a class given by import path."""
@@ -69,6 +71,8 @@ class TrainConfig:
         for key in ("n_timesteps", "n_worlds", "checkpoint_freq"):
             if getattr(self, key) < 1:
                 raise ValueError(f"{key}: must be >= 1, got {getattr(self, key)}")
+        if not 0 <= self.seed < 2**31 - self.n_worlds:
+            raise ValueError(f"seed: must be an integer in [0, 2**31 - n_worlds), got {self.seed}")
         if "scenario" not in self.env:
             self.env = {"scenario": "random", **self.env}
 
@@ -161,35 +165,137 @@ def load_config(path: str | Path, overrides: list[str] = ()) -> TrainConfig:
     return cfg
 
 
+def _number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _int_at_least(low: int) -> Any:
+    def rule(v: Any) -> str | None:
+        return None if isinstance(v, int) and not isinstance(v, bool) and v >= low else f"must be an integer >= {low}"
+    return rule
+
+
+def _in_range(low: float, high: float, low_open: bool = False) -> Any:
+    def rule(v: Any) -> str | None:
+        ok = _number(v) and (v > low if low_open else v >= low) and v <= high
+        return None if ok else f"must be a number in {'(' if low_open else '['}{low:g}, {high:g}]"
+    return rule
+
+
+def _positive(v: Any) -> str | None:
+    return None if _number(v) and v > 0 else "must be a number > 0"
+
+
+def _non_negative(v: Any) -> str | None:
+    return None if _number(v) and v >= 0 else "must be a number >= 0"
+
+
+def _ent_coef(v: Any) -> str | None:  # SAC also takes "auto" / "auto_<init>"
+    return None if _non_negative(v) is None or (isinstance(v, str) and v.startswith("auto")) else \
+        "must be a number >= 0 (or 'auto' for SAC)"
+
+
+HYPERPARAM_RULES = {
+    "n_steps": _int_at_least(1), "batch_size": _int_at_least(2), "n_epochs": _int_at_least(1),
+    "buffer_size": _int_at_least(1), "learning_starts": _int_at_least(0), "policy_delay": _int_at_least(1),
+    "gamma": _in_range(0.0, 1.0), "gae_lambda": _in_range(0.0, 1.0), "tau": _in_range(0.0, 1.0, low_open=True),
+    "learning_rate": _positive, "clip_range": _positive, "max_grad_norm": _positive,
+    "vf_coef": _non_negative, "target_policy_noise": _non_negative, "target_noise_clip": _non_negative,
+    "ent_coef": _ent_coef,
+}
+"""Checks of the algorithms' hyperparameters that SB3 leaves to assertions deep inside (or to nothing)."""
+
+
+def _check_hyperparams(algo: type, hyperparams: dict[str, Any], where: str) -> None:
+    """Each value has its algorithm's type and a sensible range, or a ValueError naming the key."""
+    signature = inspect.signature(algo.__init__)
+    for key, value in hyperparams.items():
+        rule = HYPERPARAM_RULES.get(key)
+        reason = rule(value) if rule else None
+        default = signature.parameters[key].default
+        if rule is None and _number(default) and not _number(value):
+            reason = f"must be a number like its default {default!r}"
+        if reason:
+            raise ValueError(f"{where}: hyperparams.{key}: {reason}, got {value!r}")
+
+
+def _check_device(device: str, where: str) -> None:
+    import torch
+
+    try:
+        dev = torch.device("cpu" if device == "auto" else device)
+    except (RuntimeError, TypeError) as err:
+        raise ValueError(f"{where}: device: {device!r} is not a torch device ({err}); use cpu, cuda or auto") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"{where}: device: {device!r} asked for, but torch sees no CUDA GPU here; use cpu or auto")
+
+
+def _check_policy(cfg: TrainConfig, algo: type, scenario: Any, where: str) -> None:
+    """Build the policy once on the env's spaces: every policy_kwargs mistake shows here, with the file."""
+    import numpy as np
+    from gymnasium import spaces
+
+    from gbsrl_sb3.layout import ObsLayout
+    from gbsrl_sb3.nn.policies import GraphActorCriticPolicy
+
+    if "." in cfg.policy:
+        policy = import_path(cfg.policy, f"{where}: policy")
+    else:
+        aliases = getattr(algo, "policy_aliases", {})
+        if cfg.policy not in aliases:
+            raise ValueError(f"{where}: policy: {cfg.policy!r} is neither an import path nor one of {cfg.algo}'s "
+                             f"{sorted(aliases)}{suggest(cfg.policy, aliases)}")
+        policy = aliases[cfg.policy]
+    layout = ObsLayout(scenario.n_max, scenario.lidar.n_beams)
+    kwargs = resolve_policy_kwargs(cfg.policy_kwargs, f"{where}: policy_kwargs")
+    if isinstance(policy, type) and issubclass(policy, GraphActorCriticPolicy):
+        kwargs.setdefault("layout", layout)
+    obs_space = spaces.Box(-np.inf, np.inf, (layout.size,), np.float32)
+    act_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+    try:
+        policy(obs_space, act_space, lambda _: 1e-3, **kwargs)
+    except Exception as err:  # whatever the policy's constructor raises for a bad argument
+        raise ValueError(f"{where}: policy_kwargs: {str(err).removeprefix('policy_kwargs: ')}") from None
+
+
 def validate(cfg: TrainConfig, where: str) -> None:
     """Check everything a run will need before it starts, so that no run dir is half-made:
-    the classes import, hyperparameters are arguments of the algorithm, the env and the
-    screen configurations build.
+    the classes import, hyperparameters are arguments of the algorithm with sensible values, the
+    policy builds with its ``policy_kwargs``, the device exists, the env builds and resets, the
+    screen configuration builds.
 
     :param cfg: the configuration
     :param where: the file name for messages
     """
+    from envs import coop_nav_v0
     from envs.scenario import load_scenario
     from gbsrl_sb3.safety.cblf import CBLFConfig
 
     algo = import_path(cfg.algo, f"{where}: algo")
-    if "." in cfg.policy:
-        import_path(cfg.policy, f"{where}: policy")
     params = set(inspect.signature(algo.__init__).parameters)
     # set by the toolkit itself: policy, env, policy_kwargs, seed, device, verbose (and action_noise)
     allowed = params - {"self", "policy", "env", "policy_kwargs", "seed", "device", "verbose", "action_noise"}
     check_keys(cfg.hyperparams, allowed, f"{where}: hyperparams")
+    _check_hyperparams(algo, cfg.hyperparams, where)
     if cfg.action_noise_std is not None and "action_noise" not in params:
         raise ValueError(f"{where}: action_noise_std: {cfg.algo} takes no action noise (only off-policy algorithms do)")
     for key in POLICY_CLASS_KEYS:
         if key in cfg.policy_kwargs:
             import_path(cfg.policy_kwargs[key], f"{where}: policy_kwargs.{key}")
+    _check_device(cfg.device, where)
     env = dict(cfg.env)
     try:
         scenario = load_scenario(env.pop("scenario"), **env)
     except (TypeError, ValueError, FileNotFoundError) as err:
         raise type(err)(f"{where}: env: {err}") from None
+    try:
+        coop_nav_v0.parallel_env(scenario).reset(seed=cfg.seed)
+    except ValueError as err:
+        raise ValueError(f"{where}: env: the first world cannot be built: {err}") from None
+    _check_policy(cfg, algo, scenario, where)
     if cfg.screen is not None:
+        fields = [f.name for f in dataclasses.fields(CBLFConfig) if f.init]
+        check_keys(cfg.screen, fields, f"{where}: screen")
         try:
             CBLFConfig.from_specs(scenario.robot, scenario.lidar, scenario.dt, **cfg.screen)
         except (TypeError, ValueError) as err:

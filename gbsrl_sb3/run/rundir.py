@@ -425,6 +425,8 @@ class EvalRow:
 
     config: str
     """config name (``config`` column)"""
+    seed: int | None
+    """the training seed (``seed`` column; None when the file has none)"""
     n_agents: int
     """number of robots in the evaluation"""
     arrival_distance: float
@@ -461,7 +463,11 @@ def _parse_eval_row(row: dict[str, str], where: str) -> EvalRow:
         raise ValueError(f"{where}: column 'arrival_distance' must be a positive number, got {row['arrival_distance']!r}")
     if not row["config"].strip():
         raise ValueError(f"{where}: column 'config' is empty")
-    return EvalRow(config=row["config"].strip(), n_agents=int(n), arrival_distance=round(d, 6), metrics=metrics)
+    seed = _parse_float(row["seed"], where, "seed") if row.get("seed", "").strip() else None
+    if seed is not None and not float(seed).is_integer():
+        raise ValueError(f"{where}: column 'seed' must be an integer, got {row['seed']!r}")
+    return EvalRow(config=row["config"].strip(), seed=None if seed is None else int(seed), n_agents=int(n),
+                   arrival_distance=round(d, 6), metrics=metrics)
 
 
 def read_eval(run_dir: str | Path) -> list[EvalRow]:

@@ -96,6 +96,14 @@ class CheckpointAndLog(BaseCallback):
                 self.logger.record("screen/intervention_rate", dk / dn)
 
 
+def _finish(model: Any, final: Path, meta: dict, meta_path: Path, t0: float, interrupted: bool) -> None:
+    """Save the model as the run's final one and close the segment in ``meta.json``."""
+    save_model(model, final)
+    meta["segments"][-1].update(finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), wall_seconds=round(time.time() - t0, 1),
+                                timesteps=int(model.num_timesteps), interrupted=interrupted)
+    write_json(meta_path, meta)
+
+
 def git_commit() -> str:
     """The current git commit of the project (with ``-dirty`` if the tree has changes)."""
     root = Path(__file__).resolve().parents[2]
@@ -239,20 +247,13 @@ def _train_segment(cfg: TrainConfig, run_dir: Path, model: Any, venv: VecEnv, mo
     model.set_logger(configure(str(run_dir), ["csv"]))
     t0 = time.time()
     final = run_dir / MODEL_FILE
-    interrupted = False
     try:
         model.learn(cfg.n_timesteps - model.num_timesteps, callback=CheckpointAndLog(run_dir, cfg.checkpoint_freq),
                     progress_bar=progress_bar, reset_num_timesteps=not resume)
     except KeyboardInterrupt:
-        interrupted = True
+        _finish(model, final, meta, meta_path, t0, interrupted=True)  # the newest state, resumable
         raise
     finally:
-        try:
-            save_model(model, final)  # on Ctrl-C too: the newest state, resumable
-            meta["segments"][-1].update(finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                                        wall_seconds=round(time.time() - t0, 1), timesteps=int(model.num_timesteps),
-                                        interrupted=interrupted)
-            write_json(meta_path, meta)
-        finally:
-            venv.close()
+        venv.close()
+    _finish(model, final, meta, meta_path, t0, interrupted=False)
     return final
