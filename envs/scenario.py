@@ -8,12 +8,12 @@ overrides win over file values; nested mappings (``reward``, ``robot``, ...) mer
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from envs.spec import LidarSpec, RobotSpec
-from gbsrl_sb3.dataclass_io import from_dict, merge, read_yaml_mapping
+from gbsrl_sb3.dataclass_io import check_keys, from_dict, merge, read_yaml_mapping
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 LAYOUTS = ("random", "swap", "corridor", "sudden_stop", "fixed")
@@ -285,6 +285,7 @@ def load_scenario(scenario: str | Path = "random", **overrides: Any) -> Scenario
     data = read_yaml_mapping(path, "scenario file")
     if is_irsim_world(data):
         data = irsim_to_scenario(data, where=str(path))
+    check_keys(overrides, [f.name for f in fields(ScenarioConfig)], f"{path}")  # None values too: never recorded unread
     file_n = data.get("layout") == "fixed" and "n_agents" in data  # a fixed-layout file may use fewer robots
     data = merge(data, {k: v for k, v in overrides.items() if v is not None})
     if data.get("layout") == "fixed" and "n_agents" not in overrides and not file_n:
