@@ -251,9 +251,8 @@ class CoopNavEnv(ParallelEnv):
                 if shape != (2,):
                     raise ValueError(f"actions[{agent!r}]: expected shape (2,) (normalised v, w), got {shape}")
             raise ValueError(f"actions: cannot read them as numbers ({reason})")
-        nan = np.isnan(a).any(axis=1)
-        if nan.any():
-            agent = self.agents[int(np.argmax(nan))]
+        if np.isnan(a.sum()):  # one reduction on the hot path; the robot is found only on failure
+            agent = self.agents[int(np.argmax(np.isnan(a).any(axis=1)))]
             raise ValueError(f"actions[{agent!r}]: {actions[agent]!r} contains NaN; NaN actions are refused "
                              "(infinite ones saturate); put the safety screen in front to replace them")
         return a
