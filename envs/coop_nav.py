@@ -251,8 +251,9 @@ class CoopNavEnv(ParallelEnv):
                 if shape != (2,):
                     raise ValueError(f"actions[{agent!r}]: expected shape (2,) (normalised v, w), got {shape}")
             raise ValueError(f"actions: cannot read them as numbers ({reason})")
-        if np.isnan(a.sum()):  # one reduction on the hot path; the robot is found only on failure
-            agent = self.agents[int(np.argmax(np.isnan(a).any(axis=1)))]
+        nan = np.isnan(a)  # [N, 2] (a sum would turn inf - inf into NaN)
+        if nan.any():
+            agent = self.agents[int(np.argmax(nan.any(axis=1)))]
             raise ValueError(f"actions[{agent!r}]: {actions[agent]!r} contains NaN; NaN actions are refused "
                              "(infinite ones saturate); put the safety screen in front to replace them")
         return a
