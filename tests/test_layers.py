@@ -90,6 +90,8 @@ def test_old_module_names_still_import_with_a_warning():
     from gbsrl_sb3.nn.policies import GraphActorCriticPolicy
     from gbsrl_sb3.safety.cblf import CBLFConfig
 
+    for old_name in ("gbsrl_sb3.policies", "gbsrl_sb3.cblf"):  # imported earlier (a 0.1 model's unpickling) or not
+        sys.modules.pop(old_name, None)
     with pytest.warns(DeprecationWarning, match=r"gbsrl_sb3\.policies is now gbsrl_sb3\.nn\.policies"):
         old = importlib.import_module("gbsrl_sb3.policies")
     assert old.GraphActorCriticPolicy is GraphActorCriticPolicy  # what a 0.1 model zip names

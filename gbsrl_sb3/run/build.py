@@ -63,8 +63,7 @@ def build_vec_env(cfg: TrainConfig, n_worlds: int, seed: int | None, **overrides
     if config is not None:
         from gbsrl_sb3.safety.wrappers import CBLFVecEnvWrapper
 
-        adapter = ScreenAdapter.for_layout(probe.layout, probe.robot, probe.lidar)
-        venv = CBLFVecEnvWrapper(venv, config, adapter.scan_fn, adapter.to_unicycle, adapter.from_unicycle)
+        venv = CBLFVecEnvWrapper(venv, config)  # the maps come from the specs the worlds offer
     return venv, probe
 
 

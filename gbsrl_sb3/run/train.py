@@ -23,7 +23,7 @@ from typing import Any
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize, unwrap_vec_wrapper
 
 from gbsrl_sb3.atomic import atomic_write
 from gbsrl_sb3.run.build import build_vec_env, make_model
@@ -46,15 +46,7 @@ from gbsrl_sb3.run.rundir import (
     vecnormalize_path,
     write_json,
 )
-
-
-def find_wrapper(venv: VecEnv, cls: type) -> Any:
-    """The first wrapper of type ``cls`` in a VecEnv chain, or None."""
-    while isinstance(venv, VecEnvWrapper):
-        if isinstance(venv, cls):
-            return venv
-        venv = venv.venv
-    return venv if isinstance(venv, cls) else None
+from gbsrl_sb3.safety.wrappers import CBLFVecEnvWrapper
 
 
 class CheckpointAndLog(BaseCallback):
@@ -73,13 +65,7 @@ class CheckpointAndLog(BaseCallback):
 
     def _on_training_start(self) -> None:
         self._last = self.num_timesteps - self.num_timesteps % self.freq
-        self._screen = None
-        try:
-            from gbsrl_sb3.safety.wrappers import CBLFVecEnvWrapper
-
-            self._screen = find_wrapper(self.training_env, CBLFVecEnvWrapper)
-        except ImportError:
-            pass
+        self._screen = unwrap_vec_wrapper(self.training_env, CBLFVecEnvWrapper)
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self._last >= self.freq:
@@ -129,11 +115,11 @@ def versions() -> dict[str, str]:
     return {"python": platform.python_version(), **{m.__name__: m.__version__ for m in mods}}
 
 
-def _load_newest(algo: type, saved: list[tuple[int, Path]], venv: VecEnv, device: str) -> tuple[int, Path, Any]:
+def _load_newest(algo: type, saved: list[tuple[int, Path]], device: str) -> tuple[int, Path, Any]:
     """Load the newest saved model that loads; a corrupt one is skipped with a warning."""
     for k, (timesteps, path) in enumerate(saved):
         try:
-            return timesteps, path, algo.load(path, env=venv, device=device)
+            return timesteps, path, algo.load(path, device=device)
         except Exception as err:  # a truncated or corrupt zip fails in many ways inside SB3 / torch
             nxt = f"falling back to {saved[k + 1][1].name}" if k + 1 < len(saved) else "no older one is left"
             warnings.warn(f"--resume: {path} does not load ({type(err).__name__}: {err}); {nxt}")
@@ -198,28 +184,28 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, resume: bool, progress_bar: b
 
     # everything that can fail on a bad config is built before anything is written
     algo = import_path(cfg.algo, "algo")
-    start = saved[0][0] if resume and saved else 0
+    start, from_path, model = 0, None, None
+    if resume and saved:
+        start, from_path, model = _load_newest(algo, saved, cfg.device)
     venv, probe = build_vec_env(cfg, cfg.n_worlds, cfg.seed + start)  # a resumed segment: fresh worlds, not a replay
     monitor = venv = WorldMonitor(venv, probe.config.n_agents)
-    if resume and saved:
-        start, from_path, model = _load_newest(algo, saved, venv, cfg.device)
+    if model is not None:
         if cfg.normalize_reward:
             stats = vecnormalize_path(from_path)
             if not stats.exists():
                 raise FileNotFoundError(f"--resume: {stats} is missing; the model's reward statistics are needed")
             venv = VecNormalize.load(str(stats), venv)
-            model.set_env(venv)
+        model.set_env(venv)
         model.set_random_seed(cfg.seed + start)
         if hasattr(model, "replay_buffer"):
             warnings.warn("--resume: SB3 does not save replay buffers; the buffer refills before updates resume")
             model.learning_starts = model.num_timesteps + cfg.hyperparams.get("learning_starts", 100)
         say(f"{run_dir}: resuming from {from_path.relative_to(run_dir)} at {start} timesteps")
     else:
-        start = 0
         if cfg.normalize_reward:
             venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=cfg.hyperparams.get("gamma", 0.99))
         model = make_model(cfg, algo, venv, probe)
-    return _train_segment(cfg, run_dir, model, venv, monitor, start, resume and bool(saved), progress_bar, command, say)
+    return _train_segment(cfg, run_dir, model, venv, monitor, start, resume, progress_bar, command, say)
 
 
 def _train_segment(cfg: TrainConfig, run_dir: Path, model: Any, venv: VecEnv, monitor: WorldMonitor, start: int,
