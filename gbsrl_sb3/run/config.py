@@ -279,9 +279,6 @@ def validate(cfg: TrainConfig, where: str) -> None:
     _check_hyperparams(algo, cfg.hyperparams, where)
     if cfg.action_noise_std is not None and "action_noise" not in params:
         raise ValueError(f"{where}: action_noise_std: {cfg.algo} takes no action noise (only off-policy algorithms do)")
-    for key in POLICY_CLASS_KEYS:
-        if key in cfg.policy_kwargs:
-            import_path(cfg.policy_kwargs[key], f"{where}: policy_kwargs.{key}")
     _check_device(cfg.device, where)
     env = dict(cfg.env)
     try:
