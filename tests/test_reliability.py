@@ -16,6 +16,7 @@ import pytest
 import yaml
 
 from envs import coop_nav_v0
+from gbsrl_sb3 import cli
 from gbsrl_sb3.report.tables import build_tables
 from gbsrl_sb3.run.config import load_config
 from gbsrl_sb3.run.rundir import RunDirBusy, RunDirLock, checkpoints, model_timesteps, read_csv
@@ -66,16 +67,18 @@ def test_two_trainings_on_one_run_dir_end_with_one_clean_run(tmp_path):
     run = tmp_path / "run"
     common = ["--run-dir", str(run), "--no-progress", "--set", "n_worlds=2", "--set", "checkpoint_freq=1000",
               *[a for s in TINY[1:4] for a in ("--set", s)]]
-    first = gbsrl_popen("train", str(MAPPO), "--seed", "0", "--timesteps", "5000", *common)
-    wait_for(lambda: (run / "config.yml").exists())
-    second = gbsrl_popen("train", str(MAPPO), "--seed", "1", "--timesteps", "3000", *common)
-    _, err2 = second.communicate(timeout=300)
+    first = gbsrl_popen("train", str(MAPPO), "--seed", "0", "--timesteps", "10000", *common)
+    wait_for(lambda: bool(checkpoints(run)))
+    # the second owner runs in this process (no import delay), so it meets the first one mid-training
+    with pytest.raises(SystemExit, match="in use by another process") as refused:
+        cli.main(["train", str(MAPPO), "--seed", "1", "--timesteps", "3000", *common])
+    assert first.poll() is None, "the first training ended before the second one was tried"
+    assert str(refused.value).startswith("gbsrl train: --run-dir:")
     _, err1 = first.communicate(timeout=300)
     assert first.returncode == 0, err1
-    assert second.returncode != 0 and "in use by another process" in err2 and "Traceback" not in err2
     assert yaml.safe_load((run / "config.yml").read_text())["seed"] == 0
-    assert model_timesteps(run / "model.zip") >= 5000
-    assert [t for t, _ in checkpoints(run)] == [1000 * k for k in range(1, 6)]
+    assert model_timesteps(run / "model.zip") >= 10000
+    assert [t for t, _ in checkpoints(run)] == [1000 * k for k in range(1, 11)]
     rows = (run / "progress.csv").read_text().splitlines()
     assert len({line.count(",") for line in rows}) == 1  # one writer: every row has the header's fields
     assert not [p for p in run.iterdir() if p.name.endswith(".tmp")]
