@@ -5,9 +5,11 @@ The package is layered; a module imports only from its own layer or the ones abo
 1. ``layout``, ``dataclass_io``: contracts (numpy / PyYAML only; the envs may import these).
 2. ``nn/`` (torch policies), ``safety/`` (the screen: CBLF maths and wrappers), ``vec_env``
    (PettingZoo -> SuperSuit -> SB3 rows).
-3. ``run/``: configs, run dirs, builders, training, evaluation.
-4. ``report/``: tables and plots from run dirs.
-5. ``cli``: the ``gbsrl`` command.
+3. ``algos/``: SB3 algorithm subclasses for multi-robot rows (MAPPO's active masks and value
+   normalisation; MADDPG / MATD3 / MASAC with world-level replay and joint-action critics).
+4. ``run/``: configs, run dirs, builders, training, evaluation.
+5. ``report/``: tables and plots from run dirs.
+6. ``cli``: the ``gbsrl`` command.
 
 ``docs/design.md`` in the repository draws the whole map.
 """

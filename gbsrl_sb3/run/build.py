@@ -8,6 +8,7 @@ only the protocol.
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -84,10 +85,8 @@ def make_model(cfg: TrainConfig, algo: type, venv: VecEnv, probe: Any) -> Any:
         dim = venv.action_space.shape[0]
         extra["action_noise"] = NormalActionNoise(np.zeros(dim), np.full(dim, cfg.action_noise_std))
     policy_kwargs = resolve_policy_kwargs(cfg.policy_kwargs)
-    from gbsrl_sb3.nn.policies import GraphActorCriticPolicy
-
-    if isinstance(policy, type) and issubclass(policy, GraphActorCriticPolicy):
-        policy_kwargs.setdefault("layout", probe.layout)  # the env's layout, whatever its beam count
+    if isinstance(policy, type) and "layout" in inspect.signature(policy).parameters:
+        policy_kwargs.setdefault("layout", probe.layout)  # graph policies: the env's layout, whatever its beam count
     return algo(policy, venv, seed=cfg.seed, device=cfg.device, verbose=0, policy_kwargs=policy_kwargs,
                 **cfg.hyperparams, **extra)
 
