@@ -115,22 +115,30 @@ def tracking_error(model: PPO, rng: np.random.Generator, n_obs: int = 256) -> fl
 
 
 # --- modules --------------------------------------------------------------------------------
-def gat_reference(layer: DenseGATLayer, x: th.Tensor, adj: th.Tensor, mask: th.Tensor) -> th.Tensor:
-    """Eq. (11) node by node, edge by edge."""
+def gat_reference(layer: DenseGATLayer, x: th.Tensor, adj: th.Tensor | None, mask: th.Tensor,
+                  edge_attr: th.Tensor | None = None) -> th.Tensor:
+    """Eq. (11) (or GATv2's score) node by node, edge by edge; ``adj=None`` is the complete graph."""
     b_size, n, _ = x.shape
     hd, c = layer.heads, layer.out_channels
     w = layer.lin.weight.view(hd, c, -1)
-    a_src, a_dst = layer.att[0], layer.att[1]
+    leaky = th.nn.functional.leaky_relu
     out = th.zeros(b_size, n, layer.out_dim, dtype=x.dtype)
     for b in range(b_size):
         for i in range(n):
             if not mask[b, i]:
                 continue
-            nbrs = [j for j in range(n) if j == i or (adj[b, i, j] and mask[b, j])]
+            nbrs = [j for j in range(n) if j == i or ((adj is None or adj[b, i, j]) and mask[b, j])]
             heads = []
             for h in range(hd):
                 xs = {j: w[h] @ x[b, j] for j in nbrs}
-                scores = th.stack([th.nn.functional.leaky_relu(a_dst[h] @ xs[i] + a_src[h] @ xs[j], 0.2) for j in nbrs])
+                if layer.version == 1:
+                    score = [leaky(layer.att[1, h] @ xs[i] + layer.att[0, h] @ xs[j], 0.2) for j in nbrs]
+                else:
+                    xd = layer.lin_dst.weight.view(hd, c, -1)[h] @ x[b, i]
+                    score = [layer.att[h] @ leaky(xd + xs[j], 0.2) for j in nbrs]
+                if edge_attr is not None:
+                    score = [sc + layer.edge_weight[h] * edge_attr[b, i, j] for sc, j in zip(score, nbrs)]
+                scores = th.stack(score)
                 alpha = th.softmax(scores, 0)
                 heads.append(sum(alpha[k] * xs[j] for k, j in enumerate(nbrs)))
             agg = th.cat(heads) if layer.concat else th.stack(heads).mean(0)
@@ -140,18 +148,24 @@ def gat_reference(layer: DenseGATLayer, x: th.Tensor, adj: th.Tensor, mask: th.T
 
 @pytest.mark.parametrize("concat", [True, False])
 @pytest.mark.parametrize("n_query", [None, 1])
-def test_dense_gat_matches_loop_reference(concat: bool, n_query: int | None) -> None:
+@pytest.mark.parametrize("version,graph", [(1, "comm"), (1, "full"), (2, "comm"), (2, "full")])
+def test_dense_gat_matches_loop_reference(concat: bool, n_query: int | None, version: int, graph: str) -> None:
     th.manual_seed(0)
     rng = np.random.default_rng(0)
-    layer = DenseGATLayer(6, 4, heads=3, concat=concat, activation_fn=th.nn.ELU).double()
+    full = graph == "full"
+    layer = DenseGATLayer(6, 4, heads=3, concat=concat, activation_fn=th.nn.ELU, version=version,
+                          edge_feature=full).double()
     with th.no_grad():
         layer.bias.normal_()
+        if full:
+            layer.edge_weight.normal_()
     x = th.randn(7, 5, 6, dtype=th.float64)
     adj = th.as_tensor(rng.random((7, 5, 5)) < 0.5)  # directed, no self-loops on purpose
     mask = th.as_tensor(rng.random((7, 5)) < 0.7)
     mask[:, 0] = True
-    got = layer(x, adj, mask, n_query=n_query)
-    want = gat_reference(layer, x, adj, mask)[:, : n_query or 5]
+    edges, attr = (None, adj.double()) if full else (adj, None)
+    got = layer(x, edges, mask, n_query=n_query, edge_attr=attr)
+    want = gat_reference(layer, x, edges, mask, attr)[:, : n_query or 5]
     assert got.shape == want.shape
     assert th.allclose(got, want, atol=1e-10)
     assert th.all(got[~mask[:, : n_query or 5]] == 0)
@@ -230,11 +244,11 @@ def permute_slots(blocks: dict[str, np.ndarray], perm: np.ndarray) -> dict[str, 
     )
 
 
-@pytest.mark.parametrize("gat_layers", [1, 2])
-def test_permutation_of_non_ego_slots(gat_layers: int) -> None:
+@pytest.mark.parametrize("gat_layers,graph,gat_version", [(1, "full", 1), (2, "full", 1), (2, "comm", 1), (2, "full", 2)])
+def test_permutation_of_non_ego_slots(gat_layers: int, graph: str, gat_version: int) -> None:
     th.manual_seed(0)
     rng = np.random.default_rng(0)
-    policy = make_policy(gat_layers=gat_layers)
+    policy = make_policy(gat_layers=gat_layers, critic_graph=graph, gat_version=gat_version)
     blocks = random_blocks(LAYOUT, 32, rng.integers(1, LAYOUT.n_max + 1, 32), rng)
     base = dist_and_value(policy, rows(LAYOUT, blocks))
     for _ in range(3):  # also moves padding in between real agents
@@ -304,18 +318,49 @@ def chain_blocks(rng: np.random.Generator, batch: int = 8) -> dict[str, np.ndarr
     return blocks
 
 
-@pytest.mark.parametrize("critic,gat_layers,sees_slot_2", [("gat", 1, False), ("gat", 2, True), ("mlp", 1, True)])
-def test_critic_receptive_field(critic: str, gat_layers: int, sees_slot_2: bool) -> None:
-    """The critic reads its neighbours; one GAT layer stops at R_c, two reach the 2-hop slot."""
+@pytest.mark.parametrize("critic,graph,gat_layers,sees_slot_2", [
+    ("gat", "comm", 1, False), ("gat", "comm", 2, True), ("gat", "full", 1, True), ("mlp", "full", 1, True)])
+def test_critic_receptive_field(critic: str, graph: str, gat_layers: int, sees_slot_2: bool) -> None:
+    """critic_graph="comm": one GAT layer stops at R_c, two reach the 2-hop slot; "full" and the MLP see it."""
     th.manual_seed(0)
     rng = np.random.default_rng(0)
-    policy = make_policy(critic=critic, gat_layers=gat_layers)
+    policy = make_policy(critic=critic, gat_layers=gat_layers, critic_graph=graph)
     blocks = chain_blocks(rng)
     value = dist_and_value(policy, rows(LAYOUT, blocks))[2]
     for slot, changes in ((1, True), (2, sees_slot_2)):
         changed = {k: v.copy() for k, v in blocks.items()}
         changed["nodes"][:, slot] += rng.normal(size=changed["nodes"][:, slot].shape)
         assert th.equal(value, dist_and_value(policy, rows(LAYOUT, changed))[2]) != changes, slot
+
+
+def isolated_world(rng: np.random.Generator, batch: int = 16) -> dict[str, np.ndarray]:
+    """Rows with 4 robots 10 m apart: nobody is within R_c of anybody."""
+    blocks = random_blocks(LAYOUT, batch, 4, rng)
+    p = np.zeros((batch, LAYOUT.n_max, 2))
+    p[:, :4] = [[0.0, 0.0], [10.0, 0.0], [0.0, 10.0], [10.0, 10.0]]
+    theta = blocks["nodes"][..., LAYOUT.state_slice][..., 2].copy()
+    blocks["nodes"][..., LAYOUT.state_slice][..., :2] = p * blocks["present"][..., None]
+    blocks["poses"], blocks["comm"], blocks["adjacency"] = geometry(p, theta, blocks["present"])
+    assert (blocks["adjacency"].sum(axis=(1, 2)) == 4).all()  # self-loops only
+    return blocks
+
+
+@pytest.mark.parametrize("gat_version", [1, 2])
+@pytest.mark.parametrize("gat_layers", [1, 2])
+def test_full_critic_depends_on_every_present_robot(gat_version: int, gat_layers: int) -> None:
+    """The centralised value reads every robot of the world, however far; the actor does not."""
+    th.manual_seed(0)
+    rng = np.random.default_rng(0)
+    blocks = isolated_world(rng)
+    for graph, changes in (("full", True), ("comm", False)):
+        policy = make_policy(critic_graph=graph, gat_layers=gat_layers, gat_version=gat_version)
+        mean, _, value = dist_and_value(policy, rows(LAYOUT, blocks))
+        for slot in (1, 2, 3):
+            changed = {k: v.copy() for k, v in blocks.items()}
+            changed["nodes"][:, slot] += rng.normal(size=changed["nodes"][:, slot].shape)
+            mean2, _, value2 = dist_and_value(policy, rows(LAYOUT, changed))
+            assert th.equal(mean, mean2), (graph, slot)  # the actor ignores robots outside R_c
+            assert bool((value != value2).all()) == changes, (graph, slot)
 
 
 @pytest.mark.parametrize("actor,critic", VARIANTS)
@@ -334,7 +379,9 @@ def test_no_nan_without_neighbours(actor: str, critic: str) -> None:
 
 
 @pytest.mark.parametrize(
-    "actor,critic,extra", [(a, c, {}) for a, c in VARIANTS] + [("attention", "gat", dict(gat_layers=2, local_layers=2))]
+    "actor,critic,extra", [(a, c, {}) for a, c in VARIANTS] + [
+        ("attention", "gat", dict(gat_layers=2, local_layers=2)), ("attention", "gat", dict(gat_version=2)),
+        ("attention", "gat", dict(critic_graph="comm")), ("attention", "gat", dict(value_norm="popart"))]
 )
 def test_gradients_reach_every_parameter(actor: str, critic: str, extra: dict) -> None:
     th.manual_seed(0)

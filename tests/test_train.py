@@ -22,7 +22,7 @@ from gbsrl_sb3.vec_env import make_vec_env
 ROOT = Path(__file__).resolve().parents[1]
 ZOO = sorted((ROOT / "zoo").glob("*.yml"))
 TINY = {  # a few hundred steps, whatever the algorithm
-    "stable_baselines3.PPO": ["hyperparams.n_steps=16", "hyperparams.batch_size=64", "hyperparams.n_epochs=1"],
+    "on_policy": ["hyperparams.n_steps=16", "hyperparams.batch_size=64", "hyperparams.n_epochs=1"],
     "off_policy": ["hyperparams.buffer_size=2000", "hyperparams.learning_starts=64", "hyperparams.batch_size=32",
                    "hyperparams.gradient_steps=1"],
 }
@@ -36,7 +36,7 @@ def monitor_file(path: Path) -> tuple[dict, list[dict]]:
 
 def tiny(path: Path, timesteps: int = 256, **extra: str) -> list[str]:
     algo = yaml.safe_load(path.read_text())["algo"]
-    sets = TINY.get(algo, TINY["off_policy"])
+    sets = TINY["on_policy" if algo.endswith("PPO") else "off_policy"]  # PPO, MAPPO
     return [*sets, "n_worlds=1", f"n_timesteps={timesteps}", "checkpoint_freq=128", "env.t_max=30",
             "policy_kwargs.d_model=16" if algo.endswith("PPO") else "policy_kwargs.net_arch=[32, 32]",
             *[f"{k}={v}" for k, v in extra.items()]]
@@ -226,7 +226,7 @@ def test_cli_train_short(tmp_path):
         ({"screen": {"r_safe": 0.01}}, "screen"),
         ({"policy_kwargs": {"activation_fn": "torch.nn.Relu"}}, "activation_fn"),
         ({"hyperparams": {"verbose": 1}}, "hyperparams: unknown key 'verbose'"),
-        ({"action_noise_std": 0.1}, "action_noise_std: stable_baselines3.PPO takes no action noise"),
+        ({"action_noise_std": 0.1}, "action_noise_std: gbsrl_sb3.algos.ppo.MAPPO takes no action noise"),
     ],
 )
 def test_bad_config_names_file_and_key(tmp_path, edit, match):

@@ -1,8 +1,11 @@
-# MAPPO baseline: PPO with parameter sharing, an MLP actor over the decentralised (R_c-masked)
-# observation, a centralised MLP critic over the global part of the row (all robots' nodes), value
-# (reward) normalisation, few epochs, a large batch, orthogonal init; no safety screen.
+# MAPPO baseline (Yu et al. 2022): PPO with parameter sharing, an MLP actor over the decentralised
+# (R_c-masked) observation, a centralised MLP critic over the global part of the row (all robots'
+# nodes), active masks (arrived robots out of the losses), few epochs, a large batch, orthogonal
+# init; no safety screen. Departs from the original: reward scaling (scale_reward) instead of
+# MAPPO's value normalisation (policy_kwargs.value_norm: running, measured in docs/evaluation.md),
+# one Linear + tanh critic trunk before the [64, 64] heads, and no recurrent policy.
 name: mappo
-algo: stable_baselines3.PPO
+algo: gbsrl_sb3.algos.ppo.MAPPO
 policy: gbsrl_sb3.nn.policies.GraphActorCriticPolicy
 n_timesteps: 2000000
 n_worlds: 8
@@ -11,7 +14,7 @@ env:
   scenario: random
   n_agents: 4
 screen: null
-normalize_reward: true
+scale_reward: true
 checkpoint_freq: 100000
 hyperparams:
   n_steps: 256

@@ -1,8 +1,11 @@
 # The paper's method: PPO with parameter sharing, attention actor (sec. IV-C), GAT centralised
 # critic (sec. IV-D) and the LiDAR CBLF screen (sec. IV-B) between the policy and the env.
 # PPO stores the policy's nominal action u_t; the env executes the screened u_t*.
+# MAPPO's active masks: robots that have arrived (their actions are ignored) are left out of the
+# losses. The critic attends over every robot of the world (critic_graph: full), with the R_c
+# topology as an edge feature; critic_graph: comm is eq. (11) as printed (R_c edges only).
 name: ours
-algo: stable_baselines3.PPO
+algo: gbsrl_sb3.algos.ppo.MAPPO
 policy: gbsrl_sb3.nn.policies.GraphActorCriticPolicy
 n_timesteps: 2000000
 n_worlds: 8
@@ -12,7 +15,7 @@ env:
   n_agents: 4
 screen:                       # gbsrl_sb3.safety.cblf.CBLFConfig keys; the rest are its defaults
   horizon_steps: 5            # Delta T = 0.5 s (with 10 steps: more interventions and timeouts)
-normalize_reward: true
+scale_reward: true
 checkpoint_freq: 100000
 hyperparams:
   n_steps: 256
@@ -30,3 +33,4 @@ policy_kwargs:
   d_model: 64
   n_heads: 4
   gat_layers: 2
+  critic_graph: full

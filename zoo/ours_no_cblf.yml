@@ -1,6 +1,6 @@
 # Ablation "w/o CBLF screening": the method without the safety screen.
 name: ours_no_cblf
-algo: stable_baselines3.PPO
+algo: gbsrl_sb3.algos.ppo.MAPPO
 policy: gbsrl_sb3.nn.policies.GraphActorCriticPolicy
 n_timesteps: 2000000
 n_worlds: 8
@@ -9,7 +9,7 @@ env:
   scenario: random
   n_agents: 4
 screen: null                  # ablation: no CBLF screen
-normalize_reward: true
+scale_reward: true
 checkpoint_freq: 100000
 hyperparams:
   n_steps: 256

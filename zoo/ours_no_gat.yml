@@ -1,6 +1,6 @@
 # Ablation "w/o GAT critic": a centralised MLP critic instead of the GAT.
 name: ours_no_gat
-algo: stable_baselines3.PPO
+algo: gbsrl_sb3.algos.ppo.MAPPO
 policy: gbsrl_sb3.nn.policies.GraphActorCriticPolicy
 n_timesteps: 2000000
 n_worlds: 8
@@ -10,7 +10,7 @@ env:
   n_agents: 4
 screen:                       # gbsrl_sb3.safety.cblf.CBLFConfig keys; the rest are its defaults
   horizon_steps: 5            # Delta T = 0.5 s (with 10 steps: more interventions and timeouts)
-normalize_reward: true
+scale_reward: true
 checkpoint_freq: 100000
 hyperparams:
   n_steps: 256

@@ -5,10 +5,20 @@ Both read the *global* part of one agent's row (the nodes ``h_j`` of all present
 node (slot 0). Padded slots never influence anything: their features are zeroed before use,
 they are masked out of every softmax and their outputs are zeroed.
 
+Two graphs (``critic_graph``): ``"full"`` (the default) attends over *every* present robot of
+the world, with the ``R_c`` adjacency kept as an edge feature (a learned per-head bias on the
+score of ``R_c`` edges), so the value depends on the whole world at that timestep, as a
+centralised critic of CTDE (MAPPO) must; ``"comm"`` attends over ``R_c`` neighbours only, as
+eq. (11) is printed (with ``L`` layers the value sees ``L`` hops and nothing beyond). See
+``docs/design.md``, "The critic".
+
 Note on eq. (11): as printed, ``pi_ij = v_att^T LeakyReLU([W h_i || W h_j])`` splits into
 ``f(h_i) + g(h_j)``, and the ``f(h_i)`` term cancels in the softmax over ``j``: every node would
 rank its neighbours identically. We use the original GAT score (Velickovic et al. 2018, PyG's
 ``GATConv``), ``LeakyReLU(a^T [W h_i || W h_j])``, which keeps the dependence on ``i``.
+That score is still *static* (Brody et al. 2022, "How Attentive are Graph Attention Networks?"):
+LeakyReLU is monotonic, so every node ranks its neighbours in the same order. ``gat_version=2``
+uses GATv2's dynamic score ``a^T LeakyReLU(W_dst h_i + W_src h_j)``.
 """
 
 from __future__ import annotations
@@ -101,12 +111,22 @@ class DenseGATLayer(nn.Module):
         concat: bool = True,
         negative_slope: float = 0.2,
         activation_fn: type[nn.Module] | None = None,
+        version: int = 1,
+        edge_feature: bool = False,
     ) -> None:
         super().__init__()
+        if version not in (1, 2):
+            raise ValueError(f"DenseGATLayer: gat_version must be 1 or 2, got {version!r}")
         self.in_channels, self.out_channels, self.heads = in_channels, out_channels, heads
-        self.concat, self.negative_slope = concat, negative_slope
-        self.lin = nn.Linear(in_channels, heads * out_channels, bias=False)
-        self.att = nn.Parameter(th.empty(2, heads, out_channels))  # (a_src, a_dst) per head
+        self.concat, self.negative_slope, self.version = concat, negative_slope, version
+        self.lin = nn.Linear(in_channels, heads * out_channels, bias=False)  # W (GATv2: W_src)
+        if version == 1:
+            self.att = nn.Parameter(th.empty(2, heads, out_channels))  # (a_src, a_dst) per head
+        else:
+            self.lin_dst = nn.Linear(in_channels, heads * out_channels, bias=False)  # W_dst
+            self.att = nn.Parameter(th.empty(heads, out_channels))  # a per head
+        # score bias of an edge whose edge feature is 1 (an R_c edge of the full graph), per head
+        self.edge_weight = nn.Parameter(th.zeros(heads)) if edge_feature else None
         self.bias = nn.Parameter(th.zeros(heads * out_channels if concat else out_channels))
         self.act = activation_fn() if activation_fn is not None else nn.Identity()
         self.reset_parameters()
@@ -119,26 +139,40 @@ class DenseGATLayer(nn.Module):
     def reset_parameters(self) -> None:
         """Glorot init as in GAT / PyG."""
         nn.init.xavier_uniform_(self.lin.weight)
-        for a in self.att.data:  # a_src, a_dst as in PyG: Glorot over [H, C]
-            nn.init.xavier_uniform_(a)
+        if self.version == 1:
+            for a in self.att.data:  # a_src, a_dst as in PyG: Glorot over [H, C]
+                nn.init.xavier_uniform_(a)
+        else:
+            nn.init.xavier_uniform_(self.lin_dst.weight)
+            nn.init.xavier_uniform_(self.att)
         nn.init.zeros_(self.bias)
 
-    def forward(self, x: th.Tensor, adj: th.Tensor, node_mask: th.Tensor, n_query: int | None = None) -> th.Tensor:
+    def forward(self, x: th.Tensor, adj: th.Tensor | None, node_mask: th.Tensor, n_query: int | None = None,
+                edge_attr: th.Tensor | None = None) -> th.Tensor:
         """
         :param x: ``[B, N, F]`` node features (masked nodes are zeroed here)
-        :param adj: ``[B, N, N]`` adjacency, 0/1 or boolean, self-loops optional
+        :param adj: ``[B, N, N]`` adjacency, 0/1 or boolean, self-loops optional; None = every
+            pair of real nodes is an edge (the complete graph)
         :param node_mask: ``[B, N]`` boolean or 0/1, True for real nodes
         :param n_query: compute the outputs of the first ``n_query`` nodes only (e.g. 1 for the
             ego in the last layer); all nodes still act as neighbours
+        :param edge_attr: ``[B, N, N]`` 0/1 edge feature (e.g. the R_c adjacency), added to the
+            score of head h as ``edge_weight[h] * edge_attr[i, j]``; needs ``edge_feature=True``
         :return: ``[B, N_q, H * C]`` or ``[B, N_q, C]``
         """
         b, n, f = x.shape
         nq = n if n_query is None else n_query
         hd, c = self.heads, self.out_channels
+        if (edge_attr is not None) != (self.edge_weight is not None):
+            raise ValueError("DenseGATLayer: pass edge_attr exactly when the layer has edge_feature=True")
         keep = node_mask.to(x.dtype)  # [B, N]
-        edge = adj[:, :nq].to(x.dtype) * keep[:, :nq, None] * keep[:, None, :]  # [B, N_q, N]
+        edge = keep[:, :nq, None] * keep[:, None, :]  # [B, N_q, N]
+        if adj is not None:
+            edge = edge * adj[:, :nq].to(x.dtype)  # [B, N_q, N]
         edge.diagonal(dim1=1, dim2=2).fill_(1.0)  # [B, N_q, N]   + self-loops (i, i)
         x = x * keep.unsqueeze(-1)  # [B, N, F]   masked nodes are zero
+        if self.version == 2:
+            return self._forward_v2(x, edge, keep, nq, edge_attr)
         w = self.lin.weight.view(hd, c, f)  # [H, C, F]
         w_att = th.bmm(self.att.transpose(0, 1), w).transpose(0, 1).reshape(2 * hd, f)  # [2 H, F]   (a_src^T W ; a_dst^T W)
         project_first = nq == n
@@ -150,6 +184,8 @@ class DenseGATLayer(nn.Module):
         # scores and softmax with the batch innermost (short rows of N are slow on CPU)
         alpha_src, alpha_dst = permute_contiguous(alpha, 2, 1, 0).split(hd)  # [H, N, B] each
         pi = F.leaky_relu(alpha_dst[:, :nq, None] + alpha_src[:, None], self.negative_slope)  # [H, N_q, N, B]
+        if edge_attr is not None:
+            pi = pi + self.edge_weight[:, None, None, None] * edge_attr[:, :nq].to(x.dtype).permute(1, 2, 0)
         m = (edge.permute(1, 2, 0) - 1.0) * NEG  # [N_q, N, B]   0 on edges, -inf (finite) elsewhere
         omega = th.softmax(pi + m, dim=2)  # [H, N_q, N, B]   self-loops: no empty row
         omega = permute_contiguous(omega, 3, 0, 1, 2)  # [B, H, N_q, N]
@@ -159,20 +195,57 @@ class DenseGATLayer(nn.Module):
             x_bar = th.bmm(omega.reshape(b, hd * nq, n), x)  # [B, H N_q, F]
             xw_bar = F.linear(x_bar, self.lin.weight).view(b, hd, nq, hd, c)  # [B, H, N_q, H, C]   every head's W
             out = xw_bar.diagonal(dim1=1, dim2=3).permute(0, 1, 3, 2)  # [B, N_q, H, C]   head h's W_h on its pool
-        out = out.reshape(b, nq, hd * c) if self.concat else out.mean(dim=2)  # [B, N_q, H C] or [B, N_q, C]
+        return self._finish(out, keep, nq)
+
+    def _forward_v2(self, x: th.Tensor, edge: th.Tensor, keep: th.Tensor, nq: int,
+                    edge_attr: th.Tensor | None) -> th.Tensor:
+        """GATv2 (https://arxiv.org/abs/2105.14491): ``pi_ij = a^T LeakyReLU(W_dst h_i + W_src h_j)``,
+        messages ``W_src h_j``; the inputs are already masked as in :meth:`forward`."""
+        b, n, _ = x.shape
+        hd, c = self.heads, self.out_channels
+        xs = self.lin(x).view(b, n, hd, c)  # [B, N, H, C]   W_src h_j
+        xd = self.lin_dst(x[:, :nq]).view(b, nq, 1, hd, c)  # [B, N_q, 1, H, C]   W_dst h_i
+        s = F.leaky_relu(xd + xs[:, None], self.negative_slope)  # [B, N_q, N, H, C]
+        pi = th.einsum("bqnhc,hc->bhqn", s, self.att)  # [B, H, N_q, N]
+        if edge_attr is not None:
+            pi = pi + self.edge_weight[None, :, None, None] * edge_attr[:, None, :nq].to(x.dtype)
+        omega = th.softmax(pi + ((edge - 1.0) * NEG)[:, None], dim=-1)  # [B, H, N_q, N]
+        out = (omega @ xs.transpose(1, 2)).transpose(1, 2)  # [B, N_q, H, C]
+        return self._finish(out, keep, nq)
+
+    def _finish(self, out: th.Tensor, keep: th.Tensor, nq: int) -> th.Tensor:
+        """Heads concatenated or averaged, bias, sigma; padded nodes output 0.
+
+        :param out: ``[B, N_q, H, C]`` per-head outputs
+        :return: ``[B, N_q, out_dim]``
+        """
+        b = out.shape[0]
+        out = out.reshape(b, nq, -1) if self.concat else out.mean(dim=2)  # [B, N_q, H C] or [B, N_q, C]
         out = self.act(out + self.bias)  # [B, N_q, out_dim]
         return out * keep[:, :nq, None]  # [B, N_q, out_dim]   padded nodes output 0
 
     def extra_repr(self) -> str:
-        return f"{self.in_channels}, {self.out_channels}, heads={self.heads}, concat={self.concat}"
+        edge = ", edge_feature=True" if self.edge_weight is not None else ""
+        return (f"{self.in_channels}, {self.out_channels}, heads={self.heads}, concat={self.concat}, "
+                f"version={self.version}{edge}")
+
+
+GRAPHS = ("full", "comm")
+"""Values of ``critic_graph``: attention over every present robot (R_c as an edge feature), or over R_c only."""
 
 
 class GATCritic(nn.Module):
-    """Centralised GAT critic of sec. IV-D: a stack of :class:`DenseGATLayer` over all present
-    nodes with the ``R_c`` topology as edges, read at the ego node (slot 0).
+    """Centralised GAT critic of sec. IV-D: a stack of :class:`DenseGATLayer` over the robots of
+    the world, read at the ego node (slot 0).
+
+    ``graph="full"``: every layer attends over all present robots and sees the ``R_c``
+    topology as an edge feature (a learned score bias per head for ``R_c`` edges), so the ego's
+    value depends on every robot of the world, however far. ``graph="comm"``: the edges are
+    the ``R_c`` topology (eq. 11 as printed); ``L`` layers reach ``L`` hops.
 
     Every layer has ``n_heads`` heads of width ``d_model / n_heads``, concatenated, followed by
     the activation (sigma of eq. 11). Only the ego's output is computed in the last layer.
+    Permutation invariant over the other robots; padding has no influence.
 
     Shapes:
         - **input:** nodes ``[B, N, F]``, present ``[B, N]``, adjacency ``[B, N, N]``
@@ -181,8 +254,10 @@ class GATCritic(nn.Module):
     :param node_dim: size F of a node (44 for 36 beams)
     :param d_model: output size of every layer
     :param n_heads: heads per layer; must divide ``d_model``
-    :param n_layers: number of GAT layers (1 = 1-hop, 2 = 2-hop neighbourhood of the ego)
+    :param n_layers: number of GAT layers (with ``graph="comm"``: 1 = 1-hop, 2 = 2-hop neighbourhood of the ego)
     :param activation_fn: sigma of eq. (11)
+    :param graph: ``"full"`` or ``"comm"`` (see above)
+    :param version: 1 (GAT's static score) or 2 (GATv2's dynamic score)
     """
 
     def __init__(
@@ -192,16 +267,21 @@ class GATCritic(nn.Module):
         n_heads: int = 4,
         n_layers: int = 1,
         activation_fn: type[nn.Module] = nn.Tanh,
+        graph: str = "full",
+        version: int = 1,
     ) -> None:
         super().__init__()
         if d_model < 1 or n_heads < 1 or d_model % n_heads != 0:
             raise ValueError(f"GATCritic: n_heads must divide d_model, got d_model={d_model}, n_heads={n_heads}")
         if n_layers < 1:
             raise ValueError(f"GATCritic: gat_layers must be >= 1, got {n_layers}")
-        self.d_model = d_model
+        if graph not in GRAPHS:
+            raise ValueError(f"GATCritic: critic_graph must be one of {list(GRAPHS)}, got {graph!r}")
+        self.d_model, self.graph = d_model, graph
         dims = [node_dim] + [d_model] * n_layers
         self.layers = nn.ModuleList(
-            DenseGATLayer(dims[k], d_model // n_heads, heads=n_heads, concat=True, activation_fn=activation_fn)
+            DenseGATLayer(dims[k], d_model // n_heads, heads=n_heads, concat=True, activation_fn=activation_fn,
+                          version=version, edge_feature=graph == "full")
             for k in range(n_layers)
         )
 
@@ -218,10 +298,11 @@ class GATCritic(nn.Module):
         :return: ``[B, d_model]`` the ego's features
         """
         keep = node_keep(present)  # [B, N]
+        adj, attr = (None, adjacency) if self.graph == "full" else (adjacency, None)  # complete graph + R_c feature
         x = nodes  # [B, N, F]
         for layer in self.layers[:-1]:
-            x = layer(x, adjacency, keep)  # [B, N, D]
-        return self.layers[-1](x, adjacency, keep, n_query=1)[:, 0]  # [B, D]
+            x = layer(x, adj, keep, edge_attr=attr)  # [B, N, D]
+        return self.layers[-1](x, adj, keep, n_query=1, edge_attr=attr)[:, 0]  # [B, D]
 
 
 class MlpCritic(nn.Module):

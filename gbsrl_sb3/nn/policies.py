@@ -37,7 +37,8 @@ from torch import nn
 
 from gbsrl_sb3.layout import ObsLayout
 from gbsrl_sb3.nn.actor import AttentionActor, MlpActor
-from gbsrl_sb3.nn.critic import GATCritic, MlpCritic
+from gbsrl_sb3.nn.critic import GRAPHS, GATCritic, MlpCritic
+from gbsrl_sb3.nn.value_norm import VALUE_NORMS, NormalisedValueHead
 
 ACTORS = ("attention", "mlp")
 """Values of ``actor``: the attention actor of sec. IV-C or its MLP ablation."""
@@ -45,7 +46,7 @@ CRITICS = ("gat", "mlp")
 """Values of ``critic``: the GAT critic of sec. IV-D or its MLP ablation."""
 
 
-def _check_choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
+def _check_choice(name: str, value: Any, allowed: tuple[Any, ...]) -> Any:
     if value not in allowed:
         close = difflib.get_close_matches(str(value), allowed, n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
@@ -156,7 +157,7 @@ class GraphActorExtractor(_GraphExtractor):
 
 class GraphCriticExtractor(_GraphExtractor):
     """The centralised critic of sec. IV-D as an SB3 features extractor: the ego's features
-    from the nodes of all present agents and the R_c topology (eq. 11).
+    from the nodes of all present agents of the world and the R_c topology (eq. 11).
 
     :param observation_space: a flat Box of ObsLayout rows
     :param layout: the observation layout; None recovers it from the space's size and ``n_beams``
@@ -165,9 +166,12 @@ class GraphCriticExtractor(_GraphExtractor):
         (:class:`~gbsrl_sb3.nn.critic.MlpCritic`, MAPPO-style ablation)
     :param d_model: output width
     :param n_heads: GAT heads (must divide ``d_model``)
-    :param gat_layers: number of GAT layers (1 = eq. 11 once, over the ego's R_c neighbours;
-        2 = a 2-hop receptive field, about 1.7x the cost of the policy's minibatch)
+    :param gat_layers: number of GAT layers
     :param activation_fn: activation class (sigma of eq. 11)
+    :param critic_graph: ``"full"``: the GAT attends over every present robot, with the R_c
+        adjacency as an edge feature (a centralised value); ``"comm"``: over R_c neighbours only
+        (eq. 11 as printed: ``gat_layers`` hops); see :class:`~gbsrl_sb3.nn.critic.GATCritic`
+    :param gat_version: 1 (GAT's static attention) or 2 (GATv2's dynamic attention)
     """
 
     def __init__(
@@ -180,10 +184,15 @@ class GraphCriticExtractor(_GraphExtractor):
         n_heads: int = 4,
         gat_layers: int = 1,
         activation_fn: type[nn.Module] = nn.Tanh,
+        critic_graph: str = "full",
+        gat_version: int = 1,
     ) -> None:
+        _check_choice("critic_graph", critic_graph, GRAPHS)
+        _check_choice("gat_version", gat_version, (1, 2))
+
         def make_net(lay: ObsLayout, kind: str) -> nn.Module:
             if kind == "gat":
-                return GATCritic(lay.node_dim, d_model, n_heads, gat_layers, activation_fn)
+                return GATCritic(lay.node_dim, d_model, n_heads, gat_layers, activation_fn, critic_graph, gat_version)
             return MlpCritic(lay.node_dim, lay.n_max, d_model, activation_fn)
 
         super().__init__(observation_space, layout, n_beams, "critic", critic, CRITICS, make_net)
@@ -253,7 +262,8 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
     The actor (:class:`GraphActorExtractor`, then ``net_arch["pi"]`` and the Gaussian head)
     is decentralised: it reads the ego and its neighbours inside ``R_c``. The critic
     (:class:`GraphCriticExtractor`, then ``net_arch["vf"]`` and a linear value) is centralised:
-    it reads all present agents of the row. Weights are shared by all agents (one row per
+    it reads all present agents of the row (with ``critic_graph="full"``; ``"comm"`` restricts
+    the GAT to R_c edges, as eq. 11 is printed). Weights are shared by all agents (one row per
     agent). Everything else (``log_std_init``, ``ortho_init``, ``use_sde``, optimizer ...) is
     SB3's; orthogonal init covers both extractors (gain sqrt 2), the GAT attention vectors keep
     their Glorot init.
@@ -263,7 +273,8 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
         actor   z_local = Linear(44 -> 64) of every slot; Q = W^Q z_ego, K = W^K z_local (64 -> 4 x 16);
                 V = W^V E (3 -> 4 x 16, no bias); 4-head masked attention (eq. 10) -> z_coord (64)
                 [z_local,ego || z_coord] (128) -> Linear 64, tanh -> Linear 64, tanh -> Linear 2 (mean), log_std
-        critic  1 GAT layer (eq. 11): W (44 -> 4 x 16), a_src, a_dst, self-loops, tanh -> ego (64)
+        critic  1 GAT layer (eq. 11) over all present robots: W (44 -> 4 x 16), a_src, a_dst,
+                a bias per head on R_c edges, self-loops, tanh -> ego (64)
                 -> Linear 64, tanh -> Linear 64, tanh -> Linear 1
 
     :param observation_space: a flat Box of :class:`~gbsrl_sb3.layout.ObsLayout` rows
@@ -279,6 +290,12 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
     :param n_heads: heads of the actor's attention and of each GAT layer (must divide ``d_model``)
     :param gat_layers: number of GAT layers of the critic (1 = the paper's single layer)
     :param local_layers: Linear layers computing ``z_local`` (1 = the paper's ``Linear(zeta)``)
+    :param critic_graph: ``"full"`` (value over every present robot) or ``"comm"`` (R_c edges only)
+    :param gat_version: 1 (GAT) or 2 (GATv2) scoring in the critic
+    :param value_norm: None, ``"running"`` (MAPPO's value normalisation: the value head predicts
+        normalised values, see :mod:`gbsrl_sb3.nn.value_norm`) or ``"popart"`` (the same, with
+        PopArt's output-preserving update); the statistics are updated by
+        :class:`gbsrl_sb3.algos.ppo.MAPPO` (with another algorithm they stay the identity)
     :param share_features_extractor: must stay False (the actor and the critic read the row
         through different extractors)
     :param kwargs: the other arguments of :class:`~stable_baselines3.common.policies.ActorCriticPolicy`
@@ -300,6 +317,9 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
         n_heads: int = 4,
         gat_layers: int = 1,
         local_layers: int = 1,
+        critic_graph: str = "full",
+        gat_version: int = 1,
+        value_norm: str | None = None,
         share_features_extractor: bool = False,
         **kwargs: Any,
     ) -> None:
@@ -318,9 +338,13 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
         self.actor_kind = _check_choice("actor", actor, ACTORS)
         self.critic_kind = _check_choice("critic", critic, CRITICS)
         self.d_model, self.n_heads, self.gat_layers, self.local_layers = d_model, n_heads, gat_layers, local_layers
+        self.critic_graph = _check_choice("critic_graph", critic_graph, GRAPHS)
+        self.gat_version = _check_choice("gat_version", gat_version, (1, 2))
+        self.value_norm = _check_choice("value_norm", value_norm, VALUE_NORMS)
         common = dict(layout=self.layout, d_model=d_model, n_heads=n_heads, activation_fn=activation_fn)
         # read by _build, which ActorCriticPolicy.__init__ calls
-        self._critic_kwargs = dict(critic=critic, gat_layers=gat_layers, **common)
+        self._critic_kwargs = dict(critic=critic, gat_layers=gat_layers, critic_graph=critic_graph,
+                                   gat_version=gat_version, **common)
         super().__init__(
             observation_space,
             action_space,
@@ -339,6 +363,8 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
         # heads, applies the orthogonal init and makes the optimizer.
         self.vf_features_extractor = GraphCriticExtractor(self.observation_space, **self._critic_kwargs)
         super()._build(lr_schedule)
+        if self.value_norm is not None:  # same parameters (the optimizer holds them), de-normalised outputs
+            self.value_net = NormalisedValueHead(self.value_net, preserve_outputs=self.value_norm == "popart")
 
     def _build_mlp_extractor(self) -> None:
         self.mlp_extractor = GraphMlpExtractor(
@@ -360,13 +386,17 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
             n_heads=self.n_heads,
             gat_layers=self.gat_layers,
             local_layers=self.local_layers,
+            critic_graph=self.critic_graph,
+            gat_version=self.gat_version,
+            value_norm=self.value_norm,
         )
         return data
 
     def extra_repr(self) -> str:
         return (
             f"actor={self.actor_kind!r}, critic={self.critic_kind!r}, n_max={self.layout.n_max}, "
-            f"n_beams={self.layout.n_beams}, d_model={self.d_model}, n_heads={self.n_heads}, gat_layers={self.gat_layers}"
+            f"n_beams={self.layout.n_beams}, d_model={self.d_model}, n_heads={self.n_heads}, gat_layers={self.gat_layers}, "
+            f"critic_graph={self.critic_graph!r}, gat_version={self.gat_version}, value_norm={self.value_norm!r}"
         )
 
 

@@ -104,8 +104,33 @@ def load_trained(run_dir: str | Path, model_path: str | Path | None = None) -> t
         if not path.is_file():
             raise FileNotFoundError(f"{run_dir}: no {path.name}; is this a finished `gbsrl train` run dir?")
     cfg = read_run_config_file(run_dir / CONFIG_FILE)
-    model = import_path(cfg.algo, "algo").load(model_path, device="cpu")
+    model = load_model(import_path(cfg.algo, "algo"), model_path)
     return cfg, model
+
+
+def load_model(algo: type, path: str | Path, device: str = "cpu") -> Any:
+    """``algo.load(path)``, also for models saved before ``critic_graph`` existed (version 0.2).
+
+    Their GAT critic attended over R_c edges only; its state dict has no ``edge_weight``, and it
+    is loaded as ``critic_graph="comm"``, which is what it was trained as.
+
+    :param algo: the SB3 algorithm class
+    :param path: a saved model (``.zip``)
+    :param device: torch device
+    :return: the model
+    """
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    from gbsrl_sb3.nn.policies import GraphActorCriticPolicy
+
+    data, params, _ = load_from_zip_file(path, device=device)
+    kwargs = dict(data.get("policy_kwargs") or {})
+    policy = data.get("policy_class")
+    custom = {}
+    if (isinstance(policy, type) and issubclass(policy, GraphActorCriticPolicy) and kwargs.get("critic", "gat") == "gat"
+            and "critic_graph" not in kwargs and not any(k.endswith("edge_weight") for k in params.get("policy", {}))):
+        custom["policy_kwargs"] = {**kwargs, "critic_graph": "comm"}
+    return algo.load(path, device=device, custom_objects=custom)
 
 
 def make_controller(model: Any, cfg: TrainConfig, world: Any, deterministic: bool = True) -> Controller:

@@ -58,8 +58,10 @@ class TrainConfig:
     """Keyword arguments of the algorithm (``n_steps``, ``batch_size``, ``learning_rate`` ...)."""
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments of the policy; classes (``activation_fn`` ...) by import path."""
-    normalize_reward: bool = False
-    """Scale rewards by a running estimate of the return's std (SB3 ``VecNormalize``), as MAPPO's value normalisation."""
+    scale_reward: bool = False
+    """Reward scaling: divide rewards by a running std of the discounted return (SB3 ``VecNormalize``,
+    ``norm_reward=True``). Not MAPPO's value normalisation, which is the policy's ``value_norm``
+    (:mod:`gbsrl_sb3.nn.value_norm`). Called ``normalize_reward`` before 0.2 (still read, with a warning)."""
     action_noise_std: float | None = None
     """Gaussian exploration noise (std, in normalised action units) of TD3 / DDPG; None = none."""
     checkpoint_freq: int = 100_000
@@ -113,7 +115,7 @@ def set_dotted(data: dict, assignment: str) -> dict:
     return merge(data, node)
 
 
-RENAMED = {"n_envs": "n_worlds"}
+RENAMED = {"n_envs": "n_worlds", "normalize_reward": "scale_reward"}
 """Keys of configuration 0.1 -> their names now."""
 
 

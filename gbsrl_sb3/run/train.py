@@ -26,7 +26,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, unwrap_vec_wrapper
 
 from gbsrl_sb3.atomic import atomic_write
-from gbsrl_sb3.run.build import build_vec_env, make_model
+from gbsrl_sb3.run.build import build_vec_env, load_model, make_model
 from gbsrl_sb3.run.config import TrainConfig, import_path, read_run_config_file
 from gbsrl_sb3.run.monitor import WorldMonitor
 from gbsrl_sb3.run.rundir import (
@@ -119,7 +119,7 @@ def _load_newest(algo: type, saved: list[tuple[int, Path]], device: str) -> tupl
     """Load the newest saved model that loads; a corrupt one is skipped with a warning."""
     for k, (timesteps, path) in enumerate(saved):
         try:
-            return timesteps, path, algo.load(path, device=device)
+            return timesteps, path, load_model(algo, path, device)
         except Exception as err:  # a truncated or corrupt zip fails in many ways inside SB3 / torch
             nxt = f"falling back to {saved[k + 1][1].name}" if k + 1 < len(saved) else "no older one is left"
             warnings.warn(f"--resume: {path} does not load ({type(err).__name__}: {err}); {nxt}")
@@ -190,7 +190,7 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, resume: bool, progress_bar: b
     venv, probe = build_vec_env(cfg, cfg.n_worlds, cfg.seed + start)  # a resumed segment: fresh worlds, not a replay
     monitor = venv = WorldMonitor(venv, probe.config.n_agents)
     if model is not None:
-        if cfg.normalize_reward:
+        if cfg.scale_reward:
             stats = vecnormalize_path(from_path)
             if not stats.exists():
                 raise FileNotFoundError(f"--resume: {stats} is missing; the model's reward statistics are needed")
@@ -202,7 +202,7 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, resume: bool, progress_bar: b
             model.learning_starts = model.num_timesteps + cfg.hyperparams.get("learning_starts", 100)
         say(f"{run_dir}: resuming from {from_path.relative_to(run_dir)} at {start} timesteps")
     else:
-        if cfg.normalize_reward:
+        if cfg.scale_reward:
             venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=cfg.hyperparams.get("gamma", 0.99))
         model = make_model(cfg, algo, venv, probe)
     return _train_segment(cfg, run_dir, model, venv, monitor, start, resume, progress_bar, command, say)

@@ -1,0 +1,246 @@
+"""PPO with MAPPO's training details (Yu et al. 2022, "The Surprising Effectiveness of PPO in
+Cooperative Multi-Agent Games"): active masks and value normalisation.
+
+**Active masks.** A robot that has arrived stays in its world until the episode ends, and the
+env ignores its actions. Plain PPO still trains the log-probabilities of those ignored actions
+and regresses their values. :class:`MAPPO` records, for every row of the rollout, whether the
+robot could act at that step (``info["arrived"]`` of the step before; every row of a fresh
+episode is active) and leaves inactive rows out of the policy, entropy and value losses and out
+of the advantage normalisation. Envs without ``info["arrived"]`` have every row active, so MAPPO
+is then PPO.
+
+**Value normalisation.** With a policy built with ``value_norm="running"`` or ``"popart"``
+(:mod:`gbsrl_sb3.nn.value_norm`), the running statistics of the returns are updated once per
+training phase, before the epochs, and the value loss is computed on normalised targets,
+``((R - V) / sigma)^2``.
+
+Everything else (clipping, GAE, bootstrapping on timeouts, logging) is SB3's PPO.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Generator
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import PPO
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.utils import explained_variance
+from stable_baselines3.common.vec_env import VecNormalize
+
+
+class ActiveRolloutBufferSamples(NamedTuple):
+    """SB3's ``RolloutBufferSamples`` plus the active mask."""
+
+    observations: th.Tensor
+    actions: th.Tensor
+    old_values: th.Tensor
+    old_log_prob: th.Tensor
+    advantages: th.Tensor
+    returns: th.Tensor
+    active: th.Tensor
+    """``[B]`` 1.0 where the robot could act at that step, 0.0 where it had arrived."""
+
+
+class ActiveRolloutBuffer(RolloutBuffer):
+    """SB3's rollout buffer with one more array, ``active [n_steps, n_envs]``.
+
+    :meth:`add` stores :attr:`pending_active` (set by :class:`MAPPO` just before SB3 calls
+    ``add``), or all ones when nobody set it (the buffer then behaves as SB3's).
+    """
+
+    active: np.ndarray
+
+    def reset(self) -> None:
+        self.active = np.ones((self.buffer_size, self.n_envs), dtype=np.float32)
+        self.pending_active: np.ndarray | None = None
+        super().reset()
+
+    def add(self, *args: Any, **kwargs: Any) -> None:
+        if self.pending_active is not None:
+            self.active[self.pos] = self.pending_active
+            self.pending_active = None
+        super().add(*args, **kwargs)
+
+    def get(self, batch_size: int | None = None) -> Generator[ActiveRolloutBufferSamples, None, None]:
+        if not self.generator_ready:  # SB3 flattens its own arrays on the first call
+            self.active = self.swap_and_flatten(self.active)
+        yield from super().get(batch_size)
+
+    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ActiveRolloutBufferSamples:
+        base = super()._get_samples(batch_inds, env)
+        return ActiveRolloutBufferSamples(*base, self.to_torch(self.active[batch_inds].flatten()))
+
+
+def masked_mean(x: th.Tensor, mask: th.Tensor) -> th.Tensor:
+    """Mean of ``x`` over the entries where ``mask`` is 1 (0 when there are none).
+
+    :param x: ``[B]``
+    :param mask: ``[B]`` 0/1 float
+    :return: scalar
+    """
+    return (x * mask).sum() / mask.sum().clamp(min=1.0)
+
+
+class MAPPO(PPO):
+    """SB3's PPO with MAPPO's active masks and value normalisation (see the module docstring).
+
+    Takes every argument of :class:`~stable_baselines3.PPO` (the rollout buffer defaults to
+    :class:`ActiveRolloutBuffer`) plus:
+
+    :param use_active_masks: leave rows of robots that could not act (arrived) out of the losses
+    """
+
+    def __init__(
+        self,
+        policy: Any,
+        env: Any,
+        learning_rate: Any = 3e-4,
+        n_steps: int = 2048,
+        batch_size: int = 64,
+        n_epochs: int = 10,
+        gamma: float = 0.99,
+        gae_lambda: float = 0.95,
+        clip_range: Any = 0.2,
+        clip_range_vf: Any = None,
+        normalize_advantage: bool = True,
+        ent_coef: float = 0.0,
+        vf_coef: float = 0.5,
+        max_grad_norm: float = 0.5,
+        use_sde: bool = False,
+        sde_sample_freq: int = -1,
+        rollout_buffer_class: type[RolloutBuffer] | None = None,
+        rollout_buffer_kwargs: dict[str, Any] | None = None,
+        target_kl: float | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+        use_active_masks: bool = True,
+    ) -> None:
+        self.use_active_masks = use_active_masks
+        self._last_active: np.ndarray | None = None
+        super().__init__(
+            policy, env, learning_rate=learning_rate, n_steps=n_steps, batch_size=batch_size, n_epochs=n_epochs,
+            gamma=gamma, gae_lambda=gae_lambda, clip_range=clip_range, clip_range_vf=clip_range_vf,
+            normalize_advantage=normalize_advantage, ent_coef=ent_coef, vf_coef=vf_coef, max_grad_norm=max_grad_norm,
+            use_sde=use_sde, sde_sample_freq=sde_sample_freq,
+            rollout_buffer_class=rollout_buffer_class or ActiveRolloutBuffer,
+            rollout_buffer_kwargs=rollout_buffer_kwargs, target_kl=target_kl, stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log, policy_kwargs=policy_kwargs, verbose=verbose, seed=seed, device=device,
+            _init_setup_model=_init_setup_model,
+        )
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_last_active"]
+
+    # --- the active mask, from the infos SB3 hands over during collect_rollouts ----------------
+    def _setup_learn(self, total_timesteps: int, callback: Any = None, reset_num_timesteps: bool = True,
+                     tb_log_name: str = "run", progress_bar: bool = False) -> tuple[int, Any]:
+        fresh = reset_num_timesteps or self._last_obs is None
+        out = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        if fresh or self._last_active is None:  # the env was reset: every robot can act
+            self._last_active = np.ones(self.env.num_envs, dtype=np.float32)
+        return out
+
+    def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
+        # SB3's collect_rollouts calls this after env.step and right before rollout_buffer.add of
+        # the observation that was stepped: hand that observation's active mask to the buffer,
+        # then work out the mask of the new observation
+        super()._update_info_buffer(infos, dones)
+        if dones is None or not isinstance(self.rollout_buffer, ActiveRolloutBuffer):
+            return
+        self.rollout_buffer.pending_active = self._last_active
+        arrived = np.fromiter((bool(info.get("arrived", False)) for info in infos), dtype=bool, count=len(infos))
+        self._last_active = (~arrived | dones.astype(bool)).astype(np.float32)  # a reset world acts again
+
+    # --- the update -----------------------------------------------------------------------------
+    def train(self) -> None:
+        """SB3's ``PPO.train`` with active masks and value normalisation (module docstring)."""
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        clip_range = self.clip_range(self._current_progress_remaining)
+        clip_range_vf = None if self.clip_range_vf is None else self.clip_range_vf(self._current_progress_remaining)
+        head = self.policy.value_net if hasattr(self.policy.value_net, "norm") else None
+        if head is not None:
+            head.update(th.as_tensor(self.rollout_buffer.returns, device=self.device))
+            # values stored during the rollout are de-normalised with the old statistics; PopArt keeps them valid
+        masked = self.use_active_masks and isinstance(self.rollout_buffer, ActiveRolloutBuffer)
+
+        entropy_losses, pg_losses, value_losses, clip_fractions = [], [], [], []
+        continue_training = True
+        for epoch in range(self.n_epochs):
+            approx_kl_divs = []
+            for data in self.rollout_buffer.get(self.batch_size):
+                actions = data.actions
+                if isinstance(self.action_space, spaces.Discrete):
+                    actions = data.actions.long().flatten()
+                active = data.active if masked else th.ones_like(data.returns)  # [B]
+                values, log_prob, entropy = self.policy.evaluate_actions(data.observations, actions)
+                values = values.flatten()
+                advantages = data.advantages
+                if self.normalize_advantage and active.sum() > 1:
+                    mean = masked_mean(advantages, active)
+                    std = masked_mean((advantages - mean) ** 2, active).sqrt()
+                    advantages = (advantages - mean) / (std + 1e-8)
+
+                ratio = th.exp(log_prob - data.old_log_prob)
+                surrogate = th.min(advantages * ratio, advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range))
+                policy_loss = -masked_mean(surrogate, active)
+                pg_losses.append(policy_loss.item())
+                clip_fractions.append(masked_mean((th.abs(ratio - 1) > clip_range).float(), active).item())
+
+                values_pred = values if clip_range_vf is None else \
+                    data.old_values + th.clamp(values - data.old_values, -clip_range_vf, clip_range_vf)
+                scale = 1.0 if head is None else head.scale()
+                value_loss = masked_mean(((data.returns - values_pred) / scale) ** 2, active)
+                value_losses.append(value_loss.item())
+
+                entropy_loss = -masked_mean(-log_prob if entropy is None else entropy, active)
+                entropy_losses.append(entropy_loss.item())
+                loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+
+                with th.no_grad():
+                    log_ratio = log_prob - data.old_log_prob
+                    approx_kl_div = masked_mean((th.exp(log_ratio) - 1) - log_ratio, active).cpu().numpy()
+                    approx_kl_divs.append(approx_kl_div)
+                if self.target_kl is not None and approx_kl_div > 1.5 * self.target_kl:
+                    continue_training = False
+                    if self.verbose >= 1:
+                        print(f"Early stopping at step {epoch} due to reaching max kl: {approx_kl_div:.2f}")
+                    break
+
+                self.policy.optimizer.zero_grad()
+                loss.backward()
+                th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+                self.policy.optimizer.step()
+
+            self._n_updates += 1
+            if not continue_training:
+                break
+
+        explained_var = explained_variance(self.rollout_buffer.values.flatten(), self.rollout_buffer.returns.flatten())
+        self.logger.record("train/entropy_loss", np.mean(entropy_losses))
+        self.logger.record("train/policy_gradient_loss", np.mean(pg_losses))
+        self.logger.record("train/value_loss", np.mean(value_losses))
+        self.logger.record("train/approx_kl", np.mean(approx_kl_divs))
+        self.logger.record("train/clip_fraction", np.mean(clip_fractions))
+        self.logger.record("train/loss", loss.item())
+        self.logger.record("train/explained_variance", explained_var)
+        if masked:
+            self.logger.record("train/active_fraction", float(self.rollout_buffer.active.mean()))
+        if head is not None:
+            mu, sigma = head.norm.stats()
+            self.logger.record("train/value_norm_mu", mu.item())
+            self.logger.record("train/value_norm_sigma", sigma.item())
+        if hasattr(self.policy, "log_std"):
+            self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/clip_range", clip_range)
+        if clip_range_vf is not None:
+            self.logger.record("train/clip_range_vf", clip_range_vf)

@@ -1,0 +1,151 @@
+"""MAPPO's training details on SB3: active masks and value normalisation (gbsrl_sb3.algos.ppo, nn.value_norm)."""
+
+from __future__ import annotations
+
+import copy
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from envs import coop_nav_v0
+from gbsrl_sb3.algos.ppo import MAPPO, ActiveRolloutBuffer, masked_mean
+from gbsrl_sb3.nn.policies import GraphActorCriticPolicy
+from gbsrl_sb3.nn.value_norm import NormalisedValueHead, ValueNorm
+from gbsrl_sb3.vec_env import make_vec_env
+
+th.set_num_threads(1)
+
+
+class ArriveEnv(gym.Env):
+    """1-D toy: ``info["arrived"]`` becomes True after ``arrive_at`` steps, the episode ends after 6."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def __init__(self, arrive_at: int) -> None:
+        self.arrive_at, self.t = arrive_at, 0
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self.t = 0
+        return self._obs(), {}
+
+    def _obs(self) -> np.ndarray:
+        return np.array([self.t / 6, 1.0, -1.0], dtype=np.float32)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self.t += 1
+        return self._obs(), -float(np.square(action).sum()), self.t >= 6, False, {"arrived": self.t >= self.arrive_at}
+
+
+def toy_model(n_epochs: int = 1) -> MAPPO:
+    venv = DummyVecEnv([lambda: ArriveEnv(2), lambda: ArriveEnv(99)])
+    return MAPPO("MlpPolicy", venv, n_steps=8, batch_size=4, n_epochs=n_epochs, seed=0, device="cpu")
+
+
+def test_active_mask_follows_the_arrivals_and_resets_with_the_episode():
+    model = toy_model()
+    model.learn(8)
+    assert model.rollout_buffer.generator_ready  # trained: SB3 flattened the arrays env by env
+    active = model.rollout_buffer.active.reshape(2, 8).T  # [n_steps, n_envs]
+    # robot 0 arrives at its 2nd step: its 3rd..6th observations are inactive, the next episode acts again
+    assert active[:, 0].tolist() == [1, 1, 0, 0, 0, 0, 1, 1]
+    assert active[:, 1].tolist() == [1] * 8
+
+
+def test_an_inactive_row_contributes_zero_gradient():
+    """Whatever an inactive row holds (observation, action, advantage, return), the update is the same."""
+    model = toy_model(n_epochs=2)
+    model.learn(8)  # a filled buffer, with inactive rows
+    buf = model.rollout_buffer
+    assert isinstance(buf, ActiveRolloutBuffer) and 0 < buf.active.sum() < buf.active.size
+    params = copy.deepcopy(model.policy.state_dict())
+    opt = copy.deepcopy(model.policy.optimizer.state_dict())
+
+    def update(scramble: bool) -> dict:
+        model.policy.load_state_dict(params)
+        model.policy.optimizer.load_state_dict(copy.deepcopy(opt))  # load_state_dict keeps the tensors it is given
+        saved = {k: getattr(buf, k).copy() for k in ("observations", "actions", "advantages", "returns", "active")}
+        if scramble:
+            rng = np.random.default_rng(1)
+            off = ~buf.active.astype(bool).ravel()  # [rows]
+            for k, size in (("observations", 5), ("actions", 5), ("advantages", 100), ("returns", 100)):
+                getattr(buf, k)[off] = rng.normal(size=getattr(buf, k)[off].shape) * size
+        assert buf.generator_ready  # flat arrays, rows as sampled
+        np.random.seed(0)  # the same minibatches
+        model.train()
+        for k, v in saved.items():
+            setattr(buf, k, v)
+        return copy.deepcopy(model.policy.state_dict())
+
+    clean, scrambled = update(False), update(True)
+    assert all(th.equal(clean[k], scrambled[k]) for k in clean)
+    model.use_active_masks = False  # without the masks the same scramble changes the update
+    clean, scrambled = update(False), update(True)
+    assert not all(th.equal(clean[k], scrambled[k]) for k in clean)
+
+
+def test_masked_mean_ignores_masked_entries_and_survives_an_empty_mask():
+    x = th.tensor([1.0, 2.0, 100.0])
+    assert masked_mean(x, th.tensor([1.0, 1.0, 0.0])).item() == 1.5
+    assert masked_mean(x, th.zeros(3)).item() == 0.0
+
+
+def test_mappo_trains_the_graph_policy_on_coop_nav_and_round_trips(tmp_path):
+    venv = make_vec_env(lambda: coop_nav_v0.parallel_env(n_agents=3, t_max=40), n_worlds=2, seed=0)
+    model = MAPPO(GraphActorCriticPolicy, venv, n_steps=32, batch_size=96, n_epochs=1, seed=0, device="cpu",
+                  policy_kwargs=dict(d_model=16, value_norm="popart"))
+    model.learn(2 * 96)
+    assert model.rollout_buffer.active.min() in (0.0, 1.0)
+    assert model.logger.name_to_value["train/value_norm_sigma"] != 1.0
+    model.save(tmp_path / "m.zip")
+    loaded = MAPPO.load(tmp_path / "m.zip", device="cpu")
+    obs = venv.reset()
+    assert np.array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
+    with th.no_grad():
+        t = th.as_tensor(obs)
+        assert th.equal(model.policy.predict_values(t), loaded.policy.predict_values(t))  # the statistics were saved
+
+
+def test_plain_sb3_ppo_still_runs_the_graph_policy():
+    venv = make_vec_env(lambda: coop_nav_v0.parallel_env(n_agents=2, t_max=20), n_worlds=1, seed=0)
+    PPO(GraphActorCriticPolicy, venv, n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu",
+        policy_kwargs=dict(d_model=16)).learn(32)
+
+
+# --- value normalisation ---------------------------------------------------------------------------
+def test_value_norm_estimates_mean_and_std_without_bias():
+    norm = ValueNorm(beta=0.9)
+    assert norm.stats()[0].item() == 0.0 and norm.stats()[1].item() == 1.0  # identity before any data
+    rng = np.random.default_rng(0)
+    norm.update(th.as_tensor(rng.normal(5.0, 3.0, 100_000)))  # one update: debiased, not 10% of the mean
+    mu, sigma = norm.stats()
+    assert mu.item() == pytest.approx(5.0, abs=0.05) and sigma.item() == pytest.approx(3.0, abs=0.05)
+
+
+@pytest.mark.parametrize("preserve", [True, False])
+def test_popart_preserves_the_outputs_and_running_does_not(preserve: bool):
+    th.manual_seed(0)
+    head = NormalisedValueHead(th.nn.Linear(4, 1), preserve_outputs=preserve)
+    latent = th.randn(16, 4)
+    head.update(th.randn(1000) * 2 + 1)
+    before = head(latent).detach()
+    head.update(th.randn(1000) * 50 - 30)  # the statistics move a lot
+    after = head(latent).detach()
+    assert th.allclose(before, after, atol=1e-4) == preserve
+
+
+def test_value_loss_is_on_normalised_targets():
+    """With value_norm, rewards scaled by 1000 give the same normalised value loss scale (no explosion)."""
+    losses = {}
+    for scale in (1.0, 1000.0):
+        venv = DummyVecEnv([lambda s=scale: gym.wrappers.TransformReward(ArriveEnv(99), lambda r: r * s - s)])
+        model = MAPPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu")
+        model.policy.value_net = NormalisedValueHead(model.policy.value_net)
+        model.learn(64)
+        losses[scale] = model.logger.name_to_value["train/value_loss"]
+    assert losses[1000.0] < 100 * losses[1.0]
