@@ -227,6 +227,10 @@ def test_cli_train_short(tmp_path):
         ({"policy_kwargs": {"activation_fn": "torch.nn.Relu"}}, "activation_fn"),
         ({"hyperparams": {"verbose": 1}}, "hyperparams: unknown key 'verbose'"),
         ({"action_noise_std": 0.1}, "action_noise_std: gbsrl_sb3.algos.ppo.MAPPO takes no action noise"),
+        ({"algo": "stable_baselines3.PPO", "policy_kwargs": {"value_norm": "running"}},
+         "policy_kwargs.value_norm: only gbsrl_sb3.algos.ppo.MAPPO updates"),
+        ({"policy_kwargs": {"critic_graph": "global"}}, "critic_graph='global' is not one of"),
+        ({"policy_kwargs": {"value_norm": "popartt"}}, "did you mean 'popart'"),
     ],
 )
 def test_bad_config_names_file_and_key(tmp_path, edit, match):
@@ -237,6 +241,15 @@ def test_bad_config_names_file_and_key(tmp_path, edit, match):
     with pytest.raises((ValueError, TypeError), match=match) as err:
         load_config(path)
     assert "bad.yml" in str(err.value)
+
+
+def test_old_key_normalize_reward_is_read_as_scale_reward(tmp_path):
+    data = yaml.safe_load((ROOT / "zoo" / "ours.yml").read_text())
+    data["normalize_reward"] = data.pop("scale_reward")
+    path = tmp_path / "old.yml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.warns(FutureWarning, match=r"'normalize_reward' is now called 'scale_reward'"):
+        assert load_config(path).scale_reward is True
 
 
 def test_old_key_n_envs_is_read_as_n_worlds(tmp_path):

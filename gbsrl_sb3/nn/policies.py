@@ -48,7 +48,7 @@ CRITICS = ("gat", "mlp")
 
 def _check_choice(name: str, value: Any, allowed: tuple[Any, ...]) -> Any:
     if value not in allowed:
-        close = difflib.get_close_matches(str(value), allowed, n=1)
+        close = difflib.get_close_matches(str(value), [a for a in allowed if isinstance(a, str)], n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         raise ValueError(f"policy_kwargs: {name}={value!r} is not one of {list(allowed)}{hint}")
     return value

@@ -281,6 +281,15 @@ def validate(cfg: TrainConfig, where: str) -> None:
     _check_hyperparams(algo, cfg.hyperparams, where)
     if cfg.action_noise_std is not None and "action_noise" not in params:
         raise ValueError(f"{where}: action_noise_std: {cfg.algo} takes no action noise (only off-policy algorithms do)")
+    if cfg.policy_kwargs.get("value_norm") is not None:
+        from gbsrl_sb3.algos.ppo import MAPPO
+
+        if not (isinstance(algo, type) and issubclass(algo, MAPPO)):
+            raise ValueError(f"{where}: policy_kwargs.value_norm: only gbsrl_sb3.algos.ppo.MAPPO updates the value "
+                             f"statistics; with {cfg.algo} they would stay the identity")
+        if cfg.scale_reward:
+            warnings.warn(f"{where}: scale_reward and policy_kwargs.value_norm are both on: the values are "
+                          "normalised twice (MAPPO uses value_norm alone)", UserWarning, stacklevel=2)
     _check_device(cfg.device, where)
     env = dict(cfg.env)
     try:
