@@ -1,4 +1,4 @@
-"""The ``gbsrl`` command (also ``python -m gbsrl_sb3``): train, evaluate, plot, table, render."""
+"""The ``gbsrl`` command (also ``python -m gbsrl_sb3``): train, evaluate, plot, table, render, list."""
 
 from __future__ import annotations
 
@@ -7,9 +7,14 @@ import shlex
 import sys
 from pathlib import Path
 
+ZOO = Path(__file__).resolve().parents[1] / "zoo"
+"""The zoo of the source tree (``gbsrl list``); configs are given by path anyway."""
+
 
 def _train(args: argparse.Namespace) -> None:
-    from gbsrl_sb3.run.config import load_config
+    import dataclasses
+
+    from gbsrl_sb3.run.config import load_config, override_name
     from gbsrl_sb3.run.rundir import MODEL_FILE, model_timesteps
     from gbsrl_sb3.run.train import train
 
@@ -19,10 +24,15 @@ def _train(args: argparse.Namespace) -> None:
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
     cfg = load_config(args.config, overrides)
+    name = override_name(cfg.name, list(args.set))
+    if name != cfg.name:  # a run with other settings than its zoo file gets a name that says so
+        cfg = dataclasses.replace(cfg, name=name)
+        print(f"run name: {name} (from the --set overrides; --set name=... to choose one)")
     run_dir = Path(args.run_dir) if args.run_dir else Path("runs") / cfg.name / f"seed{cfg.seed}"
     command = "gbsrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     try:
-        final = train(cfg, run_dir, resume=args.resume, progress_bar=not args.no_progress, command=command)
+        final = train(cfg, run_dir, resume=args.resume, progress_bar=not args.no_progress and sys.stdout.isatty(),
+                      command=command, log_every=None if args.log_every < 0 else args.log_every, sb3_log=args.sb3_log)
     except KeyboardInterrupt:
         saved = run_dir / MODEL_FILE
         done = f"{model_timesteps(saved)} timesteps saved in {saved}" if saved.is_file() else "nothing saved"
@@ -31,13 +41,35 @@ def _train(args: argparse.Namespace) -> None:
 
 
 def _evaluate(args: argparse.Namespace) -> None:
+    import time
+
     from gbsrl_sb3.run.evaluate import evaluate_run
 
-    rows = evaluate_run(args.run_dir, episodes=args.episodes, arrivals=args.arrival, n_agents=args.n_agents, out=args.out)
-    print(f"{'N':>3} {'arrival':>8} {'success':>8} {'collision':>10} {'timeout':>8} {'steps':>7} {'interv.':>8}")
-    for r in rows:
+    cells = len(args.n_agents or [0]) * len(args.arrival)
+    print(f"{args.run_dir}: {cells} cell(s) of {args.episodes} trials", flush=True)
+    print(f"{'N':>3} {'arrival':>8} {'success':>8} {'collision':>10} {'timeout':>8} {'steps':>7} {'interv.':>8} {'time':>7}",
+          flush=True)
+    t0 = [time.time()]
+
+    def show(r: dict) -> None:  # one line per cell as soon as it is done
         print(f"{r['n_agents']:>3} {r['arrival_distance']:>8.2f} {r['success_rate']:>8.0%} {r['collision_rate']:>10.0%} "
-              f"{r['timeout_rate']:>8.0%} {r['avg_steps']:>7.1f} {r['intervention_rate']:>8.1%}")
+              f"{r['timeout_rate']:>8.0%} {r['avg_steps']:>7.1f} {r['intervention_rate']:>8.1%} "
+              f"{time.time() - t0[0]:>6.0f}s", flush=True)
+        t0[0] = time.time()
+
+    evaluate_run(args.run_dir, episodes=args.episodes, arrivals=args.arrival, n_agents=args.n_agents, out=args.out,
+                 checkpoint=args.checkpoint, progress=show)
+
+
+def _list(args: argparse.Namespace) -> None:
+    folder = Path(args.zoo)
+    files = sorted(folder.glob("*.yml")) + sorted(folder.glob("*.yaml"))
+    if not files:
+        raise FileNotFoundError(f"--zoo: no *.yml configs in {folder}")
+    for path in files:
+        about = next((line.lstrip("# ").strip() for line in path.read_text().splitlines() if line.startswith("#")), "")
+        shown = path.relative_to(Path.cwd()) if path.is_relative_to(Path.cwd()) else path
+        print(f"{shown!s:<28} {about}")
 
 
 def _plot(args: argparse.Namespace) -> None:
@@ -81,42 +113,54 @@ def _render(args: argparse.Namespace) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``gbsrl``."""
-    parser = argparse.ArgumentParser(prog="gbsrl", description=__doc__)
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    parser = argparse.ArgumentParser(prog="gbsrl", description=__doc__, formatter_class=fmt,
+                                     epilog=f"zoo configs: gbsrl list (in {ZOO})")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("train", help="train one zoo config into a run dir")
+    p = sub.add_parser("train", help="train one zoo config into a run dir", formatter_class=fmt,
+                       description="Train one zoo config into a run dir. `gbsrl list` shows the zoo.")
     p.add_argument("config", help="a zoo YAML file, e.g. zoo/ours.yml")
     p.add_argument("--timesteps", type=int, help="override n_timesteps (agent-steps)")
     p.add_argument("--seed", type=int, help="override seed")
-    p.add_argument("--run-dir", help="default: runs/<name>/seed<seed>")
+    p.add_argument("--run-dir", help="none = runs/<name>/seed<seed>")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config key, dotted, value as YAML (e.g. hyperparams.n_steps=64); repeatable")
     p.add_argument("--resume", action="store_true", help="continue the run dir from its last checkpoint")
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar (never shown when not a terminal)")
+    p.add_argument("--log-every", type=float, default=30.0, metavar="SECONDS",
+                   help="print a training log line this often (0: every rollout, -1: never)")
+    p.add_argument("--sb3-log", action="store_true", help="also print SB3's table of logged values")
     p.set_defaults(func=_train)
 
-    p = sub.add_parser("evaluate", help="the evaluation protocol on a run dir: writes eval.csv")
-    p.add_argument("run_dir")
+    p = sub.add_parser("evaluate", help="the evaluation protocol on a run dir: writes eval.csv", formatter_class=fmt)
+    p.add_argument("run_dir", help="a run dir written by `gbsrl train`, e.g. runs/ours/seed0")
     p.add_argument("--episodes", type=int, default=100, help="trials per (N, arrival distance)")
     p.add_argument("--arrival", type=float, nargs="+", default=[1.0, 0.8, 0.3], help="arrival distances in metres")
-    p.add_argument("--n-agents", type=int, nargs="+", help="robot counts (default: the training N)")
-    p.add_argument("--out", help="output CSV (default: RUN_DIR/eval.csv)")
+    p.add_argument("--n-agents", type=int, nargs="+", help="robot counts; none given = the training N")
+    p.add_argument("--out", help="output CSV; none = RUN_DIR/eval.csv (RUN_DIR/eval_<checkpoint>.csv for a checkpoint)")
+    p.add_argument("--checkpoint", help="evaluate a checkpoint instead of the final model: a timestep count "
+                                        "(e.g. 400000) or a model file")
     p.set_defaults(func=_evaluate)
 
-    p = sub.add_parser("plot", help="learning curves of run dirs, one line per config")
+    p = sub.add_parser("list", help="the zoo configs, with the first line of each one's header", formatter_class=fmt)
+    p.add_argument("--zoo", default=str(ZOO), help="folder of configs")
+    p.set_defaults(func=_list)
+
+    p = sub.add_parser("plot", help="learning curves of run dirs, one line per config", formatter_class=fmt)
     p.add_argument("run_dirs", nargs="+")
     p.add_argument("-o", "--output", required=True, help="PNG file")
     p.add_argument("--smooth", type=int, default=20, help="rolling mean over this many episodes")
     p.add_argument("--title")
     p.set_defaults(func=_plot)
 
-    p = sub.add_parser("table", help="the paper's tables I and II from evaluated run dirs")
+    p = sub.add_parser("table", help="the paper's tables I and II from evaluated run dirs", formatter_class=fmt)
     p.add_argument("run_dirs", nargs="+")
     p.add_argument("-o", "--output", required=True, help="folder for table1.csv, table2.csv and tables.md")
     p.set_defaults(func=_table)
 
-    p = sub.add_parser("render", help="write a GIF of one episode")
-    p.add_argument("--run-dir", help="play the run's final policy (default: random actions)")
+    p = sub.add_parser("render", help="write a GIF of one episode", formatter_class=fmt)
+    p.add_argument("--run-dir", help="play the run's final policy; none = random actions")
     p.add_argument("--scenario", default="random", help="scenario name or YAML file (without --run-dir)")
     p.add_argument("--n-agents", type=int)
     p.add_argument("--arrival", type=float)

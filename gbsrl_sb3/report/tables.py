@@ -2,7 +2,8 @@
 
 ``build_tables(run_dirs, "results")`` reads every run's ``eval.csv`` (written by
 ``gbsrl evaluate``: one row per (n_agents, arrival_distance)) and its ``config.yml``, averages
-the runs of one config (same ``config`` name) over seeds, and writes
+the runs of one config (same ``config`` name) over seeds (refusing, with the keys that differ,
+runs of one name whose configs differ in more than the seed), and writes
 
 - ``table1.csv`` (Table I): one row per config at its *training* N (``env.n_agents`` in its
   ``config.yml``); columns ``config, n_agents, n_seeds`` then, for every arrival distance
@@ -36,6 +37,7 @@ from gbsrl_sb3.atomic import atomic_write
 from gbsrl_sb3.run.rundir import (
     CONFIG_FILE,
     EVAL_FILE,
+    check_seed_group,
     read_eval,
     read_run_config,
     training_n_agents,
@@ -66,6 +68,8 @@ class EvaluatedRun:
     """N at training time (``env.n_agents``)"""
     cells: dict[tuple[int, float], dict[str, float]]
     """metrics per (n_agents, arrival_distance)"""
+    config: dict[str, Any]
+    """its ``config.yml``"""
 
 
 def read_evaluated_run(run_dir: str | Path) -> EvaluatedRun:
@@ -92,7 +96,7 @@ def read_evaluated_run(run_dir: str | Path) -> EvaluatedRun:
         raise ValueError(f"{run_dir}: {EVAL_FILE} is of seed(s) {sorted(seeds)} but {CONFIG_FILE} says seed "
                          f"{config.get('seed')!r}; re-run `gbsrl evaluate {run_dir}`")
     return EvaluatedRun(run_dir, name, config.get("seed"), train_n,
-                        {(r.n_agents, r.arrival_distance): r.metrics for r in rows})
+                        {(r.n_agents, r.arrival_distance): r.metrics for r in rows}, config)
 
 
 def drop_duplicate_runs(runs: Sequence[EvaluatedRun]) -> list[EvaluatedRun]:
@@ -290,6 +294,11 @@ def build_tables(run_dirs: Iterable[str | Path], out_dir: str | Path) -> dict[st
     """
     paths = output_paths(out_dir)
     runs = drop_duplicate_runs([read_evaluated_run(run_dir) for run_dir in unique_run_dirs(run_dirs)])
+    groups: dict[str, list[tuple[Path, dict]]] = {}
+    for run in runs:
+        groups.setdefault(run.name, []).append((run.run_dir, run.config))
+    for group in groups.values():
+        check_seed_group(group)  # only seeds of one configuration are averaged
     table1, table2 = table1_rows(runs), table2_rows(runs)
     texts = {
         "table1": to_csv(*table1),

@@ -20,6 +20,7 @@ import dataclasses
 import importlib
 import inspect
 import math
+import re
 import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -28,6 +29,7 @@ from typing import Any
 import yaml
 
 from gbsrl_sb3.dataclass_io import check_keys, from_dict, merge, read_yaml_mapping, suggest
+from gbsrl_sb3.run.rundir import RENAMED_KEYS
 
 POLICY_CLASS_KEYS = ("activation_fn", "features_extractor_class", "optimizer_class")
 """``policy_kwargs`` keys whose value is a class given by import path."""
@@ -115,7 +117,7 @@ def set_dotted(data: dict, assignment: str) -> dict:
     return merge(data, node)
 
 
-RENAMED = {"n_envs": "n_worlds", "normalize_reward": "scale_reward"}
+RENAMED = RENAMED_KEYS  # the run-dir module owns the history of config.yml
 """Keys of configuration 0.1 -> their names now."""
 
 
@@ -147,6 +149,32 @@ def read_run_config_file(path: str | Path) -> TrainConfig:
     """
     data = upgrade_keys(read_yaml_mapping(path, "config file"), str(path), warn=False)
     return from_dict(TrainConfig, data, where=str(path))
+
+
+UNNAMED_OVERRIDES = ("seed", "n_timesteps", "name", "checkpoint_freq", "device")
+"""Override keys that do not change what a run is (its seed, budget, bookkeeping): they stay out of its name."""
+
+
+def override_name(name: str, overrides: list[str]) -> str:
+    """The name of a run made with ``--set`` overrides: ``ours+env.n_agents=6``.
+
+    A run trained with other settings than its zoo file must not share the file's name, or tables
+    and plots would take it for another seed of it (they refuse such groups, see
+    :func:`gbsrl_sb3.run.rundir.check_seed_group`). Keys of :data:`UNNAMED_OVERRIDES` are left out;
+    an explicit ``name=...`` override wins. The result is safe as a folder name.
+
+    :param name: the config's own name
+    :param overrides: the ``key=value`` assignments, in order
+    :return: the run's name
+    """
+    parts = []
+    for assignment in overrides:
+        key, _, value = assignment.partition("=")
+        if key.strip() == "name":
+            return value.strip()
+        if key.strip() not in UNNAMED_OVERRIDES:
+            parts.append(re.sub(r"[^A-Za-z0-9._=,\-]+", "_", f"{key.strip()}={value.strip()}").strip("_"))
+    return "+".join([name, *parts])
 
 
 def load_config(path: str | Path, overrides: list[str] = ()) -> TrainConfig:

@@ -9,7 +9,7 @@ configuration with a screen is evaluated with the same screen (its controller,
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +18,7 @@ import numpy as np
 from gbsrl_sb3.run.build import load_trained, make_controller, make_env_fn
 from gbsrl_sb3.run.config import TrainConfig
 from gbsrl_sb3.run.monitor import count_interventions, intervention_rate
-from gbsrl_sb3.run.rundir import EPISODE_COLUMNS, EVAL_COLUMNS, EVAL_FILE, write_csv
+from gbsrl_sb3.run.rundir import EPISODE_COLUMNS, EVAL_COLUMNS, EVAL_FILE, checkpoint_path, checkpoints, write_csv
 
 EVAL_SEED_BASE = 1_000_000
 """Seed of trial 0; trial k uses EVAL_SEED_BASE + k."""
@@ -95,8 +95,29 @@ def summarise(trials: list[dict], screened: bool) -> dict[str, float]:
     }
 
 
+def resolve_checkpoint(run_dir: str | Path, checkpoint: str | int) -> Path:
+    """The model file meant by ``--checkpoint``: a path, or a timestep count of the run's checkpoints.
+
+    :param run_dir: the run dir
+    :param checkpoint: ``checkpoints/model_400000.zip``, any path, or ``400000``
+    :return: the file
+    """
+    text = str(checkpoint)
+    if text.isdigit():
+        path = checkpoint_path(run_dir, int(text))
+        if not path.is_file():
+            have = ", ".join(str(t) for t, _ in checkpoints(run_dir)) or "none"
+            raise FileNotFoundError(f"--checkpoint {text}: {path} does not exist (checkpoints at: {have})")
+        return path
+    path = Path(text)
+    if not path.is_file():
+        raise FileNotFoundError(f"--checkpoint: {path}: no such file")
+    return path
+
+
 def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[float] = (1.0, 0.8, 0.3),
-                 n_agents: Iterable[int] | None = None, out: str | Path | None = None, n_parallel: int = 10) -> list[dict]:
+                 n_agents: Iterable[int] | None = None, out: str | Path | None = None, n_parallel: int = 10,
+                 checkpoint: str | int | None = None, progress: Callable[[dict], None] | None = None) -> list[dict]:
     """The evaluation protocol on a finished run: every (N, arrival distance) pair over the
     same ``episodes`` seeds. Writes ``eval.csv`` and ``eval_episodes.csv`` (one row per trial).
 
@@ -104,14 +125,18 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
     :param episodes: trials per (N, arrival distance)
     :param arrivals: arrival distances in metres
     :param n_agents: robot counts (default: the training N)
-    :param out: where to write ``eval.csv`` (default: in the run dir)
+    :param out: where to write ``eval.csv`` (default: in the run dir; ``eval_<checkpoint>.csv``
+        for a checkpoint, so the final model's evaluation is never overwritten by a checkpoint's)
     :param n_parallel: worlds stepped together
+    :param checkpoint: evaluate this checkpoint instead of the final model (see :func:`resolve_checkpoint`)
+    :param progress: called with each row as soon as its cell is done
     :return: the rows of ``eval.csv``
     """
     if episodes < 1:
         raise ValueError(f"--episodes: must be >= 1, got {episodes}")
     run_dir = Path(run_dir)
-    cfg, model = load_trained(run_dir)
+    model_path = resolve_checkpoint(run_dir, checkpoint) if checkpoint is not None else None
+    cfg, model = load_trained(run_dir, model_path)
     train_n = int(make_env_fn(cfg)().config.n_agents)
     seeds = [EVAL_SEED_BASE + k for k in range(episodes)]
     rows, trials_out = [], []
@@ -121,7 +146,11 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
             head = {"config": cfg.name, "seed": cfg.seed, "n_agents": int(n), "arrival_distance": float(arrival)}
             rows.append({**head, **summarise(trials, cfg.screen is not None)})
             trials_out += [{**head, **t} for t in trials]
-    out = Path(out) if out else run_dir / EVAL_FILE
+            if progress is not None:
+                progress(rows[-1])
+    if out is None:
+        out = run_dir / (EVAL_FILE if model_path is None else f"eval_{model_path.stem}.csv")
+    out = Path(out)
     write_csv(out, rows, EVAL_COLUMNS)
     write_csv(out.with_name(f"{out.stem}_episodes.csv"), trials_out, EPISODE_COLUMNS)  # eval.csv -> eval_episodes.csv
     return rows

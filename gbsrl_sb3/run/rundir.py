@@ -229,6 +229,10 @@ def read_csv(path: str | Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+RENAMED_KEYS = {"n_envs": "n_worlds", "normalize_reward": "scale_reward"}
+"""Top-level config keys renamed since 0.1 (old name -> new name); run dirs written before are read with the new names."""
+
+
 def read_run_config(run_dir: str | Path) -> dict[str, Any]:
     """Read a run dir's ``config.yml`` as a mapping and check that it names its config.
 
@@ -246,7 +250,7 @@ def read_run_config(run_dir: str | Path) -> dict[str, Any]:
     data = read_yaml_mapping(path, CONFIG_FILE)
     if not isinstance(data.get("name"), str) or not data["name"]:
         raise ValueError(f"{path}: key 'name' must be a non-empty string (the config name), got {data.get('name')!r}")
-    return data
+    return {RENAMED_KEYS.get(k, k): v for k, v in data.items()}
 
 
 def training_n_agents(config: dict[str, Any], run_dir: str | Path) -> int:
@@ -262,6 +266,55 @@ def training_n_agents(config: dict[str, Any], run_dir: str | Path) -> int:
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ValueError(f"{Path(run_dir) / CONFIG_FILE}: key 'env.n_agents' must be a positive integer, got {n!r}")
     return n
+
+
+SEED_INDEPENDENT_KEYS = ("seed", "checkpoint_freq", "device")
+"""Config keys in which runs of one configuration may differ and still count as its seeds."""
+
+
+def config_differences(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> list[str]:
+    """The dotted keys where two ``config.yml`` mappings differ, other than :data:`SEED_INDEPENDENT_KEYS`.
+
+    :param a: one config mapping
+    :param b: another
+    :param prefix: for the recursion
+    :return: sorted dotted keys, e.g. ``["env.n_agents", "n_timesteps"]``
+    """
+    out = []
+    for key in sorted(set(a) | set(b), key=str):
+        if not prefix and key in SEED_INDEPENDENT_KEYS:
+            continue
+        va, vb = a.get(key), b.get(key)
+        if isinstance(va, dict) and isinstance(vb, dict):
+            out += config_differences(va, vb, f"{prefix}{key}.")
+        elif va != vb:
+            out.append(f"{prefix}{key}")
+    return out
+
+
+def check_seed_group(runs: list[tuple[Path, dict[str, Any]]]) -> None:
+    """Check that run dirs grouped under one name are seeds of one configuration.
+
+    Tables and plots average the runs of a name as seeds; runs whose configs differ in anything
+    but the seed (e.g. ``env.n_agents`` or the budget) must never be averaged silently.
+
+    :param runs: ``(run_dir, config mapping)`` of the runs sharing a ``name``
+    :raises ValueError: naming both run dirs and the keys that differ
+    """
+    (first, base), rest = runs[0], runs[1:]
+    for run_dir, config in rest:
+        diff = config_differences(base, config)
+        if diff:
+            shown = ", ".join(f"{k} ({_dotted(base, k)!r} vs {_dotted(config, k)!r})" for k in diff[:4])
+            raise ValueError(f"{first} and {run_dir} are both named {base['name']!r} but are not seeds of one "
+                             f"configuration: {shown}{' ...' if len(diff) > 4 else ''} differ; give one of them its "
+                             "own name (`gbsrl train ... --set name=...`) or pass them in separate commands")
+
+
+def _dotted(data: dict[str, Any], key: str) -> Any:
+    for part in key.split("."):
+        data = data.get(part) if isinstance(data, dict) else None
+    return data
 
 
 def unique_run_dirs(run_dirs: Iterable[str | Path]) -> list[Path]:

@@ -22,13 +22,14 @@ from typing import Any
 
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import configure
+from stable_baselines3.common.logger import Logger, make_output_format
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, unwrap_vec_wrapper
 
 from gbsrl_sb3.atomic import atomic_write
 from gbsrl_sb3.run.build import build_vec_env, load_model, make_model
 from gbsrl_sb3.run.config import TrainConfig, import_path, read_run_config_file
 from gbsrl_sb3.run.monitor import WorldMonitor
+from gbsrl_sb3.run.progress import TrainingLog
 from gbsrl_sb3.run.rundir import (
     CHECKPOINT_DIR,
     CONFIG_FILE,
@@ -127,7 +128,7 @@ def _load_newest(algo: type, saved: list[tuple[int, Path]], device: str) -> tupl
 
 
 def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_bar: bool = True,
-          command: str | None = None, verbose: int = 1) -> Path:
+          command: str | None = None, verbose: int = 1, log_every: float | None = 30.0, sb3_log: bool = False) -> Path:
     """Train one configuration into a run dir.
 
     One process owns a run dir at a time (:class:`~gbsrl_sb3.run.rundir.RunDirLock`); a second
@@ -146,14 +147,21 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_
     :param progress_bar: show SB3's progress bar
     :param command: the command line to record (default: this process's)
     :param verbose: 1 prints one line when resuming, skipping or interrupted; 0 prints nothing
+    :param log_every: seconds between two training log lines (:mod:`gbsrl_sb3.run.progress`;
+        0 = every rollout, None = none)
+    :param sb3_log: also print SB3's own table of ``progress.csv`` entries (SB3's ``verbose=1``)
     :return: the final model's path
+
+    TensorBoard: with ``hyperparams.tensorboard_log=DIR`` the same entries as ``progress.csv``
+    (success, collision, timeout and intervention rates included) go to ``DIR/<name>_seed<seed>``.
     """
     run_dir = Path(run_dir)
     say = print if verbose else (lambda *_: None)
     created = not run_dir.exists()
     with RunDirLock(run_dir):
         try:
-            return _train_locked(cfg, run_dir, resume, progress_bar, command, say)
+            return _train_locked(cfg, run_dir, resume, progress_bar, command, say,
+                                 dict(log_every=log_every if verbose else None, sb3_log=sb3_log))
         except BaseException:
             if created and {p.name for p in run_dir.iterdir()} <= {LOCK_FILE}:  # a bad config leaves nothing behind
                 (run_dir / LOCK_FILE).unlink(missing_ok=True)
@@ -162,7 +170,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_
 
 
 def _train_locked(cfg: TrainConfig, run_dir: Path, resume: bool, progress_bar: bool, command: str | None,
-                  say: Any) -> Path:
+                  say: Any, log: dict) -> Path:
     """:func:`train` once the run dir's lock is held."""
     saved = saved_models(run_dir)
     if resume and not saved and not (run_dir / CONFIG_FILE).exists():
@@ -205,11 +213,29 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, resume: bool, progress_bar: b
         if cfg.scale_reward:
             venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=cfg.hyperparams.get("gamma", 0.99))
         model = make_model(cfg, algo, venv, probe)
-    return _train_segment(cfg, run_dir, model, venv, monitor, start, resume, progress_bar, command, say)
+    return _train_segment(cfg, run_dir, model, venv, monitor, start, resume, progress_bar, command, say, log)
+
+
+def make_logger(cfg: TrainConfig, run_dir: Path, sb3_log: bool = False) -> Logger:
+    """SB3's logger of a run: ``progress.csv`` in the run dir, SB3's table on stdout if asked,
+    TensorBoard under ``hyperparams.tensorboard_log`` if given.
+
+    :param cfg: the configuration
+    :param run_dir: the run dir
+    :param sb3_log: print SB3's table
+    :return: the logger
+    """
+    formats = [make_output_format("csv", str(run_dir))]
+    if sb3_log:
+        formats.append(make_output_format("stdout", str(run_dir)))
+    tb_root = cfg.hyperparams.get("tensorboard_log")
+    if tb_root:
+        formats.append(make_output_format("tensorboard", str(Path(tb_root) / f"{cfg.name}_seed{cfg.seed}")))
+    return Logger(str(run_dir), formats)
 
 
 def _train_segment(cfg: TrainConfig, run_dir: Path, model: Any, venv: VecEnv, monitor: WorldMonitor, start: int,
-                   resume: bool, progress_bar: bool, command: str | None, say: Any) -> Path:
+                   resume: bool, progress_bar: bool, command: str | None, say: Any, log: dict) -> Path:
     """Write the run dir's provenance, learn, and save; the caller holds the run dir's lock."""
     for stale in mark_eval_stale(run_dir):
         say(f"{run_dir}: the model changes; the old evaluation is kept as {stale.name}")
@@ -230,12 +256,14 @@ def _train_segment(cfg: TrainConfig, run_dir: Path, model: Any, venv: VecEnv, mo
                 if (run_dir / PROGRESS_FILE).exists():
                     os.replace(run_dir / PROGRESS_FILE, old)
                 break
-    model.set_logger(configure(str(run_dir), ["csv"]))
+    model.set_logger(make_logger(cfg, run_dir, log["sb3_log"]))
     t0 = time.time()
     final = run_dir / MODEL_FILE
+    callbacks = [CheckpointAndLog(run_dir, cfg.checkpoint_freq),
+                 TrainingLog(monitor, cfg.name, cfg.n_timesteps, every_s=log["log_every"])]
     try:
-        model.learn(cfg.n_timesteps - model.num_timesteps, callback=CheckpointAndLog(run_dir, cfg.checkpoint_freq),
-                    progress_bar=progress_bar, reset_num_timesteps=not resume)
+        model.learn(cfg.n_timesteps - model.num_timesteps, callback=callbacks, progress_bar=progress_bar,
+                    reset_num_timesteps=not resume)
     except KeyboardInterrupt:
         _finish(model, final, meta, meta_path, t0, interrupted=True)  # the newest state, resumable
         raise
