@@ -339,8 +339,9 @@ def test_candidates_are_beam_aligned():
     (dict(n_beams=0), r"CBLFConfig\.n_beams: must be an integer >= 1"),
     (dict(fov=7.0), r"CBLFConfig\.fov: must be in \(0, 2 pi\]"),
     (dict(fov=0.0), r"CBLFConfig\.fov"),
-    (dict(beam_angles=(0.0, 0.0, 1.0)), r"CBLFConfig\.beam_angles: must be strictly increasing"),
-    (dict(beam_angles=(-4.0, 4.0)), r"CBLFConfig\.beam_angles: must span at most 2 pi"),
+    (dict(beam_angles=(0.0, 0.0, 1.0)), r"CBLFConfig\.beam_angles: two beams have the same angle 0\.0"),
+    (dict(beam_angles=(1.0, 0.0, 1.0)), r"CBLFConfig\.beam_angles: two beams have the same angle 1\.0"),
+    (dict(beam_angles=(0.0, 1.0, float("nan"))), r"CBLFConfig\.beam_angles: must be a non-empty 1-D sequence"),
     (dict(beam_angles=(0.0, 1.0), n_beams=3), r"CBLFConfig\.n_beams: is 3 but beam_angles has 2"),
     (dict(beam_angles=(0.0, 1.0), fov=0.5), r"CBLFConfig\.fov: must lie in"),
     (dict(beam_angles="abc"), r"CBLFConfig\.beam_angles"),
@@ -417,3 +418,223 @@ def test_fallback_turns_toward_open_space(side):
 def test_fallback_turn_validated():
     with pytest.raises(ValueError, match="fallback_turn"):
         CBLFConfig(fallback_turn="left")
+
+
+# --- beam order: any order, any wrapping, the same screen ------------------------------------------
+TWO_PI = 2 * np.pi
+CCW36 = tuple(np.arange(36) * TWO_PI / 36)
+"""A common 360-degree layout: beam 0 straight ahead, then counter-clockwise, 10 degrees apart."""
+
+
+def wall_at(angles, bearing: float, dist: float, r_max: float = 3.5) -> np.ndarray:
+    """Ranges along ``angles`` (any order) of a straight wall perpendicular to ``bearing`` at ``dist``."""
+    cos = np.cos(np.asarray(angles) - bearing)
+    return np.minimum(np.where(cos > 1e-12, dist / np.where(cos > 1e-12, cos, 1.0), np.inf), r_max)
+
+
+@pytest.mark.parametrize("n, fov", [(36, np.pi), (37, np.pi), (24, np.pi), (1, 0.1), (20, 1.5 * np.pi), (5, 6.0)])
+def test_default_layout_below_2pi_is_irsims_bitwise(n, fov):
+    """The default layout (coop_nav's, which the trained models and results depend on) is
+    exactly ``linspace(-fov/2, fov/2, n)``, and from_specs, which now passes the LiDAR's own
+    angles, builds the very same config as n_beams and fov did."""
+    cfg = CBLFConfig(n_beams=n, fov=fov)
+    want = np.zeros(1) if n == 1 else np.linspace(-fov / 2, fov / 2, n)
+    assert cfg.angles.tobytes() == want.tobytes() and cfg._beams.perm is None
+    lidar = LidarSpec(n_beams=n, fov=fov)
+    assert cfg.angles.tobytes() == lidar.angles.tobytes()
+    assert CBLFConfig.from_specs(RobotSpec(), lidar, 0.1, obstacle_speed=0.0) == cfg
+
+
+@pytest.mark.parametrize("n", [4, 8, 35, 36, 360])
+def test_360_default_layout_has_no_duplicate_beam(n):
+    """fov = 2 pi: n distinct directions 2 pi / n apart, from -pi (straight behind) counter-clockwise;
+    no beam at +pi (ir-sim's linspace(-pi, pi, n) has one at both)."""
+    cfg = CBLFConfig(n_beams=n, fov=TWO_PI)
+    a = cfg.angles
+    assert a[0] == -np.pi and np.all(a < np.pi)
+    directions = np.round((a + np.pi) / (TWO_PI / n)).astype(int) % n
+    assert sorted(directions) == list(range(n))  # every direction once
+    np.testing.assert_allclose(np.diff(a), TWO_PI / n, rtol=0, atol=1e-12)
+    assert cfg._beams.cos_half_gap.min() == pytest.approx(math.cos(np.pi / n))  # no empty wedge
+    assert "(360)" in repr(cfg)
+
+
+def test_from_specs_reads_a_360_lidar_along_its_own_angles():
+    """A LiDAR spec with ir-sim's 2 pi layout (a beam at -pi and at +pi) keeps its own angles:
+    the screen reads its scan exactly as before (no shift by the new default layout)."""
+    lidar = LidarSpec(n_beams=24, fov=TWO_PI)
+    cfg = CBLFConfig.from_specs(RobotSpec(), lidar, 0.1)
+    assert cfg.angles.tobytes() == lidar.angles.tobytes() and cfg.fov == TWO_PI
+    assert CBLFConfig.from_specs(RobotSpec(), lidar, 0.1, n_beams=24).angles[-1] < np.pi  # overridden: default layout
+
+
+def permuted_angles(angles: np.ndarray, perm: np.ndarray, style: str, shifts: np.ndarray) -> np.ndarray:
+    """``angles[perm]``, written as ``style``: as is, wrapped into (-pi, pi], into [0, 2 pi), or shifted by 2 pi k."""
+    a = angles[perm]
+    if style == "(-pi, pi]":
+        return np.where(a <= -np.pi, a + TWO_PI, np.where(a > np.pi, a - TWO_PI, a))
+    if style == "[0, 2 pi)":
+        return np.mod(a, TWO_PI)
+    if style == "2 pi k":
+        return a + TWO_PI * shifts
+    return a
+
+
+@st.composite
+def permuted_cases(draw):
+    n = draw(st.integers(1, 40))
+    fov = draw(st.sampled_from([np.pi, TWO_PI, np.pi / 2, 1.5 * np.pi, 0.3]))
+    cfg = CBLFConfig(n_beams=n, fov=fov, horizon_steps=draw(st.integers(1, 12)), v_min=draw(st.sampled_from([0.0, -0.2])),
+                     r_safe=draw(st.floats(0.105, 0.5)), obstacle_speed=draw(st.sampled_from([0.0, 0.22])))
+    # rewrapped angles of a scan whose beam gap equals its blind cone (2 beams over 180 deg) have no
+    # one blind cone: there, and only there, another order may put it elsewhere
+    tie = n > 1 and fov < TWO_PI - 1e-9 and abs(fov / (n - 1) - (TWO_PI - fov)) < 1e-6
+    perm = np.array(draw(st.permutations(range(n))))
+    style = draw(st.sampled_from(["as is", "(-pi, pi]", "[0, 2 pi)", "2 pi k"]))
+    shifts = np.array(draw(st.lists(st.integers(-2, 2), min_size=n, max_size=n)))
+    rows = draw(st.integers(1, 4))
+    scans = np.array(draw(st.lists(st.lists(st.floats(0.0, cfg.r_max) | st.just(math.nan), min_size=n, max_size=n),
+                                   min_size=rows, max_size=rows)))
+    v = np.array(draw(st.lists(st.floats(-0.3, 0.3), min_size=rows, max_size=rows)))
+    w = np.array(draw(st.lists(st.floats(-3.0, 3.0), min_size=rows, max_size=rows)))
+    return cfg, tie, perm, style, shifts, scans, v, w
+
+
+@given(case=permuted_cases())
+@SETTINGS
+def test_screen_is_the_same_for_permuted_beams_and_scan(case):
+    """beam_angles and the scan permuted together (any permutation), wrapped or not: the same
+    decisions. A pure permutation gives bitwise the same result; a rewrapped angle differs in its
+    last bits, so there the executed action must be an equally good one: feasible iff the
+    original's is, and as near to the nominal action (or the fallback toward an equally open beam)."""
+    from hypothesis import assume
+
+    cfg, tie, perm, style, shifts, scans, v, w = case
+    assume(style == "as is" or not tie)
+    angles = permuted_angles(cfg.angles, perm, style, shifts)
+    other = dataclasses.replace(cfg, beam_angles=tuple(angles), n_beams=None, fov=cfg.fov)
+    assert other.n_beams == cfg.n_beams and other._beams.wraps == cfg._beams.wraps
+    got = screen(scans[:, perm], v, w, other)
+    want = screen(scans, v, w, cfg)
+    if style == "as is":
+        for g, x in zip(got, want):
+            assert np.asarray(g).tobytes() == np.asarray(x).tobytes()
+        np.testing.assert_array_equal(safety_value(scans[:, perm], v, w, other), safety_value(scans, v, w, cfg))
+        return
+    h_nom = safety_value(scans, np.clip(v, cfg.v_min, cfg.v_max), np.clip(w, cfg.w_min, cfg.w_max), cfg)
+    np.testing.assert_allclose(safety_value(scans[:, perm], v, w, other), safety_value(scans, v, w, cfg), rtol=0, atol=1e-9)
+    v_s, w_s, intervened, h = got
+    clear = np.abs(h_nom) > 1e-9
+    np.testing.assert_array_equal(intervened[clear], want[2][clear])
+    h_in_cfg = safety_value(scans, v_s, w_s, cfg)  # the permuted screen's choice, judged by the original
+    np.testing.assert_allclose(h_in_cfg, h, rtol=0, atol=1e-9)
+    v0, w0 = np.clip(v, cfg.v_min, cfg.v_max), np.clip(w, cfg.w_min, cfg.w_max)
+    for i in np.flatnonzero(clear & intervened):
+        if want[3][i] >= 1e-9:  # the original found a feasible candidate: so must this one, as near
+            assert h[i] >= -1e-9
+            assert distance(v_s[i], w_s[i], v0[i], w0[i], cfg) == pytest.approx(
+                distance(want[0][i], want[1][i], v0[i], w0[i], cfg), abs=1e-9)
+        elif h[i] < -1e-9 and want[3][i] < -1e-9:  # both stopped: each turns toward a beam, v the same
+            assert v_s[i] == want[0][i]
+
+
+def test_permuted_fallback_turns_toward_the_same_open_beam():
+    """Blocked all round but one side beam: the fallback turns toward it whatever the order."""
+    cfg = CBLFConfig(n_beams=36, fov=np.pi)
+    ranges = np.full(36, 0.15)
+    ranges[2:6] = 3.5  # -80 to -65 deg: to the right
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        perm = rng.permutation(36)
+        other = CBLFConfig(beam_angles=tuple(cfg.angles[perm]), fov=np.pi)
+        assert other._beams.perm is not None and not np.array_equal(other._beams.perm, np.arange(36))
+        assert screen(ranges[perm], 0.22, 0.0, other) == screen(ranges, 0.22, 0.0, cfg)
+    v, w, intervened, _ = screen(ranges, 0.22, 0.0, cfg)
+    assert intervened and v == 0.0 and w < -1.0
+
+
+@pytest.mark.parametrize("style", ["[0, 2 pi)", "(-pi, pi]", "clockwise"])
+def test_360_layouts_in_any_convention_screen_alike(style):
+    """Beam 0 ahead and counter-clockwise in [0, 2 pi) or wrapped into (-pi, pi], or clockwise:
+    36 beams evenly round the turn make a 360-degree scan by default, and a wall straight ahead
+    (ranges in the layout's own order) stops the robot exactly as in the default 360 layout."""
+    ccw = np.array(CCW36)
+    angles = {"[0, 2 pi)": ccw, "(-pi, pi]": np.where(ccw > np.pi, ccw - TWO_PI, ccw), "clockwise": -ccw}[style]
+    cfg = CBLFConfig(beam_angles=tuple(angles))
+    assert cfg.fov == TWO_PI and "(360)" in repr(cfg)
+    ref = CBLFConfig(n_beams=36, fov=TWO_PI)
+    for dist, v in [(0.25, 0.22), (0.6, 0.22), (0.3, 0.05), (3.0, 0.22)]:
+        assert safety_value(wall_at(angles, 0.0, dist), v, 0.0, cfg) == pytest.approx(
+            safety_value(wall_at(ref.angles, 0.0, dist), v, 0.0, ref), abs=1e-12)
+    left_wall = wall_at(angles, np.pi / 2, 0.25)
+    v_s, w_s, intervened, _ = screen(left_wall, 0.22, 2.0, cfg)  # turning left into a wall on the left
+    assert intervened and (v_s, w_s) != (0.22, 2.0)
+    assert not screen(left_wall, 0.22, -1.0, cfg)[2]  # turning right, away from it: free
+
+
+def test_fallback_of_a_0_to_2pi_layout_turns_the_short_way():
+    """Beam angles in [0, 2 pi): the open beams at 290 to 310 deg are some 60 deg to the right, so
+    the fallback turns right (w < 0), not 300 deg to the left."""
+    cfg = CBLFConfig(beam_angles=CCW36)
+    ranges = np.full(36, 0.15)
+    ranges[29:32] = 3.5  # 290, 300, 310 deg
+    v, w, intervened, _ = screen(ranges, 0.22, 0.0, cfg)
+    turns = [2 * math.radians(d - 360) / cfg.horizon for d in (290, 300, 310)]
+    assert intervened and v == 0.0 and w < 0 and any(w == pytest.approx(t, abs=1e-12) for t in turns)
+
+
+def test_beam_angles_need_no_wrapping():
+    cfg = CBLFConfig(beam_angles=(-4.0, 4.0))  # 130.8 and 229.2 deg: behind, both sides
+    np.testing.assert_allclose(np.sort(np.mod(cfg._beams.phi, TWO_PI)), np.sort(np.mod([-4.0, 4.0], TWO_PI)))
+    assert cfg.fov == pytest.approx(8.0 - TWO_PI) and cfg.angles.tolist() == [-4.0, 4.0]
+    with pytest.raises(ValueError, match=r"CBLFConfig\.fov: must lie in"):
+        CBLFConfig(beam_angles=(-4.0, 4.0), fov=1.0)
+
+
+# --- the wiring check -------------------------------------------------------------------------------
+@pytest.mark.parametrize("bearing", [0.0, np.pi / 2, -2.0, np.pi])
+def test_check_wiring_passes_a_correctly_wired_scan(bearing):
+    cfg = CBLFConfig(beam_angles=CCW36)
+    assert cfg.check_wiring(wall_at(CCW36, bearing, 0.5), bearing) <= math.radians(5) + 1e-12
+    front = CBLFConfig()  # 180 degrees, right to left
+    if abs(bearing) <= np.pi / 2:
+        assert front.check_wiring(wall_at(front.angles, bearing, 0.5), bearing) <= math.radians(180 / 35 / 2) + 1e-12
+
+
+def test_check_wiring_catches_a_mis_wired_scan():
+    """The reported failure: a 360-degree LiDAR with beam 0 ahead, counter-clockwise, given to
+    CBLFConfig(n_beams=36, fov=2 pi), which reads beam 0 as straight behind."""
+    wrong = CBLFConfig(n_beams=36, fov=TWO_PI)
+    scan = wall_at(CCW36, 0.0, 0.5)  # the env's scan: the wall ahead, in the env's order
+    with pytest.raises(ValueError, match=r"beam 0, which beam_angles put at -180\.0 deg, but the obstacle is at 0\.0 deg"):
+        wrong.check_wiring(scan, 0.0)
+    with pytest.raises(ValueError, match=r"pass your LiDAR's angles as CBLFConfig\(beam_angles=\.\.\.\)"):
+        wrong.check_wiring(scan, 0.0)
+    mirrored = CBLFConfig(beam_angles=tuple(-np.array(CCW36)))  # clockwise for counter-clockwise
+    assert mirrored.check_wiring(scan, 0.0) == pytest.approx(0.0, abs=1e-12)  # ahead cannot tell a mirror
+    with pytest.raises(ValueError, match=r"beam_angles put at -90\.0 deg"):
+        mirrored.check_wiring(wall_at(CCW36, np.pi / 2, 0.5), np.pi / 2)  # the left can
+
+
+def test_check_wiring_says_when_the_scan_cannot_tell():
+    cfg = CBLFConfig()
+    with pytest.raises(ValueError, match="no nearest obstacle"):
+        cfg.check_wiring(np.full(36, 3.5), 0.0)
+    with pytest.raises(ValueError, match="no nearest obstacle"):
+        cfg.check_wiring(np.full(36, 1.0), 0.0)
+    with pytest.raises(ValueError, match="blind cone"):
+        cfg.check_wiring(wall_at(cfg.angles, np.pi, 0.5), np.pi)
+    with pytest.raises(ValueError, match="expected one scan of 36 ranges"):
+        cfg.check_wiring(np.ones(35), 0.0)
+
+
+@pytest.mark.parametrize("angles", [(-0.75 * np.pi, 0.75 * np.pi), (0.75 * np.pi, 1.25 * np.pi), (1.25 * np.pi, 0.75 * np.pi)])
+def test_the_blind_cone_is_the_gap_fov_leaves(angles):
+    """Two beams at +-135 deg over 270 degrees, written in any way: the blind cone is the 90
+    degrees behind (the gap that fov = 3 pi / 2 leaves), not the 270 degrees in front."""
+    cfg = CBLFConfig(beam_angles=angles, fov=1.5 * np.pi)
+    assert cfg._beams.phi[-1] - cfg._beams.phi[0] == pytest.approx(1.5 * np.pi)
+    with pytest.raises(ValueError, match="blind cone"):
+        cfg.check_wiring(np.array([0.5, 3.5]), np.pi)
+    left = np.where(np.isclose(cfg.angles, 0.75 * np.pi), 0.5, 3.5)  # something at 135 deg: its beam is short
+    assert cfg.check_wiring(left, 0.75 * np.pi) < 1e-12

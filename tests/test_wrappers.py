@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -16,7 +17,7 @@ from envs.spec import LidarSpec, RobotSpec
 from gbsrl_sb3.layout import ObsLayout
 from gbsrl_sb3.safety.adapter import ScreenAdapter, env_specs
 from gbsrl_sb3.safety.cblf import CBLFConfig, screen
-from gbsrl_sb3.safety.wrappers import CBLFActionWrapper, CBLFVecEnvWrapper
+from gbsrl_sb3.safety.wrappers import CBLFActionWrapper, CBLFVecEnvWrapper, CBLFWiringWarning
 
 HAS_COOP_NAV = importlib.util.find_spec("envs.coop_nav_v0") is not None
 needs_coop_nav = pytest.mark.skipif(not HAS_COOP_NAV, reason="envs/coop_nav_v0.py is not in the tree")
@@ -32,15 +33,17 @@ class BoxRobotEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, size: float = 3.0, n_obstacles: int = 4, t_max: int = 150) -> None:
+    def __init__(self, size: float = 3.0, n_obstacles: int = 4, t_max: int = 150,
+                 beam_angles: np.ndarray | None = None) -> None:
         self.robot, self.lidar, self.dt = RobotSpec(), LidarSpec(), 0.1
         self.size, self.n_obstacles, self.t_max = size, n_obstacles, t_max
+        self.beam_angles = self.lidar.angles if beam_angles is None else np.asarray(beam_angles)  # [B] the scan's order
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self.lidar.n_beams + 3,), np.float32)
 
     def _ranges(self) -> np.ndarray:
         x, y, th = self.pose
-        ang = th + self.lidar.angles  # [B]
+        ang = th + self.beam_angles  # [B]
         dx, dy = np.cos(ang), np.sin(ang)
         with np.errstate(divide="ignore", invalid="ignore"):
             tx = np.where(dx > 0, (self.size - x) / dx, np.where(dx < 0, -x / dx, np.inf))
@@ -376,3 +379,156 @@ def test_coop_nav_random_policy_zero_collisions_over_1000_static_episodes():
     assert episodes >= 1000 and bad >= 50
     bad, episodes, interventions = coop_nav_collisions(1, True, 6300, "random", t_max=100, n_worlds=16)
     assert episodes >= 1000 and bad == 0 and interventions > 0
+
+
+# --- beam order: a user's 360-degree LiDAR, beam 0 ahead, counter-clockwise ----------------------
+CCW36 = np.arange(36) * (2 * np.pi / 36)
+"""The common layout the README's n_beams / fov config got wrong: beam 0 ahead, counter-clockwise."""
+
+
+class NoFlagEnv(BoxRobotEnv):
+    """BoxRobotEnv whose info says nothing about collisions (the wrappers must read the scan)."""
+
+    def step(self, action):
+        obs, reward, term, trunc, info = super().step(action)
+        self.last_collision = info.pop("collision")
+        return obs, reward, term, trunc, info
+
+
+def full_speed(env: gym.Env, episodes: int, seed: int = 0) -> tuple[int, list]:
+    """Collision episodes of a full-speed policy (v = v_max, random turns), and the wiring warnings."""
+    rng = np.random.default_rng(seed)
+    collisions = 0
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for ep in range(episodes):
+            env.reset(seed=seed + ep)
+            done = False
+            while not done:
+                _, _, term, trunc, info = env.step(np.array([1.0, rng.uniform(-1, 1)], dtype=np.float32))
+                collisions += bool(info.get("collision", getattr(env.unwrapped, "last_collision", False)))
+                done = term or trunc
+    return collisions, [w for w in caught if issubclass(w.category, CBLFWiringWarning)]
+
+
+def test_a_360_lidar_wired_with_its_beam_angles_never_collides_at_full_speed():
+    """The reported failure, reproduced: 36 beams over 360 degrees, beam 0 ahead, counter-
+    clockwise. CBLFConfig(n_beams=36, fov=2 pi) reads beam 0 as straight behind, and the screen
+    lets most full-speed episodes collide (and warns, once, naming beam_angles); the same env
+    wired with its true beam_angles collides in none."""
+    wrong = CBLFConfig(n_beams=36, fov=2 * np.pi, obstacle_speed=0.0)
+    right = CBLFConfig(beam_angles=tuple(CCW36), obstacle_speed=0.0)
+    assert right.fov == 2 * np.pi  # evenly round the turn: a 360-degree scan without being told
+    bad, warned = full_speed(CBLFActionWrapper(BoxRobotEnv(t_max=60, beam_angles=CCW36), wrong, ranges_of, TO_U, FROM_U), 20)
+    assert bad >= 10
+    assert len(warned) == 1 and "beam_angles" in str(warned[0].message) and "info['collision']" in str(warned[0].message)
+    env = CBLFActionWrapper(BoxRobotEnv(t_max=60, beam_angles=CCW36), right, ranges_of, TO_U, FROM_U)
+    bad, warned = full_speed(env, 20)
+    assert bad == 0 and warned == [] and not env.wiring_warned and env.n_interventions > 0
+
+
+@pytest.mark.parametrize("vec", [False, True])
+def test_wiring_warning_reads_the_scan_when_info_has_no_collision_key(vec):
+    """No ``collided`` / ``collision`` in the info: a range below robot_radius after a verified
+    step is the collision. The VecEnv reads an ended row's scan from its terminal_observation."""
+    wrong = CBLFConfig(n_beams=36, fov=2 * np.pi, obstacle_speed=0.0)
+    if vec:
+        venv = CBLFVecEnvWrapper(DummyVecEnv([lambda: NoFlagEnv(t_max=60, beam_angles=CCW36)] * 2), wrong, vec_ranges_of,
+                                 TO_U, FROM_U)
+        venv.seed(0)
+        venv.reset()
+        rng = np.random.default_rng(0)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            for _ in range(400):
+                venv.step(np.stack([np.ones(2), rng.uniform(-1, 1, 2)], axis=1).astype(np.float32))
+        warned = [w for w in caught if issubclass(w.category, CBLFWiringWarning)]
+        assert venv.wiring_warned
+    else:
+        _, warned = full_speed(CBLFActionWrapper(NoFlagEnv(t_max=60, beam_angles=CCW36), wrong, ranges_of, TO_U, FROM_U), 10)
+    assert len(warned) == 1
+    assert "range below robot_radius" in str(warned[0].message) and "CBLFConfig.beam_angles" in str(warned[0].message)
+
+
+def test_no_wiring_warning_without_a_collision_or_after_an_unverified_step():
+    env = wrapped(NoFlagEnv())
+    env.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CBLFWiringWarning)
+        env._watch(None, {"collided": False})
+        env.last_h = -0.01  # the fallback could not be verified: a collision is no news
+        env._watch(None, {"collided": True})
+    env.last_h = 0.01
+    with pytest.warns(CBLFWiringWarning, match=r"info\['collided'\]"):
+        env._watch(None, {"collided": True})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CBLFWiringWarning)
+        env._watch(None, {"collided": True})  # once
+
+
+def test_permuted_scan_and_beam_angles_screen_bitwise_alike_through_both_wrappers():
+    """An env whose LiDAR scans in a scrambled order, wired with its beam_angles in that order:
+    every executed action and h is bitwise that of the ordered env (CBLFActionWrapper, and
+    CBLFVecEnvWrapper through screen_rows)."""
+    perm = np.random.default_rng(0).permutation(36)
+    angles = LidarSpec().angles[perm]
+    scrambled = CBLFConfig.from_specs(RobotSpec(), LidarSpec(), 0.1, obstacle_speed=0.0, beam_angles=tuple(angles))
+    assert scrambled._beams.perm is not None
+    a_env, b_env = wrapped(), CBLFActionWrapper(BoxRobotEnv(beam_angles=angles), scrambled, ranges_of, TO_U, FROM_U)
+    a_env.reset(seed=4)
+    b_env.reset(seed=4)
+    rng = np.random.default_rng(4)
+    for _ in range(150):
+        act = rng.uniform(-1, 1, 2).astype(np.float32)
+        out_a, out_b = a_env.action(act), b_env.action(act)
+        assert out_a.tobytes() == out_b.tobytes() and a_env.last_h == b_env.last_h
+        _, _, term, trunc, _ = a_env.step(act)
+        b_env.step(act)
+        if term or trunc:
+            a_env.reset()
+            b_env.reset()
+    assert a_env.n_interventions == b_env.n_interventions > 0
+
+    def scrambled_ranges(obs, infos):
+        return np.asarray(obs)[:, :36] * 3.5
+
+    venvs = [CBLFVecEnvWrapper(Recorder([BoxRobotEnv] * 3), CONFIG, vec_ranges_of, TO_U, FROM_U),
+             CBLFVecEnvWrapper(Recorder([lambda: BoxRobotEnv(beam_angles=angles)] * 3), scrambled, scrambled_ranges, TO_U,
+                               FROM_U)]
+    for venv in venvs:
+        venv.seed(1)
+        venv.reset()
+    rng = np.random.default_rng(1)
+    for _ in range(150):
+        act = rng.uniform(-1, 1, (3, 2)).astype(np.float32)
+        for venv in venvs:
+            venv.step(act)
+        assert venvs[0].venv.sent.tobytes() == venvs[1].venv.sent.tobytes()
+        assert venvs[0].last_h.tobytes() == venvs[1].last_h.tobytes()
+    assert venvs[0].n_interventions == venvs[1].n_interventions > 0
+
+
+@needs_coop_nav
+def test_coop_nav_with_a_reversed_scan_screens_alike_when_told():
+    """coop_nav's single-robot env with its scan handed over clockwise (left to right): wired
+    with the reversed beam_angles the screen decides exactly as on the env's own order."""
+    from envs import coop_nav_v0
+
+    plain = CBLFActionWrapper(coop_nav_v0.single_robot_env("random", t_max=60))
+    spec = plain.unwrapped
+    own = ScreenAdapter.for_layout(spec.layout, spec.robot, spec.lidar).scan_fn
+    reversed_cfg = CBLFConfig.from_specs(spec.robot, spec.lidar, spec.dt, beam_angles=tuple(spec.lidar.angles[::-1]))
+    flipped = CBLFActionWrapper(coop_nav_v0.single_robot_env("random", t_max=60), reversed_cfg,
+                                lambda obs, info: own(obs, info)[..., ::-1], spec.robot.to_unicycle, spec.robot.from_unicycle)
+    plain.reset(seed=2)
+    flipped.reset(seed=2)
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        act = np.array([1.0, rng.uniform(-0.3, 0.3)], dtype=np.float32)  # full speed: the screen has work
+        assert plain.action(act).tobytes() == flipped.action(act).tobytes() and plain.last_h == flipped.last_h
+        _, _, term, trunc, _ = plain.step(act)
+        flipped.step(act)
+        if term or trunc:
+            plain.reset()
+            flipped.reset()
+    assert plain.n_interventions == flipped.n_interventions > 0

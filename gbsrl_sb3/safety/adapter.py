@@ -3,14 +3,18 @@
 The screen (``gbsrl_sb3.safety``) needs four things from an env, and nothing else:
 
 * a :class:`gbsrl_sb3.safety.cblf.CBLFConfig` (beams, limits, radii, horizon);
-* ``scan_fn(obs, info) -> ranges``: the latest LiDAR scan in metres;
+* ``scan_fn(obs, info) -> ranges``: the latest LiDAR scan in metres, range ``i`` along the
+  config's ``angles[i]`` (``CBLFConfig.beam_angles``: 0 straight ahead, counter-clockwise
+  positive; ``docs/screen.md``);
 * ``to_unicycle(action) -> (v, w)`` and ``from_unicycle(v, w) -> action``, batched over leading
   dimensions.
 
 A user's own env passes all four to the wrappers. An env can instead *offer its specs*: four
 attributes on its unwrapped env, ``layout`` (a :class:`gbsrl_sb3.layout.ObsLayout`: the ego's
 scan is slot 0's LiDAR block, normalised by ``lidar.r_max``), ``robot`` (radius, limits,
-``to_unicycle`` / ``from_unicycle``), ``lidar`` (``n_beams``, ``fov``, ``r_max``) and ``dt``.
+``to_unicycle`` / ``from_unicycle``), ``lidar`` (``n_beams``, ``fov``, ``r_max`` and, where it
+has them, ``angles``: the direction of every beam in the scan's order, which
+:meth:`CBLFConfig.from_specs` takes for ``beam_angles``) and ``dt``.
 ``envs.coop_nav_v0`` does. :func:`env_specs` reads them from exactly one place per kind of env:
 
 * a gymnasium env or a PettingZoo env: ``env.unwrapped``;
@@ -44,7 +48,7 @@ class EnvSpecs:
     robot: Any
     """the robot: ``radius``, ``v_min`` .. ``w_max``, ``to_unicycle``, ``from_unicycle`` (``envs.spec.RobotSpec``)"""
     lidar: Any
-    """the LiDAR: ``n_beams``, ``fov``, ``r_max`` (``envs.spec.LidarSpec``)"""
+    """the LiDAR: ``n_beams``, ``fov``, ``r_max``, optionally ``angles`` (``envs.spec.LidarSpec``)"""
     dt: float
     """the control period in seconds"""
 
@@ -88,7 +92,8 @@ class ScreenAdapter:
     def for_layout(cls, layout: Any, robot: Any, lidar: Any) -> ScreenAdapter:
         """The maps for rows laid out by an :class:`~gbsrl_sb3.layout.ObsLayout` (``envs.coop_nav_v0``).
 
-        The ego's ranges are slot 0's LiDAR block of the row, normalised by R_max; actions in
+        The ego's ranges are slot 0's LiDAR block of the row, normalised by R_max, in the order
+        of ``lidar.angles`` (right to left for ``envs.spec.LidarSpec``); actions in
         [-1, 1]^2 map affinely to (v, w) (``robot.to_unicycle`` / ``robot.from_unicycle``).
 
         :param layout: the env's observation layout

@@ -2,7 +2,16 @@ r"""LiDAR-based CBLF safety screen (paper sec. IV-B, eq. 7-9): pure, batched num
 
 The screen maps the policy's nominal action :math:`u_t = (v_t, \omega_t)` to a verified
 action :math:`u_t^*`. Everything works in the robot's current frame: the robot (and the
-LiDAR) at the origin, heading +x, beams at the angles ``phi`` of the scan, right to left.
+LiDAR) at the origin, heading +x, +y to its left.
+
+Beams
+    Range ``i`` of a scan is read along the angle ``CBLFConfig.angles[i]`` (``beam_angles``):
+    radians from straight ahead, counter-clockwise positive (+pi/2 is the robot's left). The
+    angles may come in any order (clockwise, counter-clockwise from ahead, ...) and need not be
+    wrapped; the screen sorts them counter-clockwise once, when the config is built, and reads
+    every scan through the same permutation (:func:`_check_scan`), so below ``phi_j`` are the
+    sorted angles and ``d_j`` their ranges. See ``docs/screen.md`` and
+    :meth:`CBLFConfig.check_wiring`.
 
 Prediction, eq. (7)
     :func:`predict_arc`: the pose after ``tau`` seconds of constant (v, w), on the arc for
@@ -131,11 +140,93 @@ def _real(name: str, value: Any) -> float:
     return float(value)
 
 
+def _beam_angles(value: Any) -> np.ndarray:
+    """``beam_angles`` as a float64 array ``[n_b]``, or a ValueError naming the field."""
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        _fail("beam_angles", f"must be a sequence of angles in radians, got {value!r}")
+    if a.ndim != 1 or a.size < 1 or not np.all(np.isfinite(a)):
+        _fail("beam_angles", f"must be a non-empty 1-D sequence of finite angles, got {value!r}")
+    s = np.sort(a)
+    if np.any(s[1:] == s[:-1]):
+        _fail("beam_angles", f"two beams have the same angle {float(s[1:][s[1:] == s[:-1]][0])!r} rad; give each beam once")
+    return a
+
+
+def _ring_gaps(a: np.ndarray) -> np.ndarray:
+    """Gaps between neighbouring beam directions round the whole turn, ``[n_b]`` (sum 2 pi)."""
+    m = np.sort(np.mod(a, _TWO_PI))
+    return np.diff(np.append(m, m[0] + _TWO_PI))
+
+
+def _evenly_round(a: np.ndarray) -> bool:
+    """Three or more beams evenly spaced round the whole turn (a 360-degree LiDAR)."""
+    if a.size < 3:
+        return False
+    gaps = _ring_gaps(a)
+    return bool(gaps.max() - gaps.min() <= 1e-6)
+
+
+def _blind_gap(gaps: np.ndarray, fov: float | None) -> int:
+    """Which gap between neighbouring beams is the blind cone: the narrowest one at least
+    ``2 pi - fov`` wide, or the widest one when the field of view is not given."""
+    wide = gaps >= _TWO_PI - fov - 1e-9 if fov is not None else np.zeros(gaps.shape, dtype=bool)
+    return int(np.argmin(np.where(wide, gaps, np.inf))) if wide.any() else int(np.argmax(gaps))
+
+
+def _is_blind(gaps: np.ndarray, fov: float | None) -> bool:
+    """The last gap is (up to rounding) the one :func:`_blind_gap` picks."""
+    k = _blind_gap(gaps, fov)
+    if fov is None or gaps[k] < _TWO_PI - fov - 1e-9:  # the widest
+        return bool(gaps[-1] >= gaps[k] - 1e-9)
+    return bool(_TWO_PI - fov - 1e-9 <= gaps[-1] <= gaps[k] + 1e-9)  # the narrowest at least 2 pi - fov wide
+
+
+def _sorted_beams(a: np.ndarray, fov: float | None, ring: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """Beam angles sorted counter-clockwise (increasing, spanning at most 2 pi) and the scan index
+    of every sorted beam (None: the angles are used as given).
+
+    The beams are sorted by direction, a ring (``fov = 2 pi``) from -pi, any other scan from
+    the beam after its blind cone (:func:`_blind_gap`). Angles whose values already increase
+    in that order keep them bitwise (the default layouts: there ``perm`` is None, the identity);
+    otherwise the first is wrapped into (-pi, pi] ([-pi, pi) for a ring) and the others follow it.
+
+    :param a: ``[n_b]`` angles in the scan's order, radians
+    :param fov: the field of view, radians, or None when not given
+    :param ring: the scan is a closed ring (no blind cone)
+    :return: ``(phi, perm)`` with ``phi[j]`` the direction of range ``perm[j]`` of the scan
+    """
+    if a.size == 1:
+        return a, None
+    perm = None if np.all(np.diff(a) > 0) else np.argsort(a, kind="stable")
+    s = a if perm is None else a[perm]  # [n_b] the values, sorted
+    gaps = np.append(np.diff(s), _TWO_PI - (s[-1] - s[0]))  # [n_b] gap after each beam; the last: round to the first
+    if gaps[-1] >= -1e-9 and (ring or _is_blind(gaps, fov)):
+        return s, perm
+    if ring:
+        d = np.where((a >= -np.pi) & (a < np.pi), a, np.mod(a + np.pi, _TWO_PI) - np.pi)  # [n_b] in [-pi, pi)
+        perm = np.argsort(d, kind="stable")
+        return d[perm], perm
+    m = np.mod(a, _TWO_PI)  # [n_b] in [0, 2 pi)
+    perm = np.argsort(m, kind="stable")
+    gaps = np.diff(np.append(m[perm], m[perm[0]] + _TWO_PI))  # [n_b] gap after each sorted beam
+    perm = np.roll(perm, -(_blind_gap(gaps, fov) + 1))  # start after the blind cone
+    if np.all(np.diff(a[perm]) > 0) and a[perm[-1]] - a[perm[0]] < _TWO_PI:
+        return a[perm], perm
+    m0 = m[perm[0]]
+    phi = np.mod(m[perm] - m0, _TWO_PI)  # [n_b] from the first beam, increasing
+    phi += m0 - _TWO_PI if m0 > np.pi else m0
+    return phi, perm
+
+
 @dataclass(frozen=True)
 class _Beams:
     """Beam geometry derived from a config (internal)."""
 
-    phi: np.ndarray  # [n_b] beam angles, ascending
+    phi: np.ndarray  # [n_b] beam angles sorted counter-clockwise: increasing, spanning at most 2 pi
+    perm: np.ndarray | None  # [n_b] scan index of every sorted beam (phi = angles[perm] + 2 pi k); None: as given
+    phi_turn: np.ndarray  # [n_b] phi wrapped into [-pi, pi) (the turn toward a beam, eq. 9 and the fallback)
     cos_half_gap: np.ndarray  # [W] cos(Delta_j / 2) of every wedge
     wraps: bool  # a wedge joins the last beam to the first (360-degree scan)
     uv: np.ndarray  # [2, n_b] unit vectors of the beams
@@ -152,8 +243,31 @@ class _Beams:
 class CBLFConfig:
     """Settings of the CBLF screen (paper sec. IV-B). See the module docstring for the geometry.
 
-    Beam angles come either from ``n_beams`` and ``fov`` (ir-sim's layout
-    ``linspace(-fov/2, +fov/2, n_beams)``, robot's right to left) or from ``beam_angles``.
+    **Beam convention.** Range ``i`` of every scan given to the screen is read along
+    ``angles[i]``: radians in the robot frame, 0 straight ahead, counter-clockwise positive
+    (+pi/2 = the robot's left, -pi/2 = its right). The angles come from one of:
+
+    * ``beam_angles``: the angles of *your* LiDAR, in the order of its scan. Any order (beam 0
+      ahead and then counter-clockwise, clockwise, ...), wrapped into (-pi, pi], in [0, 2 pi) or
+      not wrapped at all; only the direction of each beam counts. Give them whenever your
+      scan is not laid out as below. For a 360-degree LiDAR pass ``fov=2 * pi`` (it is also
+      the default when the beams are evenly spaced round the whole turn).
+    * ``n_beams`` and ``fov`` (the default layout, ir-sim's and ``envs.coop_nav``'s):
+      ``linspace(-fov/2, +fov/2, n_beams)``, from the robot's right to its left, beam 0 at
+      ``-fov/2``. For ``fov = 2 pi``: ``-pi + 2 pi k / n_beams``, beam 0 straight behind and
+      counter-clockwise from there, with no beam at +pi (it would repeat -pi).
+
+    A scan in another order than the angles makes the screen look the wrong way: it lets the
+    robot drive into what it takes for open space. Check the wiring once with
+    :meth:`check_wiring`; the wrappers also warn (once) when the env reports a collision after
+    an action the screen had verified.
+
+    Field of view and blind cone: below 2 pi the directions the beams do not cover are the
+    *blind cone*: the narrowest gap between neighbouring beams that is at least ``2 pi - fov``
+    wide (the widest gap when ``fov`` is not given). For the default layout, and any angles
+    that increase over their span, that is the gap from the last beam round to the first. The
+    screen's decisions depend on the beams' directions and ``fov`` only, not on their order or
+    how they are written (up to rounding in the last bits when an angle is rewritten by 2 pi).
     """
 
     r_safe: float = 0.2
@@ -168,9 +282,14 @@ class CBLFConfig:
     """Number of LiDAR beams (default 36); with ``beam_angles`` it must match their count or be None."""
     fov: float | None = None
     """Field of view in radians, up to 2 pi (default pi). With ``beam_angles`` it defaults to their
-    span; 2 pi makes the last and first beams neighbours (a 360-degree scan)."""
+    span (2 pi when they are evenly spaced round the whole turn); 2 pi makes the scan a closed
+    ring (a 360-degree LiDAR: no blind cone)."""
     beam_angles: tuple[float, ...] | None = None
-    """Explicit beam angles in radians in the robot frame, strictly increasing, spanning at most 2 pi."""
+    """Angle of every beam of the scan, in the scan's order: ``beam_angles[i]`` is the direction of
+    range ``i``, radians, 0 straight ahead, counter-clockwise positive. Any order and any
+    wrapping (see the class docstring); two beams may not have the same angle. None: the
+    default layout from ``n_beams`` and ``fov``. After construction it always holds the angles
+    in use (the default layout's too)."""
     r_max: float = 3.5
     """Maximum LiDAR range R_max in metres; a beam that hits nothing reads r_max."""
     v_min: float = 0.0
@@ -244,45 +363,52 @@ class CBLFConfig:
             fov = np.pi if self.fov is None else _real("fov", self.fov)
             if not 0 < fov <= _TWO_PI + 1e-9:
                 _fail("fov", f"must be in (0, 2 pi] radians, got {fov}")
-            phi = np.zeros(1) if n == 1 else np.linspace(-fov / 2, fov / 2, int(n))
+            if n == 1:
+                angles = np.zeros(1)
+            elif fov >= _TWO_PI - 1e-9:  # a closed ring: -pi once, not also +pi
+                angles = np.linspace(-np.pi, np.pi, int(n), endpoint=False)
+            else:
+                angles = np.linspace(-fov / 2, fov / 2, int(n))
+            phi, perm = angles, None
         else:
-            try:
-                phi = np.asarray(self.beam_angles, dtype=np.float64)
-            except (TypeError, ValueError):
-                _fail("beam_angles", f"must be a sequence of angles in radians, got {self.beam_angles!r}")
-            if phi.ndim != 1 or phi.size < 1 or not np.all(np.isfinite(phi)):
-                _fail("beam_angles", f"must be a non-empty 1-D sequence of finite angles, got {self.beam_angles!r}")
-            if np.any(np.diff(phi) <= 0):
-                _fail("beam_angles", "must be strictly increasing (robot's right to left)")
+            angles = _beam_angles(self.beam_angles)
+            n = angles.size
+            if self.n_beams is not None and self.n_beams != n:
+                _fail("n_beams", f"is {self.n_beams} but beam_angles has {n} angles; give one of them")
+            ring = _evenly_round(angles)
+            fov = None if self.fov is None else _real("fov", self.fov)
+            phi, perm = _sorted_beams(angles, fov, ring if fov is None else fov >= _TWO_PI - 1e-9)
             span = float(phi[-1] - phi[0])
-            if span > _TWO_PI + 1e-9:
-                _fail("beam_angles", f"must span at most 2 pi, they span {span:.6g} rad")
-            if self.n_beams is not None and self.n_beams != phi.size:
-                _fail("n_beams", f"is {self.n_beams} but beam_angles has {phi.size} angles; give one of them")
-            fov = span if self.fov is None else _real("fov", self.fov)
+            if fov is None:
+                fov = _TWO_PI if ring else span
             if not span - 1e-9 <= fov <= _TWO_PI + 1e-9:
                 _fail("fov", f"must lie in [span of beam_angles = {span:.6g}, 2 pi], got {fov}")
-            n = phi.size
         set_(self, "n_beams", int(n))
         set_(self, "fov", float(fov))
-        set_(self, "beam_angles", tuple(float(p) for p in phi))
+        set_(self, "beam_angles", tuple(float(p) for p in angles))
         wraps = bool(fov >= _TWO_PI - 1e-9)
         gaps = np.diff(phi)  # [n_b - 1]
         if n == 1:
             gaps = np.array([_TWO_PI if wraps else 0.0])  # one wedge: the beam itself (or the whole turn)
         elif wraps:
             gaps = np.append(gaps, max(_TWO_PI - (phi[-1] - phi[0]), 0.0))
-        w_align = np.unique(np.clip(2.0 * phi / self.horizon, self.w_min, self.w_max))  # [A] eq. (9), ascending
+        # the turn toward each beam: its direction in [-pi, pi) (straight behind: -pi, a right turn), as is if there
+        phi_turn = np.where((phi >= -np.pi) & (phi < np.pi), phi, np.mod(phi + np.pi, _TWO_PI) - np.pi)  # [n_b]
+        w_align = np.unique(np.clip(2.0 * phi_turn / self.horizon, self.w_min, self.w_max))  # [A] eq. (9), ascending
         uv = np.stack([np.cos(phi), np.sin(phi)])  # [2, n_b]
         steps = np.arange(1, self.horizon_steps + 1)
         tau, bump = steps * self.dt, self.obstacle_speed * self.dt * (steps == 1)
         # a LiDAR over the front half-plane sees every forward step except its rear swing, which
         # _blind_cone admits (chord bearings below pi / 3): nothing to check unless v can be < 0
         turn = max(abs(self.w_min), abs(self.w_max)) * self.dt / 2
-        vacuous = wraps or (phi[-1] - phi[0] >= np.pi - 1e-9 and self.v_min >= 0.0 and turn <= np.pi / 3)
+        span = phi[-1] - phi[0]
+        cone_end = np.mod(phi[-1] - np.pi / 2 + 1e-9, _TWO_PI) + (_TWO_PI - span)  # from +pi/2 ccw to the first beam
+        front = span >= np.pi - 1e-9 and cone_end <= np.pi + 2e-9  # the blind cone lies behind the robot
+        vacuous = wraps or (front and self.v_min >= 0.0 and turn <= np.pi / 3)
         f_cand = np.repeat(self.v_factors, w_align.size)  # [F A]
         w_cand = np.tile(w_align, len(self.v_factors))  # [F A]
-        beams = _Beams(phi, np.cos(gaps / 2), wraps, uv, uv[:, [0, -1]], tau, bump, phi - phi[0], vacuous, f_cand, w_cand)
+        beams = _Beams(phi, perm, phi_turn, np.cos(gaps / 2), wraps, uv, uv[:, [0, -1]], tau, bump, phi - phi[0], vacuous,
+                       f_cand, w_cand)
         set_(self, "_beams", beams)
 
     @classmethod
@@ -290,7 +416,9 @@ class CBLFConfig:
         """Build the config from the env's specs.
 
         :param robot: an :class:`envs.spec.RobotSpec` (radius and actuator limits)
-        :param lidar: an :class:`envs.spec.LidarSpec` (beams, field of view, R_max)
+        :param lidar: an :class:`envs.spec.LidarSpec` (beams, field of view, R_max); its ``angles``,
+            where it has them, become ``beam_angles`` (the scan's own order; unless ``n_beams``,
+            ``fov`` or ``beam_angles`` are overridden)
         :param dt: the env's time step in seconds
         :param overrides: any other field (``r_safe``, ``horizon_steps``, ...); ``obstacle_speed``
             defaults to ``robot.v_max`` (a world of identical screened robots)
@@ -300,6 +428,9 @@ class CBLFConfig:
             robot_radius=robot.radius, v_min=robot.v_min, v_max=robot.v_max, w_min=robot.w_min, w_max=robot.w_max,
             n_beams=lidar.n_beams, fov=lidar.fov, r_max=lidar.r_max, dt=dt, obstacle_speed=robot.v_max,
         )
+        angles = getattr(lidar, "angles", None)  # the LiDAR's own beams, in its scan's order
+        if angles is not None and not callable(angles) and not {"n_beams", "fov", "beam_angles"} & overrides.keys():
+            kwargs["beam_angles"] = tuple(float(p) for p in np.asarray(angles, dtype=np.float64).reshape(-1))
         kwargs.update(overrides)
         return cls(**kwargs)
 
@@ -326,8 +457,56 @@ class CBLFConfig:
 
     @property
     def angles(self) -> np.ndarray:
-        """Beam angles in the robot frame, right to left, ``[n_beams]`` (a copy)."""
-        return self._beams.phi.copy()
+        """Beam angles in the scan's order, ``[n_beams]``: range ``i`` of a scan is read along
+        ``angles[i]`` (radians, 0 straight ahead, counter-clockwise positive); a copy of ``beam_angles``."""
+        return np.array(self.beam_angles, dtype=np.float64)
+
+    def check_wiring(self, scan: Any, bearing: float, tolerance: float | None = None) -> float:
+        """Check that a scan is read along the right angles: put an obstacle (a wall, a box, a
+        post) nearer the robot than anything else, at a known ``bearing``, take one scan from
+        your env, and pass it here. The beams this config points nearest the obstacle must read
+        the shortest range. Do it at two bearings that are not opposite, e.g. ahead (0) and to
+        the left (pi / 2): a mirrored scan (clockwise for counter-clockwise) passes at 0 and pi.
+
+        :param scan: ``[n_beams]`` ranges in metres, in the env's order (as ``scan_fn`` returns them)
+        :param bearing: direction of the obstacle's nearest point, radians in the robot frame
+            (0 straight ahead, counter-clockwise positive)
+        :param tolerance: largest admissible angle between ``bearing`` and a shortest beam,
+            radians; default the widest gap between neighbouring beams (blind cone excluded)
+        :return: the angle in radians between ``bearing`` and the shortest beam
+        :raises ValueError: the shortest beam points elsewhere by this config's ``beam_angles``
+            (the scan is in another order: fix ``beam_angles``), or the scan cannot tell
+        """
+        r = np.asarray(scan, dtype=np.float64)
+        if r.shape != (self.n_beams,):
+            raise ValueError(f"CBLFConfig.check_wiring: expected one scan of {self.n_beams} ranges, got shape {r.shape}")
+        bearing = float(bearing)
+        b, a = self._beams, self.angles
+        gaps = np.diff(b.phi)  # [n_b - 1]
+        if b.wraps:
+            gaps = np.append(gaps, _TWO_PI - b.phi_rel[-1])
+        tol = float(gaps.max(initial=0.0)) if tolerance is None else float(tolerance)
+        if not b.wraps and b.phi_rel[-1] + 1e-9 < np.mod(bearing - b.phi[0], _TWO_PI) < _TWO_PI - 1e-9:
+            raise ValueError(f"CBLFConfig.check_wiring: bearing {np.degrees(bearing):.1f} deg is in the blind cone "
+                             f"(beams from {np.degrees(b.phi[0]):.1f} to {np.degrees(b.phi[-1]):.1f} deg)")
+        r = np.where(np.isnan(r), np.inf, r)  # NaN: no reading
+        low = float(r.min())
+        near = r <= low + 1e-9 * max(1.0, low)  # [n_b] the shortest beams (a wall between two beams: both)
+        if low >= self.r_max or near.all():
+            raise ValueError("CBLFConfig.check_wiring: the scan shows no nearest obstacle (every beam reads the same); "
+                             "place one nearer than r_max and than everything else")
+        off = np.abs(np.mod(a - bearing + np.pi, _TWO_PI) - np.pi)  # [n_b] angle of every beam from the bearing
+        worst = int(np.argmax(np.where(near, off, -1.0)))
+        if off[worst] > tol + 1e-9:
+            j = int(np.argmin(off))
+            raise ValueError(
+                f"CBLFConfig.check_wiring: the shortest range of the scan ({r[worst]:.3g} m) is beam {worst}, which "
+                f"beam_angles put at {np.degrees(a[worst]):.1f} deg, but the obstacle is at {np.degrees(bearing):.1f} deg "
+                f"(beam {j} by beam_angles, reading {r[j]:.3g} m). The scan is not in the order of beam_angles: range i "
+                "must be the beam at beam_angles[i] (radians, 0 ahead, counter-clockwise positive); pass your LiDAR's "
+                "angles as CBLFConfig(beam_angles=...) (docs/screen.md)"
+            )
+        return float(off[near].max())
 
     def __repr__(self) -> str:
         b = self._beams
@@ -382,7 +561,8 @@ def _arc(v: np.ndarray, w: np.ndarray, tau: Any, epsilon: float) -> tuple[np.nda
 
 # --- eq. (8) ------------------------------------------------------------------------------
 def _check_scan(ranges: Any, config: CBLFConfig) -> np.ndarray:
-    """Ranges as ``[B, n_b]`` float64 in [0, r_max]; NaN reads as 0 (unknown = blocked)."""
+    """Ranges as ``[B, n_b]`` float64 in [0, r_max], in the sorted order of the beams; NaN reads
+    as 0 (unknown = blocked). The one place where a scan in the user's order enters the screen."""
     r = np.asarray(ranges, dtype=np.float64)
     if r.ndim != 2 or r.shape[1] != config.n_beams:
         shape = r.shape if r.ndim else "a scalar"
@@ -390,6 +570,9 @@ def _check_scan(ranges: Any, config: CBLFConfig) -> np.ndarray:
             f"scan of shape {shape} does not match the config: expected [rows, {config.n_beams}] ranges in metres "
             f"(CBLFConfig.n_beams / beam_angles)"
         )
+    perm = config._beams.perm
+    if perm is not None:
+        r = r[:, perm]  # [B, n_b] counter-clockwise
     return np.fmin(np.fmax(r, 0.0), config.r_max)  # fmax / fmin drop NaN: NaN -> 0
 
 
@@ -579,7 +762,7 @@ def candidates(v: Any, config: CBLFConfig) -> tuple[np.ndarray, np.ndarray]:
 
     :param v: ``[B]`` nominal linear velocities (inside the limits)
     :param config: the screen's settings
-    :return: ``(v_c, w_c)``, each ``[B, F * A]``: factor-major, beams right to left
+    :return: ``(v_c, w_c)``, each ``[B, F * A]``: factor-major, w ascending (beams right to left)
     """
     b = config._beams
     v_c = np.clip(np.asarray(v, dtype=np.float64)[:, None] * b.f_cand, config.v_min, config.v_max)  # [B, F A]
@@ -630,7 +813,7 @@ def _fallback_turn(free: _Free, w: np.ndarray, config: CBLFConfig) -> np.ndarray
     """
     if config.fallback_turn == "nominal":
         return w
-    phi = config.angles[np.argmax(free.beam, axis=1)]  # [R] most open beam
+    phi = config._beams.phi_turn[np.argmax(free.beam, axis=1)]  # [R] most open beam (free space is in sorted order)
     return np.clip(2.0 * phi / config.horizon, config.w_min, config.w_max)
 
 

@@ -22,6 +22,14 @@ chose the executed one) and ``cblf_h`` (float, h of eq. 8 of the executed action
 negative only when the fallback stop could not be verified either) into every step's info, and
 count ``n_steps``, ``n_interventions`` and ``intervention_rate`` since construction.
 
+Wiring check: ``scan_fn`` must return range ``i`` along ``config.angles[i]`` (``beam_angles``;
+``docs/screen.md``). A scan in another order makes the screen look the wrong way, and the first
+sign is a collision after an action the screen had verified. So both wrappers watch for one: a
+true ``info["collided"]`` or ``info["collision"]`` (bool) after a step whose executed action
+had ``h >= 0``, or, for an env whose info has neither key, a range of the next scan below
+``robot_radius`` (an obstacle inside the footprint). The first time, they warn
+(:class:`CBLFWiringWarning`, naming ``beam_angles``) and stop watching.
+
 .. note:: An RL algorithm on top stores the *policy's* action (PPO keeps ``u_t`` and its
    log-probability in the rollout buffer), while the env executes the screened ``u_t*``. That
    is intended (``docs/design.md``, "Data flow"): the screen is part of the environment seen by the policy.
@@ -29,6 +37,7 @@ count ``n_steps``, ``n_interventions`` and ``intervention_rate`` since construct
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -39,13 +48,52 @@ from gbsrl_sb3.safety.adapter import SPEC_ATTRS, FromUnicycle, ScanFn, ScreenAda
 from gbsrl_sb3.safety.cblf import CBLFConfig, screen
 
 
+class CBLFWiringWarning(UserWarning):
+    """The env reported a collision after an action the screen had verified: the scan may not be
+    in the order of ``CBLFConfig.beam_angles``."""
+
+
+COLLISION_KEYS = ("collided", "collision")
+"""Info keys read as "this robot collided in this step" (bool), in this order."""
+
+
+def _collision_flag(info: Any) -> tuple[bool, str] | None:
+    """(collided, the key that says so) from a step's info, or None when it has no such key."""
+    if isinstance(info, dict):
+        for key in COLLISION_KEYS:
+            value = info.get(key)
+            if isinstance(value, (bool, np.bool_)):
+                return bool(value), key
+    return None
+
+
+def _warn_wiring(who: str, config: CBLFConfig, how: str, h: float) -> None:
+    warnings.warn(
+        f"{who}: {how} after a step whose action the screen had verified (h = {h:.3g} m >= 0): the screen thought "
+        "this was free. Most often the scan is not in the order of the config's beam angles: range i of the scan "
+        "must be the beam at CBLFConfig.beam_angles[i] (radians, 0 straight ahead, counter-clockwise positive); "
+        f"now beam 0 is taken at {np.degrees(config.angles[0]):.1f} deg and beam 1 at "
+        f"{np.degrees(config.angles[min(1, config.n_beams - 1)]):.1f} deg. Check beam_angles, e.g. with "
+        "CBLFConfig.check_wiring (docs/screen.md). Other causes: obstacles faster than obstacle_speed "
+        f"({config.obstacle_speed:g} m/s), obstacles thinner than the beam spacing, a LiDAR off the robot's centre. "
+        "Warned once.",
+        CBLFWiringWarning,
+        stacklevel=3,
+    )
+
+
+def _inside_footprint(ranges: np.ndarray, config: CBLFConfig) -> np.ndarray:
+    """``[...]`` the scan ``[..., n_beams]`` reads a range below robot_radius (NaN ignored)."""
+    return np.fmin.reduce(np.asarray(ranges, dtype=np.float64), axis=-1) < config.robot_radius
+
+
 def screen_rows(actions: np.ndarray, ranges: Any, config: CBLFConfig, to_unicycle: ToUnicycle,
                 from_unicycle: FromUnicycle) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Screen a batch of env actions: the rows the screen changed are replaced, the others are
     returned bitwise unchanged.
 
     :param actions: ``[B, ...]`` the policy's actions in the env's action space
-    :param ranges: ``[B, n_beams]`` LiDAR ranges in metres
+    :param ranges: ``[B, n_beams]`` LiDAR ranges in metres, column ``i`` along ``config.angles[i]``
     :param config: the screen's settings
     :param to_unicycle: env action -> (v, w)
     :param from_unicycle: (v, w) -> env action
@@ -103,7 +151,8 @@ class CBLFActionWrapper(gym.ActionWrapper):
 
     :param env: a gymnasium env with a Box action space
     :param config: the screen's settings; None = ``CBLFConfig.from_specs(env.robot, env.lidar, env.dt)``
-    :param scan_fn: ``(obs, info) -> [n_beams]`` ranges in metres; None = the coop_nav layout
+    :param scan_fn: ``(obs, info) -> [n_beams]`` ranges in metres, range ``i`` along
+        ``config.angles[i]`` (``docs/screen.md``); None = the coop_nav layout
     :param to_unicycle: ``action -> (v, w)``; None = ``env.robot.to_unicycle``
     :param from_unicycle: ``(v, w) -> action``; None = ``env.robot.from_unicycle``
     """
@@ -128,11 +177,27 @@ class CBLFActionWrapper(gym.ActionWrapper):
         """Of those, the ones whose nominal action failed the check."""
         self.last_intervened = False
         self.last_h = 0.0
+        self.wiring_warned = False
+        """The wiring warning was given (see the module docstring); it is given once."""
 
     @property
     def intervention_rate(self) -> float:
         """Fraction of screened actions the screen replaced (0 before the first step)."""
         return self.n_interventions / self.n_steps if self.n_steps else 0.0
+
+    def _watch(self, obs: Any, info: Any) -> None:
+        """Warn once when the env reports a collision after a verified action."""
+        if self.wiring_warned or self.last_h < 0.0:
+            return
+        flag = _collision_flag(info)
+        if flag is not None:
+            hit, how = flag[0], f"the env reports a collision (info[{flag[1]!r}])"
+        else:
+            ranges = np.asarray(self.scan_fn(obs, info), dtype=np.float64).reshape(-1)
+            hit, how = bool(_inside_footprint(ranges, self.config)), "the scan reads a range below robot_radius"
+        if hit:
+            self.wiring_warned = True
+            _warn_wiring(type(self).__name__, self.config, how, self.last_h)
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict]:
         obs, info = self.env.reset(**kwargs)
@@ -158,6 +223,7 @@ class CBLFActionWrapper(gym.ActionWrapper):
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
         obs, reward, terminated, truncated, info = self.env.step(self.action(action))
         info = {**info, "cblf_intervened": self.last_intervened, "cblf_h": self.last_h}
+        self._watch(obs, info)
         self._last = (obs, info)
         return obs, reward, terminated, truncated, info
 
@@ -179,8 +245,8 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
 
     :param venv: the VecEnv, Box action space
     :param config: the screen's settings; None = from the env's ``robot``, ``lidar``, ``dt``
-    :param scan_fn: ``(obs [num_envs, ...], infos) -> [num_envs, n_beams]`` ranges in metres;
-        None = the coop_nav layout
+    :param scan_fn: ``(obs [num_envs, ...], infos) -> [num_envs, n_beams]`` ranges in metres,
+        column ``i`` along ``config.angles[i]``; None = the coop_nav layout
     :param to_unicycle: ``actions [num_envs, ...] -> (v, w)``; None = ``robot.to_unicycle``
     :param from_unicycle: ``(v, w) -> actions``; None = ``robot.from_unicycle``
     """
@@ -210,11 +276,39 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         """Row-steps (agent-steps) screened since construction."""
         self.n_interventions = 0
         """Of those, the ones whose nominal action failed the check."""
+        self.wiring_warned = False
+        """The wiring warning was given (see the module docstring); it is given once."""
 
     @property
     def intervention_rate(self) -> float:
         """Fraction of row-steps the screen replaced (0 before the first step)."""
         return self.n_interventions / self.n_steps if self.n_steps else 0.0
+
+    def _watch(self, obs: Any, dones: np.ndarray, infos: list[dict]) -> None:
+        """Warn once when a row reports a collision after a verified action (the scan of a row
+        that ended is read from its ``terminal_observation``, where the VecEnv keeps one)."""
+        if self.wiring_warned:
+            return
+        verified = np.flatnonzero(self.last_h >= 0.0)  # [R]
+        flags = [_collision_flag(infos[i]) for i in verified]
+        hits = [(i, f"row {i}: the env reports a collision (info[{f[1]!r}])") for i, f in zip(verified, flags) if f and f[0]]
+        unknown = [i for i, f in zip(verified, flags) if f is None]
+        if not hits and unknown and isinstance(obs, np.ndarray):
+            rows = obs
+            ended = [i for i in unknown if dones[i]]
+            if ended:
+                rows = obs.copy()
+                for i in ended:
+                    last = infos[i].get("terminal_observation")
+                    if last is None or np.shape(last) != obs.shape[1:]:
+                        unknown.remove(i)  # its scan is lost: the row shows the next episode
+                    else:
+                        rows[i] = last
+            inside = _inside_footprint(np.asarray(self.scan_fn(rows, infos)), self.config)  # [num_envs]
+            hits = [(i, f"row {i}: the scan reads a range below robot_radius") for i in unknown if inside[i]]
+        if hits:
+            self.wiring_warned = True
+            _warn_wiring(type(self).__name__, self.config, hits[0][1], float(self.last_h[hits[0][0]]))
 
     def reset(self) -> Any:
         obs = self.venv.reset()
@@ -238,6 +332,7 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         for info, iv, h in zip(infos, self.last_intervened.tolist(), self.last_h.tolist()):
             info["cblf_intervened"] = iv
             info["cblf_h"] = h
+        self._watch(obs, np.asarray(dones), infos)
         self._obs, self._infos = obs, infos
         return obs, rewards, dones, infos
 
@@ -249,4 +344,4 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         )
 
 
-__all__ = ["CBLFActionWrapper", "CBLFVecEnvWrapper", "screen_rows"]
+__all__ = ["COLLISION_KEYS", "CBLFActionWrapper", "CBLFVecEnvWrapper", "CBLFWiringWarning", "screen_rows"]
