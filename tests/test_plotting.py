@@ -1,4 +1,5 @@
-"""Learning-curve plots from fake run dirs: grouping by config, smoothing, the common grid, errors."""
+"""Learning-curve plots from fake run dirs: grouping by config, smoothing, the common grid, the
+safety panels (collision and screen intervention rates), the seed band, errors."""
 
 from __future__ import annotations
 
@@ -10,21 +11,23 @@ import pytest
 import yaml
 from PIL import Image
 
-from gbsrl_sb3.report.plots import learning_curves, plot_learning_curves, rolling_mean
+from gbsrl_sb3.report.plots import SPREAD, curves_figure, learning_curves, plot_learning_curves, rolling_mean
 from gbsrl_sb3.run.rundir import read_monitor
 
 HEADER = "timesteps,r,l,t,outcome,min_separation,intervention_rate"
 
 
-def write_run(root: Path, dirname: str, name: str, seed: int, timesteps, returns, outcomes=None, n_agents: int = 4) -> Path:
-    """A run dir with config.yml and monitor.csv in the `gbsrl train` format."""
+def write_run(root: Path, dirname: str, name: str, seed: int, timesteps, returns, outcomes=None, n_agents: int = 4,
+              interventions=None) -> Path:
+    """A run dir with config.yml and monitor.csv in the `gbsrl train` format (no screen: empty intervention_rate)."""
     run = root / dirname
     run.mkdir(parents=True)
     (run / "config.yml").write_text(yaml.safe_dump({"name": name, "seed": seed, "env": {"n_agents": n_agents}}))
     outcomes = outcomes or ["timeout"] * len(timesteps)
+    interventions = [""] * len(timesteps) if interventions is None else interventions
     lines = ["#" + json.dumps({"t_start": 1700000000.0, "n_worlds": 2, "n_agents": n_agents}), HEADER]
-    for k, (ts, r, outcome) in enumerate(zip(timesteps, returns, outcomes)):
-        lines.append(f"{ts},{r},{ts // (2 * n_agents)},{0.1 * k:.3f},{outcome},{'inf' if k == 0 else 0.5},")
+    for k, (ts, r, outcome, rate) in enumerate(zip(timesteps, returns, outcomes, interventions)):
+        lines.append(f"{ts},{r},{ts // (2 * n_agents)},{0.1 * k:.3f},{outcome},{'inf' if k == 0 else 0.5},{rate}")
     (run / "monitor.csv").write_text("\n".join(lines) + "\n")
     return run
 
@@ -167,3 +170,95 @@ def test_bad_settings(runs, tmp_path, kwargs, match):
 def test_no_run_dirs(tmp_path):
     with pytest.raises(ValueError, match="no run dirs"):
         plot_learning_curves([], tmp_path / "c.png")
+
+
+# --- the safety panels and the seed band -------------------------------------------------------
+def panels(fig) -> dict:
+    return {ax.get_gid().removeprefix("panel:"): ax for ax in fig.axes}
+
+
+def line(ax, name: str):
+    (found,) = [ln for ln in ax.get_lines() if ln.get_gid() == f"mean:{name}"]
+    return found
+
+
+def bands(fig) -> list[str]:
+    return sorted(c.get_gid() for ax in fig.axes for c in ax.collections if (c.get_gid() or "").startswith("band:"))
+
+
+def test_four_panels_with_the_smoothing_window(runs):
+    fig = curves_figure(runs, smooth=5)
+    assert list(panels(fig)) == ["return", "success", "collision", "intervention"]
+    for ax in fig.axes:
+        assert "rolling mean over 5 world episodes" in ax.get_ylabel()
+    assert [ax.get_title() for ax in fig.axes] == ["team episode return", "success rate", "collision rate",
+                                                   "screen intervention rate"]
+
+
+def test_collision_rate_curve_is_the_rolling_share_of_collisions(tmp_path):
+    outcomes = ["collision", "success", "collision", "collision", "timeout"]
+    run = write_run(tmp_path, "a", "ours", 0, [10, 20, 30, 40, 50], [0.0] * 5, outcomes)
+    expected = [1.0, 0.5, 0.5, 1.0, 0.5]  # rolling mean over 2 of [1, 0, 1, 1, 0]
+    np.testing.assert_allclose(learning_curves([run], smooth=2, x_points=5, metric="collision")["ours"].mean, expected)
+    ax = panels(curves_figure([run], smooth=2, x_points=5))["collision"]
+    np.testing.assert_allclose(line(ax, "ours").get_xdata(), [10, 20, 30, 40, 50])
+    np.testing.assert_allclose(line(ax, "ours").get_ydata(), expected)
+    np.testing.assert_allclose(line(panels(curves_figure([run], smooth=2, x_points=5))["success"], "ours").get_ydata(),
+                               [0.0, 0.5, 0.5, 0.0, 0.0])
+
+
+def test_intervention_rate_curve_skips_nan_episodes(tmp_path):
+    run = write_run(tmp_path, "a", "ours", 0, [10, 20, 30, 40], [0.0] * 4, interventions=["0.1", "nan", "0.3", "0.5"])
+    ax = panels(curves_figure([run], smooth=2, x_points=4))["intervention"]
+    np.testing.assert_allclose(line(ax, "ours").get_ydata(), [0.1, 0.1, 0.3, 0.4])
+    assert not [t for t in ax.texts if t.get_gid() == "missing"]
+
+
+def test_config_without_screen_gets_no_intervention_line(tmp_path):
+    ours = write_run(tmp_path, "a", "ours", 0, [10, 20], [0.0, 1.0], interventions=["0.2", "0.4"])
+    mappo = write_run(tmp_path, "b", "mappo", 0, [10, 20], [0.0, 1.0])  # empty column: no screen
+    old = tmp_path / "c"  # a monitor.csv from before the column existed
+    old.mkdir()
+    (old / "config.yml").write_text("name: old\nseed: 0\nenv: {n_agents: 2}\n")
+    (old / "monitor.csv").write_text("#{}\ntimesteps,r,l,t,outcome\n10,1.0,5,0.1,success\n20,2.0,5,0.2,collision\n")
+    axes = panels(curves_figure([ours, mappo, old], smooth=1))
+    assert [ln.get_gid() for ln in axes["intervention"].get_lines()] == ["mean:ours"]
+    assert [t.get_text() for t in axes["intervention"].texts] == ["no safety screen: mappo, old"]
+    assert [ln.get_gid() for ln in axes["collision"].get_lines()] == ["mean:ours", "mean:mappo", "mean:old"]
+    np.testing.assert_allclose(line(axes["collision"], "old").get_ydata()[[0, -1]], [0.0, 1.0])
+
+
+def test_one_seed_draws_no_band_and_says_so(tmp_path):
+    a = write_run(tmp_path, "a", "ours", 0, [10, 20, 30], [0.0, 1.0, 2.0])
+    b = write_run(tmp_path, "b", "mappo", 0, [10, 20, 30], [1.0, 1.0, 1.0])
+    fig = curves_figure([a, b], smooth=1)
+    assert bands(fig) == []
+    legend = panels(fig)["return"].get_legend()
+    assert legend.get_title().get_text() == "config (seeds)"
+    assert [t.get_text() for t in legend.get_texts()] == ["ours (1 seed)", "mappo (1 seed)"]
+    assert "min" not in legend.get_title().get_text()
+
+
+def test_band_only_for_configs_with_several_seeds(runs):
+    fig = curves_figure(runs, smooth=5, metrics=["return", "success"])
+    assert bands(fig) == ["band:ours", "band:ours"]  # mappo has one seed
+    legend = panels(fig)["return"].get_legend()
+    assert legend.get_title().get_text() == f"config (seeds); shaded: {SPREAD}"
+    assert [t.get_text() for t in legend.get_texts()] == ["ours (3 seeds)", "mappo (1 seed)"]
+
+
+def test_runs_of_one_name_must_be_seeds_of_one_config(tmp_path):
+    a = write_run(tmp_path, "a", "ours", 0, [10, 20], [1.0, 2.0], n_agents=4)
+    b = write_run(tmp_path, "b", "ours", 1, [10, 20], [1.0, 2.0], n_agents=6)
+    with pytest.raises(ValueError, match=r"not seeds of one configuration: env.n_agents \(4 vs 6\)"):
+        plot_learning_curves([a, b], tmp_path / "c.png")
+    assert not (tmp_path / "c.png").exists()
+
+
+def test_rolling_mean_leaves_out_nan():
+    np.testing.assert_allclose(rolling_mean(np.array([np.nan, 2.0, np.nan, 4.0]), 2), [np.nan, 2.0, 2.0, 4.0])
+
+
+def test_bad_metric(runs, tmp_path):
+    with pytest.raises(ValueError, match="metric"):
+        plot_learning_curves(runs, tmp_path / "c.png", metrics=["safety"])

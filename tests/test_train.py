@@ -201,8 +201,8 @@ def test_cli_render_gif(trained, tmp_path):
     res = gbsrl("render", "--scenario", "swap", "--max-steps", "4", "--every", "1", "--strip", str(tmp_path / "s.png"),
                 "-o", str(tmp_path / "r.gif"))
     assert res.returncode == 0, res.stderr
-    with Image.open(tmp_path / "s.png") as im:
-        assert im.size[0] == 5 * im.size[1]  # five square frames side by side
+    with Image.open(tmp_path / "r.gif") as gif, Image.open(tmp_path / "s.png") as im:
+        assert im.size[1] == gif.size[1] and 4 * gif.size[0] // 2 < im.size[0] < 5 * gif.size[0]  # 5 frames, one legend
 
 
 def test_cli_train_short(tmp_path):
