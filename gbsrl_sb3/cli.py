@@ -1,4 +1,4 @@
-"""The ``gbsrl`` command (also ``python -m gbsrl_sb3``): train, evaluate, plot, table, render, list."""
+"""The ``gbsrl`` command (also ``python -m gbsrl_sb3``): train, tune, evaluate, plot, table, render, list."""
 
 from __future__ import annotations
 
@@ -40,6 +40,36 @@ def _train(args: argparse.Namespace) -> None:
     print(f"{cfg.name}: {model_timesteps(final)} timesteps, model in {final}")
 
 
+def _tune(args: argparse.Namespace) -> None:
+    try:
+        from gbsrl_sb3.run.tune import show_space, tune
+    except ImportError as err:
+        raise SystemExit(f"gbsrl tune: needs Optuna ({err}); pip install 'gbsrl-sb3[tune]'") from None
+
+    if args.show_space:
+        print(show_space(args.config, args.set, args.space), end="")
+        return
+    command = "gbsrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    try:
+        result = tune(args.config, args.trials, args.set, space=args.space, storage=args.storage,
+                      study_name=args.study_name, n_timesteps=args.timesteps, eval_freq=args.eval_freq,
+                      eval_episodes=args.eval_episodes, sampler=args.sampler, pruner=args.pruner,
+                      n_startup_trials=args.n_startup_trials, sampler_seed=args.sampler_seed, out_dir=args.out_dir,
+                      timeout=args.timeout, command=command)
+    except KeyboardInterrupt:
+        raise SystemExit("gbsrl tune: interrupted; the study keeps its finished trials (trials.csv and best.yml "
+                         "are up to date); the same command adds more") from None
+    best, trials = result.best, result.study.trials
+    states = {s: sum(t.state.name == s for t in trials) for s in ("COMPLETE", "PRUNED", "FAIL")}
+    print(f"study {result.study.study_name}: {len(trials)} trials ({states['COMPLETE']} complete, "
+          f"{states['PRUNED']} pruned, {states['FAIL']} failed); {result.trials_csv}")
+    print(f"best: trial {best.number}, success {best.value:.0%}, collisions "
+          f"{best.user_attrs.get('collision_rate', float('nan')):.0%}, {best.user_attrs.get('run_dir')}")
+    for key, value in best.params.items():
+        print(f"  {key}: {value}")
+    print(f"train it: gbsrl train {result.best_config}")
+
+
 def _evaluate(args: argparse.Namespace) -> None:
     import time
 
@@ -53,12 +83,17 @@ def _evaluate(args: argparse.Namespace) -> None:
 
     def show(r: dict) -> None:  # one line per cell as soon as it is done
         print(f"{r['n_agents']:>3} {r['arrival_distance']:>8.2f} {r['success_rate']:>8.0%} {r['collision_rate']:>10.0%} "
-              f"{r['timeout_rate']:>8.0%} {r['avg_steps']:>7.1f} {r['intervention_rate']:>8.1%} "
+              f"{r['timeout_rate']:>8.0%} {r['avg_steps']:>7.1f} {_pct(r['intervention_rate']):>8} "
               f"{time.time() - t0[0]:>6.0f}s", flush=True)
         t0[0] = time.time()
 
     evaluate_run(args.run_dir, episodes=args.episodes, arrivals=args.arrival, n_agents=args.n_agents, out=args.out,
                  checkpoint=args.checkpoint, progress=show)
+
+
+def _pct(x: float) -> str:
+    """``12.3%``, or ``-`` for nan (no screen)."""
+    return "-" if x != x else f"{x:.1%}"
 
 
 def _list(args: argparse.Namespace) -> None:
@@ -106,8 +141,9 @@ def _render(args: argparse.Namespace) -> None:
             return dict(zip(obs, actions))
     else:
         env = coop_nav_v0.parallel_env(args.scenario, render_mode="rgb_array", **overrides)
+    caption = f"policy: {args.run_dir} (deterministic, with its screen)" if args.run_dir else None
     info = episode_gif(env, args.output, policy=policy, seed=args.seed, max_steps=args.max_steps, every=args.every,
-                       strip=args.strip)
+                       strip=args.strip, caption=caption, lidar=args.lidar)
     print(f"{args.output}: {info.get('outcome', 'cut short')} after {info.get('episode_length', args.max_steps)} steps")
 
 
@@ -133,6 +169,36 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sb3-log", action="store_true", help="also print SB3's table of logged values")
     p.set_defaults(func=_train)
 
+    p = sub.add_parser("tune", help="tune a zoo config's hyperparameters with Optuna (docs/tuning.md)",
+                       formatter_class=fmt,
+                       description="Hyperparameter tuning in the RL Zoo way: an Optuna study whose trials train "
+                                   "the config with sampled hyperparameters, are evaluated on fixed tuning seeds "
+                                   "and pruned when they fall behind. The study lives in a database, so several "
+                                   "processes (or machines, with --storage) can add trials to it. See docs/tuning.md.")
+    p.add_argument("config", help="a zoo YAML file, e.g. zoo/ours.yml")
+    p.add_argument("--trials", type=int, default=10, help="trials this process runs")
+    p.add_argument("--timesteps", type=int, help="each trial's budget (agent-steps); none = the config's n_timesteps")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config key for every trial, dotted, value as YAML; repeatable")
+    p.add_argument("--space", help="search space YAML file; none = the default space of the algorithm (--show-space)")
+    p.add_argument("--show-space", action="store_true", help="print the search space in the --space format and exit")
+    p.add_argument("--study-name", help="none = the config's name with the --set overrides")
+    p.add_argument("--storage", help="Optuna storage: a database URL (sqlite:///f.db, postgresql://...), a .db file or "
+                                     "a .log journal file; none = OUT_DIR/<study>.db")
+    p.add_argument("--out-dir", default="runs/tune", help="folder of the default database and of <study>/trial_<k>")
+    p.add_argument("--eval-freq", type=int, help="timesteps between evaluations (pruning points); none = a fifth of "
+                                                 "the budget")
+    p.add_argument("--eval-episodes", type=int, default=20, help="tuning episodes per evaluation")
+    p.add_argument("--sampler", default="tpe", choices=["tpe", "random"],
+                   help="tpe: random for the first --n-startup-trials, then multivariate TPE")
+    p.add_argument("--pruner", default="median", choices=["median", "halving", "hyperband", "none"],
+                   help="median: stop a trial below the median of the others at the same timestep")
+    p.add_argument("--n-startup-trials", type=int, default=5,
+                   help="trials sampled at random, and finished before any pruning")
+    p.add_argument("--sampler-seed", type=int, help="seed of the sampler (the trials train with the config's seed)")
+    p.add_argument("--timeout", type=float, metavar="SECONDS", help="start no trial after this long")
+    p.set_defaults(func=_tune)
+
     p = sub.add_parser("evaluate", help="the evaluation protocol on a run dir: writes eval.csv", formatter_class=fmt)
     p.add_argument("run_dir", help="a run dir written by `gbsrl train`, e.g. runs/ours/seed0")
     p.add_argument("--episodes", type=int, default=100, help="trials per (N, arrival distance)")
@@ -149,8 +215,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("plot", help="learning curves of run dirs, one line per config", formatter_class=fmt)
     p.add_argument("run_dirs", nargs="+")
-    p.add_argument("-o", "--output", required=True, help="PNG file")
-    p.add_argument("--smooth", type=int, default=20, help="rolling mean over this many episodes")
+    p.add_argument("-o", "--output", required=True,
+                   help="image file (panels: return, success, collision and screen intervention rates)")
+    p.add_argument("--smooth", type=int, default=20, help="rolling mean over this many world episodes")
     p.add_argument("--title")
     p.set_defaults(func=_plot)
 
@@ -168,6 +235,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int)
     p.add_argument("--every", type=int, default=2, help="keep one frame in this many")
     p.add_argument("--strip", help="also write a PNG strip of 5 frames of the episode")
+    p.add_argument("--lidar", default="hits", choices=["hits", "rays", "none"],
+                   help="draw the LiDAR as hit points, full rays (GIFs of moving robots about 5x larger) or not at all")
     p.add_argument("-o", "--output", required=True, help="GIF file")
     p.set_defaults(func=_render)
     return parser

@@ -128,7 +128,8 @@ def _load_newest(algo: type, saved: list[tuple[int, Path]], device: str) -> tupl
 
 
 def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_bar: bool = True,
-          command: str | None = None, verbose: int = 1, log_every: float | None = 30.0, sb3_log: bool = False) -> Path:
+          command: str | None = None, verbose: int = 1, log_every: float | None = 30.0, sb3_log: bool = False,
+          callback: BaseCallback | list[BaseCallback] | None = None) -> Path:
     """Train one configuration into a run dir.
 
     One process owns a run dir at a time (:class:`~gbsrl_sb3.run.rundir.RunDirLock`); a second
@@ -150,6 +151,8 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_
     :param log_every: seconds between two training log lines (:mod:`gbsrl_sb3.run.progress`;
         0 = every rollout, None = none)
     :param sb3_log: also print SB3's own table of ``progress.csv`` entries (SB3's ``verbose=1``)
+    :param callback: extra SB3 callbacks, run after the run's own; one returning False ends training
+        early, and the model is saved as the final one (``gbsrl tune``'s pruning)
     :return: the final model's path
 
     TensorBoard: with ``hyperparams.tensorboard_log=DIR`` the same entries as ``progress.csv``
@@ -161,7 +164,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_
     with RunDirLock(run_dir):
         try:
             return _train_locked(cfg, run_dir, resume, progress_bar, command, say,
-                                 dict(log_every=log_every if verbose else None, sb3_log=sb3_log))
+                                 dict(log_every=log_every if verbose else None, sb3_log=sb3_log, callback=callback))
         except BaseException:
             if created and {p.name for p in run_dir.iterdir()} <= {LOCK_FILE}:  # a bad config leaves nothing behind
                 (run_dir / LOCK_FILE).unlink(missing_ok=True)
@@ -259,8 +262,10 @@ def _train_segment(cfg: TrainConfig, run_dir: Path, model: Any, venv: VecEnv, mo
     model.set_logger(make_logger(cfg, run_dir, log["sb3_log"]))
     t0 = time.time()
     final = run_dir / MODEL_FILE
+    extra = log["callback"]
     callbacks = [CheckpointAndLog(run_dir, cfg.checkpoint_freq),
-                 TrainingLog(monitor, cfg.name, cfg.n_timesteps, every_s=log["log_every"])]
+                 TrainingLog(monitor, cfg.name, cfg.n_timesteps, every_s=log["log_every"]),
+                 *([] if extra is None else [extra] if isinstance(extra, BaseCallback) else extra)]
     try:
         model.learn(cfg.n_timesteps - model.num_timesteps, callback=callbacks, progress_bar=progress_bar,
                     reset_num_timesteps=not resume)
