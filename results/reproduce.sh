@@ -1,24 +1,38 @@
 #!/usr/bin/env bash
-# Re-creates everything in results/ from scratch with the project's own commands (about 40 min
-# on 2 CPU cores). Run from the repository root: bash results/reproduce.sh
+# Re-creates everything in results/ from scratch with the project's own commands (about 1 h 30 min
+# on 2 CPU cores, one training at a time). Run from the repository root: bash results/reproduce.sh
 set -euo pipefail
-rm -rf runs/ours/seed0 runs/mappo/seed0
-time make train                                   # = gbsrl train zoo/ours.yml
-time .venv/bin/gbsrl train zoo/mappo.yml          # the same budget
-time .venv/bin/gbsrl evaluate runs/ours/seed0 --episodes 100 --n-agents 4 5 6 7 8
-time .venv/bin/gbsrl evaluate runs/mappo/seed0 --episodes 100
-for c in ours_no_cblf ours_no_attention ours_no_gat; do   # the ablations, same budget
+G=.venv/bin/gbsrl
+make install
+# Table I / II rows: every config with the same budget (2M agent-steps), seed 0
+for c in ours mappo ours_no_cblf ours_no_attention ours_no_gat maddpg matd3 masac; do
   rm -rf runs/$c/seed0
-  time .venv/bin/gbsrl train zoo/$c.yml --no-progress
-  time .venv/bin/gbsrl evaluate runs/$c/seed0 --episodes 100
+  time $G train zoo/$c.yml --no-progress --log-every 120
+  if [ $c = ours ]; then n="--n-agents 4 5 6 7 8"; else n=""; fi
+  time $G evaluate runs/$c/seed0 --episodes 100 $n
 done
-for n in ours mappo ours_no_cblf ours_no_attention ours_no_gat; do
+# Measurements of the options (seed 0): the R_c-only critic and MAPPO's value normalisation (1M agent-steps), GATv2 (500k)
+rm -rf runs/ours_comm/seed0 runs/mappo_valuenorm/seed0 runs/ours_gatv2/seed0
+time $G train zoo/ours.yml --no-progress --log-every 120 --run-dir runs/ours_comm/seed0 --set name=ours_comm \
+  --set policy_kwargs.critic_graph=comm --timesteps 1000000
+time $G evaluate runs/ours_comm/seed0 --episodes 100
+time $G train zoo/mappo.yml --no-progress --log-every 120 --run-dir runs/mappo_valuenorm/seed0 --set name=mappo_valuenorm \
+  --set scale_reward=false --set policy_kwargs.value_norm=running --timesteps 1000000
+time $G evaluate runs/mappo_valuenorm/seed0 --episodes 100
+time $G train zoo/ours.yml --no-progress --log-every 120 --run-dir runs/ours_gatv2/seed0 --set name=ours_gatv2 \
+  --set policy_kwargs.gat_version=2 --timesteps 500000
+time $G evaluate runs/ours_gatv2/seed0 --episodes 100
+main=(ours mappo ours_no_cblf ours_no_attention ours_no_gat maddpg matd3 masac)
+for n in "${main[@]}" ours_comm mappo_valuenorm ours_gatv2; do
   mkdir -p results/runs/$n/seed0
-  cp runs/$n/seed0/{config.yml,meta.json,monitor.csv,progress.csv,eval.csv,eval_episodes.csv,model.zip,model_vecnormalize.pkl} \
-     results/runs/$n/seed0/
+  cp runs/$n/seed0/{config.yml,meta.json,monitor.csv,progress.csv,eval.csv,eval_episodes.csv,model.zip} results/runs/$n/seed0/
+  if [ -f runs/$n/seed0/model_vecnormalize.pkl ]; then cp runs/$n/seed0/model_vecnormalize.pkl results/runs/$n/seed0/; fi
 done
-runs=(results/runs/{ours,mappo,ours_no_cblf,ours_no_attention,ours_no_gat}/seed0)
-.venv/bin/gbsrl table "${runs[@]}" -o results
-.venv/bin/gbsrl plot "${runs[@]}" -o results/learning_curves.png --title "random scenario, N=4, 2M agent-steps each"
-.venv/bin/gbsrl render --run-dir runs/ours/seed0 --seed 1000000 --arrival 1.0 --every 5 \
+runs=("${main[@]/#/results/runs/}"); runs=("${runs[@]/%//seed0}")
+$G table "${runs[@]}" -o results
+$G plot "${runs[@]}" -o results/learning_curves.png --title "random scenario, N=4, 2M agent-steps each, seed 0"
+.venv/bin/python results/learning_speed.py results/before/ours/seed0 \
+    results/runs/{ours,ours_comm,ours_gatv2,mappo,mappo_valuenorm,ours_no_cblf,ours_no_attention,ours_no_gat,maddpg,matd3,masac}/seed0 \
+    > results/learning_speed.txt
+$G render --run-dir runs/ours/seed0 --seed 1000000 --arrival 1.0 --every 5 \
     --strip results/episode_ours_strip.png -o results/episode_ours.gif

@@ -143,7 +143,9 @@ def test_sigint_saves_a_resumable_model_and_prints_one_line(tmp_path):
     done = model_timesteps(run / "model.zip")
     seg = json.loads((run / "meta.json").read_text())["segments"][-1]
     assert seg["interrupted"] is True and seg["timesteps"] == done >= 256
-    train(cfg_of(done + 128), run, resume=True, progress_bar=False)
+    name = yaml.safe_load((run / "config.yml").read_text())["name"]  # the CLI named the run by its overrides
+    assert name.startswith("mappo+n_worlds=1+")
+    train(cfg_of(done + 128, f"name={name}"), run, resume=True, progress_bar=False)
     assert json.loads((run / "meta.json").read_text())["segments"][-1]["resumed_from"] == done
 
 

@@ -266,13 +266,15 @@ def test_old_key_n_envs_is_read_as_n_worlds(tmp_path):
 
 
 def test_a_run_dir_of_version_0_1_still_evaluates(tmp_path):
-    """The committed run dir was written before the rename (n_envs, gbsrl_sb3.policies)."""
+    """The committed run dir of 0.1 was written before the renames (n_envs, normalize_reward,
+    gbsrl_sb3.policies) and before critic_graph: its R_c-only critic loads as critic_graph="comm"."""
     from gbsrl_sb3.run.build import load_trained
 
-    run = ROOT / "results" / "runs" / "ours" / "seed0"
+    run = ROOT / "results" / "before" / "ours" / "seed0"
     assert "n_envs" in (run / "config.yml").read_text()
     cfg, model = load_trained(run)
-    assert cfg.n_worlds == 8 and type(model.policy).__module__ == "gbsrl_sb3.nn.policies"
+    assert cfg.n_worlds == 8 and cfg.scale_reward and type(model.policy).__module__ == "gbsrl_sb3.nn.policies"
+    assert model.policy.critic_graph == "comm"
 
 
 def test_missing_config_file_and_cli_error(tmp_path):

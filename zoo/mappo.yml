@@ -2,7 +2,7 @@
 # (R_c-masked) observation, a centralised MLP critic over the global part of the row (all robots'
 # nodes), active masks (arrived robots out of the losses), few epochs, a large batch, orthogonal
 # init; no safety screen. Departs from the original: reward scaling (scale_reward) instead of
-# MAPPO's value normalisation (policy_kwargs.value_norm: running, measured in docs/evaluation.md),
+# MAPPO's value normalisation (policy_kwargs.value_norm: running, measured in results/README.md),
 # one Linear + tanh critic trunk before the [64, 64] heads, and no recurrent policy.
 name: mappo
 algo: gbsrl_sb3.algos.ppo.MAPPO

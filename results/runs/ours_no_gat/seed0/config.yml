@@ -1,8 +1,8 @@
 name: ours_no_gat
-algo: stable_baselines3.PPO
-policy: gbsrl_sb3.policies.GraphActorCriticPolicy
+algo: gbsrl_sb3.algos.ppo.MAPPO
+policy: gbsrl_sb3.nn.policies.GraphActorCriticPolicy
 n_timesteps: 2000000
-n_envs: 8
+n_worlds: 8
 seed: 0
 env:
   scenario: random
@@ -25,7 +25,7 @@ policy_kwargs:
   d_model: 64
   n_heads: 4
   gat_layers: 2
-normalize_reward: true
+scale_reward: true
 action_noise_std: null
 checkpoint_freq: 100000
 device: cpu
