@@ -30,6 +30,8 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.utils import explained_variance
 from stable_baselines3.common.vec_env import VecNormalize
 
+from gbsrl_sb3.algos.active import arrived_rows, can_act_next
+
 
 class ActiveRolloutBufferSamples(NamedTuple):
     """SB3's ``RolloutBufferSamples`` plus the active mask."""
@@ -156,8 +158,7 @@ class MAPPO(PPO):
         if dones is None or not isinstance(self.rollout_buffer, ActiveRolloutBuffer):
             return
         self.rollout_buffer.pending_active = self._last_active
-        arrived = np.fromiter((bool(info.get("arrived", False)) for info in infos), dtype=bool, count=len(infos))
-        self._last_active = (~arrived | dones.astype(bool)).astype(np.float32)  # a reset world acts again
+        self._last_active = can_act_next(arrived_rows(infos), dones).astype(np.float32)
 
     # --- the update -----------------------------------------------------------------------------
     def train(self) -> None:

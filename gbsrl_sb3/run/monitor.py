@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from gbsrl_sb3.algos.active import arrived_rows, can_act_next
 from gbsrl_sb3.atomic import atomic_write
 from gbsrl_sb3.run.rundir import MONITOR_COLUMNS, read_monitor_rows
 
@@ -109,8 +110,7 @@ class WorldMonitor(VecEnvWrapper):
             hits, moving = count_interventions(hit.reshape(shape), self._arrived.reshape(shape))
             self._interventions += hits
             self._moving += moving
-            self._arrived = np.fromiter((info.get("arrived", False) for info in infos), dtype=bool, count=self.num_envs)
-            self._arrived &= ~dones.astype(bool)  # a new episode starts with nobody arrived
+            self._arrived = ~can_act_next(arrived_rows(infos), dones)  # a new episode starts with nobody arrived
         for k in np.flatnonzero(dones[:: self.n_agents]):
             info = infos[k * self.n_agents]
             length = int(info.get("episode_length", 0))
