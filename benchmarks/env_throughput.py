@@ -1,74 +1,160 @@
-"""Agent-steps per second of coop_nav_v0, alone and through SuperSuit, and the LiDAR's share.
+"""Agent-steps per second of the env engines, with W worlds of 4 robots, in one run.
 
-Run: ``.venv/bin/python benchmarks/env_throughput.py [--seconds 3]``. Uniformly random
-actions, episodes reset as they end (resets included in the time). The LiDAR share is the
-time of the ray casting of one step over the time of the whole step, measured in the same run.
+Run: ``.venv/bin/python benchmarks/env_throughput.py [--seconds 2] [--worlds 1 8 64]``.
+
+Rows, each measured for W = 1, 8, 64 worlds on one thread:
+
+- ``batched``: the default training env (``make_vec_env``, :class:`envs.vector.CoopNavVectorEnv`),
+  all worlds advanced by one set of array operations;
+- ``supersuit``: the same worlds through SuperSuit (``make_vec_env(engine="supersuit")``),
+  one PettingZoo world after the other;
+- ``batched + screen``: the batched env behind the CBLF screen (``CBLFVecEnvWrapper``), and the
+  screen's share of that step;
+- ``ir-sim`` (if installed): ir-sim 2.12 worlds with the same robots, LiDAR and obstacles,
+  stepped one after the other (it has no batch);
+- ``vmas navigation`` (if installed): VMAS's ``navigation`` scenario, 4 agents, its 12-ray
+  LiDAR, torch on CPU with one thread.
+
+Uniformly random actions; our worlds and ir-sim's reset as episodes end (resets are in the
+time), VMAS's navigation episodes do not end under random actions. The ratio column is each
+row over VMAS at the same W (or over SuperSuit without VMAS). Every number comes from this
+run; timings on a shared machine vary by 10-20% between runs.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import tempfile
 import time
+from collections.abc import Callable
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
 from envs import coop_nav_v0
-from envs.geometry import cast_rays
+from gbsrl_sb3.safety.cblf import CBLFConfig
+from gbsrl_sb3.safety.wrappers import CBLFVecEnvWrapper
 from gbsrl_sb3.vec_env import make_vec_env
 
-
-def bench_world(n: int, seconds: float) -> tuple[float, float]:
-    """Agent-steps/s of one ParallelEnv and the LiDAR's share of a step."""
-    env = coop_nav_v0.parallel_env(n_agents=n)
-    env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, size=(1024, n, 2)).astype(np.float32)
-    steps, k, t0 = 0, 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        for _ in range(200):
-            if not env.agents:
-                env.reset()
-            env.step(dict(zip(env.agents, actions[k % 1024])))
-            k += 1
-        steps += 200
-    rate = n * steps / (time.perf_counter() - t0)
-    # LiDAR alone on the current state, same number of calls
-    pos, angles = env.pose[:, :2], env.pose[:, 2:3] + env._beams
-    t1, reps = time.perf_counter(), 2000
-    for _ in range(reps):
-        cast_rays(pos, angles, env.world.segments, env._circles, env.lidar.r_max, env._self_mask)
-    lidar_s = (time.perf_counter() - t1) / reps
-    return rate, lidar_s * rate / n
+N = 4
 
 
-def bench_vec(n: int, worlds: int, seconds: float) -> float:
-    """Agent-steps/s of ``worlds`` worlds stacked by SuperSuit into one SB3 VecEnv."""
-    venv = make_vec_env(lambda: coop_nav_v0.parallel_env(n_agents=n), worlds, seed=0)
-    venv.reset()
-    rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, size=(64, venv.num_envs, 2)).astype(np.float32)
+def rate(step: Callable[[int], None], rows: int, seconds: float) -> float:
+    """Agent-steps/s of ``step(k)`` (one vector step of ``rows`` agents), after a warm-up."""
+    for k in range(5):
+        step(k)
     steps, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
-        for k in range(50):
-            venv.step(actions[k % 64])
-        steps += 50
-    return venv.num_envs * steps / (time.perf_counter() - t0)
+        for k in range(20):
+            step(k)
+        steps += 20
+    return rows * steps / (time.perf_counter() - t0)
+
+
+def ours(worlds: int, engine: str, seconds: float, screened: bool = False) -> tuple[float, float]:
+    """(agent-steps/s, screen share) of ``worlds`` worlds of our env."""
+    fn = lambda: coop_nav_v0.parallel_env(n_agents=N)  # noqa: E731
+    venv = make_vec_env(fn, worlds, seed=0, engine=engine)
+    if screened:
+        venv = CBLFVecEnvWrapper(venv, CBLFConfig.from_env(fn()))
+    venv.reset()
+    actions = np.random.default_rng(0).uniform(-1, 1, size=(64, venv.num_envs, 2)).astype(np.float32)
+    r = rate(lambda k: venv.step(actions[k % 64]), venv.num_envs, seconds)
+    share = float("nan")
+    if screened:  # time of the screen alone over time of the screened step
+        from gbsrl_sb3.safety.wrappers import screen_rows
+
+        obs = venv.reset()
+        ranges = venv.scan_fn(obs, None)
+        t0, reps = time.perf_counter(), 200
+        for k in range(reps):
+            screen_rows(actions[k % 64], ranges, venv.config, venv.to_unicycle, venv.from_unicycle)
+        share = (time.perf_counter() - t0) / reps * r / venv.num_envs
+    return r, share
+
+
+IRSIM_WORLD = """
+world: {height: 6, width: 6, step_time: 0.1, collision_mode: stop, control_mode: auto}
+robot:
+  - number: 4
+    distribution: {name: random, range_low: [0.5, 0.5, -3.14], range_high: [5.5, 5.5, 3.14]}
+    kinematics: {name: diff}
+    shape: {name: circle, radius: 0.105}
+    vel_min: [0.0, -2.84]
+    vel_max: [0.22, 2.84]
+    goal: [[5, 5, 0], [1, 5, 0], [5, 1, 0], [1, 1, 0]]
+    sensors:
+      - {name: lidar2d, range_min: 0, range_max: 3.5, angle_range: 3.14159, number: 36}
+obstacle:
+  - {shape: {name: circle, radius: 0.3}, state: [2, 4, 0]}
+  - {shape: {name: circle, radius: 0.25}, state: [4, 2, 0]}
+  - {shape: {name: rectangle, length: 0.6, width: 0.4}, state: [3, 3, 0.5]}
+  - {shape: {name: rectangle, length: 0.5, width: 0.5}, state: [1.5, 2, 0.0]}
+  - {shape: {name: linestring, vertices: [[0, 0], [6, 0], [6, 6], [0, 6], [0, 0]]}, state: [0, 0, 0]}
+"""
+
+
+def irsim(worlds: int, seconds: float) -> float | None:
+    """Agent-steps/s of ``worlds`` ir-sim worlds stepped one after the other (None: not installed)."""
+    try:
+        import irsim as ir
+    except ImportError:
+        return None
+    with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
+        f.write(IRSIM_WORLD)
+    envs = [ir.make(f.name, display=False, log_level="ERROR", seed=k) for k in range(worlds)]
+    os.unlink(f.name)
+    rng = np.random.default_rng(0)
+    acts = [[np.array([[rng.uniform(0, 0.22)], [rng.uniform(-2.84, 2.84)]]) for _ in range(N)] for _ in range(64)]
+
+    def step(k: int) -> None:
+        for env in envs:
+            env.step(acts[k % 64], action_id=list(range(N)))
+            if env.done():
+                env.reset()
+
+    return rate(step, worlds * N, seconds)
+
+
+def vmas(worlds: int, seconds: float) -> float | None:
+    """Agent-steps/s of VMAS ``navigation`` with ``worlds`` vectorised envs (None: not installed)."""
+    try:
+        import torch
+        import vmas as vm
+    except ImportError:
+        return None
+    torch.set_num_threads(1)
+    env = vm.make_env("navigation", num_envs=worlds, device="cpu", continuous_actions=True, n_agents=N, seed=0)
+    env.reset()
+    gen = torch.Generator().manual_seed(0)
+    acts = [[torch.rand(worlds, 2, generator=gen) * 2 - 1 for _ in range(N)] for _ in range(16)]
+    return rate(lambda k: env.step(acts[k % 16]), worlds * N, seconds)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
+    parser.add_argument("--worlds", type=int, nargs="+", default=[1, 8, 64], help="numbers of worlds W")
     args = parser.parse_args()
-    print(f"{'N':>3} {'setting':<22} {'agent-steps/s':>14} {'LiDAR share':>12}")
-    for n in (4, 8):
-        rate, share = bench_world(n, args.seconds)
-        print(f"{n:>3} {'1 world':<22} {rate:>14,.0f} {share:>11.0%}")
-        vec = bench_vec(n, 8, args.seconds)
-        print(f"{n:>3} {'8 worlds (SuperSuit)':<22} {vec:>14,.0f} {'':>12}")
-    print("target: >= 20,000 agent-steps/s for 1 world of 4 robots on one core")
+    import warnings
+
+    warnings.filterwarnings("ignore")
+    print(f"{'W':>3}  {'engine':<18} {'agent-steps/s':>14} {'x VMAS':>8} {'screen share':>13}")
+    for w in args.worlds:
+        rows = [("batched", *ours(w, "batched", args.seconds)),
+                ("supersuit", *ours(w, "supersuit", args.seconds)),
+                ("batched + screen", *ours(w, "batched", args.seconds, screened=True)),
+                ("ir-sim", irsim(w, args.seconds) if w <= 8 else None, float("nan")),
+                ("vmas navigation", vmas(w, args.seconds), float("nan"))]
+        ref = rows[-1][1] or rows[1][1]
+        for name, r, share in rows:
+            if r is None:
+                print(f"{w:>3}  {name:<18} {'(not run)':>14}")
+                continue
+            print(f"{w:>3}  {name:<18} {r:>14,.0f} {r / ref:>8.2f} {'' if share != share else f'{share:.0%}':>13}")
+    print("ir-sim is run up to W = 8 (one world after the other: its rate does not grow with W)")
 
 
 if __name__ == "__main__":

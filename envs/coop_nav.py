@@ -61,14 +61,16 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from envs.geometry import cast_rays, integrate_unicycle, point_segment_distance, relative_pose_components
+from envs.engine import WorldBatch
 from envs.scenario import ScenarioConfig, load_scenario
 from envs.worlds import World, check_world, make_world
-from gbsrl_sb3.layout import ObsLayout
 
 
 class CoopNavEnv(ParallelEnv):
     """PettingZoo ParallelEnv of the cooperative-navigation task (see the module docstring).
+
+    The physics is a one-world :class:`envs.engine.WorldBatch`, the code that the batched
+    training env (:class:`envs.vector.CoopNavVectorEnv`) runs on many worlds at once.
 
     :param scenario: scenario name, scenario YAML path or ir-sim world path
     :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
@@ -83,37 +85,59 @@ class CoopNavEnv(ParallelEnv):
         cfg = scenario if isinstance(scenario, ScenarioConfig) else load_scenario(scenario, **overrides)
         self.config: ScenarioConfig = cfg
         self.render_mode = render_mode
-        self.robot, self.lidar, self.dt = cfg.robot, cfg.lidar, cfg.dt
-        self.layout = ObsLayout(cfg.n_max, cfg.lidar.n_beams)
-        n = cfg.n_agents
-        self.possible_agents = [f"robot_{i}" for i in range(n)]
+        self.batch = WorldBatch(cfg, 1)
+        self.robot, self.lidar, self.dt, self.layout = cfg.robot, cfg.lidar, cfg.dt, self.batch.layout
+        self.possible_agents = [f"robot_{i}" for i in range(cfg.n_agents)]
         self.agents: list[str] = []
         self._obs_space = spaces.Box(-np.inf, np.inf, (self.layout.size,), np.float32)
         self._act_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
-        # slot order of every ego: itself first, then the others by index
-        self._order = np.array([[i] + [j for j in range(n) if j != i] for i in range(n)], dtype=np.int64)  # [N, N]
-        self._pos_scale = 0.5 * max(cfg.width, cfg.height)
-        self._centre = np.array([cfg.width / 2, cfg.height / 2])
-        self._v_scale = max(abs(cfg.robot.v_min), abs(cfg.robot.v_max))
-        self._w_scale = max(abs(cfg.robot.w_min), abs(cfg.robot.w_max))
-        self._beams = cfg.lidar.angles.astype(np.float32)  # [B]
-        self._pairs = np.triu_indices(n, 1)  # robot pairs i < j
-        self._rows = np.arange(n)[:, None]  # [N, 1]
-        self._tiers = np.array([cfg.reward.l0, cfg.reward.l1, cfg.reward.l2])
-        self._tier_penalty = np.array([cfg.reward.beta1, cfg.reward.beta2, cfg.reward.beta3, 0.0])
-        self._self_mask = None  # [N, C + N], built per world in reset
-        self._vel_scale = np.array([self._v_scale, self._w_scale])
-        self._gather = self._gather_index()  # [N, layout.size]
-        rc = cfg.reward
-        self._spin_v, self._spin_w = rc.spin_v * cfg.robot.v_max, rc.spin_w * self._w_scale
-        self._stag_v = rc.stagnation_v * cfg.robot.v_max
         self.np_random, self.np_random_seed = seeding.np_random(None)
         if cfg.layout != "random":  # random worlds are valid by construction; the others by their parameters
             check_world(make_world(cfg, np.random.default_rng(0)), cfg, where=str(scenario))
-        self.world: World | None = None
         self._fig = None
         self.screen_flags: np.ndarray | None = None
         """Set by a safety-screen wrapper: ``[N]`` robots whose action it changed, drawn in renders."""
+
+    # --- the state of the one world (views into the batch) -----------------------------
+    @property
+    def world(self) -> World | None:
+        """The current episode's starts, goals and obstacles (None before the first reset)."""
+        return self.batch.worlds[0]
+
+    @property
+    def pose(self) -> np.ndarray:
+        """``[N, 3]`` poses (x, y, theta); a view, writable."""
+        return self.batch.pose[0]
+
+    @property
+    def vel(self) -> np.ndarray:
+        """``[N, 2]`` last executed (v, w)."""
+        return self.batch.vel[0]
+
+    @property
+    def arrived(self) -> np.ndarray:
+        """``[N]`` robots that have arrived; a view, writable."""
+        return self.batch.arrived[0]
+
+    @property
+    def ranges(self) -> np.ndarray:
+        """``[N, B]`` LiDAR ranges in metres."""
+        return self.batch.ranges[0]
+
+    @property
+    def dists(self) -> np.ndarray:
+        """``[N, N]`` centre distances between robots."""
+        return self.batch.dists[0]
+
+    @property
+    def collided_with(self) -> list[str]:
+        """What each robot hit at the last step (robot / obstacle names, ``wall``, or "")."""
+        return self.batch.collided_with[0]
+
+    @property
+    def t(self) -> int:
+        """Steps taken in the current episode."""
+        return int(self.batch.t[0])
 
     # --- PettingZoo API ----------------------------------------------------------------
     def observation_space(self, agent: str) -> spaces.Box:
@@ -125,77 +149,26 @@ class CoopNavEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         if seed is not None:
             self.np_random, self.np_random_seed = seeding.np_random(seed)
-        cfg, n = self.config, self.config.n_agents
-        self.world = make_world(cfg, self.np_random)
-        n_c = len(self.world.circles)
-        # the LiDAR runs in float32 (ranges to about a micrometre): a quarter faster
-        self._segments32 = self.world.segments.astype(np.float32)  # [S, 2, 2]
-        self._circles = np.concatenate([self.world.circles, np.zeros((n, 3))]).astype(np.float32)  # [C + N, 3]
-        self._circles[n_c:, 2] = self.robot.radius  # obstacles, then the robots
-        self._self_mask = np.ones((n, n_c + n), dtype=bool)
-        self._self_mask[np.arange(n), n_c + np.arange(n)] = False  # a robot does not see itself
+        self.batch.load([0], [make_world(self.config, self.np_random)])
         self.agents = list(self.possible_agents)
-        self.pose = self.world.starts.astype(np.float64).copy()  # [N, 3]
-        self.vel = np.zeros((n, 2))  # [N, 2] last executed (v, w)
-        self.arrived = np.zeros(n, dtype=bool)
-        self.collided_with = [""] * n
-        self.t = 0
-        self.team_return = 0.0
         self.screen_flags = None
-        self.dist = np.linalg.norm(self.world.goals - self.pose[:, :2], axis=1)  # [N]
-        self._sense()
-        self.min_separation = float(self._sep.min()) if n > 1 else float("nan")  # no pair with one robot
-        obs = self._observe()
         # empty reset infos: SuperSuit merges them over the last step's infos at auto-reset
-        return dict(zip(self.agents, obs)), {agent: {} for agent in self.agents}
+        return dict(zip(self.agents, self.batch.observe()[0])), {agent: {} for agent in self.agents}
 
     def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
             raise RuntimeError("step() called on a finished episode: call reset() first")
         a = self._action_array(actions)  # [N, 2]
-        cfg, rc = self.config, self.config.reward
-        u = self.robot.saturate(a)  # [N, 2] saturated (v, w)
-        was_arrived = self.arrived.copy()
-        u[was_arrived] = 0.0  # arrived robots stop and stay
-        self.vel = u
-        v, w = u[:, 0], u[:, 1]
-        self.pose = integrate_unicycle(self.pose, v, w, self.dt)
-        self.t += 1
-        dist_new = np.hypot(self.world.goals[:, 0] - self.pose[:, 0], self.world.goals[:, 1] - self.pose[:, 1])  # [N]
-        delta = (self.dist - dist_new) * ~was_arrived  # [N] distance reduction
-        self.dist = dist_new
-        self._sense()
-        collided = self._collisions()
-        newly = ~was_arrived & (dist_new <= cfg.arrival_distance) & ~collided
-        self.arrived |= newly
-        if len(self._sep):
-            self.min_separation = min(self.min_separation, float(self._sep.min()))
-
-        # reward eq. (2)-(6); a robot that had arrived keeps only the team terms
-        own = ~was_arrived
-        self._l_min = l_min = self._ranges.min(axis=1)  # [N]
-        r_task = rc.beta_A * newly + rc.beta_C * collided
-        team = rc.w2 * delta.sum() / len(delta) + rc.w3 * delta.max()
-        r_nav = (rc.w0 + rc.w4 * self.arrived.any()) * delta - rc.w1 * own + team
-        r_obs = self._tier_penalty[np.searchsorted(self._tiers, l_min, side="right")]  # eq. (5)
-        aw = np.abs(w)
-        r_motion = rc.beta_w * aw + rc.beta_S * ((v < self._spin_v) & (aw > self._spin_w)) + rc.beta_st * (v < self._stag_v)
-        reward = r_task + r_nav + (r_obs + r_motion) * own  # [N]
-        reward_list = reward.tolist()
-        self.team_return += sum(reward_list) / len(reward_list)
-
-        done = bool(collided.any()) or bool(self.arrived.all())
-        timeout = not done and self.t >= cfg.t_max
-        obs = self._observe()
-        infos = self._infos(collided)
-        if done or timeout:
-            outcome = "collision" if collided.any() else ("success" if done else "timeout")
-            for info in infos.values():
-                info.update(outcome=outcome, episode_length=self.t, team_return=self.team_return,
-                            min_separation=self.min_separation, **{"TimeLimit.truncated": timeout})
+        reward, collided, terminated, truncated = self.batch.step(a[None])
+        done, timeout = bool(terminated[0]), bool(truncated[0])
         agents = self.agents
-        result = (dict(zip(agents, obs)), dict(zip(agents, reward_list)), dict.fromkeys(agents, done),
-                  dict.fromkeys(agents, timeout), infos)
+        infos = dict(zip(agents, self.batch.infos(collided)))
+        if done or timeout:
+            last = self.batch.episode_info(0, bool(collided[0].any()), timeout)
+            for info in infos.values():
+                info.update(last)
+        result = (dict(zip(agents, self.batch.observe()[0])), dict(zip(agents, reward[0].tolist())),
+                  dict.fromkeys(agents, done), dict.fromkeys(agents, timeout), infos)
         if done or timeout:
             self.agents = []
         if self.render_mode == "human":
@@ -225,6 +198,16 @@ class CoopNavEnv(ParallelEnv):
     def state(self) -> np.ndarray:
         """Global state: every robot's pose, velocity, goal and arrival flag, ``[N * 8]``."""
         return np.column_stack([self.pose, self.vel, self.world.goals, self.arrived]).astype(np.float32).ravel()
+
+    def vector_env(self, n_worlds: int) -> Any:
+        """``n_worlds`` worlds of this env's scenario stepped as one batch, a row per robot
+        (:class:`envs.vector.CoopNavVectorEnv`), what :func:`gbsrl_sb3.vec_env.make_vec_env` uses.
+
+        :param n_worlds: number of worlds W
+        """
+        from envs.vector import CoopNavVectorEnv
+
+        return CoopNavVectorEnv(self.config, n_worlds)
 
     # --- internals ---------------------------------------------------------------------
     def _action_array(self, actions: dict[str, Any]) -> np.ndarray:
@@ -257,87 +240,6 @@ class CoopNavEnv(ParallelEnv):
             raise ValueError(f"actions[{agent!r}]: {actions[agent]!r} contains NaN; NaN actions are refused "
                              "(infinite ones saturate); put the safety screen in front to replace them")
         return a
-
-    def _sense(self) -> None:
-        """LiDAR ranges and pairwise distances for the current poses."""
-        n, pos = self.config.n_agents, self.pose[:, :2]
-        self._circles[-n:, :2] = pos
-        pose32 = self.pose.astype(np.float32)
-        angles = pose32[:, 2:3] + self._beams  # [N, B]
-        self._ranges = cast_rays(pose32[:, :2], angles, self._segments32, self._circles, self.lidar.r_max, self._self_mask)
-        self._dists = np.hypot(pos[:, 0, None] - pos[:, 0], pos[:, 1, None] - pos[:, 1])  # [N, N]
-        self._sep = self._dists[self._pairs]
-
-    def _collisions(self) -> np.ndarray:
-        """Which robots touch another robot, an obstacle or a wall; records with what."""
-        w, n, r = self.world, self.config.n_agents, self.robot.radius
-        pos = self.pose[:, :2]
-        d_seg = point_segment_distance(pos, w.segments) if len(w.segments) else np.full((n, 1), np.inf)  # [N, S]
-        d_circ = np.hypot(pos[:, 0, None] - w.circles[:, 0], pos[:, 1, None] - w.circles[:, 1]) - w.circles[:, 2]  # [N, C]
-        close = self._dists < 2 * r  # [N, N], diagonal True
-        hit = (d_seg.min(axis=1) < r) | (close.sum(axis=1) > 1)
-        if len(w.circles):
-            hit |= d_circ.min(axis=1) < r
-        names = [""] * n
-        for i in np.flatnonzero(hit) if hit.any() else ():  # only on the (final) collision step
-            others = [self.possible_agents[j] for j in np.flatnonzero(close[i]) if j != i]
-            segs = [w.shape_names[w.segment_owner[k]] for k in np.flatnonzero(d_seg[i] < r)] if len(w.segments) else []
-            names[i] = ", ".join(others + segs + [w.circle_names[k] for k in np.flatnonzero(d_circ[i] < r)])
-        self.collided_with = names
-        return hit
-
-    def _gather_index(self) -> np.ndarray:
-        """Index of every entry of every observation row into the flat source vector of
-        :meth:`_observe`, written through the layout's views (ego-first slot order, zero padding).
-
-        The source is ``[ranges (N x n_beams), 8 state / goal columns (N each), E_x, E_y,
-        E_theta (N x N each), adjacency (N x N), 1, 0]``: columns, so that building it is a
-        single concatenation.
-
-        :return: ``[N, layout.size]`` int64
-        """
-        lay, n, nb = self.layout, self.config.n_agents, self.lidar.n_beams
-        o, rows = self._order, self._rows  # o[i, j]: robot in slot j of ego i
-        cols = n * nb + n * np.arange(lay.node_dim - nb)  # start of each state / goal column
-        e0 = n * lay.node_dim  # start of E_x; E_y and E_theta follow, N x N each
-        a0 = e0 + 3 * n * n
-        one, zero = a0 + n * n, a0 + n * n + 1
-        idx = np.full((n, lay.size), zero, dtype=np.int64)
-        p = lay.split(idx)
-        p.nodes[:, :n, :nb] = o[:, :, None] * nb + np.arange(nb)
-        p.nodes[:, :n, nb:] = cols + o[:, :, None]
-        p.poses[:, :n] = e0 + n * n * np.arange(3) + (rows * n + o)[:, :, None]
-        p.comm[:, :n] = a0 + rows * n + o
-        p.present[:, :n] = one
-        p.adjacency[:, :n, :n] = a0 + o[:, :, None] * n + o[:, None, :]
-        return idx
-
-    def _observe(self) -> np.ndarray:
-        """Observation rows of all robots, ``[N, layout.size]`` float32: the per-robot node
-        columns, the relative poses E_ij and the R_c adjacency are computed once, then every
-        row is one gather from them (see :meth:`_gather_index`)."""
-        x, y, th = self.pose[:, 0], self.pose[:, 1], self.pose[:, 2]
-        c, s = np.cos(th), np.sin(th)
-        gx, gy = self.world.goals[:, 0] - x, self.world.goals[:, 1] - y  # [N]
-        gx, gy = c * gx + s * gy, c * gy - s * gx  # goal in own frame
-        ex, ey, eth = relative_pose_components(self.pose)  # [N, N] each: E_ij of sec. IV-C, j in i's frame
-        k = 1.0 / self._pos_scale
-        src = np.concatenate([
-            (self._ranges / self.lidar.r_max).ravel(),
-            (x - self._centre[0]) * k, (y - self._centre[1]) * k, th / np.pi,
-            self.vel[:, 0] / self._v_scale, self.vel[:, 1] / self._w_scale,
-            gx * k, gy * k, np.arctan2(gy, gx) / np.pi,
-            (ex * k).ravel(), (ey * k).ravel(), (eth / np.pi).ravel(),
-            (self._dists <= self.config.comm_range).ravel(),  # [N x N], diagonal True
-            (1.0, 0.0),
-        ], dtype=np.float32)
-        return src[self._gather]
-
-    def _infos(self, collided: np.ndarray) -> dict[str, dict]:
-        rows = zip(self.possible_agents, self.arrived.tolist(), collided.tolist(), self.collided_with,
-                   self.dist.tolist(), self._l_min.tolist())
-        return {agent: {"arrived": arr, "collided": col, "collided_with": what, "dist_to_goal": d, "min_lidar": lm}
-                for agent, arr, col, what, d, lm in rows}
 
 
 __all__ = ["CoopNavEnv"]

@@ -1,6 +1,7 @@
 """Pure, batch-first numpy geometry for the navigation env: kinematics, ray casting, distances.
 
-Shapes use R robots, B beams, S segments and C circles. Obstacles are reduced to two
+Shapes use R robots, B beams, S segments and C circles; ``...`` are optional leading
+dimensions (a batch of worlds, see :mod:`envs.engine`). Obstacles are reduced to two
 primitives: line segments (walls, polygon and rectangle edges, linestrings) and circles
 (round obstacles and the robots themselves).
 """
@@ -26,20 +27,20 @@ def integrate_unicycle(pose: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float
     along ``theta + w dt / 2``. This form is exact for every w, including w = 0, with no
     branch and no division by a small w.
 
-    :param pose: ``[R, 3]`` poses (x, y, theta)
-    :param v: ``[R]`` linear velocities
-    :param w: ``[R]`` angular velocities
+    :param pose: ``[..., R, 3]`` poses (x, y, theta)
+    :param v: ``[..., R]`` linear velocities
+    :param w: ``[..., R]`` angular velocities
     :param dt: time step in seconds
-    :return: ``[R, 3]`` poses after dt, theta wrapped to [-pi, pi)
+    :return: ``[..., R, 3]`` poses after dt, theta wrapped to [-pi, pi)
     """
-    half = 0.5 * w * dt  # [R]
-    sinc = np.divide(np.sin(half), half, out=np.ones_like(half), where=half != 0)  # [R] sin(x) / x
-    chord = v * dt * sinc  # [R]
-    heading = pose[:, 2] + half  # [R]
+    half = 0.5 * w * dt  # [..., R]
+    sinc = np.divide(np.sin(half), half, out=np.ones_like(half), where=half != 0)  # [..., R] sin(x) / x
+    chord = v * dt * sinc  # [..., R]
+    heading = pose[..., 2] + half  # [..., R]
     out = np.empty_like(pose)
-    out[:, 0] = pose[:, 0] + chord * np.cos(heading)
-    out[:, 1] = pose[:, 1] + chord * np.sin(heading)
-    out[:, 2] = wrap_angle(pose[:, 2] + w * dt)
+    out[..., 0] = pose[..., 0] + chord * np.cos(heading)
+    out[..., 1] = pose[..., 1] + chord * np.sin(heading)
+    out[..., 2] = wrap_angle(pose[..., 2] + w * dt)
     return out
 
 
@@ -51,49 +52,56 @@ def cast_rays(
     r_max: float,
     circle_mask: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Range of the first hit of every ray, vectorised over robots x beams x shapes.
+    """Range of the first hit of every ray, vectorised over worlds x robots x beams x shapes.
 
     A ray p + t d meets the segment a + s e where ``t = (w x e) / (d x e)`` and
     ``s = (w x d) / (d x e)`` with w = a - p, 0 <= s <= 1; it meets a circle (c, r) at
     ``t = d.(c - p) - sqrt(r^2 - |c - p|^2 + (d.(c - p))^2)``. The cost is a fixed number of
-    numpy calls whatever the number of shapes.
+    numpy calls whatever the number of shapes and worlds. Leading dimensions ``...`` (worlds)
+    are shared by every argument; each world's rays see only that world's shapes. A degenerate
+    segment (a == b) and a circle of radius 0 beyond r_max are never hit: they pad worlds with
+    fewer shapes.
 
-    :param origins: ``[R, 2]`` ray origins (the robots' centres)
-    :param angles: ``[R, B]`` absolute beam directions in radians
-    :param segments: ``[S, 2, 2]`` segments (endpoints a, b)
-    :param circles: ``[C, 3]`` circles (x, y, radius)
+    :param origins: ``[..., R, 2]`` ray origins (the robots' centres)
+    :param angles: ``[..., R, B]`` absolute beam directions in radians
+    :param segments: ``[..., S, 2, 2]`` segments (endpoints a, b)
+    :param circles: ``[..., C, 3]`` circles (x, y, radius)
     :param r_max: maximum range; a ray that hits nothing within it reads r_max
-    :param circle_mask: optional ``[R, C]`` boolean, False for circles a ray must ignore
-        (a robot's own footprint)
-    :return: ``[R, B]`` ranges in [0, r_max]
+    :param circle_mask: optional ``[..., R, C]`` boolean (broadcast), False for circles a ray
+        must ignore (a robot's own footprint)
+    :return: ``[..., R, B]`` ranges in [0, r_max]
     """
     # shapes on the leading axis: the final min is then an elementwise reduction
-    dx, dy = np.cos(angles), np.sin(angles)  # [R, B]
+    dx, dy = np.cos(angles), np.sin(angles)  # [..., R, B]
+    ox, oy = origins[..., 0, None], origins[..., 1, None]  # [..., R, 1]
     hits = []
-    if len(segments):
-        ax, ay = segments[:, 0, 0, None, None], segments[:, 0, 1, None, None]  # [S, 1, 1]
-        ex, ey = segments[:, 1, 0, None, None] - ax, segments[:, 1, 1, None, None] - ay  # [S, 1, 1]
-        wx, wy = ax - origins[:, 0, None], ay - origins[:, 1, None]  # [S, R, 1]
-        denom = dx * ey - dy * ex  # [S, R, B]   d x e
+    if segments.shape[-3]:
+        seg = np.moveaxis(segments, -3, 0)  # [S, ..., 2, 2]
+        ax, ay = seg[..., 0, 0, None, None], seg[..., 0, 1, None, None]  # [S, ..., 1, 1]
+        ex, ey = seg[..., 1, 0, None, None] - ax, seg[..., 1, 1, None, None] - ay  # [S, ..., 1, 1]
+        wx, wy = ax - ox, ay - oy  # [S, ..., R, 1]
+        denom = dx * ey - dy * ex  # [S, ..., R, B]   d x e
         with np.errstate(divide="ignore", invalid="ignore"):
-            inv = 1.0 / denom  # [S, R, B]
-        t = (wx * ey - wy * ex) * inv  # [S, R, B]   (w x e) / (d x e)
-        s = (wx * dy - wy * dx) * inv  # [S, R, B]   (w x d) / (d x e)
+            inv = 1.0 / denom  # [S, ..., R, B]
+            t = (wx * ey - wy * ex) * inv  # [S, ..., R, B]   (w x e) / (d x e)
+            s = (wx * dy - wy * dx) * inv  # [S, ..., R, B]   (w x d) / (d x e)
         t[~((t >= 0) & (np.abs(s - 0.5) <= 0.5))] = np.inf  # NaN / inf compare False: parallel rays miss
         hits.append(t)
-    if len(circles):
-        rx, ry = circles[:, 0, None] - origins[:, 0], circles[:, 1, None] - origins[:, 1]  # [C, R]
-        r2 = circles[:, 2, None] ** 2  # [C, 1]
+    if circles.shape[-2]:
+        circ = np.moveaxis(circles, -2, 0)  # [C, ..., 3]
+        rx, ry = circ[..., 0, None] - origins[..., 0], circ[..., 1, None] - origins[..., 1]  # [C, ..., R]
+        r2 = circ[..., 2, None] ** 2  # [C, ..., 1]
         if circle_mask is not None:
-            r2 = np.where(circle_mask.T, r2, -1.0)  # [C, R] ignored circles never intersect
-        rx, ry = rx[..., None], ry[..., None]  # [C, R, 1]
-        proj = dx * rx + dy * ry  # [C, R, B]
-        disc = (r2[..., None] - rx * rx - ry * ry) + proj * proj  # [C, R, B]
-        root = np.sqrt(np.maximum(disc, 0.0))  # [C, R, B]
-        t = np.maximum(proj - root, 0.0)  # [C, R, B] an origin inside a circle reads 0
+            mask = np.broadcast_to(circle_mask, (*origins.shape[:-1], circles.shape[-2]))  # [..., R, C]
+            r2 = np.where(np.moveaxis(mask, -1, 0), r2, -1.0)  # [C, ..., R] ignored circles never intersect
+        rx, ry = rx[..., None], ry[..., None]  # [C, ..., R, 1]
+        proj = dx * rx + dy * ry  # [C, ..., R, B]
+        disc = (r2[..., None] - rx * rx - ry * ry) + proj * proj  # [C, ..., R, B]
+        root = np.sqrt(np.maximum(disc, 0.0))  # [C, ..., R, B]
+        t = np.maximum(proj - root, 0.0)  # [C, ..., R, B] an origin inside a circle reads 0
         t[(disc < 0) | (proj + root < 0)] = np.inf
         hits.append(t)
-    best = np.full(angles.shape, r_max, dtype=angles.dtype)  # [R, B]
+    best = np.full(angles.shape, r_max, dtype=angles.dtype)  # [..., R, B]
     for t in hits:
         np.minimum(best, t.min(axis=0), out=best)
     return best
@@ -102,15 +110,15 @@ def cast_rays(
 def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
     """Euclidean distance of every point to every segment.
 
-    :param points: ``[P, 2]``
-    :param segments: ``[S, 2, 2]``
-    :return: ``[P, S]`` distances
+    :param points: ``[..., P, 2]``
+    :param segments: ``[..., S, 2, 2]`` (leading dimensions shared with ``points``)
+    :return: ``[..., P, S]`` distances
     """
-    ax, ay = segments[:, 0, 0], segments[:, 0, 1]  # [S]
-    ex, ey = segments[:, 1, 0] - ax, segments[:, 1, 1] - ay  # [S]
-    rx, ry = points[:, 0, None] - ax, points[:, 1, None] - ay  # [P, S]
-    s = np.minimum(np.maximum((rx * ex + ry * ey) / np.maximum(ex * ex + ey * ey, 1e-12), 0.0), 1.0)  # [P, S]
-    dx, dy = rx - s * ex, ry - s * ey  # [P, S]
+    ax, ay = segments[..., None, :, 0, 0], segments[..., None, :, 0, 1]  # [..., 1, S]
+    ex, ey = segments[..., None, :, 1, 0] - ax, segments[..., None, :, 1, 1] - ay  # [..., 1, S]
+    rx, ry = points[..., 0, None] - ax, points[..., 1, None] - ay  # [..., P, S]
+    s = np.minimum(np.maximum((rx * ex + ry * ey) / np.maximum(ex * ex + ey * ey, 1e-12), 0.0), 1.0)  # [..., P, S]
+    dx, dy = rx - s * ex, ry - s * ey  # [..., P, S]
     return np.sqrt(dx * dx + dy * dy)
 
 
@@ -165,21 +173,21 @@ def transform_points(points: np.ndarray, x: float, y: float, theta: float) -> np
 
 
 def relative_pose_components(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """E_ij: the pose of j in the frame of i (sec. IV-C), as three ``[R, R]`` arrays.
+    """E_ij: the pose of j in the frame of i (sec. IV-C), as three ``[..., R, R]`` arrays.
 
-    :param pose: ``[R, 3]`` world poses
-    :return: ``(dx_ij, dy_ij, dtheta_ij)``, each ``[R, R]``, zero on the diagonal
+    :param pose: ``[..., R, 3]`` world poses
+    :return: ``(dx_ij, dy_ij, dtheta_ij)``, each ``[..., R, R]``, zero on the diagonal
     """
-    x, y, th = pose[:, 0], pose[:, 1], pose[:, 2]
-    dx, dy = x[None, :] - x[:, None], y[None, :] - y[:, None]  # [R, R] world frame
-    c, s = np.cos(th)[:, None], np.sin(th)[:, None]  # [R, 1]
-    return c * dx + s * dy, c * dy - s * dx, wrap_angle(th[None, :] - th[:, None])
+    x, y, th = pose[..., 0], pose[..., 1], pose[..., 2]
+    dx, dy = x[..., None, :] - x[..., :, None], y[..., None, :] - y[..., :, None]  # [..., R, R] world frame
+    c, s = np.cos(th)[..., :, None], np.sin(th)[..., :, None]  # [..., R, 1]
+    return c * dx + s * dy, c * dy - s * dx, wrap_angle(th[..., None, :] - th[..., :, None])
 
 
 def relative_poses(pose: np.ndarray) -> np.ndarray:
     """E_ij: the pose of j in the frame of i (sec. IV-C).
 
-    :param pose: ``[R, 3]`` world poses
-    :return: ``[R, R, 3]`` (dx_ij, dy_ij, dtheta_ij) with E_ii = 0
+    :param pose: ``[..., R, 3]`` world poses
+    :return: ``[..., R, R, 3]`` (dx_ij, dy_ij, dtheta_ij) with E_ii = 0
     """
     return np.stack(relative_pose_components(pose), axis=-1)

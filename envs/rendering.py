@@ -225,18 +225,18 @@ def draw(env: Any, fig: Any = None, show: bool = False, caption: str | None = No
     n, r_robot = cfg.n_agents, env.robot.radius
     colors = np.asarray([to_rgb(c) for c in matplotlib.colormaps[ROBOT_CMAP](np.arange(n) % 10)])  # [N, 3]
     pos, th = env.pose[:, :2], env.pose[:, 2]
-    edges = [pos[[i, j]] for i, j in zip(*np.nonzero(np.triu(env._dists <= cfg.comm_range, 1)))]
+    edges = [pos[[i, j]] for i, j in zip(*np.nonzero(np.triu(env.dists <= cfg.comm_range, 1)))]
     if edges:
         ax.add_collection(LineCollection(edges, colors=EDGE_COLOR, linestyles="--", linewidths=1, alpha=0.8))
     angles = th[:, None] + env.lidar.angles  # [N, B]
-    hits = pos[:, None, :] + env._ranges[..., None] * np.stack([np.cos(angles), np.sin(angles)], -1)  # [N, B, 2]
+    hits = pos[:, None, :] + env.ranges[..., None] * np.stack([np.cos(angles), np.sin(angles)], -1)  # [N, B, 2]
     if lidar == "rays":
         rays = np.stack([np.broadcast_to(pos[:, None, :], hits.shape), hits], axis=2).reshape(-1, 2, 2)  # [N B, 2, 2]
         light = colors * (1 - RAY_LIGHTEN) + RAY_LIGHTEN  # [N, 3]
         ax.add_collection(LineCollection(rays, colors=np.repeat(light, hits.shape[1], axis=0), linewidths=0.5,
                                          antialiaseds=False))
     elif lidar == "hits":
-        seen = env._ranges < env.lidar.r_max - 1e-6  # [N, B] rays that hit something
+        seen = env.ranges < env.lidar.r_max - 1e-6  # [N, B] rays that hit something
         ax.scatter(hits[seen][:, 0], hits[seen][:, 1], s=6, c=np.repeat(colors, seen.sum(1), axis=0), linewidths=0,
                    zorder=3)
     flags = env.screen_flags if getattr(env, "screen_flags", None) is not None else np.zeros(n, dtype=bool)

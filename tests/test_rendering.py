@@ -126,7 +126,7 @@ def test_screened_and_arrived_robots(env):
 def test_comm_edges_are_the_pairs_within_range(env):
     _, fig = draw(env)
     dashed = [c for c in fig.axes[0].collections if c.get_linestyle()[0][1] is not None]  # a dash pattern
-    pairs = int(np.triu(env._dists <= env.config.comm_range, 1).sum())
+    pairs = int(np.triu(env.dists <= env.config.comm_range, 1).sum())
     assert sum(len(c.get_segments()) for c in dashed) == pairs
 
 

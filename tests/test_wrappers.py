@@ -350,7 +350,8 @@ def test_coop_nav_vec_wrapper_defaults_come_from_the_first_world():
     from envs import coop_nav_v0
     from gbsrl_sb3.vec_env import make_vec_env
 
-    base = make_vec_env(lambda: coop_nav_v0.parallel_env("random", n_agents=3, lidar={"n_beams": 24}), 2, seed=0)
+    base = make_vec_env(lambda: coop_nav_v0.parallel_env("random", n_agents=3, lidar={"n_beams": 24}), 2, seed=0,
+                        engine="supersuit")  # the worlds are PettingZoo envs: check nothing is written into them
     venv = CBLFVecEnvWrapper(base)
     specs = env_specs(base)
     assert specs.lidar.n_beams == 24 and specs.layout.n_beams == 24

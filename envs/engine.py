@@ -1,0 +1,295 @@
+"""The physics of W worlds x N robots, advanced together by one set of array operations per step.
+
+:class:`WorldBatch` holds the state of W worlds of one scenario (poses, velocities, arrivals,
+LiDAR ranges, distances) as ``[W, N, ...]`` arrays, and implements the task of
+:mod:`envs.coop_nav` on all of them at once: the arc kinematics of eq. (1), the LiDAR, the
+collision and arrival rules, the reward of eq. (2)-(6), the episode ends and the observation
+rows. The PettingZoo env is a one-world batch (:class:`envs.coop_nav.CoopNavEnv`); the vector
+env that training uses is a W-world batch with automatic resets
+(:class:`envs.vector.CoopNavVectorEnv`). Both run this code, so they agree bit for bit.
+
+Worlds may hold different numbers of obstacles (shape arrays are padded to the largest world
+with shapes that are never hit nor touched, see :func:`envs.geometry.cast_rays`). Every
+elementwise operation is the same whatever W, and reductions run over robots or shapes of one
+world only: a world's trajectory does not depend on the other worlds in the batch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from envs.geometry import cast_rays, integrate_unicycle, point_segment_distance, relative_pose_components
+from envs.scenario import ScenarioConfig
+from envs.worlds import World
+from gbsrl_sb3.layout import ObsLayout
+
+FAR = 1.0e6
+"""Where padding shapes lie (metres): beyond any LiDAR range and any collision distance."""
+CHUNK_ELEMENTS = 40_000
+"""Ray-shape tests per LiDAR call (:meth:`WorldBatch._sense`): about 160 kB per float32 temporary."""
+
+
+class WorldBatch:
+    """State and one-step dynamics of ``n_worlds`` worlds of one scenario.
+
+    :param config: the scenario (robot count, specs, reward, ranges)
+    :param n_worlds: number of worlds W
+    """
+
+    def __init__(self, config: ScenarioConfig, n_worlds: int = 1) -> None:
+        if not isinstance(n_worlds, (int, np.integer)) or n_worlds < 1:
+            raise ValueError(f"n_worlds: must be an integer >= 1, got {n_worlds!r}")
+        cfg, n, w = config, config.n_agents, int(n_worlds)
+        self.config, self.n_worlds, self.n_agents = cfg, w, n
+        self.robot, self.lidar, self.dt = cfg.robot, cfg.lidar, cfg.dt
+        self.layout = ObsLayout(cfg.n_max, cfg.lidar.n_beams)
+        rc = cfg.reward
+        self._order = np.array([[i] + [j for j in range(n) if j != i] for i in range(n)], dtype=np.int64)  # [N, N]
+        self._pos_scale = 0.5 * max(cfg.width, cfg.height)
+        self._centre = np.array([cfg.width / 2, cfg.height / 2])
+        self._v_scale = max(abs(cfg.robot.v_min), abs(cfg.robot.v_max))
+        self._w_scale = max(abs(cfg.robot.w_min), abs(cfg.robot.w_max))
+        self._beams = cfg.lidar.angles.astype(np.float32)  # [B]
+        self._pairs = np.triu_indices(n, 1)  # robot pairs i < j
+        self._tiers = np.array([rc.l0, rc.l1, rc.l2])
+        self._tier_penalty = np.array([rc.beta1, rc.beta2, rc.beta3, 0.0])
+        self._spin_v, self._spin_w = rc.spin_v * cfg.robot.v_max, rc.spin_w * self._w_scale
+        self._stag_v = rc.stagnation_v * cfg.robot.v_max
+        self._gather = self._gather_index()  # [N, layout.size]
+        self.worlds: list[World | None] = [None] * w
+        """The static content of every world's current episode."""
+        self.pose = np.zeros((w, n, 3))
+        """``[W, N, 3]`` poses (x, y, theta)."""
+        self.vel = np.zeros((w, n, 2))
+        """``[W, N, 2]`` last executed (v, w)."""
+        self.goals = np.zeros((w, n, 2))
+        self.arrived = np.zeros((w, n), dtype=bool)
+        self.dist = np.zeros((w, n))
+        """``[W, N]`` distance to goal."""
+        self.t = np.zeros(w, dtype=np.int64)
+        """``[W]`` steps taken in the current episode."""
+        self.team_return = np.zeros(w)
+        """``[W]`` sum over steps of the mean reward."""
+        self.min_separation = np.full(w, np.nan)
+        """``[W]`` smallest centre distance between two robots so far (nan with one robot)."""
+        self.ranges = np.zeros((w, n, cfg.lidar.n_beams), dtype=np.float32)
+        """``[W, N, B]`` LiDAR ranges in metres."""
+        self.dists = np.zeros((w, n, n))
+        """``[W, N, N]`` centre distances between robots."""
+        self.l_min = np.zeros((w, n))
+        """``[W, N]`` shortest LiDAR range (metres) after the last step."""
+        self.collided_with: list[list[str]] = [[""] * n for _ in range(w)]
+        """Per world and robot: what it hit at the last step (robot / obstacle names, ``wall``, or "")."""
+        self._resize_shapes(1, 1)
+
+    # --- worlds ----------------------------------------------------------------------------
+    def _resize_shapes(self, n_seg: int, n_circ: int) -> None:
+        """(Re)allocate the padded shape arrays for ``n_seg`` segments and ``n_circ`` obstacle circles."""
+        w, n = self.n_worlds, self.n_agents
+        self.segments = np.full((w, n_seg, 2, 2), FAR)  # [W, S, 2, 2]
+        self.obstacles = np.zeros((w, n_circ, 3))  # [W, C, 3] round obstacles (x, y, r)
+        self.obstacles[:, :, :2] = FAR
+        self._segments32 = self.segments.astype(np.float32)
+        self._circles32 = np.zeros((w, n_circ + n, 3), dtype=np.float32)  # [W, C + N, 3] obstacles, then robots
+        self._circles32[:, :n_circ, :2] = FAR
+        self._circles32[:, n_circ:, 2] = self.robot.radius
+        self._self_mask = np.ones((n, n_circ + n), dtype=bool)  # [N, C + N]
+        self._self_mask[np.arange(n), n_circ + np.arange(n)] = False  # a robot does not see itself
+        for k, world in enumerate(self.worlds):
+            if world is not None:
+                self._write_shapes(k, world)
+
+    def _write_shapes(self, k: int, world: World) -> None:
+        s, c = len(world.segments), len(world.circles)
+        self.segments[k] = FAR
+        self.segments[k, :s] = world.segments
+        self._segments32[k] = self.segments[k]
+        self.obstacles[k] = 0.0
+        self.obstacles[k, :, :2] = FAR
+        self.obstacles[k, :c] = world.circles
+        self._circles32[k, : self.obstacles.shape[1]] = self.obstacles[k]
+
+    def load(self, ks: list[int] | np.ndarray, worlds: list[World]) -> None:
+        """Start new episodes in worlds ``ks``: their shapes, starts and goals; sensed, ready to observe.
+
+        :param ks: world indices
+        :param worlds: each one's episode content (:func:`envs.worlds.make_world`)
+        """
+        s, c = self.segments.shape[1], self.obstacles.shape[1]
+        s_new, c_new = max(len(w.segments) for w in worlds), max(len(w.circles) for w in worlds)
+        for k, world in zip(ks, worlds):
+            self.worlds[k] = world
+        if s_new > s or c_new > c:
+            self._resize_shapes(max(s, s_new), max(c, c_new))  # writes every loaded world
+        else:
+            for k, world in zip(ks, worlds):
+                self._write_shapes(k, world)
+        idx = np.asarray(ks, dtype=np.int64)
+        self.pose[idx] = [w.starts for w in worlds]
+        self.vel[idx] = 0.0
+        self.goals[idx] = [w.goals for w in worlds]
+        self.arrived[idx] = False
+        self.t[idx] = 0
+        self.team_return[idx] = 0.0
+        for k in idx:
+            self.collided_with[k] = [""] * self.n_agents
+        self.dist[idx] = np.linalg.norm(self.goals[idx] - self.pose[idx, :, :2], axis=-1)
+        self._sense(idx)
+        self.l_min[idx] = self.ranges[idx].min(axis=-1)
+        self.min_separation[idx] = self._separation(idx) if self.n_agents > 1 else np.nan
+
+    # --- dynamics --------------------------------------------------------------------------
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Advance every world by one control period.
+
+        :param actions: ``[W, N, 2]`` normalised (v, w), already free of NaN (see
+            :meth:`envs.coop_nav.CoopNavEnv.step`); out-of-range values saturate
+        :return: ``(reward [W, N], collided [W, N], terminated [W], truncated [W])``. A world
+            terminates at its first collision or once all its robots have arrived, and is
+            truncated at ``t_max`` steps (timeout)
+        """
+        cfg, rc, n = self.config, self.config.reward, self.n_agents
+        u = self.robot.saturate(actions)  # [W, N, 2] saturated (v, w)
+        was_arrived = self.arrived.copy()
+        u[was_arrived] = 0.0  # arrived robots stop and stay
+        self.vel = u
+        v, w = u[..., 0], u[..., 1]
+        self.pose = integrate_unicycle(self.pose, v, w, self.dt)
+        self.t += 1
+        dist_new = np.hypot(self.goals[..., 0] - self.pose[..., 0], self.goals[..., 1] - self.pose[..., 1])  # [W, N]
+        delta = (self.dist - dist_new) * ~was_arrived  # [W, N] distance reduction
+        self.dist = dist_new
+        everything = slice(None)
+        self._sense(everything)
+        collided = self._collisions()
+        newly = ~was_arrived & (dist_new <= cfg.arrival_distance) & ~collided
+        self.arrived |= newly
+        if n > 1:
+            np.fmin(self.min_separation, self._separation(everything), out=self.min_separation)
+
+        # reward eq. (2)-(6); a robot that had arrived keeps only the team terms
+        own = ~was_arrived
+        self.l_min = l_min = self.ranges.min(axis=-1)  # [W, N]
+        r_task = rc.beta_A * newly + rc.beta_C * collided
+        team = rc.w2 * delta.sum(axis=-1, keepdims=True) / n + rc.w3 * delta.max(axis=-1, keepdims=True)
+        r_nav = (rc.w0 + rc.w4 * self.arrived.any(axis=-1, keepdims=True)) * delta - rc.w1 * own + team
+        r_obs = self._tier_penalty[np.searchsorted(self._tiers, l_min, side="right")]  # eq. (5)
+        aw = np.abs(w)
+        r_motion = rc.beta_w * aw + rc.beta_S * ((v < self._spin_v) & (aw > self._spin_w)) + rc.beta_st * (v < self._stag_v)
+        reward = r_task + r_nav + (r_obs + r_motion) * own  # [W, N]
+        self.team_return += reward.sum(axis=-1) / n
+        terminated = collided.any(axis=-1) | self.arrived.all(axis=-1)
+        truncated = ~terminated & (self.t >= cfg.t_max)
+        return reward, collided, terminated, truncated
+
+    def _sense(self, idx: np.ndarray | slice) -> None:
+        """LiDAR ranges and robot distances of worlds ``idx`` for their current poses.
+
+        The rays are cast a chunk of worlds at a time, sized so that the ``[shapes, worlds,
+        robots, beams]`` temporaries stay in cache (1.5x faster at 64 worlds than one call)."""
+        n, pose = self.n_agents, self.pose[idx]  # [w, N, 3]
+        pos = pose[..., :2]
+        self._circles32[idx, -n:, :2] = pos
+        pose32 = pose.astype(np.float32)
+        angles = pose32[..., 2:3] + self._beams  # [w, N, B]
+        segs, circs = self._segments32[idx], self._circles32[idx]
+        per_world = (segs.shape[1] + circs.shape[1]) * n * self.lidar.n_beams
+        chunk = max(1, CHUNK_ELEMENTS // per_world)
+        ranges = np.empty_like(angles)
+        for i in range(0, len(pose), chunk):
+            j = slice(i, i + chunk)
+            ranges[j] = cast_rays(pose32[j, :, :2], angles[j], segs[j], circs[j], self.lidar.r_max, self._self_mask)
+        self.ranges[idx] = ranges
+        self.dists[idx] = np.hypot(pos[..., :, None, 0] - pos[..., None, :, 0], pos[..., :, None, 1] - pos[..., None, :, 1])
+
+    def _separation(self, idx: np.ndarray) -> np.ndarray:
+        """``[w]`` smallest distance between two robots of worlds ``idx`` (needs N >= 2)."""
+        return self.dists[idx][:, self._pairs[0], self._pairs[1]].min(axis=-1)
+
+    def _collisions(self) -> np.ndarray:
+        """``[W, N]`` robots that touch another robot, an obstacle or a wall; records with what."""
+        r, pos = self.robot.radius, self.pose[..., :2]
+        d_seg = point_segment_distance(pos, self.segments)  # [W, N, S]
+        ob = self.obstacles
+        d_circ = np.hypot(pos[..., :, None, 0] - ob[:, None, :, 0], pos[..., :, None, 1] - ob[:, None, :, 1]) \
+            - ob[:, None, :, 2]  # [W, N, C]
+        close = self.dists < 2 * r  # [W, N, N], diagonal True
+        hit = (d_seg.min(axis=-1) < r) | (close.sum(axis=-1) > 1) | (d_circ.min(axis=-1) < r)
+        for k in np.flatnonzero(hit.any(axis=1)):  # only on a world's (final) collision step
+            world, names = self.worlds[k], [""] * self.n_agents
+            for i in np.flatnonzero(hit[k]):
+                others = [f"robot_{j}" for j in np.flatnonzero(close[k, i]) if j != i]
+                segs = [world.shape_names[world.segment_owner[s]] for s in np.flatnonzero(d_seg[k, i] < r)]
+                names[i] = ", ".join(others + segs + [world.circle_names[c] for c in np.flatnonzero(d_circ[k, i] < r)])
+            self.collided_with[k] = names
+        return hit
+
+    # --- observations ----------------------------------------------------------------------
+    def _gather_index(self) -> np.ndarray:
+        """Index of every entry of every observation row into the flat source vector of
+        :meth:`observe`, written through the layout's views (ego-first slot order, zero padding).
+
+        The source is ``[ranges (N x n_beams), 8 state / goal columns (N each), E_x, E_y,
+        E_theta (N x N each), adjacency (N x N), 1, 0]``: columns, so that building it is a
+        single concatenation.
+
+        :return: ``[N, layout.size]`` int64
+        """
+        lay, n, nb = self.layout, self.n_agents, self.lidar.n_beams
+        o, rows = self._order, np.arange(n)[:, None]  # o[i, j]: robot in slot j of ego i
+        cols = n * nb + n * np.arange(lay.node_dim - nb)  # start of each state / goal column
+        e0 = n * lay.node_dim  # start of E_x; E_y and E_theta follow, N x N each
+        a0 = e0 + 3 * n * n
+        one, zero = a0 + n * n, a0 + n * n + 1
+        idx = np.full((n, lay.size), zero, dtype=np.int64)
+        p = lay.split(idx)
+        p.nodes[:, :n, :nb] = o[:, :, None] * nb + np.arange(nb)
+        p.nodes[:, :n, nb:] = cols + o[:, :, None]
+        p.poses[:, :n] = e0 + n * n * np.arange(3) + (rows * n + o)[:, :, None]
+        p.comm[:, :n] = a0 + rows * n + o
+        p.present[:, :n] = one
+        p.adjacency[:, :n, :n] = a0 + o[:, :, None] * n + o[:, None, :]
+        return idx
+
+    def observe(self, idx: np.ndarray | None = None) -> np.ndarray:
+        """Observation rows of every robot of worlds ``idx`` (default all), ``[w, N, layout.size]``
+        float32: the per-robot node columns, the relative poses E_ij and the R_c adjacency are
+        computed once per world, then every row is one gather from them (:meth:`_gather_index`)."""
+        sel = slice(None) if idx is None else idx
+        pose, goals, vel = self.pose[sel], self.goals[sel], self.vel[sel]
+        x, y, th = pose[..., 0], pose[..., 1], pose[..., 2]  # [w, N]
+        c, s = np.cos(th), np.sin(th)
+        gx, gy = goals[..., 0] - x, goals[..., 1] - y
+        gx, gy = c * gx + s * gy, c * gy - s * gx  # goal in own frame
+        ex, ey, eth = relative_pose_components(pose)  # [w, N, N] each: E_ij of sec. IV-C, j in i's frame
+        k, w = 1.0 / self._pos_scale, len(x)
+        src = np.concatenate([
+            (self.ranges[sel] / self.lidar.r_max).reshape(w, -1),
+            (x - self._centre[0]) * k, (y - self._centre[1]) * k, th / np.pi,
+            vel[..., 0] / self._v_scale, vel[..., 1] / self._w_scale,
+            gx * k, gy * k, np.arctan2(gy, gx) / np.pi,
+            (ex * k).reshape(w, -1), (ey * k).reshape(w, -1), (eth / np.pi).reshape(w, -1),
+            (self.dists[sel] <= self.config.comm_range).reshape(w, -1),  # [N x N], diagonal True
+            np.broadcast_to(np.array([1.0, 0.0]), (w, 2)),
+        ], axis=1, dtype=np.float32)
+        return src[:, self._gather]
+
+    def infos(self, collided: np.ndarray) -> list[dict]:
+        """The per-robot info dicts of every world after a step, world by world (see :mod:`envs.coop_nav`).
+
+        :param collided: ``[W, N]`` the step's collision flags
+        """
+        names = [name for world in self.collided_with for name in world]
+        rows = zip(self.arrived.ravel().tolist(), collided.ravel().tolist(), names, self.dist.ravel().tolist(),
+                   self.l_min.ravel().tolist())
+        return [{"arrived": arr, "collided": col, "collided_with": what, "dist_to_goal": d, "min_lidar": lm}
+                for arr, col, what, d, lm in rows]
+
+    def episode_info(self, k: int, collided: bool, truncated: bool) -> dict:
+        """What every robot's info holds on world k's last step: outcome, length, return, separation."""
+        outcome = "collision" if collided else ("timeout" if truncated else "success")
+        return {"outcome": outcome, "episode_length": int(self.t[k]), "team_return": float(self.team_return[k]),
+                "min_separation": float(self.min_separation[k]), "TimeLimit.truncated": bool(truncated)}
+
+
+__all__ = ["FAR", "WorldBatch"]

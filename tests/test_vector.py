@@ -1,0 +1,142 @@
+"""The batched engine (envs.engine, envs.vector) against W PettingZoo worlds through SuperSuit.
+
+Equivalence is bitwise: the same observations, rewards, episode ends and infos (terminal
+observations included) under the same seeds, through automatic resets of all three outcomes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import supersuit as ss
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from envs import coop_nav_v0
+from envs.engine import WorldBatch
+from envs.scenario import load_scenario
+from envs.vector import CoopNavVectorEnv
+from envs.worlds import World
+from gbsrl_sb3.vec_env import make_vec_env
+
+# short episodes and a wide arrival circle: within 150 steps of random actions the random worlds
+# end by success, collision and timeout, and are reset
+SHORT = {"t_max": 40, "arrival_distance": 3.5}
+
+
+def supersuit_stack(n_worlds, **overrides):
+    par = coop_nav_v0.parallel_env(**overrides)
+    return ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(par), n_worlds, num_cpus=0, base_class="gymnasium")
+
+
+def assert_same_infos(got, want):
+    assert len(got) == len(want)
+    for row, (g, w) in enumerate(zip(got, want)):
+        assert g.keys() == w.keys(), f"row {row}"
+        for key in w:
+            if key == "terminal_observation":
+                assert g[key].dtype == w[key].dtype and g[key].tobytes() == w[key].tobytes(), f"row {row}"
+            else:
+                assert g[key] == w[key] or (g[key] != g[key] and w[key] != w[key]), f"row {row} {key}"  # nan == nan
+
+
+def drive(venv, actions):
+    """Every step's (obs, rewards, terminations, truncations, infos) under the given actions."""
+    return [venv.step(a) for a in actions]
+
+
+@pytest.mark.parametrize("scenario, n", [("random", 4), ("random", 1), ("swap", 3), ("corridor", 2), ("sudden_stop", 3)])
+def test_batched_engine_is_supersuit_bit_for_bit(scenario, n):
+    w, steps = 3, 150
+    kw = {"scenario": scenario, "n_agents": n, **SHORT}
+    ours, ref = CoopNavVectorEnv(load_scenario(**kw), w), supersuit_stack(w, **kw)
+    o1, i1 = ours.reset(seed=11)
+    o2, i2 = ref.reset(seed=11)
+    assert o1.tobytes() == o2.tobytes() and i1 == i2
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1.2, 1.2, size=(steps, w * n, 2)).astype(np.float32)
+    actions[..., 0] = np.abs(actions[..., 0])  # mostly forward: arrivals and collisions, not only timeouts
+    outcomes = set()
+    for (obs, rew, term, trunc, infos), (obs2, rew2, term2, trunc2, infos2) in zip(drive(ours, actions), drive(ref, actions)):
+        assert obs.dtype == obs2.dtype == np.float32 and obs.tobytes() == obs2.tobytes()
+        assert rew.dtype == rew2.dtype == np.float32 and rew.tobytes() == rew2.tobytes()
+        np.testing.assert_array_equal(term, term2.astype(bool))
+        np.testing.assert_array_equal(trunc, trunc2.astype(bool))
+        assert_same_infos(infos, infos2)
+        outcomes |= {info["outcome"] for info in infos if "outcome" in info}
+    if scenario == "random":
+        assert outcomes == {"success", "collision", "timeout"}  # every kind of auto-reset was compared
+    assert "timeout" in outcomes
+
+
+def test_sb3_adapter_gives_the_same_rows_with_either_engine():
+    fn = lambda: coop_nav_v0.parallel_env(n_agents=4, **SHORT)  # noqa: E731
+    batched, ref = make_vec_env(fn, 4, seed=5), make_vec_env(fn, 4, seed=5, engine="supersuit")
+    assert type(batched.venv).__name__ == "CoopNavVectorEnv" and type(ref.venv).__name__ == "ConcatVecEnv"
+    assert batched.reset().tobytes() == ref.reset().tobytes()
+    rng = np.random.default_rng(1)
+    for _ in range(40):
+        a = rng.uniform(-1, 1, size=(16, 2)).astype(np.float32)
+        obs, rew, done, infos = batched.step(a)
+        obs2, rew2, done2, infos2 = ref.step(a)
+        assert obs.tobytes() == obs2.tobytes() and rew.tobytes() == rew2.tobytes()
+        np.testing.assert_array_equal(done, done2)
+        assert_same_infos(infos, infos2)
+    # a later seed() applies at the next reset, world k with seed + k, in both
+    batched.seed(9)
+    ref.seed(9)
+    assert batched.reset().tobytes() == ref.reset().tobytes()
+    assert batched.get_attr("layout")[0] == ref.get_attr("layout")[0]
+
+
+def test_make_vec_env_engine_choice_and_errors():
+    assert type(make_vec_env(lambda: coop_nav_v0.parallel_env(), 2, seed=0).venv).__name__ == "CoopNavVectorEnv"
+    rendering = make_vec_env(lambda: coop_nav_v0.parallel_env(render_mode="rgb_array"), 1, seed=0)
+    assert type(rendering.venv).__name__ == "ConcatVecEnv"  # the batched engine does not render
+    with pytest.raises(ValueError, match=r"engine='batched'.*render_mode"):
+        make_vec_env(lambda: coop_nav_v0.parallel_env(render_mode="rgb_array"), 1, seed=0, engine="batched")
+    with pytest.raises(ValueError, match="engine: 'gpu' is not one of"):
+        make_vec_env(lambda: coop_nav_v0.parallel_env(), 1, engine="gpu")
+
+
+def test_bad_actions_name_the_row():
+    venv = CoopNavVectorEnv(load_scenario(n_agents=2), 2)
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match=r"expected shape \(4, 2\)"):
+        venv.step(np.zeros((3, 2)))
+    a = np.zeros((4, 2))
+    a[3, 1] = np.nan
+    with pytest.raises(ValueError, match=r"actions\[3\] \(world 1, robot_1\).*NaN"):
+        venv.step(a)
+
+
+def world(circles=(), polygons=(), starts=((1.0, 1.0, 0.0), (1.0, 2.0, 0.3)), goals=((5.0, 1.0), (5.0, 5.0))):
+    return World(np.array(starts), np.array(goals), np.array(circles, dtype=float).reshape(-1, 3),
+                 [np.asarray(p, dtype=float) for p in polygons], [], [f"c{k}" for k in range(len(circles))],
+                 [f"p{k}" for k in range(len(polygons))])
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.5, 5.5), st.floats(0.5, 5.5), st.floats(0.05, 0.6)), max_size=4),
+       st.integers(0, 3), st.integers(0, 2**31 - 1))
+def test_a_world_does_not_depend_on_the_others_in_its_batch(circles, n_squares, seed):
+    """Worlds with different numbers of obstacles share one padded batch; each reads exactly
+    what it reads alone, over several steps."""
+    cfg = load_scenario(n_agents=2, boundary_walls=False)
+    rng = np.random.default_rng(seed)
+    squares = [np.array([[0, 0], [0.4, 0], [0.4, 0.4], [0, 0.4]]) + rng.uniform(0.5, 5, 2) for _ in range(n_squares)]
+    worlds = [world(), world(circles=circles, polygons=squares), world(circles=circles[:1])]
+    batch = WorldBatch(cfg, len(worlds))
+    alone = [WorldBatch(cfg, 1) for _ in worlds]
+    batch.load([0, 2], [worlds[0], worlds[2]])
+    batch.load([1], [worlds[1]])  # more shapes than the batch holds: it grows, padding the others
+    for k, w in enumerate(worlds):
+        alone[k].load([0], [w])
+    actions = rng.uniform(-1, 1, size=(5, len(worlds), 2, 2))
+    for a in actions:
+        got = batch.step(a)
+        want = [b.step(a[k][None]) for k, b in enumerate(alone)]
+        assert batch.observe().tobytes() == b"".join(b.observe().tobytes() for b in alone)
+        for part, values in enumerate(got):
+            assert values.tobytes() == b"".join(w[part].tobytes() for w in want)
+        assert batch.collided_with == [b.collided_with[0] for b in alone]
