@@ -149,6 +149,7 @@ class CoopNavEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         if seed is not None:
             self.np_random, self.np_random_seed = seeding.np_random(seed)
+        self.batch.noise_rngs = [self.np_random]
         self.batch.load([0], [make_world(self.config, self.np_random)])
         self.agents = list(self.possible_agents)
         self.screen_flags = None

@@ -80,6 +80,9 @@ class WorldBatch:
         """``[W, N]`` shortest LiDAR range (metres) after the last step."""
         self.collided_with: list[list[str]] = [[""] * n for _ in range(w)]
         """Per world and robot: what it hit at the last step (robot / obstacle names, ``wall``, or "")."""
+        self.noise_rngs: list[np.random.Generator] | None = None
+        """One generator per world for LiDAR noise (``lidar.range_std`` / ``angle_std``), set by the
+        env that owns the worlds (the world's own episode generator)."""
         self._resize_shapes(1, 1)
 
     # --- worlds ----------------------------------------------------------------------------
@@ -187,18 +190,33 @@ class WorldBatch:
 
         The rays are cast a chunk of worlds at a time, sized so that the ``[shapes, worlds,
         robots, beams]`` temporaries stay in cache (1.5x faster at 64 worlds than one call)."""
-        n, pose = self.n_agents, self.pose[idx]  # [w, N, 3]
+        n, pose, lidar = self.n_agents, self.pose[idx], self.lidar  # [w, N, 3]
         pos = pose[..., :2]
         self._circles32[idx, -n:, :2] = pos
         pose32 = pose.astype(np.float32)
-        angles = pose32[..., 2:3] + self._beams  # [w, N, B]
+        origins, angles = pose32[..., :2], pose32[..., 2:3] + self._beams  # [w, N, 2], [w, N, B]
+        if not lidar.centred:  # the sensor's pose on the robot
+            ox, oy, oth = lidar.offset
+            c, s = np.cos(pose[..., 2]), np.sin(pose[..., 2])
+            origins = np.stack([pos[..., 0] + c * ox - s * oy, pos[..., 1] + s * ox + c * oy], axis=-1).astype(np.float32)
+            angles = angles + np.float32(oth)
+        rngs = self.noise_rngs
+        if lidar.angle_std > 0:  # each beam cast slightly off its nominal direction, every scan
+            k = np.arange(self.n_worlds)[idx]
+            angles = angles + np.stack([rngs[j].normal(0.0, lidar.angle_std, angles.shape[1:]) for j in k]).astype(np.float32)
         segs, circs = self._segments32[idx], self._circles32[idx]
-        per_world = (segs.shape[1] + circs.shape[1]) * n * self.lidar.n_beams
+        per_world = (segs.shape[1] + circs.shape[1]) * n * lidar.n_beams
         chunk = max(1, CHUNK_ELEMENTS // per_world)
         ranges = np.empty_like(angles)
         for i in range(0, len(pose), chunk):
             j = slice(i, i + chunk)
-            ranges[j] = cast_rays(pose32[j, :, :2], angles[j], segs[j], circs[j], self.lidar.r_max, self._self_mask)
+            ranges[j] = cast_rays(origins[j], angles[j], segs[j], circs[j], lidar.r_max, self._self_mask)
+        if lidar.range_std > 0:  # Gaussian noise on the returns that hit something, as ir-sim
+            k = np.arange(self.n_worlds)[idx]
+            noise = np.stack([rngs[j].normal(0.0, lidar.range_std, ranges.shape[1:]) for j in k]).astype(np.float32)
+            ranges += np.where(ranges < lidar.r_max, noise, np.float32(0.0))
+        if lidar.r_min > 0 or lidar.range_std > 0:
+            np.clip(ranges, lidar.r_min, lidar.r_max, out=ranges)
         self.ranges[idx] = ranges
         self.dists[idx] = np.hypot(pos[..., :, None, 0] - pos[..., None, :, 0], pos[..., :, None, 1] - pos[..., None, :, 1])
 

@@ -91,12 +91,37 @@ class LidarSpec:
     """Angular field of view in radians (180 degrees in front of the robot), at most 2 pi."""
     r_max: float = 3.5
     """Maximum range R_max in metres; a beam that hits nothing reads r_max."""
+    r_min: float = 0.0
+    """Minimum range in metres: a return closer than this reads r_min (ir-sim's ``range_min``)."""
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Mounting pose (x, y, theta) of the sensor in the robot frame (ir-sim's ``offset``); the
+    beams start there. The safety screen assumes a centred sensor (docs/screen.md)."""
+    range_std: float = 0.0
+    """Standard deviation in metres of Gaussian noise added to every return that hits something
+    (ir-sim's ``std`` with ``noise: true``); 0 = exact ranges."""
+    angle_std: float = 0.0
+    """Standard deviation in radians of each beam's direction, drawn every scan (ir-sim's
+    ``angle_std``); the scan is still reported at the nominal angles."""
 
     def __post_init__(self) -> None:
         ok = isinstance(self.n_beams, (int, np.integer)) and self.n_beams >= 1
         _check(ok, "lidar.n_beams", f"must be an integer >= 1, got {self.n_beams!r}")
         _check(0 < self.fov <= 2 * np.pi + 1e-9, "lidar.fov", f"must be in (0, 2 pi], got {self.fov}")
         _check(self.r_max > 0, "lidar.r_max", f"must be > 0, got {self.r_max}")
+        _check(0 <= self.r_min < self.r_max, "lidar.r_min", f"must be in [0, r_max={self.r_max}), got {self.r_min}")
+        _check(len(self.offset) == 3, "lidar.offset", f"must be [x, y, theta], got {self.offset!r}")
+        _check(self.range_std >= 0, "lidar.range_std", f"must be >= 0, got {self.range_std}")
+        _check(self.angle_std >= 0, "lidar.angle_std", f"must be >= 0, got {self.angle_std}")
+
+    @property
+    def noisy(self) -> bool:
+        """Whether scans are random (range or angle noise)."""
+        return self.range_std > 0 or self.angle_std > 0
+
+    @property
+    def centred(self) -> bool:
+        """Whether the sensor sits at the robot's centre, facing forward."""
+        return not any(self.offset)
 
     @property
     def angles(self) -> np.ndarray:

@@ -59,6 +59,7 @@ class CoopNavVectorEnv:
             if seed is not None:
                 self.np_randoms[k] = seeding.np_random(int(seed))[0]
         idx = np.asarray(ks, dtype=np.int64)
+        self.batch.noise_rngs = self.np_randoms
         self.batch.load(idx, [make_world(self.config, self.np_randoms[k]) for k in idx])
         return self.batch.observe(idx)
 

@@ -638,3 +638,11 @@ def test_the_blind_cone_is_the_gap_fov_leaves(angles):
         cfg.check_wiring(np.array([0.5, 3.5]), np.pi)
     left = np.where(np.isclose(cfg.angles, 0.75 * np.pi), 0.5, 3.5)  # something at 135 deg: its beam is short
     assert cfg.check_wiring(left, 0.75 * np.pi) < 1e-12
+
+
+@pytest.mark.parametrize("lidar", [{"offset": (0.05, 0.0, 0.0)}, {"range_std": 0.02}])
+def test_off_centre_or_noisy_lidar_warns_that_the_guarantee_needs_a_margin(lidar):
+    from gbsrl_sb3.safety.cblf import CBLFWiringWarning
+
+    with pytest.warns(CBLFWiringWarning, match="add a margin to r_safe"):
+        CBLFConfig.from_specs(RobotSpec(), LidarSpec(**lidar), 0.1)

@@ -127,6 +127,44 @@ def test_lidar_rotated_rectangle():
     np.testing.assert_allclose(parts(obs, env).nodes[0, 0, 0] * 3.5, 2.0 - np.sqrt(0.5), rtol=1e-6)
 
 
+def test_lidar_offset_moves_and_turns_the_beams():
+    # 3 beams (right, ahead, left) of a sensor 0.1 m ahead of the centre, turned left by 90 deg:
+    # its "ahead" beam looks along +y of a robot facing +x, at a wall y = 3
+    wall = [{"shape": "linestring", "vertices": [[-5.0, 3.0], [9.0, 3.0]]},
+            {"shape": "linestring", "vertices": [[4.0, -5.0], [4.0, 9.0]]}]
+    env = fixed_env([{"start": [1.0, 1.0, 0.0], "goal": [0.5, 0.5]}], wall, width=10.0, height=10.0,
+                    lidar={"n_beams": 3, "fov": np.pi, "r_max": 5.0, "offset": [0.1, 0.0, np.pi / 2]}, arrival_distance=0.1)
+    obs, _ = env.reset(seed=0)
+    ranges = parts(obs, env).nodes[0, 0, env.layout.lidar_slice] * 5.0
+    np.testing.assert_allclose(ranges, [4.0 - 1.1, 2.0, 5.0], rtol=1e-6)  # right = +x wall, ahead = +y wall, left: nothing
+
+
+def test_lidar_noise_hits_only_is_seeded_and_clipped():
+    robots = [{"start": [1.0, 1.0, 0.0], "goal": [0.5, 0.5]}]
+    wall = [{"shape": "linestring", "vertices": [[3.0, -9.0], [3.0, 9.0]]}]
+    kw = {"width": 10.0, "height": 10.0, "arrival_distance": 0.1}
+    exact = fixed_env(robots, wall, lidar={"n_beams": 90, "r_max": 3.5}, **kw)
+    noisy = fixed_env(robots, wall, lidar={"n_beams": 90, "r_max": 3.5, "range_std": 0.05, "r_min": 2.0}, **kw)
+    clean = exact.reset(seed=0)[0]["robot_0"][:90] * 3.5
+    a, b = noisy.reset(seed=4)[0]["robot_0"][:90] * 3.5, noisy.reset(seed=4)[0]["robot_0"][:90] * 3.5
+    assert a.tobytes() == b.tobytes()  # seeded
+    hit = clean < 3.5
+    assert hit.sum() > 40 and (~hit).sum() > 20
+    np.testing.assert_array_equal(a[~hit], 3.5)  # misses stay at r_max, noise only on returns
+    far = hit & (clean > 2.3)  # returns that noise cannot push below r_min
+    err = a[far] - clean[far]
+    assert 0.03 < err.std() < 0.07 and abs(err.mean()) < 0.02
+    assert (a == np.float32(2.0)).sum() >= 2  # returns near 2 m straight ahead, pushed below r_min, read r_min
+    assert (a >= 2.0).all() and (a <= 3.5).all()
+
+
+@pytest.mark.parametrize("key, value, match", [("range_std", -0.1, "lidar.range_std"), ("r_min", 4.0, "lidar.r_min"),
+                                               ("offset", [0.1, 0.0], "lidar.offset")])
+def test_lidar_bad_noise_or_offset(key, value, match):
+    with pytest.raises(ValueError, match=match):
+        coop_nav_v0.parallel_env(lidar={key: value})
+
+
 @pytest.mark.parametrize("w", [0.0, 1e-9, 0.3, -2.84, 2.84])
 def test_kinematics_closed_form_arc(w):
     pose = np.array([[1.0, 2.0, 0.7]])

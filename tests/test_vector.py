@@ -45,10 +45,14 @@ def drive(venv, actions):
     return [venv.step(a) for a in actions]
 
 
-@pytest.mark.parametrize("scenario, n", [("random", 4), ("random", 1), ("swap", 3), ("corridor", 2), ("sudden_stop", 3)])
-def test_batched_engine_is_supersuit_bit_for_bit(scenario, n):
+NOISY = {"range_std": 0.05, "angle_std": 0.01, "offset": [0.05, 0.0, 0.0]}
+
+
+@pytest.mark.parametrize("scenario, n, lidar", [("random", 4, {}), ("random", 1, {}), ("swap", 3, {}), ("corridor", 2, {}),
+                                                ("sudden_stop", 3, {}), ("random", 3, NOISY)])
+def test_batched_engine_is_supersuit_bit_for_bit(scenario, n, lidar):
     w, steps = 3, 150
-    kw = {"scenario": scenario, "n_agents": n, **SHORT}
+    kw = {"scenario": scenario, "n_agents": n, "lidar": lidar, **SHORT}
     ours, ref = CoopNavVectorEnv(load_scenario(**kw), w), supersuit_stack(w, **kw)
     o1, i1 = ours.reset(seed=11)
     o2, i2 = ref.reset(seed=11)

@@ -122,6 +122,13 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+
+class CBLFWiringWarning(UserWarning):
+    """The screen's view of the scan may be wrong: the env reported a collision after an action
+    the screen had verified (the scan may not be in the order of ``CBLFConfig.beam_angles``), or
+    the LiDAR is off-centre or noisy."""
+
+
 _TOL = 1e-9
 """Numerical slack in metres added to the footprint where it is the known free radius."""
 _MISS = -1e9
@@ -432,6 +439,12 @@ class CBLFConfig:
         if angles is not None and not callable(angles) and not {"n_beams", "fov", "beam_angles"} & overrides.keys():
             kwargs["beam_angles"] = tuple(float(p) for p in np.asarray(angles, dtype=np.float64).reshape(-1))
         kwargs.update(overrides)
+        offset, std = tuple(getattr(lidar, "offset", (0.0, 0.0, 0.0))), float(getattr(lidar, "range_std", 0.0))
+        if any(offset) or std > 0:
+            warnings.warn(f"CBLFConfig.from_specs: the screen reads every scan as exact and taken at the robot's centre, "
+                          f"facing forward; this LiDAR has offset {list(offset)} and range noise std {std} m. Its "
+                          "guarantee then holds only up to that error: add a margin to r_safe (e.g. |offset| + 3 std) "
+                          "or mount the sensor centrally", CBLFWiringWarning, stacklevel=2)
         return cls(**kwargs)
 
     @classmethod
@@ -880,4 +893,4 @@ def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig, chunk: int = 2) -> t
     return v_out, w_out, intervened, h_out
 
 
-__all__ = ["CBLFConfig", "candidates", "predict_arc", "safety_value", "screen"]
+__all__ = ["CBLFConfig", "CBLFWiringWarning", "candidates", "predict_arc", "safety_value", "screen"]

@@ -45,13 +45,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from gbsrl_sb3.safety.adapter import SPEC_ATTRS, FromUnicycle, ScanFn, ScreenAdapter, ToUnicycle, env_specs
-from gbsrl_sb3.safety.cblf import CBLFConfig, screen
-
-
-class CBLFWiringWarning(UserWarning):
-    """The env reported a collision after an action the screen had verified: the scan may not be
-    in the order of ``CBLFConfig.beam_angles``."""
-
+from gbsrl_sb3.safety.cblf import CBLFConfig, CBLFWiringWarning, screen
 
 COLLISION_KEYS = ("collided", "collision")
 """Info keys read as "this robot collided in this step" (bool), in this order."""
