@@ -45,7 +45,7 @@ class WorldBatch:
         self.layout = ObsLayout(cfg.n_max, cfg.lidar.n_beams)
         rc = cfg.reward
         self._order = np.array([[i] + [j for j in range(n) if j != i] for i in range(n)], dtype=np.int64)  # [N, N]
-        self._pos_scale = 0.5 * max(cfg.width, cfg.height)
+        self._pos_scale = cfg.position_scale or 0.5 * max(cfg.width, cfg.height)
         self._centre = np.array([cfg.width / 2, cfg.height / 2])
         self._v_scale = max(abs(cfg.robot.v_min), abs(cfg.robot.v_max))
         self._w_scale = max(abs(cfg.robot.w_min), abs(cfg.robot.w_max))

@@ -225,6 +225,11 @@ class ScenarioConfig:
     """A robot has arrived once this close to its goal (1.0 / 0.8 / 0.3 m in table I)."""
     comm_range: float = 2.0
     """Communication range R_c: edge (i, j) iff ||p_i - p_j|| <= R_c."""
+    position_scale: float | None = None
+    """Metres per unit of the position features of an observation (own x, y about the world
+    centre, relative goal, relative poses E_ij); None = half the larger world side. A policy
+    evaluated in a larger world than it was trained in keeps its training scale (see
+    :func:`gbsrl_sb3.run.scale.grown_world`)."""
     robot: RobotSpec = field(default_factory=RobotSpec)
     """Robot footprint and actuator limits (shared by all robots)."""
     lidar: LidarSpec = field(default_factory=LidarSpec)
@@ -251,8 +256,8 @@ class ScenarioConfig:
             raise ValueError(f"n_agents: must be between 1 and n_max={self.n_max}, got {self.n_agents}")
         if self.layout == "fixed" and len(self.fixed.robots) < self.n_agents:
             raise ValueError(f"n_agents: the fixed layout has {len(self.fixed.robots)} robots, n_agents is {self.n_agents}")
-        for key in ("width", "height", "dt", "arrival_distance", "comm_range"):
-            if getattr(self, key) <= 0:
+        for key in ("width", "height", "dt", "arrival_distance", "comm_range", "position_scale"):
+            if getattr(self, key) is not None and getattr(self, key) <= 0:
                 raise ValueError(f"{key}: must be > 0, got {getattr(self, key)}")
         if self.t_max < 1:
             raise ValueError(f"t_max: must be >= 1, got {self.t_max}")

@@ -170,9 +170,11 @@ class DenseGATLayer(nn.Module):
         if adj is not None:
             edge = edge * adj[:, :nq].to(x.dtype)  # [B, N_q, N]
         edge.diagonal(dim1=1, dim2=2).fill_(1.0)  # [B, N_q, N]   + self-loops (i, i)
-        x = x * keep.unsqueeze(-1)  # [B, N, F]   masked nodes are zero
+        padded = not bool(keep.all())  # a batch without padding (the usual case) skips the masking
+        if padded:
+            x = x * keep.unsqueeze(-1)  # [B, N, F]   masked nodes are zero
         if self.version == 2:
-            return self._forward_v2(x, edge, keep, nq, edge_attr)
+            return self._forward_v2(x, edge, keep if padded else None, nq, edge_attr)
         w = self.lin.weight.view(hd, c, f)  # [H, C, F]
         w_att = th.bmm(self.att.transpose(0, 1), w).transpose(0, 1).reshape(2 * hd, f)  # [2 H, F]   (a_src^T W ; a_dst^T W)
         project_first = nq == n
@@ -195,9 +197,9 @@ class DenseGATLayer(nn.Module):
             x_bar = th.bmm(omega.reshape(b, hd * nq, n), x)  # [B, H N_q, F]
             xw_bar = F.linear(x_bar, self.lin.weight).view(b, hd, nq, hd, c)  # [B, H, N_q, H, C]   every head's W
             out = xw_bar.diagonal(dim1=1, dim2=3).permute(0, 1, 3, 2)  # [B, N_q, H, C]   head h's W_h on its pool
-        return self._finish(out, keep, nq)
+        return self._finish(out, keep if padded else None, nq)
 
-    def _forward_v2(self, x: th.Tensor, edge: th.Tensor, keep: th.Tensor, nq: int,
+    def _forward_v2(self, x: th.Tensor, edge: th.Tensor, keep: th.Tensor | None, nq: int,
                     edge_attr: th.Tensor | None) -> th.Tensor:
         """GATv2 (https://arxiv.org/abs/2105.14491): ``pi_ij = a^T LeakyReLU(W_dst h_i + W_src h_j)``,
         messages ``W_src h_j``; the inputs are already masked as in :meth:`forward`."""
@@ -213,16 +215,17 @@ class DenseGATLayer(nn.Module):
         out = (omega @ xs.transpose(1, 2)).transpose(1, 2)  # [B, N_q, H, C]
         return self._finish(out, keep, nq)
 
-    def _finish(self, out: th.Tensor, keep: th.Tensor, nq: int) -> th.Tensor:
+    def _finish(self, out: th.Tensor, keep: th.Tensor | None, nq: int) -> th.Tensor:
         """Heads concatenated or averaged, bias, sigma; padded nodes output 0.
 
         :param out: ``[B, N_q, H, C]`` per-head outputs
+        :param keep: ``[B, N]`` node mask, None when no node is masked
         :return: ``[B, N_q, out_dim]``
         """
         b = out.shape[0]
         out = out.reshape(b, nq, -1) if self.concat else out.mean(dim=2)  # [B, N_q, H C] or [B, N_q, C]
         out = self.act(out + self.bias)  # [B, N_q, out_dim]
-        return out * keep[:, :nq, None]  # [B, N_q, out_dim]   padded nodes output 0
+        return out if keep is None else out * keep[:, :nq, None]  # [B, N_q, out_dim]   padded nodes output 0
 
     def extra_repr(self) -> str:
         edge = ", edge_feature=True" if self.edge_weight is not None else ""

@@ -35,7 +35,7 @@ from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import get_device
 from torch import nn
 
-from gbsrl_sb3.layout import ObsLayout
+from gbsrl_sb3.layout import ObsLayout, ObsParts
 from gbsrl_sb3.nn.actor import AttentionActor, MlpActor
 from gbsrl_sb3.nn.critic import GRAPHS, GATCritic, MlpCritic
 from gbsrl_sb3.nn.value_norm import VALUE_NORMS, NormalisedValueHead
@@ -77,6 +77,27 @@ def resolve_layout(observation_space: spaces.Space, layout: ObsLayout | None, n_
             f"pass the env's layout, or only n_beams to recover it"
         )
     return layout
+
+
+def trim_padding(parts: ObsParts) -> ObsParts:
+    """The blocks without the trailing slots that are padding in every row of the batch.
+
+    Padding has exactly zero influence on the attention actor and the GAT critic, so this
+    changes no output beyond float rounding, and a batch of 4-robot worlds in an ``n_max = 8``
+    layout costs half as much. Skipped while tracing or exporting (the slot count would be
+    frozen into the graph).
+
+    :param parts: the blocks of a batch of rows (:meth:`gbsrl_sb3.layout.ObsLayout.split`)
+    :return: the same blocks over the first ``n`` slots, ``n`` = 1 + the last slot present in any row
+    """
+    if th.jit.is_tracing() or th.onnx.is_in_onnx_export() or th.compiler.is_compiling():
+        return parts
+    used = parts.present.detach().amax(dim=0).nonzero()  # [k, 1] slots present in some row
+    n = max(int(used[-1, 0]) + 1 if len(used) else 1, 1)  # the ego slot always stays
+    if n == parts.present.shape[-1]:
+        return parts
+    return ObsParts(parts.nodes[:, :n], parts.poses[:, :n], parts.comm[:, :n], parts.present[:, :n],
+                    parts.adjacency[:, :n, :n])
 
 
 class _GraphExtractor(BaseFeaturesExtractor):
@@ -152,6 +173,8 @@ class GraphActorExtractor(_GraphExtractor):
         :return: ``[B, features_dim]``
         """
         parts = self.layout.split(observations)
+        if self.kind == "attention":  # permutation invariant: the padding slots can go
+            parts = trim_padding(parts)
         return self.net(parts.nodes, parts.poses, parts.comm, parts.present)  # [B, 2 D]
 
 
@@ -203,6 +226,8 @@ class GraphCriticExtractor(_GraphExtractor):
         :return: ``[B, features_dim]``
         """
         parts = self.layout.split(observations)
+        if self.kind == "gat":
+            parts = trim_padding(parts)
         return self.net(parts.nodes, parts.present, parts.adjacency)  # [B, D]
 
 

@@ -15,10 +15,12 @@ from typing import Any
 
 import numpy as np
 
+from gbsrl_sb3.layout import ObsLayout
 from gbsrl_sb3.run.build import load_trained, make_controller, make_env_fn
 from gbsrl_sb3.run.config import TrainConfig
 from gbsrl_sb3.run.monitor import count_interventions, intervention_rate
 from gbsrl_sb3.run.rundir import EPISODE_COLUMNS, EVAL_COLUMNS, EVAL_FILE, checkpoint_path, checkpoints, write_csv
+from gbsrl_sb3.run.scale import grown_world, with_layout
 
 EVAL_SEED_BASE = 1_000_000
 """Seed of trial 0; trial k uses EVAL_SEED_BASE + k."""
@@ -28,7 +30,7 @@ def run_trials(model: Any, cfg: TrainConfig, seeds: Sequence[int], n_parallel: i
                **env_overrides: Any) -> list[dict]:
     """Play one episode per seed, ``n_parallel`` worlds at a time, one policy call per step.
 
-    :param model: an SB3 model (``predict``)
+    :param model: an SB3 model or policy (``predict``)
     :param cfg: its configuration (env and screen)
     :param seeds: reset seed of each trial
     :param n_parallel: worlds stepped together
@@ -117,35 +119,48 @@ def resolve_checkpoint(run_dir: str | Path, checkpoint: str | int) -> Path:
 
 def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[float] = (1.0, 0.8, 0.3),
                  n_agents: Iterable[int] | None = None, out: str | Path | None = None, n_parallel: int = 10,
-                 checkpoint: str | int | None = None, progress: Callable[[dict], None] | None = None) -> list[dict]:
+                 checkpoint: str | int | None = None, progress: Callable[[dict], None] | None = None,
+                 scale_world: bool | None = None) -> list[dict]:
     """The evaluation protocol on a finished run: every (N, arrival distance) pair over the
     same ``episodes`` seeds. Writes ``eval.csv`` and ``eval_episodes.csv`` (one row per trial).
 
     :param run_dir: a dir written by ``gbsrl train``
     :param episodes: trials per (N, arrival distance)
     :param arrivals: arrival distances in metres
-    :param n_agents: robot counts (default: the training N)
+    :param n_agents: robot counts (default: the training N); beyond the training ``n_max`` the
+        policy is rebuilt for a larger layout with the same weights (:func:`gbsrl_sb3.run.scale.with_layout`)
     :param out: where to write ``eval.csv`` (default: in the run dir; ``eval_<checkpoint>.csv``
         for a checkpoint, so the final model's evaluation is never overwritten by a checkpoint's)
     :param n_parallel: worlds stepped together
     :param checkpoint: evaluate this checkpoint instead of the final model (see :func:`resolve_checkpoint`)
     :param progress: called with each row as soon as its cell is done
-    :return: the rows of ``eval.csv``
+    :param scale_world: grow the world with N at the training density
+        (:func:`gbsrl_sb3.run.scale.grown_world`) for every N above the training N; None (default):
+        only for N above the training ``n_max`` (N up to ``n_max`` meets the training world, as in Table II)
+    :return: the rows of ``eval.csv`` (``width`` / ``height``: the world's size)
     """
     if episodes < 1:
         raise ValueError(f"--episodes: must be >= 1, got {episodes}")
     run_dir = Path(run_dir)
     model_path = resolve_checkpoint(run_dir, checkpoint) if checkpoint is not None else None
     cfg, model = load_trained(run_dir, model_path)
-    train_n = int(make_env_fn(cfg)().config.n_agents)
+    train = make_env_fn(cfg)().config
     seeds = [EVAL_SEED_BASE + k for k in range(episodes)]
     rows, trials_out = [], []
-    for n in list(n_agents) if n_agents else [train_n]:
+    for n in list(n_agents) if n_agents else [train.n_agents]:
+        n = int(n)
+        grow = n > train.n_agents and (scale_world if scale_world is not None else n > train.n_max)
+        overrides = grown_world(train, n) if grow else {"n_agents": n}
+        world = make_env_fn(cfg, **overrides)().config
+        actor = model
+        if world.n_max != train.n_max:
+            actor = with_layout(model.policy, ObsLayout(world.n_max, world.lidar.n_beams))
         for arrival in arrivals:
-            trials = run_trials(model, cfg, seeds, n_parallel, n_agents=int(n), arrival_distance=float(arrival))
-            head = {"config": cfg.name, "seed": cfg.seed, "n_agents": int(n), "arrival_distance": float(arrival)}
-            rows.append({**head, **summarise(trials, cfg.screen is not None)})
-            trials_out += [{**head, **t} for t in trials]
+            trials = run_trials(actor, cfg, seeds, n_parallel, arrival_distance=float(arrival), **overrides)
+            head = {"config": cfg.name, "seed": cfg.seed, "n_agents": n, "arrival_distance": float(arrival)}
+            size = {"width": world.width, "height": world.height}
+            rows.append({**head, **summarise(trials, cfg.screen is not None), **size})
+            trials_out += [{**head, **t, **size} for t in trials]
             if progress is not None:
                 progress(rows[-1])
     if out is None:

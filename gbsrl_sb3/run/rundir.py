@@ -54,14 +54,15 @@ length in env steps, wall seconds since the start, outcome, the smallest centre 
 between two robots (nan with one robot), and the screen's intervention rate over the episode
 (:func:`gbsrl_sb3.run.monitor.intervention_rate`; nan without a screen)."""
 EVAL_COLUMNS = ("config", "seed", "n_agents", "arrival_distance", "episodes", "success_rate", "collision_rate",
-                "timeout_rate", "avg_steps", "min_separation", "intervention_rate")
+                "timeout_rate", "avg_steps", "min_separation", "intervention_rate", "width", "height")
 """Columns of ``eval.csv``: rates are fractions of the trials, ``avg_steps`` is the mean length
 of the successful trials, ``min_separation`` the mean over trials of the smallest centre distance
-between two robots, ``intervention_rate`` as in ``monitor.csv`` over all trials."""
+between two robots, ``intervention_rate`` as in ``monitor.csv`` over all trials, ``width`` and
+``height`` the world's size in metres (files written before 0.3 have neither)."""
 EVAL_REQUIRED = ("config", "n_agents", "arrival_distance", "success_rate", "collision_rate", "timeout_rate", "avg_steps")
 """The ``eval.csv`` columns a table needs (the others are read when present)."""
 EPISODE_COLUMNS = ("config", "seed", "n_agents", "arrival_distance", "trial", "env_seed", "outcome", "length",
-                   "team_return", "min_separation", "interventions", "moving_steps")
+                   "team_return", "min_separation", "interventions", "moving_steps", "width", "height")
 """Columns of ``eval_episodes.csv``: one evaluation trial each."""
 RATE_COLUMNS = ("success_rate", "collision_rate", "timeout_rate")
 EVAL_METRICS = (*RATE_COLUMNS, "avg_steps", "episodes", "min_separation", "intervention_rate")
