@@ -147,6 +147,18 @@ def _render(args: argparse.Namespace) -> None:
     print(f"{args.output}: {info.get('outcome', 'cut short')} after {info.get('episode_length', args.max_steps)} steps")
 
 
+def _export(args: argparse.Namespace) -> None:
+    from gbsrl_sb3.export.exporter import ExportError, export_run
+
+    try:
+        result = export_run(args.run_dir, args.output, checkpoint=args.checkpoint, opset=args.opset)
+    except (ExportError, ImportError) as err:
+        raise SystemExit(f"gbsrl export: {err}") from None
+    print(f"{result.onnx}: the deterministic actor (|ONNX - predict| <= {result.max_error:.2g} on {result.rows_checked} rows)")
+    print(f"{result.sidecar}: layout, action map and screen config; load both with "
+          "gbsrl_sb3.export.runtime.Controller.load (docs/export.md)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``gbsrl``."""
     fmt = argparse.ArgumentDefaultsHelpFormatter
@@ -208,6 +220,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint", help="evaluate a checkpoint instead of the final model: a timestep count "
                                         "(e.g. 400000) or a model file")
     p.set_defaults(func=_evaluate)
+
+    p = sub.add_parser("export", help="write a run's deterministic controller as ONNX + its screen (docs/export.md)",
+                       formatter_class=fmt,
+                       description="Write the run's deterministic actor as ONNX (rows [batch, obs_dim] -> the action "
+                                   "model.predict(rows, deterministic=True) returns, any N <= n_max) and beside it "
+                                   "OUTPUT.json: layout, action map and the screen's config. "
+                                   "gbsrl_sb3.export.runtime runs both without torch or SB3. See docs/export.md.")
+    p.add_argument("run_dir", help="a run dir written by `gbsrl train`, e.g. results/runs/ours/seed0")
+    p.add_argument("-o", "--output", required=True, help="the .onnx file (OUTPUT.json is written beside it)")
+    p.add_argument("--checkpoint", help="export a checkpoint instead of the final model: a timestep count "
+                                        "(e.g. 400000) or a model file")
+    p.add_argument("--opset", type=int, default=17, help="ONNX opset")
+    p.set_defaults(func=_export)
 
     p = sub.add_parser("list", help="the zoo configs, with the first line of each one's header", formatter_class=fmt)
     p.add_argument("--zoo", default=str(ZOO), help="folder of configs")

@@ -27,6 +27,9 @@ ALLOWED = {  # layer -> the project modules its files may import (prefixes)
     "gbsrl_sb3.run": ("gbsrl_sb3.run", "gbsrl_sb3.algos", "gbsrl_sb3.nn", "gbsrl_sb3.safety", "gbsrl_sb3.vec_env",
                       *LOW),
     "gbsrl_sb3.report": ("gbsrl_sb3.report", "gbsrl_sb3.run.rundir", *CONTRACTS),
+    "gbsrl_sb3.export": ("gbsrl_sb3.export", "gbsrl_sb3.run", "gbsrl_sb3.safety", *CONTRACTS),
+    "gbsrl_sb3.export.sidecar": ("gbsrl_sb3.safety.cblf",),  # read by the runtime: numpy and the screen only
+    "gbsrl_sb3.export.runtime": ("gbsrl_sb3.export.sidecar", "gbsrl_sb3.safety.cblf"),  # no torch, no SB3
     "gbsrl_sb3.cli": ("gbsrl_sb3", "envs"),
     "gbsrl_sb3.__main__": ("gbsrl_sb3.cli",),
 }
@@ -78,6 +81,7 @@ def test_the_rule_catches_a_wrong_import(tmp_path):
     ("envs.coop_nav_v0, envs.rendering, envs.irsim, envs.worlds", ("torch", "stable_baselines3", "supersuit")),
     ("gbsrl_sb3.report.tables, gbsrl_sb3.report.plots", ("torch", "stable_baselines3")),
     ("gbsrl_sb3.safety.cblf, gbsrl_sb3.safety.adapter", ("torch", "stable_baselines3", "gymnasium")),
+    ("gbsrl_sb3.export.runtime", ("torch", "stable_baselines3", "gymnasium", "envs")),
 ])
 def test_light_layers_load_no_heavy_library(modules, forbidden):
     code = f"import sys\nimport {modules}\nprint([m for m in {forbidden!r} if m in sys.modules])"
