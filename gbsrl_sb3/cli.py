@@ -1,4 +1,4 @@
-"""The ``gbsrl`` command (also ``python -m gbsrl_sb3``): train, tune, evaluate, plot, table, render, list."""
+"""The ``gbsrl`` command (also ``python -m gbsrl_sb3``): train, tune, evaluate, export, plot, table, render, list."""
 
 from __future__ import annotations
 
@@ -77,18 +77,19 @@ def _evaluate(args: argparse.Namespace) -> None:
 
     cells = len(args.n_agents or [0]) * len(args.arrival)
     print(f"{args.run_dir}: {cells} cell(s) of {args.episodes} trials", flush=True)
-    print(f"{'N':>3} {'arrival':>8} {'success':>8} {'collision':>10} {'timeout':>8} {'steps':>7} {'interv.':>8} {'time':>7}",
-          flush=True)
+    print(f"{'N':>3} {'world':>9} {'arrival':>8} {'success':>8} {'collision':>10} {'timeout':>8} {'steps':>7} "
+          f"{'interv.':>8} {'time':>7}", flush=True)
     t0 = [time.time()]
 
     def show(r: dict) -> None:  # one line per cell as soon as it is done
-        print(f"{r['n_agents']:>3} {r['arrival_distance']:>8.2f} {r['success_rate']:>8.0%} {r['collision_rate']:>10.0%} "
-              f"{r['timeout_rate']:>8.0%} {r['avg_steps']:>7.1f} {_pct(r['intervention_rate']):>8} "
-              f"{time.time() - t0[0]:>6.0f}s", flush=True)
+        world = f"{r['width']:.1f}x{r['height']:.1f}"
+        print(f"{r['n_agents']:>3} {world:>9} {r['arrival_distance']:>8.2f} {r['success_rate']:>8.0%} "
+              f"{r['collision_rate']:>10.0%} {r['timeout_rate']:>8.0%} {r['avg_steps']:>7.1f} "
+              f"{_pct(r['intervention_rate']):>8} {time.time() - t0[0]:>6.0f}s", flush=True)
         t0[0] = time.time()
 
     evaluate_run(args.run_dir, episodes=args.episodes, arrivals=args.arrival, n_agents=args.n_agents, out=args.out,
-                 checkpoint=args.checkpoint, progress=show)
+                 checkpoint=args.checkpoint, progress=show, scale_world=args.scale_world)
 
 
 def _pct(x: float) -> str:
@@ -215,7 +216,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir", help="a run dir written by `gbsrl train`, e.g. runs/ours/seed0")
     p.add_argument("--episodes", type=int, default=100, help="trials per (N, arrival distance)")
     p.add_argument("--arrival", type=float, nargs="+", default=[1.0, 0.8, 0.3], help="arrival distances in metres")
-    p.add_argument("--n-agents", type=int, nargs="+", help="robot counts; none given = the training N")
+    p.add_argument("--n-agents", type=int, nargs="+", help="robot counts; none given = the training N. Beyond the "
+                   "training n_max the policy is rebuilt for more slots (same weights) and the world grows at the "
+                   "training density")
+    p.add_argument("--scale-world", action=argparse.BooleanOptionalAction, default=None,
+                   help="grow the world with N at the training density for every N above the training N "
+                        "(default: only above the training n_max)")
     p.add_argument("--out", help="output CSV; none = RUN_DIR/eval.csv (RUN_DIR/eval_<checkpoint>.csv for a checkpoint)")
     p.add_argument("--checkpoint", help="evaluate a checkpoint instead of the final model: a timestep count "
                                         "(e.g. 400000) or a model file")

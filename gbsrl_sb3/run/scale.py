@@ -50,7 +50,9 @@ def grown_world(train: ScenarioConfig, n_agents: int) -> dict[str, Any]:
     }
     if train.layout == "random":
         r = train.random
-        out["random"] = {"n_circles": round(r.n_circles * area), "n_rectangles": round(r.n_rectangles * area),
+        total = round((r.n_circles + r.n_rectangles) * area)  # whole obstacles, in the training mix
+        circles = round(total * r.n_circles / max(r.n_circles + r.n_rectangles, 1))
+        out["random"] = {"n_circles": circles, "n_rectangles": total - circles,
                          "max_tries": max(r.max_tries, round(r.max_tries * area))}
     else:
         out["swap"] = {"radius": train.swap.radius * side}
