@@ -1,178 +1,815 @@
-"""Read worlds written in ir-sim's YAML format (the simulator of the paper, ir-sim 2.x).
+"""Read worlds written in ir-sim's YAML format (ir-sim 2.12, the simulator of the paper).
 
-Only the subset that describes a static cooperative-navigation world is read; any other
-key is an error that names it. ``tests/data/irsim_world.yaml`` is an example:
+A world file is translated once, at load time, into this env's ``fixed`` layout
+(:class:`envs.scenario.FixedLayout`); ``docs/irsim.md`` has the full table of keys. In short:
 
-- ``world``: ``width``, ``height``, ``step_time``, ``offset``, ``collision_mode``
-  (accepted; in this env the first collision always ends the episode)
-- ``robot``: a list of robots with ``kinematics: {name: diff}``, ``shape: {name: circle,
-  radius}``, ``state``, ``goal``, ``vel_min`` / ``vel_max``, ``goal_threshold`` and one
-  ``lidar2d`` sensor (``range_max``, ``angle_range``, ``number``; ``range_min`` 0, no noise)
-- ``obstacle``: circles, rectangles (``length`` along the body x axis, ``width`` along y,
-  placed by ``state``), polygons and linestrings (vertices in the body frame, placed by
-  ``state``)
+- **Groups** expand as ir-sim's ``ObjectFactory`` does: ``number`` objects per entry, placed by
+  ``distribution`` ``manual`` (``state`` / ``goal`` lists, padded with their last entry or
+  cut), ``circle`` (``center``, ``radius``; each object faces the centre, its goal opposite) or
+  ``random`` (``range_low``, ``range_high``, ``min_distance``). Any other key of a group is one
+  value for all, or a list with one entry per object (``shape``, ``color``, ``name``, ...).
+- **Randomness** (``random`` distributions, ``random_shape`` circles and polygons) is drawn
+  once here, with ir-sim's algorithms in ir-sim's order, from ``numpy.random.default_rng(seed)``
+  where ``seed`` is ``custom.seed`` of the file or 0. The layout is ``fixed``: a random group
+  becomes fixed positions, the same in every episode. ``irsim.make(path, seed=seed)`` draws the
+  very same world.
+- **Honoured**: ``world`` ``width`` / ``height`` / ``step_time`` / ``offset`` (this env's
+  (x, y) is ir-sim's (x, y) minus ``offset``, so its world is [0, width] x [0, height]);
+  diff-drive disk robots with ``vel_min`` / ``vel_max``, ``goal_threshold`` and one ``lidar2d``
+  (``number``, ``range_min``, ``range_max``, ``angle_range``, ``offset``, ``noise`` with ``std``
+  and ``angle_std``); static circle (with ``center``), rectangle, polygon, linestring and
+  compound obstacles, placed by their ``state``. ``unobstructed`` obstacles neither collide nor
+  return a LiDAR hit in ir-sim, so they are left out of the world.
+- **Ignored**, listed in one ``UserWarning`` per file: drawing keys (``color``, ``plot``,
+  ``alpha``, ``gui``, ...), ir-sim's own controllers (``behavior`` of a learning robot,
+  ``control_mode``, ...), contact physics (``mass``, ``friction``, ...) and values a
+  distribution overrides.
+- **Refused** with an error naming file, key and why: anything that would change what a
+  learning robot does or sees (other kinematics than diff, motion noise, acceleration limits,
+  a non-disk robot, moving obstacles, obstacle maps, ``collision_mode: contact``, several
+  goals, ...). Unknown keys are errors too (ir-sim only warns), so typos do not pass unnoticed.
 
-ir-sim does not treat the world's border as an obstacle, so neither does a world read from
-it: walls are linestrings. All robots must share one footprint, velocity limits, LiDAR and
-goal threshold, since the policies share parameters.
+ir-sim does not treat the world's border as an obstacle, so neither does a world read from it:
+walls are linestrings. All robots must share one footprint, velocity limits, LiDAR and goal
+threshold, since the policies share parameters. Robot k of the env is the k-th robot of the
+file once groups are expanded (``fixed.robots[k]`` in messages, ir-sim's ``robot_list[k]``).
 """
 
 from __future__ import annotations
 
+import math
+import re
+import warnings
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from envs.geometry import rectangle_vertices, transform_points
+from envs.geometry import transform_points
 from gbsrl_sb3.dataclass_io import check_keys
 
-WORLD_KEYS = ("width", "height", "step_time", "offset", "collision_mode", "sample_time", "control_mode")
-ROBOT_KEYS = ("name", "kinematics", "shape", "state", "goal", "vel_min", "vel_max", "goal_threshold", "sensors", "color")
-LIDAR_KEYS = ("name", "range_min", "range_max", "angle_range", "number", "noise")
-OBSTACLE_KEYS = ("name", "shape", "state", "color")
+DEFAULT_SEED = 0
+"""Seed of the random draws when the file gives no ``custom.seed``."""
+
+TOP_KEYS = ("world", "robot", "obstacle", "gui", "custom")
+WORLD_KEYS = ("width", "height", "step_time", "offset", "collision_mode", "obstacle_map")
+WORLD_IGNORED = ("sample_time", "step_mode", "control_mode", "gravity", "friction", "restitution", "drive_tau",
+                 "mdownsample", "fog_map", "fog_map_resolution", "plot", "status")
+COLLISION_MODES = {"stop": True, "unobstructed_obstacles": True, "reactive": False, "unobstructed": False}
+"""Accepted collision modes: True where ir-sim does what this env does (the robot stops), False
+where it lets the robot go on, which differs only after the first collision (it ends an episode here)."""
+GROUP_KEYS = ("number", "distribution", "state", "goal")
+OBJECT_KEYS = ("shape", "kinematics", "velocity", "color", "static", "mass", "friction", "inertia", "restitution",
+               "vel_min", "vel_max", "acce", "angle_range", "behavior", "group_behavior", "goal_threshold", "sensors",
+               "arrive_mode", "description", "group", "group_name", "state_dim", "vel_dim", "unobstructed", "fov",
+               "fov_radius", "name", "plot")
+"""ir-sim's ``ObjectBase`` parameters (``role`` is set by ir-sim itself)."""
+ROBOT_IGNORED = ("color", "plot", "description", "behavior", "group_behavior", "group", "group_name", "fov",
+                 "fov_radius", "angle_range", "mass", "friction", "inertia", "restitution", "state_dim", "vel_dim")
+OBSTACLE_IGNORED = (*ROBOT_IGNORED, "kinematics", "velocity", "vel_min", "vel_max", "acce", "goal_threshold",
+                    "arrive_mode", "sensors")
+DISTRIBUTION_KEYS = {"manual": ("name", "3d"), "random": ("name", "3d", "range_low", "range_high", "min_distance"),
+                     "circle": ("name", "3d", "center", "radius")}
+KINEMATICS = ("diff", "omni", "omni_angular", "acker", "static")
+LIDAR_KEYS = ("name", "type", "range_min", "range_max", "angle_range", "number", "noise", "std", "angle_std", "offset",
+              "scan_time", "alpha", "has_velocity", "color", "plot")
+LIDAR_IGNORED = ("scan_time", "alpha", "has_velocity", "color", "plot")
+RANDOM_POLYGON_KEYS = ("random_shape", "is_convex", "center_range", "avg_radius_range", "irregularity_range",
+                       "spikeyness_range", "num_vertices_range")
 SHAPE_KEYS = {
-    "circle": ("name", "radius"),
-    "rectangle": ("name", "length", "width"),
-    "polygon": ("name", "vertices"),
-    "linestring": ("name", "vertices"),
+    "circle": ("name", "radius", "center", "random_shape", "radius_range", "wheelbase"),
+    "rectangle": ("name", "length", "width", "wheelbase"),
+    "polygon": ("name", "vertices", *RANDOM_POLYGON_KEYS),
+    "linestring": ("name", "vertices", *RANDOM_POLYGON_KEYS),
 }
+COMPOUND_PARTS = ("circle", "polygon", "rectangle")
 
 
-def is_irsim_world(data: dict) -> bool:
-    """Whether a YAML mapping is an ir-sim world (it has ``world`` or ``robot`` at the top)."""
-    return "world" in data or "robot" in data
-
-
+# --- reading numbers ----------------------------------------------------------------------------
 def _num(value: Any, where: str) -> float:
-    """A finite number from the file, or a ValueError naming the key."""
+    """A finite number from the file, or a ValueError naming the key.
+
+    :param value: the value read
+    :param where: file and key path, for the message
+    """
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
         raise ValueError(f"{where}: expected a finite number, got {value!r}")
     return float(value)
 
 
-def _nums(values: Any, where: str) -> list[float]:
-    """A list of finite numbers from the file."""
+def _nums(values: Any, where: str, length: int | None = None) -> list[float]:
+    """A list of finite numbers from the file.
+
+    :param values: the value read
+    :param where: file and key path
+    :param length: the number of entries required (None: any)
+    """
     if not isinstance(values, (list, tuple)):
         raise ValueError(f"{where}: expected a list of numbers, got {values!r}")
+    if length is not None and len(values) != length:
+        raise ValueError(f"{where}: expected {length} numbers, got {values!r}")
     return [_num(v, f"{where}[{i}]") for i, v in enumerate(values)]
 
 
-def _count(value: Any, where: str) -> int:
-    """A positive integer from the file (36.7 beams is an error, not 36)."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{where}: expected a positive integer, got {value!r}")
+def _count(value: Any, where: str, low: int = 1) -> int:
+    """An integer >= ``low`` from the file (36.7 beams is an error, not 36).
+
+    :param value: the value read
+    :param where: file and key path
+    :param low: the smallest value allowed
+    """
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        kind = "a positive integer" if low == 1 else f"an integer >= {low}"
+        raise ValueError(f"{where}: expected {kind}, got {value!r}")
     return value
 
 
-def _lidar(sensors: Any, where: str) -> dict:
-    if not isinstance(sensors, list) or len(sensors) != 1 or not isinstance(sensors[0], dict):
-        raise ValueError(f"{where}.sensors: expected exactly one lidar2d sensor")
-    lidar = sensors[0]
-    check_keys(lidar, LIDAR_KEYS, f"{where}.sensors[0]")
-    if lidar.get("name") != "lidar2d":
-        raise ValueError(f"{where}.sensors[0].name: only 'lidar2d' is supported, got {lidar.get('name')!r}")
-    if lidar.get("noise", False):
-        raise ValueError(f"{where}.sensors[0].noise: noisy LiDAR is not supported, use False")
-    at = f"{where}.sensors[0]"
-    if _num(lidar.get("range_min", 0.0), f"{at}.range_min") != 0.0:
-        raise ValueError(f"{at}.range_min: only 0 is supported")
-    return {"n_beams": _count(lidar.get("number", 36), f"{at}.number"),
-            "fov": _num(lidar.get("angle_range", np.pi), f"{at}.angle_range"),
-            "r_max": _num(lidar.get("range_max", 3.5), f"{at}.range_max")}
+def _flag(value: Any, where: str) -> bool:
+    """A boolean from the file (``null`` reads False, as ir-sim's truth tests do)."""
+    if value is not None and not isinstance(value, bool):
+        raise ValueError(f"{where}: expected true or false, got {value!r}")
+    return bool(value)
 
 
-def _robot(entry: dict, where: str) -> tuple[dict, dict, dict, float | None]:
-    check_keys(entry, ROBOT_KEYS, where)
-    kin = entry.get("kinematics", {"name": "diff"})
-    if not isinstance(kin, dict) or kin.get("name") != "diff":
-        raise ValueError(f"{where}.kinematics: only {{name: diff}} is supported, got {kin!r}")
-    shape = entry.get("shape", {"name": "circle", "radius": 0.105})
-    check_keys(shape, ("name", "radius"), f"{where}.shape")
-    if shape.get("name") != "circle":
-        raise ValueError(f"{where}.shape.name: only 'circle' robots are supported, got {shape.get('name')!r}")
-    for key in ("state", "goal"):
-        if key not in entry:
-            raise ValueError(f"{where}: missing key {key!r}")
-    state = _nums(entry["state"], f"{where}.state")
-    state += [0.0] * (3 - len(state))
-    robot = {"start": state[:3], "goal": _nums(entry["goal"], f"{where}.goal")[:2]}
-    vmin = _nums(entry.get("vel_min", [0.0, -2.84]), f"{where}.vel_min")
-    vmax = _nums(entry.get("vel_max", [0.22, 2.84]), f"{where}.vel_max")
-    spec = {"radius": _num(shape.get("radius", 0.105), f"{where}.shape.radius"), "v_min": vmin[0], "v_max": vmax[0],
-            "w_min": vmin[1], "w_max": vmax[1]}
-    lidar = _lidar(entry.get("sensors", [{"name": "lidar2d"}]), where)
-    threshold = entry.get("goal_threshold")
-    return robot, spec, lidar, None if threshold is None else _num(threshold, f"{where}.goal_threshold")
+def _is_numbers(value: list) -> bool:
+    """ir-sim's ``is_list_of_numbers``: a vector shared by a group rather than one entry per object."""
+    return all(isinstance(v, (int, float, np.number)) for v in value)
 
 
-def _obstacle(entry: dict, where: str) -> dict:
-    check_keys(entry, OBSTACLE_KEYS, where)
-    shape = entry.get("shape")
-    if not isinstance(shape, dict) or shape.get("name") not in SHAPE_KEYS:
-        raise ValueError(f"{where}.shape: expected a mapping with name in {sorted(SHAPE_KEYS)}, got {shape!r}")
-    kind = shape["name"]
-    check_keys(shape, SHAPE_KEYS[kind], f"{where}.shape")
-    x, y, theta = [*_nums(entry.get("state", [0.0, 0.0, 0.0]), f"{where}.state"), 0.0, 0.0, 0.0][:3]
-    name = str(entry.get("name", ""))
-    if kind == "circle":
-        radius = _num(shape.get("radius", 0.0), f"{where}.shape.radius")
-        return {"shape": "circle", "name": name, "center": [x, y], "radius": radius}
-    if kind == "rectangle":
-        # stored as a polygon so the heading is applied once, here
-        length = _num(shape.get("length", 0.0), f"{where}.shape.length")
-        width = _num(shape.get("width", 0.0), f"{where}.shape.width")
-        if length <= 0 or width <= 0:
-            raise ValueError(f"{where}.shape: a rectangle needs length > 0 and width > 0, got {length}, {width}")
-        vertices = rectangle_vertices(x, y, theta, length, width)
-        return {"shape": "polygon", "name": name, "vertices": vertices.tolist()}
-    points = [_nums(p, f"{where}.shape.vertices[{i}]") for i, p in enumerate(shape.get("vertices", []))]
+def _points(values: Any, where: str) -> np.ndarray:
+    """``[[x, y], ...]`` vertices from the file, ``[K, 2]``."""
+    if not isinstance(values, (list, tuple)):
+        raise ValueError(f"{where}: expected a list of [x, y] vertices, got {values!r}")
+    points = [_nums(p, f"{where}[{i}]") for i, p in enumerate(values)]
     if any(len(p) != 2 for p in points):
-        raise ValueError(f"{where}.shape.vertices: expected [x, y] pairs, got {shape.get('vertices')!r}")
-    vertices = transform_points(np.asarray(points, dtype=np.float64).reshape(-1, 2), x, y, theta)
-    return {"shape": kind, "name": name, "vertices": vertices.tolist()}
+        raise ValueError(f"{where}: expected [x, y] pairs, got {values!r}")
+    return np.asarray(points, dtype=np.float64).reshape(-1, 2)
 
 
-def irsim_to_scenario(data: dict, where: str = "world.yaml") -> dict:
-    """Translate an ir-sim world mapping into this package's scenario mapping.
+# --- one translation ----------------------------------------------------------------------------
+@dataclass
+class _Reader:
+    """What one translation needs besides the data: the file, the random draws, what went unused."""
+
+    where: str
+    """File name, the first part of every message."""
+    rng: np.random.Generator
+    """ir-sim's random generator, mirrored (see the module docstring)."""
+    width: float = 10.0
+    height: float = 10.0
+    offset: tuple[float, float] = (0.0, 0.0)
+    ignored: set[str] = field(default_factory=set)
+    """Key paths accepted without effect, for the warning."""
+    dropped: set[str] = field(default_factory=set)
+    """Unobstructed obstacles left out, for the warning."""
+    next_id: int = 0
+    """ir-sim's object id of the next object (robots first, then obstacles): default names."""
+
+    def at(self, path: str) -> str:
+        """``file: path``, the prefix of a message about ``path``."""
+        return f"{self.where}: {path}"
+
+    def error(self, path: str, message: str) -> ValueError:
+        """A ValueError about the key ``path``."""
+        return ValueError(f"{self.at(path)}: {message}")
+
+
+@dataclass
+class _Object:
+    """One object of a group: every key's value and the path it was read from."""
+
+    path: str
+    """The group entry, e.g. ``robot[1]``."""
+    values: dict[str, tuple[Any, str]]
+    given: frozenset[str]
+    """Keys the group entry sets."""
+
+    def get(self, key: str, default: Any = None) -> Any:
+        """The object's value of ``key`` (``default`` when the group does not set it)."""
+        return self.values[key][0] if key in self.values else default
+
+    def path_of(self, key: str) -> str:
+        """Where the object's ``key`` comes from, e.g. ``robot[1].shape[0]``."""
+        return self.values[key][1] if key in self.values else f"{self.path}.{key}"
+
+
+# --- groups -------------------------------------------------------------------------------------
+def _per_object(value: Any, number: int, path: str) -> list[tuple[Any, str]]:
+    """ir-sim's ``convert_list_length``: one value per object of a group, with its path.
+
+    A scalar, a mapping or a list of numbers is shared; any other list holds one entry per
+    object, padded with its last entry or cut.
+    """
+    if number == 0:
+        return []
+    if not isinstance(value, list) or not value or _is_numbers(value):
+        return [(value, path)] * number
+    items = [(v, f"{path}[{i}]") for i, v in enumerate(value[:number])]
+    return items + [items[-1]] * (number - len(items))
+
+
+def _per_object_sensors(value: Any, number: int, path: str) -> list[tuple[Any, str]]:
+    """ir-sim's ``convert_list_length_dict``: a list of sensor mappings is shared by the group,
+    a list of such lists holds one per object."""
+    if not isinstance(value, list) or all(isinstance(v, dict) for v in value):
+        return [(value, path)] * number
+    return _per_object(value, number, path)
+
+
+def _uniform_points(low: list[float], high: list[float], number: int, min_distance: float,
+                    rng: np.random.Generator) -> list[list[float]]:
+    """ir-sim's ``random_uniform``: ``number`` poses drawn one after the other, each redrawn (up
+    to 1000 times, then kept anyway) until it is ``min_distance`` from the earlier ones."""
+    lo, hi = np.asarray(low, dtype=float), np.asarray(high, dtype=float)
+    points = np.zeros((3, number))
+    for i in range(number):
+        for _ in range(1000):
+            candidate = rng.uniform(lo, hi)
+            if i == 0:
+                break
+            if np.min(np.linalg.norm(points[:2, :i] - candidate[:2, None], axis=0)) >= min_distance:
+                break
+        points[:, i] = candidate
+    return points.T.tolist()
+
+
+def _random_poses(dist: dict, number: int, path: str, ctx: _Reader) -> tuple[list, list]:
+    """States, then goals, of a ``random`` distribution (ir-sim's defaults: the world inset by 0.5 m)."""
+    ox, oy = ctx.offset
+    low = _nums(dist.get("range_low", [ox + 0.5, oy + 0.5, -np.pi]), ctx.at(f"{path}.range_low"), 3)
+    high = _nums(dist.get("range_high", [ox + ctx.width - 0.5, oy + ctx.height - 0.5, np.pi]),
+                 ctx.at(f"{path}.range_high"), 3)
+    gap = _num(dist.get("min_distance", 1.0), ctx.at(f"{path}.min_distance"))
+    states = _uniform_points(low, high, number, gap, ctx.rng)
+    goals = _uniform_points(low, high, number, gap, ctx.rng)
+    return [(s, path) for s in states], [(g, path) for g in goals]
+
+
+def _circle_poses(dist: dict, number: int, path: str, ctx: _Reader) -> tuple[list, list]:
+    """A ``circle`` distribution: object i at angle 2 pi i / number facing the centre, its goal opposite."""
+    ox, oy = ctx.offset
+    radius = _num(dist.get("radius", min(ctx.width, ctx.height) / 2 - 0.5), ctx.at(f"{path}.radius"))
+    center = _nums(dist.get("center", [ox + ctx.width / 2, oy + ctx.height / 2, 0]), ctx.at(f"{path}.center"))
+    if len(center) < 2:
+        raise ctx.error(f"{path}.center", f"expected [x, y], got {center}")
+    states, goals = [], []
+    for i in range(number):
+        theta = 2 * np.pi * i / number
+        c, s = radius * np.cos(theta), radius * np.sin(theta)
+        states.append(([center[0] + c, center[1] + s, theta - np.pi], path))
+        goals.append(([center[0] - c, center[1] - s, theta - np.pi], path))
+    return states, goals
+
+
+def _distribute(entry: dict, number: int, path: str, ctx: _Reader) -> tuple[list, list]:
+    """Every object's state and goal, with their paths, as ir-sim's ``generate_state_list``."""
+    dist = entry.get("distribution")
+    dist = {"name": "manual"} if dist is None else dist
+    dpath = f"{path}.distribution"
+    if not isinstance(dist, dict) or dist.get("name") not in DISTRIBUTION_KEYS:
+        raise ctx.error(dpath, f"expected a mapping with name manual, random or circle, got {dist!r}")
+    check_keys(dist, DISTRIBUTION_KEYS[dist["name"]], ctx.at(dpath))
+    if _flag(dist.get("3d"), ctx.at(f"{dpath}.3d")):
+        raise ctx.error(f"{dpath}.3d", "3-D distributions are not supported (nor by ir-sim 2.12)")
+    if dist["name"] == "manual":
+        state = [1, 1, 0] if entry.get("state") is None else entry["state"]
+        goal = [1, 9, 0] if entry.get("goal") is None else entry["goal"]
+        return _per_object(state, number, f"{path}.state"), _per_object(goal, number, f"{path}.goal")
+    for key in ("state", "goal"):
+        if key in entry:
+            ctx.ignored.add(f"{path}.{key}")  # ir-sim draws them
+    make = _random_poses if dist["name"] == "random" else _circle_poses
+    return make(dist, number, dpath, ctx)
+
+
+def _expand(entry: Any, path: str, ctx: _Reader) -> list[_Object]:
+    """The objects of one group entry of ``robot`` / ``obstacle``, their states drawn."""
+    if not isinstance(entry, dict):
+        raise ctx.error(path, f"expected a mapping, got {entry!r}")
+    check_keys(entry, GROUP_KEYS + OBJECT_KEYS, ctx.at(path))
+    number = _count(entry.get("number", 1), ctx.at(f"{path}.number"), low=0)
+    states, goals = _distribute(entry, number, path, ctx)
+    columns = {key: (_per_object_sensors if key == "sensors" else _per_object)(value, number, f"{path}.{key}")
+               for key, value in entry.items() if key not in GROUP_KEYS}
+    given = frozenset(entry)
+    return [_Object(path, {**{k: v[i] for k, v in columns.items()}, "state": states[i], "goal": goals[i]}, given)
+            for i in range(number)]
+
+
+def _entries(value: Any, key: str, ctx: _Reader) -> list[tuple[str, dict]]:
+    """The group entries under ``robot`` / ``obstacle`` (a list, one mapping or nothing), with paths."""
+    if value is None:
+        return []
+    if isinstance(value, dict):
+        return [(f"{key}[0]", value)]
+    if not isinstance(value, list):
+        raise ctx.error(key, f"expected a list of objects, got {value!r}")
+    return [(f"{key}[{i}]", entry) for i, entry in enumerate(value)]
+
+
+# --- shapes (body frame) ------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Local:
+    """One primitive shape in its object's frame."""
+
+    kind: str
+    """``circle``, ``polygon`` or ``linestring``."""
+    points: np.ndarray
+    """``[1, 2]`` centre of a circle, ``[K, 2]`` vertices otherwise."""
+    radius: float = 0.0
+
+    def moved(self, x: float, y: float, theta: float) -> _Local:
+        """The shape carried by a frame at pose (x, y, theta)."""
+        return _Local(self.kind, transform_points(self.points, x, y, theta), self.radius)
+
+
+def _random_polygon(shape: dict, path: str, ctx: _Reader, convex: bool) -> np.ndarray:
+    """ir-sim's ``random_generate_polygon`` (one polygon), the same draws in the same order."""
+    def ranges(key: str, default: list[float], n: int = 2) -> list[float]:
+        return _nums(shape.get(key, default), ctx.at(f"{path}.{key}"), n)
+
+    center_range = ranges("center_range", [0, 0, 0, 0], 4)
+    radius_range, irregularity_range = ranges("avg_radius_range", [0.1, 1]), ranges("irregularity_range", [0, 1])
+    spikeyness_range = [0.0, 0.0] if convex else ranges("spikeyness_range", [0, 1])
+    counts = shape.get("num_vertices_range", [4, 10])
+    if not (isinstance(counts, list) and len(counts) == 2 and all(isinstance(c, int) and c >= 3 for c in counts)):
+        raise ctx.error(f"{path}.num_vertices_range", f"expected two integers >= 3, got {counts!r}")
+    rng = ctx.rng
+    center = rng.uniform(low=center_range[0:2], high=center_range[2:], size=(1, 2))[0]
+    avg_radius = rng.uniform(low=radius_range[0], high=radius_range[1], size=(1,))[0]
+    irregularity = rng.uniform(low=irregularity_range[0], high=irregularity_range[1], size=(1,))[0]
+    spikeyness = rng.uniform(low=spikeyness_range[0], high=spikeyness_range[1], size=(1,))[0]
+    n = int(rng.integers(low=counts[0], high=counts[1], size=(1,))[0])
+    if not (0 <= irregularity <= 1 and 0 <= spikeyness <= 1):
+        raise ctx.error(path, "irregularity_range and spikeyness_range must lie within [0, 1]")
+    return _star_polygon(center, avg_radius, irregularity * (2 * math.pi / n), spikeyness * avg_radius, n, rng)
+
+
+def _star_polygon(center: np.ndarray, avg_radius: float, irregularity: float, spikeyness: float, n: int,
+                  rng: np.random.Generator) -> np.ndarray:
+    """ir-sim's ``generate_polygon``: ``n`` vertices around ``center`` at random angle steps and radii."""
+    lower, upper = 2 * math.pi / n - irregularity, 2 * math.pi / n + irregularity
+    steps = [rng.uniform(lower, upper) for _ in range(n)]
+    total = sum(steps) / (2 * math.pi)
+    steps = [s / total for s in steps]
+    angle, points = rng.uniform(0, 2 * math.pi), []
+    for i in range(n):
+        radius = min(2 * avg_radius, max(rng.normal(avg_radius, spikeyness), 0))
+        points.append((center[0] + radius * math.cos(angle), center[1] + radius * math.sin(angle)))
+        angle += steps[i]
+    return np.array(points, dtype=np.float64)
+
+
+def _circle(shape: dict, path: str, ctx: _Reader) -> _Local:
+    """A circle: ``radius`` (0.2), ``center`` in the body frame, or a radius drawn from ``radius_range``."""
+    radius = _num(shape.get("radius", 0.2), ctx.at(f"{path}.radius"))
+    center = _nums(shape.get("center", [0.0, 0.0]), ctx.at(f"{path}.center"), 2)
+    if _flag(shape.get("random_shape"), ctx.at(f"{path}.random_shape")):
+        low, high = _nums(shape.get("radius_range", [0.1, 1.0]), ctx.at(f"{path}.radius_range"), 2)
+        radius = float(ctx.rng.uniform(low, high))
+    if shape.get("wheelbase") is not None:
+        center[0] += _num(shape["wheelbase"], ctx.at(f"{path}.wheelbase")) / 2
+    if radius <= 0:
+        raise ctx.error(f"{path}.radius", f"a circle needs radius > 0, got {radius}")
+    return _Local("circle", np.array([center]), radius)
+
+
+def _rectangle(shape: dict, path: str, ctx: _Reader) -> _Local:
+    """A rectangle: ``length`` along the body x axis, ``width`` along y (1 x 1), centred unless a
+    ``wheelbase`` moves it forward as ir-sim's car bodies."""
+    length = _num(shape.get("length", 1.0), ctx.at(f"{path}.length"))
+    width = _num(shape.get("width", 1.0), ctx.at(f"{path}.width"))
+    if length <= 0 or width <= 0:
+        raise ctx.error(path, f"a rectangle needs length > 0 and width > 0, got {length}, {width}")
+    x0 = -length / 2
+    if shape.get("wheelbase") is not None:
+        x0 = -(length - _num(shape["wheelbase"], ctx.at(f"{path}.wheelbase"))) / 2
+    corners = [(x0, -width / 2), (x0 + length, -width / 2), (x0 + length, width / 2), (x0, width / 2)]
+    return _Local("polygon", np.array(corners, dtype=np.float64))
+
+
+def _simple_polygon(points: np.ndarray, path: str, ctx: _Reader) -> np.ndarray:
+    """The vertices of a valid polygon, repeated vertices dropped; an error for one ir-sim would
+    replace by its bounding box (fewer than 3 vertices, no area, crossing edges)."""
+    keep = np.any(points != np.roll(points, 1, axis=0), axis=1) if len(points) > 1 else np.ones(len(points), bool)
+    p = points[keep]
+    area = 0.5 * np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]) if len(p) else 0.0
+    if len(p) < 3 or abs(area) < 1e-12:
+        raise ctx.error(f"{path}.vertices", f"a polygon needs at least 3 vertices enclosing an area, got {p.tolist()}")
+    crossing = _crossing_edges(p)
+    if crossing is not None:
+        raise ctx.error(f"{path}.vertices", f"edges {crossing[0]} and {crossing[1]} of the polygon cross; ir-sim would "
+                                            "replace it by its bounding box: give the vertices in order around it")
+    return p
+
+
+def _crossing_edges(p: np.ndarray) -> tuple[int, int] | None:
+    """Two non-adjacent edges of the closed polygon ``p`` that touch or cross (None: a simple polygon)."""
+    n = len(p)
+    a, b = p, np.roll(p, -1, axis=0)
+    i, j = np.triu_indices(n, 2)
+    keep = ~((i == 0) & (j == n - 1))
+    i, j = i[keep], j[keep]
+
+    def orient(o: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+        return (q[:, 0] - o[:, 0]) * (r[:, 1] - o[:, 1]) - (q[:, 1] - o[:, 1]) * (r[:, 0] - o[:, 0])
+
+    straddle = (orient(a[i], b[i], a[j]) * orient(a[i], b[i], b[j]) <= 0) & \
+        (orient(a[j], b[j], a[i]) * orient(a[j], b[j], b[i]) <= 0)
+    lo_i, hi_i, lo_j, hi_j = np.minimum(a[i], b[i]), np.maximum(a[i], b[i]), np.minimum(a[j], b[j]), np.maximum(a[j], b[j])
+    overlap = np.all((lo_i <= hi_j) & (lo_j <= hi_i), axis=1)
+    bad = np.flatnonzero(straddle & overlap)
+    return (int(i[bad[0]]), int(j[bad[0]])) if len(bad) else None
+
+
+def _polygon(shape: dict, path: str, ctx: _Reader) -> _Local:
+    """A polygon: ``vertices`` in the body frame, ir-sim's 2 x 2 square without them, or a random one."""
+    if _flag(shape.get("random_shape"), ctx.at(f"{path}.random_shape")):
+        convex = _flag(shape.get("is_convex"), ctx.at(f"{path}.is_convex"))
+        points = _random_polygon(shape, path, ctx, convex and "spikeyness_range" not in shape)
+    elif shape.get("vertices") is None:
+        points = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    else:
+        points = _points(shape["vertices"], ctx.at(f"{path}.vertices"))
+    return _Local("polygon", _simple_polygon(points, path, ctx))
+
+
+def _linestring(shape: dict, path: str, ctx: _Reader) -> _Local:
+    """An open polyline: ``vertices`` in the body frame (required by ir-sim even for a random one)."""
+    if "vertices" not in shape:
+        raise ctx.error(path, "missing key 'vertices' (ir-sim requires it)")
+    points = _points(shape["vertices"], ctx.at(f"{path}.vertices"))
+    if _flag(shape.get("random_shape"), ctx.at(f"{path}.random_shape")):
+        convex = shape.get("is_convex", True)
+        points = _random_polygon(shape, path, ctx, _flag(convex, ctx.at(f"{path}.is_convex")))
+    if len(points) < 2:
+        raise ctx.error(f"{path}.vertices", f"a linestring needs at least 2 vertices, got {points.tolist()}")
+    return _Local("linestring", points)
+
+
+PRIMITIVES = {"circle": _circle, "rectangle": _rectangle, "polygon": _polygon, "linestring": _linestring}
+
+
+def _compound(shape: dict, path: str, ctx: _Reader) -> list[_Local]:
+    """A compound: its ``parts`` (circles, rectangles, polygons), each placed by its ``pose``."""
+    check_keys(shape, ("name", "parts"), ctx.at(path))
+    parts = shape.get("parts")
+    if not isinstance(parts, list) or not parts:
+        raise ctx.error(f"{path}.parts", f"a compound shape needs a non-empty list of parts, got {parts!r}")
+    out = []
+    for i, part in enumerate(parts):
+        at = f"{path}.parts[{i}]"
+        if not isinstance(part, dict) or part.get("name") not in COMPOUND_PARTS:
+            raise ctx.error(at, f"expected a mapping with name in {list(COMPOUND_PARTS)}, got {part!r}")
+        part = dict(part)
+        pose = _nums(part.pop("pose", [0.0, 0.0, 0.0]), ctx.at(f"{at}.pose"), 3)
+        out += [local.moved(*pose) for local in _shape(part, at, ctx, compound=False)]
+    return out
+
+
+def _shape(shape: Any, path: str, ctx: _Reader, compound: bool = True) -> list[_Local]:
+    """An object's shape in its own frame: one primitive, or a compound's parts.
+
+    :param shape: the ``shape`` mapping (None: ir-sim's default, a circle of radius 1)
+    :param path: its key path
+    :param ctx: the translation
+    :param compound: whether a compound is allowed (not inside a compound)
+    """
+    if shape is None:
+        return [_Local("circle", np.zeros((1, 2)), 1.0)]
+    name = shape.get("name", "circle") if isinstance(shape, dict) else None
+    kinds = [*PRIMITIVES, "compound"] if compound else list(COMPOUND_PARTS)
+    if not isinstance(name, str) or name.lower() not in kinds:
+        hint = "; an obstacle map is not supported" if name == "map" else ""
+        raise ctx.error(path, f"expected a mapping with name in {kinds}, got {shape!r}{hint}")
+    name = name.lower()
+    if name == "compound":
+        return _compound(shape, path, ctx)
+    check_keys(shape, SHAPE_KEYS[name], ctx.at(path))
+    return [PRIMITIVES[name](shape, path, ctx)]
+
+
+# --- objects ------------------------------------------------------------------------------------
+def _pose(obj: _Object, ctx: _Reader) -> list[float]:
+    """An object's ``state`` as [x, y, theta]: truncated or zero-padded as ir-sim's ``fit_length``."""
+    state = _nums(obj.get("state"), ctx.at(obj.path_of("state")))
+    return [*state, 0.0, 0.0, 0.0][:3]
+
+
+def _goal(obj: _Object, ctx: _Reader) -> list[float]:
+    """A robot's one goal [x, y] (its heading is never checked: ``arrive_mode`` is ``position``)."""
+    goal, path = obj.get("goal"), obj.path_of("goal")
+    if isinstance(goal, list) and goal and isinstance(goal[0], (list, tuple)):
+        if len(goal) > 1:
+            raise ctx.error(path, f"several goals (waypoints) cannot be honoured: this env gives each robot one "
+                                  f"goal, got {goal!r}")
+        goal, path = goal[0], f"{path}[0]"
+    values = _nums(goal, ctx.at(path))
+    if len(values) < 2:
+        raise ctx.error(path, f"expected [x, y] or [x, y, theta], got {goal!r}")
+    return values[:2]
+
+
+def _ignore(obj: _Object, keys: tuple[str, ...], ctx: _Reader) -> None:
+    """Record the keys among ``keys`` that the object's group sets, as accepted without effect."""
+    for key in keys:
+        if key in obj.given:
+            ctx.ignored.add(obj.path_of(key))
+
+
+def _diff_drive(obj: _Object, ctx: _Reader) -> None:
+    """A learning robot is a noiseless differential drive (ir-sim's kinematics ``diff``)."""
+    kin, path = obj.get("kinematics"), obj.path_of("kinematics")
+    if kin is None:
+        raise ctx.error(path, "missing: ir-sim makes a robot without kinematics a passive body that never drives "
+                              "itself; a learning robot needs kinematics: {name: diff}")
+    name = (kin.get("name") or "diff") if isinstance(kin, dict) else None
+    if not isinstance(name, str) or name.lower() != "diff":
+        raise ctx.error(path, f"{kin!r} cannot be honoured: this env's robots are differential drives ({{name: diff}}); "
+                              f"other kinematics ({', '.join(k for k in KINEMATICS if k != 'diff')}) are not supported")
+    check_keys(kin, ("name", "noise", "alpha", "tau"), ctx.at(path))
+    if _flag(kin.get("noise"), ctx.at(f"{path}.noise")):
+        raise ctx.error(f"{path}.noise", "motion noise cannot be honoured: this env's robots move exactly as commanded")
+    if "tau" in kin:
+        ctx.ignored.add(f"{path}.tau")  # a drive lag of collision_mode contact only
+
+
+def _robot_flags(obj: _Object, ctx: _Reader) -> None:
+    """Refuse what would make a learning robot behave otherwise than this env's robots."""
+    if _flag(obj.get("static"), ctx.at(obj.path_of("static"))):
+        raise ctx.error(obj.path_of("static"), "a static robot cannot learn: remove it or make it an obstacle")
+    if _flag(obj.get("unobstructed"), ctx.at(obj.path_of("unobstructed"))):
+        raise ctx.error(obj.path_of("unobstructed"), "an unobstructed robot (one that passes through everything) "
+                                                     "cannot be honoured: every collision ends an episode here")
+    mode = obj.get("arrive_mode", "position")
+    if mode != "position":
+        raise ctx.error(obj.path_of("arrive_mode"), f"{mode!r} cannot be honoured: a robot arrives when its position "
+                                                    "is within goal_threshold of its goal ('position')")
+    acce = obj.get("acce")
+    if acce is not None and (not isinstance(acce, list) or any(a != float("inf") for a in acce)):
+        raise ctx.error(obj.path_of("acce"), f"acceleration limits cannot be honoured: this env's robots reach any "
+                                             f"velocity within one step; remove acce or use [.inf, .inf], got {acce!r}")
+    velocity = obj.get("velocity")
+    if velocity is not None and any(_nums(velocity, ctx.at(obj.path_of("velocity")))):
+        raise ctx.error(obj.path_of("velocity"), f"an initial velocity cannot be honoured: every robot starts at rest, "
+                                                 f"got {velocity!r}")
+
+
+def _radius(obj: _Object, ctx: _Reader) -> float:
+    """A learning robot's footprint: a disk centred on the robot."""
+    path = obj.path_of("shape")
+    parts = _shape(obj.get("shape"), path, ctx)
+    if len(parts) != 1 or parts[0].kind != "circle":
+        raise ctx.error(path, "this env's robots are disks: use shape {name: circle, radius: ...}")
+    if np.any(parts[0].points != 0):
+        raise ctx.error(path, "an off-centre disk (center or wheelbase) cannot be honoured: robots turn about their "
+                              "centre here")
+    return parts[0].radius
+
+
+def _limits(obj: _Object, ctx: _Reader) -> dict:
+    """``vel_min`` / ``vel_max`` [v, w] (ir-sim's diff defaults [-1, -1] / [1, 1])."""
+    vmin = _nums(obj.get("vel_min", [-1.0, -1.0]), ctx.at(obj.path_of("vel_min")), 2)
+    vmax = _nums(obj.get("vel_max", [1.0, 1.0]), ctx.at(obj.path_of("vel_max")), 2)
+    if not (vmin[0] < vmax[0] and vmin[1] < vmax[1]):
+        raise ctx.error(obj.path_of("vel_max"), f"need vel_min < vel_max in both entries, got {vmin}, {vmax}")
+    return {"v_min": vmin[0], "v_max": vmax[0], "w_min": vmin[1], "w_max": vmax[1]}
+
+
+def _lidar(sensor: dict, path: str, ctx: _Reader) -> dict:
+    """One ``lidar2d`` as this env's :class:`envs.spec.LidarSpec` (ir-sim's defaults: 100 beams over
+    pi, 0-10 m, noise std 0.2 m once ``noise`` is on)."""
+    check_keys(sensor, LIDAR_KEYS, ctx.at(path))
+    ctx.ignored.update(f"{path}.{key}" for key in LIDAR_IGNORED if key in sensor)
+    n_beams = _count(sensor.get("number", 100), ctx.at(f"{path}.number"))
+    r_max = _num(sensor.get("range_max", 10.0), ctx.at(f"{path}.range_max"))
+    r_min = _num(sensor.get("range_min", 0.0), ctx.at(f"{path}.range_min"))
+    if not 0 <= r_min < r_max:
+        raise ctx.error(path, f"need 0 <= range_min < range_max, got {r_min}, {r_max}")
+    fov = min(_num(sensor.get("angle_range", np.pi), ctx.at(f"{path}.angle_range")), 2 * np.pi)  # ir-sim's ClipTo2Pi
+    if fov <= 0:
+        raise ctx.error(f"{path}.angle_range", f"must be > 0, got {fov}")
+    offset = _nums(sensor.get("offset", [0.0, 0.0, 0.0]), ctx.at(f"{path}.offset"), 3)
+    noise = _flag(sensor.get("noise"), ctx.at(f"{path}.noise"))
+    std = _num(sensor.get("std", 0.2), ctx.at(f"{path}.std"))
+    angle_std = _num(sensor.get("angle_std", 0.0), ctx.at(f"{path}.angle_std"))
+    if std < 0 or angle_std < 0:
+        raise ctx.error(path, f"std and angle_std must be >= 0, got {std}, {angle_std}")
+    return {"n_beams": n_beams, "fov": fov, "r_max": r_max, "r_min": r_min, "offset": offset,
+            "range_std": std if noise else 0.0, "angle_std": angle_std if noise else 0.0}
+
+
+def _robot_lidar(obj: _Object, ctx: _Reader) -> dict:
+    """The robot's one LiDAR (``contact2d`` sensors are accepted and ignored)."""
+    sensors, path = obj.get("sensors"), obj.path_of("sensors")
+    if not sensors:
+        raise ctx.error(path, "a learning robot observes with a LiDAR: give it one sensor {name: lidar2d, ...}")
+    if not isinstance(sensors, list):
+        raise ctx.error(path, f"expected a list of sensors, got {sensors!r}")
+    lidars = []
+    for j, sensor in enumerate(sensors):
+        at = f"{path}[{j}]"
+        kind = sensor.get("name", sensor.get("type", "lidar2d")) if isinstance(sensor, dict) else None
+        if kind == "contact2d":
+            ctx.ignored.add(f"{at} (contact2d)")
+        elif kind == "lidar2d":
+            lidars.append(_lidar(sensor, at, ctx))
+        else:
+            raise ctx.error(at, f"{sensor!r} cannot be honoured: only lidar2d sensors are supported (contact2d is ignored)")
+    if len(lidars) != 1:
+        raise ctx.error(path, f"this env's robots carry exactly one lidar2d, got {len(lidars)}")
+    return lidars[0]
+
+
+def _robot(obj: _Object, k: int, ctx: _Reader) -> tuple[dict, dict[str, tuple[Any, str]]]:
+    """One learning robot: its fixed-layout entry, and what all robots must share (value, path)."""
+    _diff_drive(obj, ctx)
+    radius = _radius(obj, ctx)  # may draw a random shape: before anything else that draws, as in ir-sim
+    _robot_flags(obj, ctx)
+    _ignore(obj, ROBOT_IGNORED, ctx)
+    name = obj.get("name")
+    if name is not None and name != f"robot_{k}":
+        ctx.ignored.add(obj.path_of("name"))  # agents are robot_0, robot_1, ... here
+    threshold = _num(obj.get("goal_threshold", 0.1), ctx.at(obj.path_of("goal_threshold")))
+    if threshold <= 0:
+        raise ctx.error(obj.path_of("goal_threshold"), f"must be > 0, got {threshold}")
+    ox, oy = ctx.offset
+    x, y, theta = _pose(obj, ctx)
+    gx, gy = _goal(obj, ctx)
+    shared = {"shape": (radius, obj.path_of("shape")), "vel_min/vel_max": (_limits(obj, ctx), obj.path_of("vel_max")),
+              "sensors": (_robot_lidar(obj, ctx), obj.path_of("sensors")),
+              "goal_threshold": (threshold, obj.path_of("goal_threshold"))}
+    return {"start": [x - ox, y - oy, theta], "goal": [gx - ox, gy - oy]}, shared
+
+
+def _check_shared(shared: list[dict[str, tuple[Any, str]]], ctx: _Reader) -> None:
+    """All robots share footprint, velocity limits, LiDAR and goal threshold (parameter sharing)."""
+    for k, robot in enumerate(shared[1:], 1):
+        for key, (value, path) in robot.items():
+            first = shared[0][key][0]
+            if value != first:
+                raise ctx.error(path, f"robot {k} has {key} {value}, robot 0 has {first}: all robots must share one "
+                                      "footprint, velocity limits, LiDAR and goal threshold (the policies share parameters)")
+
+
+def _static(obj: _Object, ctx: _Reader) -> None:
+    """Refuse an obstacle that would move in ir-sim: this env's obstacles are static."""
+    kin, path = obj.get("kinematics"), obj.path_of("kinematics")
+    name = (kin.get("name") or "diff") if isinstance(kin, dict) else ""
+    if kin is not None and (not isinstance(name, str) or name.lower() not in KINEMATICS):
+        raise ctx.error(path, f"expected a mapping with name in {list(KINEMATICS)}, got {kin!r}")
+    mass = obj.get("mass")
+    passive_static = kin is None and (mass is None or mass == float("inf"))
+    if _flag(obj.get("static"), ctx.at(obj.path_of("static"))) or passive_static or name.lower() == "static":
+        return
+    if kin is None:  # a pushable body: it moves when pushed (contact mode, refused) or coasts
+        velocity = obj.get("velocity")
+        if velocity is not None and any(_nums(velocity, ctx.at(obj.path_of("velocity")))):
+            raise ctx.error(obj.path_of("velocity"), "a pushable body with an initial velocity slides: moving obstacles "
+                                                     "cannot be honoured (this env's obstacles are static)")
+        return
+    for key in ("behavior", "group_behavior"):
+        if obj.get(key):
+            raise ctx.error(obj.path_of(key), f"a moving obstacle ({obj.get(key)!r}) cannot be honoured: this env's "
+                                              "obstacles are static; remove the behavior or set static: true")
+
+
+def _obstacle(obj: _Object, ctx: _Reader) -> list[dict]:
+    """One obstacle as fixed-layout obstacles (several for a compound, none when unobstructed)."""
+    name = obj.get("name") or f"obstacle_{ctx.next_id}"  # ir-sim's default name
+    ctx.next_id += 1
+    parts = _shape(obj.get("shape"), obj.path_of("shape"), ctx)
+    _static(obj, ctx)
+    kin = obj.get("kinematics")
+    honoured = ("kinematics",) if isinstance(kin, dict) and str(kin.get("name")).lower() == "static" else ()
+    _ignore(obj, tuple(k for k in OBSTACLE_IGNORED if k not in honoured), ctx)
+    if "goal" in obj.given:
+        ctx.ignored.add(obj.path_of("goal"))
+    x, y, theta = _pose(obj, ctx)
+    if _flag(obj.get("unobstructed"), ctx.at(obj.path_of("unobstructed"))):
+        ctx.dropped.add(f"{obj.path} ({name})")
+        return []
+    return [_fixed_obstacle(part.moved(x, y, theta), str(name), ctx.offset) for part in parts]
+
+
+def _fixed_obstacle(part: _Local, name: str, offset: tuple[float, float]) -> dict:
+    """A placed primitive as a :class:`envs.scenario.FixedObstacle` mapping, moved by ``-offset``."""
+    points = part.points - np.asarray(offset)
+    if part.kind == "circle":
+        return {"shape": "circle", "name": name, "center": points[0].tolist(), "radius": part.radius}
+    return {"shape": part.kind, "name": name, "vertices": points.tolist()}
+
+
+# --- the world ----------------------------------------------------------------------------------
+def _world(world: Any, ctx: _Reader) -> dict:
+    """The ``world`` block: size, step and offset (stored in ``ctx`` for the distributions)."""
+    world = {} if world is None else world
+    if not isinstance(world, dict):
+        raise ctx.error("world", f"expected a mapping, got {world!r}")
+    check_keys(world, WORLD_KEYS + WORLD_IGNORED, ctx.at("world"))
+    ctx.ignored.update(f"world.{key}" for key in WORLD_IGNORED if key in world)
+    if world.get("obstacle_map") is not None:
+        raise ctx.error("world.obstacle_map", "an obstacle map (image, grid or generator) is not supported: draw the "
+                                              "walls as linestrings or polygons")
+    mode = world.get("collision_mode", "stop")
+    if mode not in COLLISION_MODES:
+        why = " (rigid-body pushing and traction-limited drives)" if mode == "contact" else ""
+        raise ctx.error("world.collision_mode", f"{mode!r}{why} cannot be honoured: robots move freely until their first "
+                                                f"collision, which ends the episode; use one of {list(COLLISION_MODES)}")
+    if not COLLISION_MODES[mode]:
+        ctx.ignored.add("world.collision_mode")
+    out = {key: _num(world.get(name, default), ctx.at(f"world.{name}"))
+           for key, name, default in (("width", "width", 10.0), ("height", "height", 10.0), ("dt", "step_time", 0.1))}
+    for key, value in out.items():
+        if value <= 0:
+            raise ctx.error(f"world.{'step_time' if key == 'dt' else key}", f"must be > 0, got {value}")
+    offset = _nums(world.get("offset", [0.0, 0.0]), ctx.at("world.offset"), 2)
+    ctx.width, ctx.height, ctx.offset = out["width"], out["height"], (offset[0], offset[1])
+    return out
+
+
+def _seed(custom: Any, seed: int | None, where: str) -> int:
+    """The seed of the random draws: the argument, else ``custom.seed``, else :data:`DEFAULT_SEED`.
+
+    :param custom: the file's ``custom`` block (ir-sim hands it to the user's code untouched)
+    :param seed: the caller's seed, or None
+    :param where: file name for messages
+    """
+    if seed is not None:
+        return seed
+    if isinstance(custom, dict) and "seed" in custom:
+        return _count(custom["seed"], f"{where}: custom.seed", low=0)
+    return DEFAULT_SEED
+
+
+def _compress(paths: set[str]) -> list[str]:
+    """Key paths with every index written ``[*]``, once each, sorted."""
+    return sorted({re.sub(r"\[\d+\]", "[*]", p) for p in paths})
+
+
+def _warn(ctx: _Reader) -> None:
+    """One warning for the whole file: the keys without effect and the obstacles left out."""
+    parts = []
+    if ctx.ignored:
+        parts.append("accepted without effect in this env (drawing, ir-sim's own controllers and physics, values a "
+                     f"distribution draws; see docs/irsim.md): {', '.join(_compress(ctx.ignored))}")
+    if ctx.dropped:
+        parts.append("left out, as nothing collides with or sees unobstructed obstacles (only their drawing is lost): "
+                     f"{', '.join(_compress(ctx.dropped))}")
+    if parts:
+        warnings.warn(f"{ctx.where}: " + "; ".join(parts), UserWarning, stacklevel=3)
+
+
+def _unwrap(data: dict) -> dict:
+    """The ir-sim blocks, which a file shared with another simulator nests under ``irsim``."""
+    return data["irsim"] if isinstance(data.get("irsim"), dict) else data
+
+
+def is_irsim_world(data: dict) -> bool:
+    """Whether a YAML mapping is an ir-sim world: it has ``world``, an ``irsim`` block, or a
+    ``robot`` that is a list of objects or one object (not this env's ``robot`` spec).
 
     :param data: the parsed YAML
-    :param where: file name for error messages
+    """
+    robot = data.get("robot")
+    objects = isinstance(robot, list) or (isinstance(robot, dict) and bool(set(robot) & {*GROUP_KEYS, *OBJECT_KEYS}))
+    return "world" in data or isinstance(data.get("irsim"), dict) or objects
+
+
+def irsim_to_scenario(data: dict, where: str = "world.yaml", seed: int | None = None) -> dict:
+    """Translate an ir-sim world mapping into this package's scenario mapping.
+
+    Pure: ir-sim is not needed. Warns once (``UserWarning``) about the keys accepted without
+    effect and the unobstructed obstacles left out; raises ``ValueError`` naming the file and
+    the key for what cannot be honoured.
+
+    :param data: the parsed YAML
+    :param where: file name for messages
+    :param seed: seed of the random draws (``distribution: random``, ``random_shape``); None:
+        the file's ``custom.seed``, else :data:`DEFAULT_SEED`
     :return: a mapping for :class:`envs.scenario.ScenarioConfig` with ``layout: fixed``
     """
-    check_keys(data, ("world", "robot", "obstacle"), where)
-    world = data.get("world", {})
-    check_keys(world, WORLD_KEYS, f"{where}: world")
-    offset = _nums(world.get("offset", [0.0, 0.0]), f"{where}: world.offset")
-    if offset != [0.0, 0.0]:
-        raise ValueError(f"{where}: world.offset: only [0, 0] is supported, got {offset}")
-    robots_in = data.get("robot", [])
-    robots_in = [robots_in] if isinstance(robots_in, dict) else robots_in
-    if not robots_in:
-        raise ValueError(f"{where}: robot: at least one robot is needed")
-    robots, specs, lidars, thresholds = [], [], [], []
-    for i, entry in enumerate(robots_in):
-        robot, spec, lidar, threshold = _robot(entry, f"{where}: robot[{i}]")
-        robots.append(robot)
-        specs.append(spec)
-        lidars.append(lidar)
-        thresholds.append(threshold)
-    for key, values in (("shape/vel_min/vel_max", specs), ("sensors", lidars), ("goal_threshold", thresholds)):
-        if any(v != values[0] for v in values):
-            raise ValueError(f"{where}: robot[*].{key}: all robots must share it (parameter sharing)")
-    obstacles = [_obstacle(e, f"{where}: obstacle[{i}]") for i, e in enumerate(data.get("obstacle") or [])]
-    out = {
-        "name": "irsim",
-        "layout": "fixed",
-        "n_agents": len(robots),
-        "n_max": max(8, len(robots)),
-        "width": _num(world.get("width", 10.0), f"{where}: world.width"),
-        "height": _num(world.get("height", 10.0), f"{where}: world.height"),
-        "dt": _num(world.get("step_time", 0.1), f"{where}: world.step_time"),
-        "boundary_walls": False,
-        "robot": specs[0],
-        "lidar": lidars[0],
-        "fixed": {"robots": robots, "obstacles": obstacles},
-    }
-    if thresholds[0] is not None:
-        out["arrival_distance"] = thresholds[0]
-    return out
+    data = _unwrap(data)
+    check_keys(data, TOP_KEYS, where)
+    ctx = _Reader(where, np.random.default_rng(_seed(data.get("custom"), seed, where)))
+    if "gui" in data:
+        ctx.ignored.add("gui")
+    world = _world(data.get("world"), ctx)
+    robots, shared = [], []
+    for path, entry in _entries(data.get("robot"), "robot", ctx):
+        for obj in _expand(entry, path, ctx):  # expanded and read group by group: ir-sim's order of draws
+            robot, common = _robot(obj, len(robots), ctx)
+            robots.append(robot)
+            shared.append(common)
+    if not robots:
+        raise ctx.error("robot", "at least one robot is needed")
+    _check_shared(shared, ctx)
+    ctx.next_id = len(robots)
+    obstacles = [ob for path, entry in _entries(data.get("obstacle"), "obstacle", ctx)
+                 for obj in _expand(entry, path, ctx) for ob in _obstacle(obj, ctx)]
+    _warn(ctx)
+    first = shared[0]
+    return {"name": "irsim", "layout": "fixed", "n_agents": len(robots), "n_max": max(8, len(robots)), **world,
+            "boundary_walls": False, "robot": {"radius": first["shape"][0], **first["vel_min/vel_max"][0]},
+            "lidar": first["sensors"][0], "arrival_distance": first["goal_threshold"][0],
+            "fixed": {"robots": robots, "obstacles": obstacles}}
