@@ -9,7 +9,11 @@ Rows, each measured for W = 1, 8, 64 worlds on one thread:
 - ``supersuit``: the same worlds through SuperSuit (``make_vec_env(engine="supersuit")``),
   one PettingZoo world after the other;
 - ``batched + screen``: the batched env behind the CBLF screen (``CBLFVecEnvWrapper``), and the
-  screen's share of that step;
+  screen's share of that step (uniformly random actions: many need replacing);
+- ``screen, trained``: the screen's share of a batched step when the actions are those of a
+  trained policy (``--run``, default the shipped ``results/runs/ours/seed0``; skipped without it):
+  64 steps of its rows and actions are recorded, then the screen on them is timed against the
+  engine's step;
 - ``ir-sim`` (if installed): ir-sim 2.12 worlds with the same robots, LiDAR and obstacles,
   stepped one after the other (it has no batch);
 - ``vmas navigation`` (if installed): VMAS's ``navigation`` scenario, 4 agents, its 12-ray
@@ -51,6 +55,35 @@ def rate(step: Callable[[int], None], rows: int, seconds: float) -> float:
             step(k)
         steps += 20
     return rows * steps / (time.perf_counter() - t0)
+
+
+def trained_share(worlds: int, run: str, reps: int = 64) -> float | None:
+    """Screen time over (engine step + screen time) under a trained policy's actions, or None without the run."""
+    from pathlib import Path
+
+    from gbsrl_sb3.run.build import load_trained
+    from gbsrl_sb3.safety.wrappers import screen_rows
+
+    if not (Path(run) / "model.zip").is_file():
+        return None
+    cfg, model = load_trained(run)
+    fn = lambda: coop_nav_v0.parallel_env(n_agents=N)  # noqa: E731
+    venv = CBLFVecEnvWrapper(make_vec_env(fn, worlds, seed=0), CBLFConfig.from_env(fn(), **(cfg.screen or {})))
+    obs, record = venv.reset(), []
+    for _ in range(reps):
+        actions = model.predict(obs, deterministic=True)[0]
+        record.append((obs, actions))
+        obs = venv.step(actions)[0]
+    inner = venv.venv
+    t0 = time.perf_counter()
+    for _, actions in record:
+        inner.step(actions)
+    t_env = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for rows, actions in record:
+        screen_rows(actions, venv.scan_fn(rows, None), venv.config, venv.to_unicycle, venv.from_unicycle)
+    t_screen = time.perf_counter() - t0
+    return t_screen / (t_env + t_screen)
 
 
 def ours(worlds: int, engine: str, seconds: float, screened: bool = False) -> tuple[float, float]:
@@ -137,6 +170,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
     parser.add_argument("--worlds", type=int, nargs="+", default=[1, 8, 64], help="numbers of worlds W")
+    parser.add_argument("--run", default="results/runs/ours/seed0", help="a trained run for the 'screen, trained' row")
     args = parser.parse_args()
     import warnings
 
@@ -154,6 +188,8 @@ def main() -> None:
                 print(f"{w:>3}  {name:<18} {'(not run)':>14}")
                 continue
             print(f"{w:>3}  {name:<18} {r:>14,.0f} {r / ref:>8.2f} {'' if share != share else f'{share:.0%}':>13}")
+        share = trained_share(w, args.run)
+        print(f"{w:>3}  {'screen, trained':<18} {'':>14} {'':>8} {'(no run)' if share is None else f'{share:.0%}':>13}")
     print("ir-sim is run up to W = 8 (one world after the other: its rate does not grow with W)")
 
 
