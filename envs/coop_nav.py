@@ -64,7 +64,7 @@ from pettingzoo import ParallelEnv
 
 from envs.engine import WorldBatch
 from envs.scenario import ScenarioConfig, load_scenario
-from envs.worlds import World, check_world, make_world
+from envs.worlds import World, WorldSampler, check_world, make_world
 
 
 class CoopNavEnv(ParallelEnv):
@@ -93,8 +93,10 @@ class CoopNavEnv(ParallelEnv):
         self._obs_space = spaces.Box(-np.inf, np.inf, (self.layout.size,), np.float32)
         self._act_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         self.np_random, self.np_random_seed = seeding.np_random(None)
-        if cfg.layout != "random":  # random worlds are valid by construction; the others by their parameters
-            check_world(make_world(cfg, np.random.default_rng(0)), cfg, where=str(scenario))
+        self.sampler = WorldSampler(cfg)  # resolves a mixture's components once
+        for comp in self.sampler.components:  # random / crossing worlds are valid by construction, the others
+            if comp.layout not in ("random", "crossing"):
+                check_world(make_world(comp, np.random.default_rng(0)), comp, where=str(scenario))
         self._fig = None
         self.screen_flags: np.ndarray | None = None
         """Set by a safety-screen wrapper: ``[N]`` robots whose action it changed, drawn in renders."""
@@ -104,6 +106,17 @@ class CoopNavEnv(ParallelEnv):
     def world(self) -> World | None:
         """The current episode's starts, goals and obstacles (None before the first reset)."""
         return self.batch.worlds[0]
+
+    @property
+    def scene(self) -> ScenarioConfig:
+        """The current episode's scenario: a mixture's drawn component, else :attr:`config`."""
+        world = self.batch.worlds[0]
+        return world.config if world is not None and world.config is not None else self.config
+
+    @property
+    def arrival_distance(self) -> float:
+        """The current episode's arrival distance (drawn per episode with ``arrival_distances``)."""
+        return float(self.batch.arrival[0])
 
     @property
     def pose(self) -> np.ndarray:
@@ -151,7 +164,7 @@ class CoopNavEnv(ParallelEnv):
         if seed is not None:
             self.np_random, self.np_random_seed = seeding.np_random(seed)
         self.batch.noise_rngs = [self.np_random]
-        self.batch.load([0], [make_world(self.config, self.np_random)])
+        self.batch.load([0], [self.sampler.draw(self.np_random)])
         self.agents = list(self.possible_agents)
         self.screen_flags = None
         # empty reset infos: SuperSuit merges them over the last step's infos at auto-reset

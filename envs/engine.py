@@ -29,6 +29,11 @@ CHUNK_ELEMENTS = 40_000
 """Ray-shape tests per LiDAR call (:meth:`WorldBatch._sense`): about 160 kB per float32 temporary."""
 
 
+def position_scale(cfg: ScenarioConfig) -> float:
+    """Metres per unit of the position features: ``position_scale``, else half the larger world side."""
+    return cfg.position_scale or 0.5 * max(cfg.width, cfg.height)
+
+
 class WorldBatch:
     """State and one-step dynamics of ``n_worlds`` worlds of one scenario.
 
@@ -45,8 +50,12 @@ class WorldBatch:
         self.layout = ObsLayout(cfg.n_max, cfg.lidar.n_beams)
         rc = cfg.reward
         self._order = np.array([[i] + [j for j in range(n) if j != i] for i in range(n)], dtype=np.int64)  # [N, N]
-        self._pos_scale = cfg.position_scale or 0.5 * max(cfg.width, cfg.height)
-        self._centre = np.array([cfg.width / 2, cfg.height / 2])
+        self._pos_scale = np.full(w, position_scale(cfg))  # [W] per world: a mixture's worlds differ
+        self._centre = np.tile([cfg.width / 2, cfg.height / 2], (w, 1))  # [W, 2]
+        self.arrival = np.full(w, cfg.arrival_distance)
+        """``[W]`` arrival distance of every world's episode."""
+        self.t_max = np.full(w, cfg.t_max)
+        """``[W]`` episode length of every world's episode."""
         self._v_scale = max(abs(cfg.robot.v_min), abs(cfg.robot.v_max))
         self._w_scale = max(abs(cfg.robot.w_min), abs(cfg.robot.w_max))
         self._beams = cfg.lidar.angles.astype(np.float32)  # [B]
@@ -128,6 +137,12 @@ class WorldBatch:
             for k, world in zip(ks, worlds):
                 self._write_shapes(k, world)
         idx = np.asarray(ks, dtype=np.int64)
+        for k, world in zip(idx, worlds):  # the episode's own scenario (a mixture's component) and arrival distance
+            comp = world.config or self.config
+            self.arrival[k] = world.arrival_distance or comp.arrival_distance
+            self.t_max[k] = comp.t_max
+            self._centre[k] = (comp.width / 2, comp.height / 2)
+            self._pos_scale[k] = position_scale(comp)
         self.pose[idx] = [w.starts for w in worlds]
         self.vel[idx] = 0.0
         self.goals[idx] = [w.goals for w in worlds]
@@ -151,7 +166,7 @@ class WorldBatch:
             terminates at its first collision or once all its robots have arrived, and is
             truncated at ``t_max`` steps (timeout)
         """
-        cfg, rc, n = self.config, self.config.reward, self.n_agents
+        rc, n = self.config.reward, self.n_agents
         u = self.robot.saturate(actions)  # [W, N, 2] saturated (v, w)
         was_arrived = self.arrived.copy()
         u[was_arrived] = 0.0  # arrived robots stop and stay
@@ -165,7 +180,7 @@ class WorldBatch:
         everything = slice(None)
         self._sense(everything)
         collided = self._collisions()
-        newly = ~was_arrived & (dist_new <= cfg.arrival_distance) & ~collided
+        newly = ~was_arrived & (dist_new <= self.arrival[:, None]) & ~collided
         self.arrived |= newly
         if n > 1:
             np.fmin(self.min_separation, self._separation(everything), out=self.min_separation)
@@ -182,7 +197,7 @@ class WorldBatch:
         reward = r_task + r_nav + (r_obs + r_motion) * own  # [W, N]
         self.team_return += reward.sum(axis=-1) / n
         terminated = collided.any(axis=-1) | self.arrived.all(axis=-1)
-        truncated = ~terminated & (self.t >= cfg.t_max)
+        truncated = ~terminated & (self.t >= self.t_max)
         return reward, collided, terminated, truncated
 
     def _sense(self, idx: np.ndarray | slice) -> None:
@@ -280,13 +295,14 @@ class WorldBatch:
         gx, gy = goals[..., 0] - x, goals[..., 1] - y
         gx, gy = c * gx + s * gy, c * gy - s * gx  # goal in own frame
         ex, ey, eth = relative_pose_components(pose)  # [w, N, N] each: E_ij of sec. IV-C, j in i's frame
-        k, w = 1.0 / self._pos_scale, len(x)
+        k, w = 1.0 / self._pos_scale[sel, None], len(x)  # [w, 1]
+        centre = self._centre[sel]
         src = np.concatenate([
             (self.ranges[sel] / self.lidar.r_max).reshape(w, -1),
-            (x - self._centre[0]) * k, (y - self._centre[1]) * k, th / np.pi,
+            (x - centre[:, :1]) * k, (y - centre[:, 1:]) * k, th / np.pi,
             vel[..., 0] / self._v_scale, vel[..., 1] / self._w_scale,
             gx * k, gy * k, np.arctan2(gy, gx) / np.pi,
-            (ex * k).reshape(w, -1), (ey * k).reshape(w, -1), (eth / np.pi).reshape(w, -1),
+            (ex * k[..., None]).reshape(w, -1), (ey * k[..., None]).reshape(w, -1), (eth / np.pi).reshape(w, -1),
             (self.dists[sel] <= self.config.comm_range).reshape(w, -1),  # [N x N], diagonal True
             np.broadcast_to(np.array([1.0, 0.0]), (w, 2)),
         ], axis=1, dtype=np.float32)
@@ -310,4 +326,4 @@ class WorldBatch:
                 "min_separation": float(self.min_separation[k]), "TimeLimit.truncated": bool(truncated)}
 
 
-__all__ = ["FAR", "WorldBatch"]
+__all__ = ["FAR", "WorldBatch", "position_scale"]

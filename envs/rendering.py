@@ -60,11 +60,11 @@ _STRIP = 0.5  # metres below the world that hold the scale bar
 
 def legend_labels(env: Any, lidar: str = LIDAR) -> list[str]:
     """The legend's entries for an env, in order (what tests look for)."""
-    cfg = env.config
+    cfg = getattr(env, "scene", env.config)  # a mixture draws its scenario per episode
     labels = [
         "robot k (line: heading)",
         "goal",
-        f"arrival circle (r = {cfg.arrival_distance:g} m)",
+        f"arrival circle (r = {getattr(env, 'arrival_distance', cfg.arrival_distance):g} m)",
         "arrived robot (stopped)",
         "screened: action replaced",
         "collided (label: what it hit)",
@@ -77,7 +77,7 @@ def legend_labels(env: Any, lidar: str = LIDAR) -> list[str]:
 
 def frame_title(env: Any) -> str:
     """First title line: what the picture is (scenario, step of T_max, robot count)."""
-    cfg = env.config
+    cfg = getattr(env, "scene", env.config)  # a mixture draws its scenario per episode
     return f"scenario: {cfg.name} · step {env.t} / {cfg.t_max} · {cfg.n_agents} robots"
 
 
@@ -110,7 +110,7 @@ def status_text(env: Any, caption: str | None = None) -> str:
         parts.append(f"collision: {hit}")
     elif bool(np.all(env.arrived)):
         parts.append("success")
-    elif env.t >= env.config.t_max:
+    elif env.t >= getattr(env, "scene", env.config).t_max:
         parts.append("timeout")
     return " · ".join(parts)
 
@@ -195,7 +195,7 @@ def draw(env: Any, fig: Any = None, show: bool = False, caption: str | None = No
     from matplotlib.colors import to_rgb
     from matplotlib.patches import Circle, Polygon
 
-    cfg, world = env.config, env.world
+    cfg, world = getattr(env, "scene", env.config), env.world
     size, rect, legend_at = _layout(cfg)
     fig = _figure(fig, size, dpi, show)
     ax = fig.add_axes(rect)
@@ -245,7 +245,8 @@ def draw(env: Any, fig: Any = None, show: bool = False, caption: str | None = No
     tips = pos + 1.6 * r_robot * np.stack([np.cos(th), np.sin(th)], -1)  # [N, 2]
     ax.add_collection(LineCollection(np.stack([pos, tips], 1), colors="k", linewidths=1, zorder=5))
     for i in range(n):
-        ax.add_patch(Circle(world.goals[i], cfg.arrival_distance, fill=False, ls=":", color=colors[i], zorder=3))
+        arrival = getattr(env, "arrival_distance", cfg.arrival_distance)
+        ax.add_patch(Circle(world.goals[i], arrival, fill=False, ls=":", color=colors[i], zorder=3))
         face = ARRIVED_COLOR if env.arrived[i] else colors[i]
         edge, lw = (SCREENED_COLOR, 2.0) if flags[i] else ("k", 0.8)
         ax.add_patch(Circle(pos[i], r_robot, facecolor=face, edgecolor=edge, lw=lw, zorder=4, gid=f"robot_{i}"))

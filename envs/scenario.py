@@ -1,9 +1,15 @@
 """Scenario configuration: world, robots, LiDAR, reward (eq. 2-6) and the layout family.
 
 A scenario is a YAML file under ``envs/scenarios/`` (``random``, ``swap``, ``corridor``,
-``sudden_stop``), any YAML path in the same format, or a world in ir-sim's YAML format
-(detected by its top-level ``world`` / ``robot`` keys, see :mod:`envs.irsim`). Keyword
-overrides win over file values; nested mappings (``reward``, ``robot``, ...) merge.
+``sudden_stop``, ``dense``, ``circle``, and the mixture ``suite``), any YAML path in the same
+format, or a world in ir-sim's YAML format (detected by its top-level ``world`` / ``robot`` keys,
+see :mod:`envs.irsim`). Keyword overrides win over file values; nested mappings (``reward``,
+``robot``, ...) merge.
+
+A *mixture* (``layout: mixture``) lists scenarios with weights; every episode of every world
+draws one of them, and, with ``arrival_distances``, one arrival distance. The robots, LiDAR,
+reward, ``dt``, ``n_agents``, ``n_max`` and ``comm_range`` are the mixture's own (they are applied
+to every component), so that one policy and one observation layout serve all of them.
 """
 
 from __future__ import annotations
@@ -16,7 +22,9 @@ from envs.spec import LidarSpec, RobotSpec
 from gbsrl_sb3.dataclass_io import check_keys, from_dict, merge, read_yaml_mapping
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
-LAYOUTS = ("random", "swap", "corridor", "sudden_stop", "fixed")
+LAYOUTS = ("random", "swap", "corridor", "sudden_stop", "crossing", "fixed", "mixture")
+SHARED_KEYS = ("n_agents", "n_max", "dt", "comm_range", "arrival_distance", "robot", "lidar", "reward")
+"""Keys of a mixture applied to every component scenario."""
 
 
 @dataclass(frozen=True)
@@ -146,6 +154,53 @@ class SuddenStopLayout:
 
 
 @dataclass(frozen=True)
+class CrossingLayout:
+    """Crossing flows through a field of round obstacles: robots alternate between a west-to-east
+    flow (starts on a line ``margin`` from the west wall) and a south-to-north flow, each goal
+    straight across the world, so the two flows cross in the middle.
+
+    The obstacles lie in the central square that keeps ``clearance`` from the start and goal
+    lines, a ``passage`` apart from each other: the free space stays connected (as in
+    :class:`RandomLayout`), so every goal is reachable.
+    """
+
+    n_obstacles: int = 6
+    """Number of round obstacles in the middle."""
+    size: tuple[float, float] = (0.3, 0.6)
+    """Range of obstacle diameters (metres)."""
+    margin: float = 0.6
+    """Distance of the start and goal lines from the walls."""
+    passage: float = 0.6
+    """Minimum free gap between two obstacles."""
+    clearance: float = 0.4
+    """Minimum gap between an obstacle and the start / goal lines."""
+    jitter: float = 0.15
+    """Random shift of every start along its line, and of its goal, in metres."""
+    max_tries: int = 2000
+    """Rejection-sampling attempts per obstacle before giving up with an error."""
+
+    def __post_init__(self) -> None:
+        if self.n_obstacles < 0:
+            raise ValueError(f"crossing.n_obstacles: must be >= 0, got {self.n_obstacles}")
+        if not 0 < self.size[0] <= self.size[1]:
+            raise ValueError(f"crossing.size must be 0 < low <= high, got {self.size}")
+
+
+@dataclass(frozen=True)
+class MixtureItem:
+    """One component of a mixture."""
+
+    scenario: str
+    """A shipped scenario name or a YAML path (not itself a mixture)."""
+    weight: float = 1.0
+    """Relative probability that an episode draws this scenario."""
+
+    def __post_init__(self) -> None:
+        if not self.weight > 0:
+            raise ValueError(f"mixture: weight of {self.scenario!r} must be > 0, got {self.weight}")
+
+
+@dataclass(frozen=True)
 class FixedRobot:
     """One robot of a fixed layout."""
 
@@ -246,10 +301,22 @@ class ScenarioConfig:
     """Parameters of the ``sudden_stop`` layout."""
     fixed: FixedLayout = field(default_factory=FixedLayout)
     """Parameters of the ``fixed`` layout."""
+    crossing: CrossingLayout = field(default_factory=CrossingLayout)
+    """Parameters of the ``crossing`` layout."""
+    mixture: tuple[MixtureItem, ...] = ()
+    """Components of the ``mixture`` layout (see the module docstring)."""
+    arrival_distances: tuple[float, ...] = ()
+    """Arrival distances drawn uniformly per episode (empty: always ``arrival_distance``); e.g.
+    the three of Table I, so that a policy meets robots parked at every distance from their goals."""
 
     def __post_init__(self) -> None:
         if self.layout not in LAYOUTS:
             raise ValueError(f"layout: {self.layout!r} is not one of {LAYOUTS}")
+        if (self.layout == "mixture") != bool(self.mixture):
+            raise ValueError("mixture: a mixture needs layout: mixture and at least one component, and only a mixture "
+                             f"lists components (layout is {self.layout!r}, {len(self.mixture)} components)")
+        if any(d <= 0 for d in self.arrival_distances):
+            raise ValueError(f"arrival_distances: every distance must be > 0, got {list(self.arrival_distances)}")
         if not self.n_max >= 1:
             raise ValueError(f"n_max: must be >= 1, got {self.n_max}")
         if not 1 <= self.n_agents <= self.n_max:
@@ -265,6 +332,32 @@ class ScenarioConfig:
         if self.layout == "random" and min(self.width, self.height) <= room:
             raise ValueError(f"width/height: a random world needs both > 2 (random.clearance + robot.radius) = {room:g} m, "
                              f"got {self.width:g} x {self.height:g}")
+
+
+def mixture_components(cfg: ScenarioConfig) -> list[ScenarioConfig]:
+    """The component scenarios of a mixture, each with the mixture's shared keys applied.
+
+    :param cfg: a ``layout: mixture`` scenario
+    :return: one config per component, in order
+    """
+    shared = {key: _as_data(getattr(cfg, key)) for key in SHARED_KEYS}
+    out = []
+    for k, item in enumerate(cfg.mixture):
+        try:
+            comp = load_scenario(item.scenario, **shared)
+        except (ValueError, TypeError, FileNotFoundError) as err:
+            raise ValueError(f"mixture[{k}] ({item.scenario!r}): {err}") from err
+        if comp.layout == "mixture":
+            raise ValueError(f"mixture[{k}] ({item.scenario!r}): a mixture cannot contain a mixture")
+        out.append(comp)
+    return out
+
+
+def _as_data(value: Any) -> Any:
+    """A dataclass field value as plain YAML data (nested dataclasses as dicts)."""
+    from dataclasses import asdict, is_dataclass
+
+    return asdict(value) if is_dataclass(value) else value
 
 
 def scenario_names() -> list[str]:

@@ -21,7 +21,7 @@ from gymnasium.utils import seeding
 
 from envs.engine import WorldBatch
 from envs.scenario import ScenarioConfig, load_scenario
-from envs.worlds import make_world
+from envs.worlds import WorldSampler
 
 
 class CoopNavVectorEnv:
@@ -39,6 +39,7 @@ class CoopNavVectorEnv:
         cfg = scenario if isinstance(scenario, ScenarioConfig) else load_scenario(scenario, **overrides)
         self.config = cfg
         self.batch = WorldBatch(cfg, n_worlds)
+        self.sampler = WorldSampler(cfg)
         self.robot, self.lidar, self.dt, self.layout = cfg.robot, cfg.lidar, cfg.dt, self.batch.layout
         self.n_worlds, self.n_agents = self.batch.n_worlds, cfg.n_agents
         self.num_envs = self.n_worlds * self.n_agents
@@ -60,7 +61,7 @@ class CoopNavVectorEnv:
                 self.np_randoms[k] = seeding.np_random(int(seed))[0]
         idx = np.asarray(ks, dtype=np.int64)
         self.batch.noise_rngs = self.np_randoms
-        self.batch.load(idx, [make_world(self.config, self.np_randoms[k]) for k in idx])
+        self.batch.load(idx, [self.sampler.draw(self.np_randoms[k]) for k in idx])
         return self.batch.observe(idx)
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, list[dict]]:

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from envs.geometry import point_segment_distance, points_in_polygon, polygon_segments, rectangle_vertices
-from envs.scenario import FixedObstacle, ScenarioConfig
+from envs.scenario import FixedObstacle, ScenarioConfig, mixture_components
 
 
 @dataclass
@@ -29,6 +29,10 @@ class World:
     """Name of every circle, reported on collision."""
     shape_names: list[str] = field(default_factory=list)
     """Name of every polygon, then every linestring."""
+    config: ScenarioConfig | None = None
+    """The scenario this episode was drawn from (a mixture's component); None = the env's own."""
+    arrival_distance: float | None = None
+    """This episode's arrival distance (drawn from ``arrival_distances``); None = the scenario's."""
 
     def __post_init__(self) -> None:
         segs, owner = [], []
@@ -192,17 +196,79 @@ def _fixed(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
                  np.array(circles, dtype=np.float64).reshape(-1, 3), polygons, lines, cnames, pnames + lnames)
 
 
-GENERATORS = {"random": _random, "swap": _swap, "corridor": _corridor, "sudden_stop": _sudden_stop, "fixed": _fixed}
+def _crossing(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
+    n, p, r = cfg.n_agents, cfg.crossing, cfg.robot.radius
+    w, h = cfg.width, cfg.height
+    east = np.arange(n) % 2 == 0  # even robots cross west -> east, odd ones south -> north
+    n_e, n_n = int(east.sum()), int((~east).sum())
+    lane = 2 * p.margin  # lanes keep clear of the corners, where the start lines meet
+    along_e = np.linspace(lane, h - lane, n_e + 2)[1:-1] + rng.uniform(-p.jitter, p.jitter, n_e)  # y of each flow-E robot
+    along_n = np.linspace(lane, w - lane, n_n + 2)[1:-1] + rng.uniform(-p.jitter, p.jitter, n_n)  # x of each flow-N robot
+    starts, goals = np.zeros((n, 3)), np.zeros((n, 2))
+    starts[east] = np.column_stack([np.full(n_e, p.margin), along_e, np.zeros(n_e)])
+    goals[east] = np.column_stack([np.full(n_e, w - p.margin), along_e + rng.uniform(-p.jitter, p.jitter, n_e)])
+    starts[~east] = np.column_stack([along_n, np.full(n_n, p.margin), np.full(n_n, np.pi / 2)])
+    goals[~east] = np.column_stack([along_n + rng.uniform(-p.jitter, p.jitter, n_n), np.full(n_n, h - p.margin)])
+    lo = np.array([p.margin + r + p.clearance] * 2)
+    hi = np.array([w, h]) - lo
+    circles: list[list[float]] = []
+    for k in range(p.n_obstacles):
+        for _ in range(p.max_tries):
+            rad = 0.5 * rng.uniform(*p.size)
+            centre = rng.uniform(lo + rad, hi - rad)
+            if all(np.hypot(*(centre - c[:2])) >= rad + c[2] + p.passage for c in circles):
+                break
+        else:
+            raise ValueError(f"crossing: could not place obstacle {k} of {p.n_obstacles} in {p.max_tries} tries; use "
+                             "fewer or smaller obstacles, a smaller passage or a larger world")
+        circles.append([centre[0], centre[1], rad])
+    return World(starts, goals, np.array(circles).reshape(-1, 3), [], _walls(cfg),
+                 [f"circle_{k}" for k in range(len(circles))], _names(cfg, []))
+
+
+GENERATORS = {"random": _random, "swap": _swap, "corridor": _corridor, "sudden_stop": _sudden_stop,
+              "crossing": _crossing, "fixed": _fixed}
 
 
 def make_world(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
-    """Draw one episode's world for a scenario.
+    """Draw one episode's world for a scenario (not a mixture: see :class:`WorldSampler`).
 
     :param cfg: the scenario
     :param rng: the env's random generator (the only source of randomness)
     :return: starts, goals and obstacles
     """
     return GENERATORS[cfg.layout](cfg, rng)
+
+
+class WorldSampler:
+    """Draws every episode's world of a scenario, a mixture included.
+
+    A plain scenario draws exactly what :func:`make_world` draws (the same random numbers). A
+    mixture first draws its component (by weight), then that component's world; with
+    ``arrival_distances``, one of them is drawn last. The drawn world carries its component
+    (``World.config``) and arrival distance (``World.arrival_distance``).
+
+    :param cfg: the scenario
+    """
+
+    def __init__(self, cfg: ScenarioConfig) -> None:
+        self.config = cfg
+        self.components = mixture_components(cfg) if cfg.layout == "mixture" else [cfg]
+        weights = np.array([item.weight for item in cfg.mixture] or [1.0])
+        self._p = weights / weights.sum()
+
+    def draw(self, rng: np.random.Generator) -> World:
+        """One episode's world.
+
+        :param rng: the world's random generator
+        """
+        cfg = self.config
+        comp = self.components[int(rng.choice(len(self.components), p=self._p))] if cfg.layout == "mixture" else cfg
+        world = make_world(comp, rng)
+        world.config = comp if comp is not cfg else None
+        if cfg.arrival_distances:
+            world.arrival_distance = float(cfg.arrival_distances[int(rng.integers(len(cfg.arrival_distances)))])
+        return world
 
 
 def check_world(world: World, cfg: ScenarioConfig, where: str) -> None:
@@ -232,4 +298,4 @@ def check_world(world: World, cfg: ScenarioConfig, where: str) -> None:
         raise ValueError(f"{where}: {name(i, 'start')} and {name(j, 'start')} overlap (closer than 2 x radius)")
 
 
-__all__ = ["GENERATORS", "FixedObstacle", "World", "check_world", "make_world"]
+__all__ = ["GENERATORS", "FixedObstacle", "World", "WorldSampler", "check_world", "make_world"]

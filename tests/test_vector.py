@@ -49,7 +49,8 @@ NOISY = {"range_std": 0.05, "angle_std": 0.01, "offset": [0.05, 0.0, 0.0]}
 
 
 @pytest.mark.parametrize("scenario, n, lidar", [("random", 4, {}), ("random", 1, {}), ("swap", 3, {}), ("corridor", 2, {}),
-                                                ("sudden_stop", 3, {}), ("random", 3, NOISY)])
+                                                ("sudden_stop", 3, {}), ("random", 3, NOISY), ("suite", 4, {}),
+                                                ("dense", 8, {})])
 def test_batched_engine_is_supersuit_bit_for_bit(scenario, n, lidar):
     w, steps = 3, 150
     kw = {"scenario": scenario, "n_agents": n, "lidar": lidar, **SHORT}
@@ -70,7 +71,7 @@ def test_batched_engine_is_supersuit_bit_for_bit(scenario, n, lidar):
         outcomes |= {info["outcome"] for info in infos if "outcome" in info}
     if scenario == "random":
         assert outcomes == {"success", "collision", "timeout"}  # every kind of auto-reset was compared
-    assert "timeout" in outcomes
+    assert "timeout" in outcomes or scenario == "suite"  # a mixture's components keep their own t_max
 
 
 def test_sb3_adapter_gives_the_same_rows_with_either_engine():

@@ -1,0 +1,116 @@
+"""The scenario suite: crossing flows (dense), the circle swap, mixtures and per-episode arrival distances."""
+
+from __future__ import annotations
+
+import collections
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from envs import coop_nav_v0
+from envs.scenario import load_scenario, mixture_components
+from envs.vector import CoopNavVectorEnv
+from envs.worlds import WorldSampler, make_world
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(2, 8))
+def test_crossing_flows_cross_and_obstacles_keep_their_gaps(seed, n):
+    cfg = load_scenario("dense", n_agents=n)
+    p, r = cfg.crossing, cfg.robot.radius
+    w = make_world(cfg, np.random.default_rng(seed))
+    east = np.arange(n) % 2 == 0
+    np.testing.assert_allclose(w.starts[east, 0], p.margin)  # west line, heading east, goal on the east line
+    np.testing.assert_allclose(w.goals[east, 0], cfg.width - p.margin)
+    np.testing.assert_allclose(w.starts[east, 2], 0.0)
+    np.testing.assert_allclose(w.starts[~east, 1], p.margin)  # south line, heading north
+    np.testing.assert_allclose(w.goals[~east, 1], cfg.height - p.margin)
+    np.testing.assert_allclose(w.starts[~east, 2], np.pi / 2)
+    c = w.circles
+    assert len(c) == p.n_obstacles
+    gaps = np.hypot(c[:, None, 0] - c[None, :, 0], c[:, None, 1] - c[None, :, 1]) - c[:, None, 2] - c[None, :, 2]
+    assert (gaps + np.eye(len(c)) * 9 >= p.passage - 1e-9).all()  # a passage between any two obstacles
+    edge = p.margin + r + p.clearance  # clear of the start / goal lines by `clearance`
+    assert (c[:, :2] - c[:, 2:] >= edge - 1e-9).all() and (c[:, :2] + c[:, 2:] <= cfg.width - edge + 1e-9).all()
+    assert (w.clearance(w.starts[:, :2]) >= r).all() and (w.clearance(w.goals) > r).all()
+
+
+def test_circle_swap_is_antipodal_around_a_pillar():
+    cfg = load_scenario("circle")
+    w = make_world(cfg, np.random.default_rng(0))
+    centre = np.array([cfg.width, cfg.height]) / 2
+    np.testing.assert_allclose(np.linalg.norm(w.starts[:, :2] - centre, axis=1), cfg.swap.radius)
+    np.testing.assert_allclose(w.goals - centre, -(w.starts[:, :2] - centre))  # diametrically opposite
+    assert cfg.n_agents == 8 and w.circles.tolist() == [[*centre, cfg.swap.pillar]]
+
+
+def test_mixture_draws_components_by_weight_and_applies_the_shared_keys():
+    cfg = load_scenario("suite", n_agents=3, robot={"radius": 0.12})
+    comps = mixture_components(cfg)
+    assert [c.name for c in comps] == ["random", "swap", "corridor", "sudden_stop", "dense", "circle"]
+    assert all(c.n_agents == 3 and c.n_max == 8 and c.robot.radius == 0.12 for c in comps)
+    sampler, rng = WorldSampler(cfg), np.random.default_rng(0)
+    worlds = [sampler.draw(rng) for _ in range(1600)]
+    names = collections.Counter(w.config.name for w in worlds)
+    weights = {item.scenario: item.weight for item in cfg.mixture}
+    for name, count in names.items():  # within 4 sigma of the weight's share
+        p = weights[name] / sum(weights.values())
+        assert abs(count / 1600 - p) < 4 * np.sqrt(p * (1 - p) / 1600), (name, count)
+    arrivals = collections.Counter(w.arrival_distance for w in worlds)
+    assert set(arrivals) == {1.0, 0.8, 0.3} and min(arrivals.values()) > 450
+    assert all(len(w.starts) == 3 for w in worlds)
+
+
+def test_plain_scenarios_draw_what_make_world_draws():
+    cfg = load_scenario("random")
+    a = WorldSampler(cfg).draw(np.random.default_rng(7))
+    b = make_world(cfg, np.random.default_rng(7))
+    assert a.starts.tobytes() == b.starts.tobytes() and a.config is None and a.arrival_distance is None
+
+
+def test_episode_uses_its_drawn_arrival_distance_and_scene():
+    # one robot parked 0.9 m from its goal: it has arrived iff the episode drew 1.0 m
+    env = coop_nav_v0.parallel_env("random", layout="fixed", n_agents=1, boundary_walls=False, arrival_distances=[1.0, 0.3],
+                                   fixed={"robots": [{"start": [1.0, 1.0, 0.0], "goal": [1.9, 1.0]}]})
+    seen = set()
+    for seed in range(20):
+        env.reset(seed=seed)
+        *_, infos = env.step({"robot_0": np.array([-1.0, 0.0], np.float32)})
+        seen.add((env.arrival_distance, infos["robot_0"]["arrived"]))
+    assert seen == {(1.0, True), (0.3, False)}
+
+
+def test_mixture_worlds_of_different_sizes_observe_in_their_own_frame():
+    env = coop_nav_v0.parallel_env("suite")
+    for seed in range(30):
+        obs, _ = env.reset(seed=seed)
+        scene = env.scene
+        x = env.layout.split(obs["robot_0"][None]).nodes[0, 0, env.layout.state_slice][0]
+        scale = 0.5 * max(scene.width, scene.height)
+        assert x == pytest.approx((env.pose[0, 0] - scene.width / 2) / scale, abs=1e-6)
+        assert env.batch.t_max[0] == scene.t_max
+
+
+def test_batched_mixture_matches_one_world_at_a_time():
+    cfg = load_scenario("suite", t_max=30)  # the mixture's t_max is not shared: every component keeps its own
+    venv = CoopNavVectorEnv(cfg, 4)
+    obs = venv.reset(seed=3)[0]
+    singles = [coop_nav_v0.parallel_env(cfg) for _ in range(4)]
+    ref = np.concatenate([np.stack(list(e.reset(seed=3 + k)[0].values())) for k, e in enumerate(singles)])
+    assert obs.tobytes() == ref.tobytes()
+    assert len({e.scene.name for e in singles}) > 1  # the batch holds different scenarios (padded shapes)
+
+
+@pytest.mark.parametrize("data, match", [
+    ({"layout": "mixture"}, "at least one component"),
+    ({"mixture": [{"scenario": "random"}]}, "layout: mixture"),
+    ({"layout": "mixture", "mixture": [{"scenario": "random", "weight": 0}]}, "weight of 'random' must be > 0"),
+    ({"layout": "mixture", "mixture": [{"scenario": "nowhere"}]}, r"mixture\[0\] \('nowhere'\)"),
+    ({"layout": "mixture", "mixture": [{"scenario": "suite"}]}, "cannot contain a mixture"),
+    ({"arrival_distances": [1.0, -0.3]}, "arrival_distances"),
+])
+def test_bad_mixtures_name_the_key(data, match):
+    with pytest.raises(ValueError, match=match):
+        coop_nav_v0.parallel_env("random", **data)
