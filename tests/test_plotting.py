@@ -1,5 +1,6 @@
 """Learning-curve plots from fake run dirs: grouping by config, smoothing, the common grid, the
-safety panels (collision and screen intervention rates), the seed band, errors."""
+safety panels (collision and screen intervention rates), the seed band (a 95% bootstrap interval
+of the mean over seeds), errors."""
 
 from __future__ import annotations
 
@@ -9,9 +10,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from matplotlib.collections import PolyCollection
 from PIL import Image
 
-from gbsrl_sb3.report.plots import SPREAD, curves_figure, learning_curves, plot_learning_curves, rolling_mean
+from gbsrl_sb3.report.plots import (
+    SPREAD,
+    curves_figure,
+    learning_curves,
+    plot_learning_curves,
+    rolling_mean,
+    seed_band,
+)
 from gbsrl_sb3.run.rundir import read_monitor
 
 HEADER = "timesteps,r,l,t,outcome,min_separation,intervention_rate"
@@ -78,9 +87,11 @@ def test_mean_of_two_seeds_on_common_grid(tmp_path):
     np.testing.assert_allclose(ours.timesteps, [10, 20, 30])  # up to the shortest run
     np.testing.assert_allclose(ours.values, [[0, 1, 2], [2, 3, 4]])
     np.testing.assert_allclose(ours.mean, [1, 2, 3])
-    np.testing.assert_allclose(ours.low, [0, 1, 2])
+    np.testing.assert_allclose(ours.low, [0, 1, 2])  # the bootstrap of two seeds spans their range
     np.testing.assert_allclose(ours.high, [2, 3, 4])
     np.testing.assert_allclose(ours.std, [1, 1, 1])
+    assert ours.has_band and not curves["mappo"].has_band
+    assert np.isnan(curves["mappo"].low).all() and np.isnan(curves["mappo"].high).all()
     np.testing.assert_allclose(curves["mappo"].timesteps, [10, 15, 20])
     np.testing.assert_allclose(curves["mappo"].mean, [7, 8, 9])  # linear interpolation
 
@@ -159,7 +170,8 @@ def test_missing_config_and_run_dir(tmp_path, runs):
 
 @pytest.mark.parametrize(
     ("kwargs", "match"),
-    [({"smooth": 0}, "smooth"), ({"x_points": 1}, "x_points"), ({"out": "curves.xyz"}, "unknown image format")],
+    [({"smooth": 0}, "smooth"), ({"x_points": 1}, "x_points"), ({"out": "curves.xyz"}, "unknown image format"),
+     ({"reps": 0}, "reps: must be an integer >= 1")],
 )
 def test_bad_settings(runs, tmp_path, kwargs, match):
     kwargs = {"out": tmp_path / "c.png", **kwargs}
@@ -262,3 +274,55 @@ def test_rolling_mean_leaves_out_nan():
 def test_bad_metric(runs, tmp_path):
     with pytest.raises(ValueError, match="metric"):
         plot_learning_curves(runs, tmp_path / "c.png", metrics=["safety"])
+
+
+# --- the interval band over seeds --------------------------------------------------------------
+def band_collections(ax) -> dict:
+    return {c.get_gid(): c for c in ax.collections if (c.get_gid() or "").startswith("band:")}
+
+
+def seeds_of(root: Path, name: str, levels, ts=(10, 20, 30, 40)) -> list[Path]:
+    """One run per level: constant return ``level`` at every episode."""
+    return [write_run(root, f"{name}_{k}", name, k, list(ts), [level] * len(ts)) for k, level in enumerate(levels)]
+
+
+def test_band_is_a_bootstrap_interval_of_the_mean(tmp_path):
+    runs = seeds_of(tmp_path, "ours", [0.0, 1.0, 2.0, 3.0, 4.0])
+    curve = learning_curves(runs, smooth=1, x_points=4, reps=300)["ours"]
+    np.testing.assert_allclose(curve.mean, 2.0)
+    assert (curve.low < 2.0).all() and (curve.high > 2.0).all()  # contains the mean
+    assert (curve.low > 0.0).all() and (curve.high < 4.0).all()  # narrower than the seeds' range
+    assert curve.low[0] == pytest.approx(2.0 - 1.96 * np.sqrt(2 / 5), abs=0.4)  # about mean - 1.96 sd / sqrt(n)
+
+
+def test_band_shrinks_with_agreeing_seeds_and_vanishes_for_identical_ones(tmp_path):
+    few = learning_curves(seeds_of(tmp_path, "few", [1.0, 2.0, 3.0]), smooth=1, x_points=4, reps=300)["few"]
+    many = learning_curves(seeds_of(tmp_path, "many", [1.0, 2.0, 3.0, 2.0, 2.0, 2.0, 2.0]), smooth=1, x_points=4,
+                           reps=300)["many"]
+    assert ((many.high - many.low) < (few.high - few.low)).all()
+    same = learning_curves(seeds_of(tmp_path, "same", [1.5, 1.5, 1.5]), smooth=1, x_points=4, reps=300)["same"]
+    np.testing.assert_allclose(same.low, 1.5)
+    np.testing.assert_allclose(same.high, 1.5)
+
+
+def test_figure_draws_the_band_as_a_fill_between(tmp_path):
+    runs = seeds_of(tmp_path, "ours", [0.0, 1.0, 2.0, 3.0]) + seeds_of(tmp_path, "solo", [5.0])
+    fig = curves_figure(runs, smooth=1, x_points=4, metrics=["return"], reps=300)
+    (ax,) = fig.axes
+    found = band_collections(ax)
+    assert list(found) == ["band:ours"]  # one seed: the line, no band
+    assert isinstance(found["band:ours"], PolyCollection)
+    curve = learning_curves(runs, smooth=1, x_points=4, reps=300)["ours"]
+    ys = found["band:ours"].get_paths()[0].vertices[:, 1]
+    assert ys.min() == pytest.approx(curve.low.min()) and ys.max() == pytest.approx(curve.high.max())
+    assert curve.low.min() > 0.0 and curve.high.max() < 3.0  # not the seeds' range
+    assert "95% bootstrap interval of the mean over seeds" in ax.get_legend().get_title().get_text()
+
+
+def test_band_skips_grid_points_where_a_seed_has_no_figure():
+    values = np.array([[0.1, np.nan, 0.3], [0.3, 0.2, 0.5]])
+    low, high = seed_band(values, reps=200)
+    assert np.isnan(low[1]) and np.isnan(high[1])
+    np.testing.assert_allclose(low[[0, 2]], [0.1, 0.3])
+    np.testing.assert_allclose(high[[0, 2]], [0.3, 0.5])
+    assert np.isnan(seed_band(values[:1], reps=200)[0]).all()  # one seed: no band

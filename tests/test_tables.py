@@ -1,15 +1,27 @@
-"""Table I / Table II from fake evaluated run dirs: columns, hand-computed means, Markdown, errors."""
+"""Table I / Table II from fake evaluated run dirs: columns, hand-computed means, Markdown, errors;
+the statistics over seeds (rliable intervals, IQM, probability of improvement)."""
 
 from __future__ import annotations
 
 import csv
 import math
+import subprocess
+import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
-from gbsrl_sb3.report.tables import build_tables, output_paths
+from gbsrl_sb3.report.tables import (
+    IMPROVEMENT_COLUMNS,
+    TABLE1_METRICS,
+    build_tables,
+    interval_column_names,
+    iqm_per_task,
+    output_paths,
+    probability_of_improvement,
+)
 from gbsrl_sb3.run.rundir import read_eval
 
 COLUMNS = ("config", "seed", "n_agents", "arrival_distance", "episodes", "success_rate", "collision_rate", "timeout_rate",
@@ -53,10 +65,14 @@ def test_table1_columns_and_means(runs, tmp_path):
     paths = build_tables(runs, tmp_path / "results")
     assert paths == output_paths(tmp_path / "results")
     rows = read_csv(paths["table1"])
-    assert list(rows[0]) == ["config", "n_agents", "n_seeds",
-                             "success@1.0", "collisions@1.0", "steps@1.0",
-                             "success@0.8", "collisions@0.8", "steps@0.8",
-                             "success@0.3", "collisions@0.3", "steps@0.3"]
+    assert list(rows[0])[:12] == ["config", "n_agents", "n_seeds",
+                                  "success@1.0", "collisions@1.0", "steps@1.0",
+                                  "success@0.8", "collisions@0.8", "steps@0.8",
+                                  "success@0.3", "collisions@0.3", "steps@0.3"]
+    assert list(rows[0])[12:21] == ["success_lo@1.0", "success_hi@1.0", "success_iqm@1.0", "success_iqm_lo@1.0",
+                                    "success_iqm_hi@1.0", "collisions_lo@1.0", "collisions_hi@1.0", "steps_lo@1.0",
+                                    "steps_hi@1.0"]
+    assert list(rows[0])[21:] == [c.replace("1.0", d) for d in ("0.8", "0.3") for c in list(rows[0])[12:21]]
     ours, mappo = rows
     assert (ours["config"], ours["n_agents"], ours["n_seeds"]) == ("ours", "4", "2")
     assert float(ours["success@1.0"]) == pytest.approx(0.98)
@@ -74,24 +90,32 @@ def test_table2_rows(runs, tmp_path):
     paths = build_tables(runs, tmp_path)
     assert paths["table2"] == tmp_path / "table2.csv"
     rows = read_csv(paths["table2"])
-    assert list(rows[0]) == ["config", "n_agents", "arrival_distance", "n_seeds", "success", "collisions", "timeouts"]
+    assert list(rows[0]) == ["config", "n_agents", "arrival_distance", "n_seeds", "success", "collisions", "timeouts",
+                             "success_lo", "success_hi", "success_iqm", "success_iqm_lo", "success_iqm_hi",
+                             "collisions_lo", "collisions_hi", "timeouts_lo", "timeouts_hi"]
     assert [(r["config"], r["n_agents"]) for r in rows] == [("ours", "4"), ("ours", "5"), ("ours", "6"), ("mappo", "4")]
     six = rows[2]
     assert float(six["arrival_distance"]) == 1.0 and six["n_seeds"] == "2"
     assert float(six["success"]) == pytest.approx(0.84)
     assert float(six["collisions"]) == pytest.approx(0.0)
     assert float(six["timeouts"]) == pytest.approx(0.16)
+    assert (float(six["success_lo"]), float(six["success_hi"])) == pytest.approx((0.80, 0.88))  # two seeds: their range
+    assert (float(six["collisions_lo"]), float(six["collisions_hi"])) == (0.0, 0.0)
 
 
 def test_markdown(runs, tmp_path):
     md = build_tables(runs, tmp_path)["markdown"]
     assert md == tmp_path / "tables.md"
     text = md.read_text()
-    assert "| ours | 4 | 2 | 98% | 1% | 125 | 97% | 0% | 140 | 95% | 0% | 162 |" in text
-    assert "| mappo | 4 | 1 | 50% | 25% | 200 | - | - | - | 0% | 50% | - |" in text
-    assert "| ours | 6 | 1 m | 2 | 84% | 0% | 16% |" in text
+    assert ("| ours | 4 | 2 | 98% [97%, 99%] | 1% [0%, 2%] | 125 [120, 130] | 97% [96%, 98%] | 0% [0%, 0%] "
+            "| 140 (1 seed) | 95% [94%, 96%] | 0% [0%, 0%] | 162 [160, 164] |") in text
+    assert "| mappo | 4 | 1 | 50% | 25% | 200 | - | - | - | 0% | 50% | - |" in text  # one seed: no interval
+    assert "| ours | 6 | 1 m | 2 | 84% [80%, 88%] | 0% [0%, 0%] | 16% [12%, 20%] |" in text
     assert "Success ↑ @ 1.0 m" in text and "Timeouts ↓" in text
-    assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == ["table1.csv", "table2.csv", "tables.md"]
+    assert text.count("1 seed, so no interval: mappo.") == 2  # under Table I and Table II
+    assert "| mappo | 4 | 1 m | 2 / 1 | 1.00 (1 seed) |" in text
+    assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == ["improvement.csv", "table1.csv", "table2.csv",
+                                                                          "tables.md"]
 
 
 def test_scalability_falls_back_to_largest_distance(tmp_path):
@@ -156,3 +180,145 @@ def test_bad_output_and_no_runs(tmp_path, runs):
         build_tables(runs, tmp_path / "t.md")
     with pytest.raises(ValueError, match="no run dirs"):
         build_tables([], tmp_path / "t")
+
+
+# --- statistics over seeds ---------------------------------------------------------------------
+REPS = 300  # enough for stable percentiles of these tiny samples, fast
+
+
+def seed_runs(root: Path, name: str, success: list[float], train_n: int = 4, **more) -> list[Path]:
+    """One run dir per seed of ``name`` with these success rates at (N=4, 1 m); ``more`` adds cells:
+    ``d0_3=[...]`` is the success rate per seed at 0.3 m. Collisions are 0, steps 100 + seed."""
+    runs = []
+    for seed, rate in enumerate(success):
+        rows = [(train_n, 1.0, rate, 0.0, 100.0 + seed)]
+        rows += [(train_n, float(key[1:].replace("_", ".")), values[seed], 0.0, 100.0) for key, values in more.items()]
+        runs.append(write_run(root, f"{name}_s{seed}", name, seed, rows, train_n=train_n))
+    return runs
+
+
+def row_of(path: Path, config: str, **match) -> dict[str, str]:
+    (row,) = [r for r in read_csv(path) if r["config"] == config and all(r[k] == v for k, v in match.items())]
+    return row
+
+
+def interval(row: dict[str, str], prefix: str, suffix: str = "@1.0") -> tuple[float, float]:
+    return float(row[f"{prefix}_lo{suffix}"]), float(row[f"{prefix}_hi{suffix}"])
+
+
+def test_mean_and_interval_over_seeds_shrink_with_agreeing_seeds(tmp_path):
+    runs = seed_runs(tmp_path, "ours", [0.8, 0.9, 1.0]) + seed_runs(tmp_path, "more", [0.8, 0.9, 1.0, 0.9, 0.9, 0.9])
+    paths = build_tables(runs, tmp_path / "t", reps=REPS)
+    ours, more = row_of(paths["table1"], "ours"), row_of(paths["table1"], "more")
+    assert float(ours["success@1.0"]) == pytest.approx(0.9) and float(more["success@1.0"]) == pytest.approx(0.9)
+    lo, hi = interval(ours, "success")
+    assert 0.8 <= lo < 0.9 < hi <= 1.0  # contains the mean, inside the seeds' range
+    more_lo, more_hi = interval(more, "success")
+    assert more_lo < 0.9 < more_hi
+    assert more_hi - more_lo < hi - lo  # more seeds that agree: a narrower interval
+    assert interval(ours, "steps") == pytest.approx((100.0, 102.0), abs=0.5)  # steps 100, 101, 102
+    assert "| ours | 4 | 3 | 90% [" in paths["markdown"].read_text()
+
+
+def test_identical_seeds_give_a_zero_width_interval_per_cell(tmp_path):
+    runs = seed_runs(tmp_path, "ours", [0.7, 0.7, 0.7, 0.7], d0_3=[0.2, 0.4, 0.6, 0.8])
+    row = row_of(build_tables(runs, tmp_path / "t", reps=REPS)["table1"], "ours")
+    assert interval(row, "success") == (0.7, 0.7)
+    assert interval(row, "success_iqm") == (0.7, 0.7)
+    assert interval(row, "collisions") == (0.0, 0.0)
+    lo, hi = interval(row, "success", "@0.3")  # the other cell varies: not pooled with the first
+    assert lo < 0.5 < hi and hi - lo > 0.1
+
+
+def test_iqm_trims_the_outer_quarters(tmp_path):
+    runs = seed_runs(tmp_path, "ours", [0.0, 0.8, 0.9, 1.0])  # IQM: mean of 0.8 and 0.9
+    row = row_of(build_tables(runs, tmp_path / "t", reps=REPS)["table1"], "ours")
+    assert float(row["success@1.0"]) == pytest.approx(0.675)
+    assert float(row["success_iqm@1.0"]) == pytest.approx(0.85)
+    lo, hi = interval(row, "success_iqm")
+    assert lo <= 0.85 <= hi
+
+
+def test_one_seed_has_no_interval_and_says_so(tmp_path):
+    runs = seed_runs(tmp_path, "ours", [0.9, 0.8]) + seed_runs(tmp_path, "solo", [0.6])
+    paths = build_tables(runs, tmp_path / "t", reps=REPS)
+    solo = row_of(paths["table1"], "solo")
+    assert float(solo["success@1.0"]) == 0.6 and float(solo["success_iqm@1.0"]) == 0.6
+    assert all(math.isnan(v) for v in (*interval(solo, "success"), *interval(solo, "success_iqm"),
+                                        *interval(solo, "steps")))
+    assert all(math.isnan(v) for v in interval(row_of(paths["table2"], "solo"), "success", ""))
+    text = paths["markdown"].read_text()
+    assert "| solo | 4 | 1 | 60% | 0% | 100 |" in text
+    assert "1 seed, so no interval: solo." in text
+    assert "| ours | 4 | 2 | 85% [80%, 90%] |" in text
+
+
+def test_probability_of_improvement_dominating_and_identical(tmp_path):
+    runs = (seed_runs(tmp_path, "ours", [0.9, 0.95, 1.0], d0_3=[0.5, 0.6, 0.7])
+            + seed_runs(tmp_path, "mappo", [0.5, 0.6, 0.7], d0_3=[0.1, 0.2, 0.3])
+            + seed_runs(tmp_path, "twin", [0.9, 0.95, 1.0], d0_3=[0.5, 0.6, 0.7]))
+    paths = build_tables(runs, tmp_path / "t", reps=REPS)
+    rows = read_csv(paths["improvement"])
+    assert list(rows[0]) == IMPROVEMENT_COLUMNS
+    got = {(r["config"], float(r["arrival_distance"])): r for r in rows}
+    assert list(got) == [("mappo", 1.0), ("mappo", 0.3), ("twin", 1.0), ("twin", 0.3)]
+    for d in (1.0, 0.3):
+        mappo, twin = got[("mappo", d)], got[("twin", d)]
+        assert (mappo["reference"], mappo["n_seeds_reference"], mappo["n_seeds"]) == ("ours", "3", "3")
+        assert [float(mappo[c]) for c in IMPROVEMENT_COLUMNS[-3:]] == [1.0, 1.0, 1.0]  # better on every seed
+        p, lo, hi = (float(twin[c]) for c in IMPROVEMENT_COLUMNS[-3:])
+        assert p == 0.5 and lo < 0.5 < hi  # identical configs
+    text = paths["markdown"].read_text()
+    assert "## Probability of improvement of `ours` (success rate)" in text
+    assert "| mappo | 4 | 1 m | 3 / 3 | 1.00 [1.00, 1.00] |" in text
+    assert "| twin | 4 | 1 m | 3 / 3 | 0.50 [" in text
+
+
+def test_reference_is_a_parameter_and_a_missing_one_is_warned(tmp_path):
+    runs = seed_runs(tmp_path, "ours", [0.9, 1.0]) + seed_runs(tmp_path, "mappo", [0.5, 0.6])
+    rows = read_csv(build_tables(runs, tmp_path / "a", reference="mappo", reps=REPS)["improvement"])
+    assert [(r["reference"], r["config"], float(r["probability_of_improvement"])) for r in rows] == [("mappo", "ours", 0.0)]
+    with pytest.warns(UserWarning, match="reference config 'nobody': no run of that name"):
+        paths = build_tables(runs, tmp_path / "b", reference="nobody", reps=REPS)
+    assert paths["improvement"].read_text() == ",".join(IMPROVEMENT_COLUMNS) + "\n"
+    assert "No run of config `nobody`" in paths["markdown"].read_text()
+
+
+def test_tables_are_reproducible_and_leave_the_global_rng_alone(tmp_path):
+    runs = seed_runs(tmp_path, "ours", [0.5, 0.7, 0.8, 0.95]) + seed_runs(tmp_path, "mappo", [0.4, 0.6, 0.9])
+    np.random.seed(123)
+    state = np.random.get_state()[1].copy()
+    first = build_tables(runs, tmp_path / "a", reps=REPS)
+    assert np.array_equal(np.random.get_state()[1], state)
+    second = build_tables(runs, tmp_path / "b", reps=REPS)
+    for key in ("table1", "table2", "improvement"):
+        assert first[key].read_text() == second[key].read_text()
+    other = build_tables(runs, tmp_path / "c", reps=REPS, seed=1)
+    assert other["table1"].read_text() != first["table1"].read_text()  # the seed does drive the bootstrap
+
+
+@pytest.mark.parametrize("reps", [0, -3, 2.5, True])
+def test_bad_reps(runs, tmp_path, reps):
+    with pytest.raises(ValueError, match="reps: must be an integer >= 1"):
+        build_tables(runs, tmp_path / "t", reps=reps)
+    assert not (tmp_path / "t").exists()
+
+
+def test_statistics_are_rliables():
+    from rliable import metrics
+
+    rng = np.random.default_rng(0)
+    for n_x, n_y in ((3, 3), (4, 2), (5, 8)):
+        x, y = rng.choice([0.5, 0.7, 0.9, 1.0], (n_x, 3)), rng.choice([0.5, 0.7, 0.9, 1.0], (n_y, 3))
+        expected = [metrics.probability_of_improvement(x[:, [t]], y[:, [t]]) for t in range(3)]
+        np.testing.assert_allclose(probability_of_improvement(x, y), expected)
+        np.testing.assert_allclose(iqm_per_task(x), [metrics.aggregate_iqm(x[:, t]) for t in range(3)])
+    assert interval_column_names(TABLE1_METRICS[1:2], "@1.0") == ["collisions_lo@1.0", "collisions_hi@1.0"]
+
+
+def test_tables_load_neither_torch_nor_sb3(runs, tmp_path):
+    code = (f"import sys; from gbsrl_sb3.report.tables import build_tables; "
+            f"build_tables({[str(r) for r in runs]!r}, {str(tmp_path / 't')!r}, reps=20); "
+            "print(sorted(m for m in ('torch', 'stable_baselines3', 'matplotlib.pyplot') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

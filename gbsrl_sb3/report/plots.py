@@ -18,9 +18,14 @@ Each run is smoothed with a trailing rolling mean over ``smooth`` *world* episod
 windows at the start; episodes with a nan figure are left out of the mean), then linearly
 interpolated onto a grid of ``x_points`` timesteps that spans the part of training every run of
 the group covers (up to the shortest run). The line is the mean over seeds; the shaded band is
-the **min-max range over seeds**, drawn only for a config with two or more runs, and the legend
-only mentions a band when one is drawn. The legend shows each config's name and number of seeds,
-the y labels the smoothing window.
+the **95% stratified-bootstrap interval of that mean over seeds** at every grid point (rliable's
+``get_interval_estimates`` on the ``[seeds x grid points]`` matrix, each grid point a task, so
+each point's seeds are resampled on their own: a pointwise interval; ``reps`` resamples, seeded
+with :data:`gbsrl_sb3.report.tables.BOOTSTRAP_SEED`, so the same runs give the same figure). It
+is drawn only for a config with two or more runs (one seed: the line alone), and the legend only
+mentions a band when one is drawn. The legend shows each config's name and number of seeds, the
+y labels the smoothing window. With few seeds the bootstrap interval is narrow (two seeds: about
+their range); read it with the number of seeds.
 
 The screen's figure is read from ``monitor.csv`` (per world episode, like the other panels), not
 from ``progress.csv``'s ``screen/intervention_rate`` (per rollout of SB3's logger).
@@ -41,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from gbsrl_sb3.atomic import atomic_write
+from gbsrl_sb3.report.tables import BOOTSTRAP_REPS, BOOTSTRAP_SEED, CONFIDENCE, check_reps, interval_estimates
 from gbsrl_sb3.run.rundir import MONITOR_FILE, Monitor, check_seed_group, read_monitor, read_run_config, unique_run_dirs
 
 #: the monitor columns each metric needs
@@ -68,7 +74,7 @@ AXIS_LABELS = {
 }
 RATES = frozenset({"success", "collision", "intervention"})
 X_LABEL = "timesteps (agent-steps)"
-SPREAD = "min-max over seeds"
+SPREAD = f"{CONFIDENCE:.0%} bootstrap interval of the mean over seeds"
 
 
 def smoothing_label(smooth: int) -> str:
@@ -97,6 +103,11 @@ class Curve:
     """the grid ``[X]``, agent-steps"""
     values: np.ndarray
     """smoothed, interpolated value of each run ``[R, X]`` (nan where a run has no figure, e.g. no screen)"""
+    low: np.ndarray
+    """lower edge of the 95% bootstrap interval of the mean over seeds ``[X]`` (nan with one seed, or where a
+    seed has no figure)"""
+    high: np.ndarray
+    """upper edge of that interval ``[X]``"""
 
     @property
     def n_seeds(self) -> int:
@@ -105,8 +116,8 @@ class Curve:
 
     @property
     def has_band(self) -> bool:
-        """Whether a min-max band is drawn: two or more runs."""
-        return self.n_seeds > 1
+        """Whether an interval band is drawn: two or more runs with figures."""
+        return self.n_seeds > 1 and bool(np.isfinite(self.low).any())
 
     @property
     def has_data(self) -> bool:
@@ -117,16 +128,6 @@ class Curve:
     def mean(self) -> np.ndarray:
         """Mean over seeds ``[X]``."""
         return self.values.mean(axis=0)
-
-    @property
-    def low(self) -> np.ndarray:
-        """Minimum over seeds ``[X]`` (lower edge of the shaded band)."""
-        return self.values.min(axis=0)
-
-    @property
-    def high(self) -> np.ndarray:
-        """Maximum over seeds ``[X]`` (upper edge of the shaded band)."""
-        return self.values.max(axis=0)
 
     @property
     def std(self) -> np.ndarray:
@@ -163,8 +164,9 @@ def _metric_values(monitor: Monitor, metric: str) -> np.ndarray:
     return (monitor.columns["outcome"] == metric).astype(np.float64)
 
 
-def _check_args(smooth: int, x_points: int, metrics: Sequence[str]) -> None:
+def _check_args(smooth: int, x_points: int, metrics: Sequence[str], reps: int = BOOTSTRAP_REPS) -> None:
     """ValueError for bad curve settings."""
+    check_reps(reps)
     if isinstance(smooth, bool) or not isinstance(smooth, (int, np.integer)) or smooth < 1:
         raise ValueError(f"smooth: must be an integer >= 1 (episodes per rolling mean), got {smooth!r}")
     if isinstance(x_points, bool) or not isinstance(x_points, (int, np.integer)) or x_points < 2:
@@ -174,15 +176,37 @@ def _check_args(smooth: int, x_points: int, metrics: Sequence[str]) -> None:
         raise ValueError(f"metric: must be one of {sorted(METRIC_COLUMNS)}, got {bad[0] if bad else 'none'!r}")
 
 
-def _group_curve(name: str, runs: list[tuple[Path, dict, Monitor]], metric: str, smooth: int, x_points: int) -> Curve:
-    """Smooth each run, interpolate onto the grid the whole group covers, stack."""
+def _mean_per_task(scores: np.ndarray) -> np.ndarray:
+    """Mean over runs of every task (grid point) of a ``[runs x tasks]`` matrix."""
+    return scores.mean(axis=0)
+
+
+def seed_band(values: np.ndarray, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED) -> tuple[np.ndarray, np.ndarray]:
+    """The 95% stratified-bootstrap interval of the mean over seeds at every grid point (rliable).
+
+    :param values: ``[R, X]`` seeds x grid points
+    :param reps: bootstrap resamples
+    :param seed: seed of the resampling
+    :return: ``(low [X], high [X])``; nan with fewer than two seeds and where a seed has no figure
+    """
+    low, high = np.full(values.shape[1], np.nan), np.full(values.shape[1], np.nan)
+    ok = np.isfinite(values).all(axis=0)  # [X]
+    if values.shape[0] >= 2 and ok.any():
+        _, low[ok], high[ok] = interval_estimates([values[:, ok]], _mean_per_task, reps, seed)
+    return low, high
+
+
+def _group_curve(name: str, runs: list[tuple[Path, dict, Monitor]], metric: str, smooth: int, x_points: int,
+                 reps: int = BOOTSTRAP_REPS) -> Curve:
+    """Smooth each run, interpolate onto the grid the whole group covers, stack, bootstrap the band."""
     starts = [m.columns["timesteps"][0] for _, _, m in runs]
     end = min(m.columns["timesteps"][-1] for _, _, m in runs)  # the shortest run
     grid = np.linspace(min(max(starts), end), end, x_points)  # [X]
     values = np.stack([
         np.interp(grid, m.columns["timesteps"], rolling_mean(_metric_values(m, metric), smooth)) for _, _, m in runs
     ])  # [R, X]
-    return Curve(name, metric, [d for d, _, _ in runs], [c.get("seed") for _, c, _ in runs], grid, values)
+    low, high = seed_band(values, reps)
+    return Curve(name, metric, [d for d, _, _ in runs], [c.get("seed") for _, c, _ in runs], grid, values, low, high)
 
 
 def _monitor_header(run_dir: Path) -> list[str]:
@@ -220,7 +244,8 @@ def _load_groups(run_dirs: list[Path], columns: tuple[str, ...]) -> dict[str, li
 
 
 def learning_curves(
-    run_dirs: list[str | Path], smooth: int = 20, x_points: int = 200, metric: str = "return"
+    run_dirs: list[str | Path], smooth: int = 20, x_points: int = 200, metric: str = "return",
+    reps: int = BOOTSTRAP_REPS,
 ) -> dict[str, Curve]:
     """One curve per config: each run smoothed over ``smooth`` episodes, on a common timestep grid.
 
@@ -230,16 +255,17 @@ def learning_curves(
         group's runs to the end of its shortest run
     :param metric: ``"return"`` (column ``r``), ``"success"`` / ``"collision"`` (share of episodes
         with that ``outcome``) or ``"intervention"`` (column ``intervention_rate``)
+    :param reps: bootstrap resamples of the interval band
     :return: curves by config name, in order of first appearance
     """
-    _check_args(smooth, x_points, [metric])
+    _check_args(smooth, x_points, [metric], reps)
     groups = _load_groups(unique_run_dirs(run_dirs), METRIC_COLUMNS[metric])
-    return {name: _group_curve(name, runs, metric, smooth, x_points) for name, runs in groups.items()}
+    return {name: _group_curve(name, runs, metric, smooth, x_points, reps) for name, runs in groups.items()}
 
 
 # --- drawing -----------------------------------------------------------------------------------
 def _draw(ax: Any, curves: dict[str, Curve], metric: str, smooth: int) -> None:
-    """Mean lines (and min-max bands of configs with several seeds) on one axis, colours fixed by config order."""
+    """Mean lines (and interval bands of configs with several seeds) on one axis, colours fixed by config order."""
     missing = []
     for k, curve in enumerate(curves.values()):
         if not curve.has_data:
@@ -271,6 +297,7 @@ def curves_figure(
     x_points: int = 200,
     title: str | None = None,
     metrics: Sequence[str] = METRICS,
+    reps: int = BOOTSTRAP_REPS,
 ) -> Any:
     """The figure of :func:`plot_learning_curves`, not written (an Agg ``Figure``, for tests and notebooks).
 
@@ -283,26 +310,28 @@ def curves_figure(
     :param title: figure title (none when None)
     :param metrics: the panels, a subset of :data:`METRICS` in any order (more than one are laid
         out in two columns)
+    :param reps: bootstrap resamples of the interval bands
     :return: the figure
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     metrics = list(metrics)
-    _check_args(smooth, x_points, metrics)
+    _check_args(smooth, x_points, metrics, reps)
     groups = _load_groups(unique_run_dirs(run_dirs), _columns(metrics))
     cols = 1 if len(metrics) == 1 else 2
     rows = -(-len(metrics) // cols)
     fig = Figure(figsize=(6.0 if cols == 1 else 11.0, 4.2 * rows), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(rows, cols, squeeze=False).ravel()
+    band = False
     for ax, metric in zip(axes, metrics):
-        curves = {name: _group_curve(name, runs, metric, smooth, x_points) for name, runs in groups.items()}
+        curves = {name: _group_curve(name, runs, metric, smooth, x_points, reps) for name, runs in groups.items()}
         _draw(ax, curves, metric, smooth)
         ax.set_gid(f"panel:{metric}")
+        band = band or any(curve.has_band for curve in curves.values())
     for ax in axes[len(metrics):]:
         ax.remove()
-    band = any(len(runs) > 1 for runs in groups.values())
     if axes[0].get_legend_handles_labels()[0]:
         axes[0].legend(title=f"config (seeds){'; shaded: ' + SPREAD if band else ''}", fontsize="small",
                        title_fontsize="small")
@@ -320,6 +349,7 @@ def plot_learning_curves(
     success_panel: bool = True,
     dpi: int = 150,
     metrics: Sequence[str] | None = None,
+    reps: int = BOOTSTRAP_REPS,
 ) -> Path:
     """Plot learning curves (paper Fig. 2 and the safety figures) against timesteps, one line per config.
 
@@ -332,6 +362,7 @@ def plot_learning_curves(
         when ``metrics`` is given
     :param dpi: resolution of raster formats
     :param metrics: the panels, a subset of :data:`METRICS` (default: all four, 2 x 2)
+    :param reps: bootstrap resamples of the interval bands (95% over seeds)
     :return: ``out``
     :raises FileNotFoundError: when a run dir, its ``config.yml`` or ``monitor.csv`` is missing
     :raises ValueError: for an empty monitor, a missing column, bad settings, runs of one name that
@@ -345,5 +376,5 @@ def plot_learning_curves(
     if fmt not in supported:
         raise ValueError(f"output {out}: unknown image format {fmt!r}; use one of {sorted(supported)}")
     metrics = list(metrics) if metrics is not None else (list(METRICS) if success_panel else ["return"])
-    fig = curves_figure(run_dirs, smooth=smooth, x_points=x_points, title=title, metrics=metrics)
+    fig = curves_figure(run_dirs, smooth=smooth, x_points=x_points, title=title, metrics=metrics, reps=reps)
     return atomic_write(out, lambda f: fig.savefig(f, format=fmt, dpi=dpi), mode="wb")

@@ -1,37 +1,62 @@
-"""The paper's result tables (Table I and Table II) as CSV and Markdown, from run dirs' ``eval.csv``.
+"""The paper's result tables (Table I and Table II) as CSV and Markdown, from run dirs' ``eval.csv``,
+with 95% intervals over seeds and the probability of improvement of a reference config.
 
 ``build_tables(run_dirs, "results")`` reads every run's ``eval.csv`` (written by
-``gbsrl evaluate``: one row per (n_agents, arrival_distance)) and its ``config.yml``, averages
-the runs of one config (same ``config`` name) over seeds (refusing, with the keys that differ,
+``gbsrl evaluate``: one row per (n_agents, arrival_distance)) and its ``config.yml``, groups the
+runs of one config (same ``config`` name) as its seeds (refusing, with the keys that differ,
 runs of one name whose configs differ in more than the seed), and writes
 
 - ``table1.csv`` (Table I): one row per config at its *training* N (``env.n_agents`` in its
-  ``config.yml``); columns ``config, n_agents, n_seeds`` then, for every arrival distance
-  present (largest first), ``success@D, collisions@D, steps@D``;
+  ``config.yml``); columns ``config, n_agents, n_seeds``, then, for every arrival distance
+  present (largest first), ``success@D, collisions@D, steps@D``, then for every distance the
+  intervals ``success_lo@D, success_hi@D``, the interquartile mean ``success_iqm@D,
+  success_iqm_lo@D, success_iqm_hi@D`` and ``collisions_lo@D, collisions_hi@D, steps_lo@D,
+  steps_hi@D``;
 - ``table2.csv`` (Table II): one row per (config, N) for every N evaluated, at
   arrival distance 1.0 where the config has it (else its largest); columns ``config, n_agents,
-  arrival_distance, n_seeds, success, collisions, timeouts``;
-- ``tables.md``: both tables rendered like the paper (``99%``, steps rounded).
+  arrival_distance, n_seeds, success, collisions, timeouts``, then ``success_lo, success_hi,
+  success_iqm, success_iqm_lo, success_iqm_hi, collisions_lo, collisions_hi, timeouts_lo,
+  timeouts_hi``;
+- ``improvement.csv``: the probability of improvement of the reference config (``ours`` by
+  default) over every other config in success rate, one row per (config, N, arrival distance)
+  that both have: ``reference, config, n_agents, arrival_distance, n_seeds_reference, n_seeds,
+  probability_of_improvement, probability_of_improvement_lo, probability_of_improvement_hi``;
+- ``tables.md``: the tables rendered like the paper (``99%``, steps rounded), each cell
+  ``mean [lo, hi]``, with the success IQM and the probability of improvement as sections.
 
-Rates are fractions in [0, 1] in the CSVs and percentages in the Markdown. Aggregation over
-seeds is the plain mean over the runs of a config that have the cell; ``steps`` (mean length of
-*successful* episodes) ignores runs without any success (``nan``), and is ``nan`` when no run of
-the config has one. Every file is written atomically (temporary file, then rename), and all
-three are computed before the first is written, so a bad input leaves nothing behind.
+Statistics (see docs/evaluation.md, "Statistics"). The score of a seed (run) in a cell (N,
+arrival distance) is its figure in ``eval.csv``. A cell's value is the mean over the config's
+seeds that have the cell (``steps``, the mean length of *successful* episodes, over the seeds
+with a success: ``nan`` otherwise). Its interval is rliable's 95% stratified-bootstrap
+interval (percentile method, ``reps`` resamples) of that mean: every cell of a config is one
+*task* of the [runs x tasks] score matrix, and the stratified bootstrap resamples the seeds
+within each task, so a cell's interval is over its seeds alone (cells are never pooled). The
+IQM is rliable's interquartile mean per task (25% trimmed mean over seeds; with fewer than 4
+seeds it trims nothing and equals the mean). The probability of improvement of X over Y in a
+cell is rliable's: the chance that a seed of X has a higher success rate than a seed of Y, ties
+counting half (0.5 for identical configs), its interval from resampling both configs' seeds
+independently. With fewer than two seeds (on either side) there is no interval: ``nan`` in the
+CSVs, and the Markdown says how many seeds there were. The bootstrap is seeded
+(:data:`BOOTSTRAP_SEED`, once per config), so the same run dirs give the same tables.
 
-Run dirs are read, and files written, through :mod:`gbsrl_sb3.run.rundir`.
+Every file is written atomically (temporary file, then rename), and all files are computed
+before the first is written, so a bad input leaves nothing behind. Run dirs are read, and files
+written, through :mod:`gbsrl_sb3.run.rundir`; rliable is imported only when a bootstrap runs.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import math
 import warnings
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Hashable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from gbsrl_sb3.atomic import atomic_write
 from gbsrl_sb3.run.rundir import (
@@ -50,8 +75,20 @@ TABLE1_METRICS = (("success", "success_rate", "Success ↑"), ("collisions", "co
 #: Table II metrics: (column, eval.csv column, Markdown header)
 TABLE2_METRICS = (("success", "success_rate", "Success ↑"), ("collisions", "collision_rate", "Collisions ↓"),
                   ("timeouts", "timeout_rate", "Timeouts ↓"))
+#: the eval.csv columns the tables estimate per cell
+SOURCES = ("success_rate", "collision_rate", "timeout_rate", "avg_steps")
 #: Table II is reported at this arrival distance when a config was evaluated there (paper: 1 m).
 SCALABILITY_DISTANCE = 1.0
+#: the default reference config of the probability of improvement
+REFERENCE = "ours"
+#: bootstrap resamples per interval (default of :func:`build_tables`)
+BOOTSTRAP_REPS = 2000
+#: seed of NumPy's global generator for each bootstrap (restored afterwards): reproducible tables
+BOOTSTRAP_SEED = 0
+#: coverage of the intervals
+CONFIDENCE = 0.95
+#: the metric whose IQM and probability of improvement are reported
+IQM_SOURCE = "success_rate"
 
 
 @dataclass
@@ -120,13 +157,165 @@ def drop_duplicate_runs(runs: Sequence[EvaluatedRun]) -> list[EvaluatedRun]:
     return list(kept.values())
 
 
+# --- statistics (rliable) ----------------------------------------------------------------------
+@dataclass(frozen=True)
+class Estimate:
+    """A cell's figure over seeds: the mean and IQM with their 95% intervals (nan with < 2 seeds)."""
+
+    n_seeds: int
+    """seeds with a figure in this cell (finite value)"""
+    mean: float
+    """mean over those seeds (nan with none)"""
+    lo: float = math.nan
+    """lower end of the mean's interval"""
+    hi: float = math.nan
+    """upper end of the mean's interval"""
+    iqm: float = math.nan
+    """interquartile mean over the seeds"""
+    iqm_lo: float = math.nan
+    """lower end of the IQM's interval"""
+    iqm_hi: float = math.nan
+    """upper end of the IQM's interval"""
+
+
+MISSING = Estimate(0, math.nan)
+"""The estimate of a cell that no seed has."""
+
+
+def check_reps(reps: Any) -> int:
+    """The number of bootstrap resamples, checked.
+
+    :param reps: resamples per interval
+    :return: ``reps``
+    :raises ValueError: unless an integer >= 1
+    """
+    if isinstance(reps, bool) or not isinstance(reps, (int, np.integer)) or reps < 1:
+        raise ValueError(f"reps: must be an integer >= 1 (bootstrap resamples per interval), got {reps!r}")
+    return int(reps)
+
+
+@contextlib.contextmanager
+def _seeded_global_rng(seed: int) -> Iterator[None]:
+    """Seed NumPy's global generator for the block and restore its state afterwards.
+
+    rliable 1.2 draws its resampling indices with ``np.random.choice`` (the global generator; its
+    ``random_state`` argument does not reach them), so this is what makes its intervals reproducible.
+    """
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
+
+
+def interval_estimates(
+    arrays: Sequence[np.ndarray], func: Callable[..., np.ndarray], reps: int = BOOTSTRAP_REPS,
+    seed: int = BOOTSTRAP_SEED,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Point estimates and 95% stratified-bootstrap intervals of ``func`` with rliable.
+
+    Calls :func:`rliable.library.get_interval_estimates` (percentile method) on the score
+    matrices; each ``[runs x tasks]`` array is resampled independently, over its runs within
+    each task.
+
+    :param arrays: score matrices ``[R_k, T_k]`` (e.g. seeds x cells); each needs ``R_k >= 2``
+    :param func: ``func(*arrays) -> [K]`` the statistics
+    :param reps: bootstrap resamples
+    :param seed: seed of the resampling
+    :return: ``(point [K], lo [K], hi [K])``
+    """
+    from rliable import library
+
+    reps = check_reps(reps)
+    with _seeded_global_rng(seed):
+        points, intervals = library.get_interval_estimates(
+            {"scores": [np.asarray(a, dtype=np.float64) for a in arrays]}, func, method="percentile", reps=reps,
+            confidence_interval_size=CONFIDENCE)
+    interval = np.asarray(intervals["scores"], dtype=np.float64).reshape(2, -1)
+    return np.asarray(points["scores"], dtype=np.float64).ravel(), interval[0], interval[1]
+
+
+def iqm_per_task(scores: np.ndarray) -> np.ndarray:
+    """The interquartile mean of every task (column) of a ``[runs x tasks]`` matrix.
+
+    rliable's :func:`rliable.metrics.aggregate_iqm` is ``scipy.stats.trim_mean(scores, 0.25)``
+    over all entries; this is the same 25% trimmed mean (``int(0.25 * runs)`` runs cut at each
+    end) per task, written with a sort because scipy's call dominated the bootstrap's time.
+
+    :param scores: ``[R, T]``
+    :return: ``[T]``
+    """
+    n = scores.shape[0]
+    cut = int(0.25 * n)
+    return np.sort(scores, axis=0)[cut:n - cut].mean(axis=0)
+
+
+def mean_and_iqm(*arrays: np.ndarray) -> np.ndarray:
+    """Per task (column) of each ``[runs x tasks]`` array: the means, then the IQMs (:func:`iqm_per_task`).
+
+    :param arrays: score matrices ``[R_k, T_k]``
+    :return: ``[mean of the T_0 tasks, IQM of the T_0 tasks, mean of the T_1 tasks, ...]``
+    """
+    return np.concatenate([np.concatenate([a.mean(axis=0), iqm_per_task(a)]) for a in arrays])
+
+
+def probability_of_improvement(*arrays: np.ndarray) -> np.ndarray:
+    """Per task, the probability of improvement of X over Y for pairs ``x, y`` of arrays.
+
+    The same number as :func:`rliable.metrics.probability_of_improvement` on one task (the
+    Mann-Whitney U of ``x`` over ``y`` divided by ``n_x n_y``: ``P(X > Y) + P(X = Y) / 2``,
+    0.5 when ``x`` and ``y`` are equal), vectorised over tasks so that a bootstrap stays fast.
+
+    :param arrays: ``x_0 [R_x, T_0], y_0 [R_y, T_0], x_1, y_1, ...``
+    :return: ``[K]`` with ``K = T_0 + T_1 + ...``
+    """
+    out = []
+    for x, y in zip(arrays[::2], arrays[1::2]):
+        greater = (x[:, None, :] > y[None, :, :]).mean(axis=(0, 1))
+        ties = (x[:, None, :] == y[None, :, :]).mean(axis=(0, 1))
+        out.append(greater + 0.5 * ties)
+    return np.concatenate(out)
+
+
+def seed_estimates(samples: Mapping[Hashable, Sequence[float]], reps: int = BOOTSTRAP_REPS,
+                   seed: int = BOOTSTRAP_SEED) -> dict[Hashable, Estimate]:
+    """Mean and IQM over seeds with 95% intervals, for every cell of one config.
+
+    Every cell is one task; cells with the same number of (finite) seeds form one
+    ``[seeds x cells]`` matrix, and all matrices go to one rliable bootstrap. Non-finite values
+    (``avg_steps`` of a seed without a success) are left out of their cell.
+
+    :param samples: the seeds' values per cell
+    :param reps: bootstrap resamples
+    :param seed: seed of the resampling
+    :return: the estimate per cell, in the order of ``samples``
+    """
+    finite = {key: [float(v) for v in values if math.isfinite(v)] for key, values in samples.items()}
+    out: dict[Hashable, Estimate] = {}
+    by_count: dict[int, list[Hashable]] = {}
+    for key, values in finite.items():
+        if len(values) >= 2:
+            by_count.setdefault(len(values), []).append(key)
+        elif values:
+            out[key] = Estimate(1, values[0], iqm=values[0])
+        else:
+            out[key] = MISSING
+    if by_count:
+        groups = list(by_count.items())
+        arrays = [np.array([finite[key] for key in keys]).T for _, keys in groups]  # [seeds, cells]
+        point, lo, hi = interval_estimates(arrays, mean_and_iqm, reps, seed)
+        at = 0
+        for n, keys in groups:
+            t = len(keys)
+            for j, key in enumerate(keys):
+                m, q = at + j, at + t + j
+                out[key] = Estimate(n, point[m], lo[m], hi[m], point[q], lo[q], hi[q])
+            at += 2 * t
+    return {key: out[key] for key in samples}
+
+
 # --- aggregation -------------------------------------------------------------------------------
-def _mean(values: Sequence[float]) -> float:
-    """Mean of the non-nan values; nan when there are none."""
-    finite = [v for v in values if not math.isnan(v)]
-    return sum(finite) / len(finite) if finite else math.nan
-
-
 def _group(runs: Sequence[EvaluatedRun]) -> dict[str, list[EvaluatedRun]]:
     """Runs by config name, configs in order of first appearance."""
     groups: dict[str, list[EvaluatedRun]] = {}
@@ -139,12 +328,46 @@ def _group(runs: Sequence[EvaluatedRun]) -> dict[str, list[EvaluatedRun]]:
     return groups
 
 
-def _aggregate(group: Sequence[EvaluatedRun], key: tuple[int, float], metrics: Iterable[tuple[str, str, str]]) -> dict:
-    """Mean over the runs that have ``key`` of each metric, and how many runs that was."""
-    having = [run for run in group if key in run.cells]
-    out: dict[str, Any] = {column: _mean([run.cells[key][source] for run in having]) for column, source, _ in metrics}
-    out["n_seeds"] = len(having)
-    return out
+TRAINING_N = "training N"
+"""The N of a Table I cell of a config whose runs were trained with different N (each at its own)."""
+
+
+def _table1_n(group: Sequence[EvaluatedRun]) -> Any:
+    """The N key of the group's Table I cells: the training N, or :data:`TRAINING_N` when the runs differ."""
+    ns = {run.train_n for run in group}
+    return ns.pop() if len(ns) == 1 else TRAINING_N
+
+
+def _cell_samples(group: Sequence[EvaluatedRun]) -> dict[tuple[str, Any, float], list[float]]:
+    """The seeds' values per (eval.csv column, N, arrival distance) of one config."""
+    samples: dict[tuple[str, Any, float], list[float]] = {}
+    for run in group:
+        for (n, d), metrics in run.cells.items():
+            for source in SOURCES:
+                samples.setdefault((source, n, d), []).append(metrics[source])
+    if _table1_n(group) == TRAINING_N:  # table I pools each run at its own training N
+        for run in group:
+            for (n, d), metrics in run.cells.items():
+                if n == run.train_n:
+                    for source in SOURCES:
+                        samples.setdefault((source, TRAINING_N, d), []).append(metrics[source])
+    return samples
+
+
+CellEstimates = dict[str, dict[tuple[str, Any, float], Estimate]]
+"""Estimates by config name, then by (eval.csv column, N, arrival distance)."""
+
+
+def cell_estimates(runs: Sequence[EvaluatedRun], reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED) -> CellEstimates:
+    """Mean, IQM and intervals over seeds of every cell of every config (one bootstrap per config).
+
+    :param runs: evaluated runs (see :func:`read_evaluated_run`)
+    :param reps: bootstrap resamples
+    :param seed: seed of each config's resampling
+    :return: estimates by config, then by ``(column, N, arrival distance)``
+    """
+    check_reps(reps)
+    return {name: seed_estimates(_cell_samples(group), reps, seed) for name, group in _group(runs).items()}
 
 
 def _distance_label(d: float) -> str:
@@ -152,15 +375,41 @@ def _distance_label(d: float) -> str:
     return str(float(d))
 
 
-def table1_rows(runs: Sequence[EvaluatedRun]) -> tuple[list[str], list[dict[str, Any]]]:
+def _interval_columns(prefix: str, suffix: str, estimate: Estimate, iqm: bool) -> dict[str, float]:
+    """``{prefix}_lo{suffix}``, ``{prefix}_hi{suffix}`` (and the IQM's) of one cell."""
+    out = {f"{prefix}_lo{suffix}": estimate.lo, f"{prefix}_hi{suffix}": estimate.hi}
+    if iqm:
+        out |= {f"{prefix}_iqm{suffix}": estimate.iqm, f"{prefix}_iqm_lo{suffix}": estimate.iqm_lo,
+                f"{prefix}_iqm_hi{suffix}": estimate.iqm_hi}
+    return out
+
+
+def interval_column_names(prefixes: Iterable[tuple[str, str, str]], suffix: str = "") -> list[str]:
+    """The interval (and success IQM) columns appended to a table, for one cell.
+
+    :param prefixes: :data:`TABLE1_METRICS` or :data:`TABLE2_METRICS`
+    :param suffix: ``"@1.0"`` in Table I, empty in Table II
+    :return: e.g. ``success_lo@1.0, success_hi@1.0, success_iqm@1.0, ...``
+    """
+    return [c for prefix, source, _ in prefixes for c in _interval_columns(prefix, suffix, MISSING, source == IQM_SOURCE)]
+
+
+def table1_rows(runs: Sequence[EvaluatedRun], estimates: CellEstimates | None = None, reps: int = BOOTSTRAP_REPS,
+                seed: int = BOOTSTRAP_SEED) -> tuple[list[str], list[dict[str, Any]]]:
     """Table I: one row per config at its training N, metric columns per arrival distance.
 
     :param runs: evaluated runs (see :func:`read_evaluated_run`)
-    :return: the column names and the rows (missing cells are nan)
+    :param estimates: from :func:`cell_estimates` (computed when None)
+    :param reps: bootstrap resamples (when ``estimates`` is None)
+    :param seed: seed of the resampling (when ``estimates`` is None)
+    :return: the column names and the rows (missing cells are nan); each row also holds the
+        cell estimates under ``"_estimates"`` (by column prefix and distance, for the Markdown)
     """
+    estimates = cell_estimates(runs, reps, seed) if estimates is None else estimates
     distances = sorted({d for run in runs for (n, d) in run.cells if n == run.train_n}, reverse=True)
     columns = ["config", "n_agents", "n_seeds"]
     columns += [f"{prefix}@{_distance_label(d)}" for d in distances for prefix, _, _ in TABLE1_METRICS]
+    columns += [c for d in distances for c in interval_column_names(TABLE1_METRICS, f"@{_distance_label(d)}")]
     rows = []
     for name, group in _group(runs).items():
         trained = [run for run in group if any(n == run.train_n for n, _ in run.cells)]
@@ -170,41 +419,125 @@ def table1_rows(runs: Sequence[EvaluatedRun]) -> tuple[list[str], list[dict[str,
                               "left out of table I (run `gbsrl evaluate` at that N)")
         if not trained:
             continue
-        row: dict[str, Any] = {"config": name, "n_agents": trained[0].train_n, "n_seeds": len(trained)}
+        n_key = _table1_n(trained)
+        row: dict[str, Any] = {"config": name, "n_agents": trained[0].train_n, "n_seeds": len(trained),
+                               "_estimates": {}}
         for d in distances:
-            cell = {}
-            for column, source, _ in TABLE1_METRICS:
-                values = [run.cells[(run.train_n, d)][source] for run in trained if (run.train_n, d) in run.cells]
-                cell[f"{column}@{_distance_label(d)}"] = _mean(values)
+            label = _distance_label(d)
+            for prefix, source, _ in TABLE1_METRICS:
+                estimate = estimates[name].get((source, n_key, d), MISSING)
+                row[f"{prefix}@{label}"] = estimate.mean
+                row |= _interval_columns(prefix, f"@{label}", estimate, source == IQM_SOURCE)
+                row["_estimates"][(prefix, d)] = estimate
             if 0 < sum((run.train_n, d) in run.cells for run in trained) < len(trained):
                 warnings.warn(f"config {name!r}: not every seed was evaluated at arrival distance {d}; "
                               "that cell averages the seeds that were")
-            row.update(cell)
         rows.append(row)
     return columns, rows
 
 
-def table2_rows(runs: Sequence[EvaluatedRun]) -> tuple[list[str], list[dict[str, Any]]]:
+def table2_rows(runs: Sequence[EvaluatedRun], estimates: CellEstimates | None = None, reps: int = BOOTSTRAP_REPS,
+                seed: int = BOOTSTRAP_SEED) -> tuple[list[str], list[dict[str, Any]]]:
     """Table II: one row per (config, N) at arrival distance 1.0 (or the config's largest).
 
     :param runs: evaluated runs (see :func:`read_evaluated_run`)
-    :return: the column names and the rows, configs in input order, N ascending
+    :param estimates: from :func:`cell_estimates` (computed when None)
+    :param reps: bootstrap resamples (when ``estimates`` is None)
+    :param seed: seed of the resampling (when ``estimates`` is None)
+    :return: the column names and the rows, configs in input order, N ascending (estimates
+        under ``"_estimates"`` as in :func:`table1_rows`)
     """
+    estimates = cell_estimates(runs, reps, seed) if estimates is None else estimates
     columns = ["config", "n_agents", "arrival_distance", "n_seeds"] + [column for column, _, _ in TABLE2_METRICS]
+    columns += interval_column_names(TABLE2_METRICS)
     rows = []
     for name, group in _group(runs).items():
         distances = {d for run in group for _, d in run.cells}
         d = SCALABILITY_DISTANCE if SCALABILITY_DISTANCE in distances else max(distances)
         for n in sorted({n for run in group for n, dd in run.cells if dd == d}):
-            rows.append({"config": name, "n_agents": n, "arrival_distance": d, **_aggregate(group, (n, d), TABLE2_METRICS)})
+            row: dict[str, Any] = {"config": name, "n_agents": n, "arrival_distance": d,
+                                   "n_seeds": sum((n, d) in run.cells for run in group), "_estimates": {}}
+            for column, source, _ in TABLE2_METRICS:
+                estimate = estimates[name].get((source, n, d), MISSING)
+                row[column] = estimate.mean
+                row |= _interval_columns(column, "", estimate, source == IQM_SOURCE)
+                row["_estimates"][column] = estimate
+            rows.append(row)
     return columns, rows
+
+
+IMPROVEMENT_COLUMNS = ["reference", "config", "n_agents", "arrival_distance", "n_seeds_reference", "n_seeds",
+                       "probability_of_improvement", "probability_of_improvement_lo", "probability_of_improvement_hi"]
+"""Columns of ``improvement.csv``."""
+
+
+def _success_by_cell(group: Sequence[EvaluatedRun]) -> dict[tuple[int, float], list[float]]:
+    """The seeds' success rates per (N, arrival distance) of one config."""
+    out: dict[tuple[int, float], list[float]] = {}
+    for run in group:
+        for key, metrics in run.cells.items():
+            out.setdefault(key, []).append(metrics[IQM_SOURCE])
+    return out
+
+
+def _improvement(ref: dict[tuple[int, float], list[float]], other: dict[tuple[int, float], list[float]],
+                 reps: int, seed: int) -> dict[tuple[int, float], tuple[float, float, float]]:
+    """P(reference > other) with its interval per shared cell (one bootstrap for all cells with
+    at least two seeds on both sides; the others get a point estimate and nan)."""
+    shared = sorted(set(ref) & set(other), key=lambda key: (key[0], -key[1]))
+    out: dict[tuple[int, float], tuple[float, float, float]] = {}
+    by_shape: dict[tuple[int, int], list[tuple[int, float]]] = {}
+    for key in shared:
+        x, y = np.array(ref[key])[:, None], np.array(other[key])[:, None]
+        if len(x) >= 2 and len(y) >= 2:
+            by_shape.setdefault((len(x), len(y)), []).append(key)
+        else:
+            out[key] = (float(probability_of_improvement(x, y)[0]), math.nan, math.nan)
+    if by_shape:
+        groups = list(by_shape.values())
+        arrays = [np.array([side[key] for key in keys]).T for keys in groups for side in (ref, other)]
+        point, lo, hi = interval_estimates(arrays, probability_of_improvement, reps, seed)
+        for k, key in enumerate(key for keys in groups for key in keys):
+            out[key] = (point[k], lo[k], hi[k])
+    return {key: out[key] for key in shared}
+
+
+def improvement_rows(runs: Sequence[EvaluatedRun], reference: str = REFERENCE, reps: int = BOOTSTRAP_REPS,
+                     seed: int = BOOTSTRAP_SEED) -> tuple[list[str], list[dict[str, Any]]]:
+    """Probability of improvement of ``reference`` over every other config in success rate, per cell.
+
+    :param runs: evaluated runs (see :func:`read_evaluated_run`)
+    :param reference: the config compared with all others (its ``name``)
+    :param reps: bootstrap resamples
+    :param seed: seed of each comparison's resampling
+    :return: :data:`IMPROVEMENT_COLUMNS` and one row per (config, N, arrival distance) both
+        configs have (none, with a warning, when no run is of ``reference``)
+    """
+    check_reps(reps)
+    groups = _group(runs)
+    if reference not in groups:
+        warnings.warn(f"reference config {reference!r}: no run of that name among {sorted(groups)}; "
+                      "improvement.csv has no rows (pick the reference with `reference=`)")
+        return list(IMPROVEMENT_COLUMNS), []
+    ref = _success_by_cell(groups[reference])
+    rows = []
+    for name, group in groups.items():
+        if name == reference:
+            continue
+        other = _success_by_cell(group)
+        for (n, d), (p, lo, hi) in _improvement(ref, other, reps, seed).items():
+            rows.append({"reference": reference, "config": name, "n_agents": n, "arrival_distance": d,
+                         "n_seeds_reference": len(ref[(n, d)]), "n_seeds": len(other[(n, d)]),
+                         "probability_of_improvement": p, "probability_of_improvement_lo": lo,
+                         "probability_of_improvement_hi": hi})
+    return list(IMPROVEMENT_COLUMNS), rows
 
 
 # --- output ------------------------------------------------------------------------------------
 def _csv_cell(value: Any) -> str:
     """A CSV cell: floats to 10 significant digits (no ``0.9800000000000001``), nan as ``nan`` (like ``eval.csv``)."""
-    if isinstance(value, float):
-        return "nan" if math.isnan(value) else f"{value:.10g}"
+    if isinstance(value, (float, np.floating)):
+        return "nan" if math.isnan(value) else f"{float(value):.10g}"
     return str(value)
 
 
@@ -233,6 +566,31 @@ def _steps(value: float) -> str:
     return "-" if math.isnan(value) else f"{value:.0f}"
 
 
+def _probability(value: float) -> str:
+    """``0.875`` -> ``0.88`` (``-`` for nan)."""
+    return "-" if math.isnan(value) else f"{value:.2f}"
+
+
+def seeds_label(n: int) -> str:
+    """``"1 seed"``, ``"3 seeds"``."""
+    return f"{n} seed{'s' if n != 1 else ''}"
+
+
+def _with_interval(fmt: Callable[[float], str], value: float, lo: float, hi: float, n: int, row_seeds: int) -> str:
+    """``98% [97%, 99%]``; no interval with one seed; the cell's seeds when they differ from the row's."""
+    if math.isnan(value):
+        return "-"
+    text = fmt(value) + (f" [{fmt(lo)}, {fmt(hi)}]" if n >= 2 and not math.isnan(lo) else "")
+    return text + (f" ({seeds_label(n)})" if n != row_seeds else "")
+
+
+def _cell_text(estimate: Estimate, fmt: Callable[[float], str], row_seeds: int, iqm: bool = False) -> str:
+    """A Markdown cell: the mean (or IQM) with its interval."""
+    if iqm:
+        return _with_interval(fmt, estimate.iqm, estimate.iqm_lo, estimate.iqm_hi, estimate.n_seeds, row_seeds)
+    return _with_interval(fmt, estimate.mean, estimate.lo, estimate.hi, estimate.n_seeds, row_seeds)
+
+
 def _md_table(header: Sequence[str], body: Iterable[Sequence[str]]) -> list[str]:
     """A GitHub-flavoured Markdown table."""
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
@@ -240,33 +598,94 @@ def _md_table(header: Sequence[str], body: Iterable[Sequence[str]]) -> list[str]
     return lines
 
 
-def to_markdown(table1: tuple[list[str], list[dict]], table2: tuple[list[str], list[dict]], run_dirs: Sequence[Path]) -> str:
-    """Render both tables like the paper: rates as ``99%``, steps rounded.
+def _one_seed_note(rows: Sequence[dict]) -> list[str]:
+    """A line naming the configs (rows) with one seed, which have no interval."""
+    names = list(dict.fromkeys(row["config"] for row in rows if row["n_seeds"] == 1))
+    return [f"1 seed, so no interval: {', '.join(names)}.", ""] if names else []
+
+
+def _distances(rows: Sequence[dict]) -> list[float]:
+    """The arrival distances of Table I rows, as in their columns (largest first)."""
+    return list(dict.fromkeys(d for row in rows for (_, d) in row["_estimates"]))
+
+
+def _table1_markdown(rows: Sequence[dict]) -> list[str]:
+    """Table I, and the success IQM per arrival distance."""
+    distances = _distances(rows)
+    header = ["Config", "N", "Seeds"] + [f"{title} @ {_distance_label(d)} m" for d in distances
+                                          for _, _, title in TABLE1_METRICS]
+    body = [[row["config"], str(row["n_agents"]), str(row["n_seeds"])]
+            + [_cell_text(row["_estimates"][(prefix, d)], _steps if prefix == "steps" else _percent, row["n_seeds"])
+               for d in distances for prefix, _, _ in TABLE1_METRICS] for row in rows]
+    iqm_header = ["Config", "N", "Seeds"] + [f"Success IQM @ {_distance_label(d)} m" for d in distances]
+    iqm_body = [[row["config"], str(row["n_agents"]), str(row["n_seeds"])]
+                + [_cell_text(row["_estimates"][("success", d)], _percent, row["n_seeds"], iqm=True) for d in distances]
+                for row in rows]
+    lines = ["## Table I: success, collisions and steps per arrival distance (training N, mean over seeds)", ""]
+    lines += [*_md_table(header, body), "", "Steps: mean length of successful episodes (over the seeds with a success).",
+              "", *_one_seed_note(rows)]
+    lines += ["### Success rate: interquartile mean (IQM) over seeds", "",
+              "The mean of the middle 50% of the seeds (rliable's IQM); with fewer than 4 seeds it equals the mean.", ""]
+    return [*lines, *_md_table(iqm_header, iqm_body), ""]
+
+
+def _table2_markdown(rows: Sequence[dict]) -> list[str]:
+    """Table II."""
+    header = ["Config", "N", "Arrival distance", "Seeds"] + [h for _, _, h in TABLE2_METRICS]
+    body = [[row["config"], str(row["n_agents"]), f"{row['arrival_distance']:g} m", str(row["n_seeds"])]
+            + [_cell_text(row["_estimates"][c], _percent, row["n_seeds"]) for c, _, _ in TABLE2_METRICS] for row in rows]
+    return ["## Table II: scalability in the number of robots N", "", *_md_table(header, body), "",
+            *_one_seed_note(rows)]
+
+
+def _improvement_markdown(rows: Sequence[dict], reference: str, names: Sequence[str]) -> list[str]:
+    """The probability of improvement of the reference over each config."""
+    lines = [f"## Probability of improvement of `{reference}` (success rate)", ""]
+    if reference not in names:
+        return [*lines, f"No run of config `{reference}`: nothing to compare.", ""]
+    if not rows:
+        return [*lines, f"No other config shares a cell (N, arrival distance) with `{reference}`.", ""]
+    lines += [f"P({reference} > config): the probability that a seed of `{reference}` has a higher success rate than "
+              "a seed of the config in that cell (ties count half: 0.5 for equal configs), with its 95% interval "
+              "from resampling both configs' seeds.", ""]
+    header = ["Config", "N", "Arrival distance", f"Seeds ({reference} / config)", f"P({reference} > config)"]
+    body = []
+    for row in rows:
+        n_ref, n = row["n_seeds_reference"], row["n_seeds"]
+        p, lo, hi = (row[c] for c in IMPROVEMENT_COLUMNS[-3:])
+        text = _probability(p) + (f" [{_probability(lo)}, {_probability(hi)}]" if not math.isnan(lo) else " (1 seed)")
+        body.append([row["config"], str(row["n_agents"]), f"{row['arrival_distance']:g} m", f"{n_ref} / {n}", text])
+    return [*lines, *_md_table(header, body), ""]
+
+
+def to_markdown(table1: tuple[list[str], list[dict]], table2: tuple[list[str], list[dict]], run_dirs: Sequence[Path],
+                improvement: tuple[list[str], list[dict]] | None = None, reference: str = REFERENCE,
+                reps: int = BOOTSTRAP_REPS, names: Sequence[str] | None = None) -> str:
+    """Render the tables like the paper: rates as ``99%``, steps rounded, each ``mean [lo, hi]``.
 
     :param table1: columns and rows from :func:`table1_rows`
     :param table2: columns and rows from :func:`table2_rows`
     :param run_dirs: the run dirs they were built from (listed at the end)
+    :param improvement: columns and rows from :func:`improvement_rows` (no section when None)
+    :param reference: the reference config of ``improvement``
+    :param reps: the bootstrap resamples (stated in the text)
+    :param names: every config name (default: those of Table II)
     :return: the Markdown text
     """
-    columns1, rows1 = table1
-    metric_columns = columns1[3:]
-    titles = {prefix: title for prefix, _, title in TABLE1_METRICS}
-    header1 = ["Config", "N", "Seeds"] + [f"{titles[c.split('@')[0]]} @ {c.split('@')[1]} m" for c in metric_columns]
-    body1 = [[row["config"], str(row["n_agents"]), str(row["n_seeds"])]
-             + [_steps(row[c]) if c.startswith("steps@") else _percent(row[c]) for c in metric_columns] for row in rows1]
-    _, rows2 = table2
-    header2 = ["Config", "N", "Arrival distance", "Seeds"] + [h for _, _, h in TABLE2_METRICS]
-    body2 = [[row["config"], str(row["n_agents"]), f"{row['arrival_distance']:g} m", str(row["n_seeds"])]
-             + [_percent(row[c]) for c, _, _ in TABLE2_METRICS] for row in rows2]
+    names = list(names) if names is not None else list(dict.fromkeys(row["config"] for row in table2[1]))
     lines = ["# Results", "",
-             "## Table I: success, collisions and steps per arrival distance (training N, mean over seeds)", ""]
-    lines += [*_md_table(header1, body1), "", "Steps: mean length of successful episodes.", ""]
-    lines += ["## Table II: scalability in the number of robots N", ""]
-    lines += [*_md_table(header2, body2), "", "Built by `gbsrl table` from: " + ", ".join(f"`{p}`" for p in run_dirs), ""]
+             f"Each cell: mean over seeds [{CONFIDENCE:.0%} stratified-bootstrap interval over seeds] (rliable, "
+             f"percentile method, {reps} resamples, seed {BOOTSTRAP_SEED}); a cell has no interval with 1 seed, "
+             "and names its seeds where they are fewer than the row's.", ""]
+    lines += _table1_markdown(table1[1]) + _table2_markdown(table2[1])
+    if improvement is not None:
+        lines += _improvement_markdown(improvement[1], reference, names)
+    lines += ["Built by `gbsrl table` from: " + ", ".join(f"`{p}`" for p in run_dirs), ""]
     return "\n".join(lines)
 
 
-TABLE_FILES = {"table1": "table1.csv", "table2": "table2.csv", "markdown": "tables.md"}
+TABLE_FILES = {"table1": "table1.csv", "table2": "table2.csv", "improvement": "improvement.csv",
+               "markdown": "tables.md"}
 """What :func:`build_tables` writes into its output folder."""
 
 
@@ -274,24 +693,30 @@ def output_paths(out_dir: str | Path) -> dict[str, Path]:
     """Where :func:`build_tables` writes, given the output folder.
 
     :param out_dir: a folder, e.g. ``results``
-    :return: ``{"table1": out_dir/table1.csv, "table2": out_dir/table2.csv, "markdown": out_dir/tables.md}``
+    :return: ``{"table1": out_dir/table1.csv, "table2": out_dir/table2.csv, "improvement":
+        out_dir/improvement.csv, "markdown": out_dir/tables.md}``
     :raises ValueError: when ``out_dir`` is an existing file
     """
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
-        raise ValueError(f"--output {out_dir}: expected a folder for table1.csv, table2.csv and tables.md, got a file")
+        raise ValueError(f"--output {out_dir}: expected a folder for {', '.join(TABLE_FILES.values())}, got a file")
     return {key: out_dir / name for key, name in TABLE_FILES.items()}
 
 
-def build_tables(run_dirs: Iterable[str | Path], out_dir: str | Path) -> dict[str, Path]:
-    """Build the paper's Table I and Table II from evaluated run dirs.
+def build_tables(run_dirs: Iterable[str | Path], out_dir: str | Path, reference: str = REFERENCE,
+                 reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED) -> dict[str, Path]:
+    """Build the paper's Table I and Table II, with intervals over seeds, from evaluated run dirs.
 
     :param run_dirs: run dirs, each with ``config.yml`` and ``eval.csv``; their order is the row order
-    :param out_dir: the folder for ``table1.csv``, ``table2.csv`` and ``tables.md`` (both tables in Markdown)
-    :return: the written paths, keyed ``table1``, ``table2``, ``markdown``
+    :param out_dir: the folder for ``table1.csv``, ``table2.csv``, ``improvement.csv`` and ``tables.md``
+    :param reference: the config whose probability of improvement over every other config is reported
+    :param reps: bootstrap resamples per interval
+    :param seed: seed of the bootstrap (the same run dirs and seed give the same tables)
+    :return: the written paths, keyed ``table1``, ``table2``, ``improvement``, ``markdown``
     :raises FileNotFoundError: when a run dir, its ``config.yml`` or its ``eval.csv`` is missing
-    :raises ValueError: for a missing column or a bad value (the message names the file)
+    :raises ValueError: for a missing column or a bad value (the message names the file), or bad ``reps``
     """
+    check_reps(reps)
     paths = output_paths(out_dir)
     runs = drop_duplicate_runs([read_evaluated_run(run_dir) for run_dir in unique_run_dirs(run_dirs)])
     groups: dict[str, list[tuple[Path, dict]]] = {}
@@ -299,10 +724,14 @@ def build_tables(run_dirs: Iterable[str | Path], out_dir: str | Path) -> dict[st
         groups.setdefault(run.name, []).append((run.run_dir, run.config))
     for group in groups.values():
         check_seed_group(group)  # only seeds of one configuration are averaged
-    table1, table2 = table1_rows(runs), table2_rows(runs)
+    estimates = cell_estimates(runs, reps, seed)
+    table1, table2 = table1_rows(runs, estimates), table2_rows(runs, estimates)
+    improvement = improvement_rows(runs, reference, reps, seed)
     texts = {
         "table1": to_csv(*table1),
         "table2": to_csv(*table2),
-        "markdown": to_markdown(table1, table2, [run.run_dir for run in runs]),
+        "improvement": to_csv(*improvement),
+        "markdown": to_markdown(table1, table2, [run.run_dir for run in runs], improvement, reference, reps,
+                                list(groups)),
     }
     return {key: atomic_write(paths[key], text) for key, text in texts.items()}
