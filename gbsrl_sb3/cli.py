@@ -76,7 +76,9 @@ def _evaluate(args: argparse.Namespace) -> None:
     from gbsrl_sb3.run.evaluate import evaluate_run
 
     cells = len(args.n_agents or [0]) * len(args.arrival)
-    print(f"{args.run_dir}: {cells} cell(s) of {args.episodes} trials", flush=True)
+    where = " in ir-sim" if args.sim == "irsim" else ""
+    where += f" on {args.scenario}" if args.scenario else ""
+    print(f"{args.run_dir}: {cells} cell(s) of {args.episodes} trials{where}", flush=True)
     print(f"{'N':>3} {'world':>9} {'arrival':>8} {'success':>8} {'collision':>10} {'timeout':>8} {'steps':>7} "
           f"{'interv.':>8} {'time':>7}", flush=True)
     t0 = [time.time()]
@@ -88,8 +90,12 @@ def _evaluate(args: argparse.Namespace) -> None:
               f"{_pct(r['intervention_rate']):>8} {time.time() - t0[0]:>6.0f}s", flush=True)
         t0[0] = time.time()
 
-    evaluate_run(args.run_dir, episodes=args.episodes, arrivals=args.arrival, n_agents=args.n_agents, out=args.out,
-                 checkpoint=args.checkpoint, progress=show, scale_world=args.scale_world)
+    try:
+        evaluate_run(args.run_dir, episodes=args.episodes, arrivals=args.arrival, n_agents=args.n_agents, out=args.out,
+                     checkpoint=args.checkpoint, progress=show, scale_world=args.scale_world, sim=args.sim,
+                     scenario=args.scenario)
+    except ImportError as err:  # ir-sim, an optional extra
+        raise SystemExit(f"gbsrl evaluate: {err}") from None
 
 
 def _pct(x: float) -> str:
@@ -222,9 +228,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scale-world", action=argparse.BooleanOptionalAction, default=None,
                    help="grow the world with N at the training density for every N above the training N "
                         "(default: only above the training n_max)")
-    p.add_argument("--out", help="output CSV; none = RUN_DIR/eval.csv (RUN_DIR/eval_<checkpoint>.csv for a checkpoint)")
+    p.add_argument("--out", help="output CSV; none = RUN_DIR/eval.csv (RUN_DIR/eval_<checkpoint>.csv for a checkpoint, "
+                                 "_irsim and _<scenario> added with --sim irsim and --scenario)")
     p.add_argument("--checkpoint", help="evaluate a checkpoint instead of the final model: a timestep count "
                                         "(e.g. 400000) or a model file")
+    p.add_argument("--sim", choices=["builtin", "irsim"], default="builtin",
+                   help="builtin: this package's env; irsim: ir-sim 2.12 drives the robots with the run's policy and "
+                        "screen (needs --scenario, an ir-sim world file, and pip install -e .[irsim]; docs/irsim.md)")
+    p.add_argument("--scenario", help="evaluate on this scenario instead of the run's own: a name or YAML file, ir-sim "
+                                      "worlds included (their random groups drawn with each trial's seed, as ir-sim "
+                                      "draws them); the run's N unless the scenario places its own robots")
     p.set_defaults(func=_evaluate)
 
     p = sub.add_parser("export", help="write a run's deterministic controller as ONNX + its screen (docs/export.md)",

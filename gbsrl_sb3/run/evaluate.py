@@ -5,29 +5,38 @@ Trial k of every (configuration, arrival distance, N) resets its world with seed
 training seeds (``seed .. seed + n_worlds``). The policy acts deterministically; a
 configuration with a screen is evaluated with the same screen (its controller,
 :func:`gbsrl_sb3.run.build.make_controller`).
+
+A run is evaluated on its own scenario, or on another one (``scenario``), in this package's env
+or in ir-sim 2.12 (``sim="irsim"``, :mod:`gbsrl_sb3.run.irsim_eval`), with the same seeds and
+the same CSV columns.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from envs.scenario import ScenarioConfig, load_scenario
 from gbsrl_sb3.layout import ObsLayout
 from gbsrl_sb3.run.build import load_trained, make_controller, make_env_fn
 from gbsrl_sb3.run.config import TrainConfig
+from gbsrl_sb3.run.irsim_eval import check_irsim_file, import_irsim, is_irsim_file, run_irsim_trials, seeded_env_fn
 from gbsrl_sb3.run.monitor import count_interventions, intervention_rate
 from gbsrl_sb3.run.rundir import EPISODE_COLUMNS, EVAL_COLUMNS, EVAL_FILE, checkpoint_path, checkpoints, write_csv
 from gbsrl_sb3.run.scale import grown_world, with_layout
 
 EVAL_SEED_BASE = 1_000_000
 """Seed of trial 0; trial k uses EVAL_SEED_BASE + k."""
+SIMS = ("builtin", "irsim")
+"""Simulators of :func:`evaluate_run`: this package's env, or ir-sim 2.12 (:mod:`gbsrl_sb3.run.irsim_eval`)."""
 
 
 def run_trials(model: Any, cfg: TrainConfig, seeds: Sequence[int], n_parallel: int = 10, deterministic: bool = True,
-               **env_overrides: Any) -> list[dict]:
+               env_of: Callable[[int], Any] | None = None, **env_overrides: Any) -> list[dict]:
     """Play one episode per seed, ``n_parallel`` worlds at a time, one policy call per step.
 
     :param model: an SB3 model or policy (``predict``)
@@ -35,12 +44,20 @@ def run_trials(model: Any, cfg: TrainConfig, seeds: Sequence[int], n_parallel: i
     :param seeds: reset seed of each trial
     :param n_parallel: worlds stepped together
     :param deterministic: act with the policy's mean action (else sample it, with SB3's global RNG)
-    :param env_overrides: scenario keys (``n_agents``, ``arrival_distance`` ...)
+    :param env_of: builds each trial's env from its seed, for worlds drawn once per seed (an
+        ir-sim world's random groups: :func:`gbsrl_sb3.run.irsim_eval.seeded_env_fn`); every env
+        must share robot, LiDAR and layout. None: the configuration's env, reset with the seed
+    :param env_overrides: scenario keys (``n_agents``, ``arrival_distance`` ...), without ``env_of``
     :return: one record per trial, in seed order
     """
-    env_fn = make_env_fn(cfg, **env_overrides)
-    envs = [env_fn() for _ in range(min(n_parallel, len(seeds)))]
-    act = make_controller(model, cfg, envs[0], deterministic)
+    if env_of is not None and env_overrides:
+        raise ValueError(f"run_trials: env_of builds the envs; scenario keys {sorted(env_overrides)} belong in it")
+    slots = min(n_parallel, len(seeds))
+    if env_of is None:
+        env_fn = make_env_fn(cfg, **env_overrides)
+        envs = [env_fn() for _ in range(slots)]
+    else:
+        envs = [None] * slots  # built per trial by start()
     screened = cfg.screen is not None
     pending = list(enumerate(seeds))[::-1]
     active: dict[int, dict] = {}  # env index -> trial state
@@ -48,11 +65,14 @@ def run_trials(model: Any, cfg: TrainConfig, seeds: Sequence[int], n_parallel: i
 
     def start(i: int) -> None:
         trial, seed = pending.pop()
+        if env_of is not None:
+            envs[i] = env_of(int(seed))
         obs, _ = envs[i].reset(seed=int(seed))
         active[i] = {"trial": trial, "seed": int(seed), "obs": obs, "interventions": 0, "moving_steps": 0}
 
     for i in range(len(envs)):
         start(i)
+    act = make_controller(model, cfg, envs[0], deterministic)
     while active:
         order = sorted(active)
         rows = np.concatenate([np.stack(list(active[i]["obs"].values())) for i in order])
@@ -117,55 +137,171 @@ def resolve_checkpoint(run_dir: str | Path, checkpoint: str | int) -> Path:
     return path
 
 
+def eval_config(cfg: TrainConfig, scenario: str | Path | None) -> TrainConfig:
+    """The run's configuration evaluated on ``scenario`` instead of its own.
+
+    The scenario is taken as its file gives it: the run's other ``env`` keys were meant for its
+    own scenario and are not applied (the evaluation sets ``n_agents`` and the arrival distance).
+
+    :param cfg: the run's configuration
+    :param scenario: a scenario name or YAML path (ir-sim worlds too), or None: the run's own
+    """
+    return cfg if scenario is None else dataclasses.replace(cfg, env={"scenario": str(scenario)})
+
+
+def world_config(cfg: TrainConfig, **overrides: Any) -> ScenarioConfig:
+    """The scenario that :func:`gbsrl_sb3.run.build.make_env_fn` builds its env of, without building it.
+
+    :param cfg: the configuration
+    :param overrides: scenario keys that win
+    """
+    kwargs = {**cfg.env, **overrides}
+    return load_scenario(kwargs.pop("scenario"), **kwargs)
+
+
+def _base_world(cfg: TrainConfig, train: ScenarioConfig, scenario: str | Path | None) -> tuple[ScenarioConfig, bool]:
+    """The evaluation's world at its default robot count, and whether its layout fixes the count.
+
+    :param cfg: the evaluation's configuration (:func:`eval_config`)
+    :param train: the run's training world
+    :param scenario: the ``--scenario`` argument (None: the run's own)
+    :return: the world (the training N unless a ``fixed`` layout places its own robots), fixed
+    """
+    if scenario is None:
+        return train, False
+    own = world_config(cfg)
+    if own.layout == "fixed":
+        return own, True
+    return world_config(cfg, n_agents=train.n_agents), False
+
+
+def _cell_overrides(base: ScenarioConfig, fixed: bool, n: int, scale_world: bool | None, where: str) -> dict[str, Any]:
+    """Scenario overrides of the N-robot cells (see :func:`evaluate_run`'s ``scale_world``).
+
+    :param base: the evaluation's world at its default N
+    :param fixed: its layout places its own robots
+    :param n: the robot count asked for
+    :param scale_world: grow the world with N (None: only beyond ``n_max``)
+    :param where: the scenario, for messages
+    """
+    if fixed:
+        if n != base.n_agents:
+            raise ValueError(f"--n-agents: {where} places {base.n_agents} robots (a fixed layout), got {n}")
+        return {}
+    grow = n > base.n_agents and (scale_world if scale_world is not None else n > base.n_max)
+    return grown_world(base, n) if grow else {"n_agents": n}
+
+
+def _check_sim(sim: str, scenario: str | Path | None) -> Path | None:
+    """Validate ``sim`` / ``scenario``; the ir-sim world file the trials draw per seed, if any.
+
+    :param sim: ``builtin`` or ``irsim``
+    :param scenario: the ``--scenario`` argument
+    :return: the scenario's path when it is an ir-sim world (always with ``irsim``), else None
+    """
+    if sim not in SIMS:
+        raise ValueError(f"--sim: {sim!r} is not one of {list(SIMS)}")
+    if sim == "irsim":
+        path = check_irsim_file(scenario)
+        import_irsim()  # fail before the model is loaded
+        return path
+    return Path(scenario) if is_irsim_file(scenario) else None
+
+
+def _cell_trials(actor: Any, cfg: TrainConfig, sim: str, irsim_path: Path | None, seeds: list[int], n_parallel: int,
+                 arrival: float, overrides: dict[str, Any]) -> list[dict]:
+    """The trials of one (N, arrival distance) cell in the chosen simulator.
+
+    :param actor: the model or rebuilt policy
+    :param cfg: the evaluation's configuration
+    :param sim: ``builtin`` or ``irsim``
+    :param irsim_path: an ir-sim world (its random groups drawn with each trial's seed), or None
+    :param seeds: the trial seeds
+    :param n_parallel: worlds stepped together
+    :param arrival: the arrival distance (ir-sim: every robot's ``goal_threshold``)
+    :param overrides: scenario keys of the cell
+    """
+    if sim == "irsim":
+        return run_irsim_trials(actor, cfg, irsim_path, seeds, arrival_distance=arrival, n_parallel=n_parallel)
+    if irsim_path is not None:
+        return run_trials(actor, cfg, seeds, n_parallel, env_of=seeded_env_fn(irsim_path, arrival_distance=arrival))
+    return run_trials(actor, cfg, seeds, n_parallel, arrival_distance=arrival, **overrides)
+
+
+def default_out(run_dir: Path, model_path: Path | None, sim: str, scenario: str | Path | None) -> Path:
+    """``eval.csv`` in the run dir, or ``eval_<checkpoint>_irsim_<scenario>.csv`` with the parts that apply,
+    so that no evaluation on another model, simulator or scenario overwrites the run's own ``eval.csv``.
+
+    :param run_dir: the run dir
+    :param model_path: a checkpoint, or None for the final model
+    :param sim: the simulator
+    :param scenario: the ``--scenario`` argument, or None
+    """
+    parts = [model_path.stem if model_path is not None else "", "irsim" if sim == "irsim" else "",
+             Path(str(scenario)).stem if scenario is not None else ""]
+    name = Path(EVAL_FILE)
+    return run_dir / (name.stem + "".join(f"_{p}" for p in parts if p) + name.suffix)
+
+
 def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[float] = (1.0, 0.8, 0.3),
                  n_agents: Iterable[int] | None = None, out: str | Path | None = None, n_parallel: int = 10,
                  checkpoint: str | int | None = None, progress: Callable[[dict], None] | None = None,
-                 scale_world: bool | None = None) -> list[dict]:
+                 scale_world: bool | None = None, sim: str = "builtin", scenario: str | Path | None = None) -> list[dict]:
     """The evaluation protocol on a finished run: every (N, arrival distance) pair over the
     same ``episodes`` seeds. Writes ``eval.csv`` and ``eval_episodes.csv`` (one row per trial).
 
     :param run_dir: a dir written by ``gbsrl train``
     :param episodes: trials per (N, arrival distance)
     :param arrivals: arrival distances in metres
-    :param n_agents: robot counts (default: the training N); beyond the training ``n_max`` the
-        policy is rebuilt for a larger layout with the same weights (:func:`gbsrl_sb3.run.scale.with_layout`)
-    :param out: where to write ``eval.csv`` (default: in the run dir; ``eval_<checkpoint>.csv``
-        for a checkpoint, so the final model's evaluation is never overwritten by a checkpoint's)
-    :param n_parallel: worlds stepped together
+    :param n_agents: robot counts (default: the training N, or the robots a fixed-layout
+        scenario places); beyond the training ``n_max`` the policy is rebuilt for a larger layout
+        with the same weights (:func:`gbsrl_sb3.run.scale.with_layout`)
+    :param out: where to write ``eval.csv`` (default: in the run dir, see :func:`default_out`:
+        ``eval_<checkpoint>.csv`` for a checkpoint, ``_irsim`` and ``_<scenario>`` added for
+        another simulator or scenario, so the final model's own evaluation is never overwritten)
+    :param n_parallel: worlds stepped together (ir-sim envs too)
     :param checkpoint: evaluate this checkpoint instead of the final model (see :func:`resolve_checkpoint`)
     :param progress: called with each row as soon as its cell is done
-    :param scale_world: grow the world with N at the training density
-        (:func:`gbsrl_sb3.run.scale.grown_world`) for every N above the training N; None (default):
-        only for N above the training ``n_max`` (N up to ``n_max`` meets the training world, as in Table II)
+    :param scale_world: grow the world with N at the density of the evaluation's world
+        (:func:`gbsrl_sb3.run.scale.grown_world`) for every N above its N; None (default):
+        only for N above its ``n_max`` (N up to ``n_max`` meets the training world, as in Table II)
+    :param sim: ``builtin`` (this package's env) or ``irsim`` (ir-sim 2.12 drives the robots,
+        :mod:`gbsrl_sb3.run.irsim_eval`; needs ``scenario``, an ir-sim world file)
+    :param scenario: evaluate on this scenario (a name or YAML path, ir-sim worlds included)
+        instead of the run's own. An ir-sim world's random groups are drawn with each trial's
+        seed, as ``irsim.make(path, seed=seed)`` draws them, so both simulators meet the same worlds
     :return: the rows of ``eval.csv`` (``width`` / ``height``: the world's size)
     """
     if episodes < 1:
         raise ValueError(f"--episodes: must be >= 1, got {episodes}")
+    irsim_path = _check_sim(sim, scenario)
     run_dir = Path(run_dir)
     model_path = resolve_checkpoint(run_dir, checkpoint) if checkpoint is not None else None
     cfg, model = load_trained(run_dir, model_path)
-    train = make_env_fn(cfg)().config
+    train = world_config(cfg)
+    evaluated = eval_config(cfg, scenario)
+    base, fixed = _base_world(evaluated, train, scenario)
     seeds = [EVAL_SEED_BASE + k for k in range(episodes)]
     rows, trials_out = [], []
-    for n in list(n_agents) if n_agents else [train.n_agents]:
+    for n in list(n_agents) if n_agents else [base.n_agents]:
         n = int(n)
-        grow = n > train.n_agents and (scale_world if scale_world is not None else n > train.n_max)
-        overrides = grown_world(train, n) if grow else {"n_agents": n}
-        world = make_env_fn(cfg, **overrides)().config
+        overrides = _cell_overrides(base, fixed, n, scale_world, str(scenario or cfg.env["scenario"]))
+        world = world_config(evaluated, **overrides)
+        if world.lidar.n_beams != train.lidar.n_beams:
+            raise ValueError(f"--scenario {scenario}: its LiDAR has {world.lidar.n_beams} beams, the run's policy "
+                             f"reads {train.lidar.n_beams}")
         actor = model
         if world.n_max != train.n_max:
             actor = with_layout(model.policy, ObsLayout(world.n_max, world.lidar.n_beams))
         for arrival in arrivals:
-            trials = run_trials(actor, cfg, seeds, n_parallel, arrival_distance=float(arrival), **overrides)
+            trials = _cell_trials(actor, evaluated, sim, irsim_path, seeds, n_parallel, float(arrival), overrides)
             head = {"config": cfg.name, "seed": cfg.seed, "n_agents": n, "arrival_distance": float(arrival)}
             size = {"width": world.width, "height": world.height}
             rows.append({**head, **summarise(trials, cfg.screen is not None), **size})
             trials_out += [{**head, **t, **size} for t in trials]
             if progress is not None:
                 progress(rows[-1])
-    if out is None:
-        out = run_dir / (EVAL_FILE if model_path is None else f"eval_{model_path.stem}.csv")
-    out = Path(out)
+    out = Path(out) if out is not None else default_out(run_dir, model_path, sim, scenario)
     write_csv(out, rows, EVAL_COLUMNS)
     write_csv(out.with_name(f"{out.stem}_episodes.csv"), trials_out, EPISODE_COLUMNS)  # eval.csv -> eval_episodes.csv
     return rows
