@@ -117,13 +117,13 @@ def _list(args: argparse.Namespace) -> None:
 def _plot(args: argparse.Namespace) -> None:
     from gbsrl_sb3.report.plots import plot_learning_curves
 
-    print(plot_learning_curves(args.run_dirs, args.output, smooth=args.smooth, title=args.title))
+    print(plot_learning_curves(args.run_dirs, args.output, smooth=args.smooth, title=args.title, reps=args.reps))
 
 
 def _table(args: argparse.Namespace) -> None:
     from gbsrl_sb3.report.tables import build_tables
 
-    for path in build_tables(args.run_dirs, args.output).values():
+    for path in build_tables(args.run_dirs, args.output, reference=args.reference, reps=args.reps).values():
         print(path)
 
 
@@ -263,11 +263,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="image file (panels: return, success, collision and screen intervention rates)")
     p.add_argument("--smooth", type=int, default=20, help="rolling mean over this many world episodes")
     p.add_argument("--title")
+    p.add_argument("--reps", type=int, default=2000, help="bootstrap resamples of the 95%% band over seeds (rliable)")
     p.set_defaults(func=_plot)
 
     p = sub.add_parser("table", help="the paper's tables I and II from evaluated run dirs", formatter_class=fmt)
     p.add_argument("run_dirs", nargs="+")
-    p.add_argument("-o", "--output", required=True, help="folder for table1.csv, table2.csv and tables.md")
+    p.add_argument("-o", "--output", required=True,
+                   help="folder for table1.csv, table2.csv, improvement.csv and tables.md")
+    p.add_argument("--reference", default="ours",
+                   help="config whose probability of improvement over every other config is reported")
+    p.add_argument("--reps", type=int, default=2000, help="bootstrap resamples per 95%% interval (rliable)")
     p.set_defaults(func=_table)
 
     p = sub.add_parser("render", help="write a GIF of one episode", formatter_class=fmt)
