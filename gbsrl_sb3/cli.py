@@ -70,32 +70,44 @@ def _tune(args: argparse.Namespace) -> None:
     print(f"train it: gbsrl train {result.best_config}")
 
 
+SUITE = ("random", "swap", "corridor", "sudden_stop", "dense", "circle")
+"""The scenarios of ``gbsrl evaluate --scenario suite`` (the components of ``envs/scenarios/suite.yaml``)."""
+
+
 def _evaluate(args: argparse.Namespace) -> None:
     import time
 
     from gbsrl_sb3.run.evaluate import evaluate_run
 
+    scenarios = [s for name in args.scenario or [None] for s in (SUITE if name == "suite" else [name])]
+    if len(scenarios) > 1 and args.out and Path(args.out).suffix == ".csv":
+        raise SystemExit(f"gbsrl evaluate: --out {args.out}: with several scenarios --out is a folder "
+                         "(one eval_<scenario>.csv each)")
     cells = len(args.n_agents or [0]) * len(args.arrival)
-    where = " in ir-sim" if args.sim == "irsim" else ""
-    where += f" on {args.scenario}" if args.scenario else ""
-    print(f"{args.run_dir}: {cells} cell(s) of {args.episodes} trials{where}", flush=True)
-    print(f"{'N':>3} {'world':>9} {'arrival':>8} {'success':>8} {'collision':>10} {'timeout':>8} {'steps':>7} "
-          f"{'interv.':>8} {'time':>7}", flush=True)
-    t0 = [time.time()]
+    for scenario in scenarios:
+        where = " in ir-sim" if args.sim == "irsim" else ""
+        where += f" on {scenario}" if scenario else ""
+        print(f"{args.run_dir}: {cells} cell(s) of {args.episodes} trials{where}", flush=True)
+        print(f"{'N':>3} {'world':>9} {'arrival':>8} {'success':>8} {'collision':>10} {'timeout':>8} {'steps':>7} "
+              f"{'interv.':>8} {'time':>7}", flush=True)
+        t0 = [time.time()]
 
-    def show(r: dict) -> None:  # one line per cell as soon as it is done
-        world = f"{r['width']:.1f}x{r['height']:.1f}"
-        print(f"{r['n_agents']:>3} {world:>9} {r['arrival_distance']:>8.2f} {r['success_rate']:>8.0%} "
-              f"{r['collision_rate']:>10.0%} {r['timeout_rate']:>8.0%} {r['avg_steps']:>7.1f} "
-              f"{_pct(r['intervention_rate']):>8} {time.time() - t0[0]:>6.0f}s", flush=True)
-        t0[0] = time.time()
+        def show(r: dict, t0: list = t0) -> None:  # one line per cell as soon as it is done
+            world = f"{r['width']:.1f}x{r['height']:.1f}"
+            print(f"{r['n_agents']:>3} {world:>9} {r['arrival_distance']:>8.2f} {r['success_rate']:>8.0%} "
+                  f"{r['collision_rate']:>10.0%} {r['timeout_rate']:>8.0%} {r['avg_steps']:>7.1f} "
+                  f"{_pct(r['intervention_rate']):>8} {time.time() - t0[0]:>6.0f}s", flush=True)
+            t0[0] = time.time()
 
-    try:
-        evaluate_run(args.run_dir, episodes=args.episodes, arrivals=args.arrival, n_agents=args.n_agents, out=args.out,
-                     checkpoint=args.checkpoint, progress=show, scale_world=args.scale_world, sim=args.sim,
-                     scenario=args.scenario)
-    except ImportError as err:  # ir-sim, an optional extra
-        raise SystemExit(f"gbsrl evaluate: {err}") from None
+        out = args.out
+        if out and len(scenarios) > 1:
+            out = Path(out) / f"eval_{Path(scenario).stem}.csv"
+        try:
+            evaluate_run(args.run_dir, episodes=args.episodes, arrivals=args.arrival, n_agents=args.n_agents, out=out,
+                         checkpoint=args.checkpoint, progress=show, scale_world=args.scale_world, sim=args.sim,
+                         scenario=scenario)
+        except ImportError as err:  # ir-sim, an optional extra
+            raise SystemExit(f"gbsrl evaluate: {err}") from None
 
 
 def _pct(x: float) -> str:
@@ -121,9 +133,11 @@ def _plot(args: argparse.Namespace) -> None:
 
 
 def _table(args: argparse.Namespace) -> None:
-    from gbsrl_sb3.report.tables import build_tables
+    from gbsrl_sb3.report.tables import build_generalisation, build_tables
 
     for path in build_tables(args.run_dirs, args.output, reference=args.reference, reps=args.reps).values():
+        print(path)
+    for path in build_generalisation(args.run_dirs, args.output, reps=args.reps).values():  # runs with --scenario evals
         print(path)
 
 
@@ -228,16 +242,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scale-world", action=argparse.BooleanOptionalAction, default=None,
                    help="grow the world with N at the training density for every N above the training N "
                         "(default: only above the training n_max)")
-    p.add_argument("--out", help="output CSV; none = RUN_DIR/eval.csv (RUN_DIR/eval_<checkpoint>.csv for a checkpoint, "
-                                 "_irsim and _<scenario> added with --sim irsim and --scenario)")
+    p.add_argument("--out", help="output CSV (a folder with several --scenario); none = RUN_DIR/eval.csv "
+                                 "(RUN_DIR/eval_<checkpoint>.csv for a checkpoint, _irsim and _<scenario> added with "
+                                 "--sim irsim and --scenario)")
     p.add_argument("--checkpoint", help="evaluate a checkpoint instead of the final model: a timestep count "
                                         "(e.g. 400000) or a model file")
     p.add_argument("--sim", choices=["builtin", "irsim"], default="builtin",
                    help="builtin: this package's env; irsim: ir-sim 2.12 drives the robots with the run's policy and "
                         "screen (needs --scenario, an ir-sim world file, and pip install -e .[irsim]; docs/irsim.md)")
-    p.add_argument("--scenario", help="evaluate on this scenario instead of the run's own: a name or YAML file, ir-sim "
-                                      "worlds included (their random groups drawn with each trial's seed, as ir-sim "
-                                      "draws them); the run's N unless the scenario places its own robots")
+    p.add_argument("--scenario", nargs="+",
+                   help="evaluate on these scenarios instead of the run's own, one eval_<scenario>.csv each: names or "
+                        "YAML files, ir-sim worlds included (their random groups drawn with each trial's seed, as "
+                        "ir-sim draws them); `suite` = " + " ".join(SUITE) + "; each at its own N (its file's "
+                        "n_agents) unless --n-agents is given. `gbsrl table` turns them into the generalisation matrix")
     p.set_defaults(func=_evaluate)
 
     p = sub.add_parser("export", help="write a run's deterministic controller as ONNX + its screen (docs/export.md)",

@@ -65,6 +65,7 @@ from gbsrl_sb3.run.rundir import (
     check_seed_group,
     read_eval,
     read_run_config,
+    read_scenario_evals,
     training_n_agents,
     unique_run_dirs,
 )
@@ -735,3 +736,80 @@ def build_tables(run_dirs: Iterable[str | Path], out_dir: str | Path, reference:
                                 list(groups)),
     }
     return {key: atomic_write(paths[key], text) for key, text in texts.items()}
+
+
+# --- the generalisation matrix -------------------------------------------------------------------
+GENERALISATION_FILES = {"csv": "generalisation.csv", "markdown": "generalisation.md"}
+"""What :func:`build_generalisation` writes into the output folder."""
+
+
+def generalisation_rows(run_dirs: Iterable[str | Path], arrival: float = SCALABILITY_DISTANCE,
+                        reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED) -> tuple[list[str], list[dict], list[str]]:
+    """Train scenario x evaluation scenario: every config's success and collision rates on every
+    scenario it was evaluated on (``gbsrl evaluate RUN --scenario ...``), mean over seeds with 95%
+    intervals, at one arrival distance and the run's own N.
+
+    :param run_dirs: run dirs (seeds of a config are grouped by config name)
+    :param arrival: the arrival distance of the matrix
+    :param reps: bootstrap resamples
+    :param seed: bootstrap seed
+    :return: ``(columns, rows, scenarios)``, scenarios in alphabetical order; no rows when no run
+        has such evaluations
+    """
+    check_reps(reps)
+    per_config: dict[str, dict[str, Any]] = {}
+    scenarios: list[str] = []
+    for run_dir in unique_run_dirs(run_dirs):
+        config = read_run_config(Path(run_dir))
+        rows = [r for r in read_scenario_evals(run_dir) if math.isclose(r.arrival_distance, arrival)]
+        if not rows:
+            continue
+        entry = per_config.setdefault(config["name"], {"train": Path(str(config["env"]["scenario"])).stem,
+                                                       "success": {}, "collision": {}, "seeds": set()})
+        entry["seeds"].add(config.get("seed"))
+        for r in rows:
+            if r.scenario not in scenarios:
+                scenarios.append(r.scenario)
+            entry["success"].setdefault(r.scenario, []).append(r.metrics["success_rate"])
+            entry["collision"].setdefault(r.scenario, []).append(r.metrics["collision_rate"])
+    scenarios.sort()
+    columns = ["config", "train_scenario", "n_seeds", "arrival_distance"]
+    for s in scenarios:
+        columns += [f"success@{s}", f"success_lo@{s}", f"success_hi@{s}", f"collisions@{s}"]
+    out = []
+    for name, entry in per_config.items():
+        success = seed_estimates(entry["success"], reps, seed)
+        collision = seed_estimates(entry["collision"], reps, seed)
+        row: dict[str, Any] = {"config": name, "train_scenario": entry["train"], "n_seeds": len(entry["seeds"]),
+                               "arrival_distance": arrival}
+        for s in scenarios:
+            est = success.get(s, MISSING)
+            row.update({f"success@{s}": est.mean, f"success_lo@{s}": est.lo, f"success_hi@{s}": est.hi,
+                        f"collisions@{s}": collision.get(s, MISSING).mean})
+        out.append(row)
+    return columns, out, scenarios
+
+
+def build_generalisation(run_dirs: Iterable[str | Path], out_dir: str | Path, arrival: float = SCALABILITY_DISTANCE,
+                         reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED) -> dict[str, Path]:
+    """Write ``generalisation.csv`` and ``generalisation.md`` (see :func:`generalisation_rows`).
+
+    :return: the written paths, or ``{}`` when no run dir has evaluations on named scenarios
+    """
+    columns, rows, scenarios = generalisation_rows(run_dirs, arrival, reps, seed)
+    if not rows:
+        return {}
+    out_dir = Path(out_dir)
+    head = "| config | trained on | seeds | " + " | ".join(scenarios) + " |"
+    lines = [f"# Generalisation: success (collisions) at arrival distance {arrival:g} m, mean over seeds [95% interval]",
+             "", head, "|" + "---|" * (3 + len(scenarios))]
+    for row in rows:
+        cells = []
+        for s in scenarios:
+            n = row["n_seeds"]
+            text = _with_interval(_percent, row[f"success@{s}"], row[f"success_lo@{s}"], row[f"success_hi@{s}"], n, n)
+            coll = row[f"collisions@{s}"]
+            cells.append(text if math.isnan(coll) else f"{text} ({_percent(coll)})")
+        lines.append(f"| {row['config']} | {row['train_scenario']} | {row['n_seeds']} | " + " | ".join(cells) + " |")
+    texts = {"csv": to_csv(columns, rows), "markdown": "\n".join(lines) + "\n"}
+    return {key: atomic_write(out_dir / GENERALISATION_FILES[key], text) for key, text in texts.items()}

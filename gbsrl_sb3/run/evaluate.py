@@ -165,14 +165,14 @@ def _base_world(cfg: TrainConfig, train: ScenarioConfig, scenario: str | Path | 
     :param cfg: the evaluation's configuration (:func:`eval_config`)
     :param train: the run's training world
     :param scenario: the ``--scenario`` argument (None: the run's own)
-    :return: the world (the training N unless a ``fixed`` layout places its own robots), fixed
+    :return: the world as its file gives it (its own N: ``dense`` and ``circle`` hold 8 robots, so a
+        policy trained with 4 meets 8 there, as the generalisation matrix asks), and whether a
+        ``fixed`` layout places its own robots (then no other N is possible)
     """
     if scenario is None:
         return train, False
     own = world_config(cfg)
-    if own.layout == "fixed":
-        return own, True
-    return world_config(cfg, n_agents=train.n_agents), False
+    return own, own.layout == "fixed"
 
 
 def _cell_overrides(base: ScenarioConfig, fixed: bool, n: int, scale_world: bool | None, where: str) -> dict[str, Any]:
@@ -225,7 +225,8 @@ def _cell_trials(actor: Any, cfg: TrainConfig, sim: str, irsim_path: Path | None
         return run_irsim_trials(actor, cfg, irsim_path, seeds, arrival_distance=arrival, n_parallel=n_parallel)
     if irsim_path is not None:
         return run_trials(actor, cfg, seeds, n_parallel, env_of=seeded_env_fn(irsim_path, arrival_distance=arrival))
-    return run_trials(actor, cfg, seeds, n_parallel, arrival_distance=arrival, **overrides)
+    # a cell has one arrival distance: a run trained on several (arrival_distances) is evaluated at each
+    return run_trials(actor, cfg, seeds, n_parallel, arrival_distance=arrival, arrival_distances=[], **overrides)
 
 
 def default_out(run_dir: Path, model_path: Path | None, sim: str, scenario: str | Path | None) -> Path:
@@ -253,8 +254,8 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
     :param run_dir: a dir written by ``gbsrl train``
     :param episodes: trials per (N, arrival distance)
     :param arrivals: arrival distances in metres
-    :param n_agents: robot counts (default: the training N, or the robots a fixed-layout
-        scenario places); beyond the training ``n_max`` the policy is rebuilt for a larger layout
+    :param n_agents: robot counts (default: the training N; with ``scenario``, that scenario's
+        own N); beyond the training ``n_max`` the policy is rebuilt for a larger layout
         with the same weights (:func:`gbsrl_sb3.run.scale.with_layout`)
     :param out: where to write ``eval.csv`` (default: in the run dir, see :func:`default_out`:
         ``eval_<checkpoint>.csv`` for a checkpoint, ``_irsim`` and ``_<scenario>`` added for
@@ -282,6 +283,7 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
     evaluated = eval_config(cfg, scenario)
     base, fixed = _base_world(evaluated, train, scenario)
     seeds = [EVAL_SEED_BASE + k for k in range(episodes)]
+    label = Path(str(scenario or cfg.env["scenario"])).stem  # the scenario column
     rows, trials_out = [], []
     for n in list(n_agents) if n_agents else [base.n_agents]:
         n = int(n)
@@ -296,7 +298,7 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
         for arrival in arrivals:
             trials = _cell_trials(actor, evaluated, sim, irsim_path, seeds, n_parallel, float(arrival), overrides)
             head = {"config": cfg.name, "seed": cfg.seed, "n_agents": n, "arrival_distance": float(arrival)}
-            size = {"width": world.width, "height": world.height}
+            size = {"width": world.width, "height": world.height, "scenario": label}
             rows.append({**head, **summarise(trials, cfg.screen is not None), **size})
             trials_out += [{**head, **t, **size} for t in trials]
             if progress is not None:

@@ -54,15 +54,16 @@ length in env steps, wall seconds since the start, outcome, the smallest centre 
 between two robots (nan with one robot), and the screen's intervention rate over the episode
 (:func:`gbsrl_sb3.run.monitor.intervention_rate`; nan without a screen)."""
 EVAL_COLUMNS = ("config", "seed", "n_agents", "arrival_distance", "episodes", "success_rate", "collision_rate",
-                "timeout_rate", "avg_steps", "min_separation", "intervention_rate", "width", "height")
+                "timeout_rate", "avg_steps", "min_separation", "intervention_rate", "width", "height", "scenario")
 """Columns of ``eval.csv``: rates are fractions of the trials, ``avg_steps`` is the mean length
 of the successful trials, ``min_separation`` the mean over trials of the smallest centre distance
 between two robots, ``intervention_rate`` as in ``monitor.csv`` over all trials, ``width`` and
-``height`` the world's size in metres (files written before 0.3 have neither)."""
+``height`` the world's size in metres, ``scenario`` the scenario evaluated on (files written
+before 0.3 have none of the three)."""
 EVAL_REQUIRED = ("config", "n_agents", "arrival_distance", "success_rate", "collision_rate", "timeout_rate", "avg_steps")
 """The ``eval.csv`` columns a table needs (the others are read when present)."""
 EPISODE_COLUMNS = ("config", "seed", "n_agents", "arrival_distance", "trial", "env_seed", "outcome", "length",
-                   "team_return", "min_separation", "interventions", "moving_steps", "width", "height")
+                   "team_return", "min_separation", "interventions", "moving_steps", "width", "height", "scenario")
 """Columns of ``eval_episodes.csv``: one evaluation trial each."""
 RATE_COLUMNS = ("success_rate", "collision_rate", "timeout_rate")
 EVAL_METRICS = (*RATE_COLUMNS, "avg_steps", "episodes", "min_separation", "intervention_rate")
@@ -488,6 +489,8 @@ class EvalRow:
     metrics: dict[str, float]
     """``success_rate``, ``collision_rate``, ``timeout_rate``, ``avg_steps`` and those of the optional
     ``episodes``, ``min_separation``, ``intervention_rate`` that the file has"""
+    scenario: str = ""
+    """the scenario evaluated on (``scenario`` column; "" in files written before 0.3)"""
 
 
 def _parse_float(text: str, where: str, column: str) -> float:
@@ -521,7 +524,7 @@ def _parse_eval_row(row: dict[str, str], where: str) -> EvalRow:
     if seed is not None and not float(seed).is_integer():
         raise ValueError(f"{where}: column 'seed' must be an integer, got {row['seed']!r}")
     return EvalRow(config=row["config"].strip(), seed=None if seed is None else int(seed), n_agents=int(n),
-                   arrival_distance=round(d, 6), metrics=metrics)
+                   arrival_distance=round(d, 6), metrics=metrics, scenario=row.get("scenario", "").strip())
 
 
 def read_eval(run_dir: str | Path) -> list[EvalRow]:
@@ -536,6 +539,17 @@ def read_eval(run_dir: str | Path) -> list[EvalRow]:
     path = run_dir / EVAL_FILE
     if not path.is_file():
         raise FileNotFoundError(f"{run_dir}: no {EVAL_FILE} (run `gbsrl evaluate {run_dir}` first)")
+    return read_eval_file(path)
+
+
+def read_eval_file(path: str | Path) -> list[EvalRow]:
+    """Read one file in the format of ``eval.csv`` (any ``eval_*.csv`` that ``gbsrl evaluate`` writes).
+
+    :param path: the file
+    :return: its rows, in file order
+    :raises ValueError: for a missing column, a bad value, no rows, or a repeated (scenario, N, distance)
+    """
+    path = Path(path)
     with path.open(newline="") as f:
         reader = csv.DictReader(f)
         columns = reader.fieldnames or []
@@ -548,8 +562,31 @@ def read_eval(run_dir: str | Path) -> list[EvalRow]:
         raise ValueError(f"{path}: no rows (the evaluation wrote a header only)")
     seen = set()
     for row in rows:
-        key = (row.n_agents, row.arrival_distance)
+        key = (row.scenario, row.n_agents, row.arrival_distance)
         if key in seen:
-            raise ValueError(f"{path}: two rows for n_agents={key[0]}, arrival_distance={key[1]}; expected one per pair")
+            raise ValueError(f"{path}: two rows for n_agents={key[1]}, arrival_distance={key[2]}; expected one per pair")
         seen.add(key)
+    return rows
+
+
+def read_scenario_evals(run_dir: str | Path) -> list[EvalRow]:
+    """Every row, of every scenario, of a run dir's evaluations on named scenarios: the files
+    ``eval_<scenario>.csv`` that ``gbsrl evaluate --scenario`` writes (rows with a ``scenario``),
+    the run's own ``eval.csv`` included when it names its scenario. Checkpoint and ir-sim
+    evaluations are left out.
+
+    :param run_dir: a run dir
+    :return: the rows (empty when the run has none)
+    """
+    run_dir = Path(run_dir)
+    rows, seen = [], set()
+    for path in sorted(run_dir.glob("eval*.csv")):
+        stem = path.stem
+        if stem.endswith("_episodes") or "_model_" in f"_{stem}_" or "_irsim" in stem:
+            continue
+        for row in read_eval_file(path):
+            key = (row.scenario, row.n_agents, row.arrival_distance)
+            if row.scenario and key not in seen:
+                seen.add(key)
+                rows.append(row)
     return rows

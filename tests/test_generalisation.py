@@ -1,0 +1,78 @@
+"""Evaluation on several scenarios (``gbsrl evaluate --scenario``) and the generalisation matrix."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+import yaml
+
+from gbsrl_sb3.cli import main as gbsrl_main
+from gbsrl_sb3.report.tables import build_generalisation, generalisation_rows
+from gbsrl_sb3.run.rundir import EVAL_COLUMNS, read_csv, read_scenario_evals, write_csv
+
+ROOT = Path(__file__).resolve().parents[1]
+OURS = ROOT / "results" / "runs" / "ours" / "seed0"
+
+
+def fake_run(root: Path, name: str, seed: int, train: str, success: dict[str, float]) -> Path:
+    """A run dir with config.yml and one eval_<scenario>.csv per scenario (arrival 1.0, N = 4)."""
+    run = root / name / f"seed{seed}"
+    run.mkdir(parents=True)
+    (run / "config.yml").write_text(yaml.safe_dump({"name": name, "seed": seed, "env": {"scenario": train, "n_agents": 4}}))
+    for scenario, rate in success.items():
+        row = {"config": name, "seed": seed, "n_agents": 4, "arrival_distance": 1.0, "episodes": 10,
+               "success_rate": rate, "collision_rate": 1 - rate, "timeout_rate": 0.0, "avg_steps": 100.0,
+               "min_separation": 0.5, "intervention_rate": 0.1, "width": 6.0, "height": 6.0, "scenario": scenario}
+        write_csv(run / f"eval_{scenario}.csv", [row], EVAL_COLUMNS)
+    return run
+
+
+def test_scenario_evals_are_found_and_checkpoints_irsim_and_episodes_left_out(tmp_path):
+    run = fake_run(tmp_path, "ours", 0, "random", {"swap": 0.9, "corridor": 0.5})
+    shutil.copy(run / "eval_swap.csv", run / "eval_model_400000_swap.csv")  # a checkpoint's
+    shutil.copy(run / "eval_swap.csv", run / "eval_irsim_world.csv")  # another simulator's
+    (run / "eval_swap_episodes.csv").write_text("trial\n0\n")
+    rows = read_scenario_evals(run)
+    assert sorted((r.scenario, r.metrics["success_rate"]) for r in rows) == [("corridor", 0.5), ("swap", 0.9)]
+
+
+def test_generalisation_matrix_means_over_seeds_with_intervals(tmp_path):
+    runs = [fake_run(tmp_path, "ours", s, "suite", {"swap": 0.9 + 0.02 * s, "corridor": 0.8}) for s in range(3)]
+    runs += [fake_run(tmp_path, "mappo", s, "random", {"swap": 0.2, "corridor": 0.1 * s}) for s in range(2)]
+    columns, rows, scenarios = generalisation_rows(runs, reps=200)
+    assert columns[:4] == ["config", "train_scenario", "n_seeds", "arrival_distance"] and "success@swap" in columns
+    assert scenarios == ["corridor", "swap"]
+    ours, mappo = rows
+    assert (ours["config"], ours["train_scenario"], ours["n_seeds"]) == ("ours", "suite", 3)
+    assert ours["success@swap"] == pytest.approx(0.92) and ours["success_lo@swap"] <= 0.92 <= ours["success_hi@swap"]
+    assert ours["success_lo@corridor"] == ours["success_hi@corridor"] == pytest.approx(0.8)  # identical seeds
+    assert mappo["success@corridor"] == pytest.approx(0.05) and mappo["collisions@swap"] == pytest.approx(0.8)
+    paths = build_generalisation(runs, tmp_path / "out", reps=200)
+    text = paths["markdown"].read_text()
+    assert "| ours | suite | 3 | 80% [80%, 80%] (20%) | 92% [" in text and "| mappo | random | 2 |" in text
+    assert read_csv(paths["csv"])[0]["config"] == "ours"
+
+
+def test_no_scenario_evals_no_matrix(tmp_path):
+    run = fake_run(tmp_path, "ours", 0, "random", {})
+    assert generalisation_rows([run])[1] == [] and build_generalisation([run], tmp_path / "out") == {}
+
+
+@pytest.mark.skipif(not (OURS / "model.zip").is_file(), reason="the shipped ours run is not in this checkout")
+def test_evaluate_on_several_scenarios_writes_one_file_each_with_the_scenario(tmp_path, capsys):
+    run = tmp_path / "ours" / "seed0"
+    run.mkdir(parents=True)
+    for name in ("config.yml", "model.zip", "meta.json", "eval.csv"):
+        if (OURS / name).is_file():
+            shutil.copy(OURS / name, run / name)
+    gbsrl_main(["evaluate", str(run), "--scenario", "swap", "circle", "--arrival", "1.0", "--episodes", "2"])
+    for scenario, n in (("swap", 4), ("circle", 8)):  # each scenario at its own N
+        rows = read_csv(run / f"eval_{scenario}.csv")
+        assert [(r["scenario"], int(r["n_agents"])) for r in rows] == [(scenario, n)]
+        assert {r["scenario"] for r in read_csv(run / f"eval_{scenario}_episodes.csv")} == {scenario}
+    gbsrl_main(["table", str(run), "-o", str(tmp_path / "tables"), "--reps", "100"])
+    assert "| ours | random | 1 |" in (tmp_path / "tables" / "generalisation.md").read_text()
+    with pytest.raises(SystemExit, match="--out is a folder"):
+        gbsrl_main(["evaluate", str(run), "--scenario", "swap", "circle", "--out", str(tmp_path / "x.csv")])
