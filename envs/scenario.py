@@ -9,7 +9,9 @@ see :mod:`envs.irsim`). Keyword overrides win over file values; nested mappings 
 A *mixture* (``layout: mixture``) lists scenarios with weights; every episode of every world
 draws one of them, and, with ``arrival_distances``, one arrival distance. The robots, LiDAR,
 reward, ``dt``, ``n_agents``, ``n_max`` and ``comm_range`` are the mixture's own (they are applied
-to every component), so that one policy and one observation layout serve all of them.
+to every component), so that one policy and one observation layout serve all of them; any other
+key the mixture sets (``t_max=30``, ...) applies to every component too, the rest (world size,
+episode length, layout parameters) is each component's own.
 """
 
 from __future__ import annotations
@@ -24,7 +26,9 @@ from gbsrl_sb3.dataclass_io import check_keys, from_dict, merge, read_yaml_mappi
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 LAYOUTS = ("random", "swap", "corridor", "sudden_stop", "crossing", "fixed", "mixture")
 SHARED_KEYS = ("n_agents", "n_max", "dt", "comm_range", "arrival_distance", "robot", "lidar", "reward")
-"""Keys of a mixture applied to every component scenario."""
+"""Keys of a mixture always applied to every component scenario (defaults included)."""
+NOT_SHARED = ("name", "layout", "mixture", "arrival_distances", "shared")
+"""Keys of a mixture that are its own; every other key it sets applies to its components too."""
 
 
 @dataclass(frozen=True)
@@ -308,6 +312,9 @@ class ScenarioConfig:
     arrival_distances: tuple[float, ...] = ()
     """Arrival distances drawn uniformly per episode (empty: always ``arrival_distance``); e.g.
     the three of Table I, so that a policy meets robots parked at every distance from their goals."""
+    shared: dict[str, Any] = field(default_factory=dict)
+    """A mixture's explicitly set keys (in its file or as overrides), applied to every component
+    on top of :data:`SHARED_KEYS`; filled in by :func:`load_scenario`."""
 
     def __post_init__(self) -> None:
         if self.layout not in LAYOUTS:
@@ -340,7 +347,7 @@ def mixture_components(cfg: ScenarioConfig) -> list[ScenarioConfig]:
     :param cfg: a ``layout: mixture`` scenario
     :return: one config per component, in order
     """
-    shared = {key: _as_data(getattr(cfg, key)) for key in SHARED_KEYS}
+    shared = merge({key: _as_data(getattr(cfg, key)) for key in SHARED_KEYS}, dict(cfg.shared))
     out = []
     for k, item in enumerate(cfg.mixture):
         try:
@@ -388,4 +395,6 @@ def load_scenario(scenario: str | Path = "random", **overrides: Any) -> Scenario
     data = merge(data, {k: v for k, v in overrides.items() if v is not None})
     if data.get("layout") == "fixed" and "n_agents" not in overrides and not file_n:
         data["n_agents"] = len(data.get("fixed", {}).get("robots", []))
+    if data.get("layout") == "mixture":  # every key the mixture sets applies to its components
+        data["shared"] = {k: v for k, v in data.items() if k not in NOT_SHARED}
     return from_dict(ScenarioConfig, data, where=str(path))

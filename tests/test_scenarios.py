@@ -94,7 +94,9 @@ def test_mixture_worlds_of_different_sizes_observe_in_their_own_frame():
 
 
 def test_batched_mixture_matches_one_world_at_a_time():
-    cfg = load_scenario("suite", t_max=30)  # the mixture's t_max is not shared: every component keeps its own
+    cfg = load_scenario("suite", t_max=30)  # a key the mixture sets applies to every component
+    assert {c.t_max for c in mixture_components(cfg)} == {30}
+    assert {c.t_max for c in mixture_components(load_scenario("suite"))} == {400, 500, 600}  # else their own
     venv = CoopNavVectorEnv(cfg, 4)
     obs = venv.reset(seed=3)[0]
     singles = [coop_nav_v0.parallel_env(cfg) for _ in range(4)]

@@ -71,7 +71,7 @@ def test_batched_engine_is_supersuit_bit_for_bit(scenario, n, lidar):
         outcomes |= {info["outcome"] for info in infos if "outcome" in info}
     if scenario == "random":
         assert outcomes == {"success", "collision", "timeout"}  # every kind of auto-reset was compared
-    assert "timeout" in outcomes or scenario == "suite"  # a mixture's components keep their own t_max
+    assert "timeout" in outcomes
 
 
 def test_sb3_adapter_gives_the_same_rows_with_either_engine():
