@@ -1,4 +1,4 @@
-"""The ``gbsrl`` command (also ``python -m gbsrl_sb3``): train, tune, evaluate, export, plot, table, render, list."""
+"""The ``gbsrl`` command (also ``python -m gbsrl_sb3``): train, tune, evaluate, sweep, export, plot, table, render, list."""
 
 from __future__ import annotations
 
@@ -108,6 +108,51 @@ def _evaluate(args: argparse.Namespace) -> None:
                          scenario=scenario)
         except ImportError as err:  # ir-sim, an optional extra
             raise SystemExit(f"gbsrl evaluate: {err}") from None
+
+
+def _sweep(args: argparse.Namespace) -> None:
+    import os
+
+    from gbsrl_sb3.report.tables import build_tables
+    from gbsrl_sb3.run.sweep import FAILED, EvalSpec, SweepSpec, TaskResult, parse_seeds, sweep
+
+    evaluate = None if args.no_evaluate else EvalSpec(args.episodes, tuple(args.arrival),
+                                                      tuple(args.n_agents) if args.n_agents else None)
+    out = Path(args.output) if args.output else Path(args.runs_root) / "tables"
+    spec = SweepSpec([Path(c) for c in args.configs], parse_seeds(args.seeds), runs_root=Path(args.runs_root),
+                     sets=list(args.set), timesteps=args.timesteps, threads_per_task=args.threads_per_task,
+                     cpus_per_task=args.cpus_per_task, gpus_per_task=args.gpus_per_task, max_retries=args.max_retries,
+                     evaluate=evaluate, tables_out=out)
+    total, done = len(spec.configs) * len(spec.seeds), [0]
+    where = f"Ray at {args.address}" if args.address else f"a local Ray ({args.num_cpus or os.cpu_count()} CPUs)"
+    print(f"sweep: {total} task(s) on {where}; {spec.cpus:g} CPU(s) and {spec.threads_per_task} torch thread(s) "
+          "per task", flush=True)
+
+    def show(t: TaskResult) -> None:  # one line per task as soon as it ends
+        done[0] += 1
+        head = f"[{done[0]}/{total}] {t.name} seed {t.seed}: {t.status}"
+        if t.status == FAILED:
+            print(f"{head}: {t.error}", flush=True)
+            return
+        resumed = f" (from {t.resumed_from})" if t.resumed_from else ""
+        speed = f", {t.steps_per_s:,.0f} agent-steps/s" if t.steps_per_s else ""
+        print(f"{head}, {t.timesteps} timesteps{resumed}{speed}, evaluation {t.evaluation}, {t.wall_s:.0f}s; "
+              f"{t.run_dir}", flush=True)
+
+    command = "gbsrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    try:
+        result = sweep(spec, address=args.address, num_cpus=args.num_cpus, log_to_driver=args.worker_logs,
+                       progress=show, make_tables=None if evaluate is None else build_tables, command=command)
+    except KeyboardInterrupt:
+        raise SystemExit("gbsrl sweep: interrupted; the runs keep their checkpoints; the same command resumes "
+                         "them (finished runs are skipped)") from None
+    for path in [*result.tables.values(), result.summary]:
+        print(path)
+    if result.failed:
+        raise SystemExit(f"gbsrl sweep: {len(result.failed)} of {total} task(s) failed (see above and "
+                         f"{result.summary}); fix them and run the same command again: finished runs are skipped")
+    if result.tables_error:
+        raise SystemExit(f"gbsrl sweep: no tables: {result.tables_error}")
 
 
 def _pct(x: float) -> str:
@@ -256,6 +301,36 @@ def build_parser() -> argparse.ArgumentParser:
                         "ir-sim draws them); `suite` = " + " ".join(SUITE) + "; each at its own N (its file's "
                         "n_agents) unless --n-agents is given. `gbsrl table` turns them into the generalisation matrix")
     p.set_defaults(func=_evaluate)
+
+    p = sub.add_parser("sweep", help="train, evaluate and table configs x seeds as Ray tasks (docs/sweeps.md)",
+                       formatter_class=fmt,
+                       description="Every (config, seed) as one Ray task: trained into RUNS_ROOT/<name>/seed<seed> "
+                                   "(as `gbsrl train` names it), evaluated with the evaluation protocol, then the "
+                                   "tables of all of them. Run it again to resume: finished runs are skipped, "
+                                   "killed ones continue from their checkpoints. See docs/sweeps.md.")
+    p.add_argument("configs", nargs="+", help="zoo YAML files, e.g. zoo/ours.yml zoo/mappo.yml")
+    p.add_argument("--seeds", default="0", help="seeds: 0-4 (both ends), 0,2,5 or 3")
+    p.add_argument("--address", help="a Ray cluster: ray://head:10001, head:6379 or auto; none = start a local Ray "
+                                     "on this machine (shut down at the end)")
+    p.add_argument("--num-cpus", type=int, help="CPUs of the local Ray; none = this machine's cores")
+    p.add_argument("--runs-root", default="runs", help="folder of the run dirs (on a cluster: shared by every node)")
+    p.add_argument("--timesteps", type=int, help="override n_timesteps (agent-steps) of every config")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a key of every config, dotted, value as YAML (enters the run names); repeatable")
+    p.add_argument("--threads-per-task", type=int, default=1,
+                   help="torch threads of each task (1 measured best on 2 cores: results/sweep_threads.md)")
+    p.add_argument("--cpus-per-task", type=float, help="Ray CPUs each task reserves; none = --threads-per-task")
+    p.add_argument("--gpus-per-task", type=float, default=0.0, help="Ray GPUs each task reserves (device: cuda)")
+    p.add_argument("--max-retries", type=int, default=2,
+                   help="Ray retries of a task that raised or whose worker died; a retry resumes from the checkpoint")
+    p.add_argument("--episodes", type=int, default=100, help="evaluation trials per (N, arrival distance)")
+    p.add_argument("--arrival", type=float, nargs="+", default=[1.0, 0.8, 0.3], help="arrival distances in metres")
+    p.add_argument("--n-agents", type=int, nargs="+", help="evaluation robot counts; none = each run's training N")
+    p.add_argument("--no-evaluate", action="store_true", help="train only (no evaluation, no tables)")
+    p.add_argument("-o", "--output", help="folder of the tables and sweep.csv; none = RUNS_ROOT/tables")
+    p.add_argument("--worker-logs", action="store_true",
+                   help="print the tasks' training log lines here (they are in Ray's session logs anyway)")
+    p.set_defaults(func=_sweep)
 
     p = sub.add_parser("export", help="write a run's deterministic controller as ONNX + its screen (docs/export.md)",
                        formatter_class=fmt,

@@ -35,7 +35,8 @@ Threads: each task sets ``torch.set_num_threads(threads_per_task)`` (and ``OMP_N
 as its threads), so a local sweep runs ``cores // cpus_per_task`` tasks at once. The default,
 :data:`DEFAULT_THREADS_PER_TASK` = 1, was measured on the project's 2-core machine
 (``results/sweep_threads.md``): two ``zoo/ours.yml`` runs with one thread each at the same time
-train more agent-steps per second in total than one run with two threads.
+trained 9,800 to 9,950 agent-steps/s in total, one run with two threads 5,200 to 5,400 (a
+second thread speeds one run up by about 10 %).
 
 Ray's lifetime: when the sweep starts Ray itself (``ray.is_initialized()`` was False) it shuts
 it down at the end, whatever happened, so a command-line sweep leaves no Ray processes behind
@@ -318,6 +319,10 @@ def _load_task(spec: SweepSpec, config: Path, seed: int, command: str, callback:
     """One (config, seed) loaded and named."""
     overrides = [*spec.sets, *([f"n_timesteps={spec.timesteps}"] if spec.timesteps else []), f"seed={seed}"]
     cfg = load_config(config, overrides)
+    if cfg.device.startswith("cuda") and not spec.gpus_per_task:
+        raise ValueError(f"{config}: device: {cfg.device!r} trains on a GPU, but the sweep's tasks reserve none "
+                         "(Ray would place them on any node and not count the GPU); pass --gpus-per-task 1 (or a "
+                         "fraction to share one), or --set device=auto")
     name = override_name(cfg.name, spec.sets)
     cfg = dataclasses.replace(cfg, name=name)
     run_dir = (spec.runs_root / name / f"seed{seed}").resolve()
@@ -504,7 +509,8 @@ def _failure(task: TaskSpec, err: Exception, retries: int, since: float) -> Task
         cause = getattr(err, "cause", None) or err
         text = f"{type(cause).__name__}: {cause}"
     else:
-        text = f"{type(err).__name__}: {str(err).strip().splitlines()[0] if str(err).strip() else ''}"
+        lines = str(err).strip().splitlines()
+        text = type(err).__name__ + (f": {lines[0]}" if lines else "")
     if retries and not isinstance(err, ray.exceptions.TaskCancelledError):
         text += f" (failed on all {retries + 1} attempts)"
     return TaskResult(task.config, task.cfg.name, task.seed, task.run_dir, FAILED, wall_s=round(time.time() - since, 1),
