@@ -25,7 +25,7 @@ n_timesteps: 2000000
 n_worlds: 8
 seed: 0
 env:
-  scenario: random
+  scenario: suite             # mixture of the suite; each episode draws a scenario and an arrival distance
   n_agents: 4
 screen: null
 checkpoint_freq: 100000

@@ -4,6 +4,10 @@
 # MAPPO's active masks: robots that have arrived (their actions are ignored) are left out of the
 # losses. The critic attends over every robot of the world (critic_graph: full), with the R_c
 # topology as an edge feature; critic_graph: comm is eq. (11) as printed (R_c edges only).
+# Trained on the scenario suite (envs/scenarios/suite.yaml): every episode of every world draws
+# random, swap, corridor, sudden_stop, dense or circle (4 robots each) and one of the arrival
+# distances 1.0 / 0.8 / 0.3 m, so the policy meets every test scenario and robots parked at every
+# distance from their goals. --set env.scenario=random trains on the random layout alone (0.2).
 name: ours
 algo: gbsrl_sb3.algos.ppo.MAPPO
 policy: gbsrl_sb3.nn.policies.GraphActorCriticPolicy
@@ -11,7 +15,7 @@ n_timesteps: 2000000
 n_worlds: 8
 seed: 0
 env:
-  scenario: random
+  scenario: suite             # mixture of the suite; each episode draws a scenario and an arrival distance
   n_agents: 4
 screen:                       # gbsrl_sb3.safety.cblf.CBLFConfig keys; the rest are its defaults
   horizon_steps: 5            # Delta T = 0.5 s (with 10 steps: more interventions and timeouts)

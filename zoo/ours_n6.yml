@@ -6,7 +6,7 @@ n_timesteps: 2000000
 n_worlds: 8
 seed: 0
 env:
-  scenario: random
+  scenario: suite             # mixture of the suite; each episode draws a scenario and an arrival distance
   n_agents: 6
 screen:                       # gbsrl_sb3.safety.cblf.CBLFConfig keys; the rest are its defaults
   horizon_steps: 5            # Delta T = 0.5 s (with 10 steps: more interventions and timeouts)

@@ -6,7 +6,7 @@ n_timesteps: 2000000
 n_worlds: 8
 seed: 0
 env:
-  scenario: random
+  scenario: suite             # mixture of the suite; each episode draws a scenario and an arrival distance
   n_agents: 4
 screen: null                  # ablation: no CBLF screen
 scale_reward: true
