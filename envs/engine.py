@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from envs.geometry import cast_rays, integrate_unicycle, point_segment_distance, relative_pose_components
+from envs.geometry import cast_rays, cast_rays_culled, integrate_unicycle, point_segment_distance, relative_pose_components
 from envs.scenario import ScenarioConfig
 from envs.worlds import World
 from gbsrl_sb3.layout import ObsLayout
@@ -26,7 +26,8 @@ from gbsrl_sb3.layout import ObsLayout
 FAR = 1.0e6
 """Where padding shapes lie (metres): beyond any LiDAR range and any collision distance."""
 CHUNK_ELEMENTS = 40_000
-"""Ray-shape tests per LiDAR call (:meth:`WorldBatch._sense`): about 160 kB per float32 temporary."""
+"""Ray-shape tests per dense LiDAR call (:meth:`WorldBatch._sense` with angle noise): about 160 kB
+per float32 temporary."""
 
 
 def position_scale(cfg: ScenarioConfig) -> float:
@@ -203,32 +204,37 @@ class WorldBatch:
     def _sense(self, idx: np.ndarray | slice) -> None:
         """LiDAR ranges and robot distances of worlds ``idx`` for their current poses.
 
-        The rays are cast a chunk of worlds at a time, sized so that the ``[shapes, worlds,
-        robots, beams]`` temporaries stay in cache (1.5x faster at 64 worlds than one call)."""
+        With the same beams on every robot, only the (ray, shape) pairs that can meet are tested
+        (:func:`envs.geometry.cast_rays_culled`, bit-identical to the dense cast, 1.8x faster at
+        64 worlds); with angle noise every ray meets every shape, a chunk of worlds at a time so
+        that the ``[shapes, worlds, robots, beams]`` temporaries stay in cache."""
         n, pose, lidar = self.n_agents, self.pose[idx], self.lidar  # [w, N, 3]
         pos = pose[..., :2]
         self._circles32[idx, -n:, :2] = pos
         pose32 = pose.astype(np.float32)
-        origins, angles = pose32[..., :2], pose32[..., 2:3] + self._beams  # [w, N, 2], [w, N, B]
+        origins, headings = pose32[..., :2], pose32[..., 2]  # [w, N, 2], [w, N]
         if not lidar.centred:  # the sensor's pose on the robot
             ox, oy, oth = lidar.offset
             c, s = np.cos(pose[..., 2]), np.sin(pose[..., 2])
             origins = np.stack([pos[..., 0] + c * ox - s * oy, pos[..., 1] + s * ox + c * oy], axis=-1).astype(np.float32)
-            angles = angles + np.float32(oth)
-        rngs = self.noise_rngs
-        if lidar.angle_std > 0:  # each beam cast slightly off its nominal direction, every scan
-            k = np.arange(self.n_worlds)[idx]
-            angles = angles + np.stack([rngs[j].normal(0.0, lidar.angle_std, angles.shape[1:]) for j in k]).astype(np.float32)
+            headings = headings + np.float32(oth)
         segs, circs = self._segments32[idx], self._circles32[idx]
-        per_world = (segs.shape[1] + circs.shape[1]) * n * lidar.n_beams
-        chunk = max(1, CHUNK_ELEMENTS // per_world)
-        ranges = np.empty_like(angles)
-        for i in range(0, len(pose), chunk):
-            j = slice(i, i + chunk)
-            ranges[j] = cast_rays(origins[j], angles[j], segs[j], circs[j], lidar.r_max, self._self_mask)
+        if lidar.angle_std == 0:  # the same beams on every robot: only the rays that can meet a shape are tested
+            ranges = cast_rays_culled(origins, headings, self._beams, segs, circs, lidar.r_max, self._self_mask)
+        else:  # each beam cast slightly off its nominal direction, every scan: every ray against every shape
+            k = np.arange(self.n_worlds)[idx]
+            angles = headings[..., None] + self._beams
+            angles = angles + np.stack([self.noise_rngs[j].normal(0.0, lidar.angle_std, angles.shape[1:])
+                                        for j in k]).astype(np.float32)
+            per_world = (segs.shape[1] + circs.shape[1]) * n * lidar.n_beams
+            chunk = max(1, CHUNK_ELEMENTS // per_world)
+            ranges = np.empty_like(angles)
+            for i in range(0, len(pose), chunk):
+                j = slice(i, i + chunk)
+                ranges[j] = cast_rays(origins[j], angles[j], segs[j], circs[j], lidar.r_max, self._self_mask)
         if lidar.range_std > 0:  # Gaussian noise on the returns that hit something, as ir-sim
             k = np.arange(self.n_worlds)[idx]
-            noise = np.stack([rngs[j].normal(0.0, lidar.range_std, ranges.shape[1:]) for j in k]).astype(np.float32)
+            noise = np.stack([self.noise_rngs[j].normal(0.0, lidar.range_std, ranges.shape[1:]) for j in k]).astype(np.float32)
             ranges += np.where(ranges < lidar.r_max, noise, np.float32(0.0))
         if lidar.r_min > 0 or lidar.range_std > 0:
             np.clip(ranges, lidar.r_min, lidar.r_max, out=ranges)

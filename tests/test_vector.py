@@ -145,3 +145,32 @@ def test_a_world_does_not_depend_on_the_others_in_its_batch(circles, n_squares, 
         for part, values in enumerate(got):
             assert values.tobytes() == b"".join(w[part].tobytes() for w in want)
         assert batch.collided_with == [b.collided_with[0] for b in alone]
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 40), st.floats(0.1, 2 * np.pi))
+def test_culled_lidar_is_the_dense_lidar_bit_for_bit(seed, n_beams, fov):
+    """The engine's LiDAR tests only the (ray, shape) pairs that can meet; on any scene (origins
+    inside circles, on segments, degenerate and far padding shapes, masked circles) it returns
+    exactly the dense ranges."""
+    from envs.geometry import cast_rays, cast_rays_culled
+
+    rng = np.random.default_rng(seed)
+    w, r, s, c = rng.integers(1, 4), rng.integers(1, 6), rng.integers(0, 6), rng.integers(0, 6)
+    psi = (np.linspace(-fov / 2, fov / 2, n_beams) if n_beams > 1 else np.zeros(1)).astype(np.float32)
+    if seed % 5 == 0:
+        psi = np.sort(rng.uniform(-fov / 2, fov / 2, n_beams)).astype(np.float32)  # uneven beams
+    origins = rng.uniform(0, 6, (w, r, 2)).astype(np.float32)
+    headings = rng.uniform(-np.pi, np.pi, (w, r)).astype(np.float32)
+    segments = rng.uniform(0, 6, (w, s, 2, 2)).astype(np.float32)
+    circles = np.concatenate([rng.uniform(0, 6, (w, c, 2)), rng.uniform(0.0, 1.5, (w, c, 1))], -1).astype(np.float32)
+    if s:
+        segments[0, 0, 0] = origins[0, 0]  # a segment starting at a ray origin
+        segments[-1, -1] = 1e6 if seed % 2 else segments[-1, -1, :1]  # far padding, or a degenerate one
+    if c:
+        circles[0, 0, :2] = origins[0, 0]  # an origin inside a circle
+        circles[-1, -1] = (1e6, 1e6, 0.0)  # far padding
+    mask = rng.random((r, c)) > 0.2
+    dense = cast_rays(origins, headings[..., None] + psi, segments, circles, 3.5, mask)
+    culled = cast_rays_culled(origins, headings, psi, segments, circles, 3.5, mask)
+    assert culled.tobytes() == dense.tobytes()
