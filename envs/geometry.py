@@ -8,6 +8,8 @@ primitives: line segments (walls, polygon and rectangle edges, linestrings) and 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 
@@ -111,6 +113,16 @@ CULL_MARGIN = 1e-3
 """Angular slack (radians) of :func:`cast_rays_culled`'s beam selection, far above float32 rounding."""
 
 
+@functools.lru_cache(maxsize=64)
+def _even_step(psi_bytes: bytes, dtype: str) -> float:
+    """The spacing of evenly spaced beam angles (given as bytes, for the cache), 0.0 if uneven."""
+    psi = np.frombuffer(psi_bytes, dtype=dtype).astype(np.float64)
+    if len(psi) < 2:
+        return 0.0
+    step = (psi[-1] - psi[0]) / (len(psi) - 1)
+    return float(step) if step > 0 and np.allclose(np.diff(psi), step, rtol=0, atol=1e-6) else 0.0
+
+
 def _beam_spans(centre: np.ndarray, half: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Index ranges of the beams ``psi`` (sorted, robot frame) within ``half`` of ``centre``, angles
     taken modulo 2 pi: three ranges per pair (the interval and its copies 2 pi either side).
@@ -122,8 +134,8 @@ def _beam_spans(centre: np.ndarray, half: np.ndarray, psi: np.ndarray) -> tuple[
     """
     c = centre[:, None] + np.array([-2 * np.pi, 0.0, 2 * np.pi], dtype=centre.dtype)  # [P, 3]
     n = len(psi)
-    step = (float(psi[-1]) - float(psi[0])) / (n - 1) if n > 1 else 0.0
-    if step > 0 and np.allclose(np.diff(psi.astype(np.float64)), step, rtol=0, atol=1e-6):
+    step = _even_step(psi.tobytes(), str(psi.dtype))
+    if step:
         # evenly spaced beams (every LidarSpec): the ranges by arithmetic, not by search
         lo = np.clip(np.ceil((c - half[:, None] - psi[0]) / step), 0, n).astype(np.int64)
         hi = np.clip(np.floor((c + half[:, None] - psi[0]) / step) + 1, 0, n).astype(np.int64)
@@ -182,14 +194,15 @@ def cast_rays_culled(origins: np.ndarray, headings: np.ndarray, psi: np.ndarray,
         ax, ay = segments[:, None, :, 0, 0], segments[:, None, :, 0, 1]  # [W, 1, S]
         ex, ey = segments[:, None, :, 1, 0] - ax, segments[:, None, :, 1, 1] - ay  # [W, 1, S]
         wx, wy = ax - ox, ay - oy  # [W, R, S]
-        ex, ey = np.broadcast_to(ex, wx.shape), np.broadcast_to(ey, wx.shape)
         u = np.clip(-(wx * ex + wy * ey) / np.maximum(ex * ex + ey * ey, 1e-12), 0.0, 1.0)
         near = np.hypot(wx + u * ex, wy + u * ey)  # [W, R, S] distance to the segment
         a1 = np.arctan2(wy, wx)
         span = (np.arctan2(wy + ey, wx + ex) - a1 + np.pi) % (2 * np.pi) - np.pi  # the shorter arc
         half = np.where(near < 1e-3, np.pi, 0.5 * np.abs(span) + CULL_MARGIN)  # on the segment: every beam
         sel, ray = rays(near <= reach, a1 + 0.5 * span - th, half)
-        pwx, pwy, pex, pey = (a.reshape(-1)[sel] for a in (wx, wy, ex, ey))
+        shape = (sel // (r * segments.shape[1])) * segments.shape[1] + sel % segments.shape[1]  # (world, segment)
+        pwx, pwy = wx.reshape(-1)[sel], wy.reshape(-1)[sel]
+        pex, pey = ex.reshape(-1)[shape], ey.reshape(-1)[shape]
         rdx, rdy = dx[ray], dy[ray]
         with np.errstate(divide="ignore", invalid="ignore"):
             inv = 1.0 / (rdx * pey - rdy * pex)
@@ -199,16 +212,18 @@ def cast_rays_culled(origins: np.ndarray, headings: np.ndarray, psi: np.ndarray,
         np.minimum.at(best, ray, t)
     if circles.shape[1]:
         rx, ry = circles[:, None, :, 0] - ox, circles[:, None, :, 1] - oy  # [W, R, C]
-        r2 = np.broadcast_to(circles[:, None, :, 2] ** 2, rx.shape)  # [W, R, C]
+        r2 = circles[:, None, :, 2] ** 2  # [W, 1, C]
         if circle_mask is not None:
-            r2 = np.where(np.broadcast_to(circle_mask, rx.shape), r2, -1.0)
+            r2 = np.where(circle_mask, r2, -1.0)  # [W, R, C]
+        r2 = np.broadcast_to(r2, rx.shape)
         d = np.hypot(rx, ry)
         rad = np.sqrt(np.maximum(r2, 0.0))
         with np.errstate(invalid="ignore", divide="ignore"):
             half = np.arcsin(np.minimum(rad / d, 1.0)) + CULL_MARGIN
         half = np.where(d <= rad + 1e-3, np.pi, half)  # inside or touching: every beam (they read 0)
         sel, ray = rays((r2 >= 0) & (d - rad <= reach), np.arctan2(ry, rx) - th, half)
-        prx, pry, pr2 = (a.reshape(-1)[sel] for a in (rx, ry, r2))
+        prx, pry = rx.reshape(-1)[sel], ry.reshape(-1)[sel]
+        pr2 = r2[np.unravel_index(sel, rx.shape)]
         rdx, rdy = dx[ray], dy[ray]
         proj = rdx * prx + rdy * pry
         disc = (pr2 - prx * prx - pry * pry) + proj * proj
