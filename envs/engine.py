@@ -25,6 +25,10 @@ from gbsrl_sb3.layout import ObsLayout
 
 FAR = 1.0e6
 """Where padding shapes lie (metres): beyond any LiDAR range and any collision distance."""
+CULL_MIN_TESTS = 30_000
+"""Ray-shape tests of a LiDAR call from which the culled cast beats the dense one (measured: 16
+worlds of 4 robots, 36 beams and 18 shapes, 41k tests, 0.32 ms against 0.42 ms; one world 0.26
+against 0.12 ms). Both give the same bits, so the choice changes only the time."""
 CHUNK_ELEMENTS = 40_000
 """Ray-shape tests per dense LiDAR call (:meth:`WorldBatch._sense` with angle noise): about 160 kB
 per float32 temporary."""
@@ -204,10 +208,11 @@ class WorldBatch:
     def _sense(self, idx: np.ndarray | slice) -> None:
         """LiDAR ranges and robot distances of worlds ``idx`` for their current poses.
 
-        With the same beams on every robot, only the (ray, shape) pairs that can meet are tested
-        (:func:`envs.geometry.cast_rays_culled`, bit-identical to the dense cast, 1.8x faster at
-        64 worlds); with angle noise every ray meets every shape, a chunk of worlds at a time so
-        that the ``[shapes, worlds, robots, beams]`` temporaries stay in cache."""
+        With the same beams on every robot and many worlds, only the (ray, shape) pairs that can
+        meet are tested (:func:`envs.geometry.cast_rays_culled`, bit-identical to the dense cast,
+        2.7x faster at 64 worlds); with few worlds or angle noise every ray meets every shape, a
+        chunk of worlds at a time so that the ``[shapes, worlds, robots, beams]`` temporaries stay
+        in cache."""
         n, pose, lidar = self.n_agents, self.pose[idx], self.lidar  # [w, N, 3]
         pos = pose[..., :2]
         self._circles32[idx, -n:, :2] = pos
@@ -219,14 +224,16 @@ class WorldBatch:
             origins = np.stack([pos[..., 0] + c * ox - s * oy, pos[..., 1] + s * ox + c * oy], axis=-1).astype(np.float32)
             headings = headings + np.float32(oth)
         segs, circs = self._segments32[idx], self._circles32[idx]
-        if lidar.angle_std == 0:  # the same beams on every robot: only the rays that can meet a shape are tested
+        per_world = (segs.shape[1] + circs.shape[1]) * n * lidar.n_beams  # ray-shape tests of one world
+        if lidar.angle_std == 0 and len(pose) * per_world >= CULL_MIN_TESTS:
+            # the same beams on every robot, many worlds: only the rays that can meet a shape are tested
             ranges = cast_rays_culled(origins, headings, self._beams, segs, circs, lidar.r_max, self._self_mask)
-        else:  # each beam cast slightly off its nominal direction, every scan: every ray against every shape
-            k = np.arange(self.n_worlds)[idx]
+        else:  # few worlds, or every beam cast slightly off its nominal direction: every ray against every shape
             angles = headings[..., None] + self._beams
-            angles = angles + np.stack([self.noise_rngs[j].normal(0.0, lidar.angle_std, angles.shape[1:])
-                                        for j in k]).astype(np.float32)
-            per_world = (segs.shape[1] + circs.shape[1]) * n * lidar.n_beams
+            if lidar.angle_std > 0:
+                k = np.arange(self.n_worlds)[idx]
+                angles = angles + np.stack([self.noise_rngs[j].normal(0.0, lidar.angle_std, angles.shape[1:])
+                                            for j in k]).astype(np.float32)
             chunk = max(1, CHUNK_ELEMENTS // per_world)
             ranges = np.empty_like(angles)
             for i in range(0, len(pose), chunk):

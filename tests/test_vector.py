@@ -174,3 +174,16 @@ def test_culled_lidar_is_the_dense_lidar_bit_for_bit(seed, n_beams, fov):
     dense = cast_rays(origins, headings[..., None] + psi, segments, circles, 3.5, mask)
     culled = cast_rays_culled(origins, headings, psi, segments, circles, 3.5, mask)
     assert culled.tobytes() == dense.tobytes()
+
+
+def test_many_worlds_take_the_culled_lidar_and_still_match_supersuit():
+    from envs import engine
+
+    w, n = 16, 4
+    assert w * n * 36 * (12 + 2 + n) >= engine.CULL_MIN_TESTS  # this batch casts the culled LiDAR
+    kw = {"scenario": "random", "n_agents": n, **SHORT}
+    ours, ref = CoopNavVectorEnv(load_scenario(**kw), w), supersuit_stack(w, **kw)
+    assert ours.reset(seed=2)[0].tobytes() == ref.reset(seed=2)[0].tobytes()
+    actions = np.random.default_rng(3).uniform(-1, 1, size=(40, w * n, 2)).astype(np.float32)
+    for (obs, rew, *_), (obs2, rew2, *_) in zip(drive(ours, actions), drive(ref, actions)):
+        assert obs.tobytes() == obs2.tobytes() and rew.tobytes() == rew2.tobytes()
