@@ -113,11 +113,17 @@ def _evaluate(args: argparse.Namespace) -> None:
 def _sweep(args: argparse.Namespace) -> None:
     import os
 
-    from gbsrl_sb3.report.tables import build_tables
+    from gbsrl_sb3.report.tables import build_generalisation, build_tables
     from gbsrl_sb3.run.sweep import FAILED, EvalSpec, SweepSpec, TaskResult, parse_seeds, sweep
 
+    scenarios = tuple(s for name in args.scenario or [] for s in (SUITE if name == "suite" else [name]))
     evaluate = None if args.no_evaluate else EvalSpec(args.episodes, tuple(args.arrival),
-                                                      tuple(args.n_agents) if args.n_agents else None)
+                                                      tuple(args.n_agents) if args.n_agents else None, scenarios)
+
+    def tables(runs: list, out_dir: Path) -> dict:  # Tables I / II, and the generalisation matrix when asked
+        matrix = build_generalisation(runs, out_dir)
+        return {**build_tables(runs, out_dir), **{f"generalisation_{k}": v for k, v in matrix.items()}}
+
     out = Path(args.output) if args.output else Path(args.runs_root) / "tables"
     spec = SweepSpec([Path(c) for c in args.configs], parse_seeds(args.seeds), runs_root=Path(args.runs_root),
                      sets=list(args.set), timesteps=args.timesteps, threads_per_task=args.threads_per_task,
@@ -142,7 +148,7 @@ def _sweep(args: argparse.Namespace) -> None:
     command = "gbsrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     try:
         result = sweep(spec, address=args.address, num_cpus=args.num_cpus, log_to_driver=args.worker_logs,
-                       progress=show, make_tables=None if evaluate is None else build_tables, command=command)
+                       progress=show, make_tables=None if evaluate is None else tables, command=command)
     except KeyboardInterrupt:
         raise SystemExit("gbsrl sweep: interrupted; the runs keep their checkpoints; the same command resumes "
                          "them (finished runs are skipped)") from None
@@ -326,6 +332,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=100, help="evaluation trials per (N, arrival distance)")
     p.add_argument("--arrival", type=float, nargs="+", default=[1.0, 0.8, 0.3], help="arrival distances in metres")
     p.add_argument("--n-agents", type=int, nargs="+", help="evaluation robot counts; none = each run's training N")
+    p.add_argument("--scenario", nargs="+", help="also evaluate every run on these scenarios (`suite` = "
+                   + " ".join(SUITE) + "), each at its own N, for the generalisation matrix")
     p.add_argument("--no-evaluate", action="store_true", help="train only (no evaluation, no tables)")
     p.add_argument("-o", "--output", help="folder of the tables and sweep.csv; none = RUNS_ROOT/tables")
     p.add_argument("--worker-logs", action="store_true",

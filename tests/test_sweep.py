@@ -19,7 +19,7 @@ from ray import cloudpickle
 from stable_baselines3.common.callbacks import BaseCallback
 
 from gbsrl_sb3.report.tables import build_tables
-from gbsrl_sb3.run.rundir import checkpoints, model_timesteps, read_eval
+from gbsrl_sb3.run.rundir import checkpoints, model_timesteps, read_csv, read_eval
 from gbsrl_sb3.run.sweep import (
     EVAL_OFF,
     EVAL_UP_TO_DATE,
@@ -125,6 +125,22 @@ def test_another_protocol_is_evaluated_again_without_retraining(first, tmp_path)
     assert (task.status, task.evaluation) == (SKIPPED, EVALUATED)
     assert [(r.arrival_distance, r.metrics["episodes"]) for r in read_eval(run)] == [(1.0, 2), (0.5, 2)]
     assert (run / "model.zip").stat().st_mtime_ns == model
+
+
+def test_runs_are_evaluated_on_other_scenarios_for_the_generalisation_matrix(first, tmp_path):
+    from gbsrl_sb3.report.tables import build_generalisation
+
+    spec, result, _ = first
+    run = run_dir_of(result, MAPPO, 1)
+    protocol = EvalSpec(episodes=EVAL.episodes, arrivals=EVAL.arrivals, scenarios=("swap",))
+    more = SweepSpec([MAPPO], [1], runs_root=spec.runs_root, sets=TINY, timesteps=384, evaluate=protocol)
+    (task,) = sweep(more).tasks
+    assert (task.status, task.evaluation) == (SKIPPED, EVALUATED)
+    rows = read_csv(run / "eval_swap.csv")
+    assert {r["scenario"] for r in rows} == {"swap"} and {float(r["arrival_distance"]) for r in rows} == set(EVAL.arrivals)
+    (again,) = sweep(more).tasks
+    assert again.evaluation == EVAL_UP_TO_DATE  # its own eval.csv and eval_swap.csv are both current
+    assert "swap" in build_generalisation([run], tmp_path / "matrix", reps=100)["markdown"].read_text()
 
 
 def test_a_run_dir_of_another_configuration_is_refused_and_left_alone(first, tmp_path):

@@ -71,6 +71,7 @@ from gbsrl_sb3.run.rundir import (
     holds_a_run,
     model_timesteps,
     read_eval,
+    read_eval_file,
     write_csv,
 )
 
@@ -109,6 +110,9 @@ class EvalSpec:
     """arrival distances in metres"""
     n_agents: tuple[int, ...] | None = None
     """robot counts; None = each run's training N"""
+    scenarios: tuple[str, ...] = ()
+    """scenarios to evaluate every run on as well, each into ``eval_<scenario>.csv`` at its own N
+    (``gbsrl evaluate --scenario``): the generalisation matrix of ``gbsrl table``"""
 
     def __post_init__(self) -> None:
         if isinstance(self.episodes, bool) or not isinstance(self.episodes, int) or self.episodes < 1:
@@ -120,6 +124,7 @@ class EvalSpec:
             self.n_agents = tuple(int(n) for n in self.n_agents)
             if not self.n_agents or min(self.n_agents) < 1:
                 raise ValueError(f"--n-agents: expected one or more robot counts >= 1, got {list(self.n_agents)}")
+        self.scenarios = tuple(str(s) for s in self.scenarios)
 
 
 @dataclass
@@ -457,20 +462,49 @@ def eval_is_current(run_dir: Path, spec: EvalSpec, cfg: TrainConfig) -> bool:
     return have == wanted and all(r.metrics.get("episodes") == spec.episodes for r in rows)
 
 
+def scenario_eval_is_current(run_dir: Path, spec: EvalSpec, scenario: str) -> bool:
+    """Whether the run's ``eval_<scenario>.csv`` is newer than its model and holds the requested
+    arrival distances and trials (its N is the scenario's own, or ``spec.n_agents``).
+
+    :param run_dir: a finished run dir
+    :param spec: the evaluation asked for
+    :param scenario: one of ``spec.scenarios``
+    """
+    from gbsrl_sb3.run.evaluate import default_out
+
+    path, model = default_out(run_dir, None, "builtin", scenario), run_dir / MODEL_FILE
+    if not path.is_file() or path.stat().st_mtime < model.stat().st_mtime:
+        return False
+    try:
+        rows = read_eval_file(path)
+    except ValueError:
+        return False
+    counts = {r.n_agents for r in rows} if spec.n_agents is None else set(spec.n_agents)
+    wanted = {(n, round(d, 6)) for n in counts for d in spec.arrivals}
+    have = {(r.n_agents, r.arrival_distance) for r in rows}
+    return have == wanted and all(r.metrics.get("episodes") == spec.episodes for r in rows)
+
+
 def _evaluate(task: TaskSpec, result: TaskResult) -> str:
-    """Evaluate the task's run unless its ``eval.csv`` is current; the evaluation's status."""
-    if task.evaluate is None:
+    """Evaluate the task's run (and on ``evaluate.scenarios``) where the files are not current;
+    the evaluation's status."""
+    spec = task.evaluate
+    if spec is None:
         return EVAL_OFF
-    if eval_is_current(task.run_dir, task.evaluate, task.cfg):
+    todo = [None] if not eval_is_current(task.run_dir, spec, task.cfg) else []
+    todo += [s for s in spec.scenarios if not scenario_eval_is_current(task.run_dir, spec, s)]
+    if not todo:
         return EVAL_UP_TO_DATE
     from gbsrl_sb3.run.evaluate import evaluate_run
 
     t0 = time.time()
-    try:
-        evaluate_run(task.run_dir, episodes=task.evaluate.episodes, arrivals=task.evaluate.arrivals,
-                     n_agents=task.evaluate.n_agents)
-    except Exception as err:  # whatever the evaluation raises: say which stage failed; Ray retries it
-        raise RuntimeError(f"evaluation of {task.run_dir} failed: {type(err).__name__}: {err}") from err
+    for scenario in todo:
+        try:
+            evaluate_run(task.run_dir, episodes=spec.episodes, arrivals=spec.arrivals, n_agents=spec.n_agents,
+                         scenario=scenario)
+        except Exception as err:  # whatever the evaluation raises: say which stage failed; Ray retries it
+            where = f" on {scenario}" if scenario else ""
+            raise RuntimeError(f"evaluation of {task.run_dir}{where} failed: {type(err).__name__}: {err}") from err
     result.eval_s = round(time.time() - t0, 1)
     return EVALUATED
 
