@@ -27,7 +27,7 @@ SCENARIO_DIR = Path(__file__).parent / "scenarios"
 LAYOUTS = ("random", "swap", "corridor", "sudden_stop", "crossing", "fixed", "mixture")
 SHARED_KEYS = ("n_agents", "n_max", "dt", "comm_range", "arrival_distance", "robot", "lidar", "reward")
 """Keys of a mixture always applied to every component scenario (defaults included)."""
-NOT_SHARED = ("name", "layout", "mixture", "arrival_distances", "shared")
+OWN_KEYS = ("name", "layout", "mixture", "arrival_distances", "component_overrides")
 """Keys of a mixture that are its own; every other key it sets applies to its components too."""
 
 
@@ -312,7 +312,7 @@ class ScenarioConfig:
     arrival_distances: tuple[float, ...] = ()
     """Arrival distances drawn uniformly per episode (empty: always ``arrival_distance``); e.g.
     the three of Table I, so that a policy meets robots parked at every distance from their goals."""
-    shared: dict[str, Any] = field(default_factory=dict)
+    component_overrides: dict[str, Any] = field(default_factory=dict)
     """A mixture's explicitly set keys (in its file or as overrides), applied to every component
     on top of :data:`SHARED_KEYS`; filled in by :func:`load_scenario`."""
 
@@ -347,7 +347,7 @@ def mixture_components(cfg: ScenarioConfig) -> list[ScenarioConfig]:
     :param cfg: a ``layout: mixture`` scenario
     :return: one config per component, in order
     """
-    shared = merge({key: _as_data(getattr(cfg, key)) for key in SHARED_KEYS}, dict(cfg.shared))
+    shared = merge({key: _as_data(getattr(cfg, key)) for key in SHARED_KEYS}, dict(cfg.component_overrides))
     out = []
     for k, item in enumerate(cfg.mixture):
         try:
@@ -372,11 +372,13 @@ def scenario_names() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
 
 
-def load_scenario(scenario: str | Path = "random", **overrides: Any) -> ScenarioConfig:
+def load_scenario(scenario: str | Path = "random", *, irsim_seed: int | None = None, **overrides: Any) -> ScenarioConfig:
     """Resolve a scenario name or file, apply keyword overrides, validate.
 
     :param scenario: a shipped name (see :func:`scenario_names`) or a path to a YAML file in
         this format or in ir-sim's world format
+    :param irsim_seed: seed of an ir-sim world's random draws, as ``irsim.make(path, seed=...)``
+        draws them; None: the file's ``custom.seed`` (:func:`envs.irsim.irsim_to_scenario`)
     :param overrides: top-level keys of :class:`ScenarioConfig`; mappings merge into the file's
     :return: the validated configuration
     """
@@ -389,12 +391,12 @@ def load_scenario(scenario: str | Path = "random", **overrides: Any) -> Scenario
         path = SCENARIO_DIR / f"{scenario}.yaml"
     data = read_yaml_mapping(path, "scenario file")
     if is_irsim_world(data):
-        data = irsim_to_scenario(data, where=str(path))
+        data = irsim_to_scenario(data, where=str(path), seed=irsim_seed)
     check_keys(overrides, [f.name for f in fields(ScenarioConfig)], f"{path}")  # None values too: never recorded unread
     file_n = data.get("layout") == "fixed" and "n_agents" in data  # a fixed-layout file may use fewer robots
     data = merge(data, {k: v for k, v in overrides.items() if v is not None})
     if data.get("layout") == "fixed" and "n_agents" not in overrides and not file_n:
         data["n_agents"] = len(data.get("fixed", {}).get("robots", []))
     if data.get("layout") == "mixture":  # every key the mixture sets applies to its components
-        data["shared"] = {k: v for k, v in data.items() if k not in NOT_SHARED}
+        data["component_overrides"] = {k: v for k, v in data.items() if k not in OWN_KEYS}
     return from_dict(ScenarioConfig, data, where=str(path))
