@@ -58,13 +58,23 @@ _MARGIN = 0.1  # metres of white around the world
 _STRIP = 0.5  # metres below the world that hold the scale bar
 
 
+def _scene(env: Any) -> Any:
+    """The episode's scenario: a mixture's drawn component (``env.scene``), else ``env.config``."""
+    return getattr(env, "scene", env.config)
+
+
+def _arrival(env: Any) -> float:
+    """The episode's arrival distance (drawn per episode with ``arrival_distances``)."""
+    return getattr(env, "arrival_distance", _scene(env).arrival_distance)
+
+
 def legend_labels(env: Any, lidar: str = LIDAR) -> list[str]:
     """The legend's entries for an env, in order (what tests look for)."""
-    cfg = getattr(env, "scene", env.config)  # a mixture draws its scenario per episode
+    cfg = _scene(env)
     labels = [
         "robot k (line: heading)",
         "goal",
-        f"arrival circle (r = {getattr(env, 'arrival_distance', cfg.arrival_distance):g} m)",
+        f"arrival circle (r = {_arrival(env):g} m)",
         "arrived robot (stopped)",
         "screened: action replaced",
         "collided (label: what it hit)",
@@ -77,7 +87,7 @@ def legend_labels(env: Any, lidar: str = LIDAR) -> list[str]:
 
 def frame_title(env: Any) -> str:
     """First title line: what the picture is (scenario, step of T_max, robot count)."""
-    cfg = getattr(env, "scene", env.config)  # a mixture draws its scenario per episode
+    cfg = _scene(env)
     return f"scenario: {cfg.name} · step {env.t} / {cfg.t_max} · {cfg.n_agents} robots"
 
 
@@ -110,7 +120,7 @@ def status_text(env: Any, caption: str | None = None) -> str:
         parts.append(f"collision: {hit}")
     elif bool(np.all(env.arrived)):
         parts.append("success")
-    elif env.t >= getattr(env, "scene", env.config).t_max:
+    elif env.t >= _scene(env).t_max:
         parts.append("timeout")
     return " · ".join(parts)
 
@@ -195,7 +205,7 @@ def draw(env: Any, fig: Any = None, show: bool = False, caption: str | None = No
     from matplotlib.colors import to_rgb
     from matplotlib.patches import Circle, Polygon
 
-    cfg, world = getattr(env, "scene", env.config), env.world
+    cfg, world = _scene(env), env.world
     size, rect, legend_at = _layout(cfg)
     fig = _figure(fig, size, dpi, show)
     ax = fig.add_axes(rect)
@@ -245,7 +255,7 @@ def draw(env: Any, fig: Any = None, show: bool = False, caption: str | None = No
     tips = pos + 1.6 * r_robot * np.stack([np.cos(th), np.sin(th)], -1)  # [N, 2]
     ax.add_collection(LineCollection(np.stack([pos, tips], 1), colors="k", linewidths=1, zorder=5))
     for i in range(n):
-        arrival = getattr(env, "arrival_distance", cfg.arrival_distance)
+        arrival = _arrival(env)
         ax.add_patch(Circle(world.goals[i], arrival, fill=False, ls=":", color=colors[i], zorder=3))
         face = ARRIVED_COLOR if env.arrived[i] else colors[i]
         edge, lw = (SCREENED_COLOR, 2.0) if flags[i] else ("k", 0.8)

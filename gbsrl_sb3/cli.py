@@ -70,8 +70,12 @@ def _tune(args: argparse.Namespace) -> None:
     print(f"train it: gbsrl train {result.best_config}")
 
 
-SUITE = ("random", "swap", "corridor", "sudden_stop", "dense", "circle")
-"""The scenarios of ``gbsrl evaluate --scenario suite`` (the components of ``envs/scenarios/suite.yaml``)."""
+def _expand_suite(names: list[str]) -> list[str]:
+    """``--scenario`` names with ``suite`` replaced by the components of ``envs/scenarios/suite.yaml``."""
+    from envs.scenario import load_scenario
+
+    suite = [item.scenario for item in load_scenario("suite").mixture] if "suite" in names else []
+    return [s for name in names for s in (suite if name == "suite" else [name])]
 
 
 def _evaluate(args: argparse.Namespace) -> None:
@@ -79,7 +83,7 @@ def _evaluate(args: argparse.Namespace) -> None:
 
     from gbsrl_sb3.run.evaluate import evaluate_run
 
-    scenarios = [s for name in args.scenario or [None] for s in (SUITE if name == "suite" else [name])]
+    scenarios = _expand_suite(args.scenario) if args.scenario else [None]
     if len(scenarios) > 1 and args.out and Path(args.out).suffix == ".csv":
         raise SystemExit(f"gbsrl evaluate: --out {args.out}: with several scenarios --out is a folder "
                          "(one eval_<scenario>.csv each)")
@@ -116,7 +120,7 @@ def _sweep(args: argparse.Namespace) -> None:
     from gbsrl_sb3.report.tables import build_generalisation, build_tables
     from gbsrl_sb3.run.sweep import FAILED, EvalSpec, SweepSpec, TaskResult, parse_seeds, sweep
 
-    scenarios = tuple(s for name in args.scenario or [] for s in (SUITE if name == "suite" else [name]))
+    scenarios = tuple(_expand_suite(args.scenario or []))
     evaluate = None if args.no_evaluate else EvalSpec(args.episodes, tuple(args.arrival),
                                                       tuple(args.n_agents) if args.n_agents else None, scenarios)
 
@@ -304,8 +308,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", nargs="+",
                    help="evaluate on these scenarios instead of the run's own, one eval_<scenario>.csv each: names or "
                         "YAML files, ir-sim worlds included (their random groups drawn with each trial's seed, as "
-                        "ir-sim draws them); `suite` = " + " ".join(SUITE) + "; each at its own N (its file's "
-                        "n_agents) unless --n-agents is given. `gbsrl table` turns them into the generalisation matrix")
+                        "ir-sim draws them); `suite` = the scenarios of envs/scenarios/suite.yaml; each at its own "
+                        "N (its file's n_agents) unless --n-agents is given. `gbsrl table` turns them into the "
+                        "generalisation matrix")
     p.set_defaults(func=_evaluate)
 
     p = sub.add_parser("sweep", help="train, evaluate and table configs x seeds as Ray tasks (docs/sweeps.md)",
@@ -332,8 +337,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=100, help="evaluation trials per (N, arrival distance)")
     p.add_argument("--arrival", type=float, nargs="+", default=[1.0, 0.8, 0.3], help="arrival distances in metres")
     p.add_argument("--n-agents", type=int, nargs="+", help="evaluation robot counts; none = each run's training N")
-    p.add_argument("--scenario", nargs="+", help="also evaluate every run on these scenarios (`suite` = "
-                   + " ".join(SUITE) + "), each at its own N, for the generalisation matrix")
+    p.add_argument("--scenario", nargs="+", help="also evaluate every run on these scenarios (`suite` = the "
+                   "scenarios of envs/scenarios/suite.yaml), each at its own N, for the generalisation matrix")
     p.add_argument("--no-evaluate", action="store_true", help="train only (no evaluation, no tables)")
     p.add_argument("-o", "--output", help="folder of the tables and sweep.csv; none = RUNS_ROOT/tables")
     p.add_argument("--worker-logs", action="store_true",

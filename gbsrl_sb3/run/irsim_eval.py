@@ -44,9 +44,9 @@ import numpy as np
 from envs import coop_nav_v0
 from envs.coop_nav import CoopNavEnv
 from envs.engine import WorldBatch
-from envs.irsim import irsim_to_scenario, is_irsim_world
+from envs.irsim import is_irsim_world
 from envs.scenario import ScenarioConfig, load_scenario
-from gbsrl_sb3.dataclass_io import from_dict, merge, read_yaml_mapping
+from gbsrl_sb3.dataclass_io import read_yaml_mapping
 from gbsrl_sb3.run.build import make_controller
 from gbsrl_sb3.run.config import TrainConfig
 from gbsrl_sb3.run.monitor import count_interventions
@@ -103,20 +103,17 @@ def seeded_scenario(path: str | Path, seed: int, **overrides: Any) -> ScenarioCo
     """This env's scenario of an ir-sim world as ``irsim.make(path, seed=seed)`` draws it.
 
     The random groups and shapes are drawn with ``seed`` instead of the file's ``custom.seed``
-    (:func:`envs.irsim.irsim_to_scenario`'s ``seed``). The file's warning about ignored keys is
-    not repeated here: :func:`envs.scenario.load_scenario` gives it once.
+    (:func:`envs.scenario.load_scenario`'s ``irsim_seed``). The file's warning about ignored keys is
+    silenced here: the evaluation's first load of the file gives it once.
 
     :param path: an ir-sim world file
     :param seed: the trial's seed
     :param overrides: scenario keys that win (``arrival_distance``, ...); None values are dropped
     :return: the validated scenario
     """
-    data = read_yaml_mapping(path, "scenario file")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        mapping = irsim_to_scenario(data, where=str(path), seed=int(seed))
-    mapping = merge(mapping, {k: v for k, v in overrides.items() if v is not None})
-    return from_dict(ScenarioConfig, mapping, where=str(path))
+        return load_scenario(path, irsim_seed=int(seed), **overrides)
 
 
 def seeded_env_fn(path: str | Path, **overrides: Any) -> Callable[[int], CoopNavEnv]:

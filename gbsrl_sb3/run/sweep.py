@@ -70,7 +70,6 @@ from gbsrl_sb3.run.rundir import (
     config_differences,
     holds_a_run,
     model_timesteps,
-    read_eval,
     read_eval_file,
     write_csv,
 )
@@ -436,6 +435,26 @@ def _train(task: TaskSpec, resume: bool, result: TaskResult) -> None:
         result.steps_per_s = round((segment["timesteps"] - start) / segment["wall_seconds"], 1)
 
 
+def _holds_protocol(path: Path, model: Path, spec: EvalSpec, counts: Sequence[int] | None) -> bool:
+    """Whether an ``eval*.csv`` is newer than the model and holds exactly the requested cells and trials.
+
+    :param path: the evaluation file
+    :param model: the run's final model
+    :param spec: the evaluation asked for
+    :param counts: the robot counts asked for; None: those the file has (a scenario's own N)
+    """
+    if not path.is_file() or path.stat().st_mtime < model.stat().st_mtime:
+        return False
+    try:
+        rows = read_eval_file(path)
+    except ValueError:
+        return False
+    counts = {r.n_agents for r in rows} if counts is None else counts
+    wanted = {(n, round(d, 6)) for n in counts for d in spec.arrivals}
+    have = {(r.n_agents, r.arrival_distance) for r in rows}
+    return have == wanted and all(r.metrics.get("episodes") == spec.episodes for r in rows)
+
+
 def eval_is_current(run_dir: Path, spec: EvalSpec, cfg: TrainConfig) -> bool:
     """Whether the run's ``eval.csv`` is newer than its model and holds exactly the requested protocol.
 
@@ -443,13 +462,6 @@ def eval_is_current(run_dir: Path, spec: EvalSpec, cfg: TrainConfig) -> bool:
     :param spec: the evaluation asked for
     :param cfg: the run's configuration (its training N is the default robot count)
     """
-    path, model = run_dir / EVAL_FILE, run_dir / MODEL_FILE
-    if not path.is_file() or path.stat().st_mtime < model.stat().st_mtime:
-        return False
-    try:
-        rows = read_eval(run_dir)
-    except ValueError:
-        return False
     if spec.n_agents is None:
         from envs.scenario import load_scenario
 
@@ -457,9 +469,7 @@ def eval_is_current(run_dir: Path, spec: EvalSpec, cfg: TrainConfig) -> bool:
         counts: Sequence[int] = (load_scenario(env.pop("scenario"), **env).n_agents,)
     else:
         counts = spec.n_agents
-    wanted = {(n, round(d, 6)) for n in counts for d in spec.arrivals}
-    have = {(r.n_agents, r.arrival_distance) for r in rows}
-    return have == wanted and all(r.metrics.get("episodes") == spec.episodes for r in rows)
+    return _holds_protocol(run_dir / EVAL_FILE, run_dir / MODEL_FILE, spec, counts)
 
 
 def scenario_eval_is_current(run_dir: Path, spec: EvalSpec, scenario: str) -> bool:
@@ -472,17 +482,7 @@ def scenario_eval_is_current(run_dir: Path, spec: EvalSpec, scenario: str) -> bo
     """
     from gbsrl_sb3.run.evaluate import default_out
 
-    path, model = default_out(run_dir, None, "builtin", scenario), run_dir / MODEL_FILE
-    if not path.is_file() or path.stat().st_mtime < model.stat().st_mtime:
-        return False
-    try:
-        rows = read_eval_file(path)
-    except ValueError:
-        return False
-    counts = {r.n_agents for r in rows} if spec.n_agents is None else set(spec.n_agents)
-    wanted = {(n, round(d, 6)) for n in counts for d in spec.arrivals}
-    have = {(r.n_agents, r.arrival_distance) for r in rows}
-    return have == wanted and all(r.metrics.get("episodes") == spec.episodes for r in rows)
+    return _holds_protocol(default_out(run_dir, None, "builtin", scenario), run_dir / MODEL_FILE, spec, spec.n_agents)
 
 
 def _evaluate(task: TaskSpec, result: TaskResult) -> str:
