@@ -2,8 +2,10 @@
 
 Prints, per policy: parameters, forward + backward time of one PPO minibatch (evaluate_actions,
 the PPO loss, backward), rollout forward time for one vector step, and PPO training throughput
-in agent-steps/s (rollouts + updates), with ratios to MlpPolicy. Target: graph throughput
->= 60 % of MlpPolicy's.
+in agent-steps/s (rollouts + updates), with ratios to MlpPolicy. Every policy trains with the
+zoo's algorithm, MAPPO (SB3's PPO plus active masks); the graph policy once with MAPPO's
+minibatches of whole world-steps (its GAT critic runs once per world) and once with SB3's
+row-by-row shuffle (the critic runs once per robot), so both are in the same run.
 
     python benchmarks/policy_cost.py                      # fake env: random rows, no physics (worst case)
     python benchmarks/policy_cost.py --env coop_nav       # the project env through SuperSuit
@@ -22,6 +24,7 @@ import torch as th
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
+from gbsrl_sb3.algos.ppo import MAPPO
 from gbsrl_sb3.layout import ObsLayout
 from gbsrl_sb3.nn.policies import GraphActorCriticPolicy
 
@@ -112,25 +115,29 @@ def main() -> None:
 
     venv, layout = make_env(args.env, args.rows)
     n_steps = args.n_steps or max(args.batch // venv.num_envs, 8) * 4
-    variants: list[tuple[str, Any, dict]] = [
-        ("MlpPolicy", "MlpPolicy", {}),
-        ("graph attention+gat (default)", GraphActorCriticPolicy, dict(layout=layout)),
-        ("graph attention+gat 2 layers", GraphActorCriticPolicy, dict(layout=layout, gat_layers=2)),
-        ("graph mlp+mlp", GraphActorCriticPolicy, dict(layout=layout, actor="mlp", critic="mlp")),
+    zoo = dict(layout=layout, gat_layers=2, critic_graph="full")  # zoo/ours.yml's networks
+    rows = dict(world_minibatches=False)  # SB3's row-by-row shuffle
+    variants: list[tuple[str, Any, dict, dict]] = [
+        ("MlpPolicy", "MlpPolicy", {}, {}),
+        ("graph att+gat 1 layer", GraphActorCriticPolicy, dict(layout=layout), {}),
+        ("graph att+gat 2 layers (zoo)", GraphActorCriticPolicy, zoo, {}),
+        ("  same, row minibatches", GraphActorCriticPolicy, zoo, rows),
+        ("graph mlp+mlp", GraphActorCriticPolicy, dict(layout=layout, actor="mlp", critic="mlp"), {}),
     ]
     rng = np.random.default_rng(0)
     obs_np = venv.reset()
-    pool = np.concatenate([obs_np] * (args.batch // len(obs_np) + 1))[: args.batch]
-    batch_obs = th.as_tensor(pool)
+    pool = np.concatenate([obs_np] * (args.batch // len(obs_np) + 1))[: args.batch]  # whole worlds, in order
+    shuffled = pool[rng.permutation(len(pool))]  # the same rows as SB3's shuffle hands them over
     batch_act = th.as_tensor(rng.uniform(-1, 1, (args.batch, 2)), dtype=th.float32)
     step_obs = th.as_tensor(obs_np)
 
     results = []
-    for name, policy, kwargs in variants:
+    for name, policy, kwargs, algo_kwargs in variants:
         th.manual_seed(0)
         ppo_kwargs = dict(n_steps=n_steps, batch_size=args.batch, n_epochs=args.epochs, seed=0, device="cpu")
-        model = PPO(policy, venv, policy_kwargs=kwargs, **ppo_kwargs)
+        model = MAPPO(policy, venv, policy_kwargs=kwargs, **ppo_kwargs, **algo_kwargs)
         n_params = sum(p.numel() for p in model.policy.parameters())
+        batch_obs = th.as_tensor(shuffled if algo_kwargs.get("world_minibatches") is False else pool)
         mb = minibatch_ms(model, batch_obs, batch_act, args.reps)
         ro = rollout_ms(model, step_obs, args.reps)
         model.learn(n_steps * venv.num_envs)  # warm-up iteration
@@ -145,7 +152,7 @@ def main() -> None:
         f"n_epochs={args.epochs} torch threads={th.get_num_threads()}"
     )
     header = ("policy", "params", "fwd+bwd ms/minibatch", "x Mlp", "rollout ms/step", "x Mlp", "agent-steps/s", "% of Mlp")
-    widths = (32, 8, 21, 7, 16, 7, 14, 9)
+    widths = (30, 8, 21, 7, 16, 7, 14, 9)
     print("".join(f"{h:<{w}}" if k == 0 else f"{h:>{w}}" for k, (h, w) in enumerate(zip(header, widths))))
     for name, n_params, mb, ro, sps in results:
         x_mb, x_ro, x_sps = mb / base[2], ro / base[3], sps / base[4]

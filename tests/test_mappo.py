@@ -149,3 +149,55 @@ def test_value_loss_is_on_normalised_targets():
         model.learn(64)
         losses[scale] = model.logger.name_to_value["train/value_loss"]
     assert losses[1000.0] < 100 * losses[1.0]
+
+
+# --- minibatches of whole world-steps (the critic once per world) ----------------------------------
+
+
+def world_model(n_agents: int = 3, batch_size: int = 48, **kwargs) -> MAPPO:
+    venv = make_vec_env(lambda: coop_nav_v0.parallel_env(n_agents=n_agents, t_max=40), n_worlds=2, seed=0)
+    return MAPPO(GraphActorCriticPolicy, venv, n_steps=16, batch_size=batch_size, n_epochs=1, seed=0, device="cpu",
+                 policy_kwargs=dict(d_model=16), **kwargs)
+
+
+def test_world_minibatches_hold_whole_world_steps_and_every_row_once():
+    model = world_model()
+    model.learn(2 * 16 * 6)
+    buf = model.rollout_buffer
+    assert buf.world_size == 3
+    order = buf.sample_order()
+    assert sorted(order.tolist()) == list(range(buf.buffer_size * buf.n_envs))  # a permutation of the rows
+    env, step = np.divmod(order.reshape(-1, 3), buf.buffer_size)  # [G, 3] each; flat index = env * n_steps + step
+    assert (step == step[:, :1]).all()  # one step per group
+    assert (env == env[:, :1] + np.arange(3)).all() and (env[:, 0] % 3 == 0).all()  # one world, robots in order
+    obs = th.as_tensor(buf.observations[order[:48]])
+    assert model.policy.rows_per_world(obs) == 3  # what the critic checks on every minibatch
+
+
+def test_world_minibatches_fall_back_to_sb3s_shuffle():
+    assert world_model(batch_size=40).rollout_buffer.world_size is None  # 40 rows: not whole worlds of 3
+    model = world_model(world_minibatches=False)
+    model.learn(2 * 16 * 6)
+    buf = model.rollout_buffer
+    assert buf.world_size is None
+    np.random.seed(3)
+    order = buf.sample_order()
+    np.random.seed(3)
+    assert np.array_equal(order, np.random.permutation(buf.buffer_size * buf.n_envs))  # SB3's own order
+
+
+def test_world_and_row_minibatches_give_the_same_losses():
+    """The same rows, sampled as whole worlds or one by one: values, log-probs and the value loss agree."""
+    model = world_model()
+    model.learn(2 * 16 * 6)
+    buf = model.rollout_buffer
+    rows = buf.sample_order()[:48]
+    shuffled = np.random.default_rng(0).permutation(rows)
+    obs, act = th.as_tensor(buf.observations), th.as_tensor(buf.actions)
+    with th.no_grad():
+        v_world, lp_world, _ = model.policy.evaluate_actions(obs[rows], act[rows])
+        v_rows, lp_rows, _ = model.policy.evaluate_actions(obs[shuffled], act[shuffled])
+    inv = {int(r): i for i, r in enumerate(shuffled)}
+    idx = th.as_tensor([inv[int(r)] for r in rows])
+    assert th.allclose(v_world, v_rows[idx], atol=1e-5) and not th.equal(v_world, v_world.roll(1, 0))
+    assert th.allclose(lp_world, lp_rows[idx], atol=1e-6)  # the actor reads every row on its own either way

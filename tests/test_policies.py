@@ -257,6 +257,52 @@ def test_permutation_of_non_ego_slots(gat_layers: int, graph: str, gat_version: 
             assert th.allclose(a, b, atol=1e-6)
 
 
+def world_rows(worlds: dict[str, np.ndarray], n: int) -> th.Tensor:
+    """Every robot's row of every world, world-major, robots in order (as a VecEnv steps them).
+
+    :param worlds: blocks of robot 0's row of each world (slot j = robot j), ``n`` robots each
+    """
+    out = []
+    for w in range(len(worlds["nodes"])):
+        for i in range(n):
+            order = [i] + [j for j in range(LAYOUT.n_max) if j != i]  # ego-first slot order
+            nodes, present = worlds["nodes"][w:w + 1, order], worlds["present"][w:w + 1, order]
+            state = nodes[..., LAYOUT.state_slice]
+            poses, comm, adjacency = geometry(state[..., :2], state[..., 2], present)
+            out.append(rows(LAYOUT, dict(nodes=nodes, poses=poses, comm=comm, present=present, adjacency=adjacency)))
+    return th.cat(out)
+
+
+@pytest.mark.parametrize("n", [2, 4, 5])
+@pytest.mark.parametrize("gat_layers,graph,gat_version", [(1, "full", 1), (2, "full", 1), (2, "comm", 1), (2, "full", 2)])
+def test_critic_reads_whole_worlds_once_with_the_values_of_row_by_row(n: int, gat_layers: int, graph: str,
+                                                                      gat_version: int) -> None:
+    th.manual_seed(0)
+    rng = np.random.default_rng(n)
+    policy = make_policy(gat_layers=gat_layers, critic_graph=graph, gat_version=gat_version)
+    obs = world_rows(random_blocks(LAYOUT, 6, n, rng), n)  # [6 n, size]
+    assert policy.rows_per_world(obs) == n
+    with th.no_grad():
+        whole = policy.predict_values(obs)  # the GAT once per world
+        one_by_one = th.cat([policy.predict_values(obs[k:k + 1]) for k in range(len(obs))])
+    assert th.allclose(whole, one_by_one, atol=1e-5)
+    assert whole.std() > 1e-3  # not a constant
+
+
+def test_rows_that_are_not_whole_worlds_are_read_row_by_row() -> None:
+    rng = np.random.default_rng(0)
+    policy = make_policy()
+    obs = world_rows(random_blocks(LAYOUT, 6, 4, rng), 4)  # [24, size]
+    assert policy.rows_per_world(obs) == 4
+    assert policy.rows_per_world(obs[:22]) is None  # not a multiple of 4
+    assert policy.rows_per_world(obs[rng.permutation(24)]) is None  # shuffled
+    assert policy.rows_per_world(obs[:1]) is None  # one row
+    changed = obs.clone()
+    changed[5, 0] += 1e-6  # robot 1 of world 1 no longer matches slot 1 of its world's first row
+    assert policy.rows_per_world(changed) is None
+    assert make_policy(critic="mlp").rows_per_world(obs) is None  # the MLP critic reads rows
+
+
 def blocks_with_far_slot(rng: np.random.Generator, batch: int = 16) -> tuple[dict[str, np.ndarray], int]:
     """Rows with 4 agents where slot 2 is present but outside R_c of the ego."""
     blocks = random_blocks(LAYOUT, batch, 4, rng)

@@ -54,6 +54,8 @@ class ActiveRolloutBuffer(RolloutBuffer):
     """
 
     active: np.ndarray
+    world_size: int | None = None
+    """Robots per world when the env's rows are whole worlds in robot order (set by :class:`MAPPO`)."""
 
     def reset(self) -> None:
         self.active = np.ones((self.buffer_size, self.n_envs), dtype=np.float32)
@@ -67,9 +69,32 @@ class ActiveRolloutBuffer(RolloutBuffer):
         super().add(*args, **kwargs)
 
     def get(self, batch_size: int | None = None) -> Generator[ActiveRolloutBufferSamples, None, None]:
-        if not self.generator_ready:  # SB3 flattens its own arrays on the first call
-            self.active = self.swap_and_flatten(self.active)
-        yield from super().get(batch_size)
+        """SB3's ``RolloutBuffer.get``, with whole world-steps per minibatch when :attr:`world_size` is set."""
+        assert self.full, "ActiveRolloutBuffer.get: the buffer is not full"
+        indices = self.sample_order()
+        if not self.generator_ready:  # as SB3: [n_steps, n_envs, ...] -> [n_envs * n_steps, ...], once
+            for name in ("observations", "actions", "values", "log_probs", "advantages", "returns", "active"):
+                self.__dict__[name] = self.swap_and_flatten(self.__dict__[name])
+            self.generator_ready = True
+        size = len(indices) if batch_size is None else batch_size
+        for start in range(0, len(indices), size):
+            yield self._get_samples(indices[start:start + size])
+
+    def sample_order(self) -> np.ndarray:
+        """The order in which :meth:`get` hands out the rows (flat index ``env * n_steps + step``).
+
+        Without :attr:`world_size`: SB3's permutation of all rows. With it: a permutation of the
+        world-steps (world, step), each expanded to its ``world_size`` rows in robot order, so
+        that a minibatch of a multiple of ``world_size`` rows holds whole worlds.
+
+        :return: ``[n_steps * n_envs]`` indices
+        """
+        steps, total = self.buffer_size, self.buffer_size * self.n_envs
+        n = self.world_size
+        if not n:
+            return np.random.permutation(total)
+        world, step = np.divmod(np.random.permutation(total // n), steps)  # [G] each
+        return ((world[:, None] * n + np.arange(n)) * steps + step[:, None]).reshape(-1)  # [G * n]
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ActiveRolloutBufferSamples:
         base = super()._get_samples(batch_inds, env)
@@ -93,6 +118,10 @@ class MAPPO(PPO):
     :class:`ActiveRolloutBuffer`) plus:
 
     :param use_active_masks: leave rows of robots that could not act (arrived) out of the losses
+    :param world_minibatches: with a policy that reads whole worlds at once (a GAT critic:
+        ``policy.rows_per_world``), sample minibatches of whole world-steps, so that the critic
+        runs once per world and not once per robot (same losses, a different shuffle); needs
+        ``batch_size`` to be a multiple of the robots per world, else rows are shuffled as in SB3
     """
 
     def __init__(
@@ -124,8 +153,9 @@ class MAPPO(PPO):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
         use_active_masks: bool = True,
+        world_minibatches: bool = True,
     ) -> None:
-        self.use_active_masks = use_active_masks
+        self.use_active_masks, self.world_minibatches = use_active_masks, world_minibatches
         self._last_active: np.ndarray | None = None
         super().__init__(
             policy, env, learning_rate=learning_rate, n_steps=n_steps, batch_size=batch_size, n_epochs=n_epochs,
@@ -148,7 +178,17 @@ class MAPPO(PPO):
         out = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
         if fresh or self._last_active is None:  # the env was reset: every robot can act
             self._last_active = np.ones(self.env.num_envs, dtype=np.float32)
+        if isinstance(self.rollout_buffer, ActiveRolloutBuffer):
+            self.rollout_buffer.world_size = self._world_size()
         return out
+
+    def _world_size(self) -> int | None:
+        """Robots per world for world-step minibatches (``world_minibatches``), or None."""
+        rows_per_world = getattr(self.policy, "rows_per_world", None)
+        if not self.world_minibatches or rows_per_world is None or not isinstance(self._last_obs, np.ndarray):
+            return None
+        n = rows_per_world(th.as_tensor(self._last_obs, device=self.device))
+        return n if n is not None and self.batch_size % n == 0 else None
 
     def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
         # SB3's collect_rollouts calls this after env.step and right before rollout_buffer.add of

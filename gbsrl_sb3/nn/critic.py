@@ -300,12 +300,27 @@ class GATCritic(nn.Module):
         :param adjacency: ``[B, N, N]`` R_c topology as 0/1
         :return: ``[B, d_model]`` the ego's features
         """
+        return self._layers(nodes, present, adjacency, n_query=1)[:, 0]  # [B, D]
+
+    def forward_nodes(self, nodes: th.Tensor, present: th.Tensor, adjacency: th.Tensor) -> th.Tensor:
+        """Every node's features at once: row ``b``'s node ``j`` is what :meth:`forward` returns
+        for the row whose ego is that robot (the layers are permutation equivariant and read no
+        ego-relative input), up to float rounding. One call per world instead of one per robot.
+
+        :param nodes: ``[B, N, F]`` node features h_j
+        :param present: ``[B, N]`` presence mask as 0/1
+        :param adjacency: ``[B, N, N]`` R_c topology as 0/1
+        :return: ``[B, N, d_model]`` (zeros at padded nodes other than slot 0)
+        """
+        return self._layers(nodes, present, adjacency, n_query=None)  # [B, N, D]
+
+    def _layers(self, nodes: th.Tensor, present: th.Tensor, adjacency: th.Tensor, n_query: int | None) -> th.Tensor:
         keep = node_keep(present)  # [B, N]
         adj, attr = (None, adjacency) if self.graph == "full" else (adjacency, None)  # complete graph + R_c feature
         x = nodes  # [B, N, F]
         for layer in self.layers[:-1]:
             x = layer(x, adj, keep, edge_attr=attr)  # [B, N, D]
-        return self.layers[-1](x, adj, keep, n_query=1, edge_attr=attr)[:, 0]  # [B, D]
+        return self.layers[-1](x, adj, keep, n_query=n_query, edge_attr=attr)  # [B, N_q, D]
 
 
 class MlpCritic(nn.Module):

@@ -100,6 +100,34 @@ def trim_padding(parts: ObsParts) -> ObsParts:
                     parts.adjacency[:, :n, :n])
 
 
+def rows_per_world(parts: ObsParts) -> int | None:
+    """N when the batch is whole worlds of N robots, each world's rows consecutive in robot order
+    (as a VecEnv of this package steps them, and as :class:`~gbsrl_sb3.algos.ppo.MAPPO` samples
+    its minibatches); None otherwise.
+
+    Checked on the data, exactly: the first row of every group of N must hold, in its slots
+    ``0 .. N-1``, the very nodes that the group's N rows hold in their ego slot (ego-first slot
+    order puts robot ``j`` in slot ``j`` of robot 0's row), and only N present slots. A batch of
+    single rows, shuffled rows or rows of several worlds sizes fails the check and is read row by row.
+
+    :param parts: the blocks of a batch of rows
+    :return: N, or None
+    """
+    if th.jit.is_tracing() or th.onnx.is_in_onnx_export() or th.compiler.is_compiling():
+        return None
+    present = parts.present  # [B, S]
+    b, s = present.shape
+    n = int(present[0].sum())
+    if n < 2 or n > s or b % n:
+        return None
+    heads = present[::n]  # [B / n, S]   the row of robot 0 of every world
+    if not bool((heads[:, :n] == 1).all()) or (s > n and bool(heads[:, n:].any())):
+        return None
+    first = parts.nodes[::n, :n]  # [B / n, n, F]   every robot's node, from robot 0's row
+    egos = parts.nodes[:, 0].reshape(b // n, n, -1)  # [B / n, n, F]   every row's own node
+    return n if th.equal(first, egos) else None
+
+
 class _GraphExtractor(BaseFeaturesExtractor):
     """An SB3 features extractor holding one graph network that reads ObsLayout rows.
 
@@ -226,9 +254,16 @@ class GraphCriticExtractor(_GraphExtractor):
         :return: ``[B, features_dim]``
         """
         parts = self.layout.split(observations)
-        if self.kind == "gat":
-            parts = trim_padding(parts)
-        return self.net(parts.nodes, parts.present, parts.adjacency)  # [B, D]
+        if self.kind != "gat":
+            return self.net(parts.nodes, parts.present, parts.adjacency)  # [B, D]
+        parts = trim_padding(parts)
+        n = rows_per_world(parts)
+        if n is None:
+            return self.net(parts.nodes, parts.present, parts.adjacency)  # [B, D]
+        # whole worlds: the GAT once per world, read at every robot's node
+        nodes, present, adjacency = parts.nodes[::n, :n], parts.present[::n, :n], parts.adjacency[::n, :n, :n]
+        out = self.net.forward_nodes(nodes, present, adjacency)  # [B / n, n, D]
+        return out.reshape(-1, out.shape[-1])  # [B, D]
 
 
 class GraphMlpExtractor(nn.Module):
@@ -416,6 +451,18 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
             value_norm=self.value_norm,
         )
         return data
+
+    def rows_per_world(self, observations: th.Tensor) -> int | None:
+        """N when ``observations`` are whole worlds of N robots in robot order and the critic
+        reads a world at once (the GAT: once per world, not once per robot); None otherwise.
+        :class:`~gbsrl_sb3.algos.ppo.MAPPO` then samples minibatches of whole world-steps.
+
+        :param observations: ``[B, layout.size]`` rows, e.g. the env's last observation
+        :return: N or None (see :func:`rows_per_world`)
+        """
+        if self.critic_kind != "gat":
+            return None
+        return rows_per_world(trim_padding(self.layout.split(observations)))
 
     def extra_repr(self) -> str:
         return (
