@@ -14,6 +14,12 @@ is then PPO.
 training phase, before the epochs, and the value loss is computed on normalised targets,
 ``((R - V) / sigma)^2``.
 
+**Minibatches of whole world-steps.** With a policy whose critic reads a whole world at once
+(:meth:`~gbsrl_sb3.nn.policies.GraphActorCriticPolicy.rows_per_world`: the GAT critic),
+:class:`ActiveRolloutBuffer` permutes (world, step) pairs instead of rows and hands each out as
+its N rows in robot order, so the critic runs once per world instead of once per robot. The
+losses are those of the row-by-row critic to float rounding; only SB3's shuffle differs.
+
 Everything else (clipping, GAE, bootstrapping on timeouts, logging) is SB3's PPO.
 """
 
