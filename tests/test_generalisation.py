@@ -55,6 +55,19 @@ def test_generalisation_matrix_means_over_seeds_with_intervals(tmp_path):
     assert read_csv(paths["csv"])[0]["config"] == "ours"
 
 
+def test_generalisation_matrix_reads_one_n_per_scenario(tmp_path):
+    """A run also evaluated at N = 5 .. 8 (Table II) keeps its own scenario at the training N, and a
+    scenario evaluated at several other N at the smallest."""
+    run = fake_run(tmp_path, "ours", 0, "suite", {"suite": 0.9})
+    rows = [read_csv(run / "eval_suite.csv")[0]]
+    for n, rate in ((6, 0.5), (8, 0.3)):
+        rows.append({**rows[0], "n_agents": n, "success_rate": rate, "collision_rate": 0.0})
+    write_csv(run / "eval_suite.csv", rows, EVAL_COLUMNS)
+    write_csv(run / "eval_dense.csv", [{**r, "scenario": "dense"} for r in rows[1:]], EVAL_COLUMNS)
+    _, (row,), _ = generalisation_rows([run], reps=200)
+    assert row["success@suite"] == pytest.approx(0.9) and row["success@dense"] == pytest.approx(0.5)
+
+
 def test_no_scenario_evals_no_matrix(tmp_path):
     run = fake_run(tmp_path, "ours", 0, "random", {})
     assert generalisation_rows([run])[1] == [] and build_generalisation([run], tmp_path / "out") == {}

@@ -743,11 +743,21 @@ GENERALISATION_FILES = {"csv": "generalisation.csv", "markdown": "generalisation
 """What :func:`build_generalisation` writes into the output folder."""
 
 
+def _one_n_per_scenario(rows: Sequence[Any], train_n: int) -> list[Any]:
+    """The rows of one N per scenario: ``train_n`` where a scenario has it, else its smallest N."""
+    counts: dict[str, set[int]] = {}
+    for r in rows:
+        counts.setdefault(r.scenario, set()).add(r.n_agents)
+    keep = {s: train_n if train_n in ns else min(ns) for s, ns in counts.items()}
+    return [r for r in rows if r.n_agents == keep[r.scenario]]
+
+
 def generalisation_rows(run_dirs: Iterable[str | Path], arrival: float = SCALABILITY_DISTANCE,
                         reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED) -> tuple[list[str], list[dict], list[str]]:
     """Train scenario x evaluation scenario: every config's success and collision rates on every
     scenario it was evaluated on (``gbsrl evaluate RUN --scenario ...``), mean over seeds with 95%
-    intervals, at one arrival distance and the run's own N.
+    intervals, at one arrival distance and one N per scenario: the training N where the run was
+    evaluated at it (its own scenario next to the N of Table II), else the scenario's smallest N.
 
     :param run_dirs: run dirs (seeds of a config are grouped by config name)
     :param arrival: the arrival distance of the matrix
@@ -761,7 +771,8 @@ def generalisation_rows(run_dirs: Iterable[str | Path], arrival: float = SCALABI
     scenarios: list[str] = []
     for run_dir in unique_run_dirs(run_dirs):
         config = read_run_config(Path(run_dir))
-        rows = [r for r in read_scenario_evals(run_dir) if math.isclose(r.arrival_distance, arrival)]
+        rows = _one_n_per_scenario([r for r in read_scenario_evals(run_dir) if math.isclose(r.arrival_distance, arrival)],
+                                   training_n_agents(config, run_dir))
         if not rows:
             continue
         entry = per_config.setdefault(config["name"], {"train": Path(str(config["env"]["scenario"])).stem,
