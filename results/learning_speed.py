@@ -3,7 +3,7 @@ the rolling success over 100 world episodes first reaches 90%, and the success /
 the last 300 world episodes before a budget (default 1M agent-steps), for comparing runs of
 different lengths at an equal budget.
 
-    python results/learning_speed.py results/runs/ours/seed0 results/before/ours/seed0 ...
+    python results/learning_speed.py results/random/runs/ours/seed0 results/random/before/ours/seed0 ...
 """
 
 from __future__ import annotations

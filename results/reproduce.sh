@@ -1,38 +1,29 @@
 #!/usr/bin/env bash
-# Re-creates everything in results/ from scratch with the project's own commands (about 1 h 30 min
-# on 2 CPU cores, one training at a time). Run from the repository root: bash results/reproduce.sh
+# Re-creates results/ with the project's own commands: every config of zoo/ trained on the scenario
+# suite (envs/scenarios/suite.yaml, N = 4, 8 worlds), 2M agent-steps per run for every config
+# (PPO and off-policy families alike), 5 seeds for the PPO configs and 3 for the off-policy ones,
+# then evaluated on the suite. Run from the repository root: bash results/reproduce.sh
+# Wall time on 2 CPU cores, 2 Ray tasks of 1 thread at a time: see results/README.md.
 set -euo pipefail
 G=.venv/bin/gbsrl
+R=runs/suite_sweep
 make install
-# Table I / II rows: every config with the same budget (2M agent-steps), seed 0
-for c in ours mappo ours_no_cblf ours_no_attention ours_no_gat maddpg matd3 masac; do
-  rm -rf runs/$c/seed0
-  time $G train zoo/$c.yml --no-progress --log-every 120
-  if [ $c = ours ]; then n="--n-agents 4 5 6 7 8"; else n=""; fi
-  time $G evaluate runs/$c/seed0 --episodes 100 $n
+PPO=(zoo/ours.yml zoo/ours_no_attention.yml zoo/ours_no_gat.yml zoo/ours_no_cblf.yml zoo/mappo.yml)
+OFF=(zoo/maddpg.yml zoo/matd3.yml zoo/masac.yml)
+# training + Table I's evaluation (suite mixture, N = 4, arrival 1.0 / 0.8 / 0.3 m, 100 trials each)
+time $G sweep "${PPO[@]}" "${OFF[@]}" --seeds 0-2 --runs-root $R
+time $G sweep "${PPO[@]}" --seeds 3-4 --runs-root $R
+# generalisation matrix: every run on each of the six scenarios, 1.0 m, 50 trials each
+for run in $R/*/seed*; do time $G evaluate $run --scenario suite --arrival 1.0 --episodes 50; done
+# Table II: ours at N = 4 .. 8 (the world stays 6 x 6 m)
+for run in $R/ours/seed*; do time $G evaluate $run --n-agents 4 5 6 7 8 --episodes 100; done
+# what is kept: the configs, logs and evaluations of every run, the model of seed 0 of each config
+rm -rf results/runs
+for run in $R/*/seed*; do
+  dst=results/runs/${run#$R/}; mkdir -p $dst
+  cp $run/config.yml $run/meta.json $run/monitor.csv $run/progress*.csv $run/eval*.csv $dst/
+  if [ ${run##*/} = seed0 ]; then cp $run/model.zip $dst/; if [ -f $run/model_vecnormalize.pkl ]; then cp $run/model_vecnormalize.pkl $dst/; fi; fi
 done
-# Measurements of the options (seed 0): the R_c-only critic and MAPPO's value normalisation (1M agent-steps), GATv2 (500k)
-rm -rf runs/ours_comm/seed0 runs/mappo_valuenorm/seed0 runs/ours_gatv2/seed0
-time $G train zoo/ours.yml --no-progress --log-every 120 --run-dir runs/ours_comm/seed0 --set name=ours_comm \
-  --set policy_kwargs.critic_graph=comm --timesteps 1000000
-time $G evaluate runs/ours_comm/seed0 --episodes 100
-time $G train zoo/mappo.yml --no-progress --log-every 120 --run-dir runs/mappo_valuenorm/seed0 --set name=mappo_valuenorm \
-  --set scale_reward=false --set policy_kwargs.value_norm=running --timesteps 1000000
-time $G evaluate runs/mappo_valuenorm/seed0 --episodes 100
-time $G train zoo/ours.yml --no-progress --log-every 120 --run-dir runs/ours_gatv2/seed0 --set name=ours_gatv2 \
-  --set policy_kwargs.gat_version=2 --timesteps 500000
-time $G evaluate runs/ours_gatv2/seed0 --episodes 100
-main=(ours mappo ours_no_cblf ours_no_attention ours_no_gat maddpg matd3 masac)
-for n in "${main[@]}" ours_comm mappo_valuenorm ours_gatv2; do
-  mkdir -p results/runs/$n/seed0
-  cp runs/$n/seed0/{config.yml,meta.json,monitor.csv,progress.csv,eval.csv,eval_episodes.csv,model.zip} results/runs/$n/seed0/
-  if [ -f runs/$n/seed0/model_vecnormalize.pkl ]; then cp runs/$n/seed0/model_vecnormalize.pkl results/runs/$n/seed0/; fi
-done
-runs=("${main[@]/#/results/runs/}"); runs=("${runs[@]/%//seed0}")
-$G table "${runs[@]}" -o results
-$G plot "${runs[@]}" -o results/learning_curves.png --title "random scenario, N=4, 2M agent-steps each, seed 0"
-.venv/bin/python results/learning_speed.py results/before/ours/seed0 \
-    results/runs/{ours,ours_comm,ours_gatv2,mappo,mappo_valuenorm,ours_no_cblf,ours_no_attention,ours_no_gat,maddpg,matd3,masac}/seed0 \
-    > results/learning_speed.txt
-$G render --run-dir runs/ours/seed0 --seed 1000000 --arrival 1.0 --every 5 \
-    --strip results/episode_ours_strip.png -o results/episode_ours.gif
+$G table results/runs/*/seed* -o results
+$G plot results/runs/{ours,ours_no_attention,ours_no_gat,ours_no_cblf,mappo,maddpg,matd3,masac}/seed* \
+    -o results/learning_curves.png --title "scenario suite, N=4, 2M agent-steps per run"

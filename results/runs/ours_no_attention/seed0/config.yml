@@ -5,7 +5,7 @@ n_timesteps: 2000000
 n_worlds: 8
 seed: 0
 env:
-  scenario: random
+  scenario: suite
   n_agents: 4
 screen:
   horizon_steps: 5

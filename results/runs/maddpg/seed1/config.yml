@@ -1,0 +1,32 @@
+name: maddpg
+algo: gbsrl_sb3.algos.offpolicy.MADDPG
+policy: gbsrl_sb3.algos.offpolicy.MATD3Policy
+n_timesteps: 2000000
+n_worlds: 8
+seed: 1
+env:
+  scenario: suite
+  n_agents: 4
+screen: null
+hyperparams:
+  buffer_size: 500000
+  learning_starts: 10000
+  batch_size: 128
+  train_freq: 2
+  gradient_steps: 1
+  learning_rate: 0.001
+  gamma: 0.99
+  tau: 0.005
+policy_kwargs:
+  actor: mlp
+  d_model: 32
+  net_arch:
+    pi:
+    - 64
+    qf:
+    - 64
+    - 64
+scale_reward: false
+action_noise_std: 0.2
+checkpoint_freq: 100000
+device: cpu
