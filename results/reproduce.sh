@@ -17,6 +17,12 @@ time $G sweep "${PPO[@]}" --seeds 3-4 --runs-root $R
 for run in $R/*/seed*; do time $G evaluate $run --scenario suite --arrival 1.0 --episodes 50; done
 # Table II: ours at N = 4 .. 8 (the world stays 6 x 6 m)
 for run in $R/ours/seed*; do time $G evaluate $run --n-agents 4 5 6 7 8 --episodes 100; done
+# Table II beyond n_max: ours zero-shot at N = 16 on `random`, the world grown to 12 x 12 m (the mixture's geometry is fixed)
+for k in 0 1 2 3 4; do
+  mkdir -p results/zero_shot/suite/ours/seed$k; cp $R/ours/seed$k/config.yml results/zero_shot/suite/ours/seed$k/
+  time $G evaluate $R/ours/seed$k --scenario random --n-agents 16 --arrival 1.0 --episodes 50 --out results/zero_shot/suite/ours/seed$k/eval.csv
+done
+$G table results/zero_shot/suite/ours/seed* -o results/zero_shot/suite
 # what is kept: the configs, logs and evaluations of every run, the model of seed 0 of each config
 rm -rf results/runs
 for run in $R/*/seed*; do
