@@ -20,7 +20,7 @@ from gbsrl_sb3.run.scale import grown_world, with_layout
 from gbsrl_sb3.vec_env import make_vec_env
 
 ROOT = Path(__file__).resolve().parents[1]
-OURS = ROOT / "results" / "runs" / "ours" / "seed0"
+OURS = ROOT / "results" / "random" / "runs" / "ours" / "seed0"  # trained on random, whose world grows with N
 
 
 @pytest.mark.parametrize("n", [5, 16, 32])

@@ -270,7 +270,7 @@ def test_a_run_dir_of_version_0_1_still_evaluates(tmp_path):
     gbsrl_sb3.policies) and before critic_graph: its R_c-only critic loads as critic_graph="comm"."""
     from gbsrl_sb3.run.build import load_trained
 
-    run = ROOT / "results" / "before" / "ours" / "seed0"
+    run = ROOT / "results" / "random" / "before" / "ours" / "seed0"
     assert "n_envs" in (run / "config.yml").read_text()
     cfg, model = load_trained(run)
     assert cfg.n_worlds == 8 and cfg.scale_reward and type(model.policy).__module__ == "gbsrl_sb3.nn.policies"

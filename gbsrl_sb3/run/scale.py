@@ -41,7 +41,8 @@ def grown_world(train: ScenarioConfig, n_agents: int) -> dict[str, Any]:
         raise ValueError(f"n_agents: a grown world holds more robots than training ({train.n_agents}), got {n_agents}")
     if train.layout not in ("random", "swap"):
         raise ValueError(f"scale_world: the {train.layout!r} layout has a fixed geometry; only the random and swap "
-                         "layouts grow with N (evaluate it at its own size)")
+                         "layouts grow with N (evaluate it at its own size, or on a layout that grows: "
+                         "gbsrl evaluate RUN --scenario random --n-agents ...)")
     area = n_agents / train.n_agents
     side = math.sqrt(area)
     out: dict[str, Any] = {
