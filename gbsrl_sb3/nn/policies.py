@@ -254,16 +254,22 @@ class GraphCriticExtractor(_GraphExtractor):
         :return: ``[B, features_dim]``
         """
         parts = self.layout.split(observations)
-        if self.kind != "gat":
-            return self.net(parts.nodes, parts.present, parts.adjacency)  # [B, D]
-        parts = trim_padding(parts)
-        n = rows_per_world(parts)
-        if n is None:
-            return self.net(parts.nodes, parts.present, parts.adjacency)  # [B, D]
-        # whole worlds: the GAT once per world, read at every robot's node
-        nodes, present, adjacency = parts.nodes[::n, :n], parts.present[::n, :n], parts.adjacency[::n, :n, :n]
-        out = self.net.forward_nodes(nodes, present, adjacency)  # [B / n, n, D]
-        return out.reshape(-1, out.shape[-1])  # [B, D]
+        if self.kind == "gat":
+            parts = trim_padding(parts)
+            n = rows_per_world(parts)
+            if n is not None:  # whole worlds: the GAT once per world, read at every robot's node
+                nodes, present, adjacency = parts.nodes[::n, :n], parts.present[::n, :n], parts.adjacency[::n, :n, :n]
+                out = self.net.forward_nodes(nodes, present, adjacency)  # [B / n, n, D]
+                return out.reshape(-1, out.shape[-1])  # [B, D]
+        return self.net(parts.nodes, parts.present, parts.adjacency)  # [B, D]
+
+    def rows_per_world(self, observations: th.Tensor) -> int | None:
+        """N when :meth:`forward` reads ``observations`` once per world (a GAT critic and whole
+        worlds of N robots, see :func:`rows_per_world`); None when it reads them row by row.
+
+        :param observations: ``[B, layout.size]`` rows
+        """
+        return rows_per_world(trim_padding(self.layout.split(observations))) if self.kind == "gat" else None
 
 
 class GraphMlpExtractor(nn.Module):
@@ -460,9 +466,7 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
         :param observations: ``[B, layout.size]`` rows, e.g. the env's last observation
         :return: N or None (see :func:`rows_per_world`)
         """
-        if self.critic_kind != "gat":
-            return None
-        return rows_per_world(trim_padding(self.layout.split(observations)))
+        return self.vf_features_extractor.rows_per_world(observations)
 
     def extra_repr(self) -> str:
         return (
