@@ -258,7 +258,8 @@ def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     """
     x, y = points[:, 0:1], points[:, 1:2]  # [P, 1]
     x0, y0 = polygon[:, 0], polygon[:, 1]  # [K]
-    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)  # [K]
+    nxt = np.concatenate([polygon[1:], polygon[:1]])  # [K, 2] the next vertex of each
+    x1, y1 = nxt[:, 0], nxt[:, 1]  # [K]
     crosses = (y0 > y) != (y1 > y)  # [P, K]
     with np.errstate(divide="ignore", invalid="ignore"):
         x_at = x0 + (y - y0) * (x1 - x0) / (y1 - y0)  # [P, K]
@@ -273,9 +274,9 @@ def polygon_segments(vertices: np.ndarray, closed: bool = True) -> np.ndarray:
     :return: ``[K, 2, 2]`` if closed else ``[K - 1, 2, 2]``
     """
     v = np.asarray(vertices, dtype=np.float64)
-    nxt = np.roll(v, -1, axis=0) if closed else v[1:]
-    start = v if closed else v[:-1]
-    return np.stack([start, nxt], axis=1)
+    if closed:
+        return np.stack([v, np.concatenate([v[1:], v[:1]])], axis=1)
+    return np.stack([v[:-1], v[1:]], axis=1)
 
 
 def rectangle_vertices(x: float, y: float, theta: float, length: float, width: float) -> np.ndarray:

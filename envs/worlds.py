@@ -102,7 +102,8 @@ def _random(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
             circles.append([centre[0], centre[1], rad])
         else:
             polygons.append(rectangle_vertices(centre[0], centre[1], rng.uniform(-np.pi, np.pi), length, width))
-    base = World(np.zeros((0, 3)), np.zeros((0, 2)), np.array(circles).reshape(-1, 3), polygons, _walls(cfg))
+    world = World(np.zeros((n, 3)), np.zeros((n, 2)), np.array(circles).reshape(-1, 3), polygons, _walls(cfg),
+                  [f"circle_{k}" for k in range(len(circles))], _names(cfg, polygons))  # starts and goals below
     margin, sep = r + p.clearance, 2 * r + p.clearance
     starts, goals, k, drawn = np.zeros((n, 2)), np.zeros((n, 2)), 0, 0
     while k < n:  # rejection sampling, a batch of candidate (start, goal) pairs at a time
@@ -112,7 +113,7 @@ def _random(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
         cand = rng.uniform(lo + margin, hi - margin, size=(64, 2, 2))  # [K, start / goal, xy]
         drawn += 64
         dist = np.linalg.norm(cand[:, 1] - cand[:, 0], axis=1)
-        clear = base.clearance(cand.reshape(-1, 2)).reshape(-1, 2).min(axis=1)
+        clear = world.clearance(cand.reshape(-1, 2)).reshape(-1, 2).min(axis=1)
         for s, g in cand[(dist >= p.min_goal_distance) & (dist <= p.max_goal_distance) & (clear >= margin)]:
             if k and (np.linalg.norm(starts[:k] - s, axis=1).min() < sep or np.linalg.norm(goals[:k] - g, axis=1).min() < sep):
                 continue
@@ -120,9 +121,8 @@ def _random(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
             k += 1
             if k == n:
                 break
-    theta = rng.uniform(-np.pi, np.pi, size=n)
-    return World(np.column_stack([starts, theta]), goals, base.circles, polygons, base.lines,
-                 [f"circle_{k}" for k in range(len(circles))], _names(cfg, polygons))
+    world.starts[:, :2], world.starts[:, 2], world.goals[:] = starts, rng.uniform(-np.pi, np.pi, size=n), goals
+    return world
 
 
 def _swap(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
