@@ -147,8 +147,8 @@ class AttentionActor(nn.Module):
         m = (keep - 1.0).mul_(NEG).unsqueeze(1)  # [B, 1, N]   M_ij of eq. (9): 0 or -inf
         attn = th.softmax(scores + m, dim=-1)  # [B, H, N]   the ego is always kept: no empty row
         e_bar = th.bmm(attn, e)  # [B, H, 3]   sum_j a_ij E_ij
-        v = F.linear(e_bar, self.w_v.weight).view(b, h, h, d_k)  # [B, H, H, d_k]   every head's W^V on every pool
-        z_coord = v.diagonal(dim1=1, dim2=2).transpose(1, 2).reshape(b, d)  # [B, D]   W^V_h on pool h
+        w_v = self.w_v.weight.view(h, d_k, 3).transpose(1, 2)  # [H, 3, d_k]   W^V_h^T
+        z_coord = th.bmm(e_bar.transpose(0, 1), w_v).transpose(0, 1).reshape(b, d)  # [B, D]   W^V_h on pool h
         return th.cat([z_ego, z_coord], dim=-1)  # [B, 2 D]
 
     def extra_repr(self) -> str:
