@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from envs import lidar_jit
 from envs.geometry import cast_rays, cast_rays_culled, integrate_unicycle, point_segment_distance, relative_pose_components
+from envs.lidar_jit import cast_rays_jit
 from envs.scenario import ScenarioConfig
 from envs.worlds import World
 from gbsrl_sb3.layout import ObsLayout
@@ -208,11 +210,11 @@ class WorldBatch:
     def _sense(self, idx: np.ndarray | slice) -> None:
         """LiDAR ranges and robot distances of worlds ``idx`` for their current poses.
 
-        With the same beams on every robot and many worlds, only the (ray, shape) pairs that can
-        meet are tested (:func:`envs.geometry.cast_rays_culled`, bit-identical to the dense cast,
-        2.7x faster at 64 worlds); with few worlds or angle noise every ray meets every shape, a
-        chunk of worlds at a time so that the ``[shapes, worlds, robots, beams]`` temporaries stay
-        in cache."""
+        The cast is :func:`envs.lidar_jit.cast_rays_jit` (one compiled loop) when numba imports.
+        Without it, numpy: with the same beams on every robot and many worlds only the (ray,
+        shape) pairs that can meet are tested (:func:`envs.geometry.cast_rays_culled`); with few
+        worlds or angle noise every ray meets every shape, a chunk of worlds at a time so that the
+        ``[shapes, worlds, robots, beams]`` temporaries stay in cache. All three give the same bits."""
         n, pose, lidar = self.n_agents, self.pose[idx], self.lidar  # [w, N, 3]
         pos = pose[..., :2]
         self._circles32[idx, -n:, :2] = pos
@@ -225,20 +227,21 @@ class WorldBatch:
             headings = headings + np.float32(oth)
         segs, circs = self._segments32[idx], self._circles32[idx]
         per_world = (segs.shape[1] + circs.shape[1]) * n * lidar.n_beams  # ray-shape tests of one world
-        if lidar.angle_std == 0 and len(pose) * per_world >= CULL_MIN_TESTS:
-            # the same beams on every robot, many worlds: only the rays that can meet a shape are tested
+        culled = not lidar_jit.AVAILABLE and lidar.angle_std == 0 and len(pose) * per_world >= CULL_MIN_TESTS
+        if culled:  # numpy, the same beams on every robot, many worlds: only the rays that can meet a shape
             ranges = cast_rays_culled(origins, headings, self._beams, segs, circs, lidar.r_max, self._self_mask)
-        else:  # few worlds, or every beam cast slightly off its nominal direction: every ray against every shape
-            angles = headings[..., None] + self._beams
-            if lidar.angle_std > 0:
-                k = np.arange(self.n_worlds)[idx]
-                angles = angles + np.stack([self.noise_rngs[j].normal(0.0, lidar.angle_std, angles.shape[1:])
-                                            for j in k]).astype(np.float32)
-            chunk = max(1, CHUNK_ELEMENTS // per_world)
-            ranges = np.empty_like(angles)
-            for i in range(0, len(pose), chunk):
-                j = slice(i, i + chunk)
-                ranges[j] = cast_rays(origins[j], angles[j], segs[j], circs[j], lidar.r_max, self._self_mask)
+        else:
+            angles = headings[..., None] + self._beams  # [w, N, B]
+            if lidar.angle_std > 0:  # every beam cast slightly off its nominal direction
+                angles = angles + self._angle_noise(idx, angles.shape[1:])
+            if lidar_jit.AVAILABLE:
+                ranges = cast_rays_jit(origins, angles, segs, circs, lidar.r_max, self._self_mask)
+            else:  # numpy, every ray against every shape, a chunk of worlds at a time
+                chunk = max(1, CHUNK_ELEMENTS // per_world)
+                ranges = np.empty_like(angles)
+                for i in range(0, len(pose), chunk):
+                    j = slice(i, i + chunk)
+                    ranges[j] = cast_rays(origins[j], angles[j], segs[j], circs[j], lidar.r_max, self._self_mask)
         if lidar.range_std > 0:  # Gaussian noise on the returns that hit something, as ir-sim
             k = np.arange(self.n_worlds)[idx]
             noise = np.stack([self.noise_rngs[j].normal(0.0, lidar.range_std, ranges.shape[1:]) for j in k]).astype(np.float32)
@@ -247,6 +250,11 @@ class WorldBatch:
             np.clip(ranges, lidar.r_min, lidar.r_max, out=ranges)
         self.ranges[idx] = ranges
         self.dists[idx] = np.hypot(pos[..., :, None, 0] - pos[..., None, :, 0], pos[..., :, None, 1] - pos[..., None, :, 1])
+
+    def _angle_noise(self, idx: np.ndarray | slice, shape: tuple[int, ...]) -> np.ndarray:
+        """``[w, *shape]`` float32 beam angle noise of worlds ``idx``, each from its own generator."""
+        k = np.arange(self.n_worlds)[idx]
+        return np.stack([self.noise_rngs[j].normal(0.0, self.lidar.angle_std, shape) for j in k]).astype(np.float32)
 
     def _separation(self, idx: np.ndarray) -> np.ndarray:
         """``[w]`` smallest distance between two robots of worlds ``idx`` (needs N >= 2)."""

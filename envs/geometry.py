@@ -106,6 +106,7 @@ def cast_rays(
     best = np.full(angles.shape, r_max, dtype=angles.dtype)  # [..., R, B]
     for t in hits:
         np.minimum(best, t.min(axis=0), out=best)
+    best += 0.0  # -0.0 (a ray from a segment's end) reads +0.0, whichever zero the minimum kept
     return best
 
 
@@ -231,6 +232,7 @@ def cast_rays_culled(origins: np.ndarray, headings: np.ndarray, psi: np.ndarray,
         t = np.maximum(proj - root, 0.0)
         t[(disc < 0) | (proj + root < 0)] = np.inf
         np.minimum.at(best, ray, t)
+    best += 0.0  # +0.0, as cast_rays
     return best.reshape(w, r, b)
 
 

@@ -12,7 +12,7 @@ import supersuit as ss
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from envs import coop_nav_v0
+from envs import coop_nav_v0, lidar_jit
 from envs.engine import WorldBatch
 from envs.scenario import load_scenario
 from envs.vector import CoopNavVectorEnv
@@ -147,14 +147,9 @@ def test_a_world_does_not_depend_on_the_others_in_its_batch(circles, n_squares, 
         assert batch.collided_with == [b.collided_with[0] for b in alone]
 
 
-@settings(max_examples=200, deadline=None)
-@given(st.integers(0, 2**31 - 1), st.integers(1, 40), st.floats(0.1, 2 * np.pi))
-def test_culled_lidar_is_the_dense_lidar_bit_for_bit(seed, n_beams, fov):
-    """The engine's LiDAR tests only the (ray, shape) pairs that can meet; on any scene (origins
-    inside circles, on segments, degenerate and far padding shapes, masked circles) it returns
-    exactly the dense ranges."""
-    from envs.geometry import cast_rays, cast_rays_culled
-
+def random_scene(seed, n_beams, fov):
+    """A LiDAR scene with every edge case: origins inside circles and on segments, degenerate and
+    far padding shapes, masked circles; uneven beams for one seed in 5."""
     rng = np.random.default_rng(seed)
     w, r, s, c = rng.integers(1, 4), rng.integers(1, 6), rng.integers(0, 6), rng.integers(0, 6)
     psi = (np.linspace(-fov / 2, fov / 2, n_beams) if n_beams > 1 else np.zeros(1)).astype(np.float32)
@@ -171,13 +166,57 @@ def test_culled_lidar_is_the_dense_lidar_bit_for_bit(seed, n_beams, fov):
         circles[0, 0, :2] = origins[0, 0]  # an origin inside a circle
         circles[-1, -1] = (1e6, 1e6, 0.0)  # far padding
     mask = rng.random((r, c)) > 0.2
+    return origins, headings, psi, segments, circles, mask
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 40), st.floats(0.1, 2 * np.pi))
+def test_culled_lidar_is_the_dense_lidar_bit_for_bit(seed, n_beams, fov):
+    """The numpy engine's LiDAR at many worlds tests only the (ray, shape) pairs that can meet; on
+    any scene it returns exactly the dense ranges."""
+    from envs.geometry import cast_rays, cast_rays_culled
+
+    origins, headings, psi, segments, circles, mask = random_scene(seed, n_beams, fov)
     dense = cast_rays(origins, headings[..., None] + psi, segments, circles, 3.5, mask)
     culled = cast_rays_culled(origins, headings, psi, segments, circles, 3.5, mask)
     assert culled.tobytes() == dense.tobytes()
 
 
-def test_many_worlds_take_the_culled_lidar_and_still_match_supersuit():
+@pytest.mark.skipif(not lidar_jit.AVAILABLE, reason="numba does not import here")
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 40), st.floats(0.1, 2 * np.pi), st.booleans())
+def test_compiled_lidar_is_the_dense_lidar_bit_for_bit(seed, n_beams, fov, per_world_mask):
+    """The engine's compiled LiDAR loop returns exactly the numpy dense cast's ranges on any scene,
+    with one circle mask for all worlds or one per world, and none."""
+    from envs.geometry import cast_rays
+
+    origins, headings, psi, segments, circles, mask = random_scene(seed, n_beams, fov)
+    if per_world_mask:
+        mask = np.random.default_rng(seed + 1).random((len(origins), *mask.shape)) > 0.2
+    angles = headings[..., None] + psi
+    for m in (mask, None):
+        dense = cast_rays(origins, angles, segments, circles, 3.5, m)
+        assert lidar_jit.cast_rays_jit(origins, angles, segments, circles, 3.5, m).tobytes() == dense.tobytes()
+
+
+def test_the_numpy_lidar_drives_the_same_worlds_as_the_compiled_one(monkeypatch):
+    """Without numba the engine casts with numpy (dense at few worlds, culled at many, chunked with
+    angle noise): the same observations and rewards as the compiled loop, bit for bit."""
+    for w, lidar in ((2, {}), (24, {}), (3, {"lidar": NOISY})):
+        kw = {"scenario": "random", "n_agents": 4, **SHORT, **lidar}
+        actions = np.random.default_rng(w).uniform(-1, 1, size=(30, w * 4, 2)).astype(np.float32)
+        runs = []
+        for available in (True, False):
+            monkeypatch.setattr(lidar_jit, "AVAILABLE", available and lidar_jit.numba is not None)
+            env = CoopNavVectorEnv(load_scenario(**kw), w)
+            runs.append([env.reset(seed=5)[0].tobytes()] + [o.tobytes() + r.tobytes() for o, r, *_ in drive(env, actions)])
+        assert runs[0] == runs[1], f"{w} worlds {lidar}"
+
+
+def test_many_worlds_take_the_culled_lidar_and_still_match_supersuit(monkeypatch):
     from envs import engine
+
+    monkeypatch.setattr(lidar_jit, "AVAILABLE", False)  # the numpy engine, as without numba
 
     w, n = 16, 4
     assert w * n * 36 * (12 + 2 + n) >= engine.CULL_MIN_TESTS  # this batch casts the culled LiDAR
