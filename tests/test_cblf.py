@@ -12,6 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from envs.spec import LidarSpec, RobotSpec
+from gbsrl_sb3.safety import cblf, cblf_jit
 from gbsrl_sb3.safety.cblf import CBLFConfig, candidates, predict_arc, safety_value, screen
 
 CFG = CBLFConfig()
@@ -274,6 +275,40 @@ def test_screen_properties(case, rows):
         else:
             assert v_s[i] == np.clip(0.0, cfg.v_min, cfg.v_max)  # stop, and turn toward a beam
             assert np.any(np.isclose(w_s[i], np.clip(2 * cfg.angles / cfg.horizon, cfg.w_min, cfg.w_max), rtol=0, atol=1e-12))
+
+
+@pytest.mark.skipif(not cblf_jit.AVAILABLE, reason="numba does not import here")
+@given(case=scan_cases(), seed=st.integers(0, 2**31 - 1), fallback=st.sampled_from(["open", "nominal"]),
+       shuffled=st.booleans())
+@SETTINGS
+def test_compiled_screen_is_the_numpy_screen(case, seed, fallback, shuffled):
+    """The compiled loop (what screen() runs with numba) and the batched numpy reference agree on
+    every row of a batch: h to 1e-9 m, and the same executed actions and interventions wherever the
+    nominal h is not within 1e-9 m of 0; NaN and infinite actions included, beams in any order."""
+    cfg, ranges, v, w = case
+    rng = np.random.default_rng(seed)
+    if shuffled and cfg.n_beams > 1:  # the same LiDAR, its scan in another order
+        perm = rng.permutation(cfg.n_beams)
+        cfg = dataclasses.replace(cfg, beam_angles=tuple(cfg.angles[perm]), n_beams=None, fov=cfg.fov)
+        ranges = ranges[perm]
+    cfg = dataclasses.replace(cfg, fallback_turn=fallback)
+    rows = 48
+    scans = ranges * rng.uniform(0.3, 3.0, (rows, 1))  # [rows, n] cluttered to open
+    scans[rows // 2:, : max(1, cfg.n_beams // 3)] = rng.uniform(0.15, 0.5)  # an obstacle on the right: turn away
+    scans = np.clip(np.maximum(scans, rng.choice([0.0, 0.4, 1.0], (rows, 1))), 0.0, cfg.r_max)
+    v_in = rng.uniform(cfg.v_min - 0.1, cfg.v_max + 0.1, rows)
+    w_in = rng.uniform(cfg.w_min - 1.0, cfg.w_max + 1.0, rows)
+    v_in[:3], w_in[3:5], v_in[5] = [np.nan, v, np.inf], [np.nan, w], -np.inf
+    r, v_r, w_r, _ = cblf._as_rows(scans, v_in, w_in, cfg)
+    got = cblf_jit.screen_rows(r, v_r, w_r, cfg)
+    want = cblf._screen_batched(r, v_r, w_r, cfg, 2)
+    np.testing.assert_allclose(got[3], want[3], rtol=0, atol=1e-9)
+    bad = np.isnan(v_in) | np.isnan(w_in)  # screened from the stop
+    v0 = np.where(bad, np.clip(0.0, cfg.v_min, cfg.v_max), np.clip(v_in, cfg.v_min, cfg.v_max))
+    h0 = safety_value(scans, v0, np.where(bad, 0.0, np.clip(w_in, cfg.w_min, cfg.w_max)), cfg)
+    clear = np.abs(h0) > 1e-9
+    for g, x in zip(got[:3], want[:3]):
+        np.testing.assert_array_equal(g[clear], x[clear])
 
 
 @given(n=st.integers(1, 64), fov=st.floats(0.05, 2 * np.pi), data=st.data())

@@ -1,4 +1,7 @@
-r"""LiDAR-based CBLF safety screen (paper sec. IV-B, eq. 7-9): pure, batched numpy.
+r"""LiDAR-based CBLF safety screen (paper sec. IV-B, eq. 7-9): pure functions of numpy arrays.
+
+The maths below is written in batched numpy (the reference); :func:`screen` runs the same search
+as one compiled loop over rows (:mod:`gbsrl_sb3.safety.cblf_jit`) when numba imports.
 
 The screen maps the policy's nominal action :math:`u_t = (v_t, \omega_t)` to a verified
 action :math:`u_t^*`. Everything works in the robot's current frame: the robot (and the
@@ -121,6 +124,8 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
+
+from gbsrl_sb3.safety import cblf_jit
 
 
 class CBLFWiringWarning(UserWarning):
@@ -319,6 +324,7 @@ class CBLFConfig:
     (``w = 2 phi / Delta T``, clipped), which breaks face-to-face deadlocks; ``"nominal"`` keeps
     the policy's w."""
     _beams: _Beams = field(init=False, repr=False, compare=False)
+    _kernel_args: tuple = field(init=False, repr=False, compare=False)  # the compiled screen's view of _beams
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__  # frozen dataclass: normalise fields in place
@@ -417,6 +423,7 @@ class CBLFConfig:
         beams = _Beams(phi, perm, phi_turn, np.cos(gaps / 2), wraps, uv, uv[:, [0, -1]], tau, bump, phi - phi[0], vacuous,
                        f_cand, w_cand)
         set_(self, "_beams", beams)
+        set_(self, "_kernel_args", cblf_jit.kernel_args(self))
 
     @classmethod
     def from_specs(cls, robot: Any, lidar: Any, dt: float, **overrides: Any) -> CBLFConfig:
@@ -834,11 +841,13 @@ def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig, chunk: int = 2) -> t
     """Screen nominal actions, eq. (9): keep the safe ones, replace the others by the nearest
     feasible candidate, else by the fallback (stop, turn toward open space or as asked).
 
-    The search runs in order of distance: the horizon disk alone (a necessary condition) is
-    checked for every candidate in one call, then the other checkpoints for each row's
+    The search runs in order of distance. With numba it is one compiled loop over rows
+    (:mod:`gbsrl_sb3.safety.cblf_jit`): each candidate's horizon disk (a necessary condition),
+    then its other checkpoints, until the first feasible one. Without numba, batched numpy: the
+    horizon disk for every candidate in one call, then the other checkpoints for each row's
     ``chunk`` nearest survivors, then 4 times as many, ..., until the row has a feasible one
-    (numpy calls cost more than the arithmetic here, so few and large). The result is the
-    exact argmin of eq. (9).
+    (numpy calls cost more than the arithmetic there, so few and large). Both give the exact
+    argmin of eq. (9), and agree to float64 rounding (``tests/test_cblf.py``).
 
     :param ranges: ``[B, n_beams]`` LiDAR ranges in metres (one scan ``[n_beams]`` is accepted)
     :param v: ``[B]`` nominal linear velocities
@@ -855,6 +864,17 @@ def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig, chunk: int = 2) -> t
     r, v, w, single = _as_rows(ranges, v, w, config)
     if v.ndim != 1:
         raise ValueError(f"screen takes one action per row, got v of shape {v.shape}")
+    if cblf_jit.AVAILABLE:  # the same search as one compiled loop over rows
+        v_out, w_out, intervened, h_out = cblf_jit.screen_rows(r, v, w, config)
+    else:
+        v_out, w_out, intervened, h_out = _screen_batched(r, v, w, config, chunk)
+    if single:
+        return v_out[0], w_out[0], intervened[0], h_out[0]
+    return v_out, w_out, intervened, h_out
+
+
+def _screen_batched(r: np.ndarray, v: np.ndarray, w: np.ndarray, config: CBLFConfig, chunk: int) -> tuple:
+    """:func:`screen` in batched numpy calls: the reference, and what runs without numba."""
     v0 = np.clip(v, config.v_min, config.v_max)  # [B] actuator saturation (+-inf clip to the limits)
     w0 = np.clip(w, config.w_min, config.w_max)  # [B]
     bad = np.isnan(v0) | np.isnan(w0)  # [B] a NaN command is never executed
@@ -888,8 +908,6 @@ def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig, chunk: int = 2) -> t
         v_out[fb] = v_fb[~hit]
         w_out[fb] = w_fb[~hit]
         h_out[fb] = h_fb[~hit]
-    if single:
-        return v_out[0], w_out[0], intervened[0], h_out[0]
     return v_out, w_out, intervened, h_out
 
 
