@@ -22,7 +22,9 @@ Rows, each measured for W = 1, 8, 64 worlds on one thread:
 Uniformly random actions; our worlds and ir-sim's reset as episodes end (resets are in the
 time), VMAS's navigation episodes do not end under random actions. The ratio column is each
 row over VMAS at the same W (or over SuperSuit without VMAS). Every number comes from this
-run; timings on a shared machine vary by 10-20% between runs.
+run, each rate the median of 5 time windows; timings on a shared machine vary by 10-20% between runs.
+With numba installed (a dependency) the engine's LiDAR and the screen run as compiled loops
+(``envs.lidar_jit``, ``gbsrl_sb3.safety.cblf_jit``); the first call compiles them (cached on disk).
 """
 
 from __future__ import annotations
@@ -45,16 +47,26 @@ from gbsrl_sb3.vec_env import make_vec_env
 N = 4
 
 
+WINDOWS = 5
+"""Every rate is the median over this many equal time windows (this machine's speed drifts by
+10-20% over seconds; the median keeps one slow or fast window from deciding a row)."""
+
+
 def rate(step: Callable[[int], None], rows: int, seconds: float) -> float:
-    """Agent-steps/s of ``step(k)`` (one vector step of ``rows`` agents), after a warm-up."""
+    """Agent-steps/s of ``step(k)`` (one vector step of ``rows`` agents) after a warm-up: the
+    median of :data:`WINDOWS` windows of ``seconds / WINDOWS`` each."""
     for k in range(5):
         step(k)
-    steps, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        for k in range(20):
-            step(k)
-        steps += 20
-    return rows * steps / (time.perf_counter() - t0)
+    rates, k = [], 0
+    for _ in range(WINDOWS):
+        steps, t0 = 0, time.perf_counter()
+        while time.perf_counter() - t0 < seconds / WINDOWS:
+            for _ in range(20):
+                step(k)
+                k += 1
+            steps += 20
+        rates.append(rows * steps / (time.perf_counter() - t0))
+    return float(np.median(rates))
 
 
 def trained_share(worlds: int, run: str, reps: int = 64) -> float | None:
@@ -74,16 +86,18 @@ def trained_share(worlds: int, run: str, reps: int = 64) -> float | None:
         actions = model.predict(obs, deterministic=True)[0]
         record.append((obs, actions))
         obs = venv.step(actions)[0]
-    inner = venv.venv
-    t0 = time.perf_counter()
-    for _, actions in record:
-        inner.step(actions)
-    t_env = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for rows, actions in record:
-        screen_rows(actions, venv.scan_fn(rows, None), venv.config, venv.to_unicycle, venv.from_unicycle)
-    t_screen = time.perf_counter() - t0
-    return t_screen / (t_env + t_screen)
+    inner, shares = venv.venv, []
+    for _ in range(WINDOWS):  # the engine replays other steps each time (its worlds go on): a median of windows
+        t0 = time.perf_counter()
+        for _, actions in record:
+            inner.step(actions)
+        t_env = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        for rows, actions in record:
+            screen_rows(actions, venv.scan_fn(rows, None), venv.config, venv.to_unicycle, venv.from_unicycle)
+        t_screen = time.perf_counter() - t0
+        shares.append(t_screen / (t_env + t_screen))
+    return float(np.median(shares))
 
 
 def ours(worlds: int, engine: str, seconds: float, screened: bool = False) -> tuple[float, float]:
