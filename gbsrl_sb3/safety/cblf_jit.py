@@ -141,14 +141,18 @@ def _h_action(v, w, horizon_only, sign_only, wedge, beam, p, uv, uv_edge, phi_re
     return h
 
 
-def _screen(r, v_nom, w_nom, p, limits, fallback_open, cos_half_gap, uv, uv_edge, phi_rel, phi_turn, tau, bump,
-            f_cand, w_cand):  # pragma: no cover - runs compiled
+def _screen(r, v_nom, w_nom, p, beams, steps, cands):  # pragma: no cover - runs compiled
     """Every row: saturate the nominal action (a NaN one becomes the stop), keep it if safe, else
-    the nearest feasible candidate, else the fallback."""
-    v_min, v_max, w_min, w_max, horizon = limits[0], limits[1], limits[2], limits[3], limits[4]
+    the nearest feasible candidate, else the fallback. The settings come packed in four arrays
+    (:func:`kernel_args`: a call's cost grows with its argument count)."""
+    v_min, v_max, w_min, w_max, horizon = p[9], p[10], p[11], p[12], p[13]
+    fallback_open, n_w = p[14] != 0.0, int(p[15])
+    uv_edge = np.empty((2, 2))
+    uv_edge[0, 0], uv_edge[1, 0], uv_edge[0, 1], uv_edge[1, 1] = p[16], p[17], p[18], p[19]
+    uv, phi_rel, phi_turn, cos_half_gap = beams[0:2], beams[2], beams[3], beams[4, :n_w]
+    tau, bump, f_cand, w_cand = steps[0], steps[1], cands[0], cands[1]
     n_rows, n_b = r.shape
     wraps = p[6] != 0.0
-    n_w = cos_half_gap.shape[0]
     wedge, beam, val = np.empty(n_w), np.empty(n_b), np.empty(n_b)
     n = tau.shape[0]
     cx, cy, rho = np.empty(n), np.empty(n), np.empty(n)
@@ -201,13 +205,17 @@ if AVAILABLE:
 
 def kernel_args(config) -> tuple:
     """The settings and beam geometry of a :class:`~gbsrl_sb3.safety.cblf.CBLFConfig` as the
-    compiled loop takes them (built once, with the config)."""
+    compiled loop takes them, built once with the config: ``(p, beams, steps, cands)`` with the
+    scalars ``p``, the per-beam rows ``beams`` (unit vectors, angles from the first beam, turn
+    angles, cos of the half gaps), ``steps`` (checkpoint times, bumps) and ``cands`` (v factors, w)."""
     b, c = config._beams, config
-    p = np.array([c.robot_radius, c.r_safe, c.r_max, c.dt, c.epsilon, b.phi[0], float(b.wraps),
-                  float(b.cone_vacuous), float(c.horizon_steps)])
-    limits = np.array([c.v_min, c.v_max, c.w_min, c.w_max, c.horizon])
-    arrays = (b.cos_half_gap, b.uv, b.uv_edge, b.phi_rel, b.phi_turn, b.tau, b.bump, b.f_cand, b.w_cand)
-    return (p, limits, c.fallback_turn == "open", *(np.ascontiguousarray(a, dtype=np.float64) for a in arrays))
+    n_b, n_w = len(b.phi), len(b.cos_half_gap)
+    p = np.array([c.robot_radius, c.r_safe, c.r_max, c.dt, c.epsilon, b.phi[0], float(b.wraps), float(b.cone_vacuous),
+                  float(c.horizon_steps), c.v_min, c.v_max, c.w_min, c.w_max, c.horizon,
+                  float(c.fallback_turn == "open"), float(n_w), *b.uv_edge[:, 0], *b.uv_edge[:, 1]])
+    beams = np.ones((5, n_b))  # n_w <= n_b: n_b - 1 wedges, or n_b round a ring
+    beams[0:2], beams[2], beams[3], beams[4, :n_w] = b.uv, b.phi_rel, b.phi_turn, b.cos_half_gap
+    return p, beams, np.stack([b.tau, b.bump]), np.stack([b.f_cand, b.w_cand])
 
 
 def screen_rows(r: np.ndarray, v: np.ndarray, w: np.ndarray, config) -> tuple:
