@@ -572,3 +572,41 @@ def test_ppo_learns_on_coop_nav() -> None:
     model.learn(12 * 1024, callback=callback)
     first, last = callback.means[0], np.mean(callback.means[-2:])
     assert last > first + 0.05, callback.means
+
+
+def test_rollout_caches_of_folded_weights_follow_every_weight_change():
+    """Without gradients the actor and the GAT layers keep their folded weight products between
+    calls; after an optimiser step, a load_state_dict or a copy they answer what a fresh module
+    with the same weights answers, and with gradients every parameter still gets its gradient."""
+    import copy
+
+    th.manual_seed(0)
+    actor, layer = AttentionActor(12, d_model=8, n_heads=2), DenseGATLayer(12, 4, heads=2, edge_feature=True)
+    nodes, poses = th.randn(6, 3, 12), th.randn(6, 3, 3)
+    mask, adj = th.ones(6, 3), (th.rand(6, 3, 3) > 0.5).float()
+
+    def outputs(a, g):
+        return a(nodes, poses, mask, mask), g(nodes, None, mask, edge_attr=adj)
+
+    def fresh(a, g):
+        a2, g2 = AttentionActor(12, d_model=8, n_heads=2), DenseGATLayer(12, 4, heads=2, edge_feature=True)
+        a2.load_state_dict(a.state_dict()), g2.load_state_dict(g.state_dict())
+        return outputs(a2, g2)
+
+    opt = th.optim.SGD([*actor.parameters(), *layer.parameters()], lr=0.1)
+    with th.no_grad():
+        before = outputs(actor, layer)  # fills the caches
+    sum(y.sum() for y in outputs(actor, layer)).backward()  # with gradients: no cache in the way
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in (actor.w_k.weight, actor.w_q.weight, layer.att))
+    opt.step()
+    with th.no_grad():
+        after = outputs(actor, layer)
+        assert not th.equal(before[0], after[0]) and not th.equal(before[1], after[1])
+        assert all(th.equal(x, y) for x, y in zip(after, fresh(actor, layer)))
+        other = (AttentionActor(12, d_model=8, n_heads=2), DenseGATLayer(12, 4, heads=2, edge_feature=True))
+        actor.load_state_dict(other[0].state_dict()), layer.load_state_dict(other[1].state_dict())
+        assert all(th.equal(x, y) for x, y in zip(outputs(actor, layer), outputs(*other)))
+        twin = copy.deepcopy(actor)
+        twin.w_q.weight.mul_(2.0)  # the copy's weights change, not the original's
+        assert th.equal(outputs(actor, layer)[0], outputs(*other)[0])
+        assert not th.equal(twin(nodes, poses, mask, mask), outputs(actor, layer)[0])

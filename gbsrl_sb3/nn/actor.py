@@ -26,6 +26,8 @@ import torch as th
 from torch import nn
 from torch.nn import functional as F
 
+from gbsrl_sb3.nn.cache import DerivedWeights
+
 
 def actor_keep(comm: th.Tensor, present: th.Tensor) -> th.Tensor:
     """The slots an actor may read, as a float 0/1 mask: inside the ego's communication range
@@ -110,6 +112,7 @@ class AttentionActor(nn.Module):
         self.w_q = nn.Linear(d_model, d_model, bias=False)
         self.w_k = nn.Linear(d_model, d_model, bias=False)
         self.w_v = nn.Linear(3, d_model, bias=False)
+        self._derived = DerivedWeights()
 
     @property
     def features_dim(self) -> int:
@@ -139,10 +142,7 @@ class AttentionActor(nn.Module):
         e = poses * keep.unsqueeze(-1)  # [B, N, 3]
         hid = self.phi(zeta)  # [B, N, F']   F' = F, or d_model with hidden local layers
         z_ego = self.w_loc(hid[:, 0])  # [B, D]   z_local,i
-        # u^h = W^loc^T W^K_h^T W^Q_h z_local,i / sqrt(d_k): one [H F', D] matrix from the weights
-        w_kl = (self.w_k.weight @ self.w_loc.weight).view(h, d_k, -1)  # [H, d_k, F']   W^K_h W^loc
-        w_u = th.bmm(w_kl.transpose(1, 2), self.w_q.weight.view(h, d_k, d))  # [H, F', D]
-        u = F.linear(z_ego, w_u.reshape(-1, d) / math.sqrt(d_k)).view(b, h, -1)  # [B, H, F']
+        u = F.linear(z_ego, self._w_u()).view(b, h, -1)  # [B, H, F']
         scores = th.bmm(u, hid.transpose(1, 2))  # [B, H, N]   Q.K / sqrt(d_k) up to a constant in j
         m = (keep - 1.0).mul_(NEG).unsqueeze(1)  # [B, 1, N]   M_ij of eq. (9): 0 or -inf
         attn = th.softmax(scores + m, dim=-1)  # [B, H, N]   the ego is always kept: no empty row
@@ -150,6 +150,18 @@ class AttentionActor(nn.Module):
         w_v = self.w_v.weight.view(h, d_k, 3).transpose(1, 2)  # [H, 3, d_k]   W^V_h^T
         z_coord = th.bmm(e_bar.transpose(0, 1), w_v).transpose(0, 1).reshape(b, d)  # [B, D]   W^V_h on pool h
         return th.cat([z_ego, z_coord], dim=-1)  # [B, 2 D]
+
+    def _w_u(self) -> th.Tensor:
+        """``[H F', D]``: u^h = W^loc^T W^K_h^T W^Q_h z_local,i / sqrt(d_k) is one matrix of the weights
+        (kept between weight updates during rollouts, :class:`~gbsrl_sb3.nn.cache.DerivedWeights`)."""
+        h, d_k, d = self.n_heads, self.d_k, self.d_model
+
+        def compute() -> th.Tensor:
+            w_kl = (self.w_k.weight @ self.w_loc.weight).view(h, d_k, -1)  # [H, d_k, F']   W^K_h W^loc
+            w_u = th.bmm(w_kl.transpose(1, 2), self.w_q.weight.view(h, d_k, d))  # [H, F', D]
+            return w_u.reshape(-1, d) / math.sqrt(d_k)
+
+        return self._derived.get((self.w_k.weight, self.w_loc.weight, self.w_q.weight), compute)
 
     def extra_repr(self) -> str:
         return (

@@ -30,6 +30,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from gbsrl_sb3.nn.actor import NEG
+from gbsrl_sb3.nn.cache import DerivedWeights
 
 
 class _ContiguousPermute(th.autograd.Function):
@@ -57,6 +58,8 @@ def permute_contiguous(x: th.Tensor, *dims: int) -> th.Tensor:
     :param dims: the permutation, as for :meth:`torch.Tensor.permute`
     :return: contiguous ``x.permute(dims)``
     """
+    if not (th.is_grad_enabled() and x.requires_grad):  # no backward: no autograd node
+        return x.permute(dims).contiguous()
     return _ContiguousPermute.apply(x, dims)
 
 
@@ -129,6 +132,7 @@ class DenseGATLayer(nn.Module):
         self.edge_weight = nn.Parameter(th.zeros(heads)) if edge_feature else None
         self.bias = nn.Parameter(th.zeros(heads * out_channels if concat else out_channels))
         self.act = activation_fn() if activation_fn is not None else nn.Identity()
+        self._derived = DerivedWeights()
         self.reset_parameters()
 
     @property
@@ -160,26 +164,27 @@ class DenseGATLayer(nn.Module):
             score of head h as ``edge_weight[h] * edge_attr[i, j]``; needs ``edge_feature=True``
         :return: ``[B, N_q, H * C]`` or ``[B, N_q, C]``
         """
-        b, n, f = x.shape
+        b, n = x.shape[:2]
         nq = n if n_query is None else n_query
         hd, c = self.heads, self.out_channels
         if (edge_attr is not None) != (self.edge_weight is not None):
             raise ValueError("DenseGATLayer: pass edge_attr exactly when the layer has edge_feature=True")
         keep = node_mask.to(x.dtype)  # [B, N]
-        edge = keep[:, :nq, None] * keep[:, None, :]  # [B, N_q, N]
-        if adj is not None:
-            edge = edge * adj[:, :nq].to(x.dtype)  # [B, N_q, N]
-        edge.diagonal(dim1=1, dim2=2).fill_(1.0)  # [B, N_q, N]   + self-loops (i, i)
         padded = not bool(keep.all())  # a batch without padding (the usual case) skips the masking
+        edge = None  # [B, N_q, N] 0/1 edges, None: the complete graph (no mask at all)
+        if padded or adj is not None:
+            edge = keep[:, :nq, None] * keep[:, None, :]  # [B, N_q, N]
+            if adj is not None:
+                edge = edge * adj[:, :nq].to(x.dtype)  # [B, N_q, N]
+            edge.diagonal(dim1=1, dim2=2).fill_(1.0)  # [B, N_q, N]   + self-loops (i, i)
         if padded:
             x = x * keep.unsqueeze(-1)  # [B, N, F]   masked nodes are zero
         if self.version == 2:
             return self._forward_v2(x, edge, keep if padded else None, nq, edge_attr)
-        w = self.lin.weight.view(hd, c, f)  # [H, C, F]
-        w_att = th.bmm(self.att.transpose(0, 1), w).transpose(0, 1).reshape(2 * hd, f)  # [2 H, F]   (a_src^T W ; a_dst^T W)
+        w_att, w_all = self._score_weights()  # [2 H, F], [H C + 2 H, F]
         project_first = nq == n
         if project_first:  # all nodes are queries: W h_j once per node, scores in the same matmul
-            xw_alpha = F.linear(x, th.cat([self.lin.weight, w_att]))  # [B, N, H C + 2 H]
+            xw_alpha = F.linear(x, w_all)  # [B, N, H C + 2 H]
             xw, alpha = xw_alpha.split([hd * c, 2 * hd], dim=-1)  # [B, N, H C], [B, N, 2 H]
         else:
             alpha = F.linear(x, w_att)  # [B, N, 2 H]
@@ -188,8 +193,9 @@ class DenseGATLayer(nn.Module):
         pi = F.leaky_relu(alpha_dst[:, :nq, None] + alpha_src[:, None], self.negative_slope)  # [H, N_q, N, B]
         if edge_attr is not None:
             pi = pi + self.edge_weight[:, None, None, None] * edge_attr[:, :nq].to(x.dtype).permute(1, 2, 0)
-        m = (edge.permute(1, 2, 0) - 1.0) * NEG  # [N_q, N, B]   0 on edges, -inf (finite) elsewhere
-        omega = th.softmax(pi + m, dim=2)  # [H, N_q, N, B]   self-loops: no empty row
+        if edge is not None:
+            pi = pi + (edge.permute(1, 2, 0) - 1.0) * NEG  # [H, N_q, N, B]   + 0 on edges, -inf (finite) elsewhere
+        omega = th.softmax(pi, dim=2)  # [H, N_q, N, B]   self-loops: no empty row
         omega = permute_contiguous(omega, 3, 0, 1, 2)  # [B, H, N_q, N]
         if project_first:
             out = (omega @ xw.view(b, n, hd, c).transpose(1, 2)).transpose(1, 2)  # [B, N_q, H, C]
@@ -199,7 +205,19 @@ class DenseGATLayer(nn.Module):
             out = xw_bar.diagonal(dim1=1, dim2=3).permute(0, 1, 3, 2)  # [B, N_q, H, C]   head h's W_h on its pool
         return self._finish(out, keep if padded else None, nq)
 
-    def _forward_v2(self, x: th.Tensor, edge: th.Tensor, keep: th.Tensor | None, nq: int,
+    def _score_weights(self) -> tuple[th.Tensor, th.Tensor]:
+        """``a^T W`` for (a_src ; a_dst), ``[2 H, F]``, and ``W`` stacked over it, ``[H C + 2 H, F]``
+        (kept between weight updates during rollouts, :class:`~gbsrl_sb3.nn.cache.DerivedWeights`)."""
+        hd, c, f = self.heads, self.out_channels, self.in_channels
+
+        def compute() -> tuple[th.Tensor, th.Tensor]:
+            w = self.lin.weight.view(hd, c, f)  # [H, C, F]
+            w_att = th.bmm(self.att.transpose(0, 1), w).transpose(0, 1).reshape(2 * hd, f)  # [2 H, F]
+            return w_att, th.cat([self.lin.weight, w_att])
+
+        return self._derived.get((self.lin.weight, self.att), compute)
+
+    def _forward_v2(self, x: th.Tensor, edge: th.Tensor | None, keep: th.Tensor | None, nq: int,
                     edge_attr: th.Tensor | None) -> th.Tensor:
         """GATv2 (https://arxiv.org/abs/2105.14491): ``pi_ij = a^T LeakyReLU(W_dst h_i + W_src h_j)``,
         messages ``W_src h_j``; the inputs are already masked as in :meth:`forward`."""
@@ -211,7 +229,9 @@ class DenseGATLayer(nn.Module):
         pi = th.einsum("bqnhc,hc->bhqn", s, self.att)  # [B, H, N_q, N]
         if edge_attr is not None:
             pi = pi + self.edge_weight[None, :, None, None] * edge_attr[:, None, :nq].to(x.dtype)
-        omega = th.softmax(pi + ((edge - 1.0) * NEG)[:, None], dim=-1)  # [B, H, N_q, N]
+        if edge is not None:
+            pi = pi + ((edge - 1.0) * NEG)[:, None]  # [B, H, N_q, N]   -inf (finite) off the edges
+        omega = th.softmax(pi, dim=-1)  # [B, H, N_q, N]
         out = (omega @ xs.transpose(1, 2)).transpose(1, 2)  # [B, N_q, H, C]
         return self._finish(out, keep, nq)
 
