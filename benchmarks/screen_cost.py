@@ -3,8 +3,9 @@
 Run: ``.venv/bin/python benchmarks/screen_cost.py [--steps 400]``. One batched ``screen`` call
 on 32 rows (default Turtlebot3 / 36-beam LiDAR settings) for synthetic scans: open space
 (every action safe), random clutter, and a wall right ahead with full speed forward (every
-action unsafe, the full candidate search runs). Then ``coop_nav_v0`` (8 worlds x 4 robots
-through SuperSuit, random policy, screened): the screen and the env step are timed in the same
+action unsafe, the full candidate search runs), compiled (numba, what ``screen`` runs) and the
+numpy reference side by side. Then ``coop_nav_v0`` (8 worlds x 4 robots in the batched engine,
+random policy, screened): the screen and the env step are timed in the same
 loop on the same rows, so the ratio holds under a changing machine load.
 """
 
@@ -19,6 +20,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 
 from envs.spec import LidarSpec, RobotSpec
+from gbsrl_sb3.safety import cblf_jit
 from gbsrl_sb3.safety.cblf import CBLFConfig, screen
 
 ROWS = 32
@@ -39,13 +41,20 @@ def synthetic(config: CBLFConfig, rng: np.random.Generator) -> dict[str, tuple]:
     }
 
 
-def time_screen(ranges: np.ndarray, v: np.ndarray, w: np.ndarray, config: CBLFConfig, steps: int) -> tuple[float, float]:
-    """Microseconds per call and the intervention rate."""
-    screen(ranges, v, w, config)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        out = screen(ranges, v, w, config)
-    return (time.perf_counter() - t0) / steps * 1e6, float(out[2].mean())
+def time_screen(ranges: np.ndarray, v: np.ndarray, w: np.ndarray, config: CBLFConfig, steps: int,
+                compiled: bool = True) -> tuple[float, float]:
+    """Microseconds per call and the intervention rate; ``compiled=False`` times the numpy
+    reference (what runs without numba) instead of the compiled loop."""
+    available = cblf_jit.AVAILABLE
+    cblf_jit.AVAILABLE = available and compiled
+    try:
+        screen(ranges, v, w, config)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            out = screen(ranges, v, w, config)
+        return (time.perf_counter() - t0) / steps * 1e6, float(out[2].mean())
+    finally:
+        cblf_jit.AVAILABLE = available
 
 
 def env_run(steps: int) -> tuple[float, float, float] | None:
@@ -87,19 +96,21 @@ def main() -> None:
     args = parser.parse_args()
     config = CBLFConfig.from_specs(RobotSpec(), LidarSpec(), 0.1)
     print(config)
-    print(f"{'case (32 rows)':<34} {'us/call':>9} {'us/agent-step':>14} {'intervened':>11} {'screen/env':>11}")
+    print(f"{'case (32 rows)':<34} {'us/call':>9} {'us/agent-step':>14} {'intervened':>11} {'screen/env':>11} "
+          f"{'numpy us/call':>14} {'x faster':>9}")
     rng = np.random.default_rng(0)
     for name, (ranges, v, w) in synthetic(config, rng).items():
         us, rate = time_screen(ranges, v, w, config, args.steps)
-        print(f"{name:<34} {us:>9.0f} {us / ROWS:>14.1f} {rate:>10.0%} {'':>11}")
+        ref, _ = time_screen(ranges, v, w, config, args.steps, compiled=False)
+        print(f"{name:<34} {us:>9.0f} {us / ROWS:>14.1f} {rate:>10.0%} {'':>11} {ref:>14.0f} {ref / us:>9.1f}")
     res = env_run(args.steps)
     if res is None:
         print("coop_nav_v0 not importable: no env comparison")
         return
     us_s, us_e, rate = res
     print(f"{'coop_nav_v0 random policy: screen':<34} {us_s:>9.0f} {us_s / ROWS:>14.1f} {rate:>10.0%} {us_s / us_e:>10.0%}")
-    print(f"{'coop_nav_v0: env step (SuperSuit)':<34} {us_e:>9.0f} {us_e / ROWS:>14.1f} {'':>11} {'':>11}")
-    print("target: screen/env <= 25% on 32 rows")
+    print(f"{'coop_nav_v0: env step (batched)':<34} {us_e:>9.0f} {us_e / ROWS:>14.1f} {'':>11} {'':>11}")
+    print(f"compiled screen: {cblf_jit.AVAILABLE} (numba); the numpy column is the reference implementation")
 
 
 if __name__ == "__main__":
