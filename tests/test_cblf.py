@@ -311,6 +311,22 @@ def test_compiled_screen_is_the_numpy_screen(case, seed, fallback, shuffled):
         np.testing.assert_array_equal(g[clear], x[clear])
 
 
+def test_screen_without_numba_runs_the_numpy_reference(monkeypatch):
+    """screen() takes the batched numpy path when numba does not import, with the same result."""
+    rng = np.random.default_rng(3)
+    scans = np.where(rng.random((64, 36)) < 0.3, rng.uniform(0.15, 0.6, (64, 36)), 3.5)
+    v, w = rng.uniform(0.0, 0.22, 64), rng.uniform(-2.84, 2.84, 64)
+    compiled = screen(scans, v, w, CFG)
+    calls = []
+    monkeypatch.setattr(cblf_jit, "AVAILABLE", False)
+    monkeypatch.setattr(cblf_jit, "screen_rows", lambda *a: calls.append(a))  # must not be called
+    reference = screen(scans, v, w, CFG)
+    assert not calls and compiled[2].any()
+    for got, want in zip(compiled[:3], reference[:3]):
+        np.testing.assert_array_equal(got, want)
+    np.testing.assert_allclose(compiled[3], reference[3], rtol=0, atol=1e-9)
+
+
 @given(n=st.integers(1, 64), fov=st.floats(0.05, 2 * np.pi), data=st.data())
 @SETTINGS
 def test_screen_nan_free_for_any_scan(n, fov, data):
