@@ -108,9 +108,9 @@ def _h_action(v, w, horizon_only, sign_only, wedge, beam, p, uv, uv_edge, phi_re
     """h of one action against one scan's free space (as cblf._h_actions, one row, one action).
 
     ``horizon_only``: the horizon disk alone. ``sign_only``: stop at the first negative term (the
-    value is then some negative number, not h). ``geo``: ``(p, uv, uv_edge, phi_rel, tau, bump)``
-    with ``p`` = (robot_radius, r_safe, r_max, dt, epsilon, phi0, wraps, cone_vacuous,
-    horizon_steps); ``work``: the arrays ``(cx, cy, rho, val)`` to write into.
+    value is then some negative number, not h). ``p`` starts with (robot_radius, r_safe, r_max,
+    dt, epsilon, phi0, wraps, cone_vacuous, horizon_steps) (:func:`kernel_args`); ``cx``, ``cy``,
+    ``rho``, ``val``: work arrays.
     """
     rr, r_safe, r_max, dt, eps, phi0 = p[0], p[1], p[2], p[3], p[4], p[5]
     wraps, vacuous, n_steps = p[6] != 0.0, p[7] != 0.0, int(p[8])
