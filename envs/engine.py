@@ -20,7 +20,6 @@ import numpy as np
 
 from envs import lidar_jit
 from envs.geometry import cast_rays, cast_rays_culled, integrate_unicycle, point_segment_distance, relative_pose_components
-from envs.lidar_jit import cast_rays_jit
 from envs.scenario import ScenarioConfig
 from envs.worlds import World
 from gbsrl_sb3.layout import ObsLayout
@@ -235,7 +234,7 @@ class WorldBatch:
             if lidar.angle_std > 0:  # every beam cast slightly off its nominal direction
                 angles = angles + self._angle_noise(idx, angles.shape[1:])
             if lidar_jit.AVAILABLE:
-                ranges = cast_rays_jit(origins, angles, segs, circs, lidar.r_max, self._self_mask)
+                ranges = lidar_jit.cast_rays_jit(origins, angles, segs, circs, lidar.r_max, self._self_mask)
             else:  # numpy, every ray against every shape, a chunk of worlds at a time
                 chunk = max(1, CHUNK_ELEMENTS // per_world)
                 ranges = np.empty_like(angles)
