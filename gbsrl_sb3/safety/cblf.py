@@ -134,10 +134,7 @@ class CBLFWiringWarning(UserWarning):
     the LiDAR is off-centre or noisy."""
 
 
-_TOL = 1e-9
-"""Numerical slack in metres added to the footprint where it is the known free radius."""
-_MISS = -1e9
-"""Far extent of a ray that misses a disk: finite, so that no inf / NaN appears."""
+_TOL, _MISS = cblf_jit.TOL, cblf_jit.MISS  # one definition for the numpy reference and the compiled loop
 _TWO_PI = 2.0 * np.pi
 
 

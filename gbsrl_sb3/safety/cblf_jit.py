@@ -28,8 +28,11 @@ except ImportError:  # pragma: no cover - a platform without numba: the numpy sc
 AVAILABLE = numba is not None
 """Whether the compiled screen can run (numba imports)."""
 
-_TOL = 1e-9  # as cblf._TOL
-_MISS = -1e9  # as cblf._MISS
+TOL = 1e-9
+"""Numerical slack in metres added to the footprint where it is the known free radius (also
+``cblf._TOL``)."""
+MISS = -1e9
+"""Far extent of a ray that misses a disk: finite, so that no inf / NaN appears (also ``cblf._MISS``)."""
 _TWO_PI = 2.0 * math.pi
 
 
@@ -83,7 +86,7 @@ def _h_disk(cx, cy, rho, wedge, beam, uv, phi_rel, phi0, wraps, r_max, val, sign
         cu = cx * u0[i] + cy * u1[i]
         disc = cu * cu + rho2_minus_d2
         t = math.sqrt(max(disc, 0.0)) + cu
-        val[i] = -_MISS if (disc < 0.0) | (t < 0.0) else beam[i] - t
+        val[i] = -MISS if (disc < 0.0) | (t < 0.0) else beam[i] - t
     for i in range(n_b):
         h = min(h, val[i])
     return h
@@ -92,15 +95,15 @@ def _h_disk(cx, cy, rho, wedge, beam, uv, phi_rel, phi0, wraps, r_max, val, sign
 def _blind_cone(cx, cy, w, uv_edge, phi_rel, phi0, rr, dt):  # pragma: no cover - runs compiled
     """The blind-cone condition of the first step's footprint (as cblf._blind_cone)."""
     d = math.hypot(cx, cy)
-    d_cone = _MISS
+    d_cone = MISS
     for e in range(2):
         t, miss = _far_extent(cx * uv_edge[0, e] + cy * uv_edge[1, e], rr * rr - d * d)
-        d_cone = max(d_cone, _MISS if miss else t)
+        d_cone = max(d_cone, MISS if miss else t)
     if _bearing(cx, cy, phi0) > phi_rel[-1]:
         d_cone = d + rr  # centre in the cone
     half_turn = min(abs(w) * (0.5 * dt), math.pi / 3)
-    slack = rr * (1.0 / math.cos(half_turn)) + _TOL - d_cone
-    return -_MISS if slack >= 0.0 else slack
+    slack = rr * (1.0 / math.cos(half_turn)) + TOL - d_cone
+    return -MISS if slack >= 0.0 else slack
 
 
 def _h_action(v, w, horizon_only, sign_only, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho,
@@ -166,7 +169,7 @@ def _screen(r, v_nom, w_nom, p, beams, steps, cands):  # pragma: no cover - runs
             v, w, intervened[row] = min(max(0.0, v_min), v_max), 0.0, True
         else:  # actuator saturation (+-inf to the limits)
             v, w = min(max(v, v_min), v_max), min(max(w, w_min), w_max)
-        _free_space(r, row, cos_half_gap, wraps, p[0] + _TOL, wedge, beam)
+        _free_space(r, row, cos_half_gap, wraps, p[0] + TOL, wedge, beam)
         h = _h_action(v, w, False, True, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho, val)
         v_out[row], w_out[row], h_out[row] = v, w, h
         if h >= 0.0:
@@ -231,4 +234,4 @@ def screen_rows(r: np.ndarray, v: np.ndarray, w: np.ndarray, config) -> tuple:
                    np.ascontiguousarray(w, dtype=np.float64), *config._kernel_args)
 
 
-__all__ = ["AVAILABLE", "kernel_args", "screen_rows"]
+__all__ = ["AVAILABLE", "MISS", "TOL", "kernel_args", "screen_rows"]
