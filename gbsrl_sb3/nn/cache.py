@@ -15,6 +15,12 @@ from collections.abc import Callable, Sequence
 import torch as th
 
 
+def capturing_graph() -> bool:
+    """Whether torch is tracing, exporting to ONNX or compiling: shapes and values read from the
+    data (or kept from an earlier call) would be frozen into the graph."""
+    return th.jit.is_tracing() or th.onnx.is_in_onnx_export() or th.compiler.is_compiling()
+
+
 class DerivedWeights:
     """A cache of ``compute()``, a function of ``params`` only, for calls without gradients."""
 
@@ -29,7 +35,7 @@ class DerivedWeights:
         :param compute: builds the derived tensors from ``params``
         :return: what ``compute`` returns
         """
-        if th.is_grad_enabled() or th.jit.is_tracing() or th.onnx.is_in_onnx_export() or th.compiler.is_compiling():
+        if th.is_grad_enabled() or capturing_graph():
             return compute()
         key = tuple((p.data_ptr(), p._version, p.dtype, p.device) for p in params)
         if key != self._key:
@@ -43,4 +49,4 @@ class DerivedWeights:
         self._key, self._value = None, None
 
 
-__all__ = ["DerivedWeights"]
+__all__ = ["DerivedWeights", "capturing_graph"]

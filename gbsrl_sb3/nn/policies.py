@@ -37,6 +37,7 @@ from torch import nn
 
 from gbsrl_sb3.layout import ObsLayout, ObsParts
 from gbsrl_sb3.nn.actor import AttentionActor, MlpActor
+from gbsrl_sb3.nn.cache import capturing_graph
 from gbsrl_sb3.nn.critic import GRAPHS, GATCritic, MlpCritic
 from gbsrl_sb3.nn.value_norm import VALUE_NORMS, NormalisedValueHead
 
@@ -90,7 +91,7 @@ def trim_padding(parts: ObsParts) -> ObsParts:
     :param parts: the blocks of a batch of rows (:meth:`gbsrl_sb3.layout.ObsLayout.split`)
     :return: the same blocks over the first ``n`` slots, ``n`` = 1 + the last slot present in any row
     """
-    if th.jit.is_tracing() or th.onnx.is_in_onnx_export() or th.compiler.is_compiling():
+    if capturing_graph():
         return parts
     used = parts.present.detach().amax(dim=0).nonzero()  # [k, 1] slots present in some row
     n = max(int(used[-1, 0]) + 1 if len(used) else 1, 1)  # the ego slot always stays
@@ -113,7 +114,7 @@ def rows_per_world(parts: ObsParts) -> int | None:
     :param parts: the blocks of a batch of rows
     :return: N, or None
     """
-    if th.jit.is_tracing() or th.onnx.is_in_onnx_export() or th.compiler.is_compiling():
+    if capturing_graph():
         return None
     present = parts.present  # [B, S]
     b, s = present.shape
