@@ -5,8 +5,9 @@ property test checks it): every (ray, shape) test it makes is the same float32 a
 same order (numba without fast-math: no reassociation, no fused multiply-add), and the tests it
 skips are misses there: the shapes farther than ``r_max`` (plus 1 mm) from the robot, and the
 circles a ray ignores. numpy spends its time on temporaries and calls, the loop on arithmetic:
-at 64 worlds of 4 robots, 36 beams and 18 shapes it costs about a third of the culled numpy
-cast (:func:`envs.geometry.cast_rays_culled`), and a tenth of the dense one.
+at 64 worlds of 4 robots, 36 beams and 18 shapes it took 0.085 ms against 0.72 ms for the
+culled numpy cast (:func:`envs.geometry.cast_rays_culled`) and 1.69 ms for the dense one
+(``results/speed.md``).
 
 numba is a dependency; where it does not import (a platform without its wheels),
 :data:`AVAILABLE` is False and the engine casts with numpy, which gives the same bits, slower.
