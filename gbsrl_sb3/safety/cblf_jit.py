@@ -1,12 +1,13 @@
 """The CBLF screen of :mod:`gbsrl_sb3.safety.cblf` as one compiled loop over rows (numba).
 
 :func:`gbsrl_sb3.safety.cblf.screen` runs this loop whenever numba imports. It computes the same
-quantities as the numpy reference in the same order: the wedge model's free space, the
+quantities as the numpy reference with the same arithmetic: the wedge model's free space, the
 checkpoint disks of eq. (7), h of eq. (8) with the blind-cone condition, and eq. (9)'s search
 (the candidates nearest the nominal action first, the horizon disk as a cheap necessary test
 before the full check, then the fallback). The numpy code works in large batched calls and
-pays for calls and temporaries; the loop pays for arithmetic only, and stops each row's search
-at its first feasible candidate.
+pays for calls and temporaries; the loop pays for arithmetic only, stops each row's search at
+its first feasible candidate, and stops a check at its first negative term where only the sign
+is used (a failed nominal or candidate check; the executed action's h is always complete).
 
 Equality with the numpy reference is to float64 rounding, not bit for bit: numpy computes the
 projections ``c . u`` with BLAS, which may fuse multiply-adds. ``tests/test_cblf.py`` checks
