@@ -9,7 +9,8 @@ Rows, each measured for W = 1, 8, 64 worlds on one thread:
 - ``supersuit``: the same worlds through SuperSuit (``make_vec_env(engine="supersuit")``),
   one PettingZoo world after the other;
 - ``batched + screen``: the batched env behind the CBLF screen (``CBLFVecEnvWrapper``), and the
-  screen's share of that step (uniformly random actions: many need replacing);
+  screen's share of that step (uniformly random actions: many need replacing); the screen's time
+  is that of the wrapper's ``screen_actions`` (scan read, action maps, eq. 9);
 - ``screen, trained``: the screen's share of a batched step when the actions are those of a
   trained policy (``--run``, default the shipped ``results/runs/ours/seed0``; skipped without it):
   64 steps of its rows and actions are recorded, then the screen on them is timed against the
@@ -74,27 +75,26 @@ def trained_share(worlds: int, run: str, reps: int = 64) -> float | None:
     from pathlib import Path
 
     from gbsrl_sb3.run.build import load_trained
-    from gbsrl_sb3.safety.wrappers import screen_rows
 
     if not (Path(run) / "model.zip").is_file():
         return None
     cfg, model = load_trained(run)
     fn = lambda: coop_nav_v0.parallel_env(n_agents=N)  # noqa: E731
     venv = CBLFVecEnvWrapper(make_vec_env(fn, worlds, seed=0), CBLFConfig.from_env(fn(), **(cfg.screen or {})))
-    obs, record = venv.reset(), []
+    obs, infos, record = venv.reset(), venv.reset_infos, []
     for _ in range(reps):
         actions = model.predict(obs, deterministic=True)[0]
-        record.append((obs, actions))
-        obs = venv.step(actions)[0]
+        record.append((obs, infos, actions))
+        obs, _, _, infos = venv.step(actions)
     inner, shares = venv.venv, []
     for _ in range(WINDOWS):  # the engine replays other steps each time (its worlds go on): a median of windows
         t0 = time.perf_counter()
-        for _, actions in record:
+        for _, _, actions in record:
             inner.step(actions)
         t_env = time.perf_counter() - t0
         t0 = time.perf_counter()
-        for rows, actions in record:
-            screen_rows(actions, venv.scan_fn(rows, None), venv.config, venv.to_unicycle, venv.from_unicycle)
+        for rows, infos, actions in record:
+            venv.screen_actions(rows, infos, actions)
         t_screen = time.perf_counter() - t0
         shares.append(t_screen / (t_env + t_screen))
     return float(np.median(shares))
@@ -111,13 +111,10 @@ def ours(worlds: int, engine: str, seconds: float, screened: bool = False) -> tu
     r = rate(lambda k: venv.step(actions[k % 64]), venv.num_envs, seconds)
     share = float("nan")
     if screened:  # time of the screen alone over time of the screened step
-        from gbsrl_sb3.safety.wrappers import screen_rows
-
         obs = venv.reset()
-        ranges = venv.scan_fn(obs, None)
         t0, reps = time.perf_counter(), 200
         for k in range(reps):
-            screen_rows(actions[k % 64], ranges, venv.config, venv.to_unicycle, venv.from_unicycle)
+            venv.screen_actions(obs, venv.reset_infos, actions[k % 64])
         share = (time.perf_counter() - t0) / reps * r / venv.num_envs
     return r, share
 

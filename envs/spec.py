@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -30,6 +31,10 @@ class RobotSpec:
     """Lowest angular velocity in rad/s."""
     w_max: float = 2.84
     """Highest angular velocity in rad/s."""
+    affine_actions: ClassVar[bool] = True
+    """:meth:`to_unicycle` and :meth:`from_unicycle` are the clipped affine maps of [-1, 1]^2 onto
+    ``[low, high]``, so the screen may apply them inside its compiled loop
+    (:class:`gbsrl_sb3.safety.adapter.ScreenAdapter`). A subclass with other maps sets it to False."""
 
     def __post_init__(self) -> None:
         _check(self.radius > 0, "robot.radius", f"must be > 0, got {self.radius}")

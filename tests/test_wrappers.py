@@ -3,6 +3,7 @@ envs.coop_nav_v0."""
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import math
 import warnings
@@ -15,9 +16,10 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from envs.spec import LidarSpec, RobotSpec
 from gbsrl_sb3.layout import ObsLayout
+from gbsrl_sb3.safety import cblf_jit
 from gbsrl_sb3.safety.adapter import ScreenAdapter, env_specs
 from gbsrl_sb3.safety.cblf import CBLFConfig, screen
-from gbsrl_sb3.safety.wrappers import CBLFActionWrapper, CBLFVecEnvWrapper, CBLFWiringWarning
+from gbsrl_sb3.safety.wrappers import CBLFActionWrapper, CBLFVecEnvWrapper, CBLFWiringWarning, screen_rows
 
 HAS_COOP_NAV = importlib.util.find_spec("envs.coop_nav_v0") is not None
 needs_coop_nav = pytest.mark.skipif(not HAS_COOP_NAV, reason="envs/coop_nav_v0.py is not in the tree")
@@ -533,3 +535,78 @@ def test_coop_nav_with_a_reversed_scan_screens_alike_when_told():
             plain.reset()
             flipped.reset()
     assert plain.n_interventions == flipped.n_interventions > 0
+
+
+# --- the fused path: scan read, action maps and screen in one compiled call ----------------------
+@pytest.mark.skipif(not cblf_jit.AVAILABLE, reason="numba does not import here")
+@pytest.mark.parametrize("order", ["sorted", "scrambled"])
+def test_fused_screen_is_the_three_maps_and_screen_rows_bitwise(order):
+    """ScreenAdapter.screen_obs gives bitwise the executed actions, interventions and h of
+    scan_fn + to_unicycle + screen_rows + from_unicycle: ranges beyond r_max, below 0 and NaN,
+    actions outside [-1, 1], infinite and NaN, beams in the config's order or another."""
+    layout, robot, lidar = ObsLayout(n_max=3, n_beams=36), RobotSpec(), LidarSpec()
+    adapter = ScreenAdapter.for_layout(layout, robot, lidar)
+    config = CONFIG
+    if order == "scrambled":  # the same scan columns, wired with beam angles in another order
+        perm = np.random.default_rng(5).permutation(36)
+        config = CBLFConfig.from_specs(robot, lidar, 0.1, obstacle_speed=0.0, beam_angles=tuple(lidar.angles[perm]))
+        assert config._beams.perm is not None
+    rng = np.random.default_rng(0)
+    rows_n = 400
+    nodes = rng.uniform(0.0, 1.0, (rows_n, 3, layout.node_dim)) * rng.choice([0.05, 0.15, 1.0], (rows_n, 1, 1))
+    lid = nodes[:, 0, :36]
+    lid[rng.random(lid.shape) < 0.01] = np.nan
+    lid[rng.random(lid.shape) < 0.01] = -0.2
+    lid[rng.random(lid.shape) < 0.01] = 1.7  # beyond r_max
+    rows = layout.build(nodes, np.zeros((rows_n, 3, 3)), np.ones((rows_n, 3)), np.ones((rows_n, 3)), np.ones((rows_n, 3, 3)))
+    actions = rng.uniform(-1.5, 1.5, (rows_n, 2)).astype(np.float32)
+    actions[rng.random(actions.shape) < 0.02] = np.nan
+    actions[:4] = [[np.inf, 0.0], [-np.inf, 0.5], [0.5, np.inf], [0.2, -np.inf]]
+    got = adapter.screen_obs(rows, actions, config)
+    want = screen_rows(actions, adapter.scan_fn(rows, None), config, adapter.to_unicycle, adapter.from_unicycle)
+    assert got[1].any() and not got[1].all()
+    assert got[0].dtype == np.float32 and got[0].tobytes() == want[0].tobytes()
+    np.testing.assert_array_equal(got[1], want[1])
+    assert got[2].tobytes() == want[2].tobytes()
+    assert adapter.screen_obs(rows.astype(np.float64), actions, config) is None  # not its rows: the maps run
+    assert adapter.screen_obs(rows, actions[:-1], config) is None
+
+
+@pytest.mark.skipif(not cblf_jit.AVAILABLE, reason="numba does not import here")
+def test_vec_wrapper_fuses_only_the_envs_own_maps(monkeypatch):
+    """The wrapper takes the fused call exactly when every map is the layout adapter's, the
+    robot declares affine actions and numba imports; the other cases call the maps (same values)."""
+    layout, robot, lidar = ObsLayout(n_max=1, n_beams=36), RobotSpec(), LidarSpec()
+    assert ScreenAdapter.for_layout(layout, robot, lidar).screen_obs is not None
+
+    @dataclasses.dataclass(frozen=True)
+    class OtherRobot(RobotSpec):
+        affine_actions = False
+
+    assert ScreenAdapter.for_layout(layout, OtherRobot(), lidar).screen_obs is None
+    monkeypatch.setattr(cblf_jit, "AVAILABLE", False)
+    assert ScreenAdapter.for_layout(layout, robot, lidar).screen_obs is None
+
+
+@needs_coop_nav
+@pytest.mark.skipif(not cblf_jit.AVAILABLE, reason="numba does not import here")
+def test_coop_nav_vec_wrapper_steps_alike_fused_and_through_the_maps():
+    """The coop_nav VecEnv behind the screen, fused (its own maps) and with the same maps passed
+    in (so not fused): the same executed actions, h and observations, step for step."""
+    from envs import coop_nav_v0
+    from gbsrl_sb3.vec_env import make_vec_env
+
+    fn = lambda: coop_nav_v0.parallel_env(n_agents=4)  # noqa: E731
+    fused = CBLFVecEnvWrapper(make_vec_env(fn, 3, seed=2))
+    adapter = ScreenAdapter.from_specs(env_specs(fused.venv))
+    maps = CBLFVecEnvWrapper(make_vec_env(fn, 3, seed=2), fused.config, adapter.scan_fn, adapter.to_unicycle,
+                             adapter.from_unicycle)
+    assert fused._screen_obs is not None and maps._screen_obs is None
+    obs_f, obs_m = fused.reset(), maps.reset()
+    rng = np.random.default_rng(2)
+    for _ in range(60):
+        act = rng.uniform(-1, 1, (12, 2)).astype(np.float32)
+        obs_f, obs_m = fused.step(act)[0], maps.step(act)[0]
+        assert fused.last_h.tobytes() == maps.last_h.tobytes()
+        np.testing.assert_array_equal(obs_f, obs_m)
+    assert fused.n_interventions == maps.n_interventions > 0

@@ -31,9 +31,12 @@ from typing import Any
 
 import numpy as np
 
+from gbsrl_sb3.safety import cblf_jit
+
 ScanFn = Callable[[Any, Any], np.ndarray]
 ToUnicycle = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 FromUnicycle = Callable[[np.ndarray, np.ndarray], np.ndarray]
+ScreenObs = Callable[[Any, np.ndarray, Any], "tuple[np.ndarray, np.ndarray, np.ndarray] | None"]
 
 SPEC_ATTRS = ("layout", "robot", "lidar", "dt")
 """The attributes an env offers the screen (see the module docstring)."""
@@ -87,6 +90,11 @@ class ScreenAdapter:
     """``actions [..., A] -> (v [...], w [...])``"""
     from_unicycle: FromUnicycle
     """``(v, w) -> actions [..., A]``"""
+    screen_obs: ScreenObs | None = None
+    """``(obs, actions, config) -> (executed actions, intervened, h)``: the three maps and the
+    screen in one compiled call, the same values as :func:`gbsrl_sb3.safety.wrappers.screen_rows`
+    after the maps; it returns None for arrays it does not take (then the maps are called).
+    None when numba is missing or the robot's action map is not known to be affine."""
 
     @classmethod
     def for_layout(cls, layout: Any, robot: Any, lidar: Any) -> ScreenAdapter:
@@ -95,6 +103,9 @@ class ScreenAdapter:
         The ego's ranges are slot 0's LiDAR block of the row, normalised by R_max, in the order
         of ``lidar.angles`` (right to left for ``envs.spec.LidarSpec``); actions in
         [-1, 1]^2 map affinely to (v, w) (``robot.to_unicycle`` / ``robot.from_unicycle``).
+        A robot whose ``affine_actions`` is True (``envs.spec.RobotSpec``) declares those maps to
+        be the clipped affine maps of [-1, 1]^2 onto ``[robot.low, robot.high]``; with numba, the
+        adapter then screens float32 rows in one compiled call (``screen_obs``).
 
         :param layout: the env's observation layout
         :param robot: the env's robot spec
@@ -105,7 +116,21 @@ class ScreenAdapter:
         def scan_fn(obs: Any, info: Any = None) -> np.ndarray:
             return layout.split(np.asarray(obs)).nodes[..., 0, layout.lidar_slice] * r_max  # [..., n_beams] metres
 
-        return cls(scan_fn, robot.to_unicycle, robot.from_unicycle)
+        screen_obs = None
+        if cblf_jit.AVAILABLE and getattr(robot, "affine_actions", False) is True:
+            index = np.arange(layout.size)[None]  # [1, size] every column's own index
+            cols = np.ascontiguousarray(layout.split(index).nodes[0, 0, layout.lidar_slice], dtype=np.int64)  # [n_b]
+            bounds = np.stack([np.asarray(robot.low, dtype=np.float64), np.asarray(robot.high, dtype=np.float64)])
+
+            def screen_obs(obs: Any, actions: np.ndarray, config: Any) -> tuple | None:
+                obs, actions = np.asarray(obs), np.asarray(actions)
+                if (obs.dtype != np.float32 or actions.dtype != np.float32 or obs.ndim != 2
+                        or obs.shape[1] != layout.size or actions.shape != (len(obs), 2)):
+                    return None
+                perm = config._beams.perm
+                return cblf_jit.screen_obs(obs, cols if perm is None else cols[perm], r_max, actions, bounds, config)
+
+        return cls(scan_fn, robot.to_unicycle, robot.from_unicycle, screen_obs)
 
     @classmethod
     def from_specs(cls, specs: EnvSpecs) -> ScreenAdapter:

@@ -200,11 +200,39 @@ def _screen(r, v_nom, w_nom, p, beams, steps, cands):  # pragma: no cover - runs
     return v_out, w_out, intervened, h_out
 
 
+def _screen_obs(obs, cols, r_scale, actions, bounds, p, beams, steps, cands):  # pragma: no cover - runs compiled
+    """:func:`_screen` on float32 observation rows whose columns ``cols`` hold the scan divided by
+    ``r_scale`` (in the sorted beam order), with actions in [-1, 1]^2 mapped affinely onto
+    ``bounds = (low, high)`` of (v, w) and back: the same arithmetic, in the same order, as the
+    layout's ``scan_fn``, ``RobotSpec.to_unicycle`` / ``from_unicycle`` and
+    :func:`gbsrl_sb3.safety.cblf._check_scan`. Returns ``(executed actions, intervened, h)``."""
+    n_rows, n_b = obs.shape[0], cols.shape[0]
+    r, v, w = np.empty((n_rows, n_b)), np.empty(n_rows), np.empty(n_rows)
+    scale, r_max = np.float32(r_scale), p[2]
+    lo_v, lo_w, hi_v, hi_w = bounds[0, 0], bounds[0, 1], bounds[1, 0], bounds[1, 1]
+    half_v, half_w = 0.5 * (hi_v - lo_v), 0.5 * (hi_w - lo_w)
+    for row in range(n_rows):
+        for i in range(n_b):  # metres (a float32 product, as numpy's); NaN and below 0 read as 0
+            x = np.float64(obs[row, cols[i]] * scale)
+            r[row, i] = min(x if x > 0.0 else 0.0, r_max)
+        a_v, a_w = np.float64(actions[row, 0]), np.float64(actions[row, 1])  # saturated; NaN stays NaN
+        v[row] = a_v if np.isnan(a_v) else lo_v + (min(max(a_v, -1.0), 1.0) + 1.0) * half_v
+        w[row] = a_w if np.isnan(a_w) else lo_w + (min(max(a_w, -1.0), 1.0) + 1.0) * half_w
+    v_out, w_out, intervened, h = _screen(r, v, w, p, beams, steps, cands)
+    out = actions.copy()
+    for row in range(n_rows):
+        if intervened[row]:  # the executed (v*, w*) back to normalised actions
+            out[row, 0] = np.float32(min(max(2.0 * (v_out[row] - lo_v) / (hi_v - lo_v) - 1.0, -1.0), 1.0))
+            out[row, 1] = np.float32(min(max(2.0 * (w_out[row] - lo_w) / (hi_w - lo_w) - 1.0, -1.0), 1.0))
+    return out, intervened, h
+
+
 if AVAILABLE:
     _inline = numba.njit(cache=True, error_model="numpy", inline="always")  # no calls, no reference counting
     _free_space, _far_extent, _bearing = _inline(_free_space), _inline(_far_extent), _inline(_bearing)
     _h_disk, _blind_cone, _h_action = _inline(_h_disk), _inline(_blind_cone), _inline(_h_action)
     _screen = numba.njit(cache=True, error_model="numpy")(_screen)
+    _screen_obs = numba.njit(cache=True, error_model="numpy")(_screen_obs)
 
 
 def kernel_args(config) -> tuple:
@@ -235,4 +263,21 @@ def screen_rows(r: np.ndarray, v: np.ndarray, w: np.ndarray, config) -> tuple:
                    np.ascontiguousarray(w, dtype=np.float64), *config._kernel_args)
 
 
-__all__ = ["AVAILABLE", "MISS", "TOL", "kernel_args", "screen_rows"]
+def screen_obs(obs: np.ndarray, cols: np.ndarray, r_scale: float, actions: np.ndarray, bounds: np.ndarray,
+               config) -> tuple:
+    """Read the scans from observation rows, map the actions to (v, w), screen and map back, in
+    one compiled call (:class:`gbsrl_sb3.safety.adapter.ScreenAdapter` ``.screen_obs``).
+
+    :param obs: ``[B, size]`` float32 rows
+    :param cols: ``[n_b]`` the columns of the scan in the config's sorted beam order
+    :param r_scale: metres per unit of those columns (the LiDAR's r_max)
+    :param actions: ``[B, 2]`` float32 normalised actions
+    :param bounds: ``[2, 2]`` rows ``(v_min, w_min)`` and ``(v_max, w_max)`` of the affine action map
+    :param config: a :class:`~gbsrl_sb3.safety.cblf.CBLFConfig`
+    :return: ``(executed actions [B, 2] float32, intervened [B], h [B])``; rows not intervened keep
+        their actions bitwise
+    """
+    return _screen_obs(obs, cols, r_scale, actions, bounds, *config._kernel_args)
+
+
+__all__ = ["AVAILABLE", "MISS", "TOL", "kernel_args", "screen_obs", "screen_rows"]

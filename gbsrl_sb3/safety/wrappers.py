@@ -44,7 +44,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from gbsrl_sb3.safety.adapter import SPEC_ATTRS, FromUnicycle, ScanFn, ScreenAdapter, ToUnicycle, env_specs
+from gbsrl_sb3.safety.adapter import SPEC_ATTRS, FromUnicycle, ScanFn, ScreenAdapter, ScreenObs, ToUnicycle, env_specs
 from gbsrl_sb3.safety.cblf import CBLFConfig, CBLFWiringWarning, screen
 
 COLLISION_KEYS = ("collided", "collision")
@@ -104,13 +104,13 @@ def screen_rows(actions: np.ndarray, ranges: Any, config: CBLFConfig, to_unicycl
 
 def _resolve(
     who: str, env: Any, config: CBLFConfig | None, scan_fn: Any, to_unicycle: Any, from_unicycle: Any
-) -> tuple[CBLFConfig, ScanFn, ToUnicycle, FromUnicycle]:
+) -> tuple[CBLFConfig, ScanFn, ToUnicycle, FromUnicycle, ScreenObs | None]:
     """Fill in what was not passed from the specs the env offers (:func:`~gbsrl_sb3.safety.adapter.env_specs`),
-    or say what to pass."""
+    or say what to pass. The last item is the adapter's fused ``screen_obs`` when all three maps are its own."""
     if config is not None and not isinstance(config, CBLFConfig):
         raise TypeError(f"{who}: config must be a gbsrl_sb3.safety.cblf.CBLFConfig, got {type(config).__name__}")
     if config is not None and None not in (scan_fn, to_unicycle, from_unicycle):
-        return config, scan_fn, to_unicycle, from_unicycle
+        return config, scan_fn, to_unicycle, from_unicycle, None
     specs = env_specs(env)
     if specs is None:
         missing = [n for n, f in (("config", config), ("scan_fn", scan_fn), ("to_unicycle", to_unicycle),
@@ -122,7 +122,9 @@ def _resolve(
     adapter = ScreenAdapter.from_specs(specs)
     if config is None:
         config = CBLFConfig.from_specs(specs.robot, specs.lidar, specs.dt)
-    return config, scan_fn or adapter.scan_fn, to_unicycle or adapter.to_unicycle, from_unicycle or adapter.from_unicycle
+    fused = adapter.screen_obs if scan_fn is None and to_unicycle is None and from_unicycle is None else None
+    return (config, scan_fn or adapter.scan_fn, to_unicycle or adapter.to_unicycle, from_unicycle or adapter.from_unicycle,
+            fused)
 
 
 def _check_box(who: str, space: Any, default_map: bool) -> None:
@@ -161,7 +163,7 @@ class CBLFActionWrapper(gym.ActionWrapper):
     ) -> None:
         _check_box(type(self).__name__, env.action_space, to_unicycle is None)
         super().__init__(env)
-        self.config, self.scan_fn, self.to_unicycle, self.from_unicycle = _resolve(
+        self.config, self.scan_fn, self.to_unicycle, self.from_unicycle, _ = _resolve(
             type(self).__name__, env, config, scan_fn, to_unicycle, from_unicycle
         )
         self._last: tuple[Any, Any] | None = None
@@ -257,7 +259,7 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
             raise TypeError(f"{type(self).__name__} wraps an SB3 VecEnv, got {type(venv).__name__}")
         _check_box(type(self).__name__, venv.action_space, to_unicycle is None)
         super().__init__(venv)
-        self.config, self.scan_fn, self.to_unicycle, self.from_unicycle = _resolve(
+        self.config, self.scan_fn, self.to_unicycle, self.from_unicycle, self._screen_obs = _resolve(
             type(self).__name__, venv, config, scan_fn, to_unicycle, from_unicycle
         )
         self._obs: Any = None
@@ -314,12 +316,26 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
     def step_async(self, actions: np.ndarray) -> None:
         if self._obs is None:
             raise RuntimeError(f"{type(self).__name__}: call reset() before step(): the screen needs a scan")
-        ranges = self.scan_fn(self._obs, self._infos)  # [num_envs, n_beams]
-        out, intervened, h = screen_rows(np.asarray(actions), ranges, self.config, self.to_unicycle, self.from_unicycle)
+        out, intervened, h = self.screen_actions(self._obs, self._infos, np.asarray(actions))
         self.last_intervened, self.last_h = intervened, h
         self.n_steps += self.num_envs
         self.n_interventions += int(intervened.sum())
         self.venv.step_async(out)
+
+    def screen_actions(self, obs: Any, infos: list[dict], actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What :meth:`step` executes for ``actions`` after ``obs``: :func:`screen_rows` on the
+        scan, or, with the env's own maps, the adapter's single compiled call (the same values).
+
+        :param obs: ``[num_envs, ...]`` the observations the actions answer
+        :param infos: their infos (for ``scan_fn``)
+        :param actions: ``[num_envs, ...]`` the policy's actions
+        :return: ``(executed actions, intervened [num_envs], h [num_envs])``
+        """
+        if self._screen_obs is not None:
+            fused = self._screen_obs(obs, actions, self.config)
+            if fused is not None:
+                return fused
+        return screen_rows(actions, self.scan_fn(obs, infos), self.config, self.to_unicycle, self.from_unicycle)
 
     def step_wait(self) -> tuple:
         obs, rewards, dones, infos = self.venv.step_wait()
