@@ -289,6 +289,22 @@ def test_critic_reads_whole_worlds_once_with_the_values_of_row_by_row(n: int, ga
     assert whole.std() > 1e-3  # not a constant
 
 
+@pytest.mark.parametrize("actor,critic", VARIANTS)
+def test_one_split_gives_the_features_of_both_extractors(actor: str, critic: str) -> None:
+    """The policy's extract_features (one split, one trim) gives bitwise the features of SB3's
+    two extractor calls: padded rows, whole worlds and shuffled rows."""
+    th.manual_seed(0)
+    rng = np.random.default_rng(1)
+    policy = make_policy(actor=actor, critic=critic, gat_layers=2)
+    padded = rows(LAYOUT, random_blocks(LAYOUT, 12, rng.integers(1, 4, 12), rng))  # slots 3, 4 padding everywhere
+    worlds = world_rows(random_blocks(LAYOUT, 3, 4, rng), 4)
+    for obs in (padded, worlds, worlds[rng.permutation(12)]):
+        with th.no_grad():
+            pi, vf = policy.extract_features(obs)
+            assert th.equal(pi, policy.pi_features_extractor(obs)) and th.equal(vf, policy.vf_features_extractor(obs))
+            assert th.equal(policy.predict_values(obs), policy.value_net(policy.mlp_extractor.forward_critic(vf)))
+
+
 def test_rows_that_are_not_whole_worlds_are_read_row_by_row() -> None:
     rng = np.random.default_rng(0)
     policy = make_policy()

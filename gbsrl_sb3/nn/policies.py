@@ -30,6 +30,7 @@ from typing import Any
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.preprocessing import preprocess_obs
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import get_device
@@ -152,6 +153,23 @@ class _GraphExtractor(BaseFeaturesExtractor):
         super().__init__(observation_space, net.features_dim)
         self.layout, self.role, self.kind, self.net = layout, role, kind, net
 
+    @property
+    def trims(self) -> bool:
+        """Whether :meth:`forward_parts` takes the blocks without their padding (:func:`trim_padding`)."""
+        raise NotImplementedError
+
+    def forward_parts(self, parts: ObsParts) -> th.Tensor:
+        """The features from the blocks of the rows (see :attr:`trims`)."""
+        raise NotImplementedError
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        """
+        :param observations: ``[B, layout.size]`` rows
+        :return: ``[B, features_dim]``
+        """
+        parts = self.layout.split(observations)
+        return self.forward_parts(trim_padding(parts) if self.trims else parts)
+
     def extra_repr(self) -> str:
         lay = self.layout
         return f"{self.role}={self.kind!r}, n_max={lay.n_max}, n_beams={lay.n_beams}, features_dim={self.features_dim}"
@@ -196,14 +214,17 @@ class GraphActorExtractor(_GraphExtractor):
 
         super().__init__(observation_space, layout, n_beams, "actor", actor, ACTORS, make_net)
 
-    def forward(self, observations: th.Tensor) -> th.Tensor:
+    @property
+    def trims(self) -> bool:
+        """Whether :meth:`forward_parts` takes the blocks without their padding (the attention
+        actor is permutation invariant: the padding slots can go)."""
+        return self.kind == "attention"
+
+    def forward_parts(self, parts: ObsParts) -> th.Tensor:
         """
-        :param observations: ``[B, layout.size]`` rows
+        :param parts: the blocks of ``[B]`` rows, passed through :func:`trim_padding` when :attr:`trims`
         :return: ``[B, features_dim]``
         """
-        parts = self.layout.split(observations)
-        if self.kind == "attention":  # permutation invariant: the padding slots can go
-            parts = trim_padding(parts)
         return self.net(parts.nodes, parts.poses, parts.comm, parts.present)  # [B, 2 D]
 
 
@@ -249,14 +270,17 @@ class GraphCriticExtractor(_GraphExtractor):
 
         super().__init__(observation_space, layout, n_beams, "critic", critic, CRITICS, make_net)
 
-    def forward(self, observations: th.Tensor) -> th.Tensor:
+    @property
+    def trims(self) -> bool:
+        """Whether :meth:`forward_parts` takes the blocks without their padding (the GAT)."""
+        return self.kind == "gat"
+
+    def forward_parts(self, parts: ObsParts) -> th.Tensor:
         """
-        :param observations: ``[B, layout.size]`` rows
+        :param parts: the blocks of ``[B]`` rows, passed through :func:`trim_padding` when :attr:`trims`
         :return: ``[B, features_dim]``
         """
-        parts = self.layout.split(observations)
         if self.kind == "gat":
-            parts = trim_padding(parts)
             n = rows_per_world(parts)
             if n is not None:  # whole worlds: the GAT once per world, read at every robot's node
                 nodes, present, adjacency = parts.nodes[::n, :n], parts.present[::n, :n], parts.adjacency[::n, :n, :n]
@@ -458,6 +482,23 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
             value_norm=self.value_norm,
         )
         return data
+
+    def extract_features(self, obs: th.Tensor, features_extractor: BaseFeaturesExtractor | None = None) -> Any:
+        """The actor's and the critic's features, from one split of the rows (and one
+        :func:`trim_padding` where both trim): what SB3's two extractor calls give, with half the
+        slicing (``forward`` and ``evaluate_actions`` call it; ``get_distribution`` and
+        ``predict_values`` call one extractor, as in SB3).
+
+        :param obs: ``[B, layout.size]`` rows
+        :param features_extractor: ignored with SB3's warning (the extractors are not shared)
+        :return: ``(actor features, critic features)``
+        """
+        if features_extractor is not None:
+            return super().extract_features(obs, features_extractor)
+        pi, vf = self.pi_features_extractor, self.vf_features_extractor
+        parts = self.layout.split(preprocess_obs(obs, self.observation_space, normalize_images=self.normalize_images))
+        trimmed = trim_padding(parts) if pi.trims or vf.trims else parts
+        return pi.forward_parts(trimmed if pi.trims else parts), vf.forward_parts(trimmed if vf.trims else parts)
 
     def rows_per_world(self, observations: th.Tensor) -> int | None:
         """N when ``observations`` are whole worlds of N robots in robot order and the critic
