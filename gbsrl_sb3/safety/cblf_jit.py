@@ -64,17 +64,35 @@ def _far_extent(cu, rho2_minus_d2):  # pragma: no cover - runs compiled
 
 
 def _bearing(cx, cy, phi0):  # pragma: no cover - runs compiled
-    """Bearing of (cx, cy) counter-clockwise from the first beam, in [0, 2 pi)."""
-    return (math.atan2(cy, cx) - phi0) % _TWO_PI
+    """Bearing of (cx, cy) counter-clockwise from the first beam, in [0, 2 pi): Python's ``%``,
+    whose remainder is ``a`` or ``a + 2 pi`` (the same bits) for ``|a| < 2 pi``."""
+    a = math.atan2(cy, cx) - phi0
+    if 0.0 <= a < _TWO_PI:
+        return a
+    if -_TWO_PI < a < 0.0:
+        return a + _TWO_PI
+    return a % _TWO_PI
 
 
-def _h_disk(cx, cy, rho, wedge, beam, uv, phi_rel, phi0, wraps, r_max, val, sign_only):  # pragma: no cover
+def _wedge_of(x, phi_rel, inv_gap):  # pragma: no cover - runs compiled
+    """``searchsorted(phi_rel, x, side="right") - 1`` for ``x >= 0``: a first guess from the mean
+    beam gap (exact for evenly spaced beams), then moved to the last ``phi_rel[j] <= x``."""
+    n_b = phi_rel.shape[0]
+    j = min(int(x * inv_gap), n_b - 1)
+    while j + 1 < n_b and phi_rel[j + 1] <= x:
+        j += 1
+    while j > 0 and phi_rel[j] > x:
+        j -= 1
+    return j
+
+
+def _h_disk(cx, cy, rho, wedge, beam, uv, phi_rel, phi0, wraps, r_max, val, sign_only, inv_gap):  # pragma: no cover
     """Eq. (8) for one disk against one scan's free space (as cblf._h_disks). ``sign_only``: a
     negative value may be returned as soon as one is found (only whether h < 0 is asked)."""
     n_b, n_w = beam.shape[0], wedge.shape[0]
     d = math.hypot(cx, cy)
     far = d + rho
-    j = np.searchsorted(phi_rel, _bearing(cx, cy, phi0), side="right") - 1  # the wedge that holds the centre
+    j = _wedge_of(_bearing(cx, cy, phi0), phi_rel, inv_gap)  # the wedge that holds the centre
     term = wedge[min(j, n_w - 1)]
     if not wraps and j == n_b - 1:
         term = r_max  # the centre in the blind cone: no wedge holds it
@@ -141,7 +159,8 @@ def _h_action(v, w, horizon_only, sign_only, wedge, beam, p, uv, uv_edge, phi_re
         if sign_only and h < 0.0:
             return h
         if k == last or math.hypot(cx[k] - cx[last], cy[k] - cy[last]) + rho[k] > rho[last]:
-            h = min(h, _h_disk(cx[k], cy[k], rho[k], wedge, beam, uv, phi_rel, phi0, wraps, r_max, val, sign_only))
+            h = min(h, _h_disk(cx[k], cy[k], rho[k], wedge, beam, uv, phi_rel, phi0, wraps, r_max, val, sign_only,
+                               p[20]))
     return h
 
 
@@ -230,6 +249,7 @@ def _screen_obs(obs, cols, r_scale, actions, bounds, p, beams, steps, cands):  #
 if AVAILABLE:
     _inline = numba.njit(cache=True, error_model="numpy", inline="always")  # no calls, no reference counting
     _free_space, _far_extent, _bearing = _inline(_free_space), _inline(_far_extent), _inline(_bearing)
+    _wedge_of = _inline(_wedge_of)
     _h_disk, _blind_cone, _h_action = _inline(_h_disk), _inline(_blind_cone), _inline(_h_action)
     _screen = numba.njit(cache=True, error_model="numpy")(_screen)
     _screen_obs = numba.njit(cache=True, error_model="numpy")(_screen_obs)
@@ -239,12 +259,14 @@ def kernel_args(config) -> tuple:
     """The settings and beam geometry of a :class:`~gbsrl_sb3.safety.cblf.CBLFConfig` as the
     compiled loop takes them, built once with the config: ``(p, beams, steps, cands)`` with the
     scalars ``p``, the per-beam rows ``beams`` (unit vectors, angles from the first beam, turn
-    angles, cos of the half gaps), ``steps`` (checkpoint times, bumps) and ``cands`` (v factors, w)."""
+    angles, cos of the half gaps), ``steps`` (checkpoint times, bumps) and ``cands`` (v factors, w).
+    The last scalar is the inverse mean beam gap, for the first guess of a centre's wedge."""
     b, c = config._beams, config
     n_b, n_w = len(b.phi), len(b.cos_half_gap)
     p = np.array([c.robot_radius, c.r_safe, c.r_max, c.dt, c.epsilon, b.phi[0], float(b.wraps), float(b.cone_vacuous),
                   float(c.horizon_steps), c.v_min, c.v_max, c.w_min, c.w_max, c.horizon,
-                  float(c.fallback_turn == "open"), float(n_w), *b.uv_edge[:, 0], *b.uv_edge[:, 1]])
+                  float(c.fallback_turn == "open"), float(n_w), *b.uv_edge[:, 0], *b.uv_edge[:, 1],
+                  (n_b - 1) / b.phi_rel[-1] if n_b > 1 and b.phi_rel[-1] > 0 else 0.0])
     beams = np.ones((5, n_b))  # n_w <= n_b: n_b - 1 wedges, or n_b round a ring
     beams[0:2], beams[2], beams[3], beams[4, :n_w] = b.uv, b.phi_rel, b.phi_turn, b.cos_half_gap
     return p, beams, np.stack([b.tau, b.bump]), np.stack([b.f_cand, b.w_cand])
