@@ -697,3 +697,19 @@ def test_off_centre_or_noisy_lidar_warns_that_the_guarantee_needs_a_margin(lidar
 
     with pytest.warns(CBLFWiringWarning, match="add a margin to r_safe"):
         CBLFConfig.from_specs(RobotSpec(), LidarSpec(**lidar), 0.1)
+
+
+@pytest.mark.skipif(not cblf_jit.AVAILABLE, reason="numba does not import here")
+@given(angles=st.lists(st.floats(0.0, 2 * np.pi - 1e-6), min_size=1, max_size=40),
+       x=st.lists(st.floats(0.0, 2 * np.pi, exclude_max=True), min_size=1, max_size=20), repeat=st.booleans())
+@SETTINGS
+def test_compiled_wedge_lookup_is_searchsorted(angles, x, repeat):
+    """The compiled loop finds a centre's wedge as numpy's searchsorted does, for beams at any
+    sorted angles (uneven, repeated, one beam) and any bearing, the beam angles themselves included."""
+    phi_rel = np.sort(np.array([0.0, *angles]))  # angles from the first beam
+    if repeat:
+        phi_rel = np.sort(np.concatenate([phi_rel, phi_rel[: len(phi_rel) // 2]]))
+    n_b = len(phi_rel)
+    inv_gap = (n_b - 1) / phi_rel[-1] if n_b > 1 and phi_rel[-1] > 0 else 0.0
+    for b in [*x, *phi_rel]:
+        assert cblf_jit._wedge_of(b, phi_rel, inv_gap) == np.searchsorted(phi_rel, b, side="right") - 1

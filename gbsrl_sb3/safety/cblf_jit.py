@@ -78,7 +78,8 @@ def _wedge_of(x, phi_rel, inv_gap):  # pragma: no cover - runs compiled
     """``searchsorted(phi_rel, x, side="right") - 1`` for ``x >= 0``: a first guess from the mean
     beam gap (exact for evenly spaced beams), then moved to the last ``phi_rel[j] <= x``."""
     n_b = phi_rel.shape[0]
-    j = min(int(x * inv_gap), n_b - 1)
+    guess = x * inv_gap
+    j = int(guess) if guess < n_b - 1 else n_b - 1  # compared as a float: no integer overflow
     while j + 1 < n_b and phi_rel[j + 1] <= x:
         j += 1
     while j > 0 and phi_rel[j] > x:
