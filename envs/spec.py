@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 
@@ -31,10 +30,14 @@ class RobotSpec:
     """Lowest angular velocity in rad/s."""
     w_max: float = 2.84
     """Highest angular velocity in rad/s."""
-    affine_actions: ClassVar[bool] = True
-    """:meth:`to_unicycle` and :meth:`from_unicycle` are the clipped affine maps of [-1, 1]^2 onto
-    ``[low, high]``, so the screen may apply them inside its compiled loop
-    (:class:`gbsrl_sb3.safety.adapter.ScreenAdapter`). A subclass with other maps sets it to False."""
+    @property
+    def affine_actions(self) -> bool:
+        """Whether :meth:`to_unicycle` and :meth:`from_unicycle` are this class's clipped affine
+        maps of [-1, 1]^2 onto ``[low, high]``, so that the screen may apply them inside its
+        compiled loop (:class:`gbsrl_sb3.safety.adapter.ScreenAdapter`): False for a subclass
+        that changes any of them."""
+        cls = type(self)
+        return all(getattr(cls, name) is getattr(RobotSpec, name) for name in _AFFINE_MAP)
 
     def __post_init__(self) -> None:
         _check(self.radius > 0, "robot.radius", f"must be > 0, got {self.radius}")
@@ -83,6 +86,10 @@ class RobotSpec:
         u = np.stack([np.asarray(v, dtype=np.float64), np.asarray(w, dtype=np.float64)], axis=-1)
         a = 2.0 * (u - self.low) / (self.high - self.low) - 1.0
         return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+
+_AFFINE_MAP = ("to_unicycle", "from_unicycle", "saturate", "low", "high", "_half_range")
+"""The members of :class:`RobotSpec` that make its action map (see ``RobotSpec.affine_actions``)."""
 
 
 @dataclass(frozen=True)

@@ -539,18 +539,23 @@ def test_coop_nav_with_a_reversed_scan_screens_alike_when_told():
 
 # --- the fused path: scan read, action maps and screen in one compiled call ----------------------
 @pytest.mark.skipif(not cblf_jit.AVAILABLE, reason="numba does not import here")
-@pytest.mark.parametrize("order", ["sorted", "scrambled"])
-def test_fused_screen_is_the_three_maps_and_screen_rows_bitwise(order):
+@pytest.mark.parametrize("case", ["sorted", "scrambled", "r_max 2", "r_max 5", "other limits"])
+def test_fused_screen_is_the_three_maps_and_screen_rows_bitwise(case):
     """ScreenAdapter.screen_obs gives bitwise the executed actions, interventions and h of
     scan_fn + to_unicycle + screen_rows + from_unicycle: ranges beyond r_max, below 0 and NaN,
-    actions outside [-1, 1], infinite and NaN, beams in the config's order or another."""
+    actions outside [-1, 1], infinite and NaN, beams in the config's order or another, a config
+    whose r_max or limits are not the LiDAR's or the robot's."""
     layout, robot, lidar = ObsLayout(n_max=3, n_beams=36), RobotSpec(), LidarSpec()
-    adapter = ScreenAdapter.for_layout(layout, robot, lidar)
     config = CONFIG
-    if order == "scrambled":  # the same scan columns, wired with beam angles in another order
+    if case == "scrambled":  # the same scan columns, wired with beam angles in another order
         perm = np.random.default_rng(5).permutation(36)
         config = CBLFConfig.from_specs(robot, lidar, 0.1, obstacle_speed=0.0, beam_angles=tuple(lidar.angles[perm]))
         assert config._beams.perm is not None
+    elif case.startswith("r_max"):  # the config clips where the LiDAR does not
+        config = dataclasses.replace(CONFIG, r_max=float(case.split()[1]))
+    elif case == "other limits":  # the robot maps actions onto other limits than the config saturates to
+        robot = RobotSpec(v_min=-0.1, v_max=0.3, w_min=-2.0, w_max=3.5)
+    adapter = ScreenAdapter.for_layout(layout, robot, lidar)
     rng = np.random.default_rng(0)
     rows_n = 400
     nodes = rng.uniform(0.0, 1.0, (rows_n, 3, layout.node_dim)) * rng.choice([0.05, 0.15, 1.0], (rows_n, 1, 1))
@@ -570,43 +575,65 @@ def test_fused_screen_is_the_three_maps_and_screen_rows_bitwise(order):
     assert got[2].tobytes() == want[2].tobytes()
     assert adapter.screen_obs(rows.astype(np.float64), actions, config) is None  # not its rows: the maps run
     assert adapter.screen_obs(rows, actions[:-1], config) is None
+    assert adapter.screen_obs(rows, actions, CBLFConfig(n_beams=18, fov=np.pi)) is None  # the maps say it does not fit
 
 
 @pytest.mark.skipif(not cblf_jit.AVAILABLE, reason="numba does not import here")
-def test_vec_wrapper_fuses_only_the_envs_own_maps(monkeypatch):
-    """The wrapper takes the fused call exactly when every map is the layout adapter's, the
-    robot declares affine actions and numba imports; the other cases call the maps (same values)."""
+def test_only_a_robot_with_its_own_affine_maps_and_numba_fuse(monkeypatch):
+    """The adapter offers the fused call when the robot's action map is RobotSpec's own and numba
+    imports; a subclass that changes a map (and does not say so) or no numba: the maps run."""
     layout, robot, lidar = ObsLayout(n_max=1, n_beams=36), RobotSpec(), LidarSpec()
     assert ScreenAdapter.for_layout(layout, robot, lidar).screen_obs is not None
 
     @dataclasses.dataclass(frozen=True)
-    class OtherRobot(RobotSpec):
-        affine_actions = False
+    class CubicRobot(RobotSpec):
+        def to_unicycle(self, action):
+            return super().to_unicycle(np.asarray(action) ** 3)
 
-    assert ScreenAdapter.for_layout(layout, OtherRobot(), lidar).screen_obs is None
+    assert not CubicRobot().affine_actions
+    assert ScreenAdapter.for_layout(layout, CubicRobot(), lidar).screen_obs is None
     monkeypatch.setattr(cblf_jit, "AVAILABLE", False)
     assert ScreenAdapter.for_layout(layout, robot, lidar).screen_obs is None
 
 
 @needs_coop_nav
 @pytest.mark.skipif(not cblf_jit.AVAILABLE, reason="numba does not import here")
-def test_coop_nav_vec_wrapper_steps_alike_fused_and_through_the_maps():
-    """The coop_nav VecEnv behind the screen, fused (its own maps) and with the same maps passed
-    in (so not fused): the same executed actions, h and observations, step for step."""
+@pytest.mark.parametrize("passed", ["scan_fn", "action maps", "all"])
+def test_coop_nav_vec_wrapper_fuses_only_its_own_maps_and_steps_alike(passed):
+    """The coop_nav VecEnv behind the screen fuses the maps when it is given none of them, and
+    not when it is given any (here the env's own): the same executed actions, h and
+    observations, step for step."""
     from envs import coop_nav_v0
     from gbsrl_sb3.vec_env import make_vec_env
 
     fn = lambda: coop_nav_v0.parallel_env(n_agents=4)  # noqa: E731
     fused = CBLFVecEnvWrapper(make_vec_env(fn, 3, seed=2))
     adapter = ScreenAdapter.from_specs(env_specs(fused.venv))
-    maps = CBLFVecEnvWrapper(make_vec_env(fn, 3, seed=2), fused.config, adapter.scan_fn, adapter.to_unicycle,
-                             adapter.from_unicycle)
-    assert fused._screen_obs is not None and maps._screen_obs is None
-    obs_f, obs_m = fused.reset(), maps.reset()
+    maps = dict(scan_fn=adapter.scan_fn, to_unicycle=adapter.to_unicycle, from_unicycle=adapter.from_unicycle)
+    if passed == "scan_fn":
+        maps = dict(scan_fn=adapter.scan_fn)
+    elif passed == "action maps":
+        del maps["scan_fn"]
+    unfused = CBLFVecEnvWrapper(make_vec_env(fn, 3, seed=2), fused.config, **maps)
+    assert fused._screen_obs is not None and unfused._screen_obs is None
+    obs_f, obs_m = fused.reset(), unfused.reset()
     rng = np.random.default_rng(2)
     for _ in range(60):
         act = rng.uniform(-1, 1, (12, 2)).astype(np.float32)
-        obs_f, obs_m = fused.step(act)[0], maps.step(act)[0]
-        assert fused.last_h.tobytes() == maps.last_h.tobytes()
+        obs_f, obs_m = fused.step(act)[0], unfused.step(act)[0]
+        assert fused.last_h.tobytes() == unfused.last_h.tobytes()
         np.testing.assert_array_equal(obs_f, obs_m)
-    assert fused.n_interventions == maps.n_interventions > 0
+    assert fused.n_interventions == unfused.n_interventions > 0
+
+
+@needs_coop_nav
+def test_coop_nav_vec_wrapper_with_a_config_of_other_beams_says_so():
+    """A config whose beam count is not the env's scan is a clear error at the first step, fused or not."""
+    from envs import coop_nav_v0
+    from gbsrl_sb3.vec_env import make_vec_env
+
+    venv = CBLFVecEnvWrapper(make_vec_env(lambda: coop_nav_v0.parallel_env(n_agents=2), 1, seed=0),
+                             CBLFConfig(n_beams=18, fov=np.pi))
+    venv.reset()
+    with pytest.raises(ValueError, match="does not match the config"):
+        venv.step(np.zeros((2, 2), dtype=np.float32))

@@ -1,7 +1,8 @@
 """SB3 policy with the attention actor (sec. IV-C) and the GAT critic (sec. IV-D).
 
 How it plugs into SB3's :class:`~stable_baselines3.common.policies.ActorCriticPolicy`
-(``share_features_extractor=False``, so SB3 itself routes the actor and the critic)::
+(``share_features_extractor=False``: two extractors; ``extract_features`` splits the row once
+for both)::
 
     obs row ─▶ pi_features_extractor = GraphActorExtractor     (attention / MLP actor, decentralised)
             │      └▶ mlp_extractor.policy_net (net_arch["pi"]) ─▶ action_net ─▶ Gaussian u_t

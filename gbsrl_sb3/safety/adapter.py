@@ -103,9 +103,10 @@ class ScreenAdapter:
         The ego's ranges are slot 0's LiDAR block of the row, normalised by R_max, in the order
         of ``lidar.angles`` (right to left for ``envs.spec.LidarSpec``); actions in
         [-1, 1]^2 map affinely to (v, w) (``robot.to_unicycle`` / ``robot.from_unicycle``).
-        A robot whose ``affine_actions`` is True (``envs.spec.RobotSpec``) declares those maps to
-        be the clipped affine maps of [-1, 1]^2 onto ``[robot.low, robot.high]``; with numba, the
-        adapter then screens float32 rows in one compiled call (``screen_obs``).
+        A robot whose ``affine_actions`` is True (``envs.spec.RobotSpec``, unless a subclass
+        changes its maps) declares those maps to be the clipped affine maps of [-1, 1]^2 onto
+        ``[robot.low, robot.high]``; with numba, the adapter then screens float32 rows whose scan
+        fits the config in one compiled call (``screen_obs``).
 
         :param layout: the env's observation layout
         :param robot: the env's robot spec
@@ -124,9 +125,9 @@ class ScreenAdapter:
 
             def screen_obs(obs: Any, actions: np.ndarray, config: Any) -> tuple | None:
                 obs, actions = np.asarray(obs), np.asarray(actions)
-                if (obs.dtype != np.float32 or actions.dtype != np.float32 or obs.ndim != 2
-                        or obs.shape[1] != layout.size or actions.shape != (len(obs), 2)):
-                    return None
+                if (obs.dtype != np.float32 or actions.dtype != np.float32 or obs.ndim != 2 or obs.shape[1] != layout.size
+                        or actions.shape != (len(obs), 2) or config.n_beams != len(cols)):
+                    return None  # the maps run (and say what does not fit)
                 perm = config._beams.perm
                 return cblf_jit.screen_obs(obs, cols if perm is None else cols[perm], r_max, actions, bounds, config)
 

@@ -300,6 +300,9 @@ def screen_obs(obs: np.ndarray, cols: np.ndarray, r_scale: float, actions: np.nd
     :return: ``(executed actions [B, 2] float32, intervened [B], h [B])``; rows not intervened keep
         their actions bitwise
     """
+    if obs.ndim != 2 or actions.shape != (len(obs), 2) or len(cols) != config.n_beams or cols.max(initial=-1) >= obs.shape[1]:
+        raise ValueError(f"screen_obs: rows {obs.shape}, actions {actions.shape} and {len(cols)} scan columns do not fit "
+                         f"a config of {config.n_beams} beams")
     return _screen_obs(obs, cols, r_scale, actions, bounds, *config._kernel_args)
 
 
