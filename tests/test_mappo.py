@@ -156,8 +156,9 @@ def test_value_loss_is_on_normalised_targets():
 
 def world_model(n_agents: int = 3, batch_size: int = 48, **kwargs) -> MAPPO:
     venv = make_vec_env(lambda: coop_nav_v0.parallel_env(n_agents=n_agents, t_max=40), n_worlds=2, seed=0)
+    kwargs.setdefault("policy_kwargs", dict(d_model=16))
     return MAPPO(GraphActorCriticPolicy, venv, n_steps=16, batch_size=batch_size, n_epochs=1, seed=0, device="cpu",
-                 policy_kwargs=dict(d_model=16), **kwargs)
+                 **kwargs)
 
 
 def test_world_minibatches_hold_whole_world_steps_and_every_row_once():
@@ -201,3 +202,47 @@ def test_world_and_row_minibatches_give_the_same_losses():
     idx = th.as_tensor([inv[int(r)] for r in rows])
     assert th.allclose(v_world, v_rows[idx], atol=1e-5) and not th.equal(v_world, v_world.roll(1, 0))
     assert th.allclose(lp_world, lp_rows[idx], atol=1e-6)  # the actor reads every row on its own either way
+
+
+# --- the rollout's values in one batched pass ------------------------------------------------------
+
+
+@pytest.mark.parametrize("value_norm", [None, "running"])
+def test_batched_values_are_the_step_by_step_values(value_norm):
+    """One rollout with the values computed in one pass before GAE and one with the critic at every
+    step, from the same seed: the same actions, log-probs, rewards and episode starts bitwise, the
+    values, returns and advantages to float rounding (timeouts bootstrapped on the way)."""
+    buffers = []
+    for batched in (True, False):
+        venv = make_vec_env(lambda: coop_nav_v0.parallel_env(n_agents=3, t_max=6), n_worlds=2, seed=0)
+        model = MAPPO(GraphActorCriticPolicy, venv, n_steps=16, batch_size=48, n_epochs=1, seed=0, device="cpu",
+                      batched_values=batched, policy_kwargs=dict(d_model=16, value_norm=value_norm))
+        model.learn(16 * 6)  # one rollout, in which every world times out twice
+        buffers.append(model.rollout_buffer)
+    got, want = buffers
+    for name in ("observations", "actions", "log_probs", "rewards", "episode_starts", "active"):
+        assert np.array_equal(getattr(got, name), getattr(want, name)), name
+    assert got.episode_starts.sum() >= 2 * 6  # the timeouts were bootstrapped inside the rollout
+    assert not np.isnan(got.values).any() and np.abs(got.values).max() > 0
+    for name in ("values", "returns", "advantages"):
+        np.testing.assert_allclose(getattr(got, name), getattr(want, name), rtol=1e-4, atol=1e-5, err_msg=name)
+    assert buffers[0].value_fn is None  # only set during the rollout
+
+
+def test_deferred_forward_samples_as_the_full_forward():
+    """Inside deferring_values the forward draws the same actions and log-probs from the same
+    random state, with NaN values; predict_values is untouched, and the flag is restored."""
+    model = world_model()
+    policy, obs = model.policy, th.as_tensor(model.env.reset())
+    with th.no_grad():
+        th.manual_seed(1)
+        actions, values, log_prob = policy(obs)
+        th.manual_seed(1)
+        with policy.deferring_values():
+            d_actions, d_values, d_log_prob = policy(obs)
+            assert th.equal(policy.predict_values(obs), values)
+    assert th.equal(actions, d_actions) and th.equal(log_prob, d_log_prob)
+    assert d_values.shape == values.shape and th.isnan(d_values).all()
+    with pytest.raises(RuntimeError), policy.deferring_values():
+        raise RuntimeError
+    assert not policy._values_deferred and not th.isnan(policy(obs)[1]).any()

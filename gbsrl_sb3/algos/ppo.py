@@ -20,6 +20,13 @@ training phase, before the epochs, and the value loss is computed on normalised 
 its N rows in robot order, so the critic runs once per world instead of once per robot. The
 losses are those of the row-by-row critic to float rounding; only SB3's shuffle differs.
 
+**The rollout's values in one pass.** With a policy that can leave its value out of the
+rollout forward (:meth:`~gbsrl_sb3.nn.policies.GraphActorCriticPolicy.deferring_values`), the
+critic does not run at every step of the rollout: :class:`ActiveRolloutBuffer` computes the
+values of all stored observations in one batched call just before GAE (each world-step still a
+whole world for the GAT). The values are those of the step-by-step critic to float rounding;
+the actions, their log-probabilities and the random draws are unchanged.
+
 Everything else (clipping, GAE, bootstrapping on timeouts, logging) is SB3's PPO.
 """
 
@@ -62,6 +69,10 @@ class ActiveRolloutBuffer(RolloutBuffer):
     active: np.ndarray
     world_size: int | None = None
     """Robots per world when the env's rows are whole worlds in robot order (set by :class:`MAPPO`)."""
+    value_fn: Any = None
+    """``value_fn(observations [n_steps * n_envs, ...]) -> values [n_steps * n_envs]``: set by
+    :class:`MAPPO` while the rollout's values are deferred; :meth:`compute_returns_and_advantage`
+    then fills :attr:`values` with it first."""
 
     def reset(self) -> None:
         self.active = np.ones((self.buffer_size, self.n_envs), dtype=np.float32)
@@ -73,6 +84,14 @@ class ActiveRolloutBuffer(RolloutBuffer):
             self.active[self.pos] = self.pending_active
             self.pending_active = None
         super().add(*args, **kwargs)
+
+    def compute_returns_and_advantage(self, last_values: th.Tensor, dones: np.ndarray) -> None:
+        """SB3's GAE, after the values of every step from :attr:`value_fn` when it is set (the
+        rollout forward left them out)."""
+        if self.value_fn is not None:  # step-major: every world-step's rows together, in robot order
+            obs = self.observations.reshape(self.buffer_size * self.n_envs, *self.obs_shape)
+            self.values[:] = np.asarray(self.value_fn(obs), dtype=np.float32).reshape(self.buffer_size, self.n_envs)
+        super().compute_returns_and_advantage(last_values, dones)
 
     def get(self, batch_size: int | None = None) -> Generator[ActiveRolloutBufferSamples, None, None]:
         """SB3's ``RolloutBuffer.get``, with whole world-steps per minibatch when :attr:`world_size` is set."""
@@ -128,6 +147,9 @@ class MAPPO(PPO):
         ``policy.rows_per_world``), sample minibatches of whole world-steps, so that the critic
         runs once per world and not once per robot (same losses, a different shuffle); needs
         ``batch_size`` to be a multiple of the robots per world, else rows are shuffled as in SB3
+    :param batched_values: with a policy that can defer its values (``policy.deferring_values``),
+        compute the rollout's values in one batched critic call before GAE instead of at every
+        step (the same values to float rounding)
     """
 
     def __init__(
@@ -160,8 +182,10 @@ class MAPPO(PPO):
         _init_setup_model: bool = True,
         use_active_masks: bool = True,
         world_minibatches: bool = True,
+        batched_values: bool = True,
     ) -> None:
         self.use_active_masks, self.world_minibatches = use_active_masks, world_minibatches
+        self.batched_values = batched_values
         self._last_active: np.ndarray | None = None
         super().__init__(
             policy, env, learning_rate=learning_rate, n_steps=n_steps, batch_size=batch_size, n_epochs=n_epochs,
@@ -195,6 +219,30 @@ class MAPPO(PPO):
             return None
         n = rows_per_world(th.as_tensor(self._last_obs, device=self.device))
         return n if n is not None and self.batch_size % n == 0 else None
+
+    def collect_rollouts(self, env: Any, callback: Any, rollout_buffer: RolloutBuffer, n_rollout_steps: int) -> bool:
+        """SB3's rollout; with ``batched_values`` and a policy that can defer its values, the
+        critic runs once over the whole rollout (in the buffer, before GAE) instead of at every step."""
+        deferring = getattr(self.policy, "deferring_values", None)
+        if not self.batched_values or deferring is None or not isinstance(rollout_buffer, ActiveRolloutBuffer):
+            return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
+        rollout_buffer.value_fn = self._values_of
+        try:
+            with deferring():
+                return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
+        finally:
+            rollout_buffer.value_fn = None
+
+    def _values_of(self, observations: np.ndarray, chunk: int = 16384) -> np.ndarray:
+        """The policy's values of ``[B, ...]`` observations, in a few large no-grad calls."""
+        step = self.env.num_envs
+        chunk = max(chunk // step, 1) * step  # whole vector steps per call, so whole worlds
+        out = []
+        with th.no_grad():
+            for start in range(0, len(observations), chunk):
+                obs = th.as_tensor(observations[start:start + chunk], device=self.device)
+                out.append(self.policy.predict_values(obs).flatten().cpu().numpy())
+        return np.concatenate(out)
 
     def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
         # SB3's collect_rollouts calls this after env.step and right before rollout_buffer.add of

@@ -25,7 +25,9 @@ neighbourhood only (and the row's own action), not the GAT critic.
 
 from __future__ import annotations
 
+import contextlib
 import difflib
+from collections.abc import Generator
 from typing import Any
 
 import torch as th
@@ -427,6 +429,7 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
                 "the actor and the critic read the row through different extractors"
             )
         self.layout = resolve_layout(observation_space, layout, n_beams)
+        self._values_deferred = False
         self.actor_kind = _check_choice("actor", actor, ACTORS)
         self.critic_kind = _check_choice("critic", critic, CRITICS)
         self.d_model, self.n_heads, self.gat_layers, self.local_layers = d_model, n_heads, gat_layers, local_layers
@@ -500,6 +503,29 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
         parts = self.layout.split(preprocess_obs(obs, self.observation_space, normalize_images=self.normalize_images))
         trimmed = trim_padding(parts) if pi.trims or vf.trims else parts
         return pi.forward_parts(trimmed if pi.trims else parts), vf.forward_parts(trimmed if vf.trims else parts)
+
+    @contextlib.contextmanager
+    def deferring_values(self) -> Generator[None, None, None]:
+        """Within this context :meth:`forward` runs the actor only and returns NaN values: for
+        an algorithm that computes the values of a whole rollout in one batched call afterwards
+        (:class:`~gbsrl_sb3.algos.ppo.MAPPO`). Actions, log-probabilities and random draws are
+        those of the full forward; ``predict_values`` and ``evaluate_actions`` are unchanged."""
+        before, self._values_deferred = self._values_deferred, True
+        try:
+            yield
+        finally:
+            self._values_deferred = before
+
+    def forward(self, obs: th.Tensor, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """SB3's forward (actions, values, log-probabilities); the actor alone, with NaN values,
+        inside :meth:`deferring_values`."""
+        if not self._values_deferred:
+            return super().forward(obs, deterministic)
+        distribution = self.get_distribution(obs)
+        actions = distribution.get_actions(deterministic=deterministic)
+        log_prob = distribution.log_prob(actions)
+        values = th.full((len(actions), 1), float("nan"), device=actions.device)
+        return actions.reshape((-1, *self.action_space.shape)), values, log_prob
 
     def rows_per_world(self, observations: th.Tensor) -> int | None:
         """N when ``observations`` are whole worlds of N robots in robot order and the critic
