@@ -1,7 +1,8 @@
 """Cost of GraphActorCriticPolicy against SB3's MlpPolicy on the same env, in one run.
 
 Prints, per policy: parameters, forward + backward time of one PPO minibatch (evaluate_actions,
-the PPO loss, backward), rollout forward time for one vector step, and PPO training throughput
+the PPO loss, backward), rollout forward time for one vector step (the actor alone for the graph
+policy, whose values MAPPO computes after the rollout), and PPO training throughput
 in agent-steps/s (rollouts + updates), with ratios to MlpPolicy. Every policy trains with the
 zoo's algorithm, MAPPO (SB3's PPO plus active masks); the graph policy once with MAPPO's
 minibatches of whole world-steps (its GAT critic runs once per world) and once with SB3's
@@ -15,6 +16,7 @@ row-by-row shuffle (the critic runs once per robot), so both are in the same run
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
 from typing import Any
 
@@ -91,11 +93,15 @@ def minibatch_ms(model: PPO, obs: th.Tensor, actions: th.Tensor, reps: int) -> f
 
 
 def rollout_ms(model: PPO, obs: th.Tensor, reps: int) -> float:
-    """Median time of one rollout forward (actions, values, log-probs) for one vector step, in ms."""
+    """Median time of one rollout forward for one vector step, in ms, as the algorithm's rollout
+    calls it: actions, values and log-probs, or without the values where MAPPO computes them
+    after the rollout (``batched_values`` and ``policy.deferring_values``; that pass is not in it)."""
+    deferring = getattr(model.policy, "deferring_values", None)
+    deferred = getattr(model, "batched_values", False) and deferring is not None
     times = []
     for k in range(reps + 3):
         t0 = time.perf_counter()
-        with th.no_grad():
+        with th.no_grad(), deferring() if deferred else contextlib.nullcontext():
             model.policy(obs)
         if k >= 3:
             times.append(time.perf_counter() - t0)

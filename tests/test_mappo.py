@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from envs import coop_nav_v0
@@ -207,18 +208,34 @@ def test_world_and_row_minibatches_give_the_same_losses():
 # --- the rollout's values in one batched pass ------------------------------------------------------
 
 
+class ValuesSeen(BaseCallback):
+    """Whether the values SB3 got from the forward were NaN, at every rollout step (or stops at ``stop_at``)."""
+
+    def __init__(self, stop_at: int | None = None) -> None:
+        super().__init__()
+        self.nan: list[bool] = []
+        self.stop_at = stop_at
+
+    def _on_step(self) -> bool:
+        self.nan.append(bool(th.isnan(self.locals["values"]).all()))
+        return len(self.nan) != self.stop_at
+
+
 @pytest.mark.parametrize("value_norm", [None, "running"])
 def test_batched_values_are_the_step_by_step_values(value_norm):
     """One rollout with the values computed in one pass before GAE and one with the critic at every
     step, from the same seed: the same actions, log-probs, rewards and episode starts bitwise, the
     values, returns and advantages to float rounding (timeouts bootstrapped on the way)."""
-    buffers = []
+    buffers, seen = [], []
     for batched in (True, False):
         venv = make_vec_env(lambda: coop_nav_v0.parallel_env(n_agents=3, t_max=6), n_worlds=2, seed=0)
         model = MAPPO(GraphActorCriticPolicy, venv, n_steps=16, batch_size=48, n_epochs=1, seed=0, device="cpu",
                       batched_values=batched, policy_kwargs=dict(d_model=16, value_norm=value_norm))
-        model.learn(16 * 6)  # one rollout, in which every world times out twice
+        values = ValuesSeen()
+        model.learn(16 * 6, callback=values)  # one rollout, in which every world times out twice
         buffers.append(model.rollout_buffer)
+        seen.append(values.nan)
+    assert seen == [[True] * 16, [False] * 16]  # the forward left the values out in the batched rollout only
     got, want = buffers
     for name in ("observations", "actions", "log_probs", "rewards", "episode_starts", "active"):
         assert np.array_equal(getattr(got, name), getattr(want, name)), name
@@ -246,3 +263,19 @@ def test_deferred_forward_samples_as_the_full_forward():
     with pytest.raises(RuntimeError), policy.deferring_values():
         raise RuntimeError
     assert not policy._values_deferred and not th.isnan(policy(obs)[1]).any()
+
+
+def test_a_stopped_rollout_keeps_the_values_of_its_steps_and_chunks_hold_whole_steps():
+    """A callback that stops a batched rollout after 5 steps leaves the values of those steps
+    filled (as a step-by-step rollout would) and nothing deferred; the values computed in
+    chunks of any size (whole vector steps each) are those of one call."""
+    model = world_model()
+    model.learn(16 * 6, callback=ValuesSeen(stop_at=5))
+    buf = model.rollout_buffer
+    assert buf.pos == 4 and not buf.full  # SB3 stores a step after its callback: 4 stored when the 5th stops
+    assert not np.isnan(buf.values[:buf.pos]).any() and buf.value_fn is None and not model.policy._values_deferred
+    obs = buf.observations[:buf.pos].reshape(-1, *buf.obs_shape)  # [4 * 6 rows]
+    whole = model._values_of(obs)
+    np.testing.assert_allclose(buf.values[:buf.pos].ravel(), whole, rtol=1e-5, atol=1e-6)
+    for chunk in (1, 5, 6, 13):  # fewer rows than a vector step, and not a multiple of one
+        np.testing.assert_allclose(model._values_of(obs, chunk=chunk), whole, rtol=1e-5, atol=1e-6)

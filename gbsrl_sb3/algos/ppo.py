@@ -23,9 +23,11 @@ losses are those of the row-by-row critic to float rounding; only SB3's shuffle 
 **The rollout's values in one pass.** With a policy that can leave its value out of the
 rollout forward (:meth:`~gbsrl_sb3.nn.policies.GraphActorCriticPolicy.deferring_values`), the
 critic does not run at every step of the rollout: :class:`ActiveRolloutBuffer` computes the
-values of all stored observations in one batched call just before GAE (each world-step still a
-whole world for the GAT). The values are those of the step-by-step critic to float rounding;
-the actions, their log-probabilities and the random draws are unchanged.
+values of all stored observations in a few large calls just before GAE (each world-step still a
+whole world for the GAT). The values are those of the step-by-step critic to float rounding
+(so a whole training run parts from the step-by-step one after its first update); the actions,
+their log-probabilities and the random draws of a rollout are unchanged. During the rollout,
+the ``values`` a callback reads in ``locals`` (and any ``policy(obs)`` call) are NaN.
 
 Everything else (clipping, GAE, bootstrapping on timeouts, logging) is SB3's PPO.
 """
@@ -88,10 +90,18 @@ class ActiveRolloutBuffer(RolloutBuffer):
     def compute_returns_and_advantage(self, last_values: th.Tensor, dones: np.ndarray) -> None:
         """SB3's GAE, after the values of every step from :attr:`value_fn` when it is set (the
         rollout forward left them out)."""
-        if self.value_fn is not None:  # step-major: every world-step's rows together, in robot order
-            obs = self.observations.reshape(self.buffer_size * self.n_envs, *self.obs_shape)
-            self.values[:] = np.asarray(self.value_fn(obs), dtype=np.float32).reshape(self.buffer_size, self.n_envs)
+        if self.value_fn is not None:
+            self.fill_values(self.buffer_size)
         super().compute_returns_and_advantage(last_values, dones)
+
+    def fill_values(self, steps: int) -> None:
+        """:attr:`values` of the first ``steps`` steps from :attr:`value_fn`, in a few large calls.
+
+        :param steps: how many steps of the rollout are stored (``pos``, or the whole buffer)
+        """
+        if steps:  # step-major: every world-step's rows together, in robot order
+            obs = self.observations[:steps].reshape(steps * self.n_envs, *self.obs_shape)
+            self.values[:steps] = np.asarray(self.value_fn(obs), dtype=np.float32).reshape(steps, self.n_envs)
 
     def get(self, batch_size: int | None = None) -> Generator[ActiveRolloutBufferSamples, None, None]:
         """SB3's ``RolloutBuffer.get``, with whole world-steps per minibatch when :attr:`world_size` is set."""
@@ -148,8 +158,8 @@ class MAPPO(PPO):
         runs once per world and not once per robot (same losses, a different shuffle); needs
         ``batch_size`` to be a multiple of the robots per world, else rows are shuffled as in SB3
     :param batched_values: with a policy that can defer its values (``policy.deferring_values``),
-        compute the rollout's values in one batched critic call before GAE instead of at every
-        step (the same values to float rounding)
+        compute the rollout's values in a few large critic calls before GAE instead of at every
+        step (the same values to float rounding; NaN in a callback's ``locals["values"]``)
     """
 
     def __init__(
@@ -229,7 +239,10 @@ class MAPPO(PPO):
         rollout_buffer.value_fn = self._values_of
         try:
             with deferring():
-                return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
+                complete = super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
+            if not complete:  # a callback stopped the rollout before GAE: the values of the steps taken
+                rollout_buffer.fill_values(rollout_buffer.pos)
+            return complete
         finally:
             rollout_buffer.value_fn = None
 
