@@ -3,7 +3,8 @@
 Prints, per policy: parameters, forward + backward time of one PPO minibatch (evaluate_actions,
 the PPO loss, backward), rollout forward time for one vector step (the actor alone for the graph
 policy, whose values MAPPO computes after the rollout), and PPO training throughput
-in agent-steps/s (rollouts + updates), with ratios to MlpPolicy. Every policy trains with the
+in agent-steps/s (rollouts + updates: the median of ``--rounds`` rounds, every policy in turn, so
+that the machine's drift hits them alike), with ratios to MlpPolicy. Every policy trains with the
 zoo's algorithm, MAPPO (SB3's PPO plus active masks); the graph policy once with MAPPO's
 minibatches of whole world-steps (its GAT critic runs once per world) and once with SB3's
 row-by-row shuffle (the critic runs once per robot), so both are in the same run.
@@ -117,6 +118,7 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=10, help="PPO n_epochs")
     parser.add_argument("--n-steps", type=int, default=0, help="PPO n_steps (0: 4 minibatches per rollout)")
     parser.add_argument("--reps", type=int, default=50, help="repetitions of the minibatch / rollout timings")
+    parser.add_argument("--rounds", type=int, default=3, help="training rounds of every policy, in turn (median)")
     args = parser.parse_args()
 
     venv, layout = make_env(args.env, args.rows)
@@ -137,7 +139,7 @@ def main() -> None:
     batch_act = th.as_tensor(rng.uniform(-1, 1, (args.batch, 2)), dtype=th.float32)
     step_obs = th.as_tensor(obs_np)
 
-    results = []
+    models, results = [], []
     for name, policy, kwargs, algo_kwargs in variants:
         th.manual_seed(0)
         ppo_kwargs = dict(n_steps=n_steps, batch_size=args.batch, n_epochs=args.epochs, seed=0, device="cpu")
@@ -147,15 +149,20 @@ def main() -> None:
         mb = minibatch_ms(model, batch_obs, batch_act, args.reps)
         ro = rollout_ms(model, step_obs, args.reps)
         model.learn(n_steps * venv.num_envs)  # warm-up iteration
-        t0 = time.perf_counter()
-        model.learn(args.steps, reset_num_timesteps=False)
-        steps = model.num_timesteps - n_steps * venv.num_envs
-        results.append((name, n_params, mb, ro, steps / (time.perf_counter() - t0)))
+        models.append(model)
+        results.append([name, n_params, mb, ro, []])
+    for _ in range(args.rounds):  # the policies in turn, so that the machine's drift hits them alike
+        for model, result in zip(models, results):
+            start, t0 = model.num_timesteps, time.perf_counter()
+            model.learn(args.steps, reset_num_timesteps=False)
+            result[4].append((model.num_timesteps - start) / (time.perf_counter() - t0))
+    results = [(name, n, mb, ro, float(np.median(rates))) for name, n, mb, ro, rates in results]
 
     base = results[0]
     print(
         f"env={args.env} {layout} rows/step={venv.num_envs} minibatch={args.batch} n_steps={n_steps} "
-        f"n_epochs={args.epochs} torch threads={th.get_num_threads()}"
+        f"n_epochs={args.epochs} torch threads={th.get_num_threads()}; agent-steps/s: the median of {args.rounds} "
+        f"rounds of {args.steps} agent-steps, the policies in turn"
     )
     header = ("policy", "params", "fwd+bwd ms/minibatch", "x Mlp", "rollout ms/step", "x Mlp", "agent-steps/s", "% of Mlp")
     widths = (30, 8, 21, 7, 16, 7, 14, 9)
