@@ -232,7 +232,7 @@ class WorldBatch:
         else:
             angles = headings[..., None] + self._beams  # [w, N, B]
             if lidar.angle_std > 0:  # every beam cast slightly off its nominal direction
-                angles = angles + self._angle_noise(idx, angles.shape[1:])
+                angles = angles + self._noise(idx, lidar.angle_std, angles.shape[1:])
             if lidar_jit.AVAILABLE:
                 ranges = lidar_jit.cast_rays_jit(origins, angles, segs, circs, lidar.r_max, self._self_mask)
             else:  # numpy, every ray against every shape, a chunk of worlds at a time
@@ -242,18 +242,18 @@ class WorldBatch:
                     j = slice(i, i + chunk)
                     ranges[j] = cast_rays(origins[j], angles[j], segs[j], circs[j], lidar.r_max, self._self_mask)
         if lidar.range_std > 0:  # Gaussian noise on the returns that hit something, as ir-sim
-            k = np.arange(self.n_worlds)[idx]
-            noise = np.stack([self.noise_rngs[j].normal(0.0, lidar.range_std, ranges.shape[1:]) for j in k]).astype(np.float32)
+            noise = self._noise(idx, lidar.range_std, ranges.shape[1:])
             ranges += np.where(ranges < lidar.r_max, noise, np.float32(0.0))
         if lidar.r_min > 0 or lidar.range_std > 0:
             np.clip(ranges, lidar.r_min, lidar.r_max, out=ranges)
         self.ranges[idx] = ranges
         self.dists[idx] = np.hypot(pos[..., :, None, 0] - pos[..., None, :, 0], pos[..., :, None, 1] - pos[..., None, :, 1])
 
-    def _angle_noise(self, idx: np.ndarray | slice, shape: tuple[int, ...]) -> np.ndarray:
-        """``[w, *shape]`` float32 beam angle noise of worlds ``idx``, each from its own generator."""
+    def _noise(self, idx: np.ndarray | slice, std: float, shape: tuple[int, ...]) -> np.ndarray:
+        """``[w, *shape]`` float32 Gaussian noise of scale ``std`` for worlds ``idx``, each drawn
+        from its own generator (the beam angles' and the ranges' noise)."""
         k = np.arange(self.n_worlds)[idx]
-        return np.stack([self.noise_rngs[j].normal(0.0, self.lidar.angle_std, shape) for j in k]).astype(np.float32)
+        return np.stack([self.noise_rngs[j].normal(0.0, std, shape) for j in k]).astype(np.float32)
 
     def _separation(self, idx: np.ndarray) -> np.ndarray:
         """``[w]`` smallest distance between two robots of worlds ``idx`` (needs N >= 2)."""
