@@ -165,13 +165,18 @@ class _GraphExtractor(BaseFeaturesExtractor):
         """The features from the blocks of the rows (see :attr:`trims`)."""
         raise NotImplementedError
 
+    def parts(self, observations: th.Tensor) -> ObsParts:
+        """The blocks of ``[B, layout.size]`` rows as :meth:`forward_parts` takes them (without
+        their padding when :attr:`trims`)."""
+        parts = self.layout.split(observations)
+        return trim_padding(parts) if self.trims else parts
+
     def forward(self, observations: th.Tensor) -> th.Tensor:
         """
         :param observations: ``[B, layout.size]`` rows
         :return: ``[B, features_dim]``
         """
-        parts = self.layout.split(observations)
-        return self.forward_parts(trim_padding(parts) if self.trims else parts)
+        return self.forward_parts(self.parts(observations))
 
     def extra_repr(self) -> str:
         lay = self.layout
@@ -297,7 +302,7 @@ class GraphCriticExtractor(_GraphExtractor):
 
         :param observations: ``[B, layout.size]`` rows
         """
-        return rows_per_world(trim_padding(self.layout.split(observations))) if self.kind == "gat" else None
+        return rows_per_world(self.parts(observations)) if self.kind == "gat" else None
 
 
 class GraphMlpExtractor(nn.Module):
