@@ -15,6 +15,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from gbsrl_sb3.layout import ObsLayout
 from gbsrl_sb3.nn.actor import AttentionActor, actor_keep
+from gbsrl_sb3.nn.batch_last import aggregate, permute_contiguous
 from gbsrl_sb3.nn.critic import DenseGATLayer
 from gbsrl_sb3.nn.policies import GraphActorCriticPolicy, GraphActorExtractor, GraphCriticExtractor
 
@@ -115,6 +116,34 @@ def tracking_error(model: PPO, rng: np.random.Generator, n_obs: int = 256) -> fl
 
 
 # --- modules --------------------------------------------------------------------------------
+@pytest.mark.parametrize("h_omega,h_x", [(3, 3), (3, 1), (1, 3)])
+def test_batch_last_aggregate_is_the_weighted_sum_with_its_gradient(h_omega: int, h_x: int) -> None:
+    """sum_j omega[h, i, j, b] x[h, c, j, b], broadcast over h, against einsum; the hand-written
+    backward against finite differences, also for a strided incoming gradient."""
+    th.manual_seed(0)
+    omega = th.rand(h_omega, 2, 5, 7, dtype=th.float64, requires_grad=True)
+    x = th.randn(h_x, 4, 5, 7, dtype=th.float64, requires_grad=True)
+    want = th.einsum("hijb,hcjb->hcib", omega.expand(3, -1, -1, -1), x.expand(3, -1, -1, -1))
+    assert th.allclose(aggregate(omega, x), want, atol=1e-12)
+    with th.no_grad():
+        assert th.allclose(aggregate(omega, x), want, atol=1e-12)
+    assert th.autograd.gradcheck(aggregate, (omega, x))
+    assert th.autograd.gradcheck(lambda o, v: aggregate(o, v).transpose(0, 3), (omega, x))  # strided grad
+    only_omega = x.detach()
+    g = th.autograd.grad(aggregate(omega, only_omega).sum(), omega)[0]
+    assert g.shape == omega.shape and th.allclose(g, th.autograd.grad(want.sum(), omega)[0])
+
+
+def test_permute_contiguous_permutes_and_hands_back_a_contiguous_gradient() -> None:
+    x = th.randn(2, 3, 4, requires_grad=True)
+    y = permute_contiguous(x, 2, 0, 1)
+    assert y.is_contiguous() and th.equal(y, x.permute(2, 0, 1))
+    seen = []
+    x.register_hook(lambda g: seen.append(g.is_contiguous()))
+    (y * th.arange(24.0).view(4, 2, 3)).sum().backward()
+    assert seen == [True] and th.equal(x.grad, th.arange(24.0).view(4, 2, 3).permute(1, 2, 0))
+
+
 def gat_reference(layer: DenseGATLayer, x: th.Tensor, adj: th.Tensor | None, mask: th.Tensor,
                   edge_attr: th.Tensor | None = None) -> th.Tensor:
     """Eq. (11) (or GATv2's score) node by node, edge by edge; ``adj=None`` is the complete graph."""

@@ -26,6 +26,7 @@ import torch as th
 from torch import nn
 from torch.nn import functional as F
 
+from gbsrl_sb3.nn.batch_last import aggregate, permute_contiguous
 from gbsrl_sb3.nn.cache import DerivedWeights
 
 
@@ -139,16 +140,16 @@ class AttentionActor(nn.Module):
         h, d_k, d = self.n_heads, self.d_k, self.d_model
         keep = actor_keep(comm, present)  # [B, N]
         zeta = nodes * keep.unsqueeze(-1)  # [B, N, F]   zero influence outside M_i
-        e = poses * keep.unsqueeze(-1)  # [B, N, 3]
+        e = poses.permute(2, 1, 0) * keep.t()  # [3, N, B]   batch innermost (gbsrl_sb3.nn.batch_last)
         hid = self.phi(zeta)  # [B, N, F']   F' = F, or d_model with hidden local layers
         z_ego = self.w_loc(hid[:, 0])  # [B, D]   z_local,i
         u = F.linear(z_ego, self._w_u()).view(b, h, -1)  # [B, H, F']
         scores = th.bmm(u, hid.transpose(1, 2))  # [B, H, N]   Q.K / sqrt(d_k) up to a constant in j
         m = (keep - 1.0).mul_(NEG).unsqueeze(1)  # [B, 1, N]   M_ij of eq. (9): 0 or -inf
-        attn = th.softmax(scores + m, dim=-1)  # [B, H, N]   the ego is always kept: no empty row
-        e_bar = th.bmm(attn, e)  # [B, H, 3]   sum_j a_ij E_ij
+        attn = th.softmax(permute_contiguous(scores + m, 1, 2, 0), dim=1)  # [H, N, B]   the ego is always kept
+        e_bar = aggregate(attn[:, None], e[None])[:, :, 0]  # [H, 3, B]   sum_j a_ij E_ij
         w_v = self.w_v.weight.view(h, d_k, 3).transpose(1, 2)  # [H, 3, d_k]   W^V_h^T
-        z_coord = th.bmm(e_bar.transpose(0, 1), w_v).transpose(0, 1).reshape(b, d)  # [B, D]   W^V_h on pool h
+        z_coord = th.bmm(e_bar.transpose(1, 2), w_v).transpose(0, 1).reshape(b, d)  # [B, D]   W^V_h on pool h
         return th.cat([z_ego, z_coord], dim=-1)  # [B, 2 D]
 
     def _w_u(self) -> th.Tensor:

@@ -23,44 +23,15 @@ uses GATv2's dynamic score ``a^T LeakyReLU(W_dst h_i + W_src h_j)``.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import NamedTuple
 
 import torch as th
 from torch import nn
 from torch.nn import functional as F
 
 from gbsrl_sb3.nn.actor import NEG
+from gbsrl_sb3.nn.batch_last import aggregate, permute_contiguous
 from gbsrl_sb3.nn.cache import DerivedWeights
-
-
-class _ContiguousPermute(th.autograd.Function):
-    """``x.permute(dims).contiguous()`` whose gradient is contiguous too."""
-
-    @staticmethod
-    def forward(ctx: Any, x: th.Tensor, dims: tuple[int, ...]) -> th.Tensor:
-        ctx.inverse = tuple(sorted(range(len(dims)), key=dims.__getitem__))
-        return x.permute(dims).contiguous()
-
-    @staticmethod
-    def backward(ctx: Any, grad: th.Tensor) -> tuple[th.Tensor, None]:
-        return grad.permute(ctx.inverse).contiguous(), None
-
-
-def permute_contiguous(x: th.Tensor, *dims: int) -> th.Tensor:
-    """Permute into a contiguous tensor, with a contiguous gradient in backward.
-
-    The GAT softmax runs over rows of only N_max (8) entries, which CPU kernels handle slowly;
-    :class:`DenseGATLayer` moves the batch to the innermost dimension for it ("batch-last")
-    and back. A plain ``permute`` would hand strided gradients to the neighbouring batched
-    matmuls, whose backward then falls back to one small matmul per sample.
-
-    :param x: tensor
-    :param dims: the permutation, as for :meth:`torch.Tensor.permute`
-    :return: contiguous ``x.permute(dims)``
-    """
-    if not (th.is_grad_enabled() and x.requires_grad):  # no backward: no autograd node
-        return x.permute(dims).contiguous()
-    return _ContiguousPermute.apply(x, dims)
 
 
 def node_keep(present: th.Tensor) -> th.Tensor:
@@ -72,6 +43,41 @@ def node_keep(present: th.Tensor) -> th.Tensor:
     keep = present.clone()  # [B, N]
     keep[:, 0] = 1.0
     return keep
+
+
+class BatchLastGraph(NamedTuple):
+    """The masks and edge features of a batch of graphs, batch innermost, built once for all
+    the layers of a critic (:meth:`DenseGATLayer.forward_batch_last`)."""
+
+    keep: th.Tensor | None
+    """``[N, B]`` float 0/1 node mask; None when no node is masked (the usual case)."""
+    mask: th.Tensor | None
+    """``[N, N, B]`` score mask of the edges ``j -> i`` (and self-loops): 0 on them, ``-NEG``
+    elsewhere; None for the complete graph without masked nodes."""
+    attr: th.Tensor | None
+    """``[N, N, B]`` 0/1 edge feature, or None."""
+
+    @classmethod
+    def of(cls, node_mask: th.Tensor, adj: th.Tensor | None, edge_attr: th.Tensor | None,
+           dtype: th.dtype) -> BatchLastGraph:
+        """
+        :param node_mask: ``[B, N]`` boolean or 0/1, True for real nodes
+        :param adj: ``[B, N, N]`` adjacency (row ``i`` holds the edges ``j -> i``), 0/1 or
+            boolean, self-loops optional; None = the complete graph over the real nodes
+        :param edge_attr: ``[B, N, N]`` 0/1 edge feature, or None
+        :param dtype: the features' dtype
+        """
+        keep = node_mask.to(dtype)  # [B, N]
+        padded = not bool(keep.all())  # a batch without padding skips the masking
+        mask = None
+        if padded or adj is not None:
+            edge = keep[:, :, None] * keep[:, None, :]  # [B, N, N]
+            if adj is not None:
+                edge = edge * adj.to(dtype)
+            edge.diagonal(dim1=1, dim2=2).fill_(1.0)  # + self-loops (i, i)
+            mask = ((edge - 1.0) * NEG).permute(1, 2, 0).contiguous()  # [N, N, B]
+        attr = None if edge_attr is None else edge_attr.to(dtype).permute(1, 2, 0).contiguous()  # [N, N, B]
+        return cls(keep.t().contiguous() if padded else None, mask, attr)
 
 
 class DenseGATLayer(nn.Module):
@@ -88,9 +94,9 @@ class DenseGATLayer(nn.Module):
     (heads averaged instead of concatenated when ``concat=False``). Self-loops are added to the
     adjacency before the masked softmax, so every row has at least one finite logit; rows and
     columns of masked (padded) nodes are removed from the adjacency and their outputs are zero.
-    The scores use ``a^T W h = (a^T W) h`` (one matmul with ``W``); when only the first
-    ``n_query`` nodes are wanted, the neighbours are pooled before the projection
-    (``sum_j omega_ij W h_j = W sum_j omega_ij h_j``), which skips ``W h_j`` for every node.
+    The scores use ``a^T W h = (a^T W) h`` (one matmul with ``W``). Inside, the layer works
+    batch-last (:meth:`forward_batch_last`, :mod:`gbsrl_sb3.nn.batch_last`): the softmax and the
+    weighted sum over a few neighbours are slow on CPU with the batch outermost.
 
     Shapes:
         - **input:** node features ``[B, N, F]``, adjacency ``[B, N, N]`` (nonzero = edge ``j -> i``
@@ -164,88 +170,55 @@ class DenseGATLayer(nn.Module):
             score of head h as ``edge_weight[h] * edge_attr[i, j]``; needs ``edge_feature=True``
         :return: ``[B, N_q, H * C]`` or ``[B, N_q, C]``
         """
-        b, n = x.shape[:2]
+        graph = BatchLastGraph.of(node_mask, adj, edge_attr, x.dtype)
+        return permute_contiguous(self.forward_batch_last(x.permute(2, 1, 0), graph, n_query), 2, 1, 0)
+
+    def forward_batch_last(self, x: th.Tensor, graph: BatchLastGraph, n_query: int | None = None) -> th.Tensor:
+        """:meth:`forward` with the batch innermost, to chain layers without moving it.
+
+        :param x: ``[F, N, B]`` node features (masked nodes are zeroed here)
+        :param graph: the masks and edge features of the batch (:meth:`BatchLastGraph.of`)
+        :param n_query: outputs of the first ``n_query`` nodes only, as in :meth:`forward`
+        :return: ``[H * C, N_q, B]`` or ``[C, N_q, B]``
+        """
+        f, n, b = x.shape
         nq = n if n_query is None else n_query
         hd, c = self.heads, self.out_channels
-        if (edge_attr is not None) != (self.edge_weight is not None):
+        if (graph.attr is not None) != (self.edge_weight is not None):
             raise ValueError("DenseGATLayer: pass edge_attr exactly when the layer has edge_feature=True")
-        keep = node_mask.to(x.dtype)  # [B, N]
-        padded = not bool(keep.all())  # a batch without padding (the usual case) skips the masking
-        edge = None  # [B, N_q, N] 0/1 edges, None: the complete graph (no mask at all)
-        if padded or adj is not None:
-            edge = keep[:, :nq, None] * keep[:, None, :]  # [B, N_q, N]
-            if adj is not None:
-                edge = edge * adj[:, :nq].to(x.dtype)  # [B, N_q, N]
-            edge.diagonal(dim1=1, dim2=2).fill_(1.0)  # [B, N_q, N]   + self-loops (i, i)
-        if padded:
-            x = x * keep.unsqueeze(-1)  # [B, N, F]   masked nodes are zero
-        if self.version == 2:
-            return self._forward_v2(x, edge, keep if padded else None, nq, edge_attr)
-        w_att, w_all = self._score_weights()  # [2 H, F], [H C + 2 H, F]
-        project_first = nq == n
-        if project_first:  # all nodes are queries: W h_j once per node, scores in the same matmul
-            xw_alpha = F.linear(x, w_all)  # [B, N, H C + 2 H]
-            xw, alpha = xw_alpha.split([hd * c, 2 * hd], dim=-1)  # [B, N, H C], [B, N, 2 H]
-        else:
-            alpha = F.linear(x, w_att)  # [B, N, 2 H]
-        # scores and softmax with the batch innermost (short rows of N are slow on CPU)
-        alpha_src, alpha_dst = permute_contiguous(alpha, 2, 1, 0).split(hd)  # [H, N, B] each
-        pi = F.leaky_relu(alpha_dst[:, :nq, None] + alpha_src[:, None], self.negative_slope)  # [H, N_q, N, B]
-        if edge_attr is not None:
-            pi = pi + self.edge_weight[:, None, None, None] * edge_attr[:, :nq].to(x.dtype).permute(1, 2, 0)
-        if edge is not None:
-            pi = pi + (edge.permute(1, 2, 0) - 1.0) * NEG  # [H, N_q, N, B]   + 0 on edges, -inf (finite) elsewhere
+        if graph.keep is not None:
+            x = x * graph.keep  # [F, N, B]   masked nodes are zero
+        flat = x.reshape(f, n * b)  # [F, N B]
+        if self.version == 1:
+            y = (self._score_weights() @ flat).view(-1, n, b)  # [H C + 2 H, N, B]   W h_j, a_src^T W h_j, a_dst^T W h_j
+            xw, a_src, a_dst = y.split([hd * c, hd, hd])  # [H C, N, B], [H, N, B], [H, N, B]
+            pi = F.leaky_relu(a_dst[:, :nq, None] + a_src[:, None], self.negative_slope)  # [H, N_q, N, B]
+        else:  # GATv2 (https://arxiv.org/abs/2105.14491): a^T LeakyReLU(W_dst h_i + W_src h_j), messages W_src h_j
+            xw = (self.lin.weight @ flat).view(hd, c, 1, n, b)  # [H, C, 1, N, B]   W_src h_j
+            xd = (self.lin_dst.weight @ flat.view(f, n, b)[:, :nq].reshape(f, nq * b)).view(hd, c, nq, 1, b)
+            s = F.leaky_relu(xd + xw, self.negative_slope)  # [H, C, N_q, N, B]
+            pi = th.einsum("hcqnb,hc->hqnb", s, self.att)  # [H, N_q, N, B]
+        if graph.attr is not None:
+            pi = pi + self.edge_weight.view(hd, 1, 1, 1) * graph.attr[:nq]  # [H, N_q, N, B]
+        if graph.mask is not None:
+            pi = pi + graph.mask[:nq]  # [H, N_q, N, B]   + 0 on edges, -inf (finite) elsewhere
         omega = th.softmax(pi, dim=2)  # [H, N_q, N, B]   self-loops: no empty row
-        omega = permute_contiguous(omega, 3, 0, 1, 2)  # [B, H, N_q, N]
-        if project_first:
-            out = (omega @ xw.view(b, n, hd, c).transpose(1, 2)).transpose(1, 2)  # [B, N_q, H, C]
-        else:  # few queries: sum_j omega_ij W h_j = W sum_j omega_ij h_j, pool first, then project
-            x_bar = th.bmm(omega.reshape(b, hd * nq, n), x)  # [B, H N_q, F]
-            xw_bar = F.linear(x_bar, self.lin.weight).view(b, hd, nq, hd, c)  # [B, H, N_q, H, C]   every head's W
-            out = xw_bar.diagonal(dim1=1, dim2=3).permute(0, 1, 3, 2)  # [B, N_q, H, C]   head h's W_h on its pool
-        return self._finish(out, keep if padded else None, nq)
+        out = aggregate(omega, xw.reshape(hd, c, n, b))  # [H, C, N_q, B]   sum_j omega_ij W h_j
+        out = out.reshape(hd * c, nq, b) if self.concat else out.mean(dim=0)  # [H C, N_q, B] or [C, N_q, B]
+        out = self.act(out + self.bias[:, None, None])  # [out_dim, N_q, B]
+        return out if graph.keep is None else out * graph.keep[:nq]  # padded nodes output 0
 
-    def _score_weights(self) -> tuple[th.Tensor, th.Tensor]:
-        """``a^T W`` for (a_src ; a_dst), ``[2 H, F]``, and ``W`` stacked over it, ``[H C + 2 H, F]``
-        (kept between weight updates during rollouts, :class:`~gbsrl_sb3.nn.cache.DerivedWeights`)."""
+    def _score_weights(self) -> th.Tensor:
+        """``W`` stacked over ``a^T W`` for (a_src ; a_dst), ``[H C + 2 H, F]`` (kept between
+        weight updates during rollouts, :class:`~gbsrl_sb3.nn.cache.DerivedWeights`)."""
         hd, c, f = self.heads, self.out_channels, self.in_channels
 
-        def compute() -> tuple[th.Tensor, th.Tensor]:
+        def compute() -> th.Tensor:
             w = self.lin.weight.view(hd, c, f)  # [H, C, F]
             w_att = th.bmm(self.att.transpose(0, 1), w).transpose(0, 1).reshape(2 * hd, f)  # [2 H, F]
-            return w_att, th.cat([self.lin.weight, w_att])
+            return th.cat([self.lin.weight, w_att])
 
         return self._derived.get((self.lin.weight, self.att), compute)
-
-    def _forward_v2(self, x: th.Tensor, edge: th.Tensor | None, keep: th.Tensor | None, nq: int,
-                    edge_attr: th.Tensor | None) -> th.Tensor:
-        """GATv2 (https://arxiv.org/abs/2105.14491): ``pi_ij = a^T LeakyReLU(W_dst h_i + W_src h_j)``,
-        messages ``W_src h_j``; the inputs are already masked as in :meth:`forward`."""
-        b, n, _ = x.shape
-        hd, c = self.heads, self.out_channels
-        xs = self.lin(x).view(b, n, hd, c)  # [B, N, H, C]   W_src h_j
-        xd = self.lin_dst(x[:, :nq]).view(b, nq, 1, hd, c)  # [B, N_q, 1, H, C]   W_dst h_i
-        s = F.leaky_relu(xd + xs[:, None], self.negative_slope)  # [B, N_q, N, H, C]
-        pi = th.einsum("bqnhc,hc->bhqn", s, self.att)  # [B, H, N_q, N]
-        if edge_attr is not None:
-            pi = pi + self.edge_weight[None, :, None, None] * edge_attr[:, None, :nq].to(x.dtype)
-        if edge is not None:
-            pi = pi + ((edge - 1.0) * NEG)[:, None]  # [B, H, N_q, N]   -inf (finite) off the edges
-        omega = th.softmax(pi, dim=-1)  # [B, H, N_q, N]
-        out = (omega @ xs.transpose(1, 2)).transpose(1, 2)  # [B, N_q, H, C]
-        return self._finish(out, keep, nq)
-
-    def _finish(self, out: th.Tensor, keep: th.Tensor | None, nq: int) -> th.Tensor:
-        """Heads concatenated or averaged, bias, sigma; padded nodes output 0.
-
-        :param out: ``[B, N_q, H, C]`` per-head outputs
-        :param keep: ``[B, N]`` node mask, None when no node is masked
-        :return: ``[B, N_q, out_dim]``
-        """
-        b = out.shape[0]
-        out = out.reshape(b, nq, -1) if self.concat else out.mean(dim=2)  # [B, N_q, H C] or [B, N_q, C]
-        out = self.act(out + self.bias)  # [B, N_q, out_dim]
-        return out if keep is None else out * keep[:, :nq, None]  # [B, N_q, out_dim]   padded nodes output 0
 
     def extra_repr(self) -> str:
         edge = ", edge_feature=True" if self.edge_weight is not None else ""
@@ -335,12 +308,12 @@ class GATCritic(nn.Module):
         return self._layers(nodes, present, adjacency, n_query=None)  # [B, N, D]
 
     def _layers(self, nodes: th.Tensor, present: th.Tensor, adjacency: th.Tensor, n_query: int | None) -> th.Tensor:
-        keep = node_keep(present)  # [B, N]
         adj, attr = (None, adjacency) if self.graph == "full" else (adjacency, None)  # complete graph + R_c feature
-        x = nodes  # [B, N, F]
+        graph = BatchLastGraph.of(node_keep(present), adj, attr, nodes.dtype)
+        x = nodes.permute(2, 1, 0)  # [F, N, B]   batch innermost through every layer
         for layer in self.layers[:-1]:
-            x = layer(x, adj, keep, edge_attr=attr)  # [B, N, D]
-        return self.layers[-1](x, adj, keep, n_query=n_query, edge_attr=attr)  # [B, N_q, D]
+            x = layer.forward_batch_last(x, graph)  # [D, N, B]
+        return permute_contiguous(self.layers[-1].forward_batch_last(x, graph, n_query), 2, 1, 0)  # [B, N_q, D]
 
 
 class MlpCritic(nn.Module):
