@@ -370,8 +370,19 @@ def test_actor_ignores_slots_outside_comm(actor: str) -> None:
     changed = {k: v.copy() for k, v in blocks.items()}
     changed["nodes"][:, far] = rng.normal(size=changed["nodes"][:, far].shape) * 100
     changed["poses"][:, far] = rng.normal(size=changed["poses"][:, far].shape) * 100
+    big = np.finfo(np.float32).max  # finite, but its scores and products overflow to inf and NaN
+    changed["nodes"][::2, far] = big * np.sign(rng.normal(size=changed["nodes"][::2, far].shape))
+    changed["poses"][::2, far] = big
     mean2, std2, _ = dist_and_value(policy, rows(LAYOUT, changed))
     assert th.equal(mean, mean2) and th.equal(std, std2)
+    extractor = policy.pi_features_extractor
+
+    def grads(obs: th.Tensor) -> list[th.Tensor]:
+        extractor.zero_grad()
+        extractor(obs).square().sum().backward()
+        return [p.grad.clone() for p in extractor.parameters()]
+
+    assert all(th.equal(a, b) for a, b in zip(grads(rows(LAYOUT, blocks)), grads(rows(LAYOUT, changed))))
     # ... but a neighbour inside R_c does matter
     near = int(np.flatnonzero(blocks["comm"][0, 1:])[0]) + 1 if blocks["comm"][0, 1:].any() else None
     if near is not None:

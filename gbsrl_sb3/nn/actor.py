@@ -2,16 +2,19 @@
 
 Both read one agent's observation blocks (:class:`gbsrl_sb3.layout.ObsParts`) and return a
 feature vector for the Gaussian action head. Both are *decentralised*: they use the ego slot
-and the slots inside its communication mask ``M_i`` (eq. 9) only. The node features and poses of
-every other slot (outside ``R_c`` or padding) are multiplied by 0 before any layer sees them, so
-any finite value there has exactly zero influence on the output and on the gradients, without
-relying on the attention mask alone. (Non-finite values in masked slots are not supported,
+and the slots inside its communication mask ``M_i`` (eq. 9) only. Every other slot (outside
+``R_c`` or padding) has exactly zero influence on the output and on the gradients, whatever
+finite values it holds: the MLP actor multiplies its nodes and poses by 0; the attention actor
+multiplies the poses by 0 and *replaces* (``torch.where``, not an addition) the attention scores
+of those slots by ``-inf``, so neither a node's value nor its gradient can leak (with hidden
+local layers it zeroes the nodes too). (Non-finite values in masked slots are not supported,
 ``0 * inf`` is NaN; ObsLayout rows hold zeros there.)
 
 CPU notes: every op costs a few microseconds and tensors of ``[B, N, d_model]`` cost memory
 traffic, so the attention actor reassociates its products (only the ego's query is formed, no
-per-slot keys or values, see :class:`AttentionActor`) and uses float 0/1 masks and
-multiplications rather than boolean indexing.
+per-slot keys or values, see :class:`AttentionActor`), uses float 0/1 masks and
+``torch.where`` rather than boolean indexing, and runs the softmax and the pooling over the
+slots with the batch innermost (:mod:`gbsrl_sb3.nn.batch_last`).
 
 The paper's local input ``zeta_i`` (LiDAR + own state) omits the relative goal, which cannot
 work for navigation: here ``zeta_j`` is the full node ``h_j`` of the layout (LiDAR, own state and
@@ -139,14 +142,14 @@ class AttentionActor(nn.Module):
         b = nodes.shape[0]
         h, d_k, d = self.n_heads, self.d_k, self.d_model
         keep = actor_keep(comm, present)  # [B, N]
-        zeta = nodes * keep.unsqueeze(-1)  # [B, N, F]   zero influence outside M_i
         e = poses.permute(2, 1, 0) * keep.t()  # [3, N, B]   batch innermost (gbsrl_sb3.nn.batch_last)
-        hid = self.phi(zeta)  # [B, N, F']   F' = F, or d_model with hidden local layers
+        # the nodes outside M_i reach the scores only, which M replaces below; hidden local layers see them zeroed
+        hid = self.phi(nodes * keep.unsqueeze(-1)) if self.local_layers > 1 else nodes  # [B, N, F']
         z_ego = self.w_loc(hid[:, 0])  # [B, D]   z_local,i
         u = F.linear(z_ego, self._w_u()).view(b, h, -1)  # [B, H, F']
         scores = th.bmm(u, hid.transpose(1, 2))  # [B, H, N]   Q.K / sqrt(d_k) up to a constant in j
-        m = (keep - 1.0).mul_(NEG).unsqueeze(1)  # [B, 1, N]   M_ij of eq. (9): 0 or -inf
-        attn = th.softmax(permute_contiguous(scores + m, 1, 2, 0), dim=1)  # [H, N, B]   the ego is always kept
+        scores = th.where(keep.unsqueeze(1) > 0, scores, -NEG)  # [B, H, N]   + M_ij of eq. (9): -inf outside
+        attn = th.softmax(permute_contiguous(scores, 1, 2, 0), dim=1)  # [H, N, B]   the ego is always kept
         e_bar = aggregate(attn[:, None], e[None])[:, :, 0]  # [H, 3, B]   sum_j a_ij E_ij
         w_v = self.w_v.weight.view(h, d_k, 3).transpose(1, 2)  # [H, 3, d_k]   W^V_h^T
         z_coord = th.bmm(e_bar.transpose(1, 2), w_v).transpose(0, 1).reshape(b, d)  # [B, D]   W^V_h on pool h
