@@ -129,9 +129,32 @@ def test_batch_last_aggregate_is_the_weighted_sum_with_its_gradient(h_omega: int
         assert th.allclose(aggregate(omega, x), want, atol=1e-12)
     assert th.autograd.gradcheck(aggregate, (omega, x))
     assert th.autograd.gradcheck(lambda o, v: aggregate(o, v).transpose(0, 3), (omega, x))  # strided grad
+    assert th.autograd.gradgradcheck(aggregate, (omega, x))  # a gradient penalty differentiates twice
     only_omega = x.detach()
     g = th.autograd.grad(aggregate(omega, only_omega).sum(), omega)[0]
     assert g.shape == omega.shape and th.allclose(g, th.autograd.grad(want.sum(), omega)[0])
+
+
+def test_attention_modules_trace_with_gradients_on() -> None:
+    """torch.jit.trace (gradients enabled, as by default) records plain ops, not the Python
+    autograd Functions of the batch-last path, and the traced modules answer as the eager ones."""
+    th.manual_seed(0)
+    actor, layer = AttentionActor(12, d_model=8, n_heads=2), DenseGATLayer(12, 4, heads=2, edge_feature=True)
+    nodes, poses, mask = th.randn(5, 3, 12), th.randn(5, 3, 3), th.ones(5, 3)
+    adj = (th.rand(5, 3, 3) > 0.5).float()
+    traced = th.jit.trace(actor, (nodes, poses, mask, mask))
+    assert th.allclose(traced(nodes, poses, mask, mask), actor(nodes, poses, mask, mask))
+
+    class FullGraph(th.nn.Module):  # the layer over the complete graph, traceable with its parameters
+        def __init__(self) -> None:
+            super().__init__()
+            self.layer = layer
+
+        def forward(self, x: th.Tensor, a: th.Tensor) -> th.Tensor:
+            return self.layer(x, None, th.ones(x.shape[:2]), edge_attr=a)
+
+    gat = th.jit.trace(FullGraph(), (nodes, adj))
+    assert th.allclose(gat(nodes, adj), layer(nodes, None, mask, edge_attr=adj))
 
 
 def test_permute_contiguous_permutes_and_hands_back_a_contiguous_gradient() -> None:
@@ -360,11 +383,14 @@ def blocks_with_far_slot(rng: np.random.Generator, batch: int = 16) -> tuple[dic
     return blocks, 2
 
 
-@pytest.mark.parametrize("actor", ["attention", "mlp"])
-def test_actor_ignores_slots_outside_comm(actor: str) -> None:
+@pytest.mark.parametrize("actor,local_layers,act", [
+    ("attention", 1, th.nn.Tanh), ("attention", 2, th.nn.ReLU), ("mlp", 1, th.nn.Tanh)])
+def test_actor_ignores_slots_outside_comm(actor: str, local_layers: int, act: type[th.nn.Module]) -> None:
+    """Whatever finite values a slot outside R_c holds, the actor's outputs and gradients are
+    those of the same rows without them (an unbounded hidden layer would turn them into inf)."""
     th.manual_seed(0)
     rng = np.random.default_rng(0)
-    policy = make_policy(actor=actor)
+    policy = make_policy(actor=actor, local_layers=local_layers, activation_fn=act)
     blocks, far = blocks_with_far_slot(rng)
     mean, std, _ = dist_and_value(policy, rows(LAYOUT, blocks))
     changed = {k: v.copy() for k, v in blocks.items()}

@@ -142,7 +142,7 @@ class AttentionActor(nn.Module):
         b = nodes.shape[0]
         h, d_k, d = self.n_heads, self.d_k, self.d_model
         keep = actor_keep(comm, present)  # [B, N]
-        e = poses.permute(2, 1, 0) * keep.t()  # [3, N, B]   batch innermost (gbsrl_sb3.nn.batch_last)
+        e = (poses.permute(2, 1, 0) * keep.t()).contiguous()  # [3, N, B]   batch innermost (gbsrl_sb3.nn.batch_last)
         # the nodes outside M_i reach the scores only, which M replaces below; hidden local layers see them zeroed
         hid = self.phi(nodes * keep.unsqueeze(-1)) if self.local_layers > 1 else nodes  # [B, N, F']
         z_ego = self.w_loc(hid[:, 0])  # [B, D]   z_local,i

@@ -17,7 +17,8 @@ from __future__ import annotations
 from typing import Any
 
 import torch as th
-from torch.autograd.function import once_differentiable
+
+from gbsrl_sb3.nn.cache import capturing_graph
 
 
 class _ContiguousPermute(th.autograd.Function):
@@ -43,7 +44,7 @@ def permute_contiguous(x: th.Tensor, *dims: int) -> th.Tensor:
     :param dims: the permutation, as for :meth:`torch.Tensor.permute`
     :return: contiguous ``x.permute(dims)``
     """
-    if not (th.is_grad_enabled() and x.requires_grad):  # no backward: no autograd node
+    if not (th.is_grad_enabled() and x.requires_grad) or capturing_graph():  # no autograd node (traceable)
         return x.permute(dims).contiguous()
     return _ContiguousPermute.apply(x, dims)
 
@@ -65,8 +66,8 @@ class _Aggregate(th.autograd.Function):
         return _weighted_sum(omega, x)
 
     @staticmethod
-    @once_differentiable
     def backward(ctx: Any, grad: th.Tensor) -> tuple[th.Tensor | None, th.Tensor | None]:
+        # plain differentiable ops: with create_graph=True a second derivative runs through them
         omega, x = ctx.saved_tensors
         grad = grad.contiguous()  # [H, C, N_q, B]   (a strided gradient makes every plane below slow)
         g_omega = g_x = None
@@ -93,9 +94,9 @@ def aggregate(omega: th.Tensor, x: th.Tensor) -> th.Tensor:
     :param x: ``[H, C, N, B]`` values of node ``j``
     :return: ``[H, C, N_q, B]``
     """
-    if th.is_grad_enabled() and (omega.requires_grad or x.requires_grad):
+    if th.is_grad_enabled() and (omega.requires_grad or x.requires_grad) and not capturing_graph():
         return _Aggregate.apply(omega, x)
-    return _weighted_sum(omega, x)
+    return _weighted_sum(omega, x)  # autograd of the plain ops, where tracing or exporting
 
 
 __all__ = ["aggregate", "permute_contiguous"]

@@ -109,7 +109,8 @@ class DenseGATLayer(nn.Module):
     :param heads: number of heads H
     :param concat: concatenate the heads (True) or average them (False)
     :param negative_slope: LeakyReLU slope of the score
-    :param activation_fn: the nonlinearity sigma of eq. (11); None for identity
+    :param activation_fn: the nonlinearity sigma of eq. (11), element-wise (it runs on ``[out_dim, N_q, B]``);
+        None for identity
     """
 
     def __init__(
