@@ -14,8 +14,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from gbsrl_sb3.layout import ObsLayout
+from gbsrl_sb3.nn import batch_last
 from gbsrl_sb3.nn.actor import AttentionActor, actor_keep
-from gbsrl_sb3.nn.batch_last import aggregate, permute_contiguous
+from gbsrl_sb3.nn.batch_last import SMALL_BATCH, aggregate, permute_contiguous
 from gbsrl_sb3.nn.critic import DenseGATLayer
 from gbsrl_sb3.nn.policies import GraphActorCriticPolicy, GraphActorExtractor, GraphCriticExtractor
 
@@ -116,20 +117,23 @@ def tracking_error(model: PPO, rng: np.random.Generator, n_obs: int = 256) -> fl
 
 
 # --- modules --------------------------------------------------------------------------------
-@pytest.mark.parametrize("h_omega,h_x", [(3, 3), (3, 1), (1, 3)])
-def test_batch_last_aggregate_is_the_weighted_sum_with_its_gradient(h_omega: int, h_x: int) -> None:
-    """sum_j omega[h, i, j, b] x[h, c, j, b], broadcast over h, against einsum; the hand-written
-    backward against finite differences, also for a strided incoming gradient."""
+@pytest.mark.parametrize("small_batch", [SMALL_BATCH, 0])  # 7 rows: one batched matmul, or the multiply-adds
+@pytest.mark.parametrize("h_omega,h_x", [(2, 2), (2, 1), (1, 2)])
+def test_batch_last_aggregate_is_the_weighted_sum_with_its_gradient(h_omega: int, h_x: int, small_batch: int,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """sum_j omega[h, i, j, b] x[h, c, j, b], broadcast over h, against a loop; the hand-written
+    backward against finite differences (first and second derivatives, a strided incoming gradient)."""
+    monkeypatch.setattr(batch_last, "SMALL_BATCH", small_batch)
     th.manual_seed(0)
-    omega = th.rand(h_omega, 2, 5, 7, dtype=th.float64, requires_grad=True)
-    x = th.randn(h_x, 4, 5, 7, dtype=th.float64, requires_grad=True)
-    want = th.einsum("hijb,hcjb->hcib", omega.expand(3, -1, -1, -1), x.expand(3, -1, -1, -1))
+    omega = th.rand(h_omega, 2, 3, 7, dtype=th.float64, requires_grad=True)
+    x = th.randn(h_x, 2, 3, 7, dtype=th.float64, requires_grad=True)
+    want = sum(omega[:, None, :, j] * x[:, :, None, j] for j in range(3))  # [H, C, N_q, B]
     assert th.allclose(aggregate(omega, x), want, atol=1e-12)
     with th.no_grad():
         assert th.allclose(aggregate(omega, x), want, atol=1e-12)
     assert th.autograd.gradcheck(aggregate, (omega, x))
     assert th.autograd.gradcheck(lambda o, v: aggregate(o, v).transpose(0, 3), (omega, x))  # strided grad
-    assert th.autograd.gradgradcheck(aggregate, (omega, x))  # a gradient penalty differentiates twice
+    assert th.autograd.gradgradcheck(aggregate, (omega, x))  # twice, as a gradient penalty
     only_omega = x.detach()
     g = th.autograd.grad(aggregate(omega, only_omega).sum(), omega)[0]
     assert g.shape == omega.shape and th.allclose(g, th.autograd.grad(want.sum(), omega)[0])
@@ -198,10 +202,19 @@ def gat_reference(layer: DenseGATLayer, x: th.Tensor, adj: th.Tensor | None, mas
     return out
 
 
+@pytest.fixture(params=["matmul", "multiply-adds"])
+def pooling(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Both ways of :func:`~gbsrl_sb3.nn.batch_last.aggregate` for the small test batches."""
+    if request.param == "multiply-adds":
+        monkeypatch.setattr(batch_last, "SMALL_BATCH", 0)
+    return request.param
+
+
 @pytest.mark.parametrize("concat", [True, False])
 @pytest.mark.parametrize("n_query", [None, 1])
 @pytest.mark.parametrize("version,graph", [(1, "comm"), (1, "full"), (2, "comm"), (2, "full")])
-def test_dense_gat_matches_loop_reference(concat: bool, n_query: int | None, version: int, graph: str) -> None:
+def test_dense_gat_matches_loop_reference(concat: bool, n_query: int | None, version: int, graph: str,
+                                          pooling: str) -> None:
     th.manual_seed(0)
     rng = np.random.default_rng(0)
     full = graph == "full"
@@ -224,7 +237,7 @@ def test_dense_gat_matches_loop_reference(concat: bool, n_query: int | None, ver
 
 
 @pytest.mark.parametrize("local_layers", [1, 2])
-def test_attention_actor_matches_loop_reference(local_layers: int) -> None:
+def test_attention_actor_matches_loop_reference(local_layers: int, pooling: str) -> None:
     """Eq. (10) with explicit per-slot keys and values, against the reassociated module."""
     th.manual_seed(0)
     rng = np.random.default_rng(1)
