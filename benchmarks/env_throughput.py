@@ -12,9 +12,9 @@ Rows, each measured for W = 1, 8, 64 worlds on one thread:
   screen's share of that step (uniformly random actions: many need replacing); the screen's time
   is that of the wrapper's ``screen_actions`` (scan read, action maps, eq. 9);
 - ``screen, trained``: the screen's share of a batched step when the actions are those of a
-  trained policy (``--run``, default the shipped ``results/runs/ours/seed0``; skipped without it):
-  64 steps of its rows and actions are recorded, then the screen on them is timed against the
-  engine's step;
+  trained policy (``--run``, default the shipped ``results/runs/ours/seed0``; skipped without it),
+  timed in a live rollout: the screen of each step's actions on the rows the engine just
+  returned, against the engine's step (the policy's forward in between is not timed);
 - ``ir-sim`` (if installed): ir-sim 2.12 worlds with the same robots, LiDAR and obstacles,
   stepped one after the other (it has no batch);
 - ``vmas navigation`` (if installed): VMAS's ``navigation`` scenario, 4 agents, its 12-ray
@@ -70,8 +70,11 @@ def rate(step: Callable[[int], None], rows: int, seconds: float) -> float:
     return float(np.median(rates))
 
 
-def trained_share(worlds: int, run: str, reps: int = 64) -> float | None:
-    """Screen time over (engine step + screen time) under a trained policy's actions, or None without the run."""
+def trained_share(worlds: int, run: str, steps: int = 64) -> float | None:
+    """Screen time over (engine step + screen time) in a live rollout of a trained policy, or
+    None without the run. Every step: the policy's actions (not timed), the screen of those
+    actions on the rows the engine just returned (timed), the engine's step with the executed
+    actions (timed), as :class:`CBLFVecEnvWrapper` runs them in training."""
     from pathlib import Path
 
     from gbsrl_sb3.run.build import load_trained
@@ -81,21 +84,16 @@ def trained_share(worlds: int, run: str, reps: int = 64) -> float | None:
     cfg, model = load_trained(run)
     fn = lambda: coop_nav_v0.parallel_env(n_agents=N)  # noqa: E731
     venv = CBLFVecEnvWrapper(make_vec_env(fn, worlds, seed=0), CBLFConfig.from_env(fn(), **(cfg.screen or {})))
-    obs, infos, record = venv.reset(), venv.reset_infos, []
-    for _ in range(reps):
-        actions = model.predict(obs, deterministic=True)[0]
-        record.append((obs, infos, actions))
-        obs, _, _, infos = venv.step(actions)
-    inner, shares = venv.venv, []
-    for _ in range(WINDOWS):  # the engine replays other steps each time (its worlds go on): a median of windows
-        t0 = time.perf_counter()
-        for _, _, actions in record:
-            inner.step(actions)
-        t_env = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        for rows, infos, actions in record:
-            venv.screen_actions(rows, infos, actions)
-        t_screen = time.perf_counter() - t0
+    obs, infos, inner, shares = venv.reset(), venv.reset_infos, venv.venv, []
+    for _ in range(WINDOWS):  # a median of windows of live steps
+        t_env = t_screen = 0.0
+        for _ in range(steps):
+            actions = model.predict(obs, deterministic=True)[0]
+            t0 = time.perf_counter()
+            executed, _, _ = venv.screen_actions(obs, infos, actions)
+            t1 = time.perf_counter()
+            obs, _, _, infos = inner.step(executed)
+            t_screen, t_env = t_screen + t1 - t0, t_env + time.perf_counter() - t1
         shares.append(t_screen / (t_env + t_screen))
     return float(np.median(shares))
 
