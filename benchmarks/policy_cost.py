@@ -79,15 +79,21 @@ def make_env(name: str, n_rows: int) -> tuple[VecEnv, ObsLayout]:
     return venv, layout
 
 
+def minibatch_step(policy: Any, obs: th.Tensor, actions: th.Tensor) -> None:
+    """One PPO minibatch's forward and backward: ``evaluate_actions``, a loss of the same terms
+    as PPO's (policy, value, entropy) and ``backward`` (no optimiser step)."""
+    values, log_prob, entropy = policy.evaluate_actions(obs, actions)
+    loss = -(log_prob * th.exp(log_prob.detach())).mean() + values.pow(2).mean() - 0.01 * entropy.mean()
+    policy.optimizer.zero_grad()
+    loss.backward()
+
+
 def minibatch_ms(model: PPO, obs: th.Tensor, actions: th.Tensor, reps: int) -> float:
     """Median forward + backward time of one PPO minibatch, in ms."""
-    policy, times = model.policy, []
+    times = []
     for k in range(reps + 3):
         t0 = time.perf_counter()
-        values, log_prob, entropy = policy.evaluate_actions(obs, actions)
-        loss = -(log_prob * th.exp(log_prob.detach())).mean() + values.pow(2).mean() - 0.01 * entropy.mean()
-        policy.optimizer.zero_grad()
-        loss.backward()
+        minibatch_step(model.policy, obs, actions)
         if k >= 3:
             times.append(time.perf_counter() - t0)
     return 1e3 * float(np.median(times))

@@ -48,7 +48,7 @@ def main() -> None:
     parser.add_argument("--reps", type=int, default=40, help="timed repetitions of each part")
     args = parser.parse_args()
 
-    from policy_cost import make_env  # the benchmark's coop_nav env (this directory)
+    from policy_cost import make_env, minibatch_step  # the benchmark's env and PPO step (this directory)
 
     venv, layout = make_env("coop_nav", 32)
     kw = dict(n_steps=256, batch_size=args.batch, n_epochs=5, seed=0, device="cpu")
@@ -57,14 +57,6 @@ def main() -> None:
     rows = venv.reset()
     obs = th.as_tensor(np.concatenate([rows] * (args.batch // len(rows) + 1))[: args.batch])
     actions = th.as_tensor(np.random.default_rng(0).uniform(-1, 1, (args.batch, 2)), dtype=th.float32)
-
-    def minibatch(policy: th.nn.Module) -> Callable[[], None]:
-        def step() -> None:
-            values, log_prob, entropy = policy.evaluate_actions(obs, actions)
-            loss = -(log_prob * th.exp(log_prob.detach())).mean() + values.pow(2).mean() - 0.01 * entropy.mean()
-            policy.optimizer.zero_grad()
-            loss.backward()
-        return step
 
     pol = graph.policy
     actor, critic = pol.pi_features_extractor, pol.vf_features_extractor
@@ -77,8 +69,8 @@ def main() -> None:
         (dist.log_prob(actions).mean() + value.pow(2).mean() + dist.entropy().mean()).backward()
 
     timings = [
-        ("minibatch, graph policy (zoo)", minibatch(pol)),
-        ("minibatch, MlpPolicy", minibatch(mlp.policy)),
+        ("minibatch, graph policy (zoo)", lambda: minibatch_step(pol, obs, actions)),
+        ("minibatch, MlpPolicy", lambda: minibatch_step(mlp.policy, obs, actions)),
         ("actor fwd+bwd", lambda: actor.forward_parts(parts).pow(2).mean().backward()),
         ("critic fwd+bwd", lambda: critic.forward_parts(parts).pow(2).mean().backward()),
         ("heads fwd+bwd", heads),
