@@ -7,7 +7,9 @@ checkpoint disks of eq. (7), h of eq. (8) with the blind-cone condition, and eq.
 before the full check, then the fallback). The numpy code works in large batched calls and
 pays for calls and temporaries; the loop pays for arithmetic only, stops each row's search at
 its first feasible candidate, and stops a check at its first negative term where only the sign
-is used (a failed nominal or candidate check; the executed action's h is always complete).
+is used (a failed nominal or candidate check; the executed action's h is always complete). In the
+search, each candidate is first tried on the one term that failed the candidate before it, and
+the candidates' turns (the sines and cosines of eq. 7) are computed once per config.
 
 Equality with the numpy reference is to float64 rounding, not bit for bit: numpy computes the
 projections ``c . u`` with BLAS, which may fuse multiply-adds. ``tests/test_cblf.py`` checks
@@ -88,8 +90,9 @@ def _wedge_of(x, phi_rel, inv_gap):  # pragma: no cover - runs compiled
 
 
 def _h_disk(cx, cy, rho, wedge, beam, uv, phi_rel, phi0, wraps, r_max, val, sign_only, inv_gap):  # pragma: no cover
-    """Eq. (8) for one disk against one scan's free space (as cblf._h_disks). ``sign_only``: a
-    negative value may be returned as soon as one is found (only whether h < 0 is asked)."""
+    """Eq. (8) for one disk against one scan's free space (as cblf._h_disks), and whether the
+    beam terms were computed (into ``val``). ``sign_only``: a negative value may be returned as
+    soon as one is found (only whether h < 0 is asked)."""
     n_b, n_w = beam.shape[0], wedge.shape[0]
     d = math.hypot(cx, cy)
     far = d + rho
@@ -99,7 +102,7 @@ def _h_disk(cx, cy, rho, wedge, beam, uv, phi_rel, phi0, wraps, r_max, val, sign
         term = r_max  # the centre in the blind cone: no wedge holds it
     h = term - far
     if sign_only and h < 0.0:
-        return h
+        return h, False
     rho2_minus_d2 = rho * rho - d * d
     u0, u1 = uv[0], uv[1]
     for i in range(n_b):  # branch-free, so that the loop runs in SIMD lanes
@@ -107,9 +110,16 @@ def _h_disk(cx, cy, rho, wedge, beam, uv, phi_rel, phi0, wraps, r_max, val, sign
         disc = cu * cu + rho2_minus_d2
         t = math.sqrt(max(disc, 0.0)) + cu
         val[i] = -MISS if (disc < 0.0) | (t < 0.0) else beam[i] - t
-    for i in range(n_b):
-        h = min(h, val[i])
-    return h
+    # min over the terms in four independent chains (min is exact in any order; the terms are never NaN)
+    m0 = m1 = m2 = m3 = h
+    i = 0
+    while i + 4 <= n_b:
+        m0, m1, m2, m3 = min(m0, val[i]), min(m1, val[i + 1]), min(m2, val[i + 2]), min(m3, val[i + 3])
+        i += 4
+    while i < n_b:
+        m0 = min(m0, val[i])
+        i += 1
+    return min(min(m0, m1), min(m2, m3)), True
 
 
 def _blind_cone(cx, cy, w, uv_edge, phi_rel, phi0, rr, dt):  # pragma: no cover - runs compiled
@@ -126,62 +136,107 @@ def _blind_cone(cx, cy, w, uv_edge, phi_rel, phi0, rr, dt):  # pragma: no cover 
     return -MISS if slack >= 0.0 else slack
 
 
-def _h_action(v, w, horizon_only, sign_only, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho,
-              val):  # pragma: no cover - runs compiled
+def _arc(w, eps, tau, arc):  # pragma: no cover - runs compiled
+    """The turn of eq. (7)'s chords for angular velocity ``w`` at every checkpoint time ``tau[k]``:
+    ``arc[0, k] = cos(w tau / 2)``, ``arc[1, k] = sin(w tau / 2)``, ``arc[2, k] = sinc(w tau / 2)``
+    (the straight line below ``|w| < epsilon``). They depend on ``w`` alone: the candidates' are
+    computed once per config (:func:`kernel_args`), with this same code."""
+    half_w = 0.5 * w if abs(w) >= eps else 0.0
+    for k in range(tau.shape[0]):
+        half = half_w * tau[k]
+        s = math.sin(half)
+        arc[0, k], arc[1, k], arc[2, k] = math.cos(half), s, s / half if half != 0.0 else 1.0
+
+
+def _checkpoint(v, arc, k, p, tau, bump):  # pragma: no cover - runs compiled
+    """Centre and radius of checkpoint disk ``k`` of eq. (7): the chord ``v tau sinc(w tau / 2)``
+    along ``w tau / 2``, radius ``robot_radius + |v| dt`` (+ the obstacles' reach at step 1); the
+    horizon disk ``k = n - 1`` is ``C(s_{t+n}, r_safe)`` at least."""
+    tk = tau[k]
+    length = arc[2, k] * (v * tk)
+    rho = (p[0] + abs(v) * p[3]) + bump[k]
+    return arc[0, k] * length, arc[1, k] * length, max(rho, p[1]) if k == tau.shape[0] - 1 else rho
+
+
+def _beam_term(cx, cy, rho, i, beam, uv):  # pragma: no cover - runs compiled
+    """Term ``i`` of :func:`_h_disk`'s loop over the beams, alone (the same arithmetic)."""
+    d = math.hypot(cx, cy)
+    cu = cx * uv[0, i] + cy * uv[1, i]
+    disc = cu * cu + (rho * rho - d * d)
+    t = math.sqrt(max(disc, 0.0)) + cu
+    return -MISS if (disc < 0.0) | (t < 0.0) else beam[i] - t
+
+
+def _h_action(v, w, arc, horizon_only, sign_only, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho,
+              val, fail):  # pragma: no cover - runs compiled
     """h of one action against one scan's free space (as cblf._h_actions, one row, one action).
 
-    ``horizon_only``: the horizon disk alone. ``sign_only``: stop at the first negative term (the
-    value is then some negative number, not h). ``p`` starts with (robot_radius, r_safe, r_max,
-    dt, epsilon, phi0, wraps, cone_vacuous, horizon_steps) (:func:`kernel_args`); ``cx``, ``cy``,
-    ``rho``, ``val``: work arrays.
+    ``arc``: the turn of ``w`` (:func:`_arc`). ``horizon_only``: the horizon disk alone.
+    ``sign_only``: stop at the first negative term (the value is then some negative number, not
+    h), and say in ``fail`` which: ``(checkpoint, beam)`` for a beam's term, ``beam = -1`` for
+    another. ``p`` starts with (robot_radius, r_safe, r_max, dt, epsilon, phi0, wraps,
+    cone_vacuous, horizon_steps) (:func:`kernel_args`); ``cx``, ``cy``, ``rho``, ``val``: work arrays.
     """
-    rr, r_safe, r_max, dt, eps, phi0 = p[0], p[1], p[2], p[3], p[4], p[5]
+    rr, r_max, dt, phi0 = p[0], p[2], p[3], p[5]
     wraps, vacuous, n_steps = p[6] != 0.0, p[7] != 0.0, int(p[8])
     n = tau.shape[0]
     k0 = n - 1 if horizon_only else 0
     n_k = n - k0
-    half_w = 0.5 * w if abs(w) >= eps else 0.0
-    for k in range(n_k):  # checkpoint disks, eq. (7): the chord v tau sinc(w tau / 2) along w tau / 2
-        tk = tau[k0 + k]
-        half = half_w * tk
-        s = math.sin(half)
-        sinc = s / half if half != 0.0 else 1.0
-        length = sinc * (v * tk)
-        cx[k], cy[k] = math.cos(half) * length, s * length
-        rho[k] = (rr + abs(v) * dt) + bump[k0 + k]
-    rho[n_k - 1] = max(rho[n_k - 1], r_safe)  # the horizon disk C(s_{t+n}, r_safe)
+    for k in range(n_k):  # checkpoint disks, eq. (7)
+        cx[k], cy[k], rho[k] = _checkpoint(v, arc, k0 + k, p, tau, bump)
     last = n_k - 1
     h = np.inf
+    fail[0], fail[1] = -1, -1
     if (n_k > 1 or n_steps == 1) and not vacuous:
         h = _blind_cone(cx[0], cy[0], w, uv_edge, phi_rel, phi0, rr, dt)
     for q in range(n_k):  # the horizon disk first: it fails most often
         k = last - q
-        # a checkpoint disk inside the horizon disk cannot lower h
         if sign_only and h < 0.0:
             return h
-        if k == last or math.hypot(cx[k] - cx[last], cy[k] - cy[last]) + rho[k] > rho[last]:
-            h = min(h, _h_disk(cx[k], cy[k], rho[k], wedge, beam, uv, phi_rel, phi0, wraps, r_max, val, sign_only,
-                               p[20]))
+        if _checked(k, last, cx, cy, rho):
+            h_k, looped = _h_disk(cx[k], cy[k], rho[k], wedge, beam, uv, phi_rel, phi0, wraps, r_max, val, sign_only,
+                                  p[20])
+            if sign_only and h_k < 0.0:
+                fail[0] = k0 + k
+                if looped:
+                    for i in range(val.shape[0]):
+                        if val[i] < 0.0:
+                            fail[1] = i
+                            break
+            h = min(h, h_k)
     return h
 
 
-def _screen(r, v_nom, w_nom, p, beams, steps, cands):  # pragma: no cover - runs compiled
+def _checked(k, last, cx, cy, rho):  # pragma: no cover - runs compiled
+    """Whether :func:`_h_action` checks disk ``k``: a checkpoint disk inside the horizon disk
+    ``last`` cannot lower h."""
+    return k == last or math.hypot(cx[k] - cx[last], cy[k] - cy[last]) + rho[k] > rho[last]
+
+
+def _screen(r, v_nom, w_nom, p, beams, steps, cands, arcs):  # pragma: no cover - runs compiled
     """Every row: saturate the nominal action (a NaN one becomes the stop), keep it if safe, else
-    the nearest feasible candidate, else the fallback. The settings come packed in four arrays
-    (:func:`kernel_args`: a call's cost grows with its argument count)."""
+    the nearest feasible candidate, else the fallback. The settings come packed in five arrays
+    (:func:`kernel_args`: a call's cost grows with its argument count).
+
+    The search tries first, for each candidate, the one term that failed the last candidate
+    tried (or the nominal action): the same checkpoint disk against the same beam. Neighbouring
+    candidates mostly fail on the same obstacle, so most of them are rejected after one term
+    instead of a whole check. A negative term is a negative h, so the candidate chosen is the
+    same as without it."""
     v_min, v_max, w_min, w_max, horizon = p[9], p[10], p[11], p[12], p[13]
     fallback_open, n_w = p[14] != 0.0, int(p[15])
     uv_edge = np.empty((2, 2))
     uv_edge[0, 0], uv_edge[1, 0], uv_edge[0, 1], uv_edge[1, 1] = p[16], p[17], p[18], p[19]
     uv, phi_rel, phi_turn, cos_half_gap = beams[0:2], beams[2], beams[3], beams[4, :n_w]
-    tau, bump, f_cand, w_cand = steps[0], steps[1], cands[0], cands[1]
+    tau, bump, f_cand = steps[0], steps[1], cands[0]
     n_rows, n_b = r.shape
     wraps = p[6] != 0.0
     wedge, beam, val = np.empty(n_w), np.empty(n_b), np.empty(n_b)
     n = tau.shape[0]
-    cx, cy, rho = np.empty(n), np.empty(n), np.empty(n)
+    cx, cy, rho, arc = np.empty(n), np.empty(n), np.empty(n), np.empty((3, n))
+    fail = np.empty(2, dtype=np.int64)
     n_c = f_cand.shape[0]
-    v_c, w_c, dist = np.empty(n_c), np.empty(n_c), np.empty(n_c)
+    v_c, dist = np.empty(n_c), np.empty(n_c)
     v_out, w_out, h_out = np.empty(n_rows), np.empty(n_rows), np.empty(n_rows)
     intervened = np.zeros(n_rows, dtype=np.bool_)
     for row in range(n_rows):
@@ -191,36 +246,60 @@ def _screen(r, v_nom, w_nom, p, beams, steps, cands):  # pragma: no cover - runs
         else:  # actuator saturation (+-inf to the limits)
             v, w = min(max(v, v_min), v_max), min(max(w, w_min), w_max)
         _free_space(r, row, cos_half_gap, wraps, p[0] + TOL, wedge, beam)
-        h = _h_action(v, w, False, True, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho, val)
+        _arc(w, p[4], tau, arc)
+        h = _h_action(v, w, arc, False, True, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho, val, fail)
         v_out[row], w_out[row], h_out[row] = v, w, h
         if h >= 0.0:
             continue
         intervened[row] = True
+        probe_k, probe_i = fail[0], fail[1]  # the term that failed last: checkpoint, beam (-1: none)
         for k in range(n_c):  # eq. (9): nearest to the nominal action in normalised units first
             v_c[k] = min(max(v * f_cand[k], v_min), v_max)
-            w_c[k] = w_cand[k]
-            dist[k] = ((v_c[k] - v) / (v_max - v_min)) ** 2 + ((w_c[k] - w) / (w_max - w_min)) ** 2
+            dist[k] = ((v_c[k] - v) / (v_max - v_min)) ** 2 + ((cands[1, k] - w) / (w_max - w_min)) ** 2
         found = False
         for _ in range(n_c):  # the candidates nearest first, ties in candidate order (a stable sort, lazily)
             k = np.argmin(dist)
             if dist[k] == np.inf:
                 break
             dist[k] = np.inf  # taken
-            if _h_action(v_c[k], w_c[k], True, True, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho, val) < 0.0:
-                continue  # the horizon disk alone fails: a necessary condition
-            hk = _h_action(v_c[k], w_c[k], False, True, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho, val)
+            vk, wk, arc_k = v_c[k], cands[1, k], arcs[k]
+            if probe_i >= 0 and _fails_term(vk, arc_k, probe_k, probe_i, p, tau, bump, beam, uv):
+                continue  # the term that failed the last candidate fails this one too
+            if _h_action(vk, wk, arc_k, True, True, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho, val,
+                         fail) < 0.0:  # the horizon disk alone fails: a necessary condition
+                if fail[1] >= 0:
+                    probe_k, probe_i = fail[0], fail[1]
+                continue
+            hk = _h_action(vk, wk, arc_k, False, True, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho, val,
+                           fail)
             if hk >= 0.0:
-                v_out[row], w_out[row], h_out[row], found = v_c[k], w_c[k], hk, True
+                v_out[row], w_out[row], h_out[row], found = vk, wk, hk, True
                 break
+            if fail[1] >= 0:
+                probe_k, probe_i = fail[0], fail[1]
         if not found:  # stop, and turn toward the most open beam or as the policy asked
             w_fb = min(max(2.0 * phi_turn[np.argmax(beam)] / horizon, w_min), w_max) if fallback_open else w
             v_fb = min(max(0.0, v_min), v_max)
             v_out[row], w_out[row] = v_fb, w_fb
-            h_out[row] = _h_action(v_fb, w_fb, False, False, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho, val)
+            _arc(w_fb, p[4], tau, arc)
+            h_out[row] = _h_action(v_fb, w_fb, arc, False, False, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy,
+                                   rho, val, fail)
     return v_out, w_out, intervened, h_out
 
 
-def _screen_obs(obs, cols, r_scale, actions, bounds, p, beams, steps, cands):  # pragma: no cover - runs compiled
+def _fails_term(v, arc, k, i, p, tau, bump, beam, uv):  # pragma: no cover - runs compiled
+    """Whether the term of beam ``i`` against checkpoint disk ``k`` is negative for the action
+    ``(v, arc)``, and :func:`_h_action` would check that disk: then the action's h is negative."""
+    last = tau.shape[0] - 1
+    cx, cy, rho = _checkpoint(v, arc, k, p, tau, bump)
+    if k != last:
+        hx, hy, h_rho = _checkpoint(v, arc, last, p, tau, bump)
+        if not math.hypot(cx - hx, cy - hy) + rho > h_rho:  # inside the horizon disk: not checked
+            return False
+    return _beam_term(cx, cy, rho, i, beam, uv) < 0.0
+
+
+def _screen_obs(obs, cols, r_scale, actions, bounds, p, beams, steps, cands, arcs):  # pragma: no cover - runs compiled
     """:func:`_screen` on float32 observation rows whose columns ``cols`` hold the scan divided by
     ``r_scale`` (in the sorted beam order), with actions in [-1, 1]^2 mapped affinely onto
     ``bounds = (low, high)`` of (v, w) and back: the same arithmetic, in the same order, as the
@@ -238,7 +317,7 @@ def _screen_obs(obs, cols, r_scale, actions, bounds, p, beams, steps, cands):  #
         a_v, a_w = np.float64(actions[row, 0]), np.float64(actions[row, 1])  # saturated; NaN stays NaN
         v[row] = a_v if np.isnan(a_v) else lo_v + (min(max(a_v, -1.0), 1.0) + 1.0) * half_v
         w[row] = a_w if np.isnan(a_w) else lo_w + (min(max(a_w, -1.0), 1.0) + 1.0) * half_w
-    v_out, w_out, intervened, h = _screen(r, v, w, p, beams, steps, cands)
+    v_out, w_out, intervened, h = _screen(r, v, w, p, beams, steps, cands, arcs)
     out = actions.copy()
     for row in range(n_rows):
         if intervened[row]:  # the executed (v*, w*) back to normalised actions
@@ -252,16 +331,19 @@ if AVAILABLE:
     _free_space, _far_extent, _bearing = _inline(_free_space), _inline(_far_extent), _inline(_bearing)
     _wedge_of = _inline(_wedge_of)
     _h_disk, _blind_cone, _h_action = _inline(_h_disk), _inline(_blind_cone), _inline(_h_action)
+    _arc, _checkpoint, _beam_term, _checked = _inline(_arc), _inline(_checkpoint), _inline(_beam_term), _inline(_checked)
+    _fails_term = _inline(_fails_term)
     _screen = numba.njit(cache=True, error_model="numpy")(_screen)
     _screen_obs = numba.njit(cache=True, error_model="numpy")(_screen_obs)
 
 
 def kernel_args(config) -> tuple:
     """The settings and beam geometry of a :class:`~gbsrl_sb3.safety.cblf.CBLFConfig` as the
-    compiled loop takes them, built once with the config: ``(p, beams, steps, cands)`` with the
-    scalars ``p``, the per-beam rows ``beams`` (unit vectors, angles from the first beam, turn
-    angles, cos of the half gaps), ``steps`` (checkpoint times, bumps) and ``cands`` (v factors, w).
-    The last scalar is the inverse mean beam gap, for the first guess of a centre's wedge."""
+    compiled loop takes them, built once with the config: ``(p, beams, steps, cands, arcs)`` with
+    the scalars ``p``, the per-beam rows ``beams`` (unit vectors, angles from the first beam, turn
+    angles, cos of the half gaps), ``steps`` (checkpoint times, bumps), ``cands`` (v factors, w)
+    and ``arcs`` (``[C, 3, n]``, every candidate's turn, :func:`_arc`). The last scalar is the
+    inverse mean beam gap, for the first guess of a centre's wedge."""
     b, c = config._beams, config
     n_b, n_w = len(b.phi), len(b.cos_half_gap)
     p = np.array([c.robot_radius, c.r_safe, c.r_max, c.dt, c.epsilon, b.phi[0], float(b.wraps), float(b.cone_vacuous),
@@ -270,7 +352,10 @@ def kernel_args(config) -> tuple:
                   (n_b - 1) / b.phi_rel[-1] if n_b > 1 and b.phi_rel[-1] > 0 else 0.0])
     beams = np.ones((5, n_b))  # n_w <= n_b: n_b - 1 wedges, or n_b round a ring
     beams[0:2], beams[2], beams[3], beams[4, :n_w] = b.uv, b.phi_rel, b.phi_turn, b.cos_half_gap
-    return p, beams, np.stack([b.tau, b.bump]), np.stack([b.f_cand, b.w_cand])
+    arcs = np.empty((len(b.w_cand), 3, len(b.tau)))
+    for k, w in enumerate(b.w_cand):  # compiled where numba imports: the arithmetic of the nominal action's turn
+        _arc(float(w), c.epsilon, b.tau, arcs[k])
+    return p, beams, np.stack([b.tau, b.bump]), np.stack([b.f_cand, b.w_cand]), arcs
 
 
 def screen_rows(r: np.ndarray, v: np.ndarray, w: np.ndarray, config) -> tuple:
