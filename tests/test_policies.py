@@ -16,7 +16,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from gbsrl_sb3.layout import ObsLayout
 from gbsrl_sb3.nn import batch_last
 from gbsrl_sb3.nn.actor import AttentionActor, actor_keep
-from gbsrl_sb3.nn.batch_last import SMALL_BATCH, aggregate, permute_contiguous
+from gbsrl_sb3.nn.batch_last import aggregate, permute_contiguous
 from gbsrl_sb3.nn.critic import DenseGATLayer
 from gbsrl_sb3.nn.policies import GraphActorCriticPolicy, GraphActorExtractor, GraphCriticExtractor
 
@@ -117,13 +117,13 @@ def tracking_error(model: PPO, rng: np.random.Generator, n_obs: int = 256) -> fl
 
 
 # --- modules --------------------------------------------------------------------------------
-@pytest.mark.parametrize("small_batch", [SMALL_BATCH, 0])  # 7 rows: one batched matmul, or the multiply-adds
+@pytest.mark.parametrize("way", ["product", "matmul", "multiply-adds"])  # the three ways of aggregate for 7 rows
 @pytest.mark.parametrize("h_omega,h_x", [(2, 2), (2, 1), (1, 2)])
-def test_batch_last_aggregate_is_the_weighted_sum_with_its_gradient(h_omega: int, h_x: int, small_batch: int,
+def test_batch_last_aggregate_is_the_weighted_sum_with_its_gradient(h_omega: int, h_x: int, way: str,
                                                                      monkeypatch: pytest.MonkeyPatch) -> None:
     """sum_j omega[h, i, j, b] x[h, c, j, b], broadcast over h, against a loop; the hand-written
     backward against finite differences (first and second derivatives, a strided incoming gradient)."""
-    monkeypatch.setattr(batch_last, "SMALL_BATCH", small_batch)
+    _aggregate_way(way, monkeypatch)
     th.manual_seed(0)
     omega = th.rand(h_omega, 2, 3, 7, dtype=th.float64, requires_grad=True)
     x = th.randn(h_x, 2, 3, 7, dtype=th.float64, requires_grad=True)
@@ -202,11 +202,20 @@ def gat_reference(layer: DenseGATLayer, x: th.Tensor, adj: th.Tensor | None, mas
     return out
 
 
-@pytest.fixture(params=["matmul", "multiply-adds"])
-def pooling(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
-    """Both ways of :func:`~gbsrl_sb3.nn.batch_last.aggregate` for the small test batches."""
-    if request.param == "multiply-adds":
+def _aggregate_way(way: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make :func:`~gbsrl_sb3.nn.batch_last.aggregate` take one of its three ways for the small
+    test batches (by default they take the first): one product tensor summed, one batched
+    matmul, or the multiply-adds of large batches."""
+    if way == "matmul":
+        monkeypatch.setattr(batch_last, "SMALL_PRODUCT", 0)
+    elif way == "multiply-adds":
         monkeypatch.setattr(batch_last, "SMALL_BATCH", 0)
+
+
+@pytest.fixture(params=["product", "matmul", "multiply-adds"])
+def pooling(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Every way of :func:`~gbsrl_sb3.nn.batch_last.aggregate` for the small test batches."""
+    _aggregate_way(request.param, monkeypatch)
     return request.param
 
 

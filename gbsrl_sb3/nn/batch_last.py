@@ -50,9 +50,14 @@ def permute_contiguous(x: th.Tensor, *dims: int) -> th.Tensor:
 
 
 SMALL_BATCH = 128
-"""Below this batch size :func:`aggregate` is one batched matmul instead (on this project's CPUs the
-multiply-adds win from about 128 rows up: 36 against 364 us for the actor's pooling of 2,048 rows,
-26 against 18 us for 4 rows)."""
+"""Below this batch size :func:`aggregate` forms the products in one tensor and sums them, or is
+one batched matmul (on this project's CPUs the multiply-adds win from about 128 rows up: 36
+against 364 us for the actor's pooling of 2,048 rows, 26 against 18 us for 4 rows)."""
+SMALL_PRODUCT = 1 << 17
+"""Below :data:`SMALL_BATCH` rows, the largest product tensor ``[H, C, N_q, N, B]`` that
+:func:`aggregate` forms and sums; larger ones are one batched matmul (``einsum``). For the actor's
+pooling of a rollout step (32 rows of 4 slots) the product and sum took 6 us, the matmul 18 us;
+for one world of 64 robots in the GAT, 57 against 18 us."""
 
 
 def _weighted_sum(omega: th.Tensor, x: th.Tensor) -> th.Tensor:
@@ -100,12 +105,14 @@ def aggregate(omega: th.Tensor, x: th.Tensor) -> th.Tensor:
     :param x: ``[H, C, N, B]`` values of node ``j``
     :return: ``[H, C, N_q, B]``
     """
-    if x.shape[-1] < SMALL_BATCH:  # few rows: the loop's per-call cost dominates, one batched matmul is cheaper
+    if x.shape[-1] < SMALL_BATCH:  # few rows: the loop's per-call cost dominates
         h = max(omega.shape[0], x.shape[0])
+        if h * x.shape[1] * omega.shape[1] * omega.shape[2] * x.shape[3] <= SMALL_PRODUCT:
+            return (omega[:, None] * x[:, :, None]).sum(3)  # [H, C, N_q, B]   via [H, C, N_q, N, B]
         return th.einsum("hijb,hcjb->hcib", omega.expand(h, -1, -1, -1), x.expand(h, -1, -1, -1))
     if th.is_grad_enabled() and (omega.requires_grad or x.requires_grad) and not capturing_graph():
         return _Aggregate.apply(omega, x)
     return _weighted_sum(omega, x)  # autograd of the plain ops, where tracing or exporting
 
 
-__all__ = ["SMALL_BATCH", "aggregate", "permute_contiguous"]
+__all__ = ["SMALL_BATCH", "SMALL_PRODUCT", "aggregate", "permute_contiguous"]
