@@ -10,11 +10,11 @@ Rows, each measured for W = 1, 8, 64 worlds on one thread:
   one PettingZoo world after the other;
 - ``batched + screen``: the batched env behind the CBLF screen (``CBLFVecEnvWrapper``), and the
   screen's share of that step (uniformly random actions: many need replacing); the screen's time
-  is that of the wrapper's ``screen_actions`` (scan read, action maps, eq. 9);
-- ``screen, trained``: the screen's share of a batched step when the actions are those of a
-  trained policy (``--run``, default the shipped ``results/runs/ours/seed0``; skipped without it),
-  timed in a live rollout: the screen of each step's actions on the rows the engine just
-  returned, against the engine's step (the policy's forward in between is not timed);
+  is all of the wrapper's step but the engine's (scan read, action maps, eq. 9, the info entries
+  and the wiring watch: :class:`InnerClock`);
+- ``screen, trained``: the same share when the actions are those of a trained policy (``--run``,
+  default the shipped ``results/runs/ours/seed0``; skipped without it), in a live rollout: each
+  step the policy acts (not timed), then the wrapper steps;
 - ``ir-sim`` (if installed): ir-sim 2.12 worlds with the same robots, LiDAR and obstacles,
   stepped one after the other (it has no batch);
 - ``vmas navigation`` (if installed): VMAS's ``navigation`` scenario, 4 agents, its 12-ray
@@ -70,11 +70,33 @@ def rate(step: Callable[[int], None], rows: int, seconds: float) -> float:
     return float(np.median(rates))
 
 
+class InnerClock:
+    """Time spent inside a wrapped VecEnv's ``step_async`` and ``step_wait`` (the engine): the rest
+    of a :class:`CBLFVecEnvWrapper` step is the screen's (reading the scans, eq. 9, the action
+    maps, the info entries and the wiring watch).
+
+    :param venv: the VecEnv inside the wrapper; its two methods are timed from now on
+    """
+
+    def __init__(self, venv) -> None:
+        self.seconds = 0.0
+        for name in ("step_async", "step_wait"):
+            setattr(venv, name, self._timed(getattr(venv, name)))
+
+    def _timed(self, method: Callable) -> Callable:
+        def timed(*args):
+            t0 = time.perf_counter()
+            out = method(*args)
+            self.seconds += time.perf_counter() - t0
+            return out
+
+        return timed
+
+
 def trained_share(worlds: int, run: str, steps: int = 64) -> float | None:
-    """Screen time over (engine step + screen time) in a live rollout of a trained policy, or
-    None without the run. Every step: the policy's actions (not timed), the screen of those
-    actions on the rows the engine just returned (timed), the engine's step with the executed
-    actions (timed), as :class:`CBLFVecEnvWrapper` runs them in training."""
+    """The screen's share of the screened step in a live rollout of a trained policy, or None
+    without the run: every step the policy acts (not timed), then the wrapper steps (timed), and
+    the share is the wrapper's time besides the engine's (:class:`InnerClock`) over its time."""
     from pathlib import Path
 
     from gbsrl_sb3.run.build import load_trained
@@ -84,36 +106,31 @@ def trained_share(worlds: int, run: str, steps: int = 64) -> float | None:
     cfg, model = load_trained(run)
     fn = lambda: coop_nav_v0.parallel_env(n_agents=N)  # noqa: E731
     venv = CBLFVecEnvWrapper(make_vec_env(fn, worlds, seed=0), CBLFConfig.from_env(fn(), **(cfg.screen or {})))
-    obs, infos, inner, shares = venv.reset(), venv.reset_infos, venv.venv, []
+    obs, clock, shares = venv.reset(), InnerClock(venv.venv), []
     for _ in range(WINDOWS):  # a median of windows of live steps
-        t_env = t_screen = 0.0
+        total, inner = 0.0, clock.seconds
         for _ in range(steps):
             actions = model.predict(obs, deterministic=True)[0]
             t0 = time.perf_counter()
-            executed, _, _ = venv.screen_actions(obs, infos, actions)
-            t1 = time.perf_counter()
-            obs, _, _, infos = inner.step(executed)
-            t_screen, t_env = t_screen + t1 - t0, t_env + time.perf_counter() - t1
-        shares.append(t_screen / (t_env + t_screen))
+            obs, *_ = venv.step(actions)
+            total += time.perf_counter() - t0
+        shares.append(1.0 - (clock.seconds - inner) / total)
     return float(np.median(shares))
 
 
 def ours(worlds: int, engine: str, seconds: float, screened: bool = False) -> tuple[float, float]:
-    """(agent-steps/s, screen share) of ``worlds`` worlds of our env."""
+    """(agent-steps/s, the screen's share of the step: :class:`InnerClock`) of ``worlds`` worlds of our env."""
     fn = lambda: coop_nav_v0.parallel_env(n_agents=N)  # noqa: E731
     venv = make_vec_env(fn, worlds, seed=0, engine=engine)
+    clock = None
     if screened:
         venv = CBLFVecEnvWrapper(venv, CBLFConfig.from_env(fn()))
+        clock = InnerClock(venv.venv)
     venv.reset()
     actions = np.random.default_rng(0).uniform(-1, 1, size=(64, venv.num_envs, 2)).astype(np.float32)
+    t0 = time.perf_counter()
     r = rate(lambda k: venv.step(actions[k % 64]), venv.num_envs, seconds)
-    share = float("nan")
-    if screened:  # time of the screen alone over time of the screened step
-        obs = venv.reset()
-        t0, reps = time.perf_counter(), 200
-        for k in range(reps):
-            venv.screen_actions(obs, venv.reset_infos, actions[k % 64])
-        share = (time.perf_counter() - t0) / reps * r / venv.num_envs
+    share = float("nan") if clock is None else 1.0 - clock.seconds / (time.perf_counter() - t0)
     return r, share
 
 

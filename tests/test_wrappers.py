@@ -11,6 +11,8 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from stable_baselines3.common.env_checker import check_env
 from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -20,6 +22,7 @@ from gbsrl_sb3.safety import cblf_jit
 from gbsrl_sb3.safety.adapter import ScreenAdapter, env_specs
 from gbsrl_sb3.safety.cblf import CBLFConfig, screen
 from gbsrl_sb3.safety.wrappers import CBLFActionWrapper, CBLFVecEnvWrapper, CBLFWiringWarning, screen_rows
+from gbsrl_sb3.safety.wrappers import _collision_flag, _collision_rows
 
 HAS_COOP_NAV = importlib.util.find_spec("envs.coop_nav_v0") is not None
 needs_coop_nav = pytest.mark.skipif(not HAS_COOP_NAV, reason="envs/coop_nav_v0.py is not in the tree")
@@ -467,6 +470,23 @@ def test_no_wiring_warning_without_a_collision_or_after_an_unverified_step():
     with warnings.catch_warnings():
         warnings.simplefilter("error", CBLFWiringWarning)
         env._watch(None, {"collided": True})  # once
+
+
+_FLAG_VALUES = st.sampled_from([True, False, np.True_, np.False_, None, 1, 0.0, "yes"])
+_INFO = st.dictionaries(st.sampled_from(["collided", "collision", "arrived"]), _FLAG_VALUES, max_size=3)
+
+
+@settings(max_examples=200, deadline=None)
+@given(infos=st.one_of(st.lists(st.fixed_dictionaries({"collided": st.booleans()}), min_size=1, max_size=8),
+                       st.lists(_INFO, min_size=1, max_size=8)),
+       data=st.data())
+def test_collision_rows_read_every_info_as_collision_flag_does(infos, data):
+    """The batched read of the collision flags (one dict read per row when every info holds a
+    bool under ``collided``) says what :func:`_collision_flag` says row by row."""
+    rows = data.draw(st.lists(st.integers(0, len(infos) - 1), unique=True).map(sorted))
+    flags = [_collision_flag(infos[i]) for i in rows]
+    want = ([(i, f[1]) for i, f in zip(rows, flags) if f and f[0]], [i for i, f in zip(rows, flags) if f is None])
+    assert _collision_rows(infos, rows) == want
 
 
 def test_permuted_scan_and_beam_angles_screen_bitwise_alike_through_both_wrappers():

@@ -61,6 +61,18 @@ def _collision_flag(info: Any) -> tuple[bool, str] | None:
     return None
 
 
+def _collision_rows(infos: list, rows: list[int]) -> tuple[list[tuple[int, str]], list[int]]:
+    """Of ``rows``: those whose info reports a collision (with the key that says so), and those
+    whose info has no collision key. One dict read per row where every info holds a bool under
+    the first key (a batch of this package's worlds), :func:`_collision_flag` per row otherwise."""
+    key = COLLISION_KEYS[0]
+    first = [info.get(key) if type(info) is dict else None for info in infos]
+    if all(type(value) is bool for value in first):
+        return [(i, key) for i in rows if first[i]], []
+    flags = [_collision_flag(infos[i]) for i in rows]
+    return [(i, f[1]) for i, f in zip(rows, flags) if f and f[0]], [i for i, f in zip(rows, flags) if f is None]
+
+
 def _warn_wiring(who: str, config: CBLFConfig, how: str, h: float) -> None:
     warnings.warn(
         f"{who}: {how} after a step whose action the screen had verified (h = {h:.3g} m >= 0): the screen thought "
@@ -285,10 +297,8 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         that ended is read from its ``terminal_observation``, where the VecEnv keeps one)."""
         if self.wiring_warned:
             return
-        verified = np.flatnonzero(self.last_h >= 0.0)  # [R]
-        flags = [_collision_flag(infos[i]) for i in verified]
-        hits = [(i, f"row {i}: the env reports a collision (info[{f[1]!r}])") for i, f in zip(verified, flags) if f and f[0]]
-        unknown = [i for i, f in zip(verified, flags) if f is None]
+        collided, unknown = _collision_rows(infos, np.flatnonzero(self.last_h >= 0.0).tolist())  # of the verified rows
+        hits = [(i, f"row {i}: the env reports a collision (info[{key!r}])") for i, key in collided]
         if not hits and unknown and isinstance(obs, np.ndarray):
             rows = obs
             ended = [i for i in unknown if dones[i]]
