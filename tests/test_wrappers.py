@@ -21,8 +21,14 @@ from gbsrl_sb3.layout import ObsLayout
 from gbsrl_sb3.safety import cblf_jit
 from gbsrl_sb3.safety.adapter import ScreenAdapter, env_specs
 from gbsrl_sb3.safety.cblf import CBLFConfig, screen
-from gbsrl_sb3.safety.wrappers import CBLFActionWrapper, CBLFVecEnvWrapper, CBLFWiringWarning, screen_rows
-from gbsrl_sb3.safety.wrappers import _collision_flag, _collision_rows
+from gbsrl_sb3.safety.wrappers import (
+    CBLFActionWrapper,
+    CBLFVecEnvWrapper,
+    CBLFWiringWarning,
+    _collision_flag,
+    _collision_rows,
+    screen_rows,
+)
 
 HAS_COOP_NAV = importlib.util.find_spec("envs.coop_nav_v0") is not None
 needs_coop_nav = pytest.mark.skipif(not HAS_COOP_NAV, reason="envs/coop_nav_v0.py is not in the tree")
@@ -483,10 +489,11 @@ _INFO = st.dictionaries(st.sampled_from(["collided", "collision", "arrived"]), _
 def test_collision_rows_read_every_info_as_collision_flag_does(infos, data):
     """The batched read of the collision flags (one dict read per row when every info holds a
     bool under ``collided``) says what :func:`_collision_flag` says row by row."""
-    rows = data.draw(st.lists(st.integers(0, len(infos) - 1), unique=True).map(sorted))
+    verified = np.array(data.draw(st.lists(st.booleans(), min_size=len(infos), max_size=len(infos))))
+    rows = np.flatnonzero(verified).tolist()
     flags = [_collision_flag(infos[i]) for i in rows]
     want = ([(i, f[1]) for i, f in zip(rows, flags) if f and f[0]], [i for i, f in zip(rows, flags) if f is None])
-    assert _collision_rows(infos, rows) == want
+    assert _collision_rows(infos, verified) == want
 
 
 def test_permuted_scan_and_beam_angles_screen_bitwise_alike_through_both_wrappers():

@@ -123,13 +123,18 @@ class ScreenAdapter:
             cols = np.ascontiguousarray(layout.split(index).nodes[0, 0, layout.lidar_slice], dtype=np.int64)  # [n_b]
             bounds = np.stack([np.asarray(robot.low, dtype=np.float64), np.asarray(robot.high, dtype=np.float64)])
 
+            last: dict[str, Any] = {}  # the scan columns in the last config's beam order
+
             def screen_obs(obs: Any, actions: np.ndarray, config: Any) -> tuple | None:
                 obs, actions = np.asarray(obs), np.asarray(actions)
                 if (obs.dtype != np.float32 or actions.dtype != np.float32 or obs.ndim != 2 or obs.shape[1] != layout.size
                         or actions.shape != (len(obs), 2) or config.n_beams != len(cols)):
                     return None  # the maps run (and say what does not fit)
-                perm = config._beams.perm
-                return cblf_jit.screen_obs(obs, cols if perm is None else cols[perm], r_max, actions, bounds, config)
+                if last.get("config") is not config:
+                    perm = config._beams.perm
+                    last["config"], last["cols"] = config, cols if perm is None else np.ascontiguousarray(cols[perm])
+                # checked above (cblf_jit.screen_obs checks the same for any caller): the compiled call itself
+                return cblf_jit.screen_obs_unchecked(obs, last["cols"], r_max, actions, bounds, config)
 
         return cls(scan_fn, robot.to_unicycle, robot.from_unicycle, screen_obs)
 

@@ -388,7 +388,14 @@ def screen_obs(obs: np.ndarray, cols: np.ndarray, r_scale: float, actions: np.nd
     if obs.ndim != 2 or actions.shape != (len(obs), 2) or len(cols) != config.n_beams or cols.max(initial=-1) >= obs.shape[1]:
         raise ValueError(f"screen_obs: rows {obs.shape}, actions {actions.shape} and {len(cols)} scan columns do not fit "
                          f"a config of {config.n_beams} beams")
+    return screen_obs_unchecked(obs, cols, r_scale, actions, bounds, config)
+
+
+def screen_obs_unchecked(obs: np.ndarray, cols: np.ndarray, r_scale: float, actions: np.ndarray, bounds: np.ndarray,
+                         config) -> tuple:
+    """:func:`screen_obs` without its checks of the shapes, for a caller that made them
+    (:class:`gbsrl_sb3.safety.adapter.ScreenAdapter`, at every step)."""
     return _screen_obs(obs, cols, r_scale, actions, bounds, *config._kernel_args)
 
 
-__all__ = ["AVAILABLE", "MISS", "TOL", "kernel_args", "screen_obs", "screen_rows"]
+__all__ = ["AVAILABLE", "MISS", "TOL", "kernel_args", "screen_obs", "screen_obs_unchecked", "screen_rows"]

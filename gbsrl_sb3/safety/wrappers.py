@@ -61,14 +61,20 @@ def _collision_flag(info: Any) -> tuple[bool, str] | None:
     return None
 
 
-def _collision_rows(infos: list, rows: list[int]) -> tuple[list[tuple[int, str]], list[int]]:
-    """Of ``rows``: those whose info reports a collision (with the key that says so), and those
-    whose info has no collision key. One dict read per row where every info holds a bool under
-    the first key (a batch of this package's worlds), :func:`_collision_flag` per row otherwise."""
+def _collision_rows(infos: list, verified: np.ndarray) -> tuple[list[tuple[int, str]], list[int]]:
+    """Of the rows where ``verified`` is True: those whose info reports a collision (with the key
+    that says so), and those whose info has no collision key. One dict read per row where every
+    info holds a bool under the first key (a batch of this package's worlds), :func:`_collision_flag`
+    per verified row otherwise.
+
+    :param infos: the step's infos, one per row
+    :param verified: ``[rows]`` bool
+    """
     key = COLLISION_KEYS[0]
     first = [info.get(key) if type(info) is dict else None for info in infos]
     if all(type(value) is bool for value in first):
-        return [(i, key) for i in rows if first[i]], []
+        return [(i, key) for i, value in enumerate(first) if value and verified[i]], []
+    rows = np.flatnonzero(verified).tolist()
     flags = [_collision_flag(infos[i]) for i in rows]
     return [(i, f[1]) for i, f in zip(rows, flags) if f and f[0]], [i for i, f in zip(rows, flags) if f is None]
 
@@ -297,7 +303,7 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         that ended is read from its ``terminal_observation``, where the VecEnv keeps one)."""
         if self.wiring_warned:
             return
-        collided, unknown = _collision_rows(infos, np.flatnonzero(self.last_h >= 0.0).tolist())  # of the verified rows
+        collided, unknown = _collision_rows(infos, self.last_h >= 0.0)  # of the verified rows
         hits = [(i, f"row {i}: the env reports a collision (info[{key!r}])") for i, key in collided]
         if not hits and unknown and isinstance(obs, np.ndarray):
             rows = obs
