@@ -107,6 +107,8 @@ def trained_share(worlds: int, run: str, steps: int = 64) -> float | None:
     fn = lambda: coop_nav_v0.parallel_env(n_agents=N)  # noqa: E731
     venv = CBLFVecEnvWrapper(make_vec_env(fn, worlds, seed=0), CBLFConfig.from_env(fn(), **(cfg.screen or {})))
     obs, clock, shares = venv.reset(), InnerClock(venv.venv), []
+    for _ in range(3):  # the first calls compile or load the compiled loops
+        obs, *_ = venv.step(model.predict(obs, deterministic=True)[0])
     for _ in range(WINDOWS):  # a median of windows of live steps
         total, inner = 0.0, clock.seconds
         for _ in range(steps):
@@ -128,9 +130,11 @@ def ours(worlds: int, engine: str, seconds: float, screened: bool = False) -> tu
         clock = InnerClock(venv.venv)
     venv.reset()
     actions = np.random.default_rng(0).uniform(-1, 1, size=(64, venv.num_envs, 2)).astype(np.float32)
-    t0 = time.perf_counter()
+    for k in range(3):  # the first calls compile or load the compiled loops: not in the share
+        venv.step(actions[k])
+    t0, inner = time.perf_counter(), clock.seconds if clock else 0.0
     r = rate(lambda k: venv.step(actions[k % 64]), venv.num_envs, seconds)
-    share = float("nan") if clock is None else 1.0 - clock.seconds / (time.perf_counter() - t0)
+    share = float("nan") if clock is None else 1.0 - (clock.seconds - inner) / (time.perf_counter() - t0)
     return r, share
 
 

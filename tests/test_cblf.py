@@ -311,6 +311,43 @@ def test_compiled_screen_is_the_numpy_screen(case, seed, fallback, shuffled):
         np.testing.assert_array_equal(g[clear], x[clear])
 
 
+@pytest.mark.skipif(not cblf_jit.AVAILABLE, reason="numba does not import here")
+@given(case=scan_cases(), seed=st.integers(0, 2**31 - 1))
+@SETTINGS
+def test_compiled_search_shortcuts_are_the_full_checks_arithmetic(case, seed):
+    """What the compiled search uses to reject a candidate early is the full check's own
+    arithmetic, bit for bit: the candidates' turn table (built in Python) is the compiled turn of
+    their w; ``_beam_term`` is ``_h_disk``'s term of that beam; and a term ``_fails_term`` finds
+    negative makes the action's complete h negative."""
+    cfg, ranges, _, _ = case
+    p, beams, steps, cands, arcs = cfg._kernel_args
+    tau, bump, n_w = steps[0], steps[1], int(p[15])
+    uv, phi_rel, cos_half_gap = beams[0:2], beams[2], beams[4, :n_w]
+    uv_edge = np.array([[p[16], p[18]], [p[17], p[19]]])
+    arc = np.empty((3, len(tau)))
+    for k, w_k in enumerate(cands[1]):
+        cblf_jit._arc(float(w_k), cfg.epsilon, tau, arc)
+        assert arc.tobytes() == arcs[k].tobytes()
+    rng = np.random.default_rng(seed)
+    n_b, wraps = cfg.n_beams, p[6] != 0.0
+    wedge, beam, val = np.empty(n_w), np.empty(n_b), np.empty(n_b)
+    cx, cy, rho, fail = np.empty(len(tau)), np.empty(len(tau)), np.empty(len(tau)), np.empty(2, dtype=np.int64)
+    for scale in rng.uniform(0.3, 3.0, 2):
+        r = np.clip(ranges * scale, 0.0, cfg.r_max)[None]  # [1, n_b]
+        cblf_jit._free_space(r, 0, cos_half_gap, wraps, p[0] + cblf_jit.TOL, wedge, beam)
+        for v, w in zip([0.0, *rng.uniform(cfg.v_min, cfg.v_max, 4)], [0.0, *rng.uniform(cfg.w_min, cfg.w_max, 4)]):
+            cblf_jit._arc(w, cfg.epsilon, tau, arc)
+            h = cblf_jit._h_action(v, w, arc, False, False, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho,
+                                   val, fail)
+            for k in range(len(tau)):
+                ck = cblf_jit._checkpoint(v, arc, k, p, tau, bump)
+                cblf_jit._h_disk(*ck, wedge, beam, uv, phi_rel, p[5], wraps, p[2], val, False, p[20])
+                for i in rng.choice(n_b, min(n_b, 6), replace=False):
+                    assert cblf_jit._beam_term(*ck, i, beam, uv) == val[i]
+                    if cblf_jit._fails_term(v, arc, k, i, p, tau, bump, beam, uv):
+                        assert h < 0.0
+
+
 def test_screen_without_numba_runs_the_numpy_reference(monkeypatch):
     """screen() takes the batched numpy path when numba does not import, with the same result."""
     rng = np.random.default_rng(3)

@@ -123,18 +123,20 @@ class ScreenAdapter:
             cols = np.ascontiguousarray(layout.split(index).nodes[0, 0, layout.lidar_slice], dtype=np.int64)  # [n_b]
             bounds = np.stack([np.asarray(robot.low, dtype=np.float64), np.asarray(robot.high, dtype=np.float64)])
 
-            last: dict[str, Any] = {}  # the scan columns in the last config's beam order
+            last: list[tuple[Any, np.ndarray]] = [(None, cols)]  # (config, the scan columns in its beam order)
 
             def screen_obs(obs: Any, actions: np.ndarray, config: Any) -> tuple | None:
                 obs, actions = np.asarray(obs), np.asarray(actions)
                 if (obs.dtype != np.float32 or actions.dtype != np.float32 or obs.ndim != 2 or obs.shape[1] != layout.size
                         or actions.shape != (len(obs), 2) or config.n_beams != len(cols)):
                     return None  # the maps run (and say what does not fit)
-                if last.get("config") is not config:
+                seen, ordered = last[0]
+                if seen is not config:
                     perm = config._beams.perm
-                    last["config"], last["cols"] = config, cols if perm is None else np.ascontiguousarray(cols[perm])
+                    ordered = cols if perm is None else np.ascontiguousarray(cols[perm])
+                    last[0] = (config, ordered)  # one item: a thread reads a config with its own columns
                 # checked above (cblf_jit.screen_obs checks the same for any caller): the compiled call itself
-                return cblf_jit.screen_obs_unchecked(obs, last["cols"], r_max, actions, bounds, config)
+                return cblf_jit.screen_obs_unchecked(obs, ordered, r_max, actions, bounds, config)
 
         return cls(scan_fn, robot.to_unicycle, robot.from_unicycle, screen_obs)
 

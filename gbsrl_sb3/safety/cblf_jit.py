@@ -8,8 +8,9 @@ before the full check, then the fallback). The numpy code works in large batched
 pays for calls and temporaries; the loop pays for arithmetic only, stops each row's search at
 its first feasible candidate, and stops a check at its first negative term where only the sign
 is used (a failed nominal or candidate check; the executed action's h is always complete). In the
-search, each candidate is first tried on the one term that failed the candidate before it, and
-the candidates' turns (the sines and cosines of eq. 7) are computed once per config.
+search, each candidate is first tried on the last beam term that failed a check (of an earlier
+candidate or of the nominal action), and the candidates' turns (the sines and cosines of eq. 7)
+are computed once per config.
 
 Equality with the numpy reference is to float64 rounding, not bit for bit: numpy computes the
 projections ``c . u`` with BLAS, which may fuse multiply-adds. ``tests/test_cblf.py`` checks
@@ -110,7 +111,8 @@ def _h_disk(cx, cy, rho, wedge, beam, uv, phi_rel, phi0, wraps, r_max, val, sign
         disc = cu * cu + rho2_minus_d2
         t = math.sqrt(max(disc, 0.0)) + cu
         val[i] = -MISS if (disc < 0.0) | (t < 0.0) else beam[i] - t
-    # min over the terms in four independent chains (min is exact in any order; the terms are never NaN)
+    # min over the terms in four independent chains (min is exact in any order; no term is NaN for
+    # scans in [0, r_max], as screen_rows takes them)
     m0 = m1 = m2 = m3 = h
     i = 0
     while i + 4 <= n_b:
@@ -218,11 +220,12 @@ def _screen(r, v_nom, w_nom, p, beams, steps, cands, arcs):  # pragma: no cover 
     the nearest feasible candidate, else the fallback. The settings come packed in five arrays
     (:func:`kernel_args`: a call's cost grows with its argument count).
 
-    The search tries first, for each candidate, the one term that failed the last candidate
-    tried (or the nominal action): the same checkpoint disk against the same beam. Neighbouring
-    candidates mostly fail on the same obstacle, so most of them are rejected after one term
-    instead of a whole check. A negative term is a negative h, so the candidate chosen is the
-    same as without it."""
+    The search tries first, for each candidate, the last beam term that failed a check (of an
+    earlier candidate, or of the nominal action): the same checkpoint disk against the same beam.
+    Neighbouring candidates mostly fail on the same obstacle, so most of them are rejected after
+    one term instead of a whole check. A negative term is a negative h, so the candidate chosen
+    is the same as without it (:func:`_beam_term` and :func:`_fails_term` repeat the arithmetic
+    of :func:`_h_disk` and :func:`_checked`; ``tests/test_cblf.py`` holds them bitwise alike)."""
     v_min, v_max, w_min, w_max, horizon = p[9], p[10], p[11], p[12], p[13]
     fallback_open, n_w = p[14] != 0.0, int(p[15])
     uv_edge = np.empty((2, 2))
@@ -353,8 +356,9 @@ def kernel_args(config) -> tuple:
     beams = np.ones((5, n_b))  # n_w <= n_b: n_b - 1 wedges, or n_b round a ring
     beams[0:2], beams[2], beams[3], beams[4, :n_w] = b.uv, b.phi_rel, b.phi_turn, b.cos_half_gap
     arcs = np.empty((len(b.w_cand), 3, len(b.tau)))
-    for k, w in enumerate(b.w_cand):  # compiled where numba imports: the arithmetic of the nominal action's turn
-        _arc(float(w), c.epsilon, b.tau, arcs[k])
+    arc = getattr(_arc, "py_func", _arc)  # in Python, with the C library's sin and cos as the compiled code
+    for k, w in enumerate(b.w_cand):  # (a config builds without starting numba; tests hold the two bitwise alike)
+        arc(float(w), c.epsilon, b.tau, arcs[k])
     return p, beams, np.stack([b.tau, b.bump]), np.stack([b.f_cand, b.w_cand]), arcs
 
 
