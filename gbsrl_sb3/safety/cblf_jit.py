@@ -255,7 +255,7 @@ def _screen(r, v_nom, w_nom, p, beams, steps, cands, arcs):  # pragma: no cover 
         if h >= 0.0:
             continue
         intervened[row] = True
-        probe_k, probe_i = fail[0], fail[1]  # the term that failed last: checkpoint, beam (-1: none)
+        probe_k, probe_i = fail[0], fail[1]  # the last beam term that failed: checkpoint, beam (-1: none yet)
         for k in range(n_c):  # eq. (9): nearest to the nominal action in normalised units first
             v_c[k] = min(max(v * f_cand[k], v_min), v_max)
             dist[k] = ((v_c[k] - v) / (v_max - v_min)) ** 2 + ((cands[1, k] - w) / (w_max - w_min)) ** 2
@@ -267,7 +267,7 @@ def _screen(r, v_nom, w_nom, p, beams, steps, cands, arcs):  # pragma: no cover 
             dist[k] = np.inf  # taken
             vk, wk, arc_k = v_c[k], cands[1, k], arcs[k]
             if probe_i >= 0 and _fails_term(vk, arc_k, probe_k, probe_i, p, tau, bump, beam, uv):
-                continue  # the term that failed the last candidate fails this one too
+                continue  # the last failing term fails this one too
             if _h_action(vk, wk, arc_k, True, True, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho, val,
                          fail) < 0.0:  # the horizon disk alone fails: a necessary condition
                 if fail[1] >= 0:
