@@ -61,9 +61,8 @@ def _free_space(r, row, cos_half_gap, wraps, floor, wedge, beam):  # pragma: no 
 def _far_extent(cu, rho2_minus_d2):  # pragma: no cover - runs compiled
     """Far root of the ray-circle intersection and whether the ray misses (as cblf._far_extent)."""
     disc = cu * cu + rho2_minus_d2
-    miss = disc < 0.0
     t = math.sqrt(max(disc, 0.0)) + cu
-    return t, miss or t < 0.0
+    return t, (disc < 0.0) | (t < 0.0)  # no branch: it runs in SIMD lanes inside a loop over beams
 
 
 def _bearing(cx, cy, phi0):  # pragma: no cover - runs compiled
@@ -90,6 +89,14 @@ def _wedge_of(x, phi_rel, inv_gap):  # pragma: no cover - runs compiled
     return j
 
 
+def _ray_term(cu, rho2_minus_d2, free):  # pragma: no cover - runs compiled
+    """One beam's term of eq. (8) for one disk: its free radius ``free`` minus the far extent of
+    the disk along the beam (``cu``: the centre's projection on the beam), or ``-MISS`` where the
+    beam misses the disk."""
+    t, miss = _far_extent(cu, rho2_minus_d2)
+    return -MISS if miss else free - t
+
+
 def _h_disk(cx, cy, rho, wedge, beam, uv, phi_rel, phi0, wraps, r_max, val, sign_only, inv_gap):  # pragma: no cover
     """Eq. (8) for one disk against one scan's free space (as cblf._h_disks), and whether the
     beam terms were computed (into ``val``). ``sign_only``: a negative value may be returned as
@@ -107,10 +114,7 @@ def _h_disk(cx, cy, rho, wedge, beam, uv, phi_rel, phi0, wraps, r_max, val, sign
     rho2_minus_d2 = rho * rho - d * d
     u0, u1 = uv[0], uv[1]
     for i in range(n_b):  # branch-free, so that the loop runs in SIMD lanes
-        cu = cx * u0[i] + cy * u1[i]
-        disc = cu * cu + rho2_minus_d2
-        t = math.sqrt(max(disc, 0.0)) + cu
-        val[i] = -MISS if (disc < 0.0) | (t < 0.0) else beam[i] - t
+        val[i] = _ray_term(cx * u0[i] + cy * u1[i], rho2_minus_d2, beam[i])
     # min over the terms in four independent chains (min is exact in any order; no term is NaN for
     # scans in [0, r_max], as screen_rows takes them)
     m0 = m1 = m2 = m3 = h
@@ -163,10 +167,7 @@ def _checkpoint(v, arc, k, p, tau, bump):  # pragma: no cover - runs compiled
 def _beam_term(cx, cy, rho, i, beam, uv):  # pragma: no cover - runs compiled
     """Term ``i`` of :func:`_h_disk`'s loop over the beams, alone (the same arithmetic)."""
     d = math.hypot(cx, cy)
-    cu = cx * uv[0, i] + cy * uv[1, i]
-    disc = cu * cu + (rho * rho - d * d)
-    t = math.sqrt(max(disc, 0.0)) + cu
-    return -MISS if (disc < 0.0) | (t < 0.0) else beam[i] - t
+    return _ray_term(cx * uv[0, i] + cy * uv[1, i], rho * rho - d * d, beam[i])
 
 
 def _h_action(v, w, arc, horizon_only, sign_only, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho,
@@ -195,7 +196,7 @@ def _h_action(v, w, arc, horizon_only, sign_only, wedge, beam, p, uv, uv_edge, p
         k = last - q
         if sign_only and h < 0.0:
             return h
-        if _checked(k, last, cx, cy, rho):
+        if k == last or _reaches_out(cx[k], cy[k], rho[k], cx[last], cy[last], rho[last]):
             h_k, looped = _h_disk(cx[k], cy[k], rho[k], wedge, beam, uv, phi_rel, phi0, wraps, r_max, val, sign_only,
                                   p[20])
             if sign_only and h_k < 0.0:
@@ -209,10 +210,10 @@ def _h_action(v, w, arc, horizon_only, sign_only, wedge, beam, p, uv, uv_edge, p
     return h
 
 
-def _checked(k, last, cx, cy, rho):  # pragma: no cover - runs compiled
-    """Whether :func:`_h_action` checks disk ``k``: a checkpoint disk inside the horizon disk
-    ``last`` cannot lower h."""
-    return k == last or math.hypot(cx[k] - cx[last], cy[k] - cy[last]) + rho[k] > rho[last]
+def _reaches_out(cx, cy, rho, hx, hy, h_rho):  # pragma: no cover - runs compiled
+    """Whether disk ``(cx, cy, rho)`` reaches outside the horizon disk ``(hx, hy, h_rho)``: only
+    then does :func:`_h_action` check it (a checkpoint disk inside the horizon disk cannot lower h)."""
+    return math.hypot(cx - hx, cy - hy) + rho > h_rho
 
 
 def _screen(r, v_nom, w_nom, p, beams, steps, cands, arcs):  # pragma: no cover - runs compiled
@@ -224,8 +225,9 @@ def _screen(r, v_nom, w_nom, p, beams, steps, cands, arcs):  # pragma: no cover 
     earlier candidate, or of the nominal action): the same checkpoint disk against the same beam.
     Neighbouring candidates mostly fail on the same obstacle, so most of them are rejected after
     one term instead of a whole check. A negative term is a negative h, so the candidate chosen
-    is the same as without it (:func:`_beam_term` and :func:`_fails_term` repeat the arithmetic
-    of :func:`_h_disk` and :func:`_checked`; ``tests/test_cblf.py`` holds them bitwise alike)."""
+    is the same as without it (:func:`_beam_term` and :func:`_fails_term` use the code of
+    :func:`_h_disk` and :func:`_h_action`, :func:`_ray_term` and :func:`_reaches_out`;
+    ``tests/test_cblf.py`` holds them bitwise alike)."""
     v_min, v_max, w_min, w_max, horizon = p[9], p[10], p[11], p[12], p[13]
     fallback_open, n_w = p[14] != 0.0, int(p[15])
     uv_edge = np.empty((2, 2))
@@ -297,7 +299,7 @@ def _fails_term(v, arc, k, i, p, tau, bump, beam, uv):  # pragma: no cover - run
     cx, cy, rho = _checkpoint(v, arc, k, p, tau, bump)
     if k != last:
         hx, hy, h_rho = _checkpoint(v, arc, last, p, tau, bump)
-        if not math.hypot(cx - hx, cy - hy) + rho > h_rho:  # inside the horizon disk: not checked
+        if not _reaches_out(cx, cy, rho, hx, hy, h_rho):  # inside the horizon disk: not checked
             return False
     return _beam_term(cx, cy, rho, i, beam, uv) < 0.0
 
@@ -334,7 +336,8 @@ if AVAILABLE:
     _free_space, _far_extent, _bearing = _inline(_free_space), _inline(_far_extent), _inline(_bearing)
     _wedge_of = _inline(_wedge_of)
     _h_disk, _blind_cone, _h_action = _inline(_h_disk), _inline(_blind_cone), _inline(_h_action)
-    _arc, _checkpoint, _beam_term, _checked = _inline(_arc), _inline(_checkpoint), _inline(_beam_term), _inline(_checked)
+    _arc, _checkpoint, _beam_term = _inline(_arc), _inline(_checkpoint), _inline(_beam_term)
+    _ray_term, _reaches_out = _inline(_ray_term), _inline(_reaches_out)
     _fails_term = _inline(_fails_term)
     _screen = numba.njit(cache=True, error_model="numpy")(_screen)
     _screen_obs = numba.njit(cache=True, error_model="numpy")(_screen_obs)
