@@ -176,6 +176,26 @@ def test_world_minibatches_hold_whole_world_steps_and_every_row_once():
     assert model.policy.rows_per_world(obs) == 3  # what the critic checks on every minibatch
 
 
+def test_samples_are_sb3s_and_own_their_memory():
+    """The minibatch tensors hold what SB3's buffer hands out for the same rows, and writing to the
+    buffer afterwards (the next rollout) does not change them."""
+    model = toy_model()
+    model.learn(16)
+    buf = model.rollout_buffer
+    samples = list(buf.get(4))  # flattens the buffer, as in training
+    inds = np.array([5, 0, 13, 7])
+    ours = buf._get_samples(inds)
+    sb3 = super(ActiveRolloutBuffer, buf)._get_samples(inds)
+    for a, b in zip(ours, sb3):
+        assert th.equal(a, b) and a.dtype == b.dtype
+    assert th.equal(ours.active, th.as_tensor(buf.active[inds].flatten()))
+    kept = [t.clone() for t in ours]
+    for name in ("observations", "actions", "values", "log_probs", "advantages", "returns", "active"):
+        getattr(buf, name)[...] = 7.0
+    assert all(th.equal(t, k) for t, k in zip(ours, kept))
+    assert len(samples) == 4
+
+
 def test_world_minibatches_fall_back_to_sb3s_shuffle():
     assert world_model(batch_size=40).rollout_buffer.world_size is None  # 40 rows: not whole worlds of 3
     model = world_model(world_minibatches=False)

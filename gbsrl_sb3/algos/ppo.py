@@ -132,8 +132,20 @@ class ActiveRolloutBuffer(RolloutBuffer):
         return ((world[:, None] * n + np.arange(n)) * steps + step[:, None]).reshape(-1)  # [G * n]
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ActiveRolloutBufferSamples:
-        base = super()._get_samples(batch_inds, env)
-        return ActiveRolloutBufferSamples(*base, self.to_torch(self.active[batch_inds].flatten()))
+        """SB3's samples plus :attr:`active`, each gathered once: indexing with an integer array
+        already copies, so the tensors take over those copies instead of copying them again
+        (SB3's ``to_torch`` does: about 0.3-1 ms for a minibatch of 2,048 coop_nav rows)."""
+        inds = np.asarray(batch_inds, dtype=np.intp)  # an index array, never a slice: every gather below is a copy
+        data = (
+            self.observations[inds],
+            self.actions[inds].astype(np.float32, copy=False),
+            self.values[inds].flatten(),
+            self.log_probs[inds].flatten(),
+            self.advantages[inds].flatten(),
+            self.returns[inds].flatten(),
+            self.active[inds].flatten(),
+        )
+        return ActiveRolloutBufferSamples(*(self.to_torch(x, copy=False) for x in data))
 
 
 def masked_mean(x: th.Tensor, mask: th.Tensor) -> th.Tensor:

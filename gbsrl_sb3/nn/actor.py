@@ -142,14 +142,15 @@ class AttentionActor(nn.Module):
         b = nodes.shape[0]
         h, d_k, d = self.n_heads, self.d_k, self.d_model
         keep = actor_keep(comm, present)  # [B, N]
-        e = (poses.permute(2, 1, 0) * keep.t()).contiguous()  # [3, N, B]   batch innermost (gbsrl_sb3.nn.batch_last)
+        keep_t = keep.t().contiguous()  # [N, B]   batch innermost (gbsrl_sb3.nn.batch_last)
+        e = (poses.permute(2, 1, 0) * keep_t).contiguous()  # [3, N, B]
         # the nodes outside M_i reach the scores only, which M replaces below; hidden local layers see them zeroed
         hid = self.phi(nodes * keep.unsqueeze(-1)) if self.local_layers > 1 else nodes  # [B, N, F']
         z_ego = self.w_loc(hid[:, 0])  # [B, D]   z_local,i
         u = F.linear(z_ego, self._w_u()).view(b, h, -1)  # [B, H, F']
-        scores = th.bmm(u, hid.transpose(1, 2))  # [B, H, N]   Q.K / sqrt(d_k) up to a constant in j
-        scores = th.where(keep.unsqueeze(1) > 0, scores, -NEG)  # [B, H, N]   + M_ij of eq. (9): -inf outside
-        attn = th.softmax(permute_contiguous(scores, 1, 2, 0), dim=1)  # [H, N, B]   the ego is always kept
+        scores = permute_contiguous(th.bmm(u, hid.transpose(1, 2)), 1, 2, 0)  # [H, N, B]   Q.K / sqrt(d_k) + const in j
+        scores = th.where(keep_t > 0, scores, -NEG)  # [H, N, B]   + M_ij of eq. (9): -inf outside
+        attn = th.softmax(scores, dim=1)  # [H, N, B]   the ego is always kept
         e_bar = aggregate(attn[:, None], e[None])[:, :, 0]  # [H, 3, B]   sum_j a_ij E_ij
         w_v = self.w_v.weight.view(h, d_k, 3).transpose(1, 2)  # [H, 3, d_k]   W^V_h^T
         z_coord = th.bmm(e_bar.transpose(1, 2), w_v).transpose(0, 1).reshape(b, d)  # [B, D]   W^V_h on pool h
