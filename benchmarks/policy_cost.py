@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import time
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -88,15 +89,22 @@ def minibatch_step(policy: Any, obs: th.Tensor, actions: th.Tensor) -> None:
     loss.backward()
 
 
+def median_ms(fn: Callable[[], object], reps: int, warmup: int = 3, clock: Callable[[], float] = time.perf_counter) -> float:
+    """Median time of ``fn()`` in ms on ``clock`` (wall time by default), over ``reps`` calls
+    after ``warmup`` untimed ones (``benchmarks/policy_parts.py`` and ``scale_cost.py`` use it too)."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(reps):
+        t0 = clock()
+        fn()
+        times.append(clock() - t0)
+    return 1e3 * float(np.median(times))
+
+
 def minibatch_ms(model: PPO, obs: th.Tensor, actions: th.Tensor, reps: int) -> float:
     """Median forward + backward time of one PPO minibatch, in ms."""
-    times = []
-    for k in range(reps + 3):
-        t0 = time.perf_counter()
-        minibatch_step(model.policy, obs, actions)
-        if k >= 3:
-            times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
+    return median_ms(lambda: minibatch_step(model.policy, obs, actions), reps)
 
 
 def rollout_ms(model: PPO, obs: th.Tensor, reps: int) -> float:
@@ -105,14 +113,12 @@ def rollout_ms(model: PPO, obs: th.Tensor, reps: int) -> float:
     after the rollout (``batched_values`` and ``policy.deferring_values``; that pass is not in it)."""
     deferring = getattr(model.policy, "deferring_values", None)
     deferred = getattr(model, "batched_values", False) and deferring is not None
-    times = []
-    for k in range(reps + 3):
-        t0 = time.perf_counter()
+
+    def forward() -> None:
         with th.no_grad(), deferring() if deferred else contextlib.nullcontext():
             model.policy(obs)
-        if k >= 3:
-            times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
+
+    return median_ms(forward, reps)
 
 
 def main() -> None:

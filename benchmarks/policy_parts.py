@@ -30,25 +30,16 @@ from gbsrl_sb3.nn.policies import GraphActorCriticPolicy, trim_padding
 th.set_num_threads(1)
 
 
-def cpu_ms(fn: Callable[[], object], reps: int) -> float:
-    """Median CPU time of ``fn()`` in ms, after 5 warm-up calls."""
-    for _ in range(5):
-        fn()
-    times = []
-    for _ in range(reps):
-        t0 = time.process_time()
-        fn()
-        times.append(time.process_time() - t0)
-    return 1e3 * float(np.median(times))
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--batch", type=int, default=2048, help="minibatch rows (whole 4-robot worlds)")
     parser.add_argument("--reps", type=int, default=40, help="timed repetitions of each part")
     args = parser.parse_args()
 
-    from policy_cost import make_env, minibatch_step  # the benchmark's env and PPO step (this directory)
+    from policy_cost import make_env, median_ms, minibatch_step  # the benchmark's env, timer and PPO step (this directory)
+
+    def cpu_ms(fn: Callable[[], object], reps: int) -> float:  # CPU time, after 5 warm-up calls
+        return median_ms(fn, reps, warmup=5, clock=time.process_time)
 
     venv, layout = make_env("coop_nav", 32)
     kw = dict(n_steps=256, batch_size=args.batch, n_epochs=5, seed=0, device="cpu")

@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 import torch as th
+from policy_cost import median_ms  # this directory: wall time, median after warm-up calls
 
 from envs import coop_nav_v0
 from envs.scenario import load_scenario
@@ -34,18 +34,6 @@ from gbsrl_sb3.safety.cblf import CBLFConfig
 from gbsrl_sb3.safety.wrappers import screen_rows
 
 th.set_num_threads(1)
-
-
-def median_ms(fn, reps: int) -> float:
-    """Median wall time of ``fn()`` in ms, after two warm-up calls."""
-    fn()
-    fn()
-    times = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
 
 
 def load_policy(run: Path):
@@ -86,8 +74,7 @@ def measure(n: int, policy, screen_kwargs: dict, reps: int) -> tuple[float, int,
     def screen() -> None:
         screen_rows(actions, adapter.scan_fn(rows), config, adapter.to_unicycle, adapter.from_unicycle)
 
-    costs = (median_ms(env_step, reps), median_ms(lambda: pol.predict(rows, deterministic=True), reps),
-             median_ms(screen, reps))
+    costs = tuple(median_ms(fn, reps, warmup=2) for fn in (env_step, lambda: pol.predict(rows, deterministic=True), screen))
     return scenario.width, rows.shape[1], costs
 
 
