@@ -15,7 +15,7 @@ def _train(args: argparse.Namespace) -> None:
     import dataclasses
 
     from gbsrl_sb3.run.config import load_config, override_name
-    from gbsrl_sb3.run.rundir import MODEL_FILE, model_timesteps
+    from gbsrl_sb3.store.rundir import MODEL_FILE, model_timesteps
     from gbsrl_sb3.run.train import train
 
     overrides = list(args.set)

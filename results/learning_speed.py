@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-from gbsrl_sb3.run.rundir import read_monitor_rows
+from gbsrl_sb3.store.rundir import read_monitor_rows
 
 
 def main() -> None:

@@ -17,7 +17,8 @@ from gbsrl_sb3 import cli
 from gbsrl_sb3.report.tables import build_tables
 from gbsrl_sb3.run.config import load_config, override_name
 from gbsrl_sb3.run.progress import TrainingLog, episode_rates
-from gbsrl_sb3.run.rundir import EVAL_FILE, check_seed_group, checkpoints, config_differences, write_csv
+from gbsrl_sb3.store.diff import config_differences
+from gbsrl_sb3.store.rundir import EVAL_FILE, SEED_INDEPENDENT_KEYS, check_seed_group, checkpoints, write_csv
 from gbsrl_sb3.run.train import train
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -141,8 +142,10 @@ def test_cli_train_with_overrides_gets_its_own_name(tmp_path):
 def test_config_differences_ignore_the_seed_only():
     a = {"name": "x", "seed": 0, "env": {"n_agents": 4, "scenario": "random"}, "n_timesteps": 10, "device": "cpu"}
     b = {"name": "x", "seed": 1, "env": {"n_agents": 6, "scenario": "random"}, "n_timesteps": 20, "device": "cuda"}
-    assert config_differences(a, b) == ["env.n_agents", "n_timesteps"]
-    assert config_differences(a, {**a, "seed": 5}) == []
+    assert config_differences(a, b, allow=SEED_INDEPENDENT_KEYS) == ["env.n_agents", "n_timesteps"]
+    assert config_differences(a, {**a, "seed": 5}, allow=SEED_INDEPENDENT_KEYS) == []
+    assert config_differences(a, b) == ["device", "env.n_agents", "n_timesteps", "seed"]
+    assert config_differences(a, b, allow=("env",)) == ["device", "n_timesteps", "seed"]
 
 
 def _fake_evaluated_run(path: Path, seed: int, n_agents: int) -> Path:

@@ -19,7 +19,7 @@ from ray import cloudpickle
 from stable_baselines3.common.callbacks import BaseCallback
 
 from gbsrl_sb3.report.tables import build_tables
-from gbsrl_sb3.run.rundir import checkpoints, model_timesteps, read_csv, read_eval
+from gbsrl_sb3.store.rundir import checkpoints, model_timesteps, read_csv, read_eval
 from gbsrl_sb3.run.sweep import (
     EVAL_OFF,
     EVAL_UP_TO_DATE,

@@ -12,7 +12,7 @@ import yaml
 
 from gbsrl_sb3.run.config import load_config
 from gbsrl_sb3.run.evaluate import EVAL_SEED_BASE, evaluate_run
-from gbsrl_sb3.run.rundir import model_timesteps, read_csv
+from gbsrl_sb3.store.rundir import model_timesteps, read_csv
 from gbsrl_sb3.run.tune import (
     TUNE_SEED_BASE,
     Param,

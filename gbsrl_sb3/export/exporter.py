@@ -33,7 +33,7 @@ from gbsrl_sb3.atomic import atomic_write
 from gbsrl_sb3.export.sidecar import ActionMap, ScanSlice, Sidecar, sidecar_path
 from gbsrl_sb3.run.build import load_trained, make_env_fn, screen_config
 from gbsrl_sb3.run.evaluate import resolve_checkpoint
-from gbsrl_sb3.run.rundir import META_FILE, MODEL_FILE
+from gbsrl_sb3.store.rundir import META_FILE, MODEL_FILE
 from gbsrl_sb3.safety.adapter import ScreenAdapter
 
 OPSET = 17
@@ -179,7 +179,7 @@ def _source(run_dir: Path, model_path: Path, cfg: Any, model: Any) -> dict[str, 
     import stable_baselines3
     import torch
 
-    from gbsrl_sb3.run.train import git_commit
+    from gbsrl_sb3.store.provenance import git_commit
 
     def version(name: str) -> str | None:
         try:

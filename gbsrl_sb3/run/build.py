@@ -18,7 +18,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from envs import coop_nav_v0
 from gbsrl_sb3.run.config import TrainConfig, import_path, read_run_config_file, resolve_policy_kwargs
-from gbsrl_sb3.run.rundir import CONFIG_FILE, MODEL_FILE
+from gbsrl_sb3.store.rundir import CONFIG_FILE, MODEL_FILE
 from gbsrl_sb3.safety.adapter import ScreenAdapter
 from gbsrl_sb3.safety.cblf import CBLFConfig
 from gbsrl_sb3.vec_env import make_vec_env

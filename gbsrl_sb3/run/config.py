@@ -29,7 +29,7 @@ from typing import Any
 import yaml
 
 from gbsrl_sb3.dataclass_io import check_keys, from_dict, merge, read_yaml_mapping, suggest
-from gbsrl_sb3.run.rundir import RENAMED_KEYS
+from gbsrl_sb3.store.rundir import RENAMED_KEYS
 
 POLICY_CLASS_KEYS = ("activation_fn", "features_extractor_class", "optimizer_class")
 """``policy_kwargs`` keys whose value is a class given by import path."""
@@ -160,7 +160,7 @@ def override_name(name: str, overrides: list[str]) -> str:
 
     A run trained with other settings than its zoo file must not share the file's name, or tables
     and plots would take it for another seed of it (they refuse such groups, see
-    :func:`gbsrl_sb3.run.rundir.check_seed_group`). Keys of :data:`UNNAMED_OVERRIDES` are left out;
+    :func:`gbsrl_sb3.store.rundir.check_seed_group`). Keys of :data:`UNNAMED_OVERRIDES` are left out;
     an explicit ``name=...`` override wins. The result is safe as a folder name.
 
     :param name: the config's own name

@@ -21,7 +21,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from gbsrl_sb3.algos.active import arrived_rows, can_act_next
 from gbsrl_sb3.atomic import atomic_write
-from gbsrl_sb3.run.rundir import MONITOR_COLUMNS, read_monitor_rows
+from gbsrl_sb3.store.rundir import MONITOR_COLUMNS, read_monitor_rows
 
 
 def count_interventions(intervened: np.ndarray, arrived: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -21,7 +21,7 @@ Resume semantics (a sweep is meant to be run again until it has nothing left to 
   whose requested ``n_timesteps`` is larger;
 - a run dir whose ``config.yml`` differs from the requested one in anything else (or asks for a
   smaller budget) is left untouched and its task *failed*, naming the keys; so is a run dir
-  another process owns (:class:`~gbsrl_sb3.run.rundir.RunDirBusy`). Neither is retried;
+  another process owns (:class:`~gbsrl_sb3.store.rundir.RunDirBusy`). Neither is retried;
 - any other exception in a task, and a worker process that dies (killed, out of memory, a lost
   node), is retried by Ray up to ``max_retries`` times (``retry_exceptions=True``); the retry
   finds the checkpoints and resumes. A task still failing after its retries is reported as
@@ -60,14 +60,13 @@ from pathlib import Path
 from typing import Any
 
 from gbsrl_sb3.run.config import TrainConfig, load_config, override_name, read_run_config_file
-from gbsrl_sb3.run.rundir import (
+from gbsrl_sb3.store.diff import config_differences, show_differences
+from gbsrl_sb3.store.rundir import (
     CONFIG_FILE,
     EVAL_FILE,
     META_FILE,
     MODEL_FILE,
-    SEED_INDEPENDENT_KEYS,
     RunDirBusy,
-    config_differences,
     holds_a_run,
     model_timesteps,
     read_eval_file,
@@ -349,12 +348,10 @@ def run_state(cfg: TrainConfig, run_dir: Path) -> str:
         raise RunDirConflict(f"{run_dir}: holds checkpoints or a model but no {CONFIG_FILE}; cannot tell whether it "
                              "is this configuration's run; move it away or choose another --runs-root")
     saved, now = read_run_config_file(run_dir / CONFIG_FILE).to_dict(), cfg.to_dict()
-    changed = config_differences(saved, now) + [k for k in SEED_INDEPENDENT_KEYS if saved.get(k) != now.get(k)]
-    changed = [k for k in changed if k != "n_timesteps"]
+    changed = config_differences(saved, now, allow=("n_timesteps",))
     if changed:
-        shown = ", ".join(f"{k} ({_dotted(saved, k)!r} there, {_dotted(now, k)!r} asked)" for k in sorted(changed)[:4])
-        raise RunDirConflict(f"{run_dir}: holds a run of another configuration: {shown}"
-                             f"{' ...' if len(changed) > 4 else ''}; left untouched. Move it away, or give the sweep "
+        raise RunDirConflict(f"{run_dir}: holds a run of another configuration: {show_differences(saved, now, changed)}"
+                             "; left untouched. Move it away, or give the sweep "
                              "another --runs-root or the config another name")
     if now["n_timesteps"] < saved["n_timesteps"]:
         raise RunDirConflict(f"{run_dir}: trained with n_timesteps={saved['n_timesteps']}, the sweep asks for "
@@ -363,12 +360,6 @@ def run_state(cfg: TrainConfig, run_dir: Path) -> str:
     if final.is_file() and now["n_timesteps"] == saved["n_timesteps"] and _timesteps(final) >= cfg.n_timesteps:
         return "finished"
     return "resume"
-
-
-def _dotted(data: dict[str, Any], key: str) -> Any:
-    for part in key.split("."):
-        data = data.get(part) if isinstance(data, dict) else None
-    return data
 
 
 def _timesteps(path: Path) -> int:

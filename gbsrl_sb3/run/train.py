@@ -1,6 +1,6 @@
 """One-command training: env -> SuperSuit vector env -> screen -> WorldMonitor -> SB3.
 
-``train(cfg, run_dir)`` fills a run dir (its files: :mod:`gbsrl_sb3.run.rundir`) with the
+``train(cfg, run_dir)`` fills a run dir (its files: :mod:`gbsrl_sb3.store.rundir`) with the
 configuration, provenance (command, commit, versions, machine, times), SB3's progress log, the
 per-world-episode monitor, a checkpoint every ``checkpoint_freq`` timesteps and the final model.
 Every file is written atomically; one process owns a run dir at a time; ``resume=True``
@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import os
 import platform
-import subprocess
 import sys
 import time
 import warnings
@@ -30,7 +29,9 @@ from gbsrl_sb3.run.build import build_vec_env, load_model, make_model
 from gbsrl_sb3.run.config import TrainConfig, import_path, read_run_config_file
 from gbsrl_sb3.run.monitor import WorldMonitor
 from gbsrl_sb3.run.progress import TrainingLog
-from gbsrl_sb3.run.rundir import (
+from gbsrl_sb3.store.diff import config_differences, show_differences
+from gbsrl_sb3.store.provenance import git_commit, versions
+from gbsrl_sb3.store.rundir import (
     CHECKPOINT_DIR,
     CONFIG_FILE,
     LOCK_FILE,
@@ -91,31 +92,6 @@ def _finish(model: Any, final: Path, meta: dict, meta_path: Path, t0: float, int
     write_json(meta_path, meta)
 
 
-def git_commit() -> str:
-    """The current git commit of the project (with ``-dirty`` if the tree has changes)."""
-    root = Path(__file__).resolve().parents[2]
-    try:
-        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True,
-                               text=True, check=True).stdout.strip()
-        return sha + ("-dirty" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
-def versions() -> dict[str, str]:
-    """Versions of Python and of the libraries a result depends on."""
-    import gymnasium
-    import numpy
-    import pettingzoo
-    import stable_baselines3
-    import supersuit
-    import torch
-
-    mods = (gymnasium, numpy, pettingzoo, stable_baselines3, supersuit, torch)
-    return {"python": platform.python_version(), **{m.__name__: m.__version__ for m in mods}}
-
-
 def _load_newest(algo: type, saved: list[tuple[int, Path]], device: str) -> tuple[int, Path, Any]:
     """Load the newest saved model that loads; a corrupt one is skipped with a warning."""
     for k, (timesteps, path) in enumerate(saved):
@@ -132,8 +108,8 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_
           callback: BaseCallback | list[BaseCallback] | None = None) -> Path:
     """Train one configuration into a run dir.
 
-    One process owns a run dir at a time (:class:`~gbsrl_sb3.run.rundir.RunDirLock`); a second
-    one gets :class:`~gbsrl_sb3.run.rundir.RunDirBusy`. Everything that can fail on a bad
+    One process owns a run dir at a time (:class:`~gbsrl_sb3.store.rundir.RunDirLock`); a second
+    one gets :class:`~gbsrl_sb3.store.rundir.RunDirBusy`. Everything that can fail on a bad
     configuration is built before the run dir is touched.
 
     ``resume=True`` continues from the newest complete state, the final (or interrupted) model or
@@ -184,10 +160,10 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, resume: bool, progress_bar: b
                               "or choose another --run-dir")
     if resume:
         saved_cfg, now = read_run_config_file(run_dir / CONFIG_FILE).to_dict(), cfg.to_dict()
-        changed = sorted(k for k in set(saved_cfg) | set(now) if k != "n_timesteps" and saved_cfg.get(k) != now.get(k))
+        changed = config_differences(saved_cfg, now, allow=("n_timesteps",))
         if changed:
-            raise ValueError(f"--resume: {', '.join(changed)} differ from {run_dir / CONFIG_FILE}; "
-                             "only n_timesteps may change")
+            raise ValueError(f"--resume: {show_differences(saved_cfg, now, changed)} differ from "
+                             f"{run_dir / CONFIG_FILE}; only n_timesteps may change")
         if saved and saved[0][0] >= cfg.n_timesteps:
             say(f"{run_dir}: already trained to {saved[0][0]} timesteps (n_timesteps={cfg.n_timesteps}); "
                 "nothing to do (raise --timesteps to train further)")

@@ -41,10 +41,8 @@ from gbsrl_sb3.dataclass_io import check_keys, read_yaml_mapping, suggest
 from gbsrl_sb3.run.build import make_env_fn
 from gbsrl_sb3.run.config import TrainConfig, import_path, load_config, override_name
 from gbsrl_sb3.run.evaluate import EVAL_SEED_BASE, run_trials, summarise
-from gbsrl_sb3.run.rundir import (
-    holds_a_run,
-    write_csv,
-)
+from gbsrl_sb3.store.diff import config_differences, show_differences
+from gbsrl_sb3.store.rundir import holds_a_run, write_csv
 from gbsrl_sb3.run.train import train
 
 TUNE_SEED_BASE = 500_000
@@ -459,27 +457,17 @@ def choose_best(trials: Iterable[FrozenTrial]) -> FrozenTrial | None:
     return max(done, key=lambda t: (t.value, -t.user_attrs.get("collision_rate", 1.0), -t.number), default=None)
 
 
-def _flat(data: Any, prefix: str = "") -> dict[str, Any]:
-    if not isinstance(data, dict):
-        return {prefix: data}
-    out = {}
-    for key, value in data.items():
-        out.update(_flat(value, f"{prefix}.{key}" if prefix else str(key)))
-    return out
-
-
 def _check_same_study(study: optuna.Study, identity: dict, label: str) -> None:
     """A study compares trials of one configuration and one objective; a second process must agree."""
     stored = study.user_attrs.get("identity")
     if stored is None:
         study.set_user_attr("identity", identity)
         return
-    old, new = _flat(stored), _flat(identity)
-    changed = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+    changed = config_differences(stored, identity)
     if changed:
-        shown = ", ".join(f"{k} ({old.get(k)!r} there, {new.get(k)!r} here)" for k in changed[:5])
+        shown = show_differences(stored, identity, changed, fmt="{key} ({saved!r} there, {now!r} here)", limit=5)
         raise ValueError(f"study {study.study_name!r} in {label} tunes another configuration or objective: {shown}"
-                         f"{' ...' if len(changed) > 5 else ''}; use the same config, --set, --timesteps, "
+                         "; use the same config, --set, --timesteps, "
                          "--eval-freq and --eval-episodes, or another --study-name")
 
 

@@ -23,7 +23,7 @@ from envs.geometry import wrap_angle
 from gbsrl_sb3.run.build import load_trained
 from gbsrl_sb3.run.evaluate import EVAL_SEED_BASE, run_trials
 from gbsrl_sb3.run.irsim_eval import seeded_env_fn
-from gbsrl_sb3.run.rundir import write_csv
+from gbsrl_sb3.store.rundir import write_csv
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]

@@ -1,0 +1,567 @@
+"""The run dir: the one owner of its file names, CSV columns, readers and writers.
+
+A run dir written by ``gbsrl train`` and ``gbsrl evaluate`` holds::
+
+    config.yml            the resolved configuration (gbsrl_sb3.run.config.TrainConfig)
+    meta.json             per training segment: command, commit, versions, machine, times
+    monitor.csv           one row per world episode (MONITOR_COLUMNS), after a '#{json}' line
+    progress.csv          SB3's logger (a resumed run keeps the earlier one as progress.<k>.csv)
+    checkpoints/          model_<timesteps>.zip (+ model_<timesteps>_vecnormalize.pkl)
+    model.zip             the final model (+ model_vecnormalize.pkl when rewards are scaled)
+    eval.csv              one row per (N, arrival distance) (EVAL_COLUMNS)
+    eval_episodes.csv     one row per evaluation trial (EPISODE_COLUMNS)
+
+Every writer here is atomic (a temporary file in the same folder, then a rename), so a reader
+never sees half a file and an interrupted write leaves the old file or none. Nothing here imports
+SB3 or torch: the report layer reads run dirs through this module alone.
+"""
+
+from __future__ import annotations
+
+import csv
+import fcntl
+import io
+import json
+import math
+import os
+import pickle
+import re
+import warnings
+import zipfile
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gbsrl_sb3.atomic import atomic_write
+from gbsrl_sb3.dataclass_io import read_yaml_mapping
+from gbsrl_sb3.store.diff import config_differences, show_differences
+
+CONFIG_FILE = "config.yml"
+META_FILE = "meta.json"
+MONITOR_FILE = "monitor.csv"
+PROGRESS_FILE = "progress.csv"
+CHECKPOINT_DIR = "checkpoints"
+MODEL_FILE = "model.zip"
+EVAL_FILE = "eval.csv"
+EVAL_EPISODES_FILE = "eval_episodes.csv"
+LOCK_FILE = ".lock"
+
+MONITOR_COLUMNS = ("timesteps", "r", "l", "t", "outcome", "min_separation", "intervention_rate")
+"""Columns of ``monitor.csv``: SB3 timesteps (agent-steps) at the episode's end, team return,
+length in env steps, wall seconds since the start, outcome, the smallest centre distance
+between two robots (nan with one robot), and the screen's intervention rate over the episode
+(:func:`gbsrl_sb3.run.monitor.intervention_rate`; nan without a screen)."""
+EVAL_COLUMNS = ("config", "seed", "n_agents", "arrival_distance", "episodes", "success_rate", "collision_rate",
+                "timeout_rate", "avg_steps", "min_separation", "intervention_rate", "width", "height", "scenario")
+"""Columns of ``eval.csv``: rates are fractions of the trials, ``avg_steps`` is the mean length
+of the successful trials, ``min_separation`` the mean over trials of the smallest centre distance
+between two robots, ``intervention_rate`` as in ``monitor.csv`` over all trials, ``width`` and
+``height`` the world's size in metres, ``scenario`` the scenario evaluated on (files written
+before 0.3 have none of the three)."""
+EVAL_REQUIRED = ("config", "n_agents", "arrival_distance", "success_rate", "collision_rate", "timeout_rate", "avg_steps")
+"""The ``eval.csv`` columns a table needs (the others are read when present)."""
+EPISODE_COLUMNS = ("config", "seed", "n_agents", "arrival_distance", "trial", "env_seed", "outcome", "length",
+                   "team_return", "min_separation", "interventions", "moving_steps", "width", "height", "scenario")
+"""Columns of ``eval_episodes.csv``: one evaluation trial each."""
+RATE_COLUMNS = ("success_rate", "collision_rate", "timeout_rate")
+EVAL_METRICS = (*RATE_COLUMNS, "avg_steps", "episodes", "min_separation", "intervention_rate")
+"""Numeric ``eval.csv`` columns kept in :attr:`EvalRow.metrics`."""
+
+_CKPT_RE = re.compile(r"model_(\d+)\.zip$")
+
+
+# --- writing -----------------------------------------------------------------------------------
+def write_csv(path: str | Path, rows: Iterable[dict], columns: Iterable[str]) -> Path:
+    """Write dict rows as CSV, atomically.
+
+    :param path: destination
+    :param rows: one mapping per row
+    :param columns: the header, in order
+    :return: the path
+    """
+    rows, columns = list(rows), list(columns)
+
+    def write(f: Any) -> None:
+        writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+
+    return atomic_write(path, write)
+
+
+def write_json(path: str | Path, data: Any) -> Path:
+    """Write JSON (indented), atomically."""
+    return atomic_write(path, json.dumps(data, indent=2))
+
+
+def vecnormalize_path(model_path: Path) -> Path:
+    """Where the VecNormalize statistics of a saved model lie: ``<stem>_vecnormalize.pkl``."""
+    return model_path.with_name(f"{model_path.stem}_vecnormalize.pkl")
+
+
+def save_model(model: Any, path: Path) -> None:
+    """Save an SB3 model (and its VecNormalize stats beside it) atomically; the stats are
+    written first, so a model zip on disk always has its stats.
+
+    :param model: an SB3 model
+    :param path: the ``.zip`` to write
+    """
+    norm = model.get_vec_normalize_env()
+    if norm is not None:
+        atomic_write(vecnormalize_path(path), lambda f: pickle.dump(norm, f), mode="wb")  # = VecNormalize.save
+    atomic_write(path, lambda f: model.save(f), mode="wb")
+
+
+def checkpoints(run_dir: str | Path) -> list[tuple[int, Path]]:
+    """Checkpoints of a run dir, oldest first, as (timesteps, path)."""
+    folder = Path(run_dir) / CHECKPOINT_DIR
+    found = [(int(m.group(1)), p) for p in folder.glob("model_*.zip") if (m := _CKPT_RE.search(p.name))]
+    return sorted(found)
+
+
+def checkpoint_path(run_dir: str | Path, timesteps: int) -> Path:
+    """The checkpoint file of a run dir at ``timesteps``."""
+    return Path(run_dir) / CHECKPOINT_DIR / f"model_{int(timesteps)}.zip"
+
+
+def model_timesteps(path: str | Path) -> int:
+    """The ``num_timesteps`` an SB3 model zip was saved at, read from its ``data`` entry (no torch).
+
+    :param path: the ``.zip``
+    :raises ValueError: when the file is not a readable SB3 zip
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return int(json.loads(archive.read("data"))["num_timesteps"])
+    except (OSError, zipfile.BadZipFile, KeyError, ValueError, TypeError) as err:
+        raise ValueError(f"{path}: not a readable SB3 model ({type(err).__name__}: {err})") from None
+
+
+def saved_models(run_dir: str | Path) -> list[tuple[int, Path]]:
+    """The final model and the checkpoints of a run dir, newest first, as (timesteps, path).
+
+    The final ``model.zip`` (a finished or an interrupted run) comes before a checkpoint of the
+    same timesteps. An unreadable ``model.zip`` is left out with a warning (its checkpoints remain).
+    """
+    found = [(t, 0, p) for t, p in checkpoints(run_dir)]
+    final = Path(run_dir) / MODEL_FILE
+    if final.is_file():
+        try:
+            found.append((model_timesteps(final), 1, final))
+        except ValueError as err:
+            warnings.warn(f"{err}; using the checkpoints")
+    return [(t, p) for t, _, p in sorted(found, reverse=True)]
+
+
+def holds_a_run(run_dir: str | Path) -> bool:
+    """Whether ``gbsrl train`` has written into this run dir (a config, a checkpoint or a model)."""
+    run_dir = Path(run_dir)
+    return (run_dir / CONFIG_FILE).exists() or (run_dir / MODEL_FILE).exists() or bool(checkpoints(run_dir))
+
+
+def mark_eval_stale(run_dir: str | Path) -> list[Path]:
+    """Rename ``eval.csv`` and ``eval_episodes.csv`` to ``*.stale.csv``: they describe a model that is being replaced.
+
+    :return: the new paths of the files that were there
+    """
+    moved = []
+    for name in (EVAL_FILE, EVAL_EPISODES_FILE):
+        path = Path(run_dir) / name
+        if path.exists():
+            stale = path.with_name(path.name.replace(".csv", ".stale.csv"))
+            os.replace(path, stale)
+            moved.append(stale)
+    return moved
+
+
+class RunDirBusy(FileExistsError):
+    """Another process owns the run dir."""
+
+
+class RunDirLock:
+    """Exclusive ownership of a run dir by one process, as a context manager.
+
+    An advisory ``flock`` on ``<run_dir>/.lock``: the operating system releases it when the
+    process ends, however it ends (a crash or ``kill -9`` leaves no stuck lock). The file holds the
+    owner's pid, for the message another process gets.
+
+    :param run_dir: the run dir (created if missing)
+    """
+
+    def __init__(self, run_dir: str | Path) -> None:
+        self.run_dir = Path(run_dir)
+        self._fd: int | None = None
+
+    def __enter__(self) -> RunDirLock:
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        path = self.run_dir / LOCK_FILE
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            owner = os.read(fd, 32).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
+            raise RunDirBusy(f"--run-dir: {self.run_dir} is in use by another process (pid {owner}); "
+                             "wait for it to finish or choose another --run-dir") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._fd is not None:
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
+
+
+# --- reading -----------------------------------------------------------------------------------
+def read_csv(path: str | Path) -> list[dict]:
+    """Rows of a plain CSV file as dicts of strings.
+
+    :param path: the file
+    :return: its rows
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such file")
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+RENAMED_KEYS = {"n_envs": "n_worlds", "normalize_reward": "scale_reward"}
+"""Top-level config keys renamed since 0.1 (old name -> new name); run dirs written before are read with the new names."""
+
+
+def read_run_config(run_dir: str | Path) -> dict[str, Any]:
+    """Read a run dir's ``config.yml`` as a mapping and check that it names its config.
+
+    :param run_dir: a run dir written by ``gbsrl train``
+    :return: the resolved training config (a mapping with at least ``name``)
+    :raises FileNotFoundError: when the run dir or its ``config.yml`` is missing
+    :raises ValueError: when the file is not a YAML mapping with a string ``name``
+    """
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"{run_dir}: no such run dir")
+    path = run_dir / CONFIG_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir}: no {CONFIG_FILE} (is this a run dir written by `gbsrl train`?)")
+    data = read_yaml_mapping(path, CONFIG_FILE)
+    if not isinstance(data.get("name"), str) or not data["name"]:
+        raise ValueError(f"{path}: key 'name' must be a non-empty string (the config name), got {data.get('name')!r}")
+    return {RENAMED_KEYS.get(k, k): v for k, v in data.items()}
+
+
+def training_n_agents(config: dict[str, Any], run_dir: str | Path) -> int:
+    """The number of robots a run was trained with (``env.n_agents`` of its ``config.yml``).
+
+    :param config: the mapping returned by :func:`read_run_config`
+    :param run_dir: the run dir, for the message
+    :return: N at training time
+    :raises ValueError: when ``env.n_agents`` is missing or not a positive integer
+    """
+    env = config.get("env")
+    n = env.get("n_agents") if isinstance(env, dict) else None
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"{Path(run_dir) / CONFIG_FILE}: key 'env.n_agents' must be a positive integer, got {n!r}")
+    return n
+
+
+SEED_INDEPENDENT_KEYS = ("seed", "checkpoint_freq", "device")
+"""Config keys in which runs of one configuration may differ and still count as its seeds."""
+
+
+def check_seed_group(runs: list[tuple[Path, dict[str, Any]]]) -> None:
+    """Check that run dirs grouped under one name are seeds of one configuration.
+
+    Tables and plots average the runs of a name as seeds; runs whose configs differ in anything
+    but :data:`SEED_INDEPENDENT_KEYS` (e.g. ``env.n_agents`` or the budget) must never be averaged silently.
+
+    :param runs: ``(run_dir, config mapping)`` of the runs sharing a ``name``
+    :raises ValueError: naming both run dirs and the keys that differ
+    """
+    (first, base), rest = runs[0], runs[1:]
+    for run_dir, config in rest:
+        diff = config_differences(base, config, allow=SEED_INDEPENDENT_KEYS)
+        if diff:
+            shown = show_differences(base, config, diff, fmt="{key} ({saved!r} vs {now!r})")
+            raise ValueError(f"{first} and {run_dir} are both named {base['name']!r} but are not seeds of one "
+                             f"configuration: {shown} differ; give one of them its "
+                             "own name (`gbsrl train ... --set name=...`) or pass them in separate commands")
+
+
+def unique_run_dirs(run_dirs: Iterable[str | Path]) -> list[Path]:
+    """The run dirs in the given order, without repeats (a repeat is warned about and dropped).
+
+    :param run_dirs: run dirs as given on the command line
+    :return: distinct paths, first occurrence kept
+    :raises ValueError: when no run dir is given
+    """
+    if isinstance(run_dirs, (str, Path)):
+        run_dirs = [run_dirs]
+    seen: dict[Path, Path] = {}
+    for run_dir in map(Path, run_dirs):
+        key = run_dir.resolve()
+        if key in seen:
+            warnings.warn(f"{run_dir}: run dir given twice; using it once")
+            continue
+        seen[key] = run_dir
+    if not seen:
+        raise ValueError("no run dirs given; pass at least one run dir written by `gbsrl train`")
+    return list(seen.values())
+
+
+def split_monitor(text: str, path: str | Path, strict: bool = True) -> tuple[dict[str, Any], str]:
+    """Split the text of a ``monitor.csv`` into the JSON metadata of its ``#`` first line and the CSV after it.
+
+    :param text: the whole file
+    :param path: the file, for messages
+    :param strict: a missing or unreadable metadata line is a ``ValueError``; when False, a
+        missing line gives empty metadata, an unreadable one is dropped with a warning
+    :return: the metadata (a mapping) and the CSV text (header, then one row per episode)
+    """
+    first, _, rest = text.partition("\n")
+    if not first.startswith("#"):
+        if strict:
+            raise ValueError(f"{path}: the first line should be '#' followed by JSON metadata")
+        return {}, text
+    try:
+        meta = json.loads(first[1:])
+    except json.JSONDecodeError as err:
+        meta, reason = None, f"not JSON ({err})"
+    else:
+        reason = f"JSON {type(meta).__name__}, not an object"
+    if not isinstance(meta, dict):
+        if strict:
+            raise ValueError(f"{path}: the first line should be '#' followed by JSON metadata; it is {reason}")
+        warnings.warn(f"{path}: first line is a comment but not JSON metadata; ignoring it")
+        meta = {}
+    return meta, rest
+
+
+@dataclass
+class MonitorRows:
+    """The raw content of a ``monitor.csv``: metadata, header and complete rows (strings)."""
+
+    path: Path
+    """the file"""
+    metadata: dict[str, Any]
+    """the JSON of the ``#`` first line (empty when there is none and reading was lenient)"""
+    header: list[str]
+    """the CSV header"""
+    rows: list[list[str]]
+    """the complete rows, in file order; an incomplete last row (a kill, or training writing it) is dropped"""
+
+    def dicts(self) -> list[dict[str, str]]:
+        """The rows as mappings of column to text."""
+        return [dict(zip(self.header, row)) for row in self.rows]
+
+
+def read_monitor_rows(path: str | Path, strict: bool = True) -> MonitorRows:
+    """Read a ``monitor.csv`` written by :class:`gbsrl_sb3.run.monitor.WorldMonitor`: the one parser of the format.
+
+    A last row with the wrong number of fields (cut short by a kill, or being written) is
+    dropped with a warning; such a row anywhere else is an error.
+
+    :param path: the file
+    :param strict: the ``#{json}`` first line must be there (see :func:`split_monitor`)
+    :return: metadata, header and complete rows
+    :raises FileNotFoundError: when there is no such file
+    :raises ValueError: for a missing header or a malformed row before the last
+    """
+    path = Path(path)
+    if not path.is_file():
+        where = f"{path.parent}: no such run dir" if not path.parent.is_dir() else f"{path.parent}: no {path.name}"
+        raise FileNotFoundError(f"{where} (written by `gbsrl train` once training starts)")
+    metadata, text = split_monitor(path.read_text(), path, strict=strict)
+    table = [row for row in csv.reader(io.StringIO(text)) if row]
+    if not table:
+        raise ValueError(f"{path}: empty monitor (no CSV header, no episodes); has training started?")
+    header = [c.strip() for c in table[0]]
+    rows = table[1:]
+    for k, row in enumerate(rows):
+        if len(row) != len(header):
+            if k == len(rows) - 1:
+                warnings.warn(f"{path}: dropping an incomplete last row ({len(row)} fields, header has {len(header)}); "
+                              "was training killed or still writing it?")
+                rows = rows[:-1]
+                break
+            raise ValueError(f"{path}, data row {k + 1}: {len(row)} fields, header has {len(header)}")
+    return MonitorRows(path, metadata, header, rows)
+
+
+@dataclass
+class Monitor:
+    """A run's ``monitor.csv`` as typed columns: one entry per world episode, sorted by ``timesteps``."""
+
+    run_dir: Path
+    """the run dir it was read from"""
+    metadata: dict[str, Any]
+    """the JSON of the ``#`` comment line (empty when there is none)"""
+    columns: dict[str, np.ndarray]
+    """numeric columns as float arrays ``[E]``; ``outcome`` as a string array ``[E]``"""
+
+    def __len__(self) -> int:
+        return len(next(iter(self.columns.values())))
+
+
+FINITE_MONITOR_COLUMNS = frozenset({"timesteps", "r"})
+"""Monitor columns that must hold finite numbers (``min_separation`` may be inf, ``intervention_rate`` nan)."""
+
+
+def read_monitor(run_dir: str | Path, columns: tuple[str, ...] = ("timesteps", "r", "outcome")) -> Monitor:
+    """A run dir's ``monitor.csv`` as typed columns (for curves), read leniently
+    (no metadata line needed; see :func:`read_monitor_rows`).
+
+    :param run_dir: a run dir written by ``gbsrl train``
+    :param columns: the columns that must be present; ``outcome`` is kept as strings, the others as floats
+    :return: the episodes, sorted by ``timesteps`` (stable)
+    :raises FileNotFoundError: when the run dir or its ``monitor.csv`` is missing
+    :raises ValueError: when the file has no header, no episodes, misses a column or holds a bad value
+    """
+    run_dir = Path(run_dir)
+    raw = read_monitor_rows(run_dir / MONITOR_FILE, strict=False)
+    path = raw.path
+    missing = [c for c in columns if c not in raw.header]
+    if missing:
+        raise ValueError(f"{path}: missing column(s) {', '.join(map(repr, missing))} (found: {', '.join(raw.header)})")
+    if not raw.rows:
+        raise ValueError(f"{path}: no episodes yet (header only); has training finished an episode?")
+    arrays = {}
+    for c in columns:
+        i = raw.header.index(c)
+        cells = [row[i].strip() for row in raw.rows]
+        if c == "outcome":
+            arrays[c] = np.asarray(cells, dtype=str)
+            continue
+        arrays[c] = np.asarray([_parse_float(x, f"{path}, data row {k + 1}", c) for k, x in enumerate(cells)])
+    for column in FINITE_MONITOR_COLUMNS.intersection(arrays):
+        bad = np.flatnonzero(~np.isfinite(arrays[column]))
+        if bad.size:
+            raise ValueError(f"{path}, data row {bad[0] + 1}: column {column!r} must be a finite number")
+    if "timesteps" in arrays:
+        order = np.argsort(arrays["timesteps"], kind="stable")
+        arrays = {c: v[order] for c, v in arrays.items()}
+    return Monitor(run_dir, raw.metadata, arrays)
+
+
+@dataclass(frozen=True)
+class EvalRow:
+    """One row of a run's ``eval.csv``: the metrics at one (N, arrival distance)."""
+
+    config: str
+    """config name (``config`` column)"""
+    seed: int | None
+    """the training seed (``seed`` column; None when the file has none)"""
+    n_agents: int
+    """number of robots in the evaluation"""
+    arrival_distance: float
+    """arrival distance in metres (rounded to 6 decimals so equal values group together)"""
+    metrics: dict[str, float]
+    """``success_rate``, ``collision_rate``, ``timeout_rate``, ``avg_steps`` and those of the optional
+    ``episodes``, ``min_separation``, ``intervention_rate`` that the file has"""
+    scenario: str = ""
+    """the scenario evaluated on (``scenario`` column; "" in files written before 0.3)"""
+
+
+def _parse_float(text: str, where: str, column: str) -> float:
+    """A float from a CSV cell (empty means nan), with an error naming file, line and column."""
+    text = text.strip()
+    if text == "":
+        return math.nan
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"{where}: column {column!r}: expected a number, got {text!r}") from None
+
+
+def _parse_eval_row(row: dict[str, str], where: str) -> EvalRow:
+    """Convert and check one ``eval.csv`` row."""
+    row = {column: text or "" for column, text in row.items() if column is not None}  # short rows: None cells
+    metrics = {column: _parse_float(row[column], where, column) for column in EVAL_METRICS if column in row}
+    for column in RATE_COLUMNS:
+        value = metrics[column]
+        if not 0.0 <= value <= 1.0:
+            raise ValueError(f"{where}: column {column!r} must be a fraction in [0, 1], got {row[column]!r}")
+    n = _parse_float(row["n_agents"], where, "n_agents")
+    if not (n >= 1 and float(n).is_integer()):
+        raise ValueError(f"{where}: column 'n_agents' must be a positive integer, got {row['n_agents']!r}")
+    d = _parse_float(row["arrival_distance"], where, "arrival_distance")
+    if not d > 0:
+        raise ValueError(f"{where}: column 'arrival_distance' must be a positive number, got {row['arrival_distance']!r}")
+    if not row["config"].strip():
+        raise ValueError(f"{where}: column 'config' is empty")
+    seed = _parse_float(row["seed"], where, "seed") if row.get("seed", "").strip() else None
+    if seed is not None and not float(seed).is_integer():
+        raise ValueError(f"{where}: column 'seed' must be an integer, got {row['seed']!r}")
+    return EvalRow(config=row["config"].strip(), seed=None if seed is None else int(seed), n_agents=int(n),
+                   arrival_distance=round(d, 6), metrics=metrics, scenario=row.get("scenario", "").strip())
+
+
+def read_eval(run_dir: str | Path) -> list[EvalRow]:
+    """Read a run dir's ``eval.csv``.
+
+    :param run_dir: a run dir evaluated by ``gbsrl evaluate``
+    :return: its rows, in file order
+    :raises FileNotFoundError: when ``eval.csv`` is missing
+    :raises ValueError: for a missing column, a bad value, no rows, or a repeated (N, distance)
+    """
+    run_dir = Path(run_dir)
+    path = run_dir / EVAL_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir}: no {EVAL_FILE} (run `gbsrl evaluate {run_dir}` first)")
+    return read_eval_file(path)
+
+
+def read_eval_file(path: str | Path) -> list[EvalRow]:
+    """Read one file in the format of ``eval.csv`` (any ``eval_*.csv`` that ``gbsrl evaluate`` writes).
+
+    :param path: the file
+    :return: its rows, in file order
+    :raises ValueError: for a missing column, a bad value, no rows, or a repeated (scenario, N, distance)
+    """
+    path = Path(path)
+    with path.open(newline="") as f:
+        reader = csv.DictReader(f)
+        columns = reader.fieldnames or []
+        missing = [c for c in EVAL_REQUIRED if c not in columns]
+        if missing:
+            found = ", ".join(columns) or "none"
+            raise ValueError(f"{path}: missing column(s) {', '.join(map(repr, missing))} (found: {found})")
+        rows = [_parse_eval_row(row, f"{path}, line {reader.line_num}") for row in reader]
+    if not rows:
+        raise ValueError(f"{path}: no rows (the evaluation wrote a header only)")
+    seen = set()
+    for row in rows:
+        key = (row.scenario, row.n_agents, row.arrival_distance)
+        if key in seen:
+            raise ValueError(f"{path}: two rows for n_agents={key[1]}, arrival_distance={key[2]}; expected one per pair")
+        seen.add(key)
+    return rows
+
+
+def read_scenario_evals(run_dir: str | Path) -> list[EvalRow]:
+    """Every row, of every scenario, of a run dir's evaluations on named scenarios: the files
+    ``eval_<scenario>.csv`` that ``gbsrl evaluate --scenario`` writes (rows with a ``scenario``),
+    the run's own ``eval.csv`` included when it names its scenario. Checkpoint and ir-sim
+    evaluations are left out.
+
+    :param run_dir: a run dir
+    :return: the rows (empty when the run has none)
+    """
+    run_dir = Path(run_dir)
+    rows, seen = [], set()
+    for path in sorted(run_dir.glob("eval*.csv")):
+        stem = path.stem
+        if stem.endswith("_episodes") or "_model_" in f"_{stem}_" or "_irsim" in stem:
+            continue
+        for row in read_eval_file(path):
+            key = (row.scenario, row.n_agents, row.arrival_distance)
+            if row.scenario and key not in seen:
+                seen.add(key)
+                rows.append(row)
+    return rows
