@@ -17,9 +17,9 @@ from gbsrl_sb3 import cli
 from gbsrl_sb3.report.tables import build_tables
 from gbsrl_sb3.run.config import load_config, override_name
 from gbsrl_sb3.run.progress import TrainingLog, episode_rates
+from gbsrl_sb3.run.train import train
 from gbsrl_sb3.store.diff import config_differences
 from gbsrl_sb3.store.rundir import EVAL_FILE, SEED_INDEPENDENT_KEYS, check_seed_group, checkpoints, write_csv
-from gbsrl_sb3.run.train import train
 
 ROOT = Path(__file__).resolve().parents[1]
 MAPPO = ROOT / "zoo" / "mappo.yml"

@@ -29,6 +29,7 @@ from gbsrl_sb3.run.build import build_vec_env, load_model, make_model
 from gbsrl_sb3.run.config import TrainConfig, import_path, read_run_config_file
 from gbsrl_sb3.run.monitor import WorldMonitor
 from gbsrl_sb3.run.progress import TrainingLog
+from gbsrl_sb3.safety.wrappers import CBLFVecEnvWrapper
 from gbsrl_sb3.store.diff import config_differences, show_differences
 from gbsrl_sb3.store.provenance import git_commit, versions
 from gbsrl_sb3.store.rundir import (
@@ -48,7 +49,6 @@ from gbsrl_sb3.store.rundir import (
     vecnormalize_path,
     write_json,
 )
-from gbsrl_sb3.safety.wrappers import CBLFVecEnvWrapper
 
 
 class CheckpointAndLog(BaseCallback):
