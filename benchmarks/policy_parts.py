@@ -25,7 +25,8 @@ import numpy as np
 import torch as th
 
 from gbsrl_sb3.algos.ppo import MAPPO
-from gbsrl_sb3.nn.policies import GraphActorCriticPolicy, trim_padding
+from gbsrl_sb3.nn.extractors import trim_padding
+from gbsrl_sb3.nn.policies import GraphActorCriticPolicy
 
 th.set_num_threads(1)
 

@@ -18,7 +18,8 @@ from gbsrl_sb3.nn import batch_last
 from gbsrl_sb3.nn.actor import AttentionActor, actor_keep
 from gbsrl_sb3.nn.batch_last import aggregate, permute_contiguous
 from gbsrl_sb3.nn.critic import DenseGATLayer
-from gbsrl_sb3.nn.policies import GraphActorCriticPolicy, GraphActorExtractor, GraphCriticExtractor
+from gbsrl_sb3.nn.extractors import GraphActorExtractor, GraphCriticExtractor
+from gbsrl_sb3.nn.policies import GraphActorCriticPolicy
 
 th.set_num_threads(1)
 
