@@ -14,7 +14,8 @@ from pettingzoo import ParallelEnv
 from stable_baselines3.common.noise import NormalActionNoise
 
 from envs import coop_nav_v0
-from gbsrl_sb3.algos.offpolicy import MADDPG, MASAC, MATD3, MASACPolicy, MATD3Policy
+from gbsrl_sb3.algos.masac import MASAC, MASACPolicy
+from gbsrl_sb3.algos.matd3 import MADDPG, MATD3, MATD3Policy
 from gbsrl_sb3.algos.replay import WorldReplayBuffer, ego_slot_order
 from gbsrl_sb3.layout import ObsLayout
 from gbsrl_sb3.nn.joint_critic import JointCritic, ego_joint_actions

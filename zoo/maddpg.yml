@@ -1,7 +1,7 @@
 # MADDPG baseline (Lowe et al. 2017, "Multi-Agent Actor-Critic for Mixed Cooperative-Competitive
 # Environments"): decentralised deterministic actors mu(o_i), a centralised critic
 # Q_i(x, a_1..a_N) over the global state and the joint action, trained from world-level replay
-# (gbsrl_sb3.algos.offpolicy.MADDPG); no safety screen, as in the paper (screened variant:
+# (gbsrl_sb3.algos.matd3.MADDPG); no safety screen, as in the paper (screened variant:
 # --set "screen={horizon_steps: 5}").
 # Where it differs from the paper:
 # - parameter sharing: one actor and one critic for all robots (the paper trains one pair per
@@ -18,8 +18,8 @@
 #   agent-steps = 125k world transitions (1e6). Networks as in the paper: 2 x 64 ReLU.
 # - no policy ensembles and no approximation of the other agents' policies (the paper's options).
 name: maddpg
-algo: gbsrl_sb3.algos.offpolicy.MADDPG
-policy: gbsrl_sb3.algos.offpolicy.MATD3Policy
+algo: gbsrl_sb3.algos.matd3.MADDPG
+policy: gbsrl_sb3.algos.matd3.MATD3Policy
 n_timesteps: 2000000
 n_worlds: 8
 seed: 0

@@ -4,7 +4,7 @@
 # benchmarks: target r_i + gamma (1 - d) (min_k Q'_k(x', a'_1..a'_N) - alpha log pi(a'_i | o'_i))
 # with a'_j ~ pi(. | o'_j) for every robot, actor loss alpha log pi(a~_i | o_i) - min_k Q_k(x,
 # a~_i, a_-i from the buffer), automatic entropy tuning (target entropy -dim(A) per robot),
-# world-level replay (gbsrl_sb3.algos.offpolicy.MASAC); no safety screen (screened variant:
+# world-level replay (gbsrl_sb3.algos.masac.MASAC); no safety screen (screened variant:
 # --set "screen={horizon_steps: 5}").
 # Where it differs from MASAC as usually described:
 # - parameter sharing: one actor and one pair of critics for all robots (often per agent); the row
@@ -19,8 +19,8 @@
 #   rows, an update every 2 vector steps = 16 world transitions, buffer 500k agent-steps = 125k
 #   world transitions; networks 2 x 64 ReLU as the MADDPG / MATD3 configs (SB3's SAC: 2 x 256).
 name: masac
-algo: gbsrl_sb3.algos.offpolicy.MASAC
-policy: gbsrl_sb3.algos.offpolicy.MASACPolicy
+algo: gbsrl_sb3.algos.masac.MASAC
+policy: gbsrl_sb3.algos.masac.MASACPolicy
 n_timesteps: 2000000
 n_worlds: 8
 seed: 0

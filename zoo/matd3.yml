@@ -2,7 +2,7 @@
 # Using Double Centralized Critics"): MADDPG with twin centralised critics Q_k(x, a_1..a_N), the
 # minimum of the twin targets, delayed actor updates (every 2 critic updates) and target policy
 # smoothing (noise 0.2 clipped at 0.5 on every robot's target action), trained from world-level
-# replay (gbsrl_sb3.algos.offpolicy.MATD3); no safety screen, as in the paper (screened variant:
+# replay (gbsrl_sb3.algos.matd3.MATD3); no safety screen, as in the paper (screened variant:
 # --set "screen={horizon_steps: 5}").
 # Where it differs from the paper:
 # - parameter sharing: one actor and one pair of critics for all robots (the paper trains them per
@@ -18,8 +18,8 @@
 #   transitions = 512 ego rows, an update every 2 vector steps = 16 world transitions, buffer 500k
 #   agent-steps = 125k world transitions. Networks 2 x 64 ReLU, as MADDPG's.
 name: matd3
-algo: gbsrl_sb3.algos.offpolicy.MATD3
-policy: gbsrl_sb3.algos.offpolicy.MATD3Policy
+algo: gbsrl_sb3.algos.matd3.MATD3
+policy: gbsrl_sb3.algos.matd3.MATD3Policy
 n_timesteps: 2000000
 n_worlds: 8
 seed: 0
