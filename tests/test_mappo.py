@@ -13,7 +13,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from envs import coop_nav_v0
-from gbsrl_sb3.algos.ppo import MAPPO, ActiveRolloutBuffer, masked_mean
+from gbsrl_sb3.algos.ppo import MAPPO, masked_mean
+from gbsrl_sb3.algos.rollout import ActiveRolloutBuffer
 from gbsrl_sb3.nn.policies import GraphActorCriticPolicy
 from gbsrl_sb3.nn.value_norm import NormalisedValueHead, ValueNorm
 from gbsrl_sb3.vec_env import make_vec_env

@@ -15,27 +15,27 @@ training phase, before the epochs, and the value loss is computed on normalised 
 ``((R - V) / sigma)^2``.
 
 **Minibatches of whole world-steps.** With a policy whose critic reads a whole world at once
-(:meth:`~gbsrl_sb3.nn.policies.GraphActorCriticPolicy.rows_per_world`: the GAT critic),
-:class:`ActiveRolloutBuffer` permutes (world, step) pairs instead of rows and hands each out as
-its N rows in robot order, so the critic runs once per world instead of once per robot. The
-losses are those of the row-by-row critic to float rounding; only SB3's shuffle differs.
+(:meth:`~gbsrl_sb3.nn.policies.GraphActorCriticPolicy.rows_per_world`: the GAT critic), the
+rollout buffer (:class:`~gbsrl_sb3.algos.rollout.ActiveRolloutBuffer`) permutes (world, step)
+pairs instead of rows and hands each out as its N rows in robot order, so the critic runs once
+per world instead of once per robot. The losses are those of the row-by-row critic to float
+rounding; only SB3's shuffle differs.
 
 **The rollout's values in one pass.** With a policy that can leave its value out of the
 rollout forward (:meth:`~gbsrl_sb3.nn.policies.GraphActorCriticPolicy.deferring_values`), the
-critic does not run at every step of the rollout: :class:`ActiveRolloutBuffer` computes the
-values of all stored observations in a few large calls just before GAE (each world-step still a
-whole world for the GAT). The values are those of the step-by-step critic to float rounding
-(so a whole training run parts from the step-by-step one after its first update); the actions,
-their log-probabilities and the random draws of a rollout are unchanged. During the rollout,
-the ``values`` a callback reads in ``locals`` (and any ``policy(obs)`` call) are NaN.
+critic does not run at every step of the rollout: the rollout buffer computes the values of all
+stored observations in a few large calls just before GAE (each world-step still a whole world
+for the GAT). The values are those of the step-by-step critic to float rounding (so a whole
+training run parts from the step-by-step one after its first update); the actions, their
+log-probabilities and the random draws of a rollout are unchanged. During the rollout, the
+``values`` a callback reads in ``locals`` (and any ``policy(obs)`` call) are NaN.
 
 Everything else (clipping, GAE, bootstrapping on timeouts, logging) is SB3's PPO.
 """
 
 from __future__ import annotations
 
-from collections.abc import Generator
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -43,109 +43,9 @@ from gymnasium import spaces
 from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.utils import explained_variance
-from stable_baselines3.common.vec_env import VecNormalize
 
 from gbsrl_sb3.algos.active import arrived_rows, can_act_next
-
-
-class ActiveRolloutBufferSamples(NamedTuple):
-    """SB3's ``RolloutBufferSamples`` plus the active mask."""
-
-    observations: th.Tensor
-    actions: th.Tensor
-    old_values: th.Tensor
-    old_log_prob: th.Tensor
-    advantages: th.Tensor
-    returns: th.Tensor
-    active: th.Tensor
-    """``[B]`` 1.0 where the robot could act at that step, 0.0 where it had arrived."""
-
-
-class ActiveRolloutBuffer(RolloutBuffer):
-    """SB3's rollout buffer with one more array, ``active [n_steps, n_envs]``.
-
-    :meth:`add` stores :attr:`pending_active` (set by :class:`MAPPO` just before SB3 calls
-    ``add``), or all ones when nobody set it (the buffer then behaves as SB3's).
-    """
-
-    active: np.ndarray
-    world_size: int | None = None
-    """Robots per world when the env's rows are whole worlds in robot order (set by :class:`MAPPO`)."""
-    value_fn: Any = None
-    """``value_fn(observations [n_steps * n_envs, ...]) -> values [n_steps * n_envs]``: set by
-    :class:`MAPPO` while the rollout's values are deferred; :meth:`compute_returns_and_advantage`
-    then fills :attr:`values` with it first."""
-
-    def reset(self) -> None:
-        self.active = np.ones((self.buffer_size, self.n_envs), dtype=np.float32)
-        self.pending_active: np.ndarray | None = None
-        super().reset()
-
-    def add(self, *args: Any, **kwargs: Any) -> None:
-        if self.pending_active is not None:
-            self.active[self.pos] = self.pending_active
-            self.pending_active = None
-        super().add(*args, **kwargs)
-
-    def compute_returns_and_advantage(self, last_values: th.Tensor, dones: np.ndarray) -> None:
-        """SB3's GAE, after the values of every step from :attr:`value_fn` when it is set (the
-        rollout forward left them out)."""
-        if self.value_fn is not None:
-            self.fill_values(self.buffer_size)
-        super().compute_returns_and_advantage(last_values, dones)
-
-    def fill_values(self, steps: int) -> None:
-        """:attr:`values` of the first ``steps`` steps from :attr:`value_fn`, in a few large calls.
-
-        :param steps: how many steps of the rollout are stored (``pos``, or the whole buffer)
-        """
-        if steps:  # step-major: every world-step's rows together, in robot order
-            obs = self.observations[:steps].reshape(steps * self.n_envs, *self.obs_shape)
-            self.values[:steps] = np.asarray(self.value_fn(obs), dtype=np.float32).reshape(steps, self.n_envs)
-
-    def get(self, batch_size: int | None = None) -> Generator[ActiveRolloutBufferSamples, None, None]:
-        """SB3's ``RolloutBuffer.get``, with whole world-steps per minibatch when :attr:`world_size` is set."""
-        assert self.full, "ActiveRolloutBuffer.get: the buffer is not full"
-        indices = self.sample_order()
-        if not self.generator_ready:  # as SB3: [n_steps, n_envs, ...] -> [n_envs * n_steps, ...], once
-            for name in ("observations", "actions", "values", "log_probs", "advantages", "returns", "active"):
-                self.__dict__[name] = self.swap_and_flatten(self.__dict__[name])
-            self.generator_ready = True
-        size = len(indices) if batch_size is None else batch_size
-        for start in range(0, len(indices), size):
-            yield self._get_samples(indices[start:start + size])
-
-    def sample_order(self) -> np.ndarray:
-        """The order in which :meth:`get` hands out the rows (flat index ``env * n_steps + step``).
-
-        Without :attr:`world_size`: SB3's permutation of all rows. With it: a permutation of the
-        world-steps (world, step), each expanded to its ``world_size`` rows in robot order, so
-        that a minibatch of a multiple of ``world_size`` rows holds whole worlds.
-
-        :return: ``[n_steps * n_envs]`` indices
-        """
-        steps, total = self.buffer_size, self.buffer_size * self.n_envs
-        n = self.world_size
-        if not n:
-            return np.random.permutation(total)
-        world, step = np.divmod(np.random.permutation(total // n), steps)  # [G] each
-        return ((world[:, None] * n + np.arange(n)) * steps + step[:, None]).reshape(-1)  # [G * n]
-
-    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ActiveRolloutBufferSamples:
-        """SB3's samples plus :attr:`active`, each gathered once: indexing with an integer array
-        already copies, so the tensors take over those copies instead of copying them again
-        (SB3's ``to_torch`` does: about 0.3-1 ms for a minibatch of 2,048 coop_nav rows)."""
-        inds = np.asarray(batch_inds, dtype=np.intp)  # an index array, never a slice: every gather below is a copy
-        data = (
-            self.observations[inds],
-            self.actions[inds].astype(np.float32, copy=False),
-            self.values[inds].flatten(),
-            self.log_probs[inds].flatten(),
-            self.advantages[inds].flatten(),
-            self.returns[inds].flatten(),
-            self.active[inds].flatten(),
-        )
-        return ActiveRolloutBufferSamples(*(self.to_torch(x, copy=False) for x in data))
+from gbsrl_sb3.algos.rollout import ActiveRolloutBuffer
 
 
 def masked_mean(x: th.Tensor, mask: th.Tensor) -> th.Tensor:
@@ -162,7 +62,7 @@ class MAPPO(PPO):
     """SB3's PPO with MAPPO's active masks and value normalisation (see the module docstring).
 
     Takes every argument of :class:`~stable_baselines3.PPO` (the rollout buffer defaults to
-    :class:`ActiveRolloutBuffer`) plus:
+    :class:`~gbsrl_sb3.algos.rollout.ActiveRolloutBuffer`) plus:
 
     :param use_active_masks: leave rows of robots that could not act (arrived) out of the losses
     :param world_minibatches: with a policy that reads whole worlds at once (a GAT critic:
