@@ -51,13 +51,13 @@ def permute_contiguous(x: th.Tensor, *dims: int) -> th.Tensor:
 
 SMALL_BATCH = 128
 """Below this batch size :func:`aggregate` forms the products in one tensor and sums them, or is
-one batched matmul (on this project's CPUs the multiply-adds win from about 128 rows up: 36
-against 364 us for the actor's pooling of 2,048 rows, 26 against 18 us for 4 rows)."""
+one batched matmul: with few rows the loop's per-call cost dominates, and on this project's CPUs
+the multiply-adds win from about 128 rows up (``results/speed.md``, "The attention batch-last")."""
 SMALL_PRODUCT = 1 << 17
 """Below :data:`SMALL_BATCH` rows, the largest product tensor ``[H, C, N_q, N, B]`` that
-:func:`aggregate` forms and sums; larger ones are one batched matmul (``einsum``). For the actor's
-pooling of a rollout step (32 rows of 4 slots) the product and sum took 6 us, the matmul 18 us;
-for one world of 64 robots in the GAT, 57 against 18 us."""
+:func:`aggregate` forms and sums; larger ones are one batched matmul (``einsum``): the product
+and sum is the cheaper for small graphs (the actor's pooling of a rollout step), the matmul for
+large ones (one world of 64 robots in the GAT)."""
 
 
 def _weighted_sum(omega: th.Tensor, x: th.Tensor) -> th.Tensor:
