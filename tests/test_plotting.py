@@ -19,8 +19,8 @@ from gbsrl_sb3.report.plots import (
     learning_curves,
     plot_learning_curves,
     rolling_mean,
-    seed_band,
 )
+from gbsrl_sb3.report.stats import seed_band
 from gbsrl_sb3.run.rundir import read_monitor
 
 HEADER = "timesteps,r,l,t,outcome,min_separation,intervention_rate"

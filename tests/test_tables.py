@@ -1,5 +1,6 @@
 """Table I / Table II from fake evaluated run dirs: columns, hand-computed means, Markdown, errors;
-the statistics over seeds (rliable intervals, IQM, probability of improvement)."""
+the statistics over seeds in the tables (intervals, IQM, probability of improvement; the
+estimates themselves: tests/test_stats.py)."""
 
 from __future__ import annotations
 
@@ -13,16 +14,16 @@ import numpy as np
 import pytest
 import yaml
 
+import gbsrl_sb3.run.rundir as rundir
 from gbsrl_sb3.report.tables import (
     IMPROVEMENT_COLUMNS,
     TABLE1_METRICS,
     build_tables,
     interval_column_names,
-    iqm_per_task,
     output_paths,
-    probability_of_improvement,
 )
 from gbsrl_sb3.run.rundir import read_eval
+from gbsrl_sb3.store import records
 
 COLUMNS = ("config", "seed", "n_agents", "arrival_distance", "episodes", "success_rate", "collision_rate", "timeout_rate",
            "avg_steps", "min_separation", "intervention_rate")
@@ -304,16 +305,18 @@ def test_bad_reps(runs, tmp_path, reps):
     assert not (tmp_path / "t").exists()
 
 
-def test_statistics_are_rliables():
-    from rliable import metrics
-
-    rng = np.random.default_rng(0)
-    for n_x, n_y in ((3, 3), (4, 2), (5, 8)):
-        x, y = rng.choice([0.5, 0.7, 0.9, 1.0], (n_x, 3)), rng.choice([0.5, 0.7, 0.9, 1.0], (n_y, 3))
-        expected = [metrics.probability_of_improvement(x[:, [t]], y[:, [t]]) for t in range(3)]
-        np.testing.assert_allclose(probability_of_improvement(x, y), expected)
-        np.testing.assert_allclose(iqm_per_task(x), [metrics.aggregate_iqm(x[:, t]) for t in range(3)])
+def test_interval_column_names():
     assert interval_column_names(TABLE1_METRICS[1:2], "@1.0") == ["collisions_lo@1.0", "collisions_hi@1.0"]
+
+
+def test_the_declared_metrics_are_the_run_dirs_columns():
+    """One declaration (gbsrl_sb3/store/records.py): the CSV columns, the tables' names and headers."""
+    assert records.EVAL_COLUMNS == rundir.EVAL_COLUMNS and records.EPISODE_COLUMNS == rundir.EPISODE_COLUMNS
+    assert records.RATE_COLUMNS == rundir.RATE_COLUMNS
+    tabled = ("config", "n_agents", "arrival_distance", *(m.column for m in records.TABLED))
+    assert tabled == rundir.EVAL_REQUIRED
+    assert [(m.name, m.title) for m in TABLE1_METRICS] == [("success", "Success ↑"), ("collisions", "Collisions ↓"),
+                                                            ("steps", "Steps ↓")]
 
 
 def test_tables_load_neither_torch_nor_sb3(runs, tmp_path):

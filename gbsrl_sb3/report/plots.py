@@ -9,7 +9,7 @@ all against ``timesteps`` (SB3's ``num_timesteps`` when the world episode ended,
 - **collision rate**: share of world episodes with ``outcome == "collision"``;
 - **screen intervention rate**: the safety screen's share of moving robot-steps whose action it
   replaced (column ``intervention_rate``, one figure per world episode; nan, and no line, for a
-  run without a screen; monitor files from before the column existed count as "no screen").
+  run without a screen, or whose ``monitor.csv`` has no such column).
 
 Runs are grouped by the ``name`` in their ``config.yml``; one line per config, in the same colour
 in every panel. Only seeds of one configuration are grouped (runs of one name whose configs
@@ -18,11 +18,12 @@ Each run is smoothed with a trailing rolling mean over ``smooth`` *world* episod
 windows at the start; episodes with a nan figure are left out of the mean), then linearly
 interpolated onto a grid of ``x_points`` timesteps that spans the part of training every run of
 the group covers (up to the shortest run). The line is the mean over seeds; the shaded band is
-the **95% stratified-bootstrap interval of that mean over seeds** at every grid point (rliable's
-``get_interval_estimates`` on the ``[seeds x grid points]`` matrix, each grid point a task, so
-each point's seeds are resampled on their own: a pointwise interval; ``reps`` resamples, seeded
-with :data:`gbsrl_sb3.report.tables.BOOTSTRAP_SEED`, so the same runs give the same figure). It
-is drawn only for a config with two or more runs (one seed: the line alone), and the legend only
+the **95% stratified-bootstrap interval of that mean over seeds** at every grid point
+(:func:`gbsrl_sb3.report.stats.seed_band`: rliable's ``get_interval_estimates`` on the
+``[seeds x grid points]`` matrix, each grid point a task, so each point's seeds are resampled on
+their own: a pointwise interval; ``reps`` resamples, seeded with
+:data:`gbsrl_sb3.report.stats.BOOTSTRAP_SEED`, so the same runs give the same figure). It is
+drawn only for a config with two or more runs (one seed: the line alone), and the legend only
 mentions a band when one is drawn. The legend shows each config's name and number of seeds, the
 y labels the smoothing window. With few seeds the bootstrap interval is narrow (two seeds: about
 their range); read it with the number of seeds.
@@ -46,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from gbsrl_sb3.atomic import atomic_write
-from gbsrl_sb3.report.tables import BOOTSTRAP_REPS, BOOTSTRAP_SEED, CONFIDENCE, check_reps, interval_estimates
+from gbsrl_sb3.report.stats import BOOTSTRAP_REPS, CONFIDENCE, check_reps, seed_band, seeds_label
 from gbsrl_sb3.run.rundir import MONITOR_FILE, Monitor, check_seed_group, read_monitor, read_run_config, unique_run_dirs
 
 #: the monitor columns each metric needs
@@ -59,7 +60,7 @@ METRIC_COLUMNS = {
 METRICS = tuple(METRIC_COLUMNS)
 """The panels of :func:`plot_learning_curves`, in order."""
 OPTIONAL_COLUMNS = frozenset({"intervention_rate"})
-"""Columns a run may lack (older monitor files): its metric is then nan (no line)."""
+"""Columns a run's ``monitor.csv`` may lack: its metric is then nan (no line)."""
 PANEL_TITLES = {
     "return": "team episode return",
     "success": "success rate",
@@ -80,11 +81,6 @@ SPREAD = f"{CONFIDENCE:.0%} bootstrap interval of the mean over seeds"
 def smoothing_label(smooth: int) -> str:
     """What the curves are: ``"rolling mean over 20 world episodes"``."""
     return f"rolling mean over {smooth} world episode{'s' if smooth != 1 else ''}"
-
-
-def seeds_label(n: int) -> str:
-    """``"1 seed"``, ``"3 seeds"``."""
-    return f"{n} seed{'s' if n != 1 else ''}"
 
 
 @dataclass
@@ -174,26 +170,6 @@ def _check_args(smooth: int, x_points: int, metrics: Sequence[str], reps: int = 
     bad = [m for m in metrics if m not in METRIC_COLUMNS]
     if bad or not metrics:
         raise ValueError(f"metric: must be one of {sorted(METRIC_COLUMNS)}, got {bad[0] if bad else 'none'!r}")
-
-
-def _mean_per_task(scores: np.ndarray) -> np.ndarray:
-    """Mean over runs of every task (grid point) of a ``[runs x tasks]`` matrix."""
-    return scores.mean(axis=0)
-
-
-def seed_band(values: np.ndarray, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED) -> tuple[np.ndarray, np.ndarray]:
-    """The 95% stratified-bootstrap interval of the mean over seeds at every grid point (rliable).
-
-    :param values: ``[R, X]`` seeds x grid points
-    :param reps: bootstrap resamples
-    :param seed: seed of the resampling
-    :return: ``(low [X], high [X])``; nan with fewer than two seeds and where a seed has no figure
-    """
-    low, high = np.full(values.shape[1], np.nan), np.full(values.shape[1], np.nan)
-    ok = np.isfinite(values).all(axis=0)  # [X]
-    if values.shape[0] >= 2 and ok.any():
-        _, low[ok], high[ok] = interval_estimates([values[:, ok]], _mean_per_task, reps, seed)
-    return low, high
 
 
 def _group_curve(name: str, runs: list[tuple[Path, dict, Monitor]], metric: str, smooth: int, x_points: int,

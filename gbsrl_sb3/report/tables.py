@@ -24,34 +24,26 @@ runs of one name whose configs differ in more than the seed), and writes
 - ``tables.md``: the tables rendered like the paper (``99%``, steps rounded), each cell
   ``mean [lo, hi]``, with the success IQM and the probability of improvement as sections.
 
-Statistics (see docs/evaluation.md, "Statistics"). The score of a seed (run) in a cell (N,
-arrival distance) is its figure in ``eval.csv``. A cell's value is the mean over the config's
-seeds that have the cell (``steps``, the mean length of *successful* episodes, over the seeds
-with a success: ``nan`` otherwise). Its interval is rliable's 95% stratified-bootstrap
-interval (percentile method, ``reps`` resamples) of that mean: every cell of a config is one
-*task* of the [runs x tasks] score matrix, and the stratified bootstrap resamples the seeds
-within each task, so a cell's interval is over its seeds alone (cells are never pooled). The
-IQM is rliable's interquartile mean per task (25% trimmed mean over seeds; with fewer than 4
-seeds it trims nothing and equals the mean). The probability of improvement of X over Y in a
-cell is rliable's: the chance that a seed of X has a higher success rate than a seed of Y, ties
-counting half (0.5 for identical configs), its interval from resampling both configs' seeds
-independently. With fewer than two seeds (on either side) there is no interval: ``nan`` in the
-CSVs, and the Markdown says how many seeds there were. The bootstrap is seeded
-(:data:`BOOTSTRAP_SEED`, once per config), so the same run dirs give the same tables.
+Statistics: :mod:`gbsrl_sb3.report.stats` (and docs/evaluation.md, "Statistics"). The score of
+a seed (run) in a cell (N, arrival distance) is its figure in ``eval.csv``; ``steps``, the mean
+length of *successful* episodes, is averaged over the seeds with a success (``nan`` otherwise).
+All cells of a config go to one seeded bootstrap (:data:`~gbsrl_sb3.report.stats.BOOTSTRAP_SEED`),
+so the same run dirs give the same tables. With fewer than two seeds there is no interval:
+``nan`` in the CSVs, and the Markdown says how many seeds there were. The metrics, their columns
+and headers are declared once, in :mod:`gbsrl_sb3.store.records`.
 
 Every file is written atomically (temporary file, then rename), and all files are computed
 before the first is written, so a bad input leaves nothing behind. Run dirs are read, and files
-written, through :mod:`gbsrl_sb3.run.rundir`; rliable is imported only when a bootstrap runs.
+written, through :mod:`gbsrl_sb3.run.rundir`.
 """
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import io
 import math
 import warnings
-from collections.abc import Callable, Hashable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -59,6 +51,17 @@ from typing import Any
 import numpy as np
 
 from gbsrl_sb3.atomic import atomic_write
+from gbsrl_sb3.report.stats import (
+    BOOTSTRAP_REPS,
+    BOOTSTRAP_SEED,
+    CONFIDENCE,
+    MISSING,
+    Estimate,
+    check_reps,
+    improvement_estimates,
+    seed_estimates,
+    seeds_label,
+)
 from gbsrl_sb3.run.rundir import (
     CONFIG_FILE,
     EVAL_FILE,
@@ -69,27 +72,20 @@ from gbsrl_sb3.run.rundir import (
     training_n_agents,
     unique_run_dirs,
 )
+from gbsrl_sb3.store.records import AVG_STEPS, COLLISION_RATE, SUCCESS_RATE, TABLED, TIMEOUT_RATE, Metric
 
-#: Table I metrics: (column prefix, eval.csv column, Markdown header)
-TABLE1_METRICS = (("success", "success_rate", "Success ↑"), ("collisions", "collision_rate", "Collisions ↓"),
-                  ("steps", "avg_steps", "Steps ↓"))
-#: Table II metrics: (column, eval.csv column, Markdown header)
-TABLE2_METRICS = (("success", "success_rate", "Success ↑"), ("collisions", "collision_rate", "Collisions ↓"),
-                  ("timeouts", "timeout_rate", "Timeouts ↓"))
-#: the eval.csv columns the tables estimate per cell
-SOURCES = ("success_rate", "collision_rate", "timeout_rate", "avg_steps")
-#: Table II is reported at this arrival distance when a config was evaluated there (paper: 1 m).
+TABLE1_METRICS = (SUCCESS_RATE, COLLISION_RATE, AVG_STEPS)
+"""Table I's metrics, at every arrival distance."""
+TABLE2_METRICS = (SUCCESS_RATE, COLLISION_RATE, TIMEOUT_RATE)
+"""Table II's metrics."""
+SOURCES = tuple(m.column for m in TABLED)
+"""The eval.csv columns the tables estimate per cell (their order is the order of the bootstrap's tasks)."""
+IQM_METRIC = SUCCESS_RATE
+"""The metric whose IQM and probability of improvement are reported."""
 SCALABILITY_DISTANCE = 1.0
-#: the default reference config of the probability of improvement
+"""Table II is reported at this arrival distance when a config was evaluated there (paper: 1 m)."""
 REFERENCE = "ours"
-#: bootstrap resamples per interval (default of :func:`build_tables`)
-BOOTSTRAP_REPS = 2000
-#: seed of NumPy's global generator for each bootstrap (restored afterwards): reproducible tables
-BOOTSTRAP_SEED = 0
-#: coverage of the intervals
-CONFIDENCE = 0.95
-#: the metric whose IQM and probability of improvement are reported
-IQM_SOURCE = "success_rate"
+"""The default reference config of the probability of improvement."""
 
 
 @dataclass
@@ -156,164 +152,6 @@ def drop_duplicate_runs(runs: Sequence[EvaluatedRun]) -> list[EvaluatedRun]:
             raise ValueError(f"{run.run_dir} and {kept[key].run_dir}: both config {run.name!r} seed {run.seed} but their "
                              "evaluations differ; one seed cannot count twice (give each run its own seed)")
     return list(kept.values())
-
-
-# --- statistics (rliable) ----------------------------------------------------------------------
-@dataclass(frozen=True)
-class Estimate:
-    """A cell's figure over seeds: the mean and IQM with their 95% intervals (nan with < 2 seeds)."""
-
-    n_seeds: int
-    """seeds with a figure in this cell (finite value)"""
-    mean: float
-    """mean over those seeds (nan with none)"""
-    lo: float = math.nan
-    """lower end of the mean's interval"""
-    hi: float = math.nan
-    """upper end of the mean's interval"""
-    iqm: float = math.nan
-    """interquartile mean over the seeds"""
-    iqm_lo: float = math.nan
-    """lower end of the IQM's interval"""
-    iqm_hi: float = math.nan
-    """upper end of the IQM's interval"""
-
-
-MISSING = Estimate(0, math.nan)
-"""The estimate of a cell that no seed has."""
-
-
-def check_reps(reps: Any) -> int:
-    """The number of bootstrap resamples, checked.
-
-    :param reps: resamples per interval
-    :return: ``reps``
-    :raises ValueError: unless an integer >= 1
-    """
-    if isinstance(reps, bool) or not isinstance(reps, (int, np.integer)) or reps < 1:
-        raise ValueError(f"reps: must be an integer >= 1 (bootstrap resamples per interval), got {reps!r}")
-    return int(reps)
-
-
-@contextlib.contextmanager
-def _seeded_global_rng(seed: int) -> Iterator[None]:
-    """Seed NumPy's global generator for the block and restore its state afterwards.
-
-    rliable 1.2 draws its resampling indices with ``np.random.choice`` (the global generator; its
-    ``random_state`` argument does not reach them), so this is what makes its intervals reproducible.
-    """
-    state = np.random.get_state()
-    np.random.seed(seed)
-    try:
-        yield
-    finally:
-        np.random.set_state(state)
-
-
-def interval_estimates(
-    arrays: Sequence[np.ndarray], func: Callable[..., np.ndarray], reps: int = BOOTSTRAP_REPS,
-    seed: int = BOOTSTRAP_SEED,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Point estimates and 95% stratified-bootstrap intervals of ``func`` with rliable.
-
-    Calls :func:`rliable.library.get_interval_estimates` (percentile method) on the score
-    matrices; each ``[runs x tasks]`` array is resampled independently, over its runs within
-    each task.
-
-    :param arrays: score matrices ``[R_k, T_k]`` (e.g. seeds x cells); each needs ``R_k >= 2``
-    :param func: ``func(*arrays) -> [K]`` the statistics
-    :param reps: bootstrap resamples
-    :param seed: seed of the resampling
-    :return: ``(point [K], lo [K], hi [K])``
-    """
-    from rliable import library
-
-    reps = check_reps(reps)
-    with _seeded_global_rng(seed):
-        points, intervals = library.get_interval_estimates(
-            {"scores": [np.asarray(a, dtype=np.float64) for a in arrays]}, func, method="percentile", reps=reps,
-            confidence_interval_size=CONFIDENCE)
-    interval = np.asarray(intervals["scores"], dtype=np.float64).reshape(2, -1)
-    return np.asarray(points["scores"], dtype=np.float64).ravel(), interval[0], interval[1]
-
-
-def iqm_per_task(scores: np.ndarray) -> np.ndarray:
-    """The interquartile mean of every task (column) of a ``[runs x tasks]`` matrix.
-
-    rliable's :func:`rliable.metrics.aggregate_iqm` is ``scipy.stats.trim_mean(scores, 0.25)``
-    over all entries; this is the same 25% trimmed mean (``int(0.25 * runs)`` runs cut at each
-    end) per task, written with a sort because scipy's call dominated the bootstrap's time.
-
-    :param scores: ``[R, T]``
-    :return: ``[T]``
-    """
-    n = scores.shape[0]
-    cut = int(0.25 * n)
-    return np.sort(scores, axis=0)[cut:n - cut].mean(axis=0)
-
-
-def mean_and_iqm(*arrays: np.ndarray) -> np.ndarray:
-    """Per task (column) of each ``[runs x tasks]`` array: the means, then the IQMs (:func:`iqm_per_task`).
-
-    :param arrays: score matrices ``[R_k, T_k]``
-    :return: ``[mean of the T_0 tasks, IQM of the T_0 tasks, mean of the T_1 tasks, ...]``
-    """
-    return np.concatenate([np.concatenate([a.mean(axis=0), iqm_per_task(a)]) for a in arrays])
-
-
-def probability_of_improvement(*arrays: np.ndarray) -> np.ndarray:
-    """Per task, the probability of improvement of X over Y for pairs ``x, y`` of arrays.
-
-    The same number as :func:`rliable.metrics.probability_of_improvement` on one task (the
-    Mann-Whitney U of ``x`` over ``y`` divided by ``n_x n_y``: ``P(X > Y) + P(X = Y) / 2``,
-    0.5 when ``x`` and ``y`` are equal), vectorised over tasks so that a bootstrap stays fast.
-
-    :param arrays: ``x_0 [R_x, T_0], y_0 [R_y, T_0], x_1, y_1, ...``
-    :return: ``[K]`` with ``K = T_0 + T_1 + ...``
-    """
-    out = []
-    for x, y in zip(arrays[::2], arrays[1::2]):
-        greater = (x[:, None, :] > y[None, :, :]).mean(axis=(0, 1))
-        ties = (x[:, None, :] == y[None, :, :]).mean(axis=(0, 1))
-        out.append(greater + 0.5 * ties)
-    return np.concatenate(out)
-
-
-def seed_estimates(samples: Mapping[Hashable, Sequence[float]], reps: int = BOOTSTRAP_REPS,
-                   seed: int = BOOTSTRAP_SEED) -> dict[Hashable, Estimate]:
-    """Mean and IQM over seeds with 95% intervals, for every cell of one config.
-
-    Every cell is one task; cells with the same number of (finite) seeds form one
-    ``[seeds x cells]`` matrix, and all matrices go to one rliable bootstrap. Non-finite values
-    (``avg_steps`` of a seed without a success) are left out of their cell.
-
-    :param samples: the seeds' values per cell
-    :param reps: bootstrap resamples
-    :param seed: seed of the resampling
-    :return: the estimate per cell, in the order of ``samples``
-    """
-    finite = {key: [float(v) for v in values if math.isfinite(v)] for key, values in samples.items()}
-    out: dict[Hashable, Estimate] = {}
-    by_count: dict[int, list[Hashable]] = {}
-    for key, values in finite.items():
-        if len(values) >= 2:
-            by_count.setdefault(len(values), []).append(key)
-        elif values:
-            out[key] = Estimate(1, values[0], iqm=values[0])
-        else:
-            out[key] = MISSING
-    if by_count:
-        groups = list(by_count.items())
-        arrays = [np.array([finite[key] for key in keys]).T for _, keys in groups]  # [seeds, cells]
-        point, lo, hi = interval_estimates(arrays, mean_and_iqm, reps, seed)
-        at = 0
-        for n, keys in groups:
-            t = len(keys)
-            for j, key in enumerate(keys):
-                m, q = at + j, at + t + j
-                out[key] = Estimate(n, point[m], lo[m], hi[m], point[q], lo[q], hi[q])
-            at += 2 * t
-    return {key: out[key] for key in samples}
 
 
 # --- aggregation -------------------------------------------------------------------------------
@@ -385,14 +223,14 @@ def _interval_columns(prefix: str, suffix: str, estimate: Estimate, iqm: bool) -
     return out
 
 
-def interval_column_names(prefixes: Iterable[tuple[str, str, str]], suffix: str = "") -> list[str]:
+def interval_column_names(metrics: Iterable[Metric], suffix: str = "") -> list[str]:
     """The interval (and success IQM) columns appended to a table, for one cell.
 
-    :param prefixes: :data:`TABLE1_METRICS` or :data:`TABLE2_METRICS`
+    :param metrics: :data:`TABLE1_METRICS` or :data:`TABLE2_METRICS`
     :param suffix: ``"@1.0"`` in Table I, empty in Table II
     :return: e.g. ``success_lo@1.0, success_hi@1.0, success_iqm@1.0, ...``
     """
-    return [c for prefix, source, _ in prefixes for c in _interval_columns(prefix, suffix, MISSING, source == IQM_SOURCE)]
+    return [c for m in metrics for c in _interval_columns(m.name, suffix, MISSING, m == IQM_METRIC)]
 
 
 def table1_rows(runs: Sequence[EvaluatedRun], estimates: CellEstimates | None = None, reps: int = BOOTSTRAP_REPS,
@@ -409,7 +247,7 @@ def table1_rows(runs: Sequence[EvaluatedRun], estimates: CellEstimates | None = 
     estimates = cell_estimates(runs, reps, seed) if estimates is None else estimates
     distances = sorted({d for run in runs for (n, d) in run.cells if n == run.train_n}, reverse=True)
     columns = ["config", "n_agents", "n_seeds"]
-    columns += [f"{prefix}@{_distance_label(d)}" for d in distances for prefix, _, _ in TABLE1_METRICS]
+    columns += [f"{m.name}@{_distance_label(d)}" for d in distances for m in TABLE1_METRICS]
     columns += [c for d in distances for c in interval_column_names(TABLE1_METRICS, f"@{_distance_label(d)}")]
     rows = []
     for name, group in _group(runs).items():
@@ -425,11 +263,11 @@ def table1_rows(runs: Sequence[EvaluatedRun], estimates: CellEstimates | None = 
                                "_estimates": {}}
         for d in distances:
             label = _distance_label(d)
-            for prefix, source, _ in TABLE1_METRICS:
-                estimate = estimates[name].get((source, n_key, d), MISSING)
-                row[f"{prefix}@{label}"] = estimate.mean
-                row |= _interval_columns(prefix, f"@{label}", estimate, source == IQM_SOURCE)
-                row["_estimates"][(prefix, d)] = estimate
+            for m in TABLE1_METRICS:
+                estimate = estimates[name].get((m.column, n_key, d), MISSING)
+                row[f"{m.name}@{label}"] = estimate.mean
+                row |= _interval_columns(m.name, f"@{label}", estimate, m == IQM_METRIC)
+                row["_estimates"][(m.name, d)] = estimate
             if 0 < sum((run.train_n, d) in run.cells for run in trained) < len(trained):
                 warnings.warn(f"config {name!r}: not every seed was evaluated at arrival distance {d}; "
                               "that cell averages the seeds that were")
@@ -449,7 +287,7 @@ def table2_rows(runs: Sequence[EvaluatedRun], estimates: CellEstimates | None = 
         under ``"_estimates"`` as in :func:`table1_rows`)
     """
     estimates = cell_estimates(runs, reps, seed) if estimates is None else estimates
-    columns = ["config", "n_agents", "arrival_distance", "n_seeds"] + [column for column, _, _ in TABLE2_METRICS]
+    columns = ["config", "n_agents", "arrival_distance", "n_seeds"] + [m.name for m in TABLE2_METRICS]
     columns += interval_column_names(TABLE2_METRICS)
     rows = []
     for name, group in _group(runs).items():
@@ -458,11 +296,11 @@ def table2_rows(runs: Sequence[EvaluatedRun], estimates: CellEstimates | None = 
         for n in sorted({n for run in group for n, dd in run.cells if dd == d}):
             row: dict[str, Any] = {"config": name, "n_agents": n, "arrival_distance": d,
                                    "n_seeds": sum((n, d) in run.cells for run in group), "_estimates": {}}
-            for column, source, _ in TABLE2_METRICS:
-                estimate = estimates[name].get((source, n, d), MISSING)
-                row[column] = estimate.mean
-                row |= _interval_columns(column, "", estimate, source == IQM_SOURCE)
-                row["_estimates"][column] = estimate
+            for m in TABLE2_METRICS:
+                estimate = estimates[name].get((m.column, n, d), MISSING)
+                row[m.name] = estimate.mean
+                row |= _interval_columns(m.name, "", estimate, m == IQM_METRIC)
+                row["_estimates"][m.name] = estimate
             rows.append(row)
     return columns, rows
 
@@ -477,30 +315,8 @@ def _success_by_cell(group: Sequence[EvaluatedRun]) -> dict[tuple[int, float], l
     out: dict[tuple[int, float], list[float]] = {}
     for run in group:
         for key, metrics in run.cells.items():
-            out.setdefault(key, []).append(metrics[IQM_SOURCE])
+            out.setdefault(key, []).append(metrics[IQM_METRIC.column])
     return out
-
-
-def _improvement(ref: dict[tuple[int, float], list[float]], other: dict[tuple[int, float], list[float]],
-                 reps: int, seed: int) -> dict[tuple[int, float], tuple[float, float, float]]:
-    """P(reference > other) with its interval per shared cell (one bootstrap for all cells with
-    at least two seeds on both sides; the others get a point estimate and nan)."""
-    shared = sorted(set(ref) & set(other), key=lambda key: (key[0], -key[1]))
-    out: dict[tuple[int, float], tuple[float, float, float]] = {}
-    by_shape: dict[tuple[int, int], list[tuple[int, float]]] = {}
-    for key in shared:
-        x, y = np.array(ref[key])[:, None], np.array(other[key])[:, None]
-        if len(x) >= 2 and len(y) >= 2:
-            by_shape.setdefault((len(x), len(y)), []).append(key)
-        else:
-            out[key] = (float(probability_of_improvement(x, y)[0]), math.nan, math.nan)
-    if by_shape:
-        groups = list(by_shape.values())
-        arrays = [np.array([side[key] for key in keys]).T for keys in groups for side in (ref, other)]
-        point, lo, hi = interval_estimates(arrays, probability_of_improvement, reps, seed)
-        for k, key in enumerate(key for keys in groups for key in keys):
-            out[key] = (point[k], lo[k], hi[k])
-    return {key: out[key] for key in shared}
 
 
 def improvement_rows(runs: Sequence[EvaluatedRun], reference: str = REFERENCE, reps: int = BOOTSTRAP_REPS,
@@ -526,7 +342,7 @@ def improvement_rows(runs: Sequence[EvaluatedRun], reference: str = REFERENCE, r
         if name == reference:
             continue
         other = _success_by_cell(group)
-        for (n, d), (p, lo, hi) in _improvement(ref, other, reps, seed).items():
+        for (n, d), (p, lo, hi) in improvement_estimates(ref, other, reps, seed).items():
             rows.append({"reference": reference, "config": name, "n_agents": n, "arrival_distance": d,
                          "n_seeds_reference": len(ref[(n, d)]), "n_seeds": len(other[(n, d)]),
                          "probability_of_improvement": p, "probability_of_improvement_lo": lo,
@@ -567,14 +383,14 @@ def _steps(value: float) -> str:
     return "-" if math.isnan(value) else f"{value:.0f}"
 
 
+def _format(metric: Metric) -> Callable[[float], str]:
+    """How a metric's Markdown cells are written: rates as percentages, steps rounded."""
+    return _percent if metric.is_rate else _steps
+
+
 def _probability(value: float) -> str:
     """``0.875`` -> ``0.88`` (``-`` for nan)."""
     return "-" if math.isnan(value) else f"{value:.2f}"
-
-
-def seeds_label(n: int) -> str:
-    """``"1 seed"``, ``"3 seeds"``."""
-    return f"{n} seed{'s' if n != 1 else ''}"
 
 
 def _with_interval(fmt: Callable[[float], str], value: float, lo: float, hi: float, n: int, row_seeds: int) -> str:
@@ -613,14 +429,14 @@ def _distances(rows: Sequence[dict]) -> list[float]:
 def _table1_markdown(rows: Sequence[dict]) -> list[str]:
     """Table I, and the success IQM per arrival distance."""
     distances = _distances(rows)
-    header = ["Config", "N", "Seeds"] + [f"{title} @ {_distance_label(d)} m" for d in distances
-                                          for _, _, title in TABLE1_METRICS]
+    header = ["Config", "N", "Seeds"] + [f"{m.title} @ {_distance_label(d)} m" for d in distances for m in TABLE1_METRICS]
     body = [[row["config"], str(row["n_agents"]), str(row["n_seeds"])]
-            + [_cell_text(row["_estimates"][(prefix, d)], _steps if prefix == "steps" else _percent, row["n_seeds"])
-               for d in distances for prefix, _, _ in TABLE1_METRICS] for row in rows]
-    iqm_header = ["Config", "N", "Seeds"] + [f"Success IQM @ {_distance_label(d)} m" for d in distances]
+            + [_cell_text(row["_estimates"][(m.name, d)], _format(m), row["n_seeds"])
+               for d in distances for m in TABLE1_METRICS] for row in rows]
+    iqm_header = ["Config", "N", "Seeds"] + [f"{IQM_METRIC.header} IQM @ {_distance_label(d)} m" for d in distances]
     iqm_body = [[row["config"], str(row["n_agents"]), str(row["n_seeds"])]
-                + [_cell_text(row["_estimates"][("success", d)], _percent, row["n_seeds"], iqm=True) for d in distances]
+                + [_cell_text(row["_estimates"][(IQM_METRIC.name, d)], _percent, row["n_seeds"], iqm=True)
+                   for d in distances]
                 for row in rows]
     lines = ["## Table I: success, collisions and steps per arrival distance (training N, mean over seeds)", ""]
     lines += [*_md_table(header, body), "", "Steps: mean length of successful episodes (over the seeds with a success).",
@@ -632,9 +448,9 @@ def _table1_markdown(rows: Sequence[dict]) -> list[str]:
 
 def _table2_markdown(rows: Sequence[dict]) -> list[str]:
     """Table II."""
-    header = ["Config", "N", "Arrival distance", "Seeds"] + [h for _, _, h in TABLE2_METRICS]
+    header = ["Config", "N", "Arrival distance", "Seeds"] + [m.title for m in TABLE2_METRICS]
     body = [[row["config"], str(row["n_agents"]), f"{row['arrival_distance']:g} m", str(row["n_seeds"])]
-            + [_cell_text(row["_estimates"][c], _percent, row["n_seeds"]) for c, _, _ in TABLE2_METRICS] for row in rows]
+            + [_cell_text(row["_estimates"][m.name], _format(m), row["n_seeds"]) for m in TABLE2_METRICS] for row in rows]
     return ["## Table II: scalability in the number of robots N", "", *_md_table(header, body), "",
             *_one_seed_note(rows)]
 
@@ -781,8 +597,8 @@ def generalisation_rows(run_dirs: Iterable[str | Path], arrival: float = SCALABI
         for r in rows:
             if r.scenario not in scenarios:
                 scenarios.append(r.scenario)
-            entry["success"].setdefault(r.scenario, []).append(r.metrics["success_rate"])
-            entry["collision"].setdefault(r.scenario, []).append(r.metrics["collision_rate"])
+            entry["success"].setdefault(r.scenario, []).append(r.metrics[SUCCESS_RATE.column])
+            entry["collision"].setdefault(r.scenario, []).append(r.metrics[COLLISION_RATE.column])
     scenarios.sort()
     columns = ["config", "train_scenario", "n_seeds", "arrival_distance"]
     for s in scenarios:
