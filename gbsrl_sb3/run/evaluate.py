@@ -8,13 +8,15 @@ configuration with a screen is evaluated with the same screen (its controller,
 
 A run is evaluated on its own scenario, or on another one (``scenario``), in this package's env
 or in ir-sim 2.12 (``sim="irsim"``, :mod:`gbsrl_sb3.run.irsim_eval`), with the same seeds and
-the same CSV columns.
+the same CSV columns. Both simulators' trials are :class:`gbsrl_sb3.store.records.Trial`
+records, and a cell's figures are the metrics declared there.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,8 +28,20 @@ from gbsrl_sb3.run.build import load_trained, make_controller, make_env_fn
 from gbsrl_sb3.run.config import TrainConfig
 from gbsrl_sb3.run.irsim_eval import check_irsim_file, import_irsim, is_irsim_file, run_irsim_trials, seeded_env_fn
 from gbsrl_sb3.run.monitor import count_interventions, intervention_rate
-from gbsrl_sb3.run.rundir import EPISODE_COLUMNS, EVAL_COLUMNS, EVAL_FILE, checkpoint_path, checkpoints, write_csv
+from gbsrl_sb3.run.rundir import EVAL_FILE, checkpoint_path, checkpoints, write_csv
 from gbsrl_sb3.run.scale import grown_world, with_layout
+from gbsrl_sb3.store.records import (
+    AVG_STEPS,
+    EPISODE_COLUMNS,
+    EPISODES,
+    EVAL_COLUMNS,
+    INTERVENTION_RATE,
+    MIN_SEPARATION,
+    RATES,
+    SUCCESS_RATE,
+    Cell,
+    Trial,
+)
 
 EVAL_SEED_BASE = 1_000_000
 """Seed of trial 0; trial k uses EVAL_SEED_BASE + k."""
@@ -35,8 +49,54 @@ SIMS = ("builtin", "irsim")
 """Simulators of :func:`evaluate_run`: this package's env, or ir-sim 2.12 (:mod:`gbsrl_sb3.run.irsim_eval`)."""
 
 
+@dataclass
+class _Running:
+    """A trial in progress in one env: its index and seed, its last observation, the screen's tallies."""
+
+    trial: int
+    seed: int
+    obs: dict
+    interventions: int = 0
+    moving_steps: int = 0
+
+    def count(self, intervened: np.ndarray, arrived: np.ndarray) -> None:
+        """Add one step's screened robot-steps (:func:`gbsrl_sb3.run.monitor.count_interventions`).
+
+        :param intervened: ``[N]`` the screen changed the robot's action
+        :param arrived: ``[N]`` the robot had arrived
+        """
+        hits, moving = count_interventions(intervened, arrived)
+        self.interventions += int(hits)
+        self.moving_steps += int(moving)
+
+    def record(self, info: dict) -> Trial:
+        """The finished trial's record.
+
+        :param info: the env's last info of a robot (``outcome``, ``episode_length``, ...)
+        """
+        return Trial(trial=self.trial, env_seed=self.seed, outcome=info["outcome"], length=info["episode_length"],
+                     team_return=info["team_return"], min_separation=info["min_separation"],
+                     interventions=self.interventions, moving_steps=self.moving_steps)
+
+
+def _start(envs: list, i: int, pending: list[tuple[int, int]], env_of: Callable[[int], Any] | None) -> _Running:
+    """Reset env ``i`` (built first with ``env_of``) for the next pending trial.
+
+    :param envs: the envs stepped together
+    :param i: the env to use
+    :param pending: ``(trial, seed)`` still to play, the next one last
+    :param env_of: builds a trial's env from its seed, or None
+    :return: the trial, started
+    """
+    trial, seed = pending.pop()
+    if env_of is not None:
+        envs[i] = env_of(int(seed))
+    obs, _ = envs[i].reset(seed=int(seed))
+    return _Running(trial, int(seed), obs)
+
+
 def run_trials(model: Any, cfg: TrainConfig, seeds: Sequence[int], n_parallel: int = 10, deterministic: bool = True,
-               env_of: Callable[[int], Any] | None = None, **env_overrides: Any) -> list[dict]:
+               env_of: Callable[[int], Any] | None = None, **env_overrides: Any) -> list[Trial]:
     """Play one episode per seed, ``n_parallel`` worlds at a time, one policy call per step.
 
     :param model: an SB3 model or policy (``predict``)
@@ -57,63 +117,48 @@ def run_trials(model: Any, cfg: TrainConfig, seeds: Sequence[int], n_parallel: i
         env_fn = make_env_fn(cfg, **env_overrides)
         envs = [env_fn() for _ in range(slots)]
     else:
-        envs = [None] * slots  # built per trial by start()
+        envs = [None] * slots  # built per trial by _start
     screened = cfg.screen is not None
     pending = list(enumerate(seeds))[::-1]
-    active: dict[int, dict] = {}  # env index -> trial state
-    results: dict[int, dict] = {}
-
-    def start(i: int) -> None:
-        trial, seed = pending.pop()
-        if env_of is not None:
-            envs[i] = env_of(int(seed))
-        obs, _ = envs[i].reset(seed=int(seed))
-        active[i] = {"trial": trial, "seed": int(seed), "obs": obs, "interventions": 0, "moving_steps": 0}
-
-    for i in range(len(envs)):
-        start(i)
+    active = {i: _start(envs, i, pending, env_of) for i in range(len(envs))}  # env index -> trial
+    results: dict[int, Trial] = {}
     act = make_controller(model, cfg, envs[0], deterministic)
     while active:
         order = sorted(active)
-        rows = np.concatenate([np.stack(list(active[i]["obs"].values())) for i in order])
-        actions, intervened = act(rows)
+        actions, intervened = act(np.concatenate([np.stack(list(active[i].obs.values())) for i in order]))
         k = 0
         for i in order:
             env, state = envs[i], active[i]
             n = len(env.agents)
             if screened:
-                hits, moving = count_interventions(intervened[k : k + n], env.arrived)
-                state["interventions"] += int(hits)
-                state["moving_steps"] += int(moving)
-            obs, _, _, _, infos = env.step(dict(zip(env.agents, actions[k : k + n])))
+                state.count(intervened[k : k + n], env.arrived)
+            state.obs, _, _, _, infos = env.step(dict(zip(env.agents, actions[k : k + n])))
             k += n
-            state["obs"] = obs
             if not env.agents:
-                last = infos[env.possible_agents[0]]
-                results[state["trial"]] = {"env_seed": state["seed"], "trial": state["trial"], "outcome": last["outcome"],
-                                           "length": last["episode_length"], "team_return": last["team_return"],
-                                           "min_separation": last["min_separation"], "interventions": state["interventions"],
-                                           "moving_steps": state["moving_steps"]}
+                results[state.trial] = state.record(infos[env.possible_agents[0]])
                 del active[i]
                 if pending:
-                    start(i)
+                    active[i] = _start(envs, i, pending, env_of)
     return [results[t] for t in range(len(seeds))]
 
 
-def summarise(trials: list[dict], screened: bool) -> dict[str, float]:
-    """Rates and means of a list of trial records (see ``EVAL_COLUMNS``)."""
-    outcomes = np.array([t["outcome"] for t in trials])
-    lengths = np.array([t["length"] for t in trials], dtype=float)
-    ok = outcomes == "success"
+def summarise(trials: Sequence[Trial], screened: bool) -> dict[str, float]:
+    """A cell's figures: its number of trials, then every metric of :data:`gbsrl_sb3.store.records.METRICS`.
+
+    :param trials: the cell's trials
+    :param screened: whether a screen ran (else the intervention rate is nan)
+    :return: the figures by ``eval.csv`` column, in its order
+    """
+    outcomes = np.array([t.outcome for t in trials])
+    lengths = np.array([t.length for t in trials], dtype=float)
+    ok = outcomes == SUCCESS_RATE.outcome
     return {
-        "episodes": len(trials),
-        "success_rate": float(ok.mean()),
-        "collision_rate": float((outcomes == "collision").mean()),
-        "timeout_rate": float((outcomes == "timeout").mean()),
-        "avg_steps": float(lengths[ok].mean()) if ok.any() else float("nan"),
-        "min_separation": float(np.mean([t["min_separation"] for t in trials])),  # nan for N = 1
-        "intervention_rate": intervention_rate(sum(t["interventions"] for t in trials), sum(t["moving_steps"] for t in trials))
-        if screened else float("nan"),
+        EPISODES: len(trials),
+        **{m.column: float((outcomes == m.outcome).mean()) for m in RATES},
+        AVG_STEPS.column: float(lengths[ok].mean()) if ok.any() else float("nan"),
+        MIN_SEPARATION.column: float(np.mean([t.min_separation for t in trials])),  # nan for N = 1
+        INTERVENTION_RATE.column: intervention_rate(sum(t.interventions for t in trials),
+                                                    sum(t.moving_steps for t in trials)) if screened else float("nan"),
     }
 
 
@@ -209,7 +254,7 @@ def _check_sim(sim: str, scenario: str | Path | None) -> Path | None:
 
 
 def _cell_trials(actor: Any, cfg: TrainConfig, sim: str, irsim_path: Path | None, seeds: list[int], n_parallel: int,
-                 arrival: float, overrides: dict[str, Any]) -> list[dict]:
+                 arrival: float, overrides: dict[str, Any]) -> list[Trial]:
     """The trials of one (N, arrival distance) cell in the chosen simulator.
 
     :param actor: the model or rebuilt policy
@@ -227,6 +272,23 @@ def _cell_trials(actor: Any, cfg: TrainConfig, sim: str, irsim_path: Path | None
         return run_trials(actor, cfg, seeds, n_parallel, env_of=seeded_env_fn(irsim_path, arrival_distance=arrival))
     # a cell has one arrival distance: a run trained on several (arrival_distances) is evaluated at each
     return run_trials(actor, cfg, seeds, n_parallel, arrival_distance=arrival, arrival_distances=[], **overrides)
+
+
+def _actor_for(model: Any, world: ScenarioConfig, train: ScenarioConfig, scenario: str | Path | None) -> Any:
+    """The policy that reads ``world``'s observations: the model, or its policy rebuilt for a larger layout.
+
+    :param model: the run's model
+    :param world: the cell's world
+    :param train: the run's training world
+    :param scenario: the ``--scenario`` argument, for messages
+    :raises ValueError: when the world's LiDAR has another number of beams than the policy reads
+    """
+    if world.lidar.n_beams != train.lidar.n_beams:
+        raise ValueError(f"--scenario {scenario}: its LiDAR has {world.lidar.n_beams} beams, the run's policy "
+                         f"reads {train.lidar.n_beams}")
+    if world.n_max != train.n_max:
+        return with_layout(model.policy, ObsLayout(world.n_max, world.lidar.n_beams))
+    return model
 
 
 def default_out(run_dir: Path, model_path: Path | None, sim: str, scenario: str | Path | None) -> Path:
@@ -289,18 +351,12 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
         n = int(n)
         overrides = _cell_overrides(base, fixed, n, scale_world, str(scenario or cfg.env["scenario"]))
         world = world_config(evaluated, **overrides)
-        if world.lidar.n_beams != train.lidar.n_beams:
-            raise ValueError(f"--scenario {scenario}: its LiDAR has {world.lidar.n_beams} beams, the run's policy "
-                             f"reads {train.lidar.n_beams}")
-        actor = model
-        if world.n_max != train.n_max:
-            actor = with_layout(model.policy, ObsLayout(world.n_max, world.lidar.n_beams))
+        actor = _actor_for(model, world, train, scenario)
         for arrival in arrivals:
             trials = _cell_trials(actor, evaluated, sim, irsim_path, seeds, n_parallel, float(arrival), overrides)
-            head = {"config": cfg.name, "seed": cfg.seed, "n_agents": n, "arrival_distance": float(arrival)}
-            size = {"width": world.width, "height": world.height, "scenario": label}
-            rows.append({**head, **summarise(trials, cfg.screen is not None), **size})
-            trials_out += [{**head, **t, **size} for t in trials]
+            cell = Cell(cfg.name, cfg.seed, n, float(arrival), world.width, world.height, label)
+            rows.append(cell.row(summarise(trials, cfg.screen is not None)))
+            trials_out += [cell.row(trial) for trial in trials]
             if progress is not None:
                 progress(rows[-1])
     out = Path(out) if out is not None else default_out(run_dir, model_path, sim, scenario)

@@ -15,10 +15,11 @@ Every trial builds the world with ``irsim.make(path, seed=seed)`` and then, at e
    ``collision``, every robot's ``arrive`` (latched, as this env's arrivals) as ``success``, and
    ``t_max`` steps as ``timeout``.
 
-The trial records have the keys of :func:`gbsrl_sb3.run.evaluate.run_trials`'. ir-sim has no
-reward, so ``team_return`` is NaN. ``min_separation`` is the smallest centre distance between two
-robots over the trial, start included. ``interventions`` / ``moving_steps`` are counted as the
-built-in evaluation counts them (:func:`gbsrl_sb3.run.monitor.count_interventions`).
+The trials are :class:`gbsrl_sb3.store.records.Trial` records, as
+:func:`gbsrl_sb3.run.evaluate.run_trials`' are. ir-sim has no reward, so ``team_return`` is NaN.
+``min_separation`` is the smallest centre distance between two robots over the trial, start
+included. ``interventions`` / ``moving_steps`` are counted as the built-in evaluation counts them
+(:func:`gbsrl_sb3.run.monitor.count_interventions`).
 
 The built-in side of the same trial is :func:`seeded_scenario`: the world file translated by
 :func:`envs.irsim.irsim_to_scenario` with the trial's seed, which draws ir-sim's random groups as
@@ -50,6 +51,7 @@ from gbsrl_sb3.dataclass_io import read_yaml_mapping
 from gbsrl_sb3.run.build import make_controller
 from gbsrl_sb3.run.config import TrainConfig
 from gbsrl_sb3.run.monitor import count_interventions
+from gbsrl_sb3.store.records import Trial
 
 INSTALL_HINT = "pip install -e .[irsim]"
 """How to install the optional ir-sim extra."""
@@ -249,11 +251,13 @@ class IrsimTrial:
             return "success"
         return "timeout" if self.t >= self.batch.config.t_max else None
 
-    def record(self, outcome: str) -> dict:
-        """The trial's record, with the keys of :func:`gbsrl_sb3.run.evaluate.run_trials`' records."""
-        return {"env_seed": self.seed, "trial": self.trial, "outcome": outcome, "length": self.t,
-                "team_return": float("nan"), "min_separation": self.separation, "interventions": self.interventions,
-                "moving_steps": self.moving_steps}
+    def record(self, outcome: str) -> Trial:
+        """The finished trial's record (no reward in ir-sim: ``team_return`` is nan).
+
+        :param outcome: how it ended (:meth:`advance`)
+        """
+        return Trial(trial=self.trial, env_seed=self.seed, outcome=outcome, length=self.t, team_return=float("nan"),
+                     min_separation=self.separation, interventions=self.interventions, moving_steps=self.moving_steps)
 
 
 def start_trial(path: Path, trial: int, seed: int, arrival_distance: float | None) -> IrsimTrial:
@@ -273,13 +277,13 @@ def start_trial(path: Path, trial: int, seed: int, arrival_distance: float | Non
 
 def run_irsim_trials(model: Any, cfg: TrainConfig, world_path: str | Path, seeds: Sequence[int],
                      arrival_distance: float | None = None, deterministic: bool = True,
-                     n_parallel: int = 10) -> list[dict]:
+                     n_parallel: int = 10) -> list[Trial]:
     """Play one episode per seed in ir-sim 2.12 with a run's controller (policy, then its screen).
 
     ``n_parallel`` ir-sim envs are stepped side by side with one policy call per step (what costs
     most), as :func:`gbsrl_sb3.run.evaluate.run_trials` steps the built-in worlds. Trials repeat
     exactly for the same ``n_parallel``; another one changes the policy's batch, hence its output
-    in the last float bits (measured: separations within 1e-8 m, the same outcomes and lengths).
+    in the last float bits (the outcomes and lengths stay the same: tests/test_irsim_eval.py).
 
     :param model: an SB3 model or policy (``predict``)
     :param cfg: its configuration (the screen)
@@ -289,8 +293,7 @@ def run_irsim_trials(model: Any, cfg: TrainConfig, world_path: str | Path, seeds
     :param arrival_distance: the robots' ``goal_threshold`` (None: the file's)
     :param deterministic: act with the policy's mean action (else sample it)
     :param n_parallel: ir-sim envs stepped together
-    :return: one record per trial, in seed order, with the keys of
-        :func:`gbsrl_sb3.run.evaluate.run_trials`' records
+    :return: one record per trial, in seed order, as :func:`gbsrl_sb3.run.evaluate.run_trials` returns them
     """
     path = check_irsim_file(world_path)
     import_irsim()
@@ -300,7 +303,8 @@ def run_irsim_trials(model: Any, cfg: TrainConfig, world_path: str | Path, seeds
     if not active:
         return []
     world = coop_nav_v0.parallel_env(active[0].batch.config)  # every trial shares robot, LiDAR and layout
-    act, records = make_controller(model, cfg, world, deterministic), {}
+    act = make_controller(model, cfg, world, deterministic)
+    records: dict[int, Trial] = {}
     while active:
         actions, intervened = act(np.concatenate([irsim_rows(state.env, state.batch) for state in active]))
         k, running = 0, []
