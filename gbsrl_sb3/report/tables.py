@@ -22,7 +22,8 @@ runs of one name whose configs differ in more than the seed), and writes
   that both have: ``reference, config, n_agents, arrival_distance, n_seeds_reference, n_seeds,
   probability_of_improvement, probability_of_improvement_lo, probability_of_improvement_hi``;
 - ``tables.md``: the tables rendered like the paper (``99%``, steps rounded), each cell
-  ``mean [lo, hi]``, with the success IQM and the probability of improvement as sections.
+  ``mean [lo, hi]``, with the success IQM and the probability of improvement as sections
+  (:mod:`gbsrl_sb3.report.markdown`).
 
 Statistics: :mod:`gbsrl_sb3.report.stats` (and docs/evaluation.md, "Statistics"). The score of
 a seed (run) in a cell (N, arrival distance) is its figure in ``eval.csv``; ``steps``, the mean
@@ -43,14 +44,21 @@ import csv
 import io
 import math
 import warnings
-from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from gbsrl_sb3.atomic import atomic_write
+from gbsrl_sb3.report.markdown import (
+    distance_label,
+    generalisation_markdown,
+    improvement_markdown,
+    table1_markdown,
+    table2_markdown,
+)
 from gbsrl_sb3.report.stats import (
     BOOTSTRAP_REPS,
     BOOTSTRAP_SEED,
@@ -60,7 +68,6 @@ from gbsrl_sb3.report.stats import (
     check_reps,
     improvement_estimates,
     seed_estimates,
-    seeds_label,
 )
 from gbsrl_sb3.run.rundir import (
     CONFIG_FILE,
@@ -209,11 +216,6 @@ def cell_estimates(runs: Sequence[EvaluatedRun], reps: int = BOOTSTRAP_REPS, see
     return {name: seed_estimates(_cell_samples(group), reps, seed) for name, group in _group(runs).items()}
 
 
-def _distance_label(d: float) -> str:
-    """``1.0``, ``0.8``, ``0.3``: the distance as written in column names."""
-    return str(float(d))
-
-
 def _interval_columns(prefix: str, suffix: str, estimate: Estimate, iqm: bool) -> dict[str, float]:
     """``{prefix}_lo{suffix}``, ``{prefix}_hi{suffix}`` (and the IQM's) of one cell."""
     out = {f"{prefix}_lo{suffix}": estimate.lo, f"{prefix}_hi{suffix}": estimate.hi}
@@ -247,8 +249,8 @@ def table1_rows(runs: Sequence[EvaluatedRun], estimates: CellEstimates | None = 
     estimates = cell_estimates(runs, reps, seed) if estimates is None else estimates
     distances = sorted({d for run in runs for (n, d) in run.cells if n == run.train_n}, reverse=True)
     columns = ["config", "n_agents", "n_seeds"]
-    columns += [f"{m.name}@{_distance_label(d)}" for d in distances for m in TABLE1_METRICS]
-    columns += [c for d in distances for c in interval_column_names(TABLE1_METRICS, f"@{_distance_label(d)}")]
+    columns += [f"{m.name}@{distance_label(d)}" for d in distances for m in TABLE1_METRICS]
+    columns += [c for d in distances for c in interval_column_names(TABLE1_METRICS, f"@{distance_label(d)}")]
     rows = []
     for name, group in _group(runs).items():
         trained = [run for run in group if any(n == run.train_n for n, _ in run.cells)]
@@ -262,7 +264,7 @@ def table1_rows(runs: Sequence[EvaluatedRun], estimates: CellEstimates | None = 
         row: dict[str, Any] = {"config": name, "n_agents": trained[0].train_n, "n_seeds": len(trained),
                                "_estimates": {}}
         for d in distances:
-            label = _distance_label(d)
+            label = distance_label(d)
             for m in TABLE1_METRICS:
                 estimate = estimates[name].get((m.column, n_key, d), MISSING)
                 row[f"{m.name}@{label}"] = estimate.mean
@@ -373,108 +375,6 @@ def to_csv(columns: Sequence[str], rows: Iterable[dict[str, Any]]) -> str:
     return buffer.getvalue()
 
 
-def _percent(value: float) -> str:
-    """``0.99`` -> ``99%`` (``-`` for nan)."""
-    return "-" if math.isnan(value) else f"{100 * value:.0f}%"
-
-
-def _steps(value: float) -> str:
-    """``125.4`` -> ``125`` (``-`` for nan)."""
-    return "-" if math.isnan(value) else f"{value:.0f}"
-
-
-def _format(metric: Metric) -> Callable[[float], str]:
-    """How a metric's Markdown cells are written: rates as percentages, steps rounded."""
-    return _percent if metric.is_rate else _steps
-
-
-def _probability(value: float) -> str:
-    """``0.875`` -> ``0.88`` (``-`` for nan)."""
-    return "-" if math.isnan(value) else f"{value:.2f}"
-
-
-def _with_interval(fmt: Callable[[float], str], value: float, lo: float, hi: float, n: int, row_seeds: int) -> str:
-    """``98% [97%, 99%]``; no interval with one seed; the cell's seeds when they differ from the row's."""
-    if math.isnan(value):
-        return "-"
-    text = fmt(value) + (f" [{fmt(lo)}, {fmt(hi)}]" if n >= 2 and not math.isnan(lo) else "")
-    return text + (f" ({seeds_label(n)})" if n != row_seeds else "")
-
-
-def _cell_text(estimate: Estimate, fmt: Callable[[float], str], row_seeds: int, iqm: bool = False) -> str:
-    """A Markdown cell: the mean (or IQM) with its interval."""
-    if iqm:
-        return _with_interval(fmt, estimate.iqm, estimate.iqm_lo, estimate.iqm_hi, estimate.n_seeds, row_seeds)
-    return _with_interval(fmt, estimate.mean, estimate.lo, estimate.hi, estimate.n_seeds, row_seeds)
-
-
-def _md_table(header: Sequence[str], body: Iterable[Sequence[str]]) -> list[str]:
-    """A GitHub-flavoured Markdown table."""
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(cells) + " |" for cells in body]
-    return lines
-
-
-def _one_seed_note(rows: Sequence[dict]) -> list[str]:
-    """A line naming the configs (rows) with one seed, which have no interval."""
-    names = list(dict.fromkeys(row["config"] for row in rows if row["n_seeds"] == 1))
-    return [f"1 seed, so no interval: {', '.join(names)}.", ""] if names else []
-
-
-def _distances(rows: Sequence[dict]) -> list[float]:
-    """The arrival distances of Table I rows, as in their columns (largest first)."""
-    return list(dict.fromkeys(d for row in rows for (_, d) in row["_estimates"]))
-
-
-def _table1_markdown(rows: Sequence[dict]) -> list[str]:
-    """Table I, and the success IQM per arrival distance."""
-    distances = _distances(rows)
-    header = ["Config", "N", "Seeds"] + [f"{m.title} @ {_distance_label(d)} m" for d in distances for m in TABLE1_METRICS]
-    body = [[row["config"], str(row["n_agents"]), str(row["n_seeds"])]
-            + [_cell_text(row["_estimates"][(m.name, d)], _format(m), row["n_seeds"])
-               for d in distances for m in TABLE1_METRICS] for row in rows]
-    iqm_header = ["Config", "N", "Seeds"] + [f"{IQM_METRIC.header} IQM @ {_distance_label(d)} m" for d in distances]
-    iqm_body = [[row["config"], str(row["n_agents"]), str(row["n_seeds"])]
-                + [_cell_text(row["_estimates"][(IQM_METRIC.name, d)], _percent, row["n_seeds"], iqm=True)
-                   for d in distances]
-                for row in rows]
-    lines = ["## Table I: success, collisions and steps per arrival distance (training N, mean over seeds)", ""]
-    lines += [*_md_table(header, body), "", "Steps: mean length of successful episodes (over the seeds with a success).",
-              "", *_one_seed_note(rows)]
-    lines += ["### Success rate: interquartile mean (IQM) over seeds", "",
-              "The mean of the middle 50% of the seeds (rliable's IQM); with fewer than 4 seeds it equals the mean.", ""]
-    return [*lines, *_md_table(iqm_header, iqm_body), ""]
-
-
-def _table2_markdown(rows: Sequence[dict]) -> list[str]:
-    """Table II."""
-    header = ["Config", "N", "Arrival distance", "Seeds"] + [m.title for m in TABLE2_METRICS]
-    body = [[row["config"], str(row["n_agents"]), f"{row['arrival_distance']:g} m", str(row["n_seeds"])]
-            + [_cell_text(row["_estimates"][m.name], _format(m), row["n_seeds"]) for m in TABLE2_METRICS] for row in rows]
-    return ["## Table II: scalability in the number of robots N", "", *_md_table(header, body), "",
-            *_one_seed_note(rows)]
-
-
-def _improvement_markdown(rows: Sequence[dict], reference: str, names: Sequence[str]) -> list[str]:
-    """The probability of improvement of the reference over each config."""
-    lines = [f"## Probability of improvement of `{reference}` (success rate)", ""]
-    if reference not in names:
-        return [*lines, f"No run of config `{reference}`: nothing to compare.", ""]
-    if not rows:
-        return [*lines, f"No other config shares a cell (N, arrival distance) with `{reference}`.", ""]
-    lines += [f"P({reference} > config): the probability that a seed of `{reference}` has a higher success rate than "
-              "a seed of the config in that cell (ties count half: 0.5 for equal configs), with its 95% interval "
-              "from resampling both configs' seeds.", ""]
-    header = ["Config", "N", "Arrival distance", f"Seeds ({reference} / config)", f"P({reference} > config)"]
-    body = []
-    for row in rows:
-        n_ref, n = row["n_seeds_reference"], row["n_seeds"]
-        p, lo, hi = (row[c] for c in IMPROVEMENT_COLUMNS[-3:])
-        text = _probability(p) + (f" [{_probability(lo)}, {_probability(hi)}]" if not math.isnan(lo) else " (1 seed)")
-        body.append([row["config"], str(row["n_agents"]), f"{row['arrival_distance']:g} m", f"{n_ref} / {n}", text])
-    return [*lines, *_md_table(header, body), ""]
-
-
 def to_markdown(table1: tuple[list[str], list[dict]], table2: tuple[list[str], list[dict]], run_dirs: Sequence[Path],
                 improvement: tuple[list[str], list[dict]] | None = None, reference: str = REFERENCE,
                 reps: int = BOOTSTRAP_REPS, names: Sequence[str] | None = None) -> str:
@@ -494,9 +394,9 @@ def to_markdown(table1: tuple[list[str], list[dict]], table2: tuple[list[str], l
              f"Each cell: mean over seeds [{CONFIDENCE:.0%} stratified-bootstrap interval over seeds] (rliable, "
              f"percentile method, {reps} resamples, seed {BOOTSTRAP_SEED}); a cell has no interval with 1 seed, "
              "and names its seeds where they are fewer than the row's.", ""]
-    lines += _table1_markdown(table1[1]) + _table2_markdown(table2[1])
+    lines += table1_markdown(table1[1], TABLE1_METRICS, IQM_METRIC) + table2_markdown(table2[1], TABLE2_METRICS)
     if improvement is not None:
-        lines += _improvement_markdown(improvement[1], reference, names)
+        lines += improvement_markdown(*improvement, reference, names)
     lines += ["Built by `gbsrl table` from: " + ", ".join(f"`{p}`" for p in run_dirs), ""]
     return "\n".join(lines)
 
@@ -568,6 +468,47 @@ def _one_n_per_scenario(rows: Sequence[Any], train_n: int) -> list[Any]:
     return [r for r in rows if r.n_agents == keep[r.scenario]]
 
 
+GENERALISATION_METRICS = (SUCCESS_RATE, COLLISION_RATE)
+"""The figures of the generalisation matrix: the success rate with its interval, the collision rate's mean."""
+
+
+@dataclass
+class _ScenarioScores:
+    """One config's seeds on every scenario it was evaluated on."""
+
+    train: str
+    """the scenario it was trained on"""
+    seeds: set = field(default_factory=set)
+    """the seeds with evaluations"""
+    scores: dict[str, dict[str, list[float]]] = field(default_factory=lambda: {m.column: {} for m in
+                                                                               GENERALISATION_METRICS})
+    """the seeds' figures by eval.csv column, then by scenario"""
+
+
+def _scenario_scores(run_dirs: Iterable[str | Path], arrival: float) -> tuple[dict[str, _ScenarioScores], list[str]]:
+    """Every config's figures per evaluation scenario, at one arrival distance and one N per scenario.
+
+    :param run_dirs: run dirs
+    :param arrival: the arrival distance
+    :return: the scores by config name (first appearance first), and the scenarios, sorted
+    """
+    per_config: dict[str, _ScenarioScores] = {}
+    scenarios: set[str] = set()
+    for run_dir in unique_run_dirs(run_dirs):
+        config = read_run_config(Path(run_dir))
+        rows = _one_n_per_scenario([r for r in read_scenario_evals(run_dir) if math.isclose(r.arrival_distance, arrival)],
+                                   training_n_agents(config, run_dir))
+        if not rows:
+            continue
+        entry = per_config.setdefault(config["name"], _ScenarioScores(Path(str(config["env"]["scenario"])).stem))
+        entry.seeds.add(config.get("seed"))
+        for r in rows:
+            scenarios.add(r.scenario)
+            for m in GENERALISATION_METRICS:
+                entry.scores[m.column].setdefault(r.scenario, []).append(r.metrics[m.column])
+    return per_config, sorted(scenarios)
+
+
 def generalisation_rows(run_dirs: Iterable[str | Path], arrival: float = SCALABILITY_DISTANCE,
                         reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED) -> tuple[list[str], list[dict], list[str]]:
     """Train scenario x evaluation scenario: every config's success and collision rates on every
@@ -583,36 +524,20 @@ def generalisation_rows(run_dirs: Iterable[str | Path], arrival: float = SCALABI
         has such evaluations
     """
     check_reps(reps)
-    per_config: dict[str, dict[str, Any]] = {}
-    scenarios: list[str] = []
-    for run_dir in unique_run_dirs(run_dirs):
-        config = read_run_config(Path(run_dir))
-        rows = _one_n_per_scenario([r for r in read_scenario_evals(run_dir) if math.isclose(r.arrival_distance, arrival)],
-                                   training_n_agents(config, run_dir))
-        if not rows:
-            continue
-        entry = per_config.setdefault(config["name"], {"train": Path(str(config["env"]["scenario"])).stem,
-                                                       "success": {}, "collision": {}, "seeds": set()})
-        entry["seeds"].add(config.get("seed"))
-        for r in rows:
-            if r.scenario not in scenarios:
-                scenarios.append(r.scenario)
-            entry["success"].setdefault(r.scenario, []).append(r.metrics[SUCCESS_RATE.column])
-            entry["collision"].setdefault(r.scenario, []).append(r.metrics[COLLISION_RATE.column])
-    scenarios.sort()
+    per_config, scenarios = _scenario_scores(run_dirs, arrival)
+    success, collisions = SUCCESS_RATE.name, COLLISION_RATE.name
     columns = ["config", "train_scenario", "n_seeds", "arrival_distance"]
     for s in scenarios:
-        columns += [f"success@{s}", f"success_lo@{s}", f"success_hi@{s}", f"collisions@{s}"]
+        columns += [f"{success}@{s}", f"{success}_lo@{s}", f"{success}_hi@{s}", f"{collisions}@{s}"]
     out = []
     for name, entry in per_config.items():
-        success = seed_estimates(entry["success"], reps, seed)
-        collision = seed_estimates(entry["collision"], reps, seed)
-        row: dict[str, Any] = {"config": name, "train_scenario": entry["train"], "n_seeds": len(entry["seeds"]),
+        est = {m: seed_estimates(entry.scores[m.column], reps, seed) for m in GENERALISATION_METRICS}
+        row: dict[str, Any] = {"config": name, "train_scenario": entry.train, "n_seeds": len(entry.seeds),
                                "arrival_distance": arrival}
         for s in scenarios:
-            est = success.get(s, MISSING)
-            row.update({f"success@{s}": est.mean, f"success_lo@{s}": est.lo, f"success_hi@{s}": est.hi,
-                        f"collisions@{s}": collision.get(s, MISSING).mean})
+            ok = est[SUCCESS_RATE].get(s, MISSING)
+            row.update({f"{success}@{s}": ok.mean, f"{success}_lo@{s}": ok.lo, f"{success}_hi@{s}": ok.hi,
+                        f"{collisions}@{s}": est[COLLISION_RATE].get(s, MISSING).mean})
         out.append(row)
     return columns, out, scenarios
 
@@ -621,22 +546,16 @@ def build_generalisation(run_dirs: Iterable[str | Path], out_dir: str | Path, ar
                          reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED) -> dict[str, Path]:
     """Write ``generalisation.csv`` and ``generalisation.md`` (see :func:`generalisation_rows`).
 
+    :param run_dirs: run dirs, some with evaluations on named scenarios (``eval_<scenario>.csv``)
+    :param out_dir: the output folder
+    :param arrival: the arrival distance of the matrix
+    :param reps: bootstrap resamples
+    :param seed: bootstrap seed
     :return: the written paths, or ``{}`` when no run dir has evaluations on named scenarios
     """
     columns, rows, scenarios = generalisation_rows(run_dirs, arrival, reps, seed)
     if not rows:
         return {}
-    out_dir = Path(out_dir)
-    head = "| config | trained on | seeds | " + " | ".join(scenarios) + " |"
-    lines = [f"# Generalisation: success (collisions) at arrival distance {arrival:g} m, mean over seeds [95% interval]",
-             "", head, "|" + "---|" * (3 + len(scenarios))]
-    for row in rows:
-        cells = []
-        for s in scenarios:
-            n = row["n_seeds"]
-            text = _with_interval(_percent, row[f"success@{s}"], row[f"success_lo@{s}"], row[f"success_hi@{s}"], n, n)
-            coll = row[f"collisions@{s}"]
-            cells.append(text if math.isnan(coll) else f"{text} ({_percent(coll)})")
-        lines.append(f"| {row['config']} | {row['train_scenario']} | {row['n_seeds']} | " + " | ".join(cells) + " |")
-    texts = {"csv": to_csv(columns, rows), "markdown": "\n".join(lines) + "\n"}
-    return {key: atomic_write(out_dir / GENERALISATION_FILES[key], text) for key, text in texts.items()}
+    texts = {"csv": to_csv(columns, rows),
+             "markdown": generalisation_markdown(rows, scenarios, arrival, SUCCESS_RATE.name, COLLISION_RATE.name)}
+    return {key: atomic_write(Path(out_dir) / GENERALISATION_FILES[key], text) for key, text in texts.items()}
