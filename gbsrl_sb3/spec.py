@@ -1,4 +1,6 @@
-"""Robot and LiDAR specifications, and the map between the env's actions and (v, w).
+"""Robot and LiDAR specifications, and the map between the env's actions and (v, w): a contract
+module, read by the envs (``envs.spec`` re-exports it) and by the screen's config
+(:class:`gbsrl_sb3.safety.config.CBLFConfig` takes its defaults and checks from here).
 
 Defaults are the Turtlebot3 Burger profile used by the paper (sec. V).
 """
@@ -14,6 +16,32 @@ import numpy as np
 def _check(cond: bool, where: str, msg: str) -> None:
     if not cond:
         raise ValueError(f"{where}: {msg}")
+
+
+def check_robot(where: str, radius_name: str, radius: float, v_min: float, v_max: float, w_min: float,
+                w_max: float) -> None:
+    """The checks of a robot's footprint and actuator limits (:class:`RobotSpec`'s, also
+    ``CBLFConfig``'s): ``radius > 0``, ``v_min < v_max``, ``w_min < w_max``.
+
+    :param where: the error's prefix (``"robot"``, ``"CBLFConfig"``)
+    :param radius_name: how the radius field is called there
+    :raises ValueError: ``"{where}.{field}: ..."`` for the first check that fails
+    """
+    _check(radius > 0, f"{where}.{radius_name}", f"must be > 0, got {radius}")
+    _check(v_min < v_max, f"{where}.v_min", f"need v_min < v_max, got v_min={v_min}, v_max={v_max}")
+    _check(w_min < w_max, f"{where}.w_min", f"need w_min < w_max, got w_min={w_min}, w_max={w_max}")
+
+
+def check_beams(where: str, n_beams: int, fov: float) -> None:
+    """The checks of a LiDAR's beam count and field of view (:class:`LidarSpec`'s, also
+    ``CBLFConfig``'s default layout): an integer ``n_beams >= 1`` (not a bool), ``0 < fov <= 2 pi``.
+
+    :param where: the error's prefix (``"lidar"``, ``"CBLFConfig"``)
+    :raises ValueError: ``"{where}.{field}: ..."`` for the first check that fails
+    """
+    ok = not isinstance(n_beams, bool) and isinstance(n_beams, (int, np.integer)) and n_beams >= 1
+    _check(ok, f"{where}.n_beams", f"must be an integer >= 1, got {n_beams!r}")
+    _check(0 < fov <= 2 * np.pi + 1e-9, f"{where}.fov", f"must be in (0, 2 pi] radians, got {fov}")
 
 
 @dataclass(frozen=True)
@@ -40,9 +68,7 @@ class RobotSpec:
         return all(getattr(cls, name) is getattr(RobotSpec, name) for name in _AFFINE_MAP)
 
     def __post_init__(self) -> None:
-        _check(self.radius > 0, "robot.radius", f"must be > 0, got {self.radius}")
-        _check(self.v_min < self.v_max, "robot.v_min/v_max", f"need v_min < v_max, got {self.v_min}, {self.v_max}")
-        _check(self.w_min < self.w_max, "robot.w_min/w_max", f"need w_min < w_max, got {self.w_min}, {self.w_max}")
+        check_robot("robot", "radius", self.radius, self.v_min, self.v_max, self.w_min, self.w_max)
 
     @functools.cached_property
     def low(self) -> np.ndarray:
@@ -116,9 +142,7 @@ class LidarSpec:
     ``angle_std``); the scan is still reported at the nominal angles."""
 
     def __post_init__(self) -> None:
-        ok = isinstance(self.n_beams, (int, np.integer)) and self.n_beams >= 1
-        _check(ok, "lidar.n_beams", f"must be an integer >= 1, got {self.n_beams!r}")
-        _check(0 < self.fov <= 2 * np.pi + 1e-9, "lidar.fov", f"must be in (0, 2 pi], got {self.fov}")
+        check_beams("lidar", self.n_beams, self.fov)
         _check(self.r_max > 0, "lidar.r_max", f"must be > 0, got {self.r_max}")
         _check(0 <= self.r_min < self.r_max, "lidar.r_min", f"must be in [0, r_max={self.r_max}), got {self.r_min}")
         _check(len(self.offset) == 3, "lidar.offset", f"must be [x, y, theta], got {self.offset!r}")
@@ -141,3 +165,6 @@ class LidarSpec:
         if self.n_beams == 1:
             return np.zeros(1)
         return np.linspace(-self.fov / 2, self.fov / 2, self.n_beams)
+
+
+__all__ = ["LidarSpec", "RobotSpec", "check_beams", "check_robot"]
