@@ -321,27 +321,28 @@ def test_compiled_search_shortcuts_are_the_full_checks_arithmetic(case, seed):
     negative makes the action's complete h negative."""
     cfg, ranges, _, _ = case
     p, beams, steps, cands, arcs = cfg._kernel_args
-    tau, bump, n_w = steps[0], steps[1], int(p[15])
+    tau, bump, n_w = steps[0], steps[1], int(p[cblf_jit.P_N_WEDGES])
     uv, phi_rel, cos_half_gap = beams[0:2], beams[2], beams[4, :n_w]
-    uv_edge = np.array([[p[16], p[18]], [p[17], p[19]]])
+    uv_edge = np.array([[p[cblf_jit.P_FIRST_UX], p[cblf_jit.P_LAST_UX]], [p[cblf_jit.P_FIRST_UY], p[cblf_jit.P_LAST_UY]]])
     arc = np.empty((3, len(tau)))
     for k, w_k in enumerate(cands[1]):
         cblf_jit._arc(float(w_k), cfg.epsilon, tau, arc)
         assert arc.tobytes() == arcs[k].tobytes()
     rng = np.random.default_rng(seed)
-    n_b, wraps = cfg.n_beams, p[6] != 0.0
+    n_b, wraps = cfg.n_beams, p[cblf_jit.P_WRAPS] != 0.0
     wedge, beam, val = np.empty(n_w), np.empty(n_b), np.empty(n_b)
     cx, cy, rho, fail = np.empty(len(tau)), np.empty(len(tau)), np.empty(len(tau)), np.empty(2, dtype=np.int64)
     for scale in rng.uniform(0.3, 3.0, 2):
         r = np.clip(ranges * scale, 0.0, cfg.r_max)[None]  # [1, n_b]
-        cblf_jit._free_space(r, 0, cos_half_gap, wraps, p[0] + cblf_jit.TOL, wedge, beam)
+        cblf_jit._free_space(r, 0, cos_half_gap, wraps, p[cblf_jit.P_ROBOT_RADIUS] + cblf_jit.TOL, wedge, beam)
         for v, w in zip([0.0, *rng.uniform(cfg.v_min, cfg.v_max, 4)], [0.0, *rng.uniform(cfg.w_min, cfg.w_max, 4)]):
             cblf_jit._arc(w, cfg.epsilon, tau, arc)
             h = cblf_jit._h_action(v, w, arc, False, False, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho,
                                    val, fail)
             for k in range(len(tau)):
                 ck = cblf_jit._checkpoint(v, arc, k, p, tau, bump)
-                cblf_jit._h_disk(*ck, wedge, beam, uv, phi_rel, p[5], wraps, p[2], val, False, p[20])
+                cblf_jit._h_disk(*ck, wedge, beam, uv, phi_rel, p[cblf_jit.P_PHI0], wraps, p[cblf_jit.P_R_MAX], val, False,
+                                 p[cblf_jit.P_INV_GAP])
                 for i in rng.choice(n_b, min(n_b, 6), replace=False):
                     assert cblf_jit._beam_term(*ck, i, beam, uv) == val[i]
                     if cblf_jit._fails_term(v, arc, k, i, p, tau, bump, beam, uv):

@@ -39,6 +39,32 @@ MISS = -1e9
 """Far extent of a ray that misses a disk: finite, so that no inf / NaN appears (also ``cblf._MISS``)."""
 _TWO_PI = 2.0 * math.pi
 
+# The slots of ``p``, the scalar settings of the compiled loop (:func:`kernel_args`): one float64
+# each, flags as 0.0 / 1.0 and counts as whole numbers. numba compiles these names as constants.
+P_ROBOT_RADIUS = 0  # CBLFConfig.robot_radius
+P_R_SAFE = 1  # r_safe
+P_R_MAX = 2  # r_max
+P_DT = 3  # dt
+P_EPSILON = 4  # epsilon
+P_PHI0 = 5  # the first sorted beam's angle
+P_WRAPS = 6  # 1.0: a wedge joins the last beam to the first (360-degree scan)
+P_CONE_VACUOUS = 7  # 1.0: the blind-cone condition holds for every admissible action
+P_HORIZON_STEPS = 8  # horizon_steps
+P_V_MIN = 9  # v_min
+P_V_MAX = 10  # v_max
+P_W_MIN = 11  # w_min
+P_W_MAX = 12  # w_max
+P_HORIZON = 13  # horizon_steps * dt
+P_FALLBACK_OPEN = 14  # 1.0: fallback_turn == "open"
+P_N_WEDGES = 15  # the number of wedges
+P_FIRST_UX = 16  # unit vector of the first sorted beam, x
+P_FIRST_UY = 17  # and y
+P_LAST_UX = 18  # unit vector of the last sorted beam, x
+P_LAST_UY = 19  # and y
+P_INV_GAP = 20  # the inverse mean beam gap (first guess of a centre's wedge, _wedge_of)
+N_P = 21
+"""The number of slots of ``p``."""
+
 
 def _free_space(r, row, cos_half_gap, wraps, floor, wedge, beam):  # pragma: no cover - runs compiled
     """The wedge model of scan ``r[row]`` (sorted beams): free radius of every wedge into
@@ -160,8 +186,8 @@ def _checkpoint(v, arc, k, p, tau, bump):  # pragma: no cover - runs compiled
     horizon disk ``k = n - 1`` is ``C(s_{t+n}, r_safe)`` at least."""
     tk = tau[k]
     length = arc[2, k] * (v * tk)
-    rho = (p[0] + abs(v) * p[3]) + bump[k]
-    return arc[0, k] * length, arc[1, k] * length, max(rho, p[1]) if k == tau.shape[0] - 1 else rho
+    rho = (p[P_ROBOT_RADIUS] + abs(v) * p[P_DT]) + bump[k]
+    return arc[0, k] * length, arc[1, k] * length, max(rho, p[P_R_SAFE]) if k == tau.shape[0] - 1 else rho
 
 
 def _beam_term(cx, cy, rho, i, beam, uv):  # pragma: no cover - runs compiled
@@ -177,11 +203,10 @@ def _h_action(v, w, arc, horizon_only, sign_only, wedge, beam, p, uv, uv_edge, p
     ``arc``: the turn of ``w`` (:func:`_arc`). ``horizon_only``: the horizon disk alone.
     ``sign_only``: stop at the first negative term (the value is then some negative number, not
     h), and say in ``fail`` which: ``(checkpoint, beam)`` for a beam's term, ``beam = -1`` for
-    another. ``p`` starts with (robot_radius, r_safe, r_max, dt, epsilon, phi0, wraps,
-    cone_vacuous, horizon_steps) (:func:`kernel_args`); ``cx``, ``cy``, ``rho``, ``val``: work arrays.
+    another. ``p``: the settings (the ``P_*`` slots); ``cx``, ``cy``, ``rho``, ``val``: work arrays.
     """
-    rr, r_max, dt, phi0 = p[0], p[2], p[3], p[5]
-    wraps, vacuous, n_steps = p[6] != 0.0, p[7] != 0.0, int(p[8])
+    rr, r_max, dt, phi0 = p[P_ROBOT_RADIUS], p[P_R_MAX], p[P_DT], p[P_PHI0]
+    wraps, vacuous, n_steps = p[P_WRAPS] != 0.0, p[P_CONE_VACUOUS] != 0.0, int(p[P_HORIZON_STEPS])
     n = tau.shape[0]
     k0 = n - 1 if horizon_only else 0
     n_k = n - k0
@@ -198,7 +223,7 @@ def _h_action(v, w, arc, horizon_only, sign_only, wedge, beam, p, uv, uv_edge, p
             return h
         if k == last or _reaches_out(cx[k], cy[k], rho[k], cx[last], cy[last], rho[last]):
             h_k, looped = _h_disk(cx[k], cy[k], rho[k], wedge, beam, uv, phi_rel, phi0, wraps, r_max, val, sign_only,
-                                  p[20])
+                                  p[P_INV_GAP])
             if sign_only and h_k < 0.0:
                 fail[0] = k0 + k
                 if looped:
@@ -228,14 +253,14 @@ def _screen(r, v_nom, w_nom, p, beams, steps, cands, arcs):  # pragma: no cover 
     is the same as without it (:func:`_beam_term` and :func:`_fails_term` use the code of
     :func:`_h_disk` and :func:`_h_action`, :func:`_ray_term` and :func:`_reaches_out`;
     ``tests/test_cblf.py`` holds them bitwise alike)."""
-    v_min, v_max, w_min, w_max, horizon = p[9], p[10], p[11], p[12], p[13]
-    fallback_open, n_w = p[14] != 0.0, int(p[15])
+    v_min, v_max, w_min, w_max, horizon = p[P_V_MIN], p[P_V_MAX], p[P_W_MIN], p[P_W_MAX], p[P_HORIZON]
+    fallback_open, n_w = p[P_FALLBACK_OPEN] != 0.0, int(p[P_N_WEDGES])
     uv_edge = np.empty((2, 2))
-    uv_edge[0, 0], uv_edge[1, 0], uv_edge[0, 1], uv_edge[1, 1] = p[16], p[17], p[18], p[19]
+    uv_edge[0, 0], uv_edge[1, 0], uv_edge[0, 1], uv_edge[1, 1] = p[P_FIRST_UX], p[P_FIRST_UY], p[P_LAST_UX], p[P_LAST_UY]
     uv, phi_rel, phi_turn, cos_half_gap = beams[0:2], beams[2], beams[3], beams[4, :n_w]
     tau, bump, f_cand = steps[0], steps[1], cands[0]
     n_rows, n_b = r.shape
-    wraps = p[6] != 0.0
+    wraps = p[P_WRAPS] != 0.0
     wedge, beam, val = np.empty(n_w), np.empty(n_b), np.empty(n_b)
     n = tau.shape[0]
     cx, cy, rho, arc = np.empty(n), np.empty(n), np.empty(n), np.empty((3, n))
@@ -250,8 +275,8 @@ def _screen(r, v_nom, w_nom, p, beams, steps, cands, arcs):  # pragma: no cover 
             v, w, intervened[row] = min(max(0.0, v_min), v_max), 0.0, True
         else:  # actuator saturation (+-inf to the limits)
             v, w = min(max(v, v_min), v_max), min(max(w, w_min), w_max)
-        _free_space(r, row, cos_half_gap, wraps, p[0] + TOL, wedge, beam)
-        _arc(w, p[4], tau, arc)
+        _free_space(r, row, cos_half_gap, wraps, p[P_ROBOT_RADIUS] + TOL, wedge, beam)
+        _arc(w, p[P_EPSILON], tau, arc)
         h = _h_action(v, w, arc, False, True, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho, val, fail)
         v_out[row], w_out[row], h_out[row] = v, w, h
         if h >= 0.0:
@@ -286,7 +311,7 @@ def _screen(r, v_nom, w_nom, p, beams, steps, cands, arcs):  # pragma: no cover 
             w_fb = min(max(2.0 * phi_turn[np.argmax(beam)] / horizon, w_min), w_max) if fallback_open else w
             v_fb = min(max(0.0, v_min), v_max)
             v_out[row], w_out[row] = v_fb, w_fb
-            _arc(w_fb, p[4], tau, arc)
+            _arc(w_fb, p[P_EPSILON], tau, arc)
             h_out[row] = _h_action(v_fb, w_fb, arc, False, False, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy,
                                    rho, val, fail)
     return v_out, w_out, intervened, h_out
@@ -312,7 +337,7 @@ def _screen_obs(obs, cols, r_scale, actions, bounds, p, beams, steps, cands, arc
     :func:`gbsrl_sb3.safety.cblf._check_scan`. Returns ``(executed actions, intervened, h)``."""
     n_rows, n_b = obs.shape[0], cols.shape[0]
     r, v, w = np.empty((n_rows, n_b)), np.empty(n_rows), np.empty(n_rows)
-    scale, r_max = np.float32(r_scale), p[2]
+    scale, r_max = np.float32(r_scale), p[P_R_MAX]
     lo_v, lo_w, hi_v, hi_w = bounds[0, 0], bounds[0, 1], bounds[1, 0], bounds[1, 1]
     half_v, half_w = 0.5 * (hi_v - lo_v), 0.5 * (hi_w - lo_w)
     for row in range(n_rows):
@@ -346,16 +371,21 @@ if AVAILABLE:
 def kernel_args(config) -> tuple:
     """The settings and beam geometry of a :class:`~gbsrl_sb3.safety.cblf.CBLFConfig` as the
     compiled loop takes them, built once with the config: ``(p, beams, steps, cands, arcs)`` with
-    the scalars ``p``, the per-beam rows ``beams`` (unit vectors, angles from the first beam, turn
-    angles, cos of the half gaps), ``steps`` (checkpoint times, bumps), ``cands`` (v factors, w)
-    and ``arcs`` (``[C, 3, n]``, every candidate's turn, :func:`_arc`). The last scalar is the
-    inverse mean beam gap, for the first guess of a centre's wedge."""
+    the scalars ``p`` (``[N_P]``, the ``P_*`` slots), the per-beam rows ``beams`` (unit vectors,
+    angles from the first beam, turn angles, cos of the half gaps), ``steps`` (checkpoint times,
+    bumps), ``cands`` (v factors, w) and ``arcs`` (``[C, 3, n]``, every candidate's turn, :func:`_arc`)."""
     b, c = config._beams, config
     n_b, n_w = len(b.phi), len(b.cos_half_gap)
-    p = np.array([c.robot_radius, c.r_safe, c.r_max, c.dt, c.epsilon, b.phi[0], float(b.wraps), float(b.cone_vacuous),
-                  float(c.horizon_steps), c.v_min, c.v_max, c.w_min, c.w_max, c.horizon,
-                  float(c.fallback_turn == "open"), float(n_w), *b.uv_edge[:, 0], *b.uv_edge[:, 1],
-                  (n_b - 1) / b.phi_rel[-1] if n_b > 1 and b.phi_rel[-1] > 0 else 0.0])
+    slots = {
+        P_ROBOT_RADIUS: c.robot_radius, P_R_SAFE: c.r_safe, P_R_MAX: c.r_max, P_DT: c.dt, P_EPSILON: c.epsilon,
+        P_PHI0: b.phi[0], P_WRAPS: float(b.wraps), P_CONE_VACUOUS: float(b.cone_vacuous),
+        P_HORIZON_STEPS: float(c.horizon_steps), P_V_MIN: c.v_min, P_V_MAX: c.v_max, P_W_MIN: c.w_min,
+        P_W_MAX: c.w_max, P_HORIZON: c.horizon, P_FALLBACK_OPEN: float(c.fallback_turn == "open"),
+        P_N_WEDGES: float(n_w), P_FIRST_UX: b.uv_edge[0, 0], P_FIRST_UY: b.uv_edge[1, 0],
+        P_LAST_UX: b.uv_edge[0, 1], P_LAST_UY: b.uv_edge[1, 1],
+        P_INV_GAP: (n_b - 1) / b.phi_rel[-1] if n_b > 1 and b.phi_rel[-1] > 0 else 0.0,
+    }
+    p = np.array([slots[i] for i in range(N_P)])  # every slot once (a KeyError for a missing one)
     beams = np.ones((5, n_b))  # n_w <= n_b: n_b - 1 wedges, or n_b round a ring
     beams[0:2], beams[2], beams[3], beams[4, :n_w] = b.uv, b.phi_rel, b.phi_turn, b.cos_half_gap
     arcs = np.empty((len(b.w_cand), 3, len(b.tau)))
