@@ -4,8 +4,7 @@ The screen (``gbsrl_sb3.safety``) needs four things from an env, and nothing els
 
 * a :class:`gbsrl_sb3.safety.cblf.CBLFConfig` (beams, limits, radii, horizon);
 * ``scan_fn(obs, info) -> ranges``: the latest LiDAR scan in metres, range ``i`` along the
-  config's ``angles[i]`` (``CBLFConfig.beam_angles``: 0 straight ahead, counter-clockwise
-  positive; ``docs/screen.md``);
+  config's ``angles[i]`` (the beam convention: ``docs/screen.md``);
 * ``to_unicycle(action) -> (v, w)`` and ``from_unicycle(v, w) -> action``, batched over leading
   dimensions.
 
@@ -101,7 +100,7 @@ class ScreenAdapter:
         """The maps for rows laid out by an :class:`~gbsrl_sb3.layout.ObsLayout` (``envs.coop_nav_v0``).
 
         The ego's ranges are slot 0's LiDAR block of the row, normalised by R_max, in the order
-        of ``lidar.angles`` (right to left for ``envs.spec.LidarSpec``); actions in
+        of ``lidar.angles``; actions in
         [-1, 1]^2 map affinely to (v, w) (``robot.to_unicycle`` / ``robot.from_unicycle``).
         A robot whose ``affine_actions`` is True (``envs.spec.RobotSpec``, unless a subclass
         changes its maps) declares those maps to be the clipped affine maps of [-1, 1]^2 onto
