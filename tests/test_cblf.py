@@ -301,7 +301,7 @@ def test_compiled_screen_is_the_numpy_screen(case, seed, fallback, shuffled):
     v_in[:3], w_in[3:5], v_in[5] = [np.nan, v, np.inf], [np.nan, w], -np.inf
     r, v_r, w_r, _ = cblf._as_rows(scans, v_in, w_in, cfg)
     got = cblf_jit.screen_rows(r, v_r, w_r, cfg)
-    want = cblf._screen_batched(r, v_r, w_r, cfg, 2)
+    want = cblf._screen_reference(r, v_r, w_r, cfg)
     np.testing.assert_allclose(got[3], want[3], rtol=0, atol=1e-9)
     bad = np.isnan(v_in) | np.isnan(w_in)  # screened from the stop
     v0 = np.where(bad, np.clip(0.0, cfg.v_min, cfg.v_max), np.clip(v_in, cfg.v_min, cfg.v_max))

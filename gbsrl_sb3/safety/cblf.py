@@ -288,42 +288,37 @@ def _blind_cone(c: np.ndarray, w: np.ndarray, config: CBLFConfig) -> np.ndarray:
     return slack
 
 
-def _checkpoints(v: np.ndarray, w: np.ndarray, config: CBLFConfig, horizon_only: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Checkpoint disks of actions: centres after k dt (eq. 7, from the robot's frame), radii rho_k.
+def _checkpoints(v: np.ndarray, w: np.ndarray, config: CBLFConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Checkpoint disks of actions: centres after k dt, k = 1 .. n (eq. 7, from the robot's
+    frame), radii rho_k.
 
     :param v: ``[B, M]`` linear velocities
     :param w: ``[B, M]`` angular velocities
-    :param horizon_only: only k = n, else k = 1 .. n
-    :return: ``(c, rho)``, each ``[B, M, K]``: complex centres ``x + i y`` and radii
+    :return: ``(c, rho)``, each ``[B, M, n]``: complex centres ``x + i y`` and radii
     """
     b = config._beams
-    tau, bump = (b.tau[-1:], b.bump[-1:]) if horizon_only else (b.tau, b.bump)  # [K]
-    c, _ = _arc(v[..., None], w[..., None], tau, config.epsilon)  # [B, M, K]
-    rho = (config.robot_radius + np.abs(v) * config.dt)[..., None] + bump  # [B, M, K] sweep radius
+    c, _ = _arc(v[..., None], w[..., None], b.tau, config.epsilon)  # [B, M, n]
+    rho = (config.robot_radius + np.abs(v) * config.dt)[..., None] + b.bump  # [B, M, n] sweep radius
     np.maximum(rho[..., -1], config.r_safe, out=rho[..., -1])  # horizon disk C(s_{t+n}, r_safe)
     return c, rho
 
 
-def _h_actions(free: _Free, v: np.ndarray, w: np.ndarray, config: CBLFConfig, horizon_only: bool = False) -> np.ndarray:
-    """h of actions ``[B, M]`` against the free space of their rows: min over the checkpoints
-    (only the horizon disk if ``horizon_only``), with the blind-cone condition at the first.
+def _h_actions(free: _Free, v: np.ndarray, w: np.ndarray, config: CBLFConfig) -> np.ndarray:
+    """h of actions ``[B, M]`` against the free space of their rows: min over the checkpoints,
+    with the blind-cone condition at the first.
 
     A checkpoint disk inside the horizon disk is skipped: h is monotone under inclusion (each
     wedge's farthest point of a sub-disk is no farther), so it cannot lower the minimum.
     """
     bsz, n_act = v.shape
-    c, rho = _checkpoints(v, w, config, horizon_only)  # [B, M, K]
-    if c.shape[-1] == 1:
-        row = np.repeat(np.arange(bsz), n_act)  # [B M]
-        h = _h_disks(free, row, c.ravel(), rho.ravel(), config).reshape(bsz, n_act)  # [B, M]
-    else:
-        keep = np.abs(c - c[..., -1:]) + rho > rho[..., -1:]  # [B, M, K] not inside the horizon disk
-        keep[..., -1] = True
-        row = np.broadcast_to(np.arange(bsz)[:, None, None], keep.shape)[keep]  # [D]
-        h = _h_disks(free, row, c[keep], rho[keep], config)  # [D], action by action
-        starts = np.concatenate(([0], np.cumsum(keep.sum(axis=-1).ravel())[:-1]))  # [B M] first disk of each action
-        h = np.minimum.reduceat(h, starts).reshape(bsz, n_act)  # [B, M]
-    if (c.shape[-1] > 1 or config.horizon_steps == 1) and not config._beams.cone_vacuous:
+    c, rho = _checkpoints(v, w, config)  # [B, M, n]
+    keep = np.abs(c - c[..., -1:]) + rho > rho[..., -1:]  # [B, M, n] not inside the horizon disk
+    keep[..., -1] = True
+    row = np.broadcast_to(np.arange(bsz)[:, None, None], keep.shape)[keep]  # [D]
+    h = _h_disks(free, row, c[keep], rho[keep], config)  # [D], action by action
+    starts = np.concatenate(([0], np.cumsum(keep.sum(axis=-1).ravel())[:-1]))  # [B M] first disk of each action
+    h = np.minimum.reduceat(h, starts).reshape(bsz, n_act)  # [B, M]
+    if not config._beams.cone_vacuous:
         np.minimum(h, _blind_cone(c[..., 0], w, config), out=h)
     return h
 
@@ -375,39 +370,6 @@ def candidates(v: Any, config: CBLFConfig) -> tuple[np.ndarray, np.ndarray]:
     return v_c, np.broadcast_to(b.w_cand, v_c.shape)
 
 
-def _h_staged(free: _Free, v: np.ndarray, w: np.ndarray, v_fb: np.ndarray, w_fb: np.ndarray, config: CBLFConfig,
-              chunk: int) -> tuple[np.ndarray, np.ndarray]:
-    """h of candidates ``[P, C]`` (columns nearest first), exact up to each row's nearest feasible
-    one and negative elsewhere, and h of the fallback actions ``[P]``.
-
-    The horizon disk alone (a necessary condition) screens all candidates; the other
-    checkpoints are checked for the nearest survivors of each row, ``chunk`` of them (with the
-    fallback, in the same call), then 4 times as many, ..., until the row has a feasible
-    candidate (almost always its first survivor).
-    """
-    h = _h_actions(free, v, w, config, horizon_only=True)  # [P, C]
-    surv = h >= 0.0  # [P, C]
-    order = np.argsort(~surv, axis=1, kind="stable")  # [P, C] survivors first, nearest first
-    n_surv = surv.sum(axis=1)  # [P]
-    out = np.full_like(h, -1.0)  # [P, C] -1: infeasible or not verified
-    live, lo = np.arange(h.shape[0]), 0  # [L] rows still searching
-    h_fb = None
-    while live.size:
-        cols = order[live, lo : lo + chunk]  # [L, k]
-        r_ = live[:, None]
-        vk, wk = v[r_, cols], w[r_, cols]  # [L, k]
-        if h_fb is None:  # first round: every row, and the fallback
-            vk, wk = np.concatenate([vk, v_fb[:, None]], axis=1), np.concatenate([wk, w_fb[:, None]], axis=1)
-        hk = _h_actions(_take(free, live), vk, wk, config)  # [L, k (+ 1)]
-        if h_fb is None:
-            h_fb, hk = hk[:, -1], hk[:, :-1]
-        hk[lo + np.arange(cols.shape[1]) >= n_surv[live, None]] = -1.0  # past the row's last survivor
-        out[r_, cols] = hk
-        lo, chunk = lo + chunk, 4 * chunk
-        live = live[(hk < 0.0).all(axis=1) & (n_surv[live] > lo)]
-    return out, h_fb
-
-
 def _fallback_turn(free: _Free, w: np.ndarray, config: CBLFConfig) -> np.ndarray:
     """w of the fallback stop: toward the beam beside the most free space (``"open"``), or the
     saturated nominal w (``"nominal"``).
@@ -423,23 +385,20 @@ def _fallback_turn(free: _Free, w: np.ndarray, config: CBLFConfig) -> np.ndarray
     return np.clip(2.0 * phi / config.horizon, config.w_min, config.w_max)
 
 
-def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig, chunk: int = 2) -> tuple:
+def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig) -> tuple:
     """Screen nominal actions, eq. (9): keep the safe ones, replace the others by the nearest
     feasible candidate, else by the fallback (stop, turn toward open space or as asked).
 
-    The search runs in order of distance. With numba it is one compiled loop over rows
-    (:mod:`gbsrl_sb3.safety.cblf_jit`): each candidate's horizon disk (a necessary condition),
-    then its other checkpoints, until the first feasible one. Without numba, batched numpy: the
-    horizon disk for every candidate in one call, then the other checkpoints for each row's
-    ``chunk`` nearest survivors, then 4 times as many, ..., until the row has a feasible one
-    (numpy calls cost more than the arithmetic there, so few and large). Both give the exact
-    argmin of eq. (9), and agree to float64 rounding (``tests/test_cblf.py``).
+    The search runs as one compiled loop over rows (:mod:`gbsrl_sb3.safety.cblf_jit`): the
+    candidates nearest first, each against its horizon disk (a necessary condition) before its
+    other checkpoints, until the first feasible one. Where numba does not import,
+    :func:`_screen_reference` runs instead. Both give the exact argmin of eq. (9), and agree to
+    float64 rounding (``tests/test_cblf.py``).
 
     :param ranges: ``[B, n_beams]`` LiDAR ranges in metres (one scan ``[n_beams]`` is accepted)
     :param v: ``[B]`` nominal linear velocities
     :param w: ``[B]`` nominal angular velocities
     :param config: the screen's settings
-    :param chunk: horizon-feasible candidates per row checked in full in the first round
     :return: ``(v*, w*, intervened, h)``, each ``[B]``: the executed action (inside the limits),
         whether the nominal action failed the check (the screen then chose), and h of the executed one
 
@@ -450,17 +409,17 @@ def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig, chunk: int = 2) -> t
     r, v, w, single = _as_rows(ranges, v, w, config)
     if v.ndim != 1:
         raise ValueError(f"screen takes one action per row, got v of shape {v.shape}")
-    if cblf_jit.AVAILABLE:  # the same search as one compiled loop over rows
-        v_out, w_out, intervened, h_out = cblf_jit.screen_rows(r, v, w, config)
-    else:
-        v_out, w_out, intervened, h_out = _screen_batched(r, v, w, config, chunk)
+    run = cblf_jit.screen_rows if cblf_jit.AVAILABLE else _screen_reference
+    v_out, w_out, intervened, h_out = run(r, v, w, config)
     if single:
         return v_out[0], w_out[0], intervened[0], h_out[0]
     return v_out, w_out, intervened, h_out
 
 
-def _screen_batched(r: np.ndarray, v: np.ndarray, w: np.ndarray, config: CBLFConfig, chunk: int) -> tuple:
-    """:func:`screen` in batched numpy calls: the reference, and what runs without numba."""
+def _screen_reference(r: np.ndarray, v: np.ndarray, w: np.ndarray, config: CBLFConfig) -> tuple:
+    """:func:`screen` in numpy, on rows read by :func:`_as_rows`: every candidate checked in full,
+    the nearest feasible one taken (ties in candidate order). The reference the compiled loop is
+    tested against, and what runs without numba."""
     v0 = np.clip(v, config.v_min, config.v_max)  # [B] actuator saturation (+-inf clip to the limits)
     w0 = np.clip(w, config.w_min, config.w_max)  # [B]
     bad = np.isnan(v0) | np.isnan(w0)  # [B] a NaN command is never executed
@@ -470,7 +429,6 @@ def _screen_batched(r: np.ndarray, v: np.ndarray, w: np.ndarray, config: CBLFCon
     free = _free_space(r, config)
     h = _h_actions(free, v0[:, None], w0[:, None], config)[:, 0]  # [B]
     unsafe = h < 0.0  # [B]
-    intervened = unsafe | bad  # [B]
     v_out, w_out, h_out = v0.copy(), w0.copy(), h.copy()
     rows = np.flatnonzero(unsafe)  # [R]
     if rows.size:
@@ -478,23 +436,17 @@ def _screen_batched(r: np.ndarray, v: np.ndarray, w: np.ndarray, config: CBLFCon
         v_c, w_c = candidates(v0[rows], config)  # [R, C]
         dist = ((v_c - v0[rows, None]) / (config.v_max - config.v_min)) ** 2
         dist += ((w_c - w0[rows, None]) / (config.w_max - config.w_min)) ** 2  # [R, C]
-        order = np.argsort(dist, axis=1, kind="stable")  # [R, C] nearest first, ties in candidate order
-        v_c = np.take_along_axis(v_c, order, axis=1)  # [R, C] sorted
-        w_c = np.take_along_axis(w_c, order, axis=1)
+        h_c = _h_actions(fr, v_c, w_c, config)  # [R, C]
+        ok = h_c >= 0.0  # [R, C]
+        at = np.arange(rows.size), np.argmin(np.where(ok, dist, np.inf), axis=1)  # [R] the nearest feasible, if any
+        hit = ok.any(axis=1)  # [R]
         v_fb = np.full(rows.size, np.clip(0.0, config.v_min, config.v_max))  # [R] fallback: stop and turn
         w_fb = _fallback_turn(fr, w0[rows], config)  # [R]
-        h_c, h_fb = _h_staged(fr, v_c, w_c, v_fb, w_fb, config, chunk)  # [R, C] exact up to the nearest feasible
-        ok = h_c >= 0.0  # [R, C]
-        hit = ok.any(axis=1)  # [R]
-        first = np.argmax(ok, axis=1)  # [R] nearest feasible
-        sel, fb = rows[hit], rows[~hit]
-        v_out[sel] = v_c[hit, first[hit]]
-        w_out[sel] = w_c[hit, first[hit]]
-        h_out[sel] = h_c[hit, first[hit]]
-        v_out[fb] = v_fb[~hit]
-        w_out[fb] = w_fb[~hit]
-        h_out[fb] = h_fb[~hit]
-    return v_out, w_out, intervened, h_out
+        h_fb = _h_actions(fr, v_fb[:, None], w_fb[:, None], config)[:, 0]  # [R]
+        v_out[rows] = np.where(hit, v_c[at], v_fb)
+        w_out[rows] = np.where(hit, w_c[at], w_fb)
+        h_out[rows] = np.where(hit, h_c[at], h_fb)
+    return v_out, w_out, unsafe | bad, h_out
 
 
 __all__ = ["CBLFConfig", "CBLFWiringWarning", "candidates", "predict_arc", "safety_value", "screen"]
