@@ -11,25 +11,28 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-CONTRACTS = ("gbsrl_sb3.layout", "gbsrl_sb3.dataclass_io", "gbsrl_sb3.atomic")
+CONTRACTS = ("gbsrl_sb3.layout", "gbsrl_sb3.spec", "gbsrl_sb3.dataclass_io", "gbsrl_sb3.atomic")
 LOW = ("envs", *CONTRACTS)
+STORE = ("gbsrl_sb3.store", *CONTRACTS)
+SCREEN_CORE = ("gbsrl_sb3.safety.cblf", "gbsrl_sb3.safety.config")  # numpy (and numba) only
 ALLOWED = {  # layer -> the project modules its files may import (prefixes)
     "gbsrl_sb3.layout": (),
+    "gbsrl_sb3.spec": (),
     "gbsrl_sb3.dataclass_io": (),
     "gbsrl_sb3.atomic": (),
-    "gbsrl_sb3._moved": (),
-    "gbsrl_sb3.__init__": ("gbsrl_sb3._moved",),
+    "gbsrl_sb3.__init__": (),
+    "gbsrl_sb3.store": STORE,
     "envs": LOW,
     "gbsrl_sb3.nn": ("gbsrl_sb3.nn", *CONTRACTS),
     "gbsrl_sb3.safety": ("gbsrl_sb3.safety", *CONTRACTS),
     "gbsrl_sb3.vec_env": CONTRACTS,
     "gbsrl_sb3.algos": ("gbsrl_sb3.algos", "gbsrl_sb3.nn", *CONTRACTS),
     "gbsrl_sb3.run": ("gbsrl_sb3.run", "gbsrl_sb3.algos", "gbsrl_sb3.nn", "gbsrl_sb3.safety", "gbsrl_sb3.vec_env",
-                      *LOW),
-    "gbsrl_sb3.report": ("gbsrl_sb3.report", "gbsrl_sb3.run.rundir", *CONTRACTS),
-    "gbsrl_sb3.export": ("gbsrl_sb3.export", "gbsrl_sb3.run", "gbsrl_sb3.safety", *CONTRACTS),
-    "gbsrl_sb3.export.sidecar": ("gbsrl_sb3.safety.cblf",),  # read by the runtime: numpy and the screen only
-    "gbsrl_sb3.export.runtime": ("gbsrl_sb3.export.sidecar", "gbsrl_sb3.safety.cblf"),  # no torch, no SB3
+                      "gbsrl_sb3.store", *LOW),
+    "gbsrl_sb3.report": ("gbsrl_sb3.report", *STORE),
+    "gbsrl_sb3.export": ("gbsrl_sb3.export", "gbsrl_sb3.run", "gbsrl_sb3.safety", *STORE),
+    "gbsrl_sb3.export.sidecar": (*SCREEN_CORE, *CONTRACTS),  # read by the runtime: numpy and the screen only
+    "gbsrl_sb3.export.runtime": ("gbsrl_sb3.export.sidecar", *SCREEN_CORE, *CONTRACTS),  # no torch, no SB3
     "gbsrl_sb3.cli": ("gbsrl_sb3", "envs"),
     "gbsrl_sb3.__main__": ("gbsrl_sb3.cli",),
 }
@@ -80,6 +83,8 @@ def test_the_rule_catches_a_wrong_import(tmp_path):
 @pytest.mark.parametrize("modules, forbidden", [
     ("envs.coop_nav_v0, envs.rendering, envs.irsim, envs.worlds", ("torch", "stable_baselines3", "supersuit")),
     ("gbsrl_sb3.report.tables, gbsrl_sb3.report.plots", ("torch", "stable_baselines3")),
+    ("gbsrl_sb3.store.rundir, gbsrl_sb3.store.records, gbsrl_sb3.store.diff, gbsrl_sb3.store.provenance",
+     ("torch", "stable_baselines3", "gymnasium")),
     ("gbsrl_sb3.safety.cblf, gbsrl_sb3.safety.adapter", ("torch", "stable_baselines3", "gymnasium")),
     ("gbsrl_sb3.export.runtime", ("torch", "stable_baselines3", "gymnasium", "envs")),
 ])
@@ -89,26 +94,24 @@ def test_light_layers_load_no_heavy_library(modules, forbidden):
     assert out.stdout.strip() == "[]", f"importing {modules} loads {out.stdout.strip()}"
 
 
-# --- names of version 0.1 -------------------------------------------------------------------------
-def test_old_module_names_still_import_with_a_warning():
-    import importlib
-
-    from gbsrl_sb3.nn.policies import GraphActorCriticPolicy
-    from gbsrl_sb3.safety.cblf import CBLFConfig
-
-    for old_name in ("gbsrl_sb3.policies", "gbsrl_sb3.cblf"):  # imported earlier (a 0.1 model's unpickling) or not
-        sys.modules.pop(old_name, None)
-    with pytest.warns(DeprecationWarning, match=r"gbsrl_sb3\.policies is now gbsrl_sb3\.nn\.policies"):
-        old = importlib.import_module("gbsrl_sb3.policies")
-    assert old.GraphActorCriticPolicy is GraphActorCriticPolicy  # what a 0.1 model zip names
-    with pytest.warns(DeprecationWarning):
-        assert importlib.import_module("gbsrl_sb3.cblf").CBLFConfig is CBLFConfig
+# --- no import hooks ------------------------------------------------------------------------------
+def test_importing_the_package_installs_no_import_hook():
+    """Compatibility with old files lives where they are read (config.yml, model loading), not in sys.meta_path."""
+    code = ("import sys\nbefore = list(sys.meta_path)\nimport gbsrl_sb3, envs.coop_nav_v0, gbsrl_sb3.run.build\n"
+            "print([type(f).__module__ for f in sys.meta_path if f not in before and "
+            "type(f).__module__.startswith(('gbsrl_sb3', 'envs'))])\nimport gbsrl_sb3.policies")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert out.stdout.strip() == "[]"
+    assert "No module named 'gbsrl_sb3.policies'" in out.stderr
 
 
-def test_old_extractor_name_is_a_deprecated_alias():
-    from gbsrl_sb3.nn import policies
+def test_one_version():
+    import configparser
 
-    with pytest.warns(DeprecationWarning, match="GraphActorExtractor"):
-        assert policies.GraphFeaturesExtractor is policies.GraphActorExtractor
-    with pytest.raises(AttributeError):
-        policies.NoSuchThing  # noqa: B018
+    import gbsrl_sb3
+
+    setup = configparser.ConfigParser()
+    setup.read(ROOT / "setup.cfg")
+    assert setup["metadata"]["version"] == "attr: gbsrl_sb3.__version__"
+    changelog = (ROOT / "CHANGELOG.md").read_text()
+    assert f"## {gbsrl_sb3.__version__}" in changelog

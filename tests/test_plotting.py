@@ -21,7 +21,7 @@ from gbsrl_sb3.report.plots import (
     rolling_mean,
 )
 from gbsrl_sb3.report.stats import seed_band
-from gbsrl_sb3.run.rundir import read_monitor
+from gbsrl_sb3.store.rundir import read_monitor
 
 HEADER = "timesteps,r,l,t,outcome,min_separation,intervention_rate"
 

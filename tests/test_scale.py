@@ -15,8 +15,8 @@ from envs.scenario import load_scenario
 from gbsrl_sb3.cli import main as gbsrl_main
 from gbsrl_sb3.layout import ObsLayout
 from gbsrl_sb3.nn.policies import GraphActorCriticPolicy
-from gbsrl_sb3.store.rundir import read_csv
 from gbsrl_sb3.run.scale import grown_world, with_layout
+from gbsrl_sb3.store.rundir import read_csv
 from gbsrl_sb3.vec_env import make_vec_env
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -19,7 +19,6 @@ from ray import cloudpickle
 from stable_baselines3.common.callbacks import BaseCallback
 
 from gbsrl_sb3.report.tables import build_tables
-from gbsrl_sb3.store.rundir import checkpoints, model_timesteps, read_csv, read_eval
 from gbsrl_sb3.run.sweep import (
     EVAL_OFF,
     EVAL_UP_TO_DATE,
@@ -34,6 +33,7 @@ from gbsrl_sb3.run.sweep import (
     parse_seeds,
     sweep,
 )
+from gbsrl_sb3.store.rundir import checkpoints, model_timesteps, read_csv, read_eval
 
 ROOT = Path(__file__).resolve().parents[1]
 OURS, MAPPO = ROOT / "zoo" / "ours.yml", ROOT / "zoo" / "mappo.yml"

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import yaml
 
-import gbsrl_sb3.run.rundir as rundir
+import gbsrl_sb3.store.rundir as rundir
 from gbsrl_sb3.report.tables import (
     IMPROVEMENT_COLUMNS,
     TABLE1_METRICS,
@@ -22,8 +22,8 @@ from gbsrl_sb3.report.tables import (
     interval_column_names,
     output_paths,
 )
-from gbsrl_sb3.run.rundir import read_eval
 from gbsrl_sb3.store import records
+from gbsrl_sb3.store.rundir import read_eval
 
 COLUMNS = ("config", "seed", "n_agents", "arrival_distance", "episodes", "success_rate", "collision_rate", "timeout_rate",
            "avg_steps", "min_separation", "intervention_rate")

@@ -12,7 +12,6 @@ import yaml
 
 from gbsrl_sb3.run.config import load_config
 from gbsrl_sb3.run.evaluate import EVAL_SEED_BASE, evaluate_run
-from gbsrl_sb3.store.rundir import model_timesteps, read_csv
 from gbsrl_sb3.run.tune import (
     TUNE_SEED_BASE,
     Param,
@@ -25,6 +24,7 @@ from gbsrl_sb3.run.tune import (
     read_space,
     tune,
 )
+from gbsrl_sb3.store.rundir import model_timesteps, read_csv
 
 ROOT = Path(__file__).resolve().parents[1]
 MAPPO = ROOT / "zoo" / "mappo.yml"

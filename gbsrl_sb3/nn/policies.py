@@ -240,16 +240,3 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
             f"n_beams={self.layout.n_beams}, d_model={self.d_model}, n_heads={self.n_heads}, gat_layers={self.gat_layers}, "
             f"critic_graph={self.critic_graph!r}, gat_version={self.gat_version}, value_norm={self.value_norm!r}"
         )
-
-
-_RENAMED = {"GraphFeaturesExtractor": "GraphActorExtractor"}
-
-
-def __getattr__(name: str) -> Any:
-    """Old names of the extractors, with a ``DeprecationWarning`` (PEP 562)."""
-    if name in _RENAMED:
-        import warnings
-
-        warnings.warn(f"gbsrl_sb3.nn.policies.{name} is now {_RENAMED[name]}", DeprecationWarning, stacklevel=2)
-        return globals()[_RENAMED[name]]
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

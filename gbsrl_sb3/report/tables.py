@@ -35,7 +35,7 @@ and headers are declared once, in :mod:`gbsrl_sb3.store.records`.
 
 Every file is written atomically (temporary file, then rename), and all files are computed
 before the first is written, so a bad input leaves nothing behind. Run dirs are read, and files
-written, through :mod:`gbsrl_sb3.run.rundir`.
+written, through :mod:`gbsrl_sb3.store.rundir`.
 """
 
 from __future__ import annotations
@@ -69,7 +69,8 @@ from gbsrl_sb3.report.stats import (
     improvement_estimates,
     seed_estimates,
 )
-from gbsrl_sb3.run.rundir import (
+from gbsrl_sb3.store.records import AVG_STEPS, COLLISION_RATE, SUCCESS_RATE, TABLED, TIMEOUT_RATE, Metric
+from gbsrl_sb3.store.rundir import (
     CONFIG_FILE,
     EVAL_FILE,
     check_seed_group,
@@ -79,7 +80,6 @@ from gbsrl_sb3.run.rundir import (
     training_n_agents,
     unique_run_dirs,
 )
-from gbsrl_sb3.store.records import AVG_STEPS, COLLISION_RATE, SUCCESS_RATE, TABLED, TIMEOUT_RATE, Metric
 
 TABLE1_METRICS = (SUCCESS_RATE, COLLISION_RATE, AVG_STEPS)
 """Table I's metrics, at every arrival distance."""
