@@ -7,16 +7,20 @@ import shlex
 import sys
 from pathlib import Path
 
+from gbsrl_sb3 import __version__
+
 ZOO = Path(__file__).resolve().parents[1] / "zoo"
 """The zoo of the source tree (``gbsrl list``); configs are given by path anyway."""
+TRUST_HELP = ("let SB3 unpickle what a model file holds beyond what config.yml rebuilds (unpickling runs code from "
+              "the file): only for run dirs you made yourself (docs/design.md, 'Model files are data')")
 
 
 def _train(args: argparse.Namespace) -> None:
     import dataclasses
 
     from gbsrl_sb3.run.config import load_config, override_name
-    from gbsrl_sb3.store.rundir import MODEL_FILE, model_timesteps
     from gbsrl_sb3.run.train import train
+    from gbsrl_sb3.store.rundir import MODEL_FILE, model_timesteps
 
     overrides = list(args.set)
     if args.timesteps is not None:
@@ -32,7 +36,8 @@ def _train(args: argparse.Namespace) -> None:
     command = "gbsrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     try:
         final = train(cfg, run_dir, resume=args.resume, progress_bar=not args.no_progress and sys.stdout.isatty(),
-                      command=command, log_every=None if args.log_every < 0 else args.log_every, sb3_log=args.sb3_log)
+                      command=command, log_every=None if args.log_every < 0 else args.log_every, sb3_log=args.sb3_log,
+                      trust=args.trust)
     except KeyboardInterrupt:
         saved = run_dir / MODEL_FILE
         done = f"{model_timesteps(saved)} timesteps saved in {saved}" if saved.is_file() else "nothing saved"
@@ -109,7 +114,7 @@ def _evaluate(args: argparse.Namespace) -> None:
         try:
             evaluate_run(args.run_dir, episodes=args.episodes, arrivals=args.arrival, n_agents=args.n_agents, out=out,
                          checkpoint=args.checkpoint, progress=show, scale_world=args.scale_world, sim=args.sim,
-                         scenario=scenario)
+                         scenario=scenario, trust=args.trust)
         except ImportError as err:  # ir-sim, an optional extra
             raise SystemExit(f"gbsrl evaluate: {err}") from None
 
@@ -207,7 +212,7 @@ def _render(args: argparse.Namespace) -> None:
 
         from gbsrl_sb3.run.build import load_trained, make_controller, make_env_fn
 
-        cfg, model = load_trained(args.run_dir)
+        cfg, model = load_trained(args.run_dir, trust=args.trust)
         env = make_env_fn(cfg, render_mode="rgb_array", **overrides)()
         act = make_controller(model, cfg, env)
 
@@ -227,7 +232,7 @@ def _export(args: argparse.Namespace) -> None:
     from gbsrl_sb3.export.exporter import ExportError, export_run
 
     try:
-        result = export_run(args.run_dir, args.output, checkpoint=args.checkpoint, opset=args.opset)
+        result = export_run(args.run_dir, args.output, checkpoint=args.checkpoint, opset=args.opset, trust=args.trust)
     except (ExportError, ImportError) as err:
         raise SystemExit(f"gbsrl export: {err}") from None
     print(f"{result.onnx}: the deterministic actor (|ONNX - predict| <= {result.max_error:.2g} on {result.rows_checked} rows)")
@@ -240,6 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
     fmt = argparse.ArgumentDefaultsHelpFormatter
     parser = argparse.ArgumentParser(prog="gbsrl", description=__doc__, formatter_class=fmt,
                                      epilog=f"zoo configs: gbsrl list (in {ZOO})")
+    parser.add_argument("--version", action="version", version=f"gbsrl-sb3 {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("train", help="train one zoo config into a run dir", formatter_class=fmt,
@@ -255,6 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log-every", type=float, default=30.0, metavar="SECONDS",
                    help="print a training log line this often (0: every rollout, -1: never)")
     p.add_argument("--sb3-log", action="store_true", help="also print SB3's table of logged values")
+    p.add_argument("--trust", action="store_true", help=TRUST_HELP)
     p.set_defaults(func=_train)
 
     p = sub.add_parser("tune", help="tune a zoo config's hyperparameters with Optuna (docs/tuning.md)",
@@ -311,6 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "ir-sim draws them); `suite` = the scenarios of envs/scenarios/suite.yaml; each at its own "
                         "N (its file's n_agents) unless --n-agents is given. `gbsrl table` turns them into the "
                         "generalisation matrix")
+    p.add_argument("--trust", action="store_true", help=TRUST_HELP)
     p.set_defaults(func=_evaluate)
 
     p = sub.add_parser("sweep", help="train, evaluate and table configs x seeds as Ray tasks (docs/sweeps.md)",
@@ -356,6 +364,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint", help="export a checkpoint instead of the final model: a timestep count "
                                         "(e.g. 400000) or a model file")
     p.add_argument("--opset", type=int, default=17, help="ONNX opset")
+    p.add_argument("--trust", action="store_true", help=TRUST_HELP)
     p.set_defaults(func=_export)
 
     p = sub.add_parser("list", help="the zoo configs, with the first line of each one's header", formatter_class=fmt)
@@ -392,6 +401,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lidar", default="hits", choices=["hits", "rays", "none"],
                    help="draw the LiDAR as hit points, full rays (GIFs of moving robots about 5x larger) or not at all")
     p.add_argument("-o", "--output", required=True, help="GIF file")
+    p.add_argument("--trust", action="store_true", help=TRUST_HELP)
     p.set_defaults(func=_render)
     return parser
 
@@ -401,7 +411,7 @@ def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
     try:
         args.func(args)
-    except (ValueError, TypeError, FileNotFoundError, FileExistsError) as err:
+    except (ValueError, TypeError, OSError) as err:  # bad input, a missing or unwritable file, a full disk
         raise SystemExit(f"gbsrl {args.command}: {err}") from None
 
 

@@ -19,10 +19,10 @@ from envs import coop_nav_v0
 from gbsrl_sb3 import cli
 from gbsrl_sb3.report.tables import build_tables
 from gbsrl_sb3.run.config import load_config
-from gbsrl_sb3.run.rundir import RunDirBusy, RunDirLock, checkpoints, model_timesteps, read_csv
 from gbsrl_sb3.run.train import train
 from gbsrl_sb3.safety.cblf import CBLFConfig, screen
 from gbsrl_sb3.safety.wrappers import CBLFActionWrapper, CBLFVecEnvWrapper
+from gbsrl_sb3.store.rundir import RunDirBusy, RunDirLock, checkpoints, model_timesteps, read_csv
 from gbsrl_sb3.vec_env import make_vec_env
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,7 +51,7 @@ def wait_for(predicate, timeout: float = 120.0) -> None:
 def test_the_lock_excludes_a_second_owner_and_dies_with_its_process(tmp_path):
     with RunDirLock(tmp_path / "run"), pytest.raises(RunDirBusy, match=f"in use by another process \\(pid {os.getpid()}\\)"):
         RunDirLock(tmp_path / "run").__enter__()
-    code = (f"import time\nfrom gbsrl_sb3.run.rundir import RunDirLock\nRunDirLock({str(tmp_path / 'run2')!r}).__enter__()\n"
+    code = (f"import time\nfrom gbsrl_sb3.store.rundir import RunDirLock\nRunDirLock({str(tmp_path / 'run2')!r}).__enter__()\n"
             "print('held', flush=True)\ntime.sleep(60)")
     holder = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE, text=True)
     assert holder.stdout.readline().strip() == "held"
@@ -78,7 +78,8 @@ def test_two_trainings_on_one_run_dir_end_with_one_clean_run(tmp_path):
     assert first.returncode == 0, err1
     assert yaml.safe_load((run / "config.yml").read_text())["seed"] == 0
     assert model_timesteps(run / "model.zip") >= 10000
-    assert [t for t, _ in checkpoints(run)] == [1000 * k for k in range(1, 11)]
+    rollout = 16 * 2 * 4  # n_steps x worlds x robots: checkpoints are written between rollouts, after an update
+    assert [t for t, _ in checkpoints(run)] == [-(-1000 * k // rollout) * rollout for k in range(1, 11)]
     rows = (run / "progress.csv").read_text().splitlines()
     assert len({line.count(",") for line in rows}) == 1  # one writer: every row has the header's fields
     assert not [p for p in run.iterdir() if p.name.endswith(".tmp")]
@@ -119,7 +120,7 @@ def _train_until(run: Path, timesteps: int) -> None:
 
     def on_step(self):
         ok = original(self)
-        if self.num_timesteps >= timesteps and checkpoints(run):
+        if checkpoints(run) and checkpoints(run)[-1][0] >= timesteps:
             raise KeyboardInterrupt
         return ok
 

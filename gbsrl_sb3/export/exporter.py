@@ -33,8 +33,8 @@ from gbsrl_sb3.atomic import atomic_write
 from gbsrl_sb3.export.sidecar import ActionMap, ScanSlice, Sidecar, sidecar_path
 from gbsrl_sb3.run.build import load_trained, make_env_fn, screen_config
 from gbsrl_sb3.run.evaluate import resolve_checkpoint
-from gbsrl_sb3.store.rundir import META_FILE, MODEL_FILE
 from gbsrl_sb3.safety.adapter import ScreenAdapter
+from gbsrl_sb3.store.rundir import META_FILE, MODEL_FILE
 
 OPSET = 17
 """ONNX opset of the exported graph (onnxruntime >= 1.18 runs it)."""
@@ -201,7 +201,7 @@ def _source(run_dir: Path, model_path: Path, cfg: Any, model: Any) -> dict[str, 
 
 
 def export_run(run_dir: str | Path, output: str | Path, checkpoint: str | int | None = None, opset: int = OPSET,
-               verify: bool = True) -> ExportResult:
+               verify: bool = True, trust: bool = False) -> ExportResult:
     """Export a trained run's deterministic controller: ``output`` (ONNX) and ``output + ".json"``.
 
     :param run_dir: a dir written by ``gbsrl train``
@@ -210,6 +210,8 @@ def export_run(run_dir: str | Path, output: str | Path, checkpoint: str | int | 
         model file, as for ``gbsrl evaluate --checkpoint``)
     :param opset: ONNX opset
     :param verify: check the ONNX actor against ``model.predict`` before writing (needs onnxruntime)
+    :param trust: let SB3 unpickle what the model file holds beyond what ``config.yml`` rebuilds
+        (:func:`gbsrl_sb3.run.build.load_model`); only for a file you made yourself
     :return: the files written and the self-check's largest error
     :raises FileNotFoundError: no such run dir, or it holds no finished run
     :raises ValueError: ``output`` does not end in ``.onnx``; the env's robot has an unknown action map
@@ -224,7 +226,7 @@ def export_run(run_dir: str | Path, output: str | Path, checkpoint: str | int | 
     if not run_dir.is_dir():
         raise FileNotFoundError(f"{run_dir}: no such run dir (a dir written by `gbsrl train`, e.g. results/runs/ours/seed0)")
     model_path = resolve_checkpoint(run_dir, checkpoint) if checkpoint is not None else run_dir / MODEL_FILE
-    cfg, model = load_trained(run_dir, model_path)
+    cfg, model = load_trained(run_dir, model_path, trust)
     world = make_env_fn(cfg)()
     layout = world.layout
     obs_dim = int(model.observation_space.shape[0])

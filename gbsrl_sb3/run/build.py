@@ -18,9 +18,9 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from envs import coop_nav_v0
 from gbsrl_sb3.run.config import TrainConfig, import_path, read_run_config_file, resolve_policy_kwargs
-from gbsrl_sb3.store.rundir import CONFIG_FILE, MODEL_FILE
 from gbsrl_sb3.safety.adapter import ScreenAdapter
 from gbsrl_sb3.safety.cblf import CBLFConfig
+from gbsrl_sb3.store.rundir import CONFIG_FILE, MODEL_FILE, model_data, pickled_keys
 from gbsrl_sb3.vec_env import make_vec_env
 
 Controller = Callable[[np.ndarray], tuple[np.ndarray, "np.ndarray | None"]]
@@ -55,17 +55,105 @@ def build_vec_env(cfg: TrainConfig, n_worlds: int, seed: int | None, **overrides
     :param n_worlds: worlds to stack
     :param seed: seed of the first reset
     :param overrides: scenario keys
-    :return: the VecEnv and one probe world (specs, layout)
+    :return: the VecEnv and the world it was built from (specs, layout, spaces; do not step it)
     """
-    env_fn = make_env_fn(cfg, **overrides)
-    probe = env_fn()
-    venv: VecEnv = make_vec_env(env_fn, n_worlds, seed=seed)
+    base = make_vec_env(make_env_fn(cfg, **overrides), n_worlds, seed=seed)
+    probe = base.world
     config = screen_config(cfg, probe)
-    if config is not None:
-        from gbsrl_sb3.safety.wrappers import CBLFVecEnvWrapper
+    if config is None:
+        return base, probe
+    from gbsrl_sb3.safety.wrappers import CBLFVecEnvWrapper
 
-        venv = CBLFVecEnvWrapper(venv, config)  # the maps come from the specs the worlds offer
-    return venv, probe
+    return CBLFVecEnvWrapper(base, config), probe  # the maps come from the specs the worlds offer
+
+
+RUNTIME_STATE = ("_last_obs", "_last_episode_starts", "_last_original_obs", "ep_info_buffer", "ep_success_buffer")
+"""What SB3 pickles of a model's run-time state; a loaded model starts it afresh (``learn`` resets the env)."""
+SCHEDULES = ("lr_schedule",)
+"""Pickled functions that SB3 rebuilds from plain numbers when it sets a loaded model up."""
+
+
+def spaces_of(world: Any) -> tuple[Any, Any]:
+    """The observation and action spaces of one robot's row in a world (all robots share them)."""
+    agent = world.possible_agents[0]
+    return world.observation_space(agent), world.action_space(agent)
+
+
+def rebuilt_objects(cfg: TrainConfig, algo: type, data: dict[str, Any], world: Any, params: dict[str, Any],
+                    path: Path, trust: bool = False) -> dict[str, Any]:
+    """Every object a model zip would unpickle, rebuilt from the run's configuration instead.
+
+    SB3 keeps the policy class, its keyword arguments, the spaces, schedules, buffer classes and
+    action noise of a model as cloudpickle inside the zip: loading them runs whatever code the file
+    carries. Here each is made again the way training made it (:func:`make_model`), and
+    ``algo.load(custom_objects=...)`` never unpickles them. A pickled key not rebuilt here is
+    refused unless ``trust``, when SB3 unpickles it (only for a file you made yourself).
+
+    :param cfg: the run's configuration
+    :param algo: its algorithm class
+    :param data: the zip's ``data`` as JSON (:func:`~gbsrl_sb3.store.rundir.model_data`)
+    :param world: one world of the run's env (its spaces and layout)
+    :param params: the zip's state dicts (for models saved before ``critic_graph`` existed)
+    :param path: the zip, for messages
+    :param trust: let SB3 unpickle the keys that cannot be rebuilt
+    :return: the ``custom_objects`` of ``algo.load``
+    """
+    observation_space, action_space = spaces_of(world)
+    shell = algo(_policy_of(cfg), None, _init_setup_model=False, **_model_kwargs(cfg, world, params, action_space))
+    custom: dict[str, Any] = {}
+    unknown = []
+    for key in pickled_keys(data):
+        if key in RUNTIME_STATE or key in SCHEDULES:
+            custom[key] = None
+        elif key == "observation_space":
+            custom[key] = observation_space
+        elif key == "action_space":
+            custom[key] = action_space
+        elif key == "policy_kwargs":
+            custom[key] = dict(shell.policy_kwargs)  # SB3 deletes 'device' from it
+        elif key in vars(shell):
+            custom[key] = vars(shell)[key]
+        else:
+            unknown.append(key)
+    if unknown and not trust:
+        raise ValueError(f"{path}: the model file holds pickled objects that cannot be rebuilt from {CONFIG_FILE} "
+                         f"({', '.join(unknown)}); unpickling them runs code from the file. Pass --trust (trust=True) "
+                         "only for a model you made yourself")
+    return custom
+
+
+def _policy_of(cfg: TrainConfig) -> Any:
+    return import_path(cfg.policy, "policy") if "." in cfg.policy else cfg.policy
+
+
+def _model_kwargs(cfg: TrainConfig, world: Any, params: dict[str, Any] | None, action_space: Any) -> dict[str, Any]:
+    """The keyword arguments of the algorithm for a configuration, as :func:`make_model` passes them.
+
+    :param params: a saved model's state dicts, or None for a new model
+    """
+    policy = _policy_of(cfg)
+    extra = {}
+    if cfg.action_noise_std is not None:
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        dim = action_space.shape[0]
+        extra["action_noise"] = NormalActionNoise(np.zeros(dim), np.full(dim, cfg.action_noise_std))
+    policy_kwargs = resolve_policy_kwargs(cfg.policy_kwargs)
+    if isinstance(policy, type) and "layout" in inspect.signature(policy).parameters:
+        policy_kwargs.setdefault("layout", world.layout)  # graph policies: the env's layout, whatever its beam count
+    if params is not None and _before_critic_graph(policy, policy_kwargs, params):
+        policy_kwargs["critic_graph"] = "comm"
+    return dict(seed=cfg.seed, device=cfg.device, verbose=0, policy_kwargs=policy_kwargs, **cfg.hyperparams, **extra)
+
+
+def _before_critic_graph(policy: Any, policy_kwargs: dict[str, Any], params: dict[str, Any]) -> bool:
+    """A GAT critic saved before ``critic_graph`` existed: it attended over R_c edges only (no
+    ``edge_weight`` in its state dict) and loads as ``critic_graph="comm"``, what it was trained as."""
+    from gbsrl_sb3.nn.policies import GraphActorCriticPolicy
+
+    return (isinstance(policy, type) and issubclass(policy, GraphActorCriticPolicy)
+            and policy_kwargs.get("critic", "gat") == "gat" and "critic_graph" not in policy_kwargs
+            and not any(k.endswith("edge_weight") for k in params.get("policy", {})))
 
 
 def make_model(cfg: TrainConfig, algo: type, venv: VecEnv, probe: Any) -> Any:
@@ -77,25 +165,42 @@ def make_model(cfg: TrainConfig, algo: type, venv: VecEnv, probe: Any) -> Any:
     :param probe: one world of the env
     :return: the model
     """
-    policy = import_path(cfg.policy, "policy") if "." in cfg.policy else cfg.policy
-    extra = {}
-    if cfg.action_noise_std is not None:
-        from stable_baselines3.common.noise import NormalActionNoise
-
-        dim = venv.action_space.shape[0]
-        extra["action_noise"] = NormalActionNoise(np.zeros(dim), np.full(dim, cfg.action_noise_std))
-    policy_kwargs = resolve_policy_kwargs(cfg.policy_kwargs)
-    if isinstance(policy, type) and "layout" in inspect.signature(policy).parameters:
-        policy_kwargs.setdefault("layout", probe.layout)  # graph policies: the env's layout, whatever its beam count
-    return algo(policy, venv, seed=cfg.seed, device=cfg.device, verbose=0, policy_kwargs=policy_kwargs,
-                **cfg.hyperparams, **extra)
+    return algo(_policy_of(cfg), venv, **_model_kwargs(cfg, probe, None, venv.action_space))
 
 
-def load_trained(run_dir: str | Path, model_path: str | Path | None = None) -> tuple[TrainConfig, Any]:
-    """The configuration and a trained model of a run dir.
+def load_model(cfg: TrainConfig, path: str | Path, world: Any, device: str = "cpu", trust: bool = False) -> Any:
+    """A saved model of a run, loaded without unpickling anything from the file (see :func:`rebuilt_objects`).
+
+    :param cfg: the run's configuration
+    :param path: a saved model (``.zip``)
+    :param world: one world of the run's env
+    :param device: torch device
+    :param trust: let SB3 unpickle what cannot be rebuilt (only for a file you made yourself)
+    :return: the model
+    """
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    path = Path(path)
+    algo = import_path(cfg.algo, "algo")
+    data = model_data(path)
+    try:
+        _, params, _ = load_from_zip_file(path, device=device, load_data=False)  # torch.load(weights_only=True)
+    except Exception as err:  # a truncated or corrupt .pth fails in many ways inside torch
+        raise ValueError(f"{path}: its weights do not load ({type(err).__name__}: {str(err).splitlines()[0]})") from None
+    custom = rebuilt_objects(cfg, algo, data, world, params or {}, path, trust)
+    try:
+        return algo.load(path, device=device, custom_objects=custom)
+    except (RuntimeError, KeyError, ValueError) as err:  # weights that do not fit the configuration's policy
+        raise ValueError(f"{path}: does not load as {cfg.algo} with {cfg.policy} "
+                         f"({type(err).__name__}: {str(err).splitlines()[0]})") from None
+
+
+def load_trained(run_dir: str | Path, model_path: str | Path | None = None, trust: bool = False) -> tuple[TrainConfig, Any]:
+    """The configuration and a trained model of a run dir (nothing unpickled, see :func:`load_model`).
 
     :param run_dir: a dir written by ``gbsrl train``
     :param model_path: the model to load (default: the run's final ``model.zip``)
+    :param trust: let SB3 unpickle what cannot be rebuilt from ``config.yml``
     :return: (config, model)
     """
     run_dir = Path(run_dir)
@@ -104,33 +209,7 @@ def load_trained(run_dir: str | Path, model_path: str | Path | None = None) -> t
         if not path.is_file():
             raise FileNotFoundError(f"{run_dir}: no {path.name}; is this a finished `gbsrl train` run dir?")
     cfg = read_run_config_file(run_dir / CONFIG_FILE)
-    model = load_model(import_path(cfg.algo, "algo"), model_path)
-    return cfg, model
-
-
-def load_model(algo: type, path: str | Path, device: str = "cpu") -> Any:
-    """``algo.load(path)``, also for models saved before ``critic_graph`` existed (version 0.2).
-
-    Their GAT critic attended over R_c edges only; its state dict has no ``edge_weight``, and it
-    is loaded as ``critic_graph="comm"``, which is what it was trained as.
-
-    :param algo: the SB3 algorithm class
-    :param path: a saved model (``.zip``)
-    :param device: torch device
-    :return: the model
-    """
-    from stable_baselines3.common.save_util import load_from_zip_file
-
-    from gbsrl_sb3.nn.policies import GraphActorCriticPolicy
-
-    data, params, _ = load_from_zip_file(path, device=device)
-    kwargs = dict(data.get("policy_kwargs") or {})
-    policy = data.get("policy_class")
-    custom = {}
-    if (isinstance(policy, type) and issubclass(policy, GraphActorCriticPolicy) and kwargs.get("critic", "gat") == "gat"
-            and "critic_graph" not in kwargs and not any(k.endswith("edge_weight") for k in params.get("policy", {}))):
-        custom["policy_kwargs"] = {**kwargs, "critic_graph": "comm"}
-    return algo.load(path, device=device, custom_objects=custom)
+    return cfg, load_model(cfg, model_path, make_env_fn(cfg)(), cfg.device, trust)
 
 
 def make_controller(model: Any, cfg: TrainConfig, world: Any, deterministic: bool = True) -> Controller:

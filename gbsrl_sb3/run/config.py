@@ -29,7 +29,7 @@ from typing import Any
 import yaml
 
 from gbsrl_sb3.dataclass_io import check_keys, from_dict, merge, read_yaml_mapping, suggest
-from gbsrl_sb3.store.rundir import RENAMED_KEYS
+from gbsrl_sb3.store.rundir import upgrade_config
 
 POLICY_CLASS_KEYS = ("activation_fn", "features_extractor_class", "optimizer_class")
 """``policy_kwargs`` keys whose value is a class given by import path."""
@@ -117,27 +117,23 @@ def set_dotted(data: dict, assignment: str) -> dict:
     return merge(data, node)
 
 
-RENAMED = RENAMED_KEYS  # the run-dir module owns the history of config.yml
-"""Keys of configuration 0.1 -> their names now."""
-
-
 def upgrade_keys(data: dict, where: str, warn: bool = True) -> dict:
-    """A config mapping with renamed keys (:data:`RENAMED`) under their new names.
+    """A config mapping with the keys and class paths of earlier versions under today's names
+    (:func:`gbsrl_sb3.store.rundir.upgrade_config`).
 
     :param data: the mapping read from a file
     :param where: the file, for messages
-    :param warn: warn about each old key (a user's file); run dirs written by 0.1 are upgraded silently
+    :param warn: warn about each old name (a user's file); run dirs of earlier versions are upgraded silently
     :return: the upgraded mapping (a copy)
     """
-    out = dict(data)
-    for old, new in RENAMED.items():
-        if old not in out:
-            continue
-        if new in out:
-            raise ValueError(f"{where}: both {old!r} and {new!r} are given; {old!r} is the old name of {new!r}, keep one")
-        if warn:
-            warnings.warn(f"{where}: {old!r} is now called {new!r}; please rename it", FutureWarning, stacklevel=3)
-        out[new] = out.pop(old)
+    try:
+        out, changes = upgrade_config(data)
+    except ValueError as err:
+        raise ValueError(f"{where}: {err}") from None
+    if warn:
+        for key, old, new in changes:
+            what = f"{old!r} is now called {new!r}" if key == "key" else f"{key}: {old!r} is now {new!r}"
+            warnings.warn(f"{where}: {what}; please rename it", FutureWarning, stacklevel=3)
     return out
 
 

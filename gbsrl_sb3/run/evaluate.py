@@ -28,7 +28,6 @@ from gbsrl_sb3.run.build import load_trained, make_controller, make_env_fn
 from gbsrl_sb3.run.config import TrainConfig
 from gbsrl_sb3.run.irsim_eval import check_irsim_file, import_irsim, is_irsim_file, run_irsim_trials, seeded_env_fn
 from gbsrl_sb3.run.monitor import count_interventions, intervention_rate
-from gbsrl_sb3.run.rundir import EVAL_FILE, checkpoint_path, checkpoints, write_csv
 from gbsrl_sb3.run.scale import grown_world, with_layout
 from gbsrl_sb3.store.records import (
     AVG_STEPS,
@@ -42,6 +41,7 @@ from gbsrl_sb3.store.records import (
     Cell,
     Trial,
 )
+from gbsrl_sb3.store.rundir import EVAL_FILE, check_writable, checkpoint_path, checkpoints, write_csv
 
 EVAL_SEED_BASE = 1_000_000
 """Seed of trial 0; trial k uses EVAL_SEED_BASE + k."""
@@ -309,7 +309,8 @@ def default_out(run_dir: Path, model_path: Path | None, sim: str, scenario: str 
 def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[float] = (1.0, 0.8, 0.3),
                  n_agents: Iterable[int] | None = None, out: str | Path | None = None, n_parallel: int = 10,
                  checkpoint: str | int | None = None, progress: Callable[[dict], None] | None = None,
-                 scale_world: bool | None = None, sim: str = "builtin", scenario: str | Path | None = None) -> list[dict]:
+                 scale_world: bool | None = None, sim: str = "builtin", scenario: str | Path | None = None,
+                 trust: bool = False) -> list[dict]:
     """The evaluation protocol on a finished run: every (N, arrival distance) pair over the
     same ``episodes`` seeds. Writes ``eval.csv`` and ``eval_episodes.csv`` (one row per trial).
 
@@ -333,14 +334,20 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
     :param scenario: evaluate on this scenario (a name or YAML path, ir-sim worlds included)
         instead of the run's own. An ir-sim world's random groups are drawn with each trial's
         seed, as ``irsim.make(path, seed=seed)`` draws them, so both simulators meet the same worlds
+    :param trust: let SB3 unpickle what the model file holds beyond what ``config.yml`` rebuilds
+        (:func:`gbsrl_sb3.run.build.load_model`); only for a file you made yourself
     :return: the rows of ``eval.csv`` (``width`` / ``height``: the world's size)
+    :raises PermissionError: before any trial, when the output files cannot be written
     """
     if episodes < 1:
         raise ValueError(f"--episodes: must be >= 1, got {episodes}")
     irsim_path = _check_sim(sim, scenario)
     run_dir = Path(run_dir)
     model_path = resolve_checkpoint(run_dir, checkpoint) if checkpoint is not None else None
-    cfg, model = load_trained(run_dir, model_path)
+    cfg, model = load_trained(run_dir, model_path, trust)
+    out = Path(out) if out is not None else default_out(run_dir, model_path, sim, scenario)
+    episodes_out = out.with_name(f"{out.stem}_episodes.csv")  # eval.csv -> eval_episodes.csv
+    check_writable(out, episodes_out)  # before the protocol's minutes, not after
     train = world_config(cfg)
     evaluated = eval_config(cfg, scenario)
     base, fixed = _base_world(evaluated, train, scenario)
@@ -359,7 +366,6 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
             trials_out += [cell.row(trial) for trial in trials]
             if progress is not None:
                 progress(rows[-1])
-    out = Path(out) if out is not None else default_out(run_dir, model_path, sim, scenario)
     write_csv(out, rows, EVAL_COLUMNS)
-    write_csv(out.with_name(f"{out.stem}_episodes.csv"), trials_out, EPISODE_COLUMNS)  # eval.csv -> eval_episodes.csv
+    write_csv(episodes_out, trials_out, EPISODE_COLUMNS)
     return rows

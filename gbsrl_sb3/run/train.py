@@ -40,20 +40,27 @@ from gbsrl_sb3.store.rundir import (
     MODEL_FILE,
     MONITOR_FILE,
     PROGRESS_FILE,
+    REWARD_STATS_ENTRY,
     RunDirLock,
     checkpoint_path,
+    clean_leftovers,
     holds_a_run,
+    legacy_stats_path,
     mark_eval_stale,
+    read_reward_stats,
     save_model,
     saved_models,
-    vecnormalize_path,
     write_json,
 )
 
 
 class CheckpointAndLog(BaseCallback):
-    """Saves a checkpoint every ``freq`` timesteps (atomically, with the VecNormalize stats)
-    and records the screen's intervention rate per rollout as ``screen/intervention_rate``.
+    """Saves a checkpoint every ``freq`` timesteps and records the screen's intervention rate
+    per rollout as ``screen/intervention_rate``.
+
+    A checkpoint is written only where every counted timestep has been trained on: at the start
+    of a rollout, after the update on the one before (SB3 calls ``on_rollout_start`` after
+    ``train``). :attr:`trained` is that count, for the final save of a run that stops mid-rollout.
 
     :param run_dir: the run dir
     :param freq: timesteps between checkpoints
@@ -64,18 +71,35 @@ class CheckpointAndLog(BaseCallback):
         self.run_dir, self.freq = run_dir, freq
         self._last = 0
         self._counts = (0, 0)
+        self.trained = 0
+        """timesteps the parameters have been updated on (at the last rollout's start)"""
+        self.collected = 0
+        """timesteps whose rollout was complete (SB3 then updates on it before the next rollout)"""
 
     def _on_training_start(self) -> None:
         self._last = self.num_timesteps - self.num_timesteps % self.freq
+        self.trained = self.collected = self.num_timesteps
         self._screen = unwrap_vec_wrapper(self.training_env, CBLFVecEnvWrapper)
 
-    def _on_step(self) -> bool:
+    def _on_rollout_start(self) -> None:
+        self.trained = self.num_timesteps
+        self._checkpoint()
+
+    def _on_training_end(self) -> None:
+        if self.collected == self.num_timesteps:  # the loop ended after an update, not inside a stopped rollout
+            self.trained = self.num_timesteps
+            self._checkpoint()
+
+    def _checkpoint(self) -> None:
         if self.num_timesteps - self._last >= self.freq:
             self._last = self.num_timesteps - self.num_timesteps % self.freq
-            save_model(self.model, checkpoint_path(self.run_dir, self.num_timesteps))
+            save_model(self.model, checkpoint_path(self.run_dir, self.num_timesteps), reward_stats(self.model))
+
+    def _on_step(self) -> bool:
         return True
 
     def _on_rollout_end(self) -> None:
+        self.collected = self.num_timesteps
         if self._screen is not None:
             n, k = self._screen.n_steps, self._screen.n_interventions
             dn, dk = n - self._counts[0], k - self._counts[1]
@@ -84,19 +108,51 @@ class CheckpointAndLog(BaseCallback):
                 self.logger.record("screen/intervention_rate", dk / dn)
 
 
-def _finish(model: Any, final: Path, meta: dict, meta_path: Path, t0: float, interrupted: bool) -> None:
-    """Save the model as the run's final one and close the segment in ``meta.json``."""
-    save_model(model, final)
+def reward_stats(model: Any) -> dict[str, Any] | None:
+    """The reward-scaling statistics of a model's env as plain numbers, or None without reward scaling
+    (:data:`~gbsrl_sb3.store.rundir.REWARD_STATS_KEYS`)."""
+    norm = model.get_vec_normalize_env()
+    if norm is None:
+        return None
+    rms = norm.ret_rms
+    return dict(mean=rms.mean, var=rms.var, count=rms.count, gamma=norm.gamma, epsilon=norm.epsilon,
+                clip_reward=norm.clip_reward)
+
+
+def restore_reward_scaling(venv: VecEnv, model_path: Path, trust: bool) -> VecNormalize:
+    """The reward scaling of a saved model around ``venv``: its statistics from inside the zip, or
+    (a run dir of version 0.2) from the pickle beside it when ``trust``."""
+    stats = read_reward_stats(model_path)
+    if stats is None:
+        legacy = legacy_stats_path(model_path)
+        if not legacy.exists():
+            raise FileNotFoundError(f"--resume: {model_path} holds no reward statistics ({REWARD_STATS_ENTRY}) and "
+                                    f"{legacy.name} is missing; the model's reward statistics are needed")
+        if not trust:
+            raise ValueError(f"--resume: {legacy} is a pickle (written before version 0.3); unpickling it runs code "
+                             "from the file. Pass --trust only for a run dir you made yourself")
+        return VecNormalize.load(str(legacy), venv)
+    norm = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=float(stats["gamma"]),
+                        epsilon=float(stats["epsilon"]), clip_reward=float(stats["clip_reward"]))
+    norm.ret_rms.mean, norm.ret_rms.var, norm.ret_rms.count = stats["mean"], stats["var"], float(stats["count"])
+    return norm
+
+
+def _finish(model: Any, final: Path, meta: dict, meta_path: Path, t0: float, interrupted: bool, trained: int) -> None:
+    """Save the model as the run's final one, counting the timesteps it was trained on, and close
+    the segment in ``meta.json``."""
+    model.num_timesteps = trained  # a rollout cut short by Ctrl-C or a stopping callback was never trained on
+    save_model(model, final, reward_stats(model))
     meta["segments"][-1].update(finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), wall_seconds=round(time.time() - t0, 1),
                                 timesteps=int(model.num_timesteps), interrupted=interrupted)
     write_json(meta_path, meta)
 
 
-def _load_newest(algo: type, saved: list[tuple[int, Path]], device: str) -> tuple[int, Path, Any]:
+def _load_newest(cfg: TrainConfig, saved: list[tuple[int, Path]], world: Any, trust: bool) -> tuple[int, Path, Any]:
     """Load the newest saved model that loads; a corrupt one is skipped with a warning."""
     for k, (timesteps, path) in enumerate(saved):
         try:
-            return timesteps, path, load_model(algo, path, device)
+            return timesteps, path, load_model(cfg, path, world, cfg.device, trust)
         except Exception as err:  # a truncated or corrupt zip fails in many ways inside SB3 / torch
             nxt = f"falling back to {saved[k + 1][1].name}" if k + 1 < len(saved) else "no older one is left"
             warnings.warn(f"--resume: {path} does not load ({type(err).__name__}: {err}); {nxt}")
@@ -105,7 +161,7 @@ def _load_newest(algo: type, saved: list[tuple[int, Path]], device: str) -> tupl
 
 def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_bar: bool = True,
           command: str | None = None, verbose: int = 1, log_every: float | None = 30.0, sb3_log: bool = False,
-          callback: BaseCallback | list[BaseCallback] | None = None) -> Path:
+          callback: BaseCallback | list[BaseCallback] | None = None, trust: bool = False) -> Path:
     """Train one configuration into a run dir.
 
     One process owns a run dir at a time (:class:`~gbsrl_sb3.store.rundir.RunDirLock`); a second
@@ -129,6 +185,9 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_
     :param sb3_log: also print SB3's own table of ``progress.csv`` entries (SB3's ``verbose=1``)
     :param callback: extra SB3 callbacks, run after the run's own; one returning False ends training
         early, and the model is saved as the final one (``gbsrl tune``'s pruning)
+    :param trust: on resume, let SB3 unpickle what a model file holds beyond what ``config.yml``
+        rebuilds, and read the reward statistics of a run dir of version 0.2 (a pickle); only for
+        run dirs you made yourself
     :return: the final model's path
 
     TensorBoard: with ``hyperparams.tensorboard_log=DIR`` the same entries as ``progress.csv``
@@ -140,7 +199,8 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_
     with RunDirLock(run_dir):
         try:
             return _train_locked(cfg, run_dir, resume, progress_bar, command, say,
-                                 dict(log_every=log_every if verbose else None, sb3_log=sb3_log, callback=callback))
+                                 dict(log_every=log_every if verbose else None, sb3_log=sb3_log, callback=callback),
+                                 trust)
         except BaseException:
             if created and {p.name for p in run_dir.iterdir()} <= {LOCK_FILE}:  # a bad config leaves nothing behind
                 (run_dir / LOCK_FILE).unlink(missing_ok=True)
@@ -149,8 +209,10 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_
 
 
 def _train_locked(cfg: TrainConfig, run_dir: Path, resume: bool, progress_bar: bool, command: str | None,
-                  say: Any, log: dict) -> Path:
+                  say: Any, log: dict, trust: bool) -> Path:
     """:func:`train` once the run dir's lock is held."""
+    for path in clean_leftovers(run_dir):
+        say(f"{run_dir}: removed {path.relative_to(run_dir)}, left by an interrupted write")
     saved = saved_models(run_dir)
     if resume and not saved and not (run_dir / CONFIG_FILE).exists():
         raise FileNotFoundError(f"--resume: {run_dir} has no checkpoint to resume from "
@@ -171,19 +233,16 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, resume: bool, progress_bar: b
 
     # everything that can fail on a bad config is built before anything is written
     algo = import_path(cfg.algo, "algo")
+    venv, probe = build_vec_env(cfg, cfg.n_worlds, cfg.seed)
     start, from_path, model = 0, None, None
     if resume and saved:
-        start, from_path, model = _load_newest(algo, saved, cfg.device)
-    venv, probe = build_vec_env(cfg, cfg.n_worlds, cfg.seed + start)  # a resumed segment: fresh worlds, not a replay
+        start, from_path, model = _load_newest(cfg, saved, probe, trust)
     monitor = venv = WorldMonitor(venv, probe.config.n_agents)
     if model is not None:
         if cfg.scale_reward:
-            stats = vecnormalize_path(from_path)
-            if not stats.exists():
-                raise FileNotFoundError(f"--resume: {stats} is missing; the model's reward statistics are needed")
-            venv = VecNormalize.load(str(stats), venv)
+            venv = restore_reward_scaling(venv, from_path, trust)
         model.set_env(venv)
-        model.set_random_seed(cfg.seed + start)
+        model.set_random_seed(cfg.seed + start)  # a resumed segment: fresh worlds (seed + start), not a replay
         if hasattr(model, "replay_buffer"):
             warnings.warn("--resume: SB3 does not save replay buffers; the buffer refills before updates resume")
             model.learning_starts = model.num_timesteps + cfg.hyperparams.get("learning_starts", 100)
@@ -239,16 +298,17 @@ def _train_segment(cfg: TrainConfig, run_dir: Path, model: Any, venv: VecEnv, mo
     t0 = time.time()
     final = run_dir / MODEL_FILE
     extra = log["callback"]
-    callbacks = [CheckpointAndLog(run_dir, cfg.checkpoint_freq),
+    saver = CheckpointAndLog(run_dir, cfg.checkpoint_freq)
+    callbacks = [saver,
                  TrainingLog(monitor, cfg.name, cfg.n_timesteps, every_s=log["log_every"]),
                  *([] if extra is None else [extra] if isinstance(extra, BaseCallback) else extra)]
     try:
         model.learn(cfg.n_timesteps - model.num_timesteps, callback=callbacks, progress_bar=progress_bar,
                     reset_num_timesteps=not resume)
     except KeyboardInterrupt:
-        _finish(model, final, meta, meta_path, t0, interrupted=True)  # the newest state, resumable
+        _finish(model, final, meta, meta_path, t0, True, saver.trained)  # the newest state, resumable
         raise
     finally:
         venv.close()
-    _finish(model, final, meta, meta_path, t0, interrupted=False)
+    _finish(model, final, meta, meta_path, t0, False, saver.trained)
     return final

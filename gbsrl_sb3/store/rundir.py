@@ -6,13 +6,16 @@ A run dir written by ``gbsrl train`` and ``gbsrl evaluate`` holds::
     meta.json             per training segment: command, commit, versions, machine, times
     monitor.csv           one row per world episode (MONITOR_COLUMNS), after a '#{json}' line
     progress.csv          SB3's logger (a resumed run keeps the earlier one as progress.<k>.csv)
-    checkpoints/          model_<timesteps>.zip (+ model_<timesteps>_vecnormalize.pkl)
-    model.zip             the final model (+ model_vecnormalize.pkl when rewards are scaled)
+    checkpoints/          model_<timesteps>.zip
+    model.zip             the final model; with reward scaling its statistics ride inside the zip
+                          (REWARD_STATS_ENTRY, plain arrays), so a model and its statistics are
+                          written, and lost, together
     eval.csv              one row per (N, arrival distance) (EVAL_COLUMNS)
     eval_episodes.csv     one row per evaluation trial (EPISODE_COLUMNS)
 
 Every writer here is atomic (a temporary file in the same folder, then a rename), so a reader
-never sees half a file and an interrupted write leaves the old file or none. Nothing here imports
+never sees half a file and an interrupted write leaves the old file or none; the temporaries a
+killed process leaves are removed by :func:`clean_leftovers` when the run dir is next opened. Nothing here imports
 SB3 or torch: the report layer reads run dirs through this module alone.
 """
 
@@ -24,8 +27,8 @@ import io
 import json
 import math
 import os
-import pickle
 import re
+import tempfile
 import warnings
 import zipfile
 from collections.abc import Iterable
@@ -92,27 +95,100 @@ def write_csv(path: str | Path, rows: Iterable[dict], columns: Iterable[str]) ->
     return atomic_write(path, write)
 
 
+def check_writable(*paths: str | Path) -> None:
+    """Check, before a long computation, that files can be written where they will be: each
+    one's folder is created if missing and a temporary file is made and removed there.
+
+    :param paths: the files to be written
+    :raises PermissionError: naming the path, when a folder cannot be made or written into
+    """
+    for path in map(Path, paths):
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+            os.close(fd)
+            os.unlink(tmp)
+        except OSError as err:
+            raise PermissionError(f"{path}: cannot be written ({err.strerror or err}); "
+                                  "choose another output or fix the folder's permissions") from None
+        if path.exists() and not os.access(path, os.W_OK):
+            raise PermissionError(f"{path}: exists and is read-only; choose another output")
+
+
 def write_json(path: str | Path, data: Any) -> Path:
     """Write JSON (indented), atomically."""
     return atomic_write(path, json.dumps(data, indent=2))
 
 
-def vecnormalize_path(model_path: Path) -> Path:
-    """Where the VecNormalize statistics of a saved model lie: ``<stem>_vecnormalize.pkl``."""
-    return model_path.with_name(f"{model_path.stem}_vecnormalize.pkl")
+REWARD_STATS_ENTRY = "reward_scaling.npz"
+"""The entry of a model zip that holds its reward-scaling statistics (SB3's loader ignores it)."""
+REWARD_STATS_KEYS = ("mean", "var", "count", "gamma", "epsilon", "clip_reward")
+"""The arrays of :data:`REWARD_STATS_ENTRY`: the running return's mean, var and count, and VecNormalize's settings."""
+LEGACY_STATS_SUFFIX = "_vecnormalize.pkl"
+"""Where versions before 0.3 kept the statistics: a pickle beside the zip (loaded only when trusted)."""
 
 
-def save_model(model: Any, path: Path) -> None:
-    """Save an SB3 model (and its VecNormalize stats beside it) atomically; the stats are
-    written first, so a model zip on disk always has its stats.
+def legacy_stats_path(model_path: str | Path) -> Path:
+    """The pickle of reward statistics that versions before 0.3 wrote beside ``model_path``."""
+    model_path = Path(model_path)
+    return model_path.with_name(f"{model_path.stem}{LEGACY_STATS_SUFFIX}")
+
+
+def save_model(model: Any, path: Path, reward_stats: dict[str, Any] | None = None) -> None:
+    """Save an SB3 model atomically, its reward statistics (if any) inside the same zip.
+
+    One file holds both, so a kill leaves the old pair or the new one, never half of it.
 
     :param model: an SB3 model
     :param path: the ``.zip`` to write
+    :param reward_stats: the arrays of :data:`REWARD_STATS_KEYS`, or None without reward scaling
     """
-    norm = model.get_vec_normalize_env()
-    if norm is not None:
-        atomic_write(vecnormalize_path(path), lambda f: pickle.dump(norm, f), mode="wb")  # = VecNormalize.save
-    atomic_write(path, lambda f: model.save(f), mode="wb")
+    buffer = io.BytesIO()
+    model.save(buffer)
+    if reward_stats is not None:
+        stats = io.BytesIO()
+        np.savez(stats, **{k: np.asarray(reward_stats[k], dtype=np.float64) for k in REWARD_STATS_KEYS})
+        with zipfile.ZipFile(buffer, "a") as archive:
+            archive.writestr(REWARD_STATS_ENTRY, stats.getvalue())
+    atomic_write(path, buffer.getvalue(), mode="wb")
+
+
+def read_reward_stats(path: str | Path) -> dict[str, np.ndarray] | None:
+    """The reward statistics saved inside a model zip (plain arrays, no pickle), or None if it has none.
+
+    :param path: the ``.zip``
+    :raises ValueError: when the file or its statistics are unreadable
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            if REWARD_STATS_ENTRY not in archive.namelist():
+                return None
+            with np.load(io.BytesIO(archive.read(REWARD_STATS_ENTRY)), allow_pickle=False) as npz:
+                stats = {k: npz[k] for k in REWARD_STATS_KEYS}
+    except (OSError, zipfile.BadZipFile, KeyError, ValueError) as err:
+        raise ValueError(f"{path}: unreadable {REWARD_STATS_ENTRY} ({type(err).__name__}: {err})") from None
+    return stats
+
+
+def model_data(path: str | Path) -> dict[str, Any]:
+    """The ``data`` entry of an SB3 model zip as JSON, nothing unpickled.
+
+    :param path: the ``.zip``
+    :raises ValueError: naming the file, when it is not a zip or its ``data`` is not a JSON object
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data"))
+    except (OSError, zipfile.BadZipFile, KeyError, ValueError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: not a readable SB3 model ({type(err).__name__}: {err})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: not a readable SB3 model (its 'data' entry is JSON {type(data).__name__}, not an object)")
+    return data
+
+
+def pickled_keys(data: dict[str, Any]) -> list[str]:
+    """The keys of a model's ``data`` that SB3 would unpickle (cloudpickle) when loading it."""
+    return [k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v]
 
 
 def checkpoints(run_dir: str | Path) -> list[tuple[int, Path]]:
@@ -133,11 +209,11 @@ def model_timesteps(path: str | Path) -> int:
     :param path: the ``.zip``
     :raises ValueError: when the file is not a readable SB3 zip
     """
+    data = model_data(path)
     try:
-        with zipfile.ZipFile(path) as archive:
-            return int(json.loads(archive.read("data"))["num_timesteps"])
-    except (OSError, zipfile.BadZipFile, KeyError, ValueError, TypeError) as err:
-        raise ValueError(f"{path}: not a readable SB3 model ({type(err).__name__}: {err})") from None
+        return int(data["num_timesteps"])
+    except (KeyError, ValueError, TypeError) as err:
+        raise ValueError(f"{path}: not a readable SB3 model (no integer num_timesteps: {type(err).__name__}: {err})") from None
 
 
 def saved_models(run_dir: str | Path) -> list[tuple[int, Path]]:
@@ -160,6 +236,32 @@ def holds_a_run(run_dir: str | Path) -> bool:
     """Whether ``gbsrl train`` has written into this run dir (a config, a checkpoint or a model)."""
     run_dir = Path(run_dir)
     return (run_dir / CONFIG_FILE).exists() or (run_dir / MODEL_FILE).exists() or bool(checkpoints(run_dir))
+
+
+_TEMPORARY_RE = re.compile(r"^\..+\.[A-Za-z0-9_]+\.tmp$")
+"""The names :func:`gbsrl_sb3.atomic.atomic_write` gives its temporary files: ``.<name>.<random>.tmp``."""
+
+
+def clean_leftovers(run_dir: str | Path) -> list[Path]:
+    """Remove what a killed writer left in a run dir: temporary files of interrupted atomic
+    writes, and legacy statistics pickles whose model zip is gone. Call it only while holding
+    the run dir's :class:`RunDirLock` (another writer's temporary file is then impossible).
+
+    :param run_dir: the run dir
+    :return: the paths removed
+    """
+    run_dir = Path(run_dir)
+    removed = []
+    for folder in (run_dir, run_dir / CHECKPOINT_DIR):
+        if not folder.is_dir():
+            continue
+        for path in folder.iterdir():
+            orphan = path.name.endswith(LEGACY_STATS_SUFFIX) and not path.with_name(
+                path.name.removesuffix(LEGACY_STATS_SUFFIX) + ".zip").exists()
+            if path.is_file() and (_TEMPORARY_RE.match(path.name) or orphan):
+                path.unlink()
+                removed.append(path)
+    return removed
 
 
 def mark_eval_stale(run_dir: str | Path) -> list[Path]:
@@ -234,6 +336,62 @@ def read_csv(path: str | Path) -> list[dict]:
 
 RENAMED_KEYS = {"n_envs": "n_worlds", "normalize_reward": "scale_reward"}
 """Top-level config keys renamed since 0.1 (old name -> new name); run dirs written before are read with the new names."""
+MOVED_MODULES = {
+    "gbsrl_sb3.policies": "gbsrl_sb3.nn.policies",
+    "gbsrl_sb3.actor": "gbsrl_sb3.nn.actor",
+    "gbsrl_sb3.critic": "gbsrl_sb3.nn.critic",
+}
+"""Modules of 0.1 whose classes a ``config.yml`` may name (old module -> new module)."""
+MOVED_CLASSES = {
+    "gbsrl_sb3.algos.offpolicy.MATD3": "gbsrl_sb3.algos.matd3.MATD3",
+    "gbsrl_sb3.algos.offpolicy.MADDPG": "gbsrl_sb3.algos.matd3.MADDPG",
+    "gbsrl_sb3.algos.offpolicy.MATD3Policy": "gbsrl_sb3.algos.matd3.MATD3Policy",
+    "gbsrl_sb3.algos.offpolicy.MASAC": "gbsrl_sb3.algos.masac.MASAC",
+    "gbsrl_sb3.algos.offpolicy.MASACPolicy": "gbsrl_sb3.algos.masac.MASACPolicy",
+    "gbsrl_sb3.nn.policies.GraphFeaturesExtractor": "gbsrl_sb3.nn.extractors.GraphActorExtractor",
+    "gbsrl_sb3.nn.policies.GraphActorExtractor": "gbsrl_sb3.nn.extractors.GraphActorExtractor",
+    "gbsrl_sb3.nn.policies.GraphCriticExtractor": "gbsrl_sb3.nn.extractors.GraphCriticExtractor",
+}
+"""Classes that moved since a ``config.yml`` named them (old import path -> new one)."""
+CLASS_KEYS = ("algo", "policy", "policy_kwargs.features_extractor_class")
+"""The dotted ``config.yml`` keys that name a class by import path."""
+
+
+def current_path(path: str) -> str:
+    """The import path of today for one a ``config.yml`` of an earlier version wrote (unchanged if it did not move).
+
+    :param path: a dotted import path, e.g. ``gbsrl_sb3.policies.GraphActorCriticPolicy``
+    :return: e.g. ``gbsrl_sb3.nn.policies.GraphActorCriticPolicy``
+    """
+    module, _, name = path.rpartition(".")
+    path = f"{MOVED_MODULES.get(module, module)}.{name}" if module else path
+    return MOVED_CLASSES.get(path, path)
+
+
+def upgrade_config(data: dict[str, Any]) -> tuple[dict[str, Any], list[tuple[str, str, str]]]:
+    """A ``config.yml`` mapping with the renamed keys (:data:`RENAMED_KEYS`) and moved class paths
+    (:func:`current_path`) of earlier versions under today's names.
+
+    :param data: the mapping as read
+    :return: the upgraded copy, and what changed as ``(key, old, new)``
+    """
+    out = dict(data)
+    changes = []
+    for old, new in RENAMED_KEYS.items():
+        if old in out:
+            if new in out:
+                raise ValueError(f"both {old!r} and {new!r} are given; {old!r} is the old name of {new!r}, keep one")
+            out[new] = out.pop(old)
+            changes.append(("key", old, new))
+    for key in CLASS_KEYS:
+        head, _, leaf = key.rpartition(".")
+        node = out.get(head) if head else out
+        if isinstance(node, dict) and isinstance(node.get(leaf), str) and current_path(node[leaf]) != node[leaf]:
+            if head:
+                node = out[head] = dict(node)
+            changes.append((key, node[leaf], current_path(node[leaf])))
+            node[leaf] = current_path(node[leaf])
+    return out, changes
 
 
 def read_run_config(run_dir: str | Path) -> dict[str, Any]:
@@ -253,7 +411,7 @@ def read_run_config(run_dir: str | Path) -> dict[str, Any]:
     data = read_yaml_mapping(path, CONFIG_FILE)
     if not isinstance(data.get("name"), str) or not data["name"]:
         raise ValueError(f"{path}: key 'name' must be a non-empty string (the config name), got {data.get('name')!r}")
-    return {RENAMED_KEYS.get(k, k): v for k, v in data.items()}
+    return upgrade_config(data)[0]
 
 
 def training_n_agents(config: dict[str, Any], run_dir: str | Path) -> int:

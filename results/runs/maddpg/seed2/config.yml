@@ -1,6 +1,6 @@
 name: maddpg
-algo: gbsrl_sb3.algos.offpolicy.MADDPG
-policy: gbsrl_sb3.algos.offpolicy.MATD3Policy
+algo: gbsrl_sb3.algos.matd3.MADDPG
+policy: gbsrl_sb3.algos.matd3.MATD3Policy
 n_timesteps: 2000000
 n_worlds: 8
 seed: 2

@@ -1,6 +1,6 @@
 name: ours
 algo: stable_baselines3.PPO
-policy: gbsrl_sb3.policies.GraphActorCriticPolicy
+policy: gbsrl_sb3.nn.policies.GraphActorCriticPolicy
 n_timesteps: 2000000
 n_envs: 8
 seed: 0

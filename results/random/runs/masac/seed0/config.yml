@@ -1,6 +1,6 @@
 name: masac
-algo: gbsrl_sb3.algos.offpolicy.MASAC
-policy: gbsrl_sb3.algos.offpolicy.MASACPolicy
+algo: gbsrl_sb3.algos.masac.MASAC
+policy: gbsrl_sb3.algos.masac.MASACPolicy
 n_timesteps: 2000000
 n_worlds: 8
 seed: 0

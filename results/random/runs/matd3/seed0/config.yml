@@ -1,6 +1,6 @@
 name: matd3
-algo: gbsrl_sb3.algos.offpolicy.MATD3
-policy: gbsrl_sb3.algos.offpolicy.MATD3Policy
+algo: gbsrl_sb3.algos.matd3.MATD3
+policy: gbsrl_sb3.algos.matd3.MATD3Policy
 n_timesteps: 2000000
 n_worlds: 8
 seed: 0
