@@ -19,20 +19,13 @@ from __future__ import annotations
 import numpy as np
 
 from envs import lidar_jit
-from envs.geometry import cast_rays, cast_rays_culled, integrate_unicycle, point_segment_distance, relative_pose_components
+from envs.geometry import cast_rays, integrate_unicycle, point_segment_distance, relative_pose_components
 from envs.scenario import ScenarioConfig
 from envs.worlds import World
 from gbsrl_sb3.layout import ObsLayout
 
 FAR = 1.0e6
 """Where padding shapes lie (metres): beyond any LiDAR range and any collision distance."""
-CULL_MIN_TESTS = 30_000
-"""Ray-shape tests of a LiDAR call from which the culled cast beats the dense one (measured: 16
-worlds of 4 robots, 36 beams and 18 shapes, 41k tests, 0.32 ms against 0.42 ms; one world 0.26
-against 0.12 ms). Both give the same bits, so the choice changes only the time."""
-CHUNK_ELEMENTS = 40_000
-"""Ray-shape tests per dense LiDAR call (:meth:`WorldBatch._sense` with angle noise): about 160 kB
-per float32 temporary."""
 
 
 def position_scale(cfg: ScenarioConfig) -> float:
@@ -209,11 +202,9 @@ class WorldBatch:
     def _sense(self, idx: np.ndarray | slice) -> None:
         """LiDAR ranges and robot distances of worlds ``idx`` for their current poses.
 
-        The cast is :func:`envs.lidar_jit.cast_rays_jit` (one compiled loop) when numba imports.
-        Without it, numpy: with the same beams on every robot and many worlds only the (ray,
-        shape) pairs that can meet are tested (:func:`envs.geometry.cast_rays_culled`); with few
-        worlds or angle noise every ray meets every shape, a chunk of worlds at a time so that the
-        ``[shapes, worlds, robots, beams]`` temporaries stay in cache. All three give the same bits."""
+        The cast is :func:`envs.lidar_jit.cast_rays_jit` (one compiled loop); where numba does not
+        import, its numpy reference :func:`envs.geometry.cast_rays` runs instead, with the same bits.
+        Beam ``b`` points along ``lidar.angles[b]`` from the sensor's heading (``docs/screen.md``)."""
         n, pose, lidar = self.n_agents, self.pose[idx], self.lidar  # [w, N, 3]
         pos = pose[..., :2]
         self._circles32[idx, -n:, :2] = pos
@@ -225,22 +216,11 @@ class WorldBatch:
             origins = np.stack([pos[..., 0] + c * ox - s * oy, pos[..., 1] + s * ox + c * oy], axis=-1).astype(np.float32)
             headings = headings + np.float32(oth)
         segs, circs = self._segments32[idx], self._circles32[idx]
-        per_world = (segs.shape[1] + circs.shape[1]) * n * lidar.n_beams  # ray-shape tests of one world
-        culled = not lidar_jit.AVAILABLE and lidar.angle_std == 0 and len(pose) * per_world >= CULL_MIN_TESTS
-        if culled:  # numpy, the same beams on every robot, many worlds: only the rays that can meet a shape
-            ranges = cast_rays_culled(origins, headings, self._beams, segs, circs, lidar.r_max, self._self_mask)
-        else:
-            angles = headings[..., None] + self._beams  # [w, N, B]
-            if lidar.angle_std > 0:  # every beam cast slightly off its nominal direction
-                angles = angles + self._noise(idx, lidar.angle_std, angles.shape[1:])
-            if lidar_jit.AVAILABLE:
-                ranges = lidar_jit.cast_rays_jit(origins, angles, segs, circs, lidar.r_max, self._self_mask)
-            else:  # numpy, every ray against every shape, a chunk of worlds at a time
-                chunk = max(1, CHUNK_ELEMENTS // per_world)
-                ranges = np.empty_like(angles)
-                for i in range(0, len(pose), chunk):
-                    j = slice(i, i + chunk)
-                    ranges[j] = cast_rays(origins[j], angles[j], segs[j], circs[j], lidar.r_max, self._self_mask)
+        angles = headings[..., None] + self._beams  # [w, N, B]
+        if lidar.angle_std > 0:  # every beam cast slightly off its nominal direction
+            angles = angles + self._noise(idx, lidar.angle_std, angles.shape[1:])
+        cast = lidar_jit.cast_rays_jit if lidar_jit.AVAILABLE else cast_rays
+        ranges = cast(origins, angles, segs, circs, lidar.r_max, self._self_mask)
         if lidar.range_std > 0:  # Gaussian noise on the returns that hit something, as ir-sim
             noise = self._noise(idx, lidar.range_std, ranges.shape[1:])
             ranges += np.where(ranges < lidar.r_max, noise, np.float32(0.0))

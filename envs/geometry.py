@@ -8,8 +8,6 @@ primitives: line segments (walls, polygon and rectangle edges, linestrings) and 
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
 
@@ -59,7 +57,9 @@ def cast_rays(
     A ray p + t d meets the segment a + s e where ``t = (w x e) / (d x e)`` and
     ``s = (w x d) / (d x e)`` with w = a - p, 0 <= s <= 1; it meets a circle (c, r) at
     ``t = d.(c - p) - sqrt(r^2 - |c - p|^2 + (d.(c - p))^2)``. The cost is a fixed number of
-    numpy calls whatever the number of shapes and worlds. Leading dimensions ``...`` (worlds)
+    numpy calls whatever the number of shapes and worlds. The reference that the engine's
+    compiled cast (:func:`envs.lidar_jit.cast_rays_jit`) is tested against, bit for bit, and
+    what the engine casts with where numba does not import. Leading dimensions ``...`` (worlds)
     are shared by every argument; each world's rays see only that world's shapes. A degenerate
     segment (a == b) and a circle of radius 0 beyond r_max are never hit: they pad worlds with
     fewer shapes.
@@ -108,132 +108,6 @@ def cast_rays(
         np.minimum(best, t.min(axis=0), out=best)
     best += 0.0  # -0.0 (a ray from a segment's end) reads +0.0, whichever zero the minimum kept
     return best
-
-
-CULL_MARGIN = 1e-3
-"""Angular slack (radians) of :func:`cast_rays_culled`'s beam selection, far above float32 rounding."""
-
-
-@functools.lru_cache(maxsize=64)
-def _even_step(psi_bytes: bytes, dtype: str) -> float:
-    """The spacing of evenly spaced beam angles (given as bytes, for the cache), 0.0 if uneven."""
-    psi = np.frombuffer(psi_bytes, dtype=dtype).astype(np.float64)
-    if len(psi) < 2:
-        return 0.0
-    step = (psi[-1] - psi[0]) / (len(psi) - 1)
-    return float(step) if step > 0 and np.allclose(np.diff(psi), step, rtol=0, atol=1e-6) else 0.0
-
-
-def _beam_spans(centre: np.ndarray, half: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Index ranges of the beams ``psi`` (sorted, robot frame) within ``half`` of ``centre``, angles
-    taken modulo 2 pi: three ranges per pair (the interval and its copies 2 pi either side).
-
-    :param centre: ``[P]`` interval centres in radians
-    :param half: ``[P]`` half widths; >= pi selects every beam
-    :param psi: ``[B]`` ascending beam angles
-    :return: ``(lo, hi)``, each ``[P, 3]``: beams ``lo .. hi - 1`` of each range
-    """
-    c = centre[:, None] + np.array([-2 * np.pi, 0.0, 2 * np.pi], dtype=centre.dtype)  # [P, 3]
-    n = len(psi)
-    step = _even_step(psi.tobytes(), str(psi.dtype))
-    if step:
-        # evenly spaced beams (every LidarSpec): the ranges by arithmetic, not by search
-        lo = np.clip(np.ceil((c - half[:, None] - psi[0]) / step), 0, n).astype(np.int64)
-        hi = np.clip(np.floor((c + half[:, None] - psi[0]) / step) + 1, 0, n).astype(np.int64)
-    else:
-        lo = np.searchsorted(psi, c - half[:, None], side="left")
-        hi = np.searchsorted(psi, c + half[:, None], side="right")
-    every = half >= np.pi  # [P] the whole circle: one range of every beam
-    lo[every], hi[every] = (0, 0, 0), (0, n, 0)
-    return lo, np.maximum(hi, lo)
-
-
-def _expand(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(pair, beam)`` of every selected beam of every pair, from index ranges ``[P, k]``."""
-    counts = (hi - lo).ravel()  # [P k]
-    pair = np.repeat(np.arange(len(counts)) // lo.shape[1], counts)  # [H]
-    starts = np.cumsum(counts) - counts
-    beam = np.repeat(lo.ravel() - starts, counts) + np.arange(counts.sum())  # [H]
-    return pair, beam
-
-
-def cast_rays_culled(origins: np.ndarray, headings: np.ndarray, psi: np.ndarray, segments: np.ndarray,
-                     circles: np.ndarray, r_max: float, circle_mask: np.ndarray | None = None) -> np.ndarray:
-    """:func:`cast_rays` for beams at the same angles ``psi`` on every robot, testing only the
-    (ray, shape) pairs that can meet: the beams inside each shape's angular extent seen from the
-    robot (plus :data:`CULL_MARGIN`), for the shapes within ``r_max``. Every tested pair uses
-    :func:`cast_rays`' arithmetic on the same float values, and every pair left out is a miss
-    there, so the ranges are bit-for-bit those of :func:`cast_rays` (a property test checks it)
-    at a fraction of the cost: a shape covers a few of 36 beams.
-
-    :param origins: ``[W, R, 2]`` ray origins
-    :param headings: ``[W, R]`` sensor headings; beam b points along ``headings + psi[b]`` (float32 sum)
-    :param psi: ``[B]`` ascending beam angles in the sensor frame
-    :param segments: ``[W, S, 2, 2]``
-    :param circles: ``[W, C, 3]``
-    :param r_max: maximum range
-    :param circle_mask: optional ``[R, C]`` or ``[W, R, C]``, False for circles to ignore
-    :return: ``[W, R, B]`` ranges, as :func:`cast_rays` gives them
-    """
-    w, r, b = headings.shape[0], headings.shape[1], len(psi)
-    angles = headings[..., None] + psi  # [W, R, B] exactly the angles cast_rays gets
-    dx, dy = np.cos(angles).reshape(-1), np.sin(angles).reshape(-1)  # [W R B]
-    best = np.full(w * r * b, r_max, dtype=angles.dtype)
-    th = headings[..., None]  # [W, R, 1]
-    ox, oy = origins[..., 0, None], origins[..., 1, None]  # [W, R, 1]
-    reach = r_max + 1e-3  # metres: shapes beyond never return a range below r_max
-
-    def rays(keep: np.ndarray, centre: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(flat index of each candidate's (robot, shape) pair, flat ray index) of the kept pairs."""
-        idx = np.flatnonzero(keep)  # pairs [W, R, K] flattened
-        lo, hi = _beam_spans(centre.ravel()[idx], half.ravel()[idx], psi)
-        pair, beam = _expand(lo, hi)
-        sel = idx[pair]
-        return sel, (sel // keep.shape[-1]) * b + beam  # robot (w, r) of the pair, then its beam
-
-    if segments.shape[1]:
-        ax, ay = segments[:, None, :, 0, 0], segments[:, None, :, 0, 1]  # [W, 1, S]
-        ex, ey = segments[:, None, :, 1, 0] - ax, segments[:, None, :, 1, 1] - ay  # [W, 1, S]
-        wx, wy = ax - ox, ay - oy  # [W, R, S]
-        u = np.clip(-(wx * ex + wy * ey) / np.maximum(ex * ex + ey * ey, 1e-12), 0.0, 1.0)
-        near = np.hypot(wx + u * ex, wy + u * ey)  # [W, R, S] distance to the segment
-        a1 = np.arctan2(wy, wx)
-        span = (np.arctan2(wy + ey, wx + ex) - a1 + np.pi) % (2 * np.pi) - np.pi  # the shorter arc
-        half = np.where(near < 1e-3, np.pi, 0.5 * np.abs(span) + CULL_MARGIN)  # on the segment: every beam
-        sel, ray = rays(near <= reach, a1 + 0.5 * span - th, half)
-        shape = (sel // (r * segments.shape[1])) * segments.shape[1] + sel % segments.shape[1]  # (world, segment)
-        pwx, pwy = wx.reshape(-1)[sel], wy.reshape(-1)[sel]
-        pex, pey = ex.reshape(-1)[shape], ey.reshape(-1)[shape]
-        rdx, rdy = dx[ray], dy[ray]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv = 1.0 / (rdx * pey - rdy * pex)
-            t = (pwx * pey - pwy * pex) * inv
-            sp = (pwx * rdy - pwy * rdx) * inv
-        t[~((t >= 0) & (np.abs(sp - 0.5) <= 0.5))] = np.inf
-        np.minimum.at(best, ray, t)
-    if circles.shape[1]:
-        rx, ry = circles[:, None, :, 0] - ox, circles[:, None, :, 1] - oy  # [W, R, C]
-        r2 = circles[:, None, :, 2] ** 2  # [W, 1, C]
-        if circle_mask is not None:
-            r2 = np.where(circle_mask, r2, -1.0)  # [W, R, C]
-        r2 = np.broadcast_to(r2, rx.shape)
-        d = np.hypot(rx, ry)
-        rad = np.sqrt(np.maximum(r2, 0.0))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            half = np.arcsin(np.minimum(rad / d, 1.0)) + CULL_MARGIN
-        half = np.where(d <= rad + 1e-3, np.pi, half)  # inside or touching: every beam (they read 0)
-        sel, ray = rays((r2 >= 0) & (d - rad <= reach), np.arctan2(ry, rx) - th, half)
-        prx, pry = rx.reshape(-1)[sel], ry.reshape(-1)[sel]
-        pr2 = r2[np.unravel_index(sel, rx.shape)]
-        rdx, rdy = dx[ray], dy[ray]
-        proj = rdx * prx + rdy * pry
-        disc = (pr2 - prx * prx - pry * pry) + proj * proj
-        root = np.sqrt(np.maximum(disc, 0.0))
-        t = np.maximum(proj - root, 0.0)
-        t[(disc < 0) | (proj + root < 0)] = np.inf
-        np.minimum.at(best, ray, t)
-    best += 0.0  # +0.0, as cast_rays
-    return best.reshape(w, r, b)
 
 
 def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:

@@ -1,17 +1,16 @@
 """The LiDAR cast as one compiled loop (numba): the engine's ray caster whenever numba imports.
 
-:func:`cast_rays_jit` returns bit for bit what :func:`envs.geometry.cast_rays` returns (a
-property test checks it): every (ray, shape) test it makes is the same float32 arithmetic in the
-same order (numba without fast-math: no reassociation, no fused multiply-add), and the tests it
-skips are misses there: the shapes farther than ``r_max`` (plus 1 mm) from the robot, and the
-circles a ray ignores. numpy spends its time on temporaries and calls, the loop on arithmetic:
-at 64 worlds of 4 robots, 36 beams and 18 shapes it took 0.085 ms against 0.72 ms for the
-culled numpy cast (:func:`envs.geometry.cast_rays_culled`) and 1.69 ms for the dense one
+:func:`cast_rays_jit` returns bit for bit what :func:`envs.geometry.cast_rays`, its numpy
+reference, returns (a property test checks it): every (ray, shape) test it makes is the same
+float32 arithmetic in the same order (numba without fast-math: no reassociation, no fused
+multiply-add), and the tests it skips are misses there: the shapes farther than ``r_max`` (plus
+1 mm) from the robot, and the circles a ray ignores. numpy spends its time on temporaries and
+calls, the loop on arithmetic, which makes the loop the faster by an order of magnitude
 (``results/speed.md``).
 
 numba is a dependency; where it does not import (a platform without its wheels),
-:data:`AVAILABLE` is False and the engine casts with numpy, which gives the same bits, slower.
-The first call compiles the loop (about 1 s, cached on disk for later processes).
+:data:`AVAILABLE` is False and the engine casts with the numpy reference: the same bits, slower.
+The first call compiles the loop (cached on disk for later processes).
 """
 
 from __future__ import annotations
@@ -22,7 +21,7 @@ import numpy as np
 
 try:
     import numba
-except ImportError:  # pragma: no cover - a platform without numba: the numpy casts stand in
+except ImportError:  # pragma: no cover - a platform without numba: the numpy reference stands in
     numba = None
 
 AVAILABLE = numba is not None

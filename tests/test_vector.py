@@ -169,19 +169,6 @@ def random_scene(seed, n_beams, fov):
     return origins, headings, psi, segments, circles, mask
 
 
-@settings(max_examples=200, deadline=None)
-@given(st.integers(0, 2**31 - 1), st.integers(1, 40), st.floats(0.1, 2 * np.pi))
-def test_culled_lidar_is_the_dense_lidar_bit_for_bit(seed, n_beams, fov):
-    """The numpy engine's LiDAR at many worlds tests only the (ray, shape) pairs that can meet; on
-    any scene it returns exactly the dense ranges."""
-    from envs.geometry import cast_rays, cast_rays_culled
-
-    origins, headings, psi, segments, circles, mask = random_scene(seed, n_beams, fov)
-    dense = cast_rays(origins, headings[..., None] + psi, segments, circles, 3.5, mask)
-    culled = cast_rays_culled(origins, headings, psi, segments, circles, 3.5, mask)
-    assert culled.tobytes() == dense.tobytes()
-
-
 @pytest.mark.skipif(not lidar_jit.AVAILABLE, reason="numba does not import here")
 @settings(max_examples=200, deadline=None)
 @given(st.integers(0, 2**31 - 1), st.integers(1, 40), st.floats(0.1, 2 * np.pi), st.booleans())
@@ -200,7 +187,7 @@ def test_compiled_lidar_is_the_dense_lidar_bit_for_bit(seed, n_beams, fov, per_w
 
 
 def test_the_numpy_lidar_drives_the_same_worlds_as_the_compiled_one(monkeypatch):
-    """Without numba the engine casts with numpy (dense at few worlds, culled at many, chunked with
+    """Without numba the engine casts with the numpy reference (at few worlds, many, and with
     angle noise): the same observations and rewards as the compiled loop, bit for bit."""
     for w, lidar in ((2, {}), (24, {}), (3, {"lidar": NOISY})):
         kw = {"scenario": "random", "n_agents": 4, **SHORT, **lidar}
@@ -213,13 +200,10 @@ def test_the_numpy_lidar_drives_the_same_worlds_as_the_compiled_one(monkeypatch)
         assert runs[0] == runs[1], f"{w} worlds {lidar}"
 
 
-def test_many_worlds_take_the_culled_lidar_and_still_match_supersuit(monkeypatch):
-    from envs import engine
-
+def test_many_worlds_of_the_numpy_engine_still_match_supersuit(monkeypatch):
     monkeypatch.setattr(lidar_jit, "AVAILABLE", False)  # the numpy engine, as without numba
 
     w, n = 16, 4
-    assert w * n * 36 * (12 + 2 + n) >= engine.CULL_MIN_TESTS  # this batch casts the culled LiDAR
     kw = {"scenario": "random", "n_agents": n, **SHORT}
     ours, ref = CoopNavVectorEnv(load_scenario(**kw), w), supersuit_stack(w, **kw)
     assert ours.reset(seed=2)[0].tobytes() == ref.reset(seed=2)[0].tobytes()
