@@ -1,7 +1,9 @@
 """Read worlds written in ir-sim's YAML format (ir-sim 2.12, the simulator of the paper).
 
 A world file is translated once, at load time, into this env's ``fixed`` layout
-(:class:`envs.scenario.FixedLayout`); ``docs/irsim.md`` has the full table of keys. In short:
+(:class:`envs.scenario.FixedLayout`); ``docs/irsim.md`` has the full table of keys. This module
+reads the groups, robots, obstacles and the world; :mod:`envs.irsim_values` reads the values
+(numbers, flags, vertices) and :mod:`envs.irsim_shapes` the shapes. In short:
 
 - **Groups** expand as ir-sim's ``ObjectFactory`` does: ``number`` objects per entry, placed by
   ``distribution`` ``manual`` (``state`` / ``goal`` lists, padded with their last entry or
@@ -37,15 +39,14 @@ file once groups are expanded (``fixed.robots[k]`` in messages, ir-sim's ``robot
 
 from __future__ import annotations
 
-import math
 import re
 import warnings
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from envs.geometry import transform_points
+from envs.irsim_shapes import _Local, _shape
+from envs.irsim_values import _count, _flag, _is_numbers, _num, _nums, _Object, _Reader
 from gbsrl_sb3.dataclass_io import check_keys
 
 DEFAULT_SEED = 0
@@ -74,123 +75,6 @@ KINEMATICS = ("diff", "omni", "omni_angular", "acker", "static")
 LIDAR_KEYS = ("name", "type", "range_min", "range_max", "angle_range", "number", "noise", "std", "angle_std", "offset",
               "scan_time", "alpha", "has_velocity", "color", "plot")
 LIDAR_IGNORED = ("scan_time", "alpha", "has_velocity", "color", "plot")
-RANDOM_POLYGON_KEYS = ("random_shape", "is_convex", "center_range", "avg_radius_range", "irregularity_range",
-                       "spikeyness_range", "num_vertices_range")
-SHAPE_KEYS = {
-    "circle": ("name", "radius", "center", "random_shape", "radius_range", "wheelbase"),
-    "rectangle": ("name", "length", "width", "wheelbase"),
-    "polygon": ("name", "vertices", *RANDOM_POLYGON_KEYS),
-    "linestring": ("name", "vertices", *RANDOM_POLYGON_KEYS),
-}
-COMPOUND_PARTS = ("circle", "polygon", "rectangle")
-
-
-# --- reading numbers ----------------------------------------------------------------------------
-def _num(value: Any, where: str) -> float:
-    """A finite number from the file, or a ValueError naming the key.
-
-    :param value: the value read
-    :param where: file and key path, for the message
-    """
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-        raise ValueError(f"{where}: expected a finite number, got {value!r}")
-    return float(value)
-
-
-def _nums(values: Any, where: str, length: int | None = None) -> list[float]:
-    """A list of finite numbers from the file.
-
-    :param values: the value read
-    :param where: file and key path
-    :param length: the number of entries required (None: any)
-    """
-    if not isinstance(values, (list, tuple)):
-        raise ValueError(f"{where}: expected a list of numbers, got {values!r}")
-    if length is not None and len(values) != length:
-        raise ValueError(f"{where}: expected {length} numbers, got {values!r}")
-    return [_num(v, f"{where}[{i}]") for i, v in enumerate(values)]
-
-
-def _count(value: Any, where: str, low: int = 1) -> int:
-    """An integer >= ``low`` from the file (36.7 beams is an error, not 36).
-
-    :param value: the value read
-    :param where: file and key path
-    :param low: the smallest value allowed
-    """
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        kind = "a positive integer" if low == 1 else f"an integer >= {low}"
-        raise ValueError(f"{where}: expected {kind}, got {value!r}")
-    return value
-
-
-def _flag(value: Any, where: str) -> bool:
-    """A boolean from the file (``null`` reads False, as ir-sim's truth tests do)."""
-    if value is not None and not isinstance(value, bool):
-        raise ValueError(f"{where}: expected true or false, got {value!r}")
-    return bool(value)
-
-
-def _is_numbers(value: list) -> bool:
-    """ir-sim's ``is_list_of_numbers``: a vector shared by a group rather than one entry per object."""
-    return all(isinstance(v, (int, float, np.number)) for v in value)
-
-
-def _points(values: Any, where: str) -> np.ndarray:
-    """``[[x, y], ...]`` vertices from the file, ``[K, 2]``."""
-    if not isinstance(values, (list, tuple)):
-        raise ValueError(f"{where}: expected a list of [x, y] vertices, got {values!r}")
-    points = [_nums(p, f"{where}[{i}]") for i, p in enumerate(values)]
-    if any(len(p) != 2 for p in points):
-        raise ValueError(f"{where}: expected [x, y] pairs, got {values!r}")
-    return np.asarray(points, dtype=np.float64).reshape(-1, 2)
-
-
-# --- one translation ----------------------------------------------------------------------------
-@dataclass
-class _Reader:
-    """What one translation needs besides the data: the file, the random draws, what went unused."""
-
-    where: str
-    """File name, the first part of every message."""
-    rng: np.random.Generator
-    """ir-sim's random generator, mirrored (see the module docstring)."""
-    width: float = 10.0
-    height: float = 10.0
-    offset: tuple[float, float] = (0.0, 0.0)
-    ignored: set[str] = field(default_factory=set)
-    """Key paths accepted without effect, for the warning."""
-    dropped: set[str] = field(default_factory=set)
-    """Unobstructed obstacles left out, for the warning."""
-    next_id: int = 0
-    """ir-sim's object id of the next object (robots first, then obstacles): default names."""
-
-    def at(self, path: str) -> str:
-        """``file: path``, the prefix of a message about ``path``."""
-        return f"{self.where}: {path}"
-
-    def error(self, path: str, message: str) -> ValueError:
-        """A ValueError about the key ``path``."""
-        return ValueError(f"{self.at(path)}: {message}")
-
-
-@dataclass
-class _Object:
-    """One object of a group: every key's value and the path it was read from."""
-
-    path: str
-    """The group entry, e.g. ``robot[1]``."""
-    values: dict[str, tuple[Any, str]]
-    given: frozenset[str]
-    """Keys the group entry sets."""
-
-    def get(self, key: str, default: Any = None) -> Any:
-        """The object's value of ``key`` (``default`` when the group does not set it)."""
-        return self.values[key][0] if key in self.values else default
-
-    def path_of(self, key: str) -> str:
-        """Where the object's ``key`` comes from, e.g. ``robot[1].shape[0]``."""
-        return self.values[key][1] if key in self.values else f"{self.path}.{key}"
 
 
 # --- groups -------------------------------------------------------------------------------------
@@ -305,189 +189,6 @@ def _entries(value: Any, key: str, ctx: _Reader) -> list[tuple[str, dict]]:
     if not isinstance(value, list):
         raise ctx.error(key, f"expected a list of objects, got {value!r}")
     return [(f"{key}[{i}]", entry) for i, entry in enumerate(value)]
-
-
-# --- shapes (body frame) ------------------------------------------------------------------------
-@dataclass(frozen=True)
-class _Local:
-    """One primitive shape in its object's frame."""
-
-    kind: str
-    """``circle``, ``polygon`` or ``linestring``."""
-    points: np.ndarray
-    """``[1, 2]`` centre of a circle, ``[K, 2]`` vertices otherwise."""
-    radius: float = 0.0
-
-    def moved(self, x: float, y: float, theta: float) -> _Local:
-        """The shape carried by a frame at pose (x, y, theta)."""
-        return _Local(self.kind, transform_points(self.points, x, y, theta), self.radius)
-
-
-def _random_polygon(shape: dict, path: str, ctx: _Reader, convex: bool) -> np.ndarray:
-    """ir-sim's ``random_generate_polygon`` (one polygon), the same draws in the same order."""
-    def ranges(key: str, default: list[float], n: int = 2) -> list[float]:
-        return _nums(shape.get(key, default), ctx.at(f"{path}.{key}"), n)
-
-    center_range = ranges("center_range", [0, 0, 0, 0], 4)
-    radius_range, irregularity_range = ranges("avg_radius_range", [0.1, 1]), ranges("irregularity_range", [0, 1])
-    spikeyness_range = [0.0, 0.0] if convex else ranges("spikeyness_range", [0, 1])
-    counts = shape.get("num_vertices_range", [4, 10])
-    if not (isinstance(counts, list) and len(counts) == 2 and all(isinstance(c, int) and c >= 3 for c in counts)):
-        raise ctx.error(f"{path}.num_vertices_range", f"expected two integers >= 3, got {counts!r}")
-    rng = ctx.rng
-    center = rng.uniform(low=center_range[0:2], high=center_range[2:], size=(1, 2))[0]
-    avg_radius = rng.uniform(low=radius_range[0], high=radius_range[1], size=(1,))[0]
-    irregularity = rng.uniform(low=irregularity_range[0], high=irregularity_range[1], size=(1,))[0]
-    spikeyness = rng.uniform(low=spikeyness_range[0], high=spikeyness_range[1], size=(1,))[0]
-    n = int(rng.integers(low=counts[0], high=counts[1], size=(1,))[0])
-    if not (0 <= irregularity <= 1 and 0 <= spikeyness <= 1):
-        raise ctx.error(path, "irregularity_range and spikeyness_range must lie within [0, 1]")
-    return _star_polygon(center, avg_radius, irregularity * (2 * math.pi / n), spikeyness * avg_radius, n, rng)
-
-
-def _star_polygon(center: np.ndarray, avg_radius: float, irregularity: float, spikeyness: float, n: int,
-                  rng: np.random.Generator) -> np.ndarray:
-    """ir-sim's ``generate_polygon``: ``n`` vertices around ``center`` at random angle steps and radii."""
-    lower, upper = 2 * math.pi / n - irregularity, 2 * math.pi / n + irregularity
-    steps = [rng.uniform(lower, upper) for _ in range(n)]
-    total = sum(steps) / (2 * math.pi)
-    steps = [s / total for s in steps]
-    angle, points = rng.uniform(0, 2 * math.pi), []
-    for i in range(n):
-        radius = min(2 * avg_radius, max(rng.normal(avg_radius, spikeyness), 0))
-        points.append((center[0] + radius * math.cos(angle), center[1] + radius * math.sin(angle)))
-        angle += steps[i]
-    return np.array(points, dtype=np.float64)
-
-
-def _circle(shape: dict, path: str, ctx: _Reader) -> _Local:
-    """A circle: ``radius`` (0.2), ``center`` in the body frame, or a radius drawn from ``radius_range``."""
-    radius = _num(shape.get("radius", 0.2), ctx.at(f"{path}.radius"))
-    center = _nums(shape.get("center", [0.0, 0.0]), ctx.at(f"{path}.center"), 2)
-    if _flag(shape.get("random_shape"), ctx.at(f"{path}.random_shape")):
-        low, high = _nums(shape.get("radius_range", [0.1, 1.0]), ctx.at(f"{path}.radius_range"), 2)
-        radius = float(ctx.rng.uniform(low, high))
-    if shape.get("wheelbase") is not None:
-        center[0] += _num(shape["wheelbase"], ctx.at(f"{path}.wheelbase")) / 2
-    if radius <= 0:
-        raise ctx.error(f"{path}.radius", f"a circle needs radius > 0, got {radius}")
-    return _Local("circle", np.array([center]), radius)
-
-
-def _rectangle(shape: dict, path: str, ctx: _Reader) -> _Local:
-    """A rectangle: ``length`` along the body x axis, ``width`` along y (1 x 1), centred unless a
-    ``wheelbase`` moves it forward as ir-sim's car bodies."""
-    length = _num(shape.get("length", 1.0), ctx.at(f"{path}.length"))
-    width = _num(shape.get("width", 1.0), ctx.at(f"{path}.width"))
-    if length <= 0 or width <= 0:
-        raise ctx.error(path, f"a rectangle needs length > 0 and width > 0, got {length}, {width}")
-    x0 = -length / 2
-    if shape.get("wheelbase") is not None:
-        x0 = -(length - _num(shape["wheelbase"], ctx.at(f"{path}.wheelbase"))) / 2
-    corners = [(x0, -width / 2), (x0 + length, -width / 2), (x0 + length, width / 2), (x0, width / 2)]
-    return _Local("polygon", np.array(corners, dtype=np.float64))
-
-
-def _simple_polygon(points: np.ndarray, path: str, ctx: _Reader) -> np.ndarray:
-    """The vertices of a valid polygon, repeated vertices dropped; an error for one ir-sim would
-    replace by its bounding box (fewer than 3 vertices, no area, crossing edges)."""
-    keep = np.any(points != np.roll(points, 1, axis=0), axis=1) if len(points) > 1 else np.ones(len(points), bool)
-    p = points[keep]
-    area = 0.5 * np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]) if len(p) else 0.0
-    if len(p) < 3 or abs(area) < 1e-12:
-        raise ctx.error(f"{path}.vertices", f"a polygon needs at least 3 vertices enclosing an area, got {p.tolist()}")
-    crossing = _crossing_edges(p)
-    if crossing is not None:
-        raise ctx.error(f"{path}.vertices", f"edges {crossing[0]} and {crossing[1]} of the polygon cross; ir-sim would "
-                                            "replace it by its bounding box: give the vertices in order around it")
-    return p
-
-
-def _crossing_edges(p: np.ndarray) -> tuple[int, int] | None:
-    """Two non-adjacent edges of the closed polygon ``p`` that touch or cross (None: a simple polygon)."""
-    n = len(p)
-    a, b = p, np.roll(p, -1, axis=0)
-    i, j = np.triu_indices(n, 2)
-    keep = ~((i == 0) & (j == n - 1))
-    i, j = i[keep], j[keep]
-
-    def orient(o: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
-        return (q[:, 0] - o[:, 0]) * (r[:, 1] - o[:, 1]) - (q[:, 1] - o[:, 1]) * (r[:, 0] - o[:, 0])
-
-    straddle = (orient(a[i], b[i], a[j]) * orient(a[i], b[i], b[j]) <= 0) & \
-        (orient(a[j], b[j], a[i]) * orient(a[j], b[j], b[i]) <= 0)
-    lo_i, hi_i, lo_j, hi_j = np.minimum(a[i], b[i]), np.maximum(a[i], b[i]), np.minimum(a[j], b[j]), np.maximum(a[j], b[j])
-    overlap = np.all((lo_i <= hi_j) & (lo_j <= hi_i), axis=1)
-    bad = np.flatnonzero(straddle & overlap)
-    return (int(i[bad[0]]), int(j[bad[0]])) if len(bad) else None
-
-
-def _polygon(shape: dict, path: str, ctx: _Reader) -> _Local:
-    """A polygon: ``vertices`` in the body frame, ir-sim's 2 x 2 square without them, or a random one."""
-    if _flag(shape.get("random_shape"), ctx.at(f"{path}.random_shape")):
-        convex = _flag(shape.get("is_convex"), ctx.at(f"{path}.is_convex"))
-        points = _random_polygon(shape, path, ctx, convex and "spikeyness_range" not in shape)
-    elif shape.get("vertices") is None:
-        points = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
-    else:
-        points = _points(shape["vertices"], ctx.at(f"{path}.vertices"))
-    return _Local("polygon", _simple_polygon(points, path, ctx))
-
-
-def _linestring(shape: dict, path: str, ctx: _Reader) -> _Local:
-    """An open polyline: ``vertices`` in the body frame (required by ir-sim even for a random one)."""
-    if "vertices" not in shape:
-        raise ctx.error(path, "missing key 'vertices' (ir-sim requires it)")
-    points = _points(shape["vertices"], ctx.at(f"{path}.vertices"))
-    if _flag(shape.get("random_shape"), ctx.at(f"{path}.random_shape")):
-        convex = shape.get("is_convex", True)
-        points = _random_polygon(shape, path, ctx, _flag(convex, ctx.at(f"{path}.is_convex")))
-    if len(points) < 2:
-        raise ctx.error(f"{path}.vertices", f"a linestring needs at least 2 vertices, got {points.tolist()}")
-    return _Local("linestring", points)
-
-
-PRIMITIVES = {"circle": _circle, "rectangle": _rectangle, "polygon": _polygon, "linestring": _linestring}
-
-
-def _compound(shape: dict, path: str, ctx: _Reader) -> list[_Local]:
-    """A compound: its ``parts`` (circles, rectangles, polygons), each placed by its ``pose``."""
-    check_keys(shape, ("name", "parts"), ctx.at(path))
-    parts = shape.get("parts")
-    if not isinstance(parts, list) or not parts:
-        raise ctx.error(f"{path}.parts", f"a compound shape needs a non-empty list of parts, got {parts!r}")
-    out = []
-    for i, part in enumerate(parts):
-        at = f"{path}.parts[{i}]"
-        if not isinstance(part, dict) or part.get("name") not in COMPOUND_PARTS:
-            raise ctx.error(at, f"expected a mapping with name in {list(COMPOUND_PARTS)}, got {part!r}")
-        part = dict(part)
-        pose = _nums(part.pop("pose", [0.0, 0.0, 0.0]), ctx.at(f"{at}.pose"), 3)
-        out += [local.moved(*pose) for local in _shape(part, at, ctx, compound=False)]
-    return out
-
-
-def _shape(shape: Any, path: str, ctx: _Reader, compound: bool = True) -> list[_Local]:
-    """An object's shape in its own frame: one primitive, or a compound's parts.
-
-    :param shape: the ``shape`` mapping (None: ir-sim's default, a circle of radius 1)
-    :param path: its key path
-    :param ctx: the translation
-    :param compound: whether a compound is allowed (not inside a compound)
-    """
-    if shape is None:
-        return [_Local("circle", np.zeros((1, 2)), 1.0)]
-    name = shape.get("name", "circle") if isinstance(shape, dict) else None
-    kinds = [*PRIMITIVES, "compound"] if compound else list(COMPOUND_PARTS)
-    if not isinstance(name, str) or name.lower() not in kinds:
-        hint = "; an obstacle map is not supported" if name == "map" else ""
-        raise ctx.error(path, f"expected a mapping with name in {kinds}, got {shape!r}{hint}")
-    name = name.lower()
-    if name == "compound":
-        return _compound(shape, path, ctx)
-    check_keys(shape, SHAPE_KEYS[name], ctx.at(path))
-    return [PRIMITIVES[name](shape, path, ctx)]
-
 
 # --- objects ------------------------------------------------------------------------------------
 def _pose(obj: _Object, ctx: _Reader) -> list[float]:
@@ -813,3 +514,6 @@ def irsim_to_scenario(data: dict, where: str = "world.yaml", seed: int | None = 
             "boundary_walls": False, "robot": {"radius": first["shape"][0], **first["vel_min/vel_max"][0]},
             "lidar": first["sensors"][0], "arrival_distance": first["goal_threshold"][0],
             "fixed": {"robots": robots, "obstacles": obstacles}}
+
+
+__all__ = ["DEFAULT_SEED", "irsim_to_scenario", "is_irsim_world"]

@@ -1,5 +1,6 @@
-"""Worlds in ir-sim's own YAML format (envs/irsim.py): groups, distributions, shapes, LiDAR,
-what is honoured, ignored and refused, and a cross-check of the LiDAR against ir-sim itself.
+"""Worlds in ir-sim's own YAML format (envs/irsim.py, irsim_values.py, irsim_shapes.py): groups,
+distributions, shapes, LiDAR, what is honoured, ignored and refused, and a cross-check of the
+LiDAR against ir-sim itself.
 
 The ir-sim tests (``pytest.importorskip("irsim")``) build the same file in ir-sim 2.12 and compare
 its first scan and its random draws with this env's. ir-sim polygonises circles (64 chords), so a
