@@ -9,11 +9,12 @@
 
 Observations
     One flat row per robot laid out by :class:`gbsrl_sb3.layout.ObsLayout`, ego first:
-    for every slot the node (LiDAR / R_max; x, y about the world centre / the position scale
-    ``position_scale`` (default half the larger world side); theta / pi; v / v_max; w / w_max;
-    goal dx, dy in that robot's frame / the position scale and goal bearing / pi), the relative
-    pose E_ij in the ego's frame (same scales), the R_c mask M_i of eq. (9), the presence mask
-    and the R_c adjacency among all robots.
+    for every slot the node (LiDAR / R_max, beams in the order of ``docs/screen.md``; x, y
+    about the world centre / the position scale ``position_scale`` (default half the larger
+    world side); theta / pi; v / v_max; w / w_max; goal dx, dy in that robot's frame / the
+    position scale and goal bearing / pi), the relative pose E_ij in the ego's frame (same
+    scales), the R_c mask M_i of eq. (9), the presence mask and the R_c adjacency among all
+    robots.
     The paper's actor input zeta_i omits the goal; a navigation policy cannot work without
     it, so the node includes it for the actor too.
 
@@ -50,7 +51,7 @@ Arguments
     ``reward={"beta_C": -20}``, ...).
 
 Version History
-    v0: initial release.
+    ``CHANGELOG.md`` (the env is ``v0``).
 """
 
 from __future__ import annotations

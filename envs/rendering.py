@@ -15,10 +15,9 @@ what the actions come from when the caller says so) and a legend that explains e
 - dark grey: obstacles and walls.
 
 :func:`episode_gif` plays one episode and writes it as a GIF with one fixed colour palette and
-Pillow's delta frames (only the pixels that changed are stored, the others transparent): a
-400-step episode (201 frames with ``every=2``) takes 0.1-0.6 MB; it was 12 MB with full-frame
-256-colour palettes and every ray drawn. ``lidar="rays"`` makes GIFs of moving robots about
-five times larger.
+Pillow's delta frames (only the pixels that changed are stored, the others transparent), and
+draws the LiDAR as hit points by default: a 400-step episode (201 frames with ``every=2``) takes
+well under a megabyte. ``lidar="rays"`` makes GIFs of moving robots several times larger.
 Drawing uses matplotlib's Agg canvas directly (no display, no change of the global backend)
 unless the frame is shown in a window (``render_mode="human"``).
 """
@@ -195,7 +194,7 @@ def draw(env: Any, fig: Any = None, show: bool = False, caption: str | None = No
     :param caption: put first on the status line, e.g. ``"actions: uniformly random"``
     :param dpi: frame resolution
     :param lidar: ``"hits"`` (a dot where a ray hit something), ``"rays"`` (every ray up to its
-        hit point; GIFs of moving robots get about five times larger) or ``"none"``
+        hit point; GIFs of moving robots get several times larger) or ``"none"``
     :return: ``([H, W, 3]`` uint8 frame, the figure)
     """
     if lidar not in LIDAR_MODES:

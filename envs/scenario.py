@@ -265,7 +265,8 @@ class ScenarioConfig:
     name: str = "random"
     """Scenario name, shown in renders and logs."""
     layout: str = "random"
-    """Layout family: ``random``, ``swap``, ``corridor``, ``sudden_stop`` or ``fixed``."""
+    """Layout family: one of :data:`LAYOUTS` (``random``, ``swap``, ``corridor``, ``sudden_stop``,
+    ``crossing``, ``fixed`` or ``mixture``)."""
     n_agents: int = 4
     """Number of robots N (1 <= N <= n_max)."""
     n_max: int = 8
