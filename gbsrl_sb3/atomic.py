@@ -17,6 +17,7 @@ def atomic_write(path: str | Path, write: Any, mode: str = "w") -> Path:
     :param write: ``write(fileobj)`` produces the content, or a str / bytes to write as is
     :param mode: ``"w"`` (text: UTF-8, newlines written as given) or ``"wb"`` (binary)
     :return: the path
+    :raises OSError: naming ``path`` when the write fails (a full disk, a file-size limit)
     """
     if mode not in ("w", "wb"):
         raise ValueError(f"mode: expected 'w' (text) or 'wb' (binary), got {mode!r}")
@@ -33,6 +34,11 @@ def atomic_write(path: str | Path, write: Any, mode: str = "w") -> Path:
             os.fsync(f.fileno())
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
+    except OSError as err:
+        Path(tmp).unlink(missing_ok=True)
+        if err.filename is not None:
+            raise
+        raise OSError(err.errno, err.strerror or str(err), str(path)) from err  # a full disk: say which file
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

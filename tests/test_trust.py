@@ -224,3 +224,150 @@ def test_temporaries_and_orphan_statistics_are_cleaned_when_the_run_dir_is_next_
     assert not any(p.exists() for p in left)
     assert all(p.exists() for p in keep)
     assert clean_leftovers(run) == []
+
+
+# --- 2. names cannot escape runs/ ------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["../../../escape", "a/b", "..", "/tmp/abs", "back\\slash", ""])
+def test_a_run_name_that_is_not_one_folder_is_refused(tmp_path, name):
+    with pytest.raises(ValueError, match=r"mappo\.yml: name: .* cannot name a run"):
+        load_config(MAPPO, [*TINY, f"name={name!r}"])
+    bad = tmp_path / "bad.yml"
+    bad.write_text(MAPPO.read_text() + f"\nname: {name!r}\n")
+    with pytest.raises(ValueError, match=r"bad\.yml: name: .* cannot name a run"):
+        load_config(bad)
+
+
+def test_the_cli_and_the_sweep_make_no_dir_outside_runs(tmp_path):
+    import subprocess
+    import sys
+
+    from gbsrl_sb3.run.sweep import SweepSpec, load_tasks
+
+    res = subprocess.run([sys.executable, "-m", "gbsrl_sb3", "train", str(MAPPO), "--set", "name=../../esc2",
+                          "--timesteps", "64", *[a for s in TINY for a in ("--set", s)]],
+                         cwd=tmp_path, capture_output=True, text=True)
+    assert res.returncode != 0 and "cannot name a run" in res.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    tasks, failed = load_tasks(SweepSpec([MAPPO], [0], runs_root=tmp_path / "runs", sets=["name=../../esc3"]))
+    assert not tasks and "cannot name a run" in failed[0].error  # the task fails before its run dir exists
+
+
+# --- 5. write failures: one line naming the path, checked before the work --------------------------
+def test_evaluate_checks_that_it_can_write_before_the_protocol(tmp_path):
+    import os
+    import time
+
+    from gbsrl_sb3.run.evaluate import evaluate_run
+
+    if os.geteuid() == 0:
+        pytest.skip("root writes into read-only folders")  # CI runs as root: the next test covers it there
+    out = tmp_path / "ro"
+    out.mkdir()
+    out.chmod(0o500)
+    t0 = time.time()
+    with pytest.raises(PermissionError, match=r"ro/eval\.csv: cannot be written"):
+        evaluate_run(SHIPPED / "ours" / "seed0", episodes=50, out=out / "eval.csv")
+    assert time.time() - t0 < 20
+
+
+def test_an_output_that_cannot_be_written_is_one_line_before_any_trial(tmp_path):
+    import subprocess
+    import sys
+    import time
+
+    blocker = tmp_path / "file"
+    blocker.write_text("a file, not a folder")
+    t0 = time.time()
+    res = subprocess.run([sys.executable, "-m", "gbsrl_sb3", "evaluate", str(SHIPPED / "ours" / "seed0"),
+                          "--episodes", "100", "--out", str(blocker / "eval.csv")], capture_output=True, text=True)
+    assert res.returncode != 0
+    assert res.stderr.strip().count("\n") == 0, res.stderr  # one line, no traceback
+    assert "file/eval.csv: cannot be written" in res.stderr
+    assert time.time() - t0 < 60  # the 300 trials of the protocol would take minutes
+
+
+def test_a_full_disk_is_one_line_naming_the_file(tmp_path):
+    import subprocess
+    import sys
+
+    run = tmp_path / "run"
+    args = [sys.executable, "-m", "gbsrl_sb3", "train", str(MAPPO), "--run-dir", str(run), "--timesteps", "128",
+            "--no-progress", "--log-every", "-1", *[a for s in TINY for a in ("--set", s)]]
+    res = subprocess.run(["bash", "-c", 'ulimit -f 64; exec "$@"', "_", *args], capture_output=True, text=True,
+                         cwd=ROOT)
+    assert res.returncode != 0
+    last = res.stderr.strip().splitlines()[-1]
+    assert last.startswith("gbsrl train: ") and "File too large" in last and str(run) in last, res.stderr[-2000:]
+    assert "Traceback" not in res.stderr
+
+
+def test_a_corrupt_policy_file_is_one_line_naming_the_model(tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(SHIPPED / "ours" / "seed0", run, ignore=shutil.ignore_patterns("eval*", "monitor.csv", "progress*"))
+    model = run / "model.zip"
+    with zipfile.ZipFile(model) as archive:
+        entries = {name: archive.read(name) for name in archive.namelist()}
+    entries["policy.pth"] = entries["policy.pth"][: len(entries["policy.pth"]) // 3]
+    with zipfile.ZipFile(model, "w") as archive:
+        for name, blob in entries.items():
+            archive.writestr(name, blob)
+    with pytest.raises(ValueError, match=r"model\.zip: its weights do not load"):
+        load_trained(run)
+
+
+# --- 7. no silent half-rows -------------------------------------------------------------------------
+def test_a_cut_eval_row_is_an_error_naming_file_and_line(tmp_path):
+    from gbsrl_sb3.store.rundir import read_eval_file
+
+    path = tmp_path / "eval.csv"
+    lines = (SHIPPED / "ours" / "seed0" / "eval.csv").read_text().splitlines()
+    cut = ",".join(lines[1].split(",")[:11])
+    path.write_text("\n".join([lines[0], cut, *lines[2:]]) + "\n")
+    with pytest.raises(ValueError, match=r"eval\.csv, line 2: 11 fields, the header has 14: a cut or mangled row"):
+        read_eval_file(path)
+
+
+def test_progress_segments_read_as_one_history_after_a_resume(tmp_path):
+    from gbsrl_sb3.store.rundir import PROGRESS_TIMESTEPS, progress_files, read_progress
+
+    run = tmp_path / "run"
+    cfg = load_config(MAPPO, [*TINY, "n_timesteps=1200"])
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, run, progress_bar=False, verbose=0, callback=_StopAt(420))
+    (run / "model.zip").unlink()  # as after kill -9: the newest checkpoint is older than the last logged row
+    train(cfg, run, resume=True, progress_bar=False, verbose=0)
+    first, second = progress_files(run)
+    resumed = json.loads((run / "meta.json").read_text())["segments"][1]["resumed_from"]
+    overlap = [r for r in _csv_rows(first) if float(r[PROGRESS_TIMESTEPS]) > resumed]
+    assert overlap, "the first segment logged past its resume point (the case being tested)"
+    steps = [float(r[PROGRESS_TIMESTEPS]) for r in read_progress(run)]
+    assert steps == sorted(steps) and len(steps) == len(set(steps))  # one row per logged point, in order
+    assert len(steps) == len(_csv_rows(first)) - len(overlap) + len(_csv_rows(second))
+    with first.open("a") as f:
+        f.write("1,2")  # a cut last row
+    with pytest.warns(UserWarning, match=r"progress\.1\.csv: dropping an incomplete last row"):
+        assert len(read_progress(run)) == len(steps)
+
+
+class _StopAt(BaseCallback):
+    def __init__(self, steps: int) -> None:
+        super().__init__()
+        self.steps = steps
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.steps:
+            raise KeyboardInterrupt
+        return True
+
+
+def _csv_rows(path: Path) -> list[dict[str, str]]:
+    import csv
+
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+# --- 8. smaller ---------------------------------------------------------------------------------------
+def test_a_minibatch_larger_than_the_rollout_is_refused():
+    with pytest.raises(ValueError, match=r"hyperparams\.batch_size: 128 is larger than one rollout, .* = 16 x 1 x 4 = 64"):
+        load_config(MAPPO, [*TINY, "hyperparams.batch_size=128"])

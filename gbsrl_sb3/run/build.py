@@ -17,6 +17,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
 from envs import coop_nav_v0
+from gbsrl_sb3.dataclass_io import suggest
 from gbsrl_sb3.run.config import TrainConfig, import_path, read_run_config_file, resolve_policy_kwargs
 from gbsrl_sb3.safety.adapter import ScreenAdapter
 from gbsrl_sb3.safety.cblf import CBLFConfig
@@ -120,6 +121,29 @@ def rebuilt_objects(cfg: TrainConfig, algo: type, data: dict[str, Any], world: A
                          f"({', '.join(unknown)}); unpickling them runs code from the file. Pass --trust (trust=True) "
                          "only for a model you made yourself")
     return custom
+
+
+def check_policy(cfg: TrainConfig, algo: type, world: Any, where: str) -> None:
+    """Build a configuration's policy once on a world's spaces, with the keyword arguments
+    :func:`make_model` gives it: every ``policy_kwargs`` mistake shows here, with the file.
+
+    :param cfg: the configuration
+    :param algo: its algorithm class (for policy aliases such as ``MlpPolicy``)
+    :param world: one world of its env
+    :param where: the file, for messages
+    :raises ValueError: naming the file and what the policy refused
+    """
+    policy = _policy_of(cfg) if "." in cfg.policy else getattr(algo, "policy_aliases", {}).get(cfg.policy)
+    if policy is None:
+        aliases = getattr(algo, "policy_aliases", {})
+        raise ValueError(f"{where}: policy: {cfg.policy!r} is neither an import path nor one of {cfg.algo}'s "
+                         f"{sorted(aliases)}{suggest(cfg.policy, aliases)}")
+    observation_space, action_space = spaces_of(world)
+    try:
+        kwargs = _model_kwargs(cfg, world, None, action_space)["policy_kwargs"]
+        policy(observation_space, action_space, lambda _: 1e-3, **kwargs)
+    except Exception as err:  # whatever the policy's constructor raises for a bad argument
+        raise ValueError(f"{where}: policy_kwargs: {str(err).removeprefix('policy_kwargs: ')}") from None
 
 
 def _policy_of(cfg: TrainConfig) -> Any:

@@ -28,8 +28,8 @@ from typing import Any
 
 import yaml
 
-from gbsrl_sb3.dataclass_io import check_keys, from_dict, merge, read_yaml_mapping, suggest
-from gbsrl_sb3.store.rundir import upgrade_config
+from gbsrl_sb3.dataclass_io import check_keys, from_dict, merge, read_yaml_mapping
+from gbsrl_sb3.store.rundir import check_run_name, upgrade_config
 
 POLICY_CLASS_KEYS = ("activation_fn", "features_extractor_class", "optimizer_class")
 """``policy_kwargs`` keys whose value is a class given by import path."""
@@ -72,6 +72,7 @@ class TrainConfig:
     """Torch device."""
 
     def __post_init__(self) -> None:
+        check_run_name(self.name)
         for key in ("n_timesteps", "n_worlds", "checkpoint_freq"):
             if getattr(self, key) < 1:
                 raise ValueError(f"{key}: must be >= 1, got {getattr(self, key)}")
@@ -256,34 +257,6 @@ def _check_device(device: str, where: str) -> None:
         raise ValueError(f"{where}: device: {device!r} asked for, but torch sees no CUDA GPU here; use cpu or auto")
 
 
-def _check_policy(cfg: TrainConfig, algo: type, scenario: Any, where: str) -> None:
-    """Build the policy once on the env's spaces: every policy_kwargs mistake shows here, with the file."""
-    import numpy as np
-    from gymnasium import spaces
-
-    from gbsrl_sb3.layout import ObsLayout
-    from gbsrl_sb3.nn.policies import GraphActorCriticPolicy
-
-    if "." in cfg.policy:
-        policy = import_path(cfg.policy, f"{where}: policy")
-    else:
-        aliases = getattr(algo, "policy_aliases", {})
-        if cfg.policy not in aliases:
-            raise ValueError(f"{where}: policy: {cfg.policy!r} is neither an import path nor one of {cfg.algo}'s "
-                             f"{sorted(aliases)}{suggest(cfg.policy, aliases)}")
-        policy = aliases[cfg.policy]
-    layout = ObsLayout(scenario.n_max, scenario.lidar.n_beams)
-    kwargs = resolve_policy_kwargs(cfg.policy_kwargs, f"{where}: policy_kwargs")
-    if isinstance(policy, type) and issubclass(policy, GraphActorCriticPolicy):
-        kwargs.setdefault("layout", layout)
-    obs_space = spaces.Box(-np.inf, np.inf, (layout.size,), np.float32)
-    act_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
-    try:
-        policy(obs_space, act_space, lambda _: 1e-3, **kwargs)
-    except Exception as err:  # whatever the policy's constructor raises for a bad argument
-        raise ValueError(f"{where}: policy_kwargs: {str(err).removeprefix('policy_kwargs: ')}") from None
-
-
 def validate(cfg: TrainConfig, where: str) -> None:
     """Check everything a run will need before it starts, so that no run dir is half-made:
     the classes import, hyperparameters are arguments of the algorithm with sensible values, the
@@ -320,18 +293,39 @@ def validate(cfg: TrainConfig, where: str) -> None:
         scenario = load_scenario(env.pop("scenario"), **env)
     except (TypeError, ValueError, FileNotFoundError) as err:
         raise type(err)(f"{where}: env: {err}") from None
+    _check_rollout(cfg, algo, scenario.n_agents, where)
     try:
-        coop_nav_v0.parallel_env(scenario).reset(seed=cfg.seed)
+        world = coop_nav_v0.parallel_env(scenario)
+        world.reset(seed=cfg.seed)
     except ValueError as err:
         raise ValueError(f"{where}: env: the first world cannot be built: {err}") from None
-    _check_policy(cfg, algo, scenario, where)
+    # the policy and the screen are built as training builds them (gbsrl_sb3.run.build), on this world
+    from gbsrl_sb3.run.build import check_policy, screen_config
+
+    check_policy(cfg, algo, world, where)
     if cfg.screen is not None:
         fields = [f.name for f in dataclasses.fields(CBLFConfig) if f.init]
         check_keys(cfg.screen, fields, f"{where}: screen")
         try:
-            CBLFConfig.from_specs(scenario.robot, scenario.lidar, scenario.dt, **cfg.screen)
+            screen_config(cfg, world)
         except (TypeError, ValueError) as err:
             raise ValueError(f"{where}: screen: {err}") from None
+
+
+def _check_rollout(cfg: TrainConfig, algo: type, n_agents: int, where: str) -> None:
+    """An on-policy algorithm's minibatch fits in its rollout (SB3 only warns and trains on the rollout)."""
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+    if not (isinstance(algo, type) and issubclass(algo, OnPolicyAlgorithm)):
+        return
+    defaults = inspect.signature(algo.__init__).parameters
+    n_steps = cfg.hyperparams.get("n_steps", defaults["n_steps"].default)
+    batch = cfg.hyperparams.get("batch_size", defaults["batch_size"].default if "batch_size" in defaults else None)
+    rollout = n_steps * cfg.n_worlds * n_agents
+    if batch is not None and batch > rollout:
+        raise ValueError(f"{where}: hyperparams.batch_size: {batch} is larger than one rollout, hyperparams.n_steps x "
+                         f"n_worlds x env.n_agents = {n_steps} x {cfg.n_worlds} x {n_agents} = {rollout} rows; "
+                         f"use at most {rollout} or collect more per rollout")
 
 
 def resolve_policy_kwargs(policy_kwargs: dict[str, Any], where: str = "policy_kwargs") -> dict[str, Any]:

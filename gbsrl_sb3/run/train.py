@@ -201,6 +201,10 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_
             return _train_locked(cfg, run_dir, resume, progress_bar, command, say,
                                  dict(log_every=log_every if verbose else None, sb3_log=sb3_log, callback=callback),
                                  trust)
+        except OSError as err:
+            if err.filename is None:  # a write that failed inside SB3 or torch (a full disk): say where
+                raise OSError(err.errno, f"{err.strerror or err} (writing into the run dir)", str(run_dir)) from err
+            raise
         except BaseException:
             if created and {p.name for p in run_dir.iterdir()} <= {LOCK_FILE}:  # a bad config leaves nothing behind
                 (run_dir / LOCK_FILE).unlink(missing_ok=True)

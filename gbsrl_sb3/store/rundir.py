@@ -95,6 +95,24 @@ def write_csv(path: str | Path, rows: Iterable[dict], columns: Iterable[str]) ->
     return atomic_write(path, write)
 
 
+def check_run_name(name: Any, where: str = "name") -> str:
+    """Check that a run's name can become one folder of a run dir (``runs/<name>/seed<k>``):
+    a non-empty string that is not ``.`` or ``..`` and holds no path separator or NUL, so that
+    no name leads outside the folder it is joined to.
+
+    :param name: the name, from a config file, ``--set name=...`` or a sweep
+    :param where: the file and key, for the message
+    :return: the name
+    :raises ValueError: naming it and what is allowed
+    """
+    bad = (not isinstance(name, str) or not name.strip() or name in (".", "..") or "\0" in name
+           or any(sep in name for sep in ("/", "\\", os.sep)) or Path(name).is_absolute())
+    if bad:
+        raise ValueError(f"{where}: {name!r} cannot name a run: a run name becomes one folder of its run dir "
+                         "(runs/<name>/seed<k>); use letters, digits and _ . = , + - (no '/', '\\', '..')")
+    return name
+
+
 def check_writable(*paths: str | Path) -> None:
     """Check, before a long computation, that files can be written where they will be: each
     one's folder is created if missing and a temporary file is made and removed there.
@@ -519,6 +537,66 @@ class MonitorRows:
         return [dict(zip(self.header, row)) for row in self.rows]
 
 
+def _complete_rows(table: list[list[str]], path: Path) -> list[list[str]]:
+    """The data rows of a CSV table with as many fields as its header; a short or long last row
+    (a kill while it was written) is dropped with a warning, such a row anywhere else is an error."""
+    header, rows = table[0], table[1:]
+    for k, row in enumerate(rows):
+        if len(row) != len(header):
+            if k == len(rows) - 1:
+                warnings.warn(f"{path}: dropping an incomplete last row ({len(row)} fields, header has {len(header)}); "
+                              "was training killed or still writing it?")
+                return rows[:-1]
+            raise ValueError(f"{path}, data row {k + 1}: {len(row)} fields, header has {len(header)}")
+    return rows
+
+
+PROGRESS_TIMESTEPS = "time/total_timesteps"
+"""The column of SB3's ``progress.csv`` that counts agent-steps."""
+
+
+def progress_files(run_dir: str | Path) -> list[Path]:
+    """SB3's logs of a run's training segments, oldest first: ``progress.1.csv``, ``progress.2.csv``, ..., ``progress.csv``."""
+    run_dir = Path(run_dir)
+    older = sorted((int(m.group(1)), p) for p in run_dir.glob("progress.*.csv")
+                   if (m := re.fullmatch(r"progress\.(\d+)\.csv", p.name)))
+    current = [run_dir / PROGRESS_FILE] if (run_dir / PROGRESS_FILE).is_file() else []
+    return [p for _, p in older] + current
+
+
+def read_progress(run_dir: str | Path) -> list[dict[str, str]]:
+    """SB3's progress log of a run as one history: every segment's rows, oldest first.
+
+    A resumed segment starts from a saved model, so the rows that the segment before it logged
+    past that point describe updates that were thrown away; they are left out here (the files
+    keep them). Resume points are read from ``meta.json``. A cut last row of a file is dropped
+    with a warning.
+
+    :param run_dir: a run dir
+    :return: the rows, as mappings of column to text
+    :raises FileNotFoundError: when the run dir has no ``progress.csv``
+    """
+    run_dir = Path(run_dir)
+    files = progress_files(run_dir)
+    if not files:
+        raise FileNotFoundError(f"{run_dir}: no {PROGRESS_FILE} (written by `gbsrl train` once training starts)")
+    meta = run_dir / META_FILE
+    segments = json.loads(meta.read_text()).get("segments", []) if meta.is_file() else []
+    starts = [s.get("resumed_from") for s in segments[1:]][-len(files) + 1:] if len(files) > 1 else []
+    out: list[dict[str, str]] = []
+    for k, path in enumerate(files):
+        table = [row for row in csv.reader(io.StringIO(path.read_text())) if row]
+        if not table:
+            continue
+        header = table[0]
+        rows = [dict(zip(header, row)) for row in _complete_rows(table, path)]
+        end = starts[k] if k < len(starts) and starts[k] is not None else None
+        if end is not None and PROGRESS_TIMESTEPS in header:
+            rows = [r for r in rows if r[PROGRESS_TIMESTEPS] == "" or float(r[PROGRESS_TIMESTEPS]) <= end]
+        out += rows
+    return out
+
+
 def read_monitor_rows(path: str | Path, strict: bool = True) -> MonitorRows:
     """Read a ``monitor.csv`` written by :class:`gbsrl_sb3.run.monitor.WorldMonitor`: the one parser of the format.
 
@@ -540,16 +618,7 @@ def read_monitor_rows(path: str | Path, strict: bool = True) -> MonitorRows:
     if not table:
         raise ValueError(f"{path}: empty monitor (no CSV header, no episodes); has training started?")
     header = [c.strip() for c in table[0]]
-    rows = table[1:]
-    for k, row in enumerate(rows):
-        if len(row) != len(header):
-            if k == len(rows) - 1:
-                warnings.warn(f"{path}: dropping an incomplete last row ({len(row)} fields, header has {len(header)}); "
-                              "was training killed or still writing it?")
-                rows = rows[:-1]
-                break
-            raise ValueError(f"{path}, data row {k + 1}: {len(row)} fields, header has {len(header)}")
-    return MonitorRows(path, metadata, header, rows)
+    return MonitorRows(path, metadata, header, _complete_rows(table, path))
 
 
 @dataclass
@@ -638,8 +707,12 @@ def _parse_float(text: str, where: str, column: str) -> float:
 
 
 def _parse_eval_row(row: dict[str, str], where: str) -> EvalRow:
-    """Convert and check one ``eval.csv`` row."""
-    row = {column: text or "" for column, text in row.items() if column is not None}  # short rows: None cells
+    """Convert and check one ``eval.csv`` row (a row with more or fewer fields than the header is an error)."""
+    fields = sum(v is not None for k, v in row.items() if k is not None) + len(row.get(None) or ())
+    if None in row or None in row.values():  # DictReader: extra fields under None, missing ones as None
+        raise ValueError(f"{where}: {fields} fields, the header has {len(row) - (None in row)}: a cut or mangled row "
+                         "(was the file copied while being written?); re-run `gbsrl evaluate` for it")
+    row = dict(row)
     metrics = {column: _parse_float(row[column], where, column) for column in EVAL_METRICS if column in row}
     for column in RATE_COLUMNS:
         value = metrics[column]
