@@ -251,7 +251,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train one zoo config into a run dir", formatter_class=fmt,
                        description="Train one zoo config into a run dir. `gbsrl list` shows the zoo.")
     p.add_argument("config", help="a zoo YAML file, e.g. zoo/ours.yml")
-    p.add_argument("--timesteps", type=int, help="override n_timesteps (agent-steps)")
+    p.add_argument("--timesteps", type=int, help="override n_timesteps (agent-steps); training stops at the first "
+                                                 "rollout boundary at or past it (n_steps x worlds x robots per rollout)")
     p.add_argument("--seed", type=int, help="override seed")
     p.add_argument("--run-dir", help="none = runs/<name>/seed<seed>")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -333,7 +334,8 @@ def build_parser() -> argparse.ArgumentParser:
                                      "on this machine (shut down at the end)")
     p.add_argument("--num-cpus", type=int, help="CPUs of the local Ray; none = this machine's cores")
     p.add_argument("--runs-root", default="runs", help="folder of the run dirs (on a cluster: shared by every node)")
-    p.add_argument("--timesteps", type=int, help="override n_timesteps (agent-steps) of every config")
+    p.add_argument("--timesteps", type=int, help="override n_timesteps (agent-steps) of every config; each run stops at "
+                                                 "the first rollout boundary at or past it")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a key of every config, dotted, value as YAML (enters the run names); repeatable")
     p.add_argument("--threads-per-task", type=int, default=1,

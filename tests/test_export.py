@@ -22,7 +22,8 @@ from gbsrl_sb3.export.actor import DeterministicActor
 from gbsrl_sb3.export.exporter import ExportError, export_run
 from gbsrl_sb3.export.runtime import Controller
 from gbsrl_sb3.export.sidecar import sidecar_path
-from gbsrl_sb3.run.build import load_trained, make_controller, make_env_fn, screen_config
+from gbsrl_sb3.run.build import load_trained, make_controller, make_env_fn
+from gbsrl_sb3.run.config import screen_config
 
 pytest.importorskip("onnxruntime")
 th.set_num_threads(1)

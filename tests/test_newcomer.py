@@ -131,11 +131,11 @@ def test_overrides_name_the_run():
 
 
 def test_cli_train_with_overrides_gets_its_own_name(tmp_path):
-    args = [a for s in [*TINY, "n_timesteps=128", "env.n_agents=3"] for a in ("--set", s)]
+    args = [a for s in [*TINY, "n_timesteps=128", "env.n_agents=4"] for a in ("--set", s)]
     res = gbsrl("train", str(MAPPO), "--log-every", "-1", *args, cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     name = "mappo+n_worlds=1+hyperparams.n_steps=16+hyperparams.batch_size=64+hyperparams.n_epochs=1+env.t_max=30" \
-           "+policy_kwargs.d_model=16+env.n_agents=3"
+           "+policy_kwargs.d_model=16+env.n_agents=4"
     assert yaml.safe_load((tmp_path / "runs" / name / "seed0" / "config.yml").read_text())["name"] == name
 
 

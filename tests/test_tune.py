@@ -4,6 +4,9 @@ search spaces (default, custom, bad), pruning, and the choice of the best trial.
 from __future__ import annotations
 
 import inspect
+import json
+import subprocess
+import sys
 from pathlib import Path
 
 import optuna
@@ -136,7 +139,8 @@ def test_pruning_stops_a_trial_at_its_first_evaluation(tmp_path):
     (trial,) = optuna.load_study(study_name="p", storage=f"sqlite:///{tmp_path / 'p.db'}").trials
     assert trial.state == optuna.trial.TrialState.PRUNED
     assert list(trial.intermediate_values) == [128]
-    assert model_timesteps(tmp_path / "p" / "trial_0" / "model.zip") == 128  # training stopped there, not at 512
+    # training stopped there, not at 512; the rollout the pruning cut short was never trained on, so it is not counted
+    assert model_timesteps(tmp_path / "p" / "trial_0" / "model.zip") == 128 - 64
     assert [r["state"] for r in read_csv(tmp_path / "p" / "trials.csv")] == ["PRUNED"]
     assert not (tmp_path / "p" / "best.yml").exists()
 
@@ -238,3 +242,49 @@ def test_tuning_seeds_are_not_the_evaluation_seeds():
 def test_param_spec_round_trips():
     p = Param("hyperparams.learning_rate", "float", 1e-5, 1e-3, log=True)
     assert parse_space({p.key: p.spec()}, load_config(MAPPO))[p.key] == p
+
+
+# --- several processes on one new study ----------------------------------------------------------
+RACER = """
+import json, sys, time
+from pathlib import Path
+import optuna
+import gbsrl_sb3.run.tune as tune_module
+out, me, args = Path(sys.argv[1]), sys.argv[2], json.loads(sys.argv[3])
+
+def together(tag):  # returns in both processes at the same moment
+    (out / f"{tag}_{me}").touch()
+    while len(list(out.glob(f"{tag}_*"))) < 2:
+        time.sleep(0.0005)
+
+for k in range(args["rounds"]):  # the bare storage: both create its tables at once
+    together(f"ready{k}")
+    optuna.create_study(storage=tune_module.open_storage(out / f"bare{k}.db"), study_name="bare", load_if_exists=True)
+
+make_pruner = tune_module.make_pruner
+
+def at_once(*a):  # the last step before tune() opens the study: both processes leave it together
+    together("tune")
+    return make_pruner(*a)
+
+tune_module.make_pruner = at_once
+result = tune_module.tune(args["config"], 1, args["overrides"], space=args["space"], study_name="race", out_dir=out,
+                          n_timesteps=64, eval_freq=64, eval_episodes=1)
+"""
+
+
+def test_two_processes_start_one_new_study_at_the_same_moment(tmp_path):
+    """Both create the database at once (its tables, the study, its identity): both run their trial."""
+    args = json.dumps({"config": str(MAPPO), "overrides": TINY, "rounds": 4,
+                       "space": {"hyperparams.learning_rate": {"type": "float", "low": 1e-4, "high": 1e-3}}})
+    procs = [subprocess.Popen([sys.executable, "-c", RACER, str(tmp_path), str(k), args], stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True) for k in range(2)]
+    outputs = [p.communicate(timeout=300)[0] for p in procs]
+    for p, text in zip(procs, outputs):
+        assert p.returncode == 0, text[-3000:]
+    for k in range(4):
+        assert len(optuna.load_study(study_name="bare", storage=f"sqlite:///{tmp_path / f'bare{k}.db'}").trials) == 0
+    trials = optuna.load_study(study_name="race", storage=f"sqlite:///{tmp_path / 'race.db'}").trials
+    assert sorted(t.number for t in trials) == [0, 1]
+    assert all(t.state == optuna.trial.TrialState.COMPLETE for t in trials)
+    assert all((tmp_path / "race" / f"trial_{k}" / "model.zip").is_file() for k in range(2))

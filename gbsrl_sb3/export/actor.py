@@ -9,9 +9,9 @@ operations in the same order, for the policy families below:
 * ``ActorCriticPolicy`` (PPO, :class:`gbsrl_sb3.algos.ppo.MAPPO`, its
   :class:`~gbsrl_sb3.nn.policies.GraphActorCriticPolicy`) with a diagonal Gaussian: the mean,
   ``action_net(mlp_extractor.forward_actor(pi_features_extractor(obs)))``, then clipped;
-* ``TD3Policy`` (TD3, DDPG, MATD3, MADDPG: :class:`~gbsrl_sb3.algos.offpolicy.MATD3Policy`): the
+* ``TD3Policy`` (TD3, DDPG, MATD3, MADDPG: :class:`~gbsrl_sb3.algos.matd3.MATD3Policy`): the
   actor's tanh output, then rescaled;
-* ``SACPolicy`` (SAC, MASAC: :class:`~gbsrl_sb3.algos.offpolicy.MASACPolicy`): ``tanh`` of the
+* ``SACPolicy`` (SAC, MASAC: :class:`~gbsrl_sb3.algos.masac.MASACPolicy`): ``tanh`` of the
   Gaussian mean, then rescaled.
 
 gSDE (``use_sde=True``) and non-Box action spaces are not supported.

@@ -31,7 +31,8 @@ import numpy as np
 
 from gbsrl_sb3.atomic import atomic_write
 from gbsrl_sb3.export.sidecar import ActionMap, ScanSlice, Sidecar, sidecar_path
-from gbsrl_sb3.run.build import load_trained, make_env_fn, screen_config
+from gbsrl_sb3.run.build import load_trained, make_env_fn
+from gbsrl_sb3.run.config import screen_config
 from gbsrl_sb3.run.evaluate import resolve_checkpoint
 from gbsrl_sb3.safety.adapter import ScreenAdapter
 from gbsrl_sb3.store.rundir import META_FILE, MODEL_FILE

@@ -8,7 +8,6 @@ only the protocol.
 
 from __future__ import annotations
 
-import inspect
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -17,10 +16,8 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
 from envs import coop_nav_v0
-from gbsrl_sb3.dataclass_io import suggest
-from gbsrl_sb3.run.config import TrainConfig, import_path, read_run_config_file, resolve_policy_kwargs
+from gbsrl_sb3.run.config import TrainConfig, import_path, model_kwargs, policy_of, read_run_config_file, screen_config
 from gbsrl_sb3.safety.adapter import ScreenAdapter
-from gbsrl_sb3.safety.cblf import CBLFConfig
 from gbsrl_sb3.store.rundir import CONFIG_FILE, MODEL_FILE, model_data, pickled_keys
 from gbsrl_sb3.vec_env import make_vec_env
 
@@ -38,15 +35,6 @@ def make_env_fn(cfg: TrainConfig, **overrides: Any) -> Callable[[], Any]:
     kwargs = {**cfg.env, **overrides}
     scenario = kwargs.pop("scenario")
     return lambda: coop_nav_v0.parallel_env(scenario, **kwargs)
-
-
-def screen_config(cfg: TrainConfig, world: Any) -> CBLFConfig | None:
-    """The screen's :class:`~gbsrl_sb3.safety.cblf.CBLFConfig` of a configuration, or None without screen.
-
-    :param cfg: the configuration
-    :param world: one world of its env (it offers the robot, LiDAR and dt)
-    """
-    return None if cfg.screen is None else CBLFConfig.from_env(world, **cfg.screen)
 
 
 def build_vec_env(cfg: TrainConfig, n_worlds: int, seed: int | None, **overrides: Any) -> tuple[VecEnv, Any]:
@@ -100,7 +88,10 @@ def rebuilt_objects(cfg: TrainConfig, algo: type, data: dict[str, Any], world: A
     :return: the ``custom_objects`` of ``algo.load``
     """
     observation_space, action_space = spaces_of(world)
-    shell = algo(_policy_of(cfg), None, _init_setup_model=False, **_model_kwargs(cfg, world, params, action_space))
+    kwargs = model_kwargs(cfg, world.layout, action_space)
+    if _before_critic_graph(policy_of(cfg), kwargs["policy_kwargs"], params):
+        kwargs["policy_kwargs"]["critic_graph"] = "comm"
+    shell = algo(policy_of(cfg), None, _init_setup_model=False, **kwargs)
     custom: dict[str, Any] = {}
     unknown = []
     for key in pickled_keys(data):
@@ -123,53 +114,6 @@ def rebuilt_objects(cfg: TrainConfig, algo: type, data: dict[str, Any], world: A
     return custom
 
 
-def check_policy(cfg: TrainConfig, algo: type, world: Any, where: str) -> None:
-    """Build a configuration's policy once on a world's spaces, with the keyword arguments
-    :func:`make_model` gives it: every ``policy_kwargs`` mistake shows here, with the file.
-
-    :param cfg: the configuration
-    :param algo: its algorithm class (for policy aliases such as ``MlpPolicy``)
-    :param world: one world of its env
-    :param where: the file, for messages
-    :raises ValueError: naming the file and what the policy refused
-    """
-    policy = _policy_of(cfg) if "." in cfg.policy else getattr(algo, "policy_aliases", {}).get(cfg.policy)
-    if policy is None:
-        aliases = getattr(algo, "policy_aliases", {})
-        raise ValueError(f"{where}: policy: {cfg.policy!r} is neither an import path nor one of {cfg.algo}'s "
-                         f"{sorted(aliases)}{suggest(cfg.policy, aliases)}")
-    observation_space, action_space = spaces_of(world)
-    try:
-        kwargs = _model_kwargs(cfg, world, None, action_space)["policy_kwargs"]
-        policy(observation_space, action_space, lambda _: 1e-3, **kwargs)
-    except Exception as err:  # whatever the policy's constructor raises for a bad argument
-        raise ValueError(f"{where}: policy_kwargs: {str(err).removeprefix('policy_kwargs: ')}") from None
-
-
-def _policy_of(cfg: TrainConfig) -> Any:
-    return import_path(cfg.policy, "policy") if "." in cfg.policy else cfg.policy
-
-
-def _model_kwargs(cfg: TrainConfig, world: Any, params: dict[str, Any] | None, action_space: Any) -> dict[str, Any]:
-    """The keyword arguments of the algorithm for a configuration, as :func:`make_model` passes them.
-
-    :param params: a saved model's state dicts, or None for a new model
-    """
-    policy = _policy_of(cfg)
-    extra = {}
-    if cfg.action_noise_std is not None:
-        from stable_baselines3.common.noise import NormalActionNoise
-
-        dim = action_space.shape[0]
-        extra["action_noise"] = NormalActionNoise(np.zeros(dim), np.full(dim, cfg.action_noise_std))
-    policy_kwargs = resolve_policy_kwargs(cfg.policy_kwargs)
-    if isinstance(policy, type) and "layout" in inspect.signature(policy).parameters:
-        policy_kwargs.setdefault("layout", world.layout)  # graph policies: the env's layout, whatever its beam count
-    if params is not None and _before_critic_graph(policy, policy_kwargs, params):
-        policy_kwargs["critic_graph"] = "comm"
-    return dict(seed=cfg.seed, device=cfg.device, verbose=0, policy_kwargs=policy_kwargs, **cfg.hyperparams, **extra)
-
-
 def _before_critic_graph(policy: Any, policy_kwargs: dict[str, Any], params: dict[str, Any]) -> bool:
     """A GAT critic saved before ``critic_graph`` existed: it attended over R_c edges only (no
     ``edge_weight`` in its state dict) and loads as ``critic_graph="comm"``, what it was trained as."""
@@ -189,7 +133,7 @@ def make_model(cfg: TrainConfig, algo: type, venv: VecEnv, probe: Any) -> Any:
     :param probe: one world of the env
     :return: the model
     """
-    return algo(_policy_of(cfg), venv, **_model_kwargs(cfg, probe, None, venv.action_space))
+    return algo(policy_of(cfg), venv, **model_kwargs(cfg, probe.layout, venv.action_space))
 
 
 def load_model(cfg: TrainConfig, path: str | Path, world: Any, device: str = "cpu", trust: bool = False) -> Any:

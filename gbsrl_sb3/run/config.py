@@ -28,7 +28,7 @@ from typing import Any
 
 import yaml
 
-from gbsrl_sb3.dataclass_io import check_keys, from_dict, merge, read_yaml_mapping
+from gbsrl_sb3.dataclass_io import check_keys, from_dict, merge, read_yaml_mapping, suggest
 from gbsrl_sb3.store.rundir import check_run_name, upgrade_config
 
 POLICY_CLASS_KEYS = ("activation_fn", "features_extractor_class", "optimizer_class")
@@ -63,7 +63,7 @@ class TrainConfig:
     scale_reward: bool = False
     """Reward scaling: divide rewards by a running std of the discounted return (SB3 ``VecNormalize``,
     ``norm_reward=True``). Not MAPPO's value normalisation, which is the policy's ``value_norm``
-    (:mod:`gbsrl_sb3.nn.value_norm`). Called ``normalize_reward`` before 0.2 (still read, with a warning)."""
+    (:mod:`gbsrl_sb3.nn.value_norm`). Its old name ``normalize_reward`` is still read, with a warning (CHANGELOG.md)."""
     action_noise_std: float | None = None
     """Gaussian exploration noise (std, in normalised action units) of TD3 / DDPG; None = none."""
     checkpoint_freq: int = 100_000
@@ -299,10 +299,7 @@ def validate(cfg: TrainConfig, where: str) -> None:
         world.reset(seed=cfg.seed)
     except ValueError as err:
         raise ValueError(f"{where}: env: the first world cannot be built: {err}") from None
-    # the policy and the screen are built as training builds them (gbsrl_sb3.run.build), on this world
-    from gbsrl_sb3.run.build import check_policy, screen_config
-
-    check_policy(cfg, algo, world, where)
+    check_policy(cfg, algo, world, where)  # the policy and the screen as training builds them, on this world
     if cfg.screen is not None:
         fields = [f.name for f in dataclasses.fields(CBLFConfig) if f.init]
         check_keys(cfg.screen, fields, f"{where}: screen")
@@ -340,3 +337,67 @@ def resolve_policy_kwargs(policy_kwargs: dict[str, Any], where: str = "policy_kw
         if isinstance(out.get(key), str):
             out[key] = import_path(out[key], f"{where}.{key}")
     return out
+
+
+# --- what a configuration's objects are made of (gbsrl_sb3.run.build makes them) --------------------
+def policy_of(cfg: TrainConfig) -> Any:
+    """The policy class of a configuration, or its SB3 alias (``MlpPolicy``) as a string."""
+    return import_path(cfg.policy, "policy") if "." in cfg.policy else cfg.policy
+
+
+def model_kwargs(cfg: TrainConfig, layout: Any, action_space: Any) -> dict[str, Any]:
+    """The keyword arguments of a configuration's algorithm, but the policy and the env.
+
+    :param cfg: the configuration
+    :param layout: the env's :class:`~gbsrl_sb3.layout.ObsLayout` (graph policies read it, whatever its beam count)
+    :param action_space: one robot's action space (for the action noise)
+    :return: ``seed``, ``device``, ``verbose``, ``policy_kwargs`` (classes imported), the hyperparameters
+        and the action noise
+    """
+    policy = policy_of(cfg)
+    extra = {}
+    if cfg.action_noise_std is not None:
+        import numpy as np
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        dim = action_space.shape[0]
+        extra["action_noise"] = NormalActionNoise(np.zeros(dim), np.full(dim, cfg.action_noise_std))
+    policy_kwargs = resolve_policy_kwargs(cfg.policy_kwargs)
+    if isinstance(policy, type) and "layout" in inspect.signature(policy).parameters:
+        policy_kwargs.setdefault("layout", layout)
+    return dict(seed=cfg.seed, device=cfg.device, verbose=0, policy_kwargs=policy_kwargs, **cfg.hyperparams, **extra)
+
+
+def screen_config(cfg: TrainConfig, world: Any) -> Any:
+    """The screen's :class:`~gbsrl_sb3.safety.config.CBLFConfig` of a configuration, or None without screen.
+
+    :param cfg: the configuration
+    :param world: one world of its env (it offers the robot, LiDAR and dt)
+    """
+    from gbsrl_sb3.safety.config import CBLFConfig
+
+    return None if cfg.screen is None else CBLFConfig.from_env(world, **cfg.screen)
+
+
+def check_policy(cfg: TrainConfig, algo: type, world: Any, where: str) -> None:
+    """Build a configuration's policy once on a world's spaces, with the keyword arguments
+    training gives it: every ``policy_kwargs`` mistake shows here, with the file.
+
+    :param cfg: the configuration
+    :param algo: its algorithm class (for policy aliases such as ``MlpPolicy``)
+    :param world: one world of its env
+    :param where: the file, for messages
+    :raises ValueError: naming the file and what the policy refused
+    """
+    aliases = getattr(algo, "policy_aliases", {})
+    policy = import_path(cfg.policy, f"{where}: policy") if "." in cfg.policy else aliases.get(cfg.policy)
+    if policy is None:
+        raise ValueError(f"{where}: policy: {cfg.policy!r} is neither an import path nor one of {cfg.algo}'s "
+                         f"{sorted(aliases)}{suggest(cfg.policy, aliases)}")
+    agent = world.possible_agents[0]
+    observation_space, action_space = world.observation_space(agent), world.action_space(agent)
+    try:
+        kwargs = model_kwargs(cfg, world.layout, action_space)["policy_kwargs"]
+        policy(observation_space, action_space, lambda _: 1e-3, **kwargs)
+    except Exception as err:  # whatever the policy's constructor raises for a bad argument
+        raise ValueError(f"{where}: policy_kwargs: {str(err).removeprefix('policy_kwargs: ')}") from None

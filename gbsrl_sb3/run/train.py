@@ -202,7 +202,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_
                                  dict(log_every=log_every if verbose else None, sb3_log=sb3_log, callback=callback),
                                  trust)
         except OSError as err:
-            if err.filename is None:  # a write that failed inside SB3 or torch (a full disk): say where
+            if err.filename is None and err.errno is not None:  # a write inside SB3 or torch failed (a full disk)
                 raise OSError(err.errno, f"{err.strerror or err} (writing into the run dir)", str(run_dir)) from err
             raise
         except BaseException:
