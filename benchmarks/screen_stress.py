@@ -361,11 +361,14 @@ def _m(x: float) -> str:
 
 
 def row_of(scenario: str, policy: str, noise: float | str, t: Tally) -> dict[str, Any]:
-    return {"scenario": scenario, "policy": policy, "noise_std": noise, "robots": t.robots, "episodes": t.episodes,
+    """A CSV row (distances and the rate to 6 decimals; "" where there is none)."""
+    def num(x: float, ok: bool = True) -> float | str:
+        return round(x, 6) if ok and np.isfinite(x) else ""
+
+    return {"scenario": scenario, "policy": policy, "noise_std": noise, "robots": t.robots or "", "episodes": t.episodes,
             "robot_steps": t.robot_steps, "coll_eps": t.coll_eps, "rr": t.rr, "ro": t.ro, "rw": t.rw,
-            "min_rr": round(t.min_rr, 4) if np.isfinite(t.min_rr) else "", "min_ro": round(t.min_ro, 4),
-            "interventions": t.interventions, "moving_steps": t.moving_steps,
-            "interv": round(t.interv, 4) if t.screened and np.isfinite(t.interv) else "", "unverified": t.unverified,
+            "min_rr": num(t.min_rr), "min_ro": num(t.min_ro), "interventions": t.interventions,
+            "moving_steps": t.moving_steps, "interv": num(t.interv, t.screened), "unverified": t.unverified,
             "success": t.success, "timeout": t.timeout, "wiring": int(t.wiring), "seconds": round(t.seconds, 1)}
 
 
@@ -374,15 +377,14 @@ HEADER = (f"{'scenario':<12} {'policy':<10} {'noise':>5} {'N':>2} {'episodes':>8
           f"{'timeout':>7} {'wiring':>6} {'s':>6}")
 
 
-def line_of(r: dict[str, Any], screened: bool) -> str:
-    interv = f"{r['interv']:.1%}" if screened and r["interv"] != "" else "-"
-    unver = str(r["unverified"]) if screened else "-"
-    noise = r["noise_std"] if isinstance(r["noise_std"], str) else f"{r['noise_std']:g}"
-    robots = str(r["robots"]) if r["robots"] else ""
-    return (f"{r['scenario']:<12} {r['policy']:<10} {noise:>5} {robots:>2} {r['episodes']:>8} {r['robot_steps']:>12} "
-            f"{r['coll_eps']:>8} {r['rr']:>4} {r['ro']:>4} {r['rw']:>4} {_m(r['min_rr'] if r['min_rr'] != '' else np.nan):>7} "
-            f"{_m(r['min_ro']):>7} {interv:>7} {unver:>10} {r['success']:>7} {r['timeout']:>7} "
-            f"{'yes' if r['wiring'] else 'no':>6} {r['seconds']:>6.0f}")
+def line_of(scenario: str, policy: str, noise: float | str, t: Tally) -> str:
+    """A line of the printed table (the same figures as :func:`row_of`, rounded once, from the tally)."""
+    interv = f"{t.interv:.1%}" if t.screened and np.isfinite(t.interv) else "-"
+    unver = str(t.unverified) if t.screened else "-"
+    noise = noise if isinstance(noise, str) else f"{noise:g}"
+    return (f"{scenario:<12} {policy:<10} {noise:>5} {t.robots or '':>2} {t.episodes:>8} {t.robot_steps:>12} "
+            f"{t.coll_eps:>8} {t.rr:>4} {t.ro:>4} {t.rw:>4} {_m(t.min_rr):>7} {_m(t.min_ro):>7} {interv:>7} {unver:>10} "
+            f"{t.success:>7} {t.timeout:>7} {'yes' if t.wiring else 'no':>6} {t.seconds:>6.0f}")
 
 
 def _shown(path: str) -> str:
@@ -444,18 +446,17 @@ def main(argv: list[str] | None = None, out: Callable[[str], None] = print) -> i
         f"radius {cells[0][1].robot.radius:g} m")
     out("")
     out(HEADER)
-    rows, total = [], Tally()
+    rows, total = [], Tally(screened=screen is not None)
     t_start = time.perf_counter()
     for c, (noise, scen, pol) in enumerate(cells):
         t = run_cell(scen, pol, screen, args.worlds, args.episodes, share, args.seed + SEED_STRIDE * c, args.turn_noise)
         total.add(t)
         rows.append(row_of(scen.name, pol, noise, t))
-        out(line_of(rows[-1], screen is not None))
+        out(line_of(scen.name, pol, noise, t))
     wall = time.perf_counter() - t_start
     total.seconds = wall
     rows.append(row_of("total", "", "", total))
-    rows[-1]["robots"] = ""
-    out(line_of(rows[-1], screen is not None))
+    out(line_of("total", "", "", total))
     out("")
     screened = (f"intervention rate {total.interv:.1%}, {total.unverified} unverified robot-steps" if screen is not None
                 else "no screen")
