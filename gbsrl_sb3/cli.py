@@ -114,7 +114,7 @@ def _evaluate(args: argparse.Namespace) -> None:
         try:
             evaluate_run(args.run_dir, episodes=args.episodes, arrivals=args.arrival, n_agents=args.n_agents, out=out,
                          checkpoint=args.checkpoint, progress=show, scale_world=args.scale_world, sim=args.sim,
-                         scenario=scenario, trust=args.trust)
+                         scenario=scenario, trust=args.trust, screen=not args.no_screen)
         except ImportError as err:  # ir-sim, an optional extra
             raise SystemExit(f"gbsrl evaluate: {err}") from None
 
@@ -319,6 +319,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "ir-sim draws them); `suite` = the scenarios of envs/scenarios/suite.yaml; each at its own "
                         "N (its file's n_agents) unless --n-agents is given. `gbsrl table` turns them into the "
                         "generalisation matrix")
+    p.add_argument("--no-screen", action="store_true",
+                   help="evaluate the policy alone, without the run's screen: the safety it has learned (writes "
+                        "eval_noscreen.csv, eval_<scenario>_noscreen.csv)")
     p.add_argument("--trust", action="store_true", help=TRUST_HELP)
     p.set_defaults(func=_evaluate)
 

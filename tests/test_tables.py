@@ -325,3 +325,41 @@ def test_tables_load_neither_torch_nor_sb3(runs, tmp_path):
             "print(sorted(m for m in ('torch', 'stable_baselines3', 'matplotlib.pyplot') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+# --- learned safety: the policy without its screen ------------------------------------------------
+def _noscreen(run: Path, collisions: dict[tuple[int, float], float]) -> None:
+    """An eval_noscreen.csv beside the run's eval.csv: its cells with other collision rates."""
+    rows = read_csv(run / "eval.csv")
+    for row in rows:
+        key = (int(row["n_agents"]), float(row["arrival_distance"]))
+        if key in collisions:
+            row["collision_rate"], row["success_rate"] = str(collisions[key]), str(1 - collisions[key])
+            row["timeout_rate"], row["intervention_rate"] = "0.0", "nan"
+    rundir.write_csv(run / rundir.EVAL_NOSCREEN_FILE, [r for r in rows if (int(r["n_agents"]), float(r["arrival_distance"]))
+                                                       in collisions], list(rows[0]))
+
+
+def test_table1_adds_interventions_and_collisions_without_the_screen(runs, tmp_path):
+    before = build_tables(runs, tmp_path / "before")
+    _noscreen(runs[0], {(4, 1.0): 0.30, (4, 0.8): 0.40})
+    _noscreen(runs[1], {(4, 1.0): 0.10, (4, 0.8): 0.20})
+    paths = build_tables(runs, tmp_path / "after")
+    ours, mappo = row_of(paths["table1"], "ours"), row_of(paths["table1"], "mappo")
+    assert float(ours["collisions_unscreened@1.0"]) == pytest.approx(0.20)  # mean of the two seeds alone
+    assert float(ours["interventions@1.0"]) == pytest.approx(0.05)  # the screened evaluation's rate
+    assert float(ours["collisions_unscreened@0.8"]) == pytest.approx(0.30)
+    assert math.isnan(float(ours["collisions_unscreened@0.3"]))  # not evaluated without the screen there
+    assert math.isnan(float(mappo["collisions_unscreened@1.0"]))  # no --no-screen evaluation
+    lo, hi = interval(ours, "collisions_unscreened")
+    assert lo <= 0.20 <= hi and lo < hi
+    for key in ("success@1.0", "collisions@1.0", "steps@0.8", "success_lo@1.0"):  # the other cells: unchanged
+        assert ours[key] == row_of(before["table1"], "ours")[key]
+    assert "Collisions without screen ↓ @ 1.0 m" in paths["markdown"].read_text()
+    assert "without screen" not in before["markdown"].read_text()
+    assert paths["table2"].read_text() == before["table2"].read_text()
+
+
+def test_unscreened_evaluations_stay_out_of_the_generalisation_matrix(runs):
+    _noscreen(runs[0], {(4, 1.0): 0.30})
+    assert rundir.read_scenario_evals(runs[0]) == []

@@ -69,12 +69,24 @@ from gbsrl_sb3.report.stats import (
     improvement_estimates,
     seed_estimates,
 )
-from gbsrl_sb3.store.records import AVG_STEPS, COLLISION_RATE, SUCCESS_RATE, TABLED, TIMEOUT_RATE, Metric
+from gbsrl_sb3.store.records import (
+    AVG_STEPS,
+    COLLISION_RATE,
+    LEARNED_SAFETY,
+    SCREEN_NEED,
+    SUCCESS_RATE,
+    TABLED,
+    TIMEOUT_RATE,
+    UNSCREENED_COLLISIONS,
+    Metric,
+)
 from gbsrl_sb3.store.rundir import (
     CONFIG_FILE,
     EVAL_FILE,
+    EVAL_NOSCREEN_FILE,
     check_seed_group,
     read_eval,
+    read_eval_file,
     read_run_config,
     read_scenario_evals,
     training_n_agents,
@@ -111,6 +123,8 @@ class EvaluatedRun:
     """metrics per (n_agents, arrival_distance)"""
     config: dict[str, Any]
     """its ``config.yml``"""
+    unscreened: dict[tuple[int, float], dict[str, float]] = field(default_factory=dict)
+    """metrics of ``eval_noscreen.csv`` (the policy without its screen) per cell; empty when there is none"""
 
 
 def read_evaluated_run(run_dir: str | Path) -> EvaluatedRun:
@@ -136,8 +150,15 @@ def read_evaluated_run(run_dir: str | Path) -> EvaluatedRun:
     if seeds and seeds != {config.get("seed")}:
         raise ValueError(f"{run_dir}: {EVAL_FILE} is of seed(s) {sorted(seeds)} but {CONFIG_FILE} says seed "
                          f"{config.get('seed')!r}; re-run `gbsrl evaluate {run_dir}`")
+    unscreened = {}
+    if (run_dir / EVAL_NOSCREEN_FILE).is_file():
+        alone = read_eval_file(run_dir / EVAL_NOSCREEN_FILE)
+        if {row.config for row in alone} != {name}:
+            raise ValueError(f"{run_dir / EVAL_NOSCREEN_FILE}: not of config {name!r}; re-run `gbsrl evaluate "
+                             f"{run_dir} --no-screen`")
+        unscreened = {(r.n_agents, r.arrival_distance): r.metrics for r in alone}
     return EvaluatedRun(run_dir, name, config.get("seed"), train_n,
-                        {(r.n_agents, r.arrival_distance): r.metrics for r in rows}, config)
+                        {(r.n_agents, r.arrival_distance): r.metrics for r in rows}, config, unscreened)
 
 
 def drop_duplicate_runs(runs: Sequence[EvaluatedRun]) -> list[EvaluatedRun]:
@@ -216,6 +237,39 @@ def cell_estimates(runs: Sequence[EvaluatedRun], reps: int = BOOTSTRAP_REPS, see
     return {name: seed_estimates(_cell_samples(group), reps, seed) for name, group in _group(runs).items()}
 
 
+def table1_metrics(runs: Sequence[EvaluatedRun]) -> tuple[Metric, ...]:
+    """Table I's metrics: success, collisions and steps, and the learned safety (interventions,
+    collisions without the screen) when a run was also evaluated without its screen."""
+    return TABLE1_METRICS + (LEARNED_SAFETY if any(run.unscreened for run in runs) else ())
+
+
+def safety_estimates(runs: Sequence[EvaluatedRun], reps: int = BOOTSTRAP_REPS,
+                     seed: int = BOOTSTRAP_SEED) -> CellEstimates:
+    """Estimates over seeds of the learned-safety metrics (:data:`~gbsrl_sb3.store.records.LEARNED_SAFETY`),
+    by config, then by ``(metric name, N, arrival distance)``: the intervention rate of the screened
+    evaluation and the collision rate without the screen. A bootstrap of its own, so that Table I's
+    other cells are the same with or without it.
+
+    :param runs: evaluated runs
+    :param reps: bootstrap resamples
+    :param seed: seed of each config's resampling
+    """
+    out: CellEstimates = {}
+    for name, group in _group(runs).items():
+        samples: dict[tuple[str, Any, float], list[float]] = {}
+        for run in group:
+            if not run.unscreened:
+                continue  # a config without a --no-screen evaluation has no learned-safety cells
+            n_key = _table1_n(group)
+            for (n, d), metrics in run.cells.items():
+                if n == run.train_n and (n, d) in run.unscreened:
+                    samples.setdefault((SCREEN_NEED.name, n_key, d), []).append(metrics.get(SCREEN_NEED.column, math.nan))
+                    samples.setdefault((UNSCREENED_COLLISIONS.name, n_key, d), []).append(
+                        run.unscreened[(n, d)][UNSCREENED_COLLISIONS.column])
+        out[name] = seed_estimates(samples, reps, seed) if samples else {}
+    return out
+
+
 def _interval_columns(prefix: str, suffix: str, estimate: Estimate, iqm: bool) -> dict[str, float]:
     """``{prefix}_lo{suffix}``, ``{prefix}_hi{suffix}`` (and the IQM's) of one cell."""
     out = {f"{prefix}_lo{suffix}": estimate.lo, f"{prefix}_hi{suffix}": estimate.hi}
@@ -247,10 +301,12 @@ def table1_rows(runs: Sequence[EvaluatedRun], estimates: CellEstimates | None = 
         cell estimates under ``"_estimates"`` (by column prefix and distance, for the Markdown)
     """
     estimates = cell_estimates(runs, reps, seed) if estimates is None else estimates
+    metrics = table1_metrics(runs)
+    safety = safety_estimates(runs, reps, seed) if metrics != TABLE1_METRICS else {}
     distances = sorted({d for run in runs for (n, d) in run.cells if n == run.train_n}, reverse=True)
     columns = ["config", "n_agents", "n_seeds"]
-    columns += [f"{m.name}@{distance_label(d)}" for d in distances for m in TABLE1_METRICS]
-    columns += [c for d in distances for c in interval_column_names(TABLE1_METRICS, f"@{distance_label(d)}")]
+    columns += [f"{m.name}@{distance_label(d)}" for d in distances for m in metrics]
+    columns += [c for d in distances for c in interval_column_names(metrics, f"@{distance_label(d)}")]
     rows = []
     for name, group in _group(runs).items():
         trained = [run for run in group if any(n == run.train_n for n, _ in run.cells)]
@@ -265,8 +321,9 @@ def table1_rows(runs: Sequence[EvaluatedRun], estimates: CellEstimates | None = 
                                "_estimates": {}}
         for d in distances:
             label = distance_label(d)
-            for m in TABLE1_METRICS:
-                estimate = estimates[name].get((m.column, n_key, d), MISSING)
+            for m in metrics:
+                source = safety.get(name, {}) if m in LEARNED_SAFETY else estimates[name]
+                estimate = source.get((m.name, n_key, d) if m in LEARNED_SAFETY else (m.column, n_key, d), MISSING)
                 row[f"{m.name}@{label}"] = estimate.mean
                 row |= _interval_columns(m.name, f"@{label}", estimate, m == IQM_METRIC)
                 row["_estimates"][(m.name, d)] = estimate
@@ -394,7 +451,8 @@ def to_markdown(table1: tuple[list[str], list[dict]], table2: tuple[list[str], l
              f"Each cell: mean over seeds [{CONFIDENCE:.0%} stratified-bootstrap interval over seeds] (rliable, "
              f"percentile method, {reps} resamples, seed {BOOTSTRAP_SEED}); a cell has no interval with 1 seed, "
              "and names its seeds where they are fewer than the row's.", ""]
-    lines += table1_markdown(table1[1], TABLE1_METRICS, IQM_METRIC) + table2_markdown(table2[1], TABLE2_METRICS)
+    metrics = TABLE1_METRICS + (LEARNED_SAFETY if f"{LEARNED_SAFETY[0].name}@" in " ".join(table1[0]) else ())
+    lines += table1_markdown(table1[1], metrics, IQM_METRIC) + table2_markdown(table2[1], TABLE2_METRICS)
     if improvement is not None:
         lines += improvement_markdown(*improvement, reference, names)
     lines += ["Built by `gbsrl table` from: " + ", ".join(f"`{p}`" for p in run_dirs), ""]

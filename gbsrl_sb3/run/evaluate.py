@@ -41,7 +41,7 @@ from gbsrl_sb3.store.records import (
     Cell,
     Trial,
 )
-from gbsrl_sb3.store.rundir import EVAL_FILE, check_writable, checkpoint_path, checkpoints, write_csv
+from gbsrl_sb3.store.rundir import EVAL_FILE, NO_SCREEN, check_writable, checkpoint_path, checkpoints, write_csv
 
 EVAL_SEED_BASE = 1_000_000
 """Seed of trial 0; trial k uses EVAL_SEED_BASE + k."""
@@ -291,17 +291,20 @@ def _actor_for(model: Any, world: ScenarioConfig, train: ScenarioConfig, scenari
     return model
 
 
-def default_out(run_dir: Path, model_path: Path | None, sim: str, scenario: str | Path | None) -> Path:
-    """``eval.csv`` in the run dir, or ``eval_<checkpoint>_irsim_<scenario>.csv`` with the parts that apply,
-    so that no evaluation on another model, simulator or scenario overwrites the run's own ``eval.csv``.
+def default_out(run_dir: Path, model_path: Path | None, sim: str, scenario: str | Path | None,
+                screened: bool = True) -> Path:
+    """``eval.csv`` in the run dir, or ``eval_<checkpoint>_irsim_<scenario>_noscreen.csv`` with the parts
+    that apply, so that no evaluation on another model, simulator, scenario or without the run's
+    screen overwrites the run's own ``eval.csv``.
 
     :param run_dir: the run dir
     :param model_path: a checkpoint, or None for the final model
     :param sim: the simulator
     :param scenario: the ``--scenario`` argument, or None
+    :param screened: False for the policy alone, evaluated without the run's screen
     """
     parts = [model_path.stem if model_path is not None else "", "irsim" if sim == "irsim" else "",
-             Path(str(scenario)).stem if scenario is not None else ""]
+             Path(str(scenario)).stem if scenario is not None else "", "" if screened else NO_SCREEN]
     name = Path(EVAL_FILE)
     return run_dir / (name.stem + "".join(f"_{p}" for p in parts if p) + name.suffix)
 
@@ -310,7 +313,7 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
                  n_agents: Iterable[int] | None = None, out: str | Path | None = None, n_parallel: int = 10,
                  checkpoint: str | int | None = None, progress: Callable[[dict], None] | None = None,
                  scale_world: bool | None = None, sim: str = "builtin", scenario: str | Path | None = None,
-                 trust: bool = False) -> list[dict]:
+                 trust: bool = False, screen: bool = True) -> list[dict]:
     """The evaluation protocol on a finished run: every (N, arrival distance) pair over the
     same ``episodes`` seeds. Writes ``eval.csv`` and ``eval_episodes.csv`` (one row per trial).
 
@@ -336,6 +339,8 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
         seed, as ``irsim.make(path, seed=seed)`` draws them, so both simulators meet the same worlds
     :param trust: let SB3 unpickle what the model file holds beyond what ``config.yml`` rebuilds
         (:func:`gbsrl_sb3.run.build.load_model`); only for a file you made yourself
+    :param screen: False evaluates the policy alone, without the run's screen: the safety it has
+        learned (its collision rate), written to ``eval_noscreen.csv`` by default
     :return: the rows of ``eval.csv`` (``width`` / ``height``: the world's size)
     :raises PermissionError: before any trial, when the output files cannot be written
     """
@@ -345,11 +350,13 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
     run_dir = Path(run_dir)
     model_path = resolve_checkpoint(run_dir, checkpoint) if checkpoint is not None else None
     cfg, model = load_trained(run_dir, model_path, trust)
-    out = Path(out) if out is not None else default_out(run_dir, model_path, sim, scenario)
+    if not screen and cfg.screen is None:
+        raise ValueError(f"--no-screen: {run_dir} was trained without a screen; its eval.csv is already the policy alone")
+    out = Path(out) if out is not None else default_out(run_dir, model_path, sim, scenario, screen)
     episodes_out = out.with_name(f"{out.stem}_episodes.csv")  # eval.csv -> eval_episodes.csv
     check_writable(out, episodes_out)  # before the protocol's minutes, not after
     train = world_config(cfg)
-    evaluated = eval_config(cfg, scenario)
+    evaluated = eval_config(cfg if screen else dataclasses.replace(cfg, screen=None), scenario)
     base, fixed = _base_world(evaluated, train, scenario)
     seeds = [EVAL_SEED_BASE + k for k in range(episodes)]
     label = Path(str(scenario or cfg.env["scenario"])).stem  # the scenario column
@@ -362,7 +369,7 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
         for arrival in arrivals:
             trials = _cell_trials(actor, evaluated, sim, irsim_path, seeds, n_parallel, float(arrival), overrides)
             cell = Cell(cfg.name, cfg.seed, n, float(arrival), world.width, world.height, label)
-            rows.append(cell.row(summarise(trials, cfg.screen is not None)))
+            rows.append(cell.row(summarise(trials, evaluated.screen is not None)))
             trials_out += [cell.row(trial) for trial in trials]
             if progress is not None:
                 progress(rows[-1])

@@ -144,6 +144,14 @@ MIN_SEPARATION = Metric("min_separation", "min_separation", "Min separation", No
 INTERVENTION_RATE = Metric("intervention_rate", "intervention_rate", "Intervention rate", None)
 """The screen's share of moving robot-steps over all trials (nan without a screen)."""
 
+SCREEN_NEED = Metric("intervention_rate", "interventions", "Interventions", False)
+"""Table I's reading of the intervention rate: a policy that needs its screen less is a better policy."""
+UNSCREENED_COLLISIONS = Metric("collision_rate", "collisions_unscreened", "Collisions without screen", False,
+                               outcome="collision")
+"""The collision rate of the policy alone (``gbsrl evaluate --no-screen``: ``eval_noscreen.csv``), its learned safety."""
+LEARNED_SAFETY = (SCREEN_NEED, UNSCREENED_COLLISIONS)
+"""The columns Table I adds for screened configs evaluated without their screen too."""
+
 METRICS = (SUCCESS_RATE, COLLISION_RATE, TIMEOUT_RATE, AVG_STEPS, MIN_SEPARATION, INTERVENTION_RATE)
 """Every figure of ``eval.csv``, in its column order."""
 RATES = tuple(m for m in METRICS if m.is_rate)

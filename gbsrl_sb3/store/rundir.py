@@ -50,6 +50,10 @@ CHECKPOINT_DIR = "checkpoints"
 MODEL_FILE = "model.zip"
 EVAL_FILE = "eval.csv"
 EVAL_EPISODES_FILE = "eval_episodes.csv"
+NO_SCREEN = "noscreen"
+"""The file-name part of an evaluation of the policy alone, without its screen (``gbsrl evaluate --no-screen``)."""
+EVAL_NOSCREEN_FILE = f"eval_{NO_SCREEN}.csv"
+"""The run's own evaluation of its policy without the screen."""
 LOCK_FILE = ".lock"
 
 MONITOR_COLUMNS = ("timesteps", "r", "l", "t", "outcome", "min_separation", "intervention_rate")
@@ -778,8 +782,8 @@ def read_eval_file(path: str | Path) -> list[EvalRow]:
 def read_scenario_evals(run_dir: str | Path) -> list[EvalRow]:
     """Every row, of every scenario, of a run dir's evaluations on named scenarios: the files
     ``eval_<scenario>.csv`` that ``gbsrl evaluate --scenario`` writes (rows with a ``scenario``),
-    the run's own ``eval.csv`` included when it names its scenario. Checkpoint and ir-sim
-    evaluations are left out.
+    the run's own ``eval.csv`` included when it names its scenario. Checkpoint, ir-sim and
+    unscreened (``--no-screen``) evaluations are left out.
 
     :param run_dir: a run dir
     :return: the rows (empty when the run has none)
@@ -788,7 +792,7 @@ def read_scenario_evals(run_dir: str | Path) -> list[EvalRow]:
     rows, seen = [], set()
     for path in sorted(run_dir.glob("eval*.csv")):
         stem = path.stem
-        if stem.endswith("_episodes") or "_model_" in f"_{stem}_" or "_irsim" in stem:
+        if stem.endswith(("_episodes", f"_{NO_SCREEN}")) or "_model_" in f"_{stem}_" or "_irsim" in stem:
             continue
         for row in read_eval_file(path):
             key = (row.scenario, row.n_agents, row.arrival_distance)
