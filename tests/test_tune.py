@@ -7,6 +7,7 @@ import inspect
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import optuna
@@ -235,6 +236,7 @@ def test_choose_best_breaks_ties_by_fewer_collisions():
     assert choose_best(study.trials[-1:]) is None
 
 
+
 def test_tuning_seeds_are_not_the_evaluation_seeds():
     assert TUNE_SEED_BASE + 100_000 <= EVAL_SEED_BASE and TUNE_SEED_BASE > 2**16  # nor the training seeds
 
@@ -254,7 +256,10 @@ out, me, args = Path(sys.argv[1]), sys.argv[2], json.loads(sys.argv[3])
 
 def together(tag):  # returns in both processes at the same moment
     (out / f"{tag}_{me}").touch()
+    deadline = time.time() + 120
     while len(list(out.glob(f"{tag}_*"))) < 2:
+        if time.time() > deadline:
+            sys.exit(f"{tag}: the other process did not get there")
         time.sleep(0.0005)
 
 for k in range(args["rounds"]):  # the bare storage: both create its tables at once
@@ -277,11 +282,21 @@ def test_two_processes_start_one_new_study_at_the_same_moment(tmp_path):
     """Both create the database at once (its tables, the study, its identity): both run their trial."""
     args = json.dumps({"config": str(MAPPO), "overrides": TINY, "rounds": 4,
                        "space": {"hyperparams.learning_rate": {"type": "float", "low": 1e-4, "high": 1e-3}}})
-    procs = [subprocess.Popen([sys.executable, "-c", RACER, str(tmp_path), str(k), args], stdout=subprocess.PIPE,
-                              stderr=subprocess.STDOUT, text=True) for k in range(2)]
-    outputs = [p.communicate(timeout=300)[0] for p in procs]
-    for p, text in zip(procs, outputs):
-        assert p.returncode == 0, text[-3000:]
+    logs = [tmp_path / f"process{k}.txt" for k in range(2)]
+    procs = [subprocess.Popen([sys.executable, "-c", RACER, str(tmp_path), str(k), args], stdout=log.open("w"),
+                              stderr=subprocess.STDOUT) for k, log in enumerate(logs)]
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline:  # until both end, or one fails (the other would wait for it)
+        codes = [p.poll() for p in procs]
+        if None not in codes or any(codes):
+            break
+        time.sleep(0.2)
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+        p.wait()
+    # before the fix: "table studies already exists" (or a UNIQUE constraint) in one of them
+    assert [p.returncode for p in procs] == [0, 0], "\n".join(log.read_text()[-2000:] for log in logs)
     for k in range(4):
         assert len(optuna.load_study(study_name="bare", storage=f"sqlite:///{tmp_path / f'bare{k}.db'}").trials) == 0
     trials = optuna.load_study(study_name="race", storage=f"sqlite:///{tmp_path / 'race.db'}").trials

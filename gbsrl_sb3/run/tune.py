@@ -20,11 +20,13 @@ from __future__ import annotations
 import contextlib
 import inspect
 import json
+import random
 import re
 import socket
 import sys
+import time
 import warnings
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -71,6 +73,8 @@ FIXED_KEYS = {
     "checkpoint_freq": "it does not change training", "device": "it does not change training",
 }
 """Config keys a space may not sample, and why."""
+OPEN_ATTEMPTS = 8
+"""Attempts at opening a database storage whose tables another process is creating at the same moment."""
 
 
 # --- search spaces ---------------------------------------------------------------------------------
@@ -342,39 +346,94 @@ def make_pruner(pruner: str | optuna.pruners.BasePruner, n_startup_trials: int, 
     raise ValueError(f"--pruner: {pruner!r} is not one of {', '.join(PRUNERS)}{suggest(str(pruner), PRUNERS)}")
 
 
+def storage_url(storage: str | Path) -> str:
+    """The database URL of a ``--storage`` argument: a URL as it is, a ``*.db`` file as SQLite's, a
+    ``*.log`` file (Optuna's journal) as its path."""
+    text = str(storage)
+    if "://" in text or Path(text).suffix == ".log":
+        return text
+    if Path(text).suffix not in (".db", ".sqlite", ".sqlite3"):
+        raise ValueError(f"--storage: {text!r} is neither a database URL (sqlite:///file.db, postgresql://...) "
+                         "nor a .db (SQLite) or .log (journal) file")
+    return f"sqlite:///{text}"
+
+
+def _sqlite_file(url: str) -> Path | None:
+    """The file of a SQLite URL; None for another storage or an in-memory database."""
+    file = url.removeprefix("sqlite:///").split("?", 1)[0] if url.startswith("sqlite:///") else ""
+    return Path(file) if file and file != ":memory:" else None
+
+
 def open_storage(storage: str | Path) -> optuna.storages.BaseStorage:
     """An Optuna storage: a database URL (``sqlite:///file.db``, ``postgresql://...``), a ``*.db`` file
-    (SQLite) or a ``*.log`` file (Optuna's journal, safe on a network file system)."""
-    text = str(storage)
-    if "://" not in text:
-        path = Path(text)
-        if path.suffix == ".log":
-            try:
-                from optuna.storages.journal import JournalFileBackend, JournalStorage
-            except ImportError:  # optuna < 4
-                from optuna.storages import JournalFileStorage as JournalFileBackend
-                from optuna.storages import JournalStorage
+    (SQLite) or a ``*.log`` file (Optuna's journal, safe on a network file system).
 
-            path.parent.mkdir(parents=True, exist_ok=True)
-            return JournalStorage(JournalFileBackend(str(path)))
-        if path.suffix not in (".db", ".sqlite", ".sqlite3"):
-            raise ValueError(f"--storage: {text!r} is neither a database URL (sqlite:///file.db, postgresql://...) "
-                             "nor a .db (SQLite) or .log (journal) file")
-        text = f"sqlite:///{path}"
+    A database whose tables another process is creating at the same moment (two processes
+    starting one new study) is opened again, up to :data:`OPEN_ATTEMPTS` times.
+    """
+    text = storage_url(storage)
+    if "://" not in text:
+        try:
+            from optuna.storages.journal import JournalFileBackend, JournalStorage
+        except ImportError:  # optuna < 4
+            from optuna.storages import JournalFileStorage as JournalFileBackend
+            from optuna.storages import JournalStorage
+
+        Path(text).parent.mkdir(parents=True, exist_ok=True)
+        return JournalStorage(JournalFileBackend(text))
     kwargs: dict[str, Any] = {}
     if text.startswith("sqlite:///"):
-        file = text.removeprefix("sqlite:///")
-        if file and file != ":memory:":
-            Path(file).parent.mkdir(parents=True, exist_ok=True)
+        file = _sqlite_file(text)
+        if file is not None:
+            file.parent.mkdir(parents=True, exist_ok=True)
         kwargs["engine_kwargs"] = {"connect_args": {"timeout": 60}}  # several processes wait for each other's writes
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        try:  # a trial of a killed process is marked failed once its heartbeat is 2 min old
-            return optuna.storages.RDBStorage(text, heartbeat_interval=60, grace_period=120, **kwargs)
-        except (ImportError, ModuleNotFoundError) as err:
-            raise ValueError(f"--storage: {text}: the database driver is not installed ({err})") from None
-        except Exception as err:  # sqlalchemy's errors for a bad URL or an unreachable server
-            raise ValueError(f"--storage: {text}: cannot open ({type(err).__name__}: {err})") from None
+    attempt = 0
+    while True:
+        attempt += 1
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            try:  # a trial of a killed process is marked failed once its heartbeat is 2 min old
+                return optuna.storages.RDBStorage(text, heartbeat_interval=60, grace_period=120, **kwargs)
+            except (ImportError, ModuleNotFoundError) as err:
+                raise ValueError(f"--storage: {text}: the database driver is not installed ({err})") from None
+            except Exception as err:  # sqlalchemy's errors for a bad URL or an unreachable server
+                if attempt < OPEN_ATTEMPTS and _creation_race(err):
+                    time.sleep(random.uniform(0.05, 0.2) * attempt)
+                    continue
+                raise ValueError(f"--storage: {text}: cannot open ({type(err).__name__}: {err})") from None
+
+
+def _creation_race(err: Exception) -> bool:
+    """Whether an error opening a database is another process creating its tables at the same moment
+    (a table or the schema's version row written twice), which the next attempt gets past."""
+    text = str(err).lower()
+    return type(err).__name__ == "IntegrityError" or "already exists" in text or "duplicate" in text
+
+
+@contextlib.contextmanager
+def storage_lock(storage: str | Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``<file>.lock`` beside a SQLite study database while the block runs.
+
+    Processes that open one study at the same moment then create its tables, the study and its
+    recorded configuration one after the other. Other storages are not locked here: a journal
+    file locks itself, and a database server is shared by machines that a file lock does not
+    reach (:func:`open_storage` gets past the race there by opening again).
+    """
+    file = _sqlite_file(storage_url(storage))
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: open_storage's retries alone
+        fcntl = None
+    if file is None or fcntl is None:
+        yield
+        return
+    file.parent.mkdir(parents=True, exist_ok=True)
+    with open(f"{file}.lock", "a") as lock:
+        fcntl.flock(lock.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock.fileno(), fcntl.LOCK_UN)
 
 
 # --- one trial ------------------------------------------------------------------------------------
@@ -564,14 +623,15 @@ def tune(config_path: str | Path, n_trials: int, overrides: Sequence[str] = (), 
     study_dir = out_dir / study_name
     storage = storage if storage is not None else out_dir / f"{study_name}.db"
     label = str(storage)
-    study = optuna.create_study(storage=open_storage(storage), pruner=pruner, study_name=study_name,
-                                direction="maximize", load_if_exists=True)
+    identity = json.loads(json.dumps({"config": cfg.to_dict(), "eval_episodes": eval_episodes, "eval_freq": eval_freq,
+                                      "seed_base": TUNE_SEED_BASE}, default=str))
+    with storage_lock(storage):  # processes starting one new study at once make it one after the other
+        study = optuna.create_study(storage=open_storage(storage), pruner=pruner, study_name=study_name,
+                                    direction="maximize", load_if_exists=True)
+        _check_same_study(study, identity, label)
     # a second call with the same seed must not replay the first one's samples: offset by the trials so far
     study.sampler = make_sampler(sampler_name, n_startup_trials,
                                  None if sampler_seed is None else sampler_seed + len(study.trials))
-    identity = json.loads(json.dumps({"config": cfg.to_dict(), "eval_episodes": eval_episodes, "eval_freq": eval_freq,
-                                      "seed_base": TUNE_SEED_BASE}, default=str))
-    _check_same_study(study, identity, label)
     command = command or " ".join(sys.argv)
 
     def objective(trial: optuna.Trial) -> float:
