@@ -8,17 +8,20 @@ import json
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import optuna
 import pytest
 import yaml
 
+import gbsrl_sb3.run.tune as tune_module
 from gbsrl_sb3.run.config import load_config
 from gbsrl_sb3.run.evaluate import EVAL_SEED_BASE, evaluate_run
 from gbsrl_sb3.run.tune import (
     TUNE_SEED_BASE,
     Param,
+    TiedTrialsWarning,
     check_space,
     choose_best,
     make_pruner,
@@ -235,6 +238,38 @@ def test_choose_best_breaks_ties_by_fewer_collisions():
     assert choose_best(study.trials).number == 2  # 0.7 with 0.1 collisions; the earlier of two equal ones
     assert choose_best(study.trials[-1:]) is None
 
+
+
+def fake_training(success: list[float], collisions: list[float]):
+    """A train_with_callback that trains nothing: trial k ends with these rates."""
+    def train(cfg, run_dir, evaluator, command):
+        k = int(run_dir.name.removeprefix("trial_"))
+        evaluator.last = {"success_rate": success[k], "collision_rate": collisions[k], "timeout_rate": 0.0}
+        evaluator.last_step = cfg.n_timesteps
+        return run_dir
+    return train
+
+
+@pytest.mark.parametrize("success, collisions, why", [
+    ([0.0, 0.0, 0.0], [0.2, 0.1, 0.3], "trial 1 only by fewer collisions"),
+    ([0.5, 0.5, 0.5], [0.1, 0.1, 0.1], "trial 0 only as the earliest"),
+])
+def test_a_study_whose_trials_all_tie_warns(tmp_path, monkeypatch, success, collisions, why):
+    monkeypatch.setattr(tune_module, "train_with_callback", fake_training(success, collisions))
+    space = {"hyperparams.learning_rate": {"type": "float", "low": 1e-4, "high": 1e-3}}
+    with pytest.warns(TiedTrialsWarning, match=rf"study 't': all 3 finished trials have the same success rate "
+                                               rf"\({success[0]:.0%}\).*told nothing.*best.yml is {why}.*--timesteps"):
+        result = tune(MAPPO, 3, TINY, space=space, study_name="t", out_dir=tmp_path, **FAST)
+    assert result.best.number == int(why.split()[1])
+
+
+def test_a_study_whose_trials_differ_does_not_warn(tmp_path, monkeypatch):
+    monkeypatch.setattr(tune_module, "train_with_callback", fake_training([0.0, 0.0, 0.25], [0.1] * 3))
+    space = {"hyperparams.learning_rate": {"type": "float", "low": 1e-4, "high": 1e-3}}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", TiedTrialsWarning)
+        assert tune(MAPPO, 3, TINY, space=space, study_name="t", out_dir=tmp_path, **FAST).best.number == 2
+        assert tune(MAPPO, 1, TINY, space=space, study_name="u", out_dir=tmp_path, **FAST).best.number == 0  # one trial
 
 
 def test_tuning_seeds_are_not_the_evaluation_seeds():

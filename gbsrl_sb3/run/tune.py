@@ -77,6 +77,10 @@ OPEN_ATTEMPTS = 8
 """Attempts at opening a database storage whose tables another process is creating at the same moment."""
 
 
+class TiedTrialsWarning(UserWarning):
+    """Every finished trial of a study has the same success rate: the search has told nothing."""
+
+
 # --- search spaces ---------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Param:
@@ -668,7 +672,26 @@ def tune(config_path: str | Path, n_trials: int, overrides: Sequence[str] = (), 
         counts = {s.name.lower(): sum(t.state == s for t in study.trials) for s in TrialState}
         raise ValueError(f"study {study_name!r}: no trial has finished yet "
                          f"({', '.join(f'{n} {s}' for s, n in counts.items() if n)}); see {study_dir / TRIALS_FILE}")
+    tie = tied_trials(study.trials, best)
+    if tie:
+        warnings.warn(TiedTrialsWarning(f"study {study_name!r}: {tie}"), stacklevel=2)
     return TuneResult(study, best, study_dir / BEST_FILE, study_dir / TRIALS_FILE)
+
+
+def tied_trials(trials: Iterable[FrozenTrial], best: FrozenTrial) -> str | None:
+    """What to say when every finished trial of a study has the same success rate (None otherwise).
+
+    :param trials: the study's trials
+    :param best: the best one (:func:`choose_best`)
+    """
+    done = [t for t in trials if t.state == TrialState.COMPLETE and t.value is not None]
+    if len(done) < 2 or len({t.value for t in done}) > 1:
+        return None
+    collisions = {t.user_attrs.get("collision_rate") for t in done}
+    why = "by fewer collisions" if len(collisions) > 1 else "as the earliest"
+    return (f"all {len(done)} finished trials have the same success rate ({best.value:.0%}), so the search has "
+            f"told nothing about the hyperparameters; best.yml is trial {best.number} only {why}. Give the trials "
+            "a budget (--timesteps) at which the success rate varies, and more --eval-episodes (docs/tuning.md)")
 
 
 def show_space(config_path: str | Path, overrides: Sequence[str] = (), space: str | Path | None = None) -> str:
