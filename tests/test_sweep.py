@@ -6,7 +6,9 @@ import csv
 import json
 import logging
 import os
+import re
 import signal
+import socket
 import sys
 import threading
 import time
@@ -20,6 +22,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from gbsrl_sb3.report.tables import build_tables
 from gbsrl_sb3.run.sweep import (
+    CONNECT_TIMEOUT_S,
     EVAL_OFF,
     EVAL_UP_TO_DATE,
     EVALUATED,
@@ -32,6 +35,7 @@ from gbsrl_sb3.run.sweep import (
     load_tasks,
     parse_seeds,
     sweep,
+    wait_for_address,
 )
 from gbsrl_sb3.store.rundir import checkpoints, model_timesteps, read_csv, read_eval
 
@@ -266,3 +270,34 @@ def test_the_command_reports_failed_tasks_and_exits_with_an_error(tmp_path, caps
         gbsrl_main(["sweep", str(missing), "--seeds", "0", "--no-evaluate", "--runs-root", str(tmp_path / "runs")])
     out = capsys.readouterr().out
     assert "sweep: 1 task(s)" in out and "failed" in out and "missing.yml" in out
+
+
+def test_an_address_where_no_ray_answers_fails_within_the_bound_in_one_line(tmp_path, monkeypatch):
+    from gbsrl_sb3.cli import main as gbsrl_main
+
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)  # as in a fresh `gbsrl sweep` (this module's Ray aside)
+
+    def init(**kwargs):
+        raise AssertionError(f"ray.init{kwargs} called for an address where nothing listens: it retries for minutes")
+
+    monkeypatch.setattr(ray, "init", init)
+    t0 = time.monotonic()
+    with pytest.raises(SystemExit) as exit_:
+        gbsrl_main(["sweep", str(MAPPO), "--no-evaluate", "--address", "127.0.0.1:1", "--runs-root", str(tmp_path)])
+    took, message = time.monotonic() - t0, str(exit_.value)
+    one_line = (r"gbsrl sweep: --address 127\.0\.0\.1:1( \(Ray connects to \S+:1\))?: nothing answered within "
+                rf"{CONNECT_TIMEOUT_S:g} s \(.+\); check that the Ray head node is up .*ray://HOST:10001.*")
+    assert re.fullmatch(one_line, message), message
+    assert CONNECT_TIMEOUT_S - 5 < took < CONNECT_TIMEOUT_S + 10  # patient with a head that is starting, not more
+    assert not list(tmp_path.iterdir())
+
+
+def test_an_address_that_answers_is_left_to_ray_at_once():
+    with socket.create_server(("", 0)) as server:  # every interface: Ray reads 127.0.0.1 as this node's address
+        port = server.getsockname()[1]
+        t0 = time.monotonic()
+        wait_for_address(f"127.0.0.1:{port}")
+        wait_for_address(f"ray://127.0.0.1:{port}")
+        assert time.monotonic() - t0 < 5
+    with pytest.raises(ConnectionError, match=r"--address nosuchhost\.invalid:6379: unknown host"):
+        wait_for_address("nosuchhost.invalid:6379")

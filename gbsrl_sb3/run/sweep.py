@@ -33,15 +33,15 @@ Resume semantics (a sweep is meant to be run again until it has nothing left to 
 Threads: each task sets ``torch.set_num_threads(threads_per_task)`` (and ``OMP_NUM_THREADS`` /
 ``MKL_NUM_THREADS``) before it trains, and reserves ``cpus_per_task`` Ray CPUs (default: as many
 as its threads), so a local sweep runs ``cores // cpus_per_task`` tasks at once. The default,
-:data:`DEFAULT_THREADS_PER_TASK` = 1, was measured on the project's 2-core machine
-(``results/sweep_threads.md``): two ``zoo/ours.yml`` runs with one thread each at the same time
-trained 9,800 to 9,950 agent-steps/s in total, one run with two threads 5,200 to 5,400 (a
-second thread speeds one run up by about 10 %).
+:data:`DEFAULT_THREADS_PER_TASK` = 1 (two one-thread tasks side by side rather than one task with
+two threads), is what ``results/sweep_threads.md`` measured on the project's 2-core machine.
 
 Ray's lifetime: when the sweep starts Ray itself (``ray.is_initialized()`` was False) it shuts
 it down at the end, whatever happened, so a command-line sweep leaves no Ray processes behind
 (on a cluster this only disconnects the driver). When Ray was already initialised (a notebook,
-the tests) the caller's instance is used as it is and left running.
+the tests) the caller's instance is used as it is and left running. A cluster address where
+nothing accepts a connection within :data:`CONNECT_TIMEOUT_S` seconds is a ``ConnectionError``
+naming it (:func:`wait_for_address`), before ``ray.init`` is asked.
 """
 
 from __future__ import annotations
@@ -75,6 +75,9 @@ from gbsrl_sb3.store.rundir import (
 
 DEFAULT_THREADS_PER_TASK = 1
 """Torch threads per task by default: measured on 2 cores in ``results/sweep_threads.md``."""
+CONNECT_TIMEOUT_S = 30.0
+"""How long :func:`connect_ray` waits for a cluster's address to accept a connection before it
+gives up (a head that is starting answers within it; Ray itself would go on retrying for minutes)."""
 
 SKIPPED, TRAINED, RESUMED, FAILED = "skipped", "trained", "resumed", "failed"
 """A task's status: its run was finished already / trained from scratch / continued from a
@@ -509,6 +512,8 @@ def connect_ray(address: str | None = None, num_cpus: int | None = None, log_to_
     :param num_cpus: CPUs of the local Ray (default: this machine's cores); not with ``address``
     :param log_to_driver: print the workers' output (training log lines) here
     :return: whether this call started the connection (then the caller shuts it down)
+    :raises ConnectionError: when nothing accepts a connection at ``address`` within
+        :data:`CONNECT_TIMEOUT_S` seconds
     """
     import ray
 
@@ -522,8 +527,61 @@ def connect_ray(address: str | None = None, num_cpus: int | None = None, log_to_
     if address is None:
         ray.init(address="local", num_cpus=num_cpus or os.cpu_count() or 1, include_dashboard=False, **quiet)
     else:
+        wait_for_address(address)
         ray.init(address=address, **quiet)
     return True
+
+
+def _target(address: str) -> tuple[str, int] | None:
+    """The host and port Ray connects to for a cluster address (``ray://`` stripped, ``auto`` looked up,
+    the local host replaced by this node's address as Ray does); None when there is nothing to wait for."""
+    target: str | None = address.removeprefix("ray://").split("/", 1)[0]
+    if not address.startswith("ray://"):
+        try:
+            from ray._private.services import canonicalize_bootstrap_address
+        except ImportError:  # another Ray: the address as it is
+            pass
+        else:
+            try:
+                target = canonicalize_bootstrap_address(address)
+            except Exception:  # a malformed address: ray.init says so
+                return None
+    host, sep, port = (target or "").rpartition(":")
+    return (host.strip("[]"), int(port)) if sep and host and port.isdigit() else None
+
+
+def wait_for_address(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
+    """Wait until a Ray cluster's address accepts a TCP connection, for at most ``timeout`` seconds.
+
+    ``ray.init`` retries an address where nothing listens for many minutes; this gives up with
+    one line saying what to check. An address that accepts connections is left to ``ray.init``.
+
+    :param address: the cluster address (``ray://head:10001``, ``head:6379`` or ``auto``)
+    :param timeout: seconds
+    :raises ConnectionError: naming the address when nothing answers in time
+    """
+    target = _target(address)
+    if target is None:
+        return
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            with socket.create_connection(target, timeout=max(0.5, min(5.0, deadline - time.monotonic()))):
+                return
+        except socket.gaierror as err:  # an unknown host does not become known by waiting
+            last: OSError = err
+            break
+        except OSError as err:
+            last = err
+        if time.monotonic() + 1.0 >= deadline:
+            break
+        time.sleep(1.0)
+    hostport = f"{target[0]}:{target[1]}"
+    given = f"--address {address}" + ("" if address.removeprefix("ray://") == hostport else f" (Ray connects to {hostport})")
+    what = "unknown host" if isinstance(last, socket.gaierror) else f"nothing answered within {timeout:g} s"
+    raise ConnectionError(f"{given}: {what} ({last.strerror or last}); check that the Ray head node is up (`ray status` "
+                          "on it) and the address: HOST:6379 for its GCS, ray://HOST:10001 for Ray Client, auto on a "
+                          "node of the cluster")
 
 
 def _failure(task: TaskSpec, err: Exception, retries: int, since: float) -> TaskResult:
