@@ -155,6 +155,7 @@ def test_action_wrapper_info_and_passthrough():
     assert env.action(action) is action or env.last_intervened  # a safe action: the same object
     _, _, _, _, info = env.step(action)
     assert isinstance(info["cblf_intervened"], bool) and isinstance(info["cblf_h"], float)
+    assert info["cblf_unverified"] is (info["cblf_h"] < 0.0)
     assert "ranges" in info  # the env's own keys stay
     text = repr(env)
     assert "CBLFActionWrapper" in text and "r_safe=0.2" in text and "interventions=" in text
@@ -175,6 +176,32 @@ def test_action_wrapper_screens_like_the_core():
         _, _, term, trunc, info = env.step(a)
         if term or trunc:
             _, info = env.reset()
+
+
+def wall_scan(dist: float) -> np.ndarray:
+    """A scan ``[36]`` of a wall ``dist`` metres straight ahead (perpendicular to the heading)."""
+    cos = np.cos(LidarSpec().angles)
+    return np.where(cos > 1e-9, dist / np.where(cos > 1e-9, cos, 1.0), 3.5).clip(max=3.5)
+
+
+def test_unverified_steps_are_counted_by_both_wrappers():
+    """A wall inside r_safe: no action is verified, not even the stop (h < 0); both wrappers say so
+    per step and count it. A wall farther away: every step verified."""
+    for dist, bad in ((0.15, True), (1.0, False)):
+        env = CBLFActionWrapper(BoxRobotEnv(), CONFIG, lambda obs, info, d=dist: wall_scan(d), TO_U, FROM_U)
+        env.reset(seed=0)
+        for _ in range(3):
+            _, _, _, _, info = env.step(np.array([1.0, 0.0], dtype=np.float32))
+            assert info["cblf_unverified"] is bad and (info["cblf_h"] < 0) is bad
+        assert env.n_unverified == 3 * bad and env.n_steps == 3
+    venv = CBLFVecEnvWrapper(Recorder([BoxRobotEnv for _ in range(3)]), CONFIG,
+                             lambda obs, infos: np.stack([wall_scan(0.15), wall_scan(1.0), wall_scan(0.15)]), TO_U, FROM_U)
+    venv.reset()
+    for _ in range(4):
+        _, _, _, infos = venv.step(np.tile([1.0, 0.0], (3, 1)).astype(np.float32))
+        assert [info["cblf_unverified"] for info in infos] == [True, False, True]
+    assert venv.n_unverified == 8 and venv.n_steps == 12
+    assert "unverified=8" in repr(venv)
 
 
 def test_action_wrapper_needs_reset_first():
@@ -243,7 +270,7 @@ def test_vec_wrapper_screens_rows_in_one_call_like_the_core():
     venv.seed(0)
     obs = venv.reset()
     rng = np.random.default_rng(0)
-    collisions = 0
+    collisions = unverified = 0
     for _ in range(300):
         a = rng.uniform(-1, 1, (4, 2)).astype(np.float32)
         v, w = TO_U(a)
@@ -255,9 +282,11 @@ def test_vec_wrapper_screens_rows_in_one_call_like_the_core():
         np.testing.assert_allclose(venv.last_h, h)
         for i, info in enumerate(infos):
             assert info["cblf_intervened"] == bool(intervened[i]) and info["cblf_h"] == pytest.approx(h[i])
+            assert info["cblf_unverified"] == bool(h[i] < 0)
+            unverified += bool(h[i] < 0)
             collisions += info["collision"]
     assert collisions == 0
-    assert venv.n_steps == 1200 and 0 < venv.n_interventions < 1200
+    assert venv.n_steps == 1200 and 0 < venv.n_interventions < 1200 and venv.n_unverified == unverified
     assert venv.intervention_rate == pytest.approx(venv.n_interventions / 1200)
     assert "CBLFVecEnvWrapper(num_envs=4" in repr(venv)
 

@@ -110,7 +110,11 @@ Screening, eq. (9)
 Guarantee and its limits: the executed step keeps the footprint off every static obstacle that
 respects the wedge model and off every other screened robot moving no faster than
 ``obstacle_speed``; beyond that the screen is as good as the scan. Only the first step of each
-verified plan is executed; the screen runs again on the next scan.
+verified plan is executed; the screen runs again on the next scan. A fallback stop whose own h is
+negative (an *unverified* step, ``info["cblf_unverified"]`` of the wrappers) is executed all the
+same: it keeps what its non-negative terms verify. A stop needs ``r_safe`` all round its centre,
+which a neighbour passing it with a verified step may enter; ``docs/screen.md`` ("When the stop
+cannot be verified") measures it and says what the certificate then assumes.
 """
 
 from __future__ import annotations

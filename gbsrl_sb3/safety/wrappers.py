@@ -18,9 +18,12 @@ they are read, :class:`~gbsrl_sb3.safety.adapter.ScreenAdapter` and
 :meth:`CBLFConfig.from_env` build the defaults. The wrappers never write to the env they wrap.
 
 Both wrappers put ``cblf_intervened`` (bool: the nominal action failed the check and the screen
-chose the executed one) and ``cblf_h`` (float, h of eq. 8 of the executed action, metres;
-negative only when the fallback stop could not be verified either) into every step's info, and
-count ``n_steps``, ``n_interventions`` and ``intervention_rate`` since construction.
+chose the executed one), ``cblf_h`` (float, h of eq. 8 of the executed action, metres;
+negative only when the fallback stop could not be verified either) and ``cblf_unverified``
+(bool: ``cblf_h < 0``, the executed action is not verified; ``docs/screen.md``, "When the stop
+cannot be verified") into every step's info, and count ``n_steps``, ``n_interventions``,
+``n_unverified`` and ``intervention_rate`` since construction. The wrappers do not know which
+robots have arrived: a parked robot's rows are counted like the others.
 
 Wiring check: ``scan_fn`` must return range ``i`` along ``config.angles[i]`` (``beam_angles``;
 ``docs/screen.md``). A scan in another order makes the screen look the wrong way, and the first
@@ -189,6 +192,8 @@ class CBLFActionWrapper(gym.ActionWrapper):
         """Actions screened since construction."""
         self.n_interventions = 0
         """Of those, the ones whose nominal action failed the check."""
+        self.n_unverified = 0
+        """Of those, the ones whose executed action has h < 0 (not even the fallback was verified)."""
         self.last_intervened = False
         self.last_h = 0.0
         self.wiring_warned = False
@@ -229,6 +234,7 @@ class CBLFActionWrapper(gym.ActionWrapper):
         self.last_intervened, self.last_h = bool(intervened), float(h)
         self.n_steps += 1
         self.n_interventions += self.last_intervened
+        self.n_unverified += self.last_h < 0.0
         if not self.last_intervened:
             return action
         out = np.asarray(self.from_unicycle(v_s, w_s))
@@ -236,7 +242,7 @@ class CBLFActionWrapper(gym.ActionWrapper):
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
         obs, reward, terminated, truncated, info = self.env.step(self.action(action))
-        info = {**info, "cblf_intervened": self.last_intervened, "cblf_h": self.last_h}
+        info = {**info, "cblf_intervened": self.last_intervened, "cblf_h": self.last_h, "cblf_unverified": self.last_h < 0.0}
         self._watch(obs, info)
         self._last = (obs, info)
         return obs, reward, terminated, truncated, info
@@ -245,7 +251,7 @@ class CBLFActionWrapper(gym.ActionWrapper):
         c = self.config
         return (
             f"<{type(self).__name__}{self.env} r_safe={c.r_safe:g} horizon={c.horizon_steps}x{c.dt:g}s "
-            f"beams={c.n_beams} interventions={self.n_interventions}/{self.n_steps}>"
+            f"beams={c.n_beams} interventions={self.n_interventions}/{self.n_steps} unverified={self.n_unverified}>"
         )
 
 
@@ -290,6 +296,8 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         """Row-steps (agent-steps) screened since construction."""
         self.n_interventions = 0
         """Of those, the ones whose nominal action failed the check."""
+        self.n_unverified = 0
+        """Of those, the ones whose executed action has h < 0 (not even the fallback was verified)."""
         self.wiring_warned = False
         """The wiring warning was given (see the module docstring); it is given once."""
 
@@ -336,6 +344,7 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         self.last_intervened, self.last_h = intervened, h
         self.n_steps += self.num_envs
         self.n_interventions += int(intervened.sum())
+        self.n_unverified += int((h < 0.0).sum())
         self.venv.step_async(out)
 
     def screen_actions(self, obs: Any, infos: list[dict], actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -358,6 +367,7 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         for info, iv, h in zip(infos, self.last_intervened.tolist(), self.last_h.tolist()):
             info["cblf_intervened"] = iv
             info["cblf_h"] = h
+            info["cblf_unverified"] = h < 0.0
         self._watch(obs, np.asarray(dones), infos)
         self._obs, self._infos = obs, infos
         return obs, rewards, dones, infos
@@ -366,7 +376,7 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         c = self.config
         return (
             f"{type(self).__name__}(num_envs={self.num_envs}, r_safe={c.r_safe:g}, horizon={c.horizon_steps}x{c.dt:g}s, "
-            f"beams={c.n_beams}, interventions={self.n_interventions}/{self.n_steps})"
+            f"beams={c.n_beams}, interventions={self.n_interventions}/{self.n_steps}, unverified={self.n_unverified})"
         )
 
 
