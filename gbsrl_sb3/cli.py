@@ -20,7 +20,8 @@ def _train(args: argparse.Namespace) -> None:
 
     from gbsrl_sb3.run.config import load_config, override_name
     from gbsrl_sb3.run.train import train
-    from gbsrl_sb3.store.rundir import MODEL_FILE, model_timesteps
+    from gbsrl_sb3.store.models import model_timesteps
+    from gbsrl_sb3.store.rundir import MODEL_FILE
 
     overrides = list(args.set)
     if args.timesteps is not None:
@@ -46,8 +47,10 @@ def _train(args: argparse.Namespace) -> None:
 
 
 def _tune(args: argparse.Namespace) -> None:
+    import warnings
+
     try:
-        from gbsrl_sb3.run.tune import show_space, tune
+        from gbsrl_sb3.run.tune import TiedTrialsWarning, show_space, tied_trials, tune
     except ImportError as err:
         raise SystemExit(f"gbsrl tune: needs Optuna ({err}); pip install 'gbsrl-sb3[tune]'") from None
 
@@ -56,11 +59,13 @@ def _tune(args: argparse.Namespace) -> None:
         return
     command = "gbsrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     try:
-        result = tune(args.config, args.trials, args.set, space=args.space, storage=args.storage,
-                      study_name=args.study_name, n_timesteps=args.timesteps, eval_freq=args.eval_freq,
-                      eval_episodes=args.eval_episodes, sampler=args.sampler, pruner=args.pruner,
-                      n_startup_trials=args.n_startup_trials, sampler_seed=args.sampler_seed, out_dir=args.out_dir,
-                      timeout=args.timeout, command=command)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", TiedTrialsWarning)  # printed below, as one line
+            result = tune(args.config, args.trials, args.set, space=args.space, storage=args.storage,
+                          study_name=args.study_name, n_timesteps=args.timesteps, eval_freq=args.eval_freq,
+                          eval_episodes=args.eval_episodes, sampler=args.sampler, pruner=args.pruner,
+                          n_startup_trials=args.n_startup_trials, sampler_seed=args.sampler_seed,
+                          out_dir=args.out_dir, timeout=args.timeout, command=command)
     except KeyboardInterrupt:
         raise SystemExit("gbsrl tune: interrupted; the study keeps its finished trials (trials.csv and best.yml "
                          "are up to date); the same command adds more") from None
@@ -73,6 +78,9 @@ def _tune(args: argparse.Namespace) -> None:
     for key, value in best.params.items():
         print(f"  {key}: {value}")
     print(f"train it: gbsrl train {result.best_config}")
+    tie = tied_trials(trials, best)
+    if tie:
+        print(f"warning: study {result.study.study_name}: {tie}")
 
 
 def _expand_suite(names: list[str]) -> list[str]:
@@ -333,8 +341,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "killed ones continue from their checkpoints. See docs/sweeps.md.")
     p.add_argument("configs", nargs="+", help="zoo YAML files, e.g. zoo/ours.yml zoo/mappo.yml")
     p.add_argument("--seeds", default="0", help="seeds: 0-4 (both ends), 0,2,5 or 3")
-    p.add_argument("--address", help="a Ray cluster: ray://head:10001, head:6379 or auto; none = start a local Ray "
-                                     "on this machine (shut down at the end)")
+    p.add_argument("--address", help="a Ray cluster: ray://head:10001, head:6379 or auto (gives up after 30 s when "
+                                     "nothing answers); none = start a local Ray on this machine (shut down at the end)")
     p.add_argument("--num-cpus", type=int, help="CPUs of the local Ray; none = this machine's cores")
     p.add_argument("--runs-root", default="runs", help="folder of the run dirs (on a cluster: shared by every node)")
     p.add_argument("--timesteps", type=int, help="override n_timesteps (agent-steps) of every config; each run stops at "

@@ -10,7 +10,8 @@ import yaml
 
 from gbsrl_sb3.cli import main as gbsrl_main
 from gbsrl_sb3.report.tables import build_generalisation, generalisation_rows
-from gbsrl_sb3.store.rundir import EVAL_COLUMNS, read_csv, read_scenario_evals, write_csv
+from gbsrl_sb3.store.records import EVAL_COLUMNS
+from gbsrl_sb3.store.rundir import read_csv, read_scenario_evals, write_csv
 
 ROOT = Path(__file__).resolve().parents[1]
 OURS = ROOT / "results" / "runs" / "ours" / "seed0"

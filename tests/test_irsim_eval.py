@@ -28,7 +28,8 @@ from gbsrl_sb3.run.irsim_eval import (
     seeded_env_fn,
     seeded_scenario,
 )
-from gbsrl_sb3.store.rundir import EPISODE_COLUMNS, EVAL_COLUMNS, read_csv
+from gbsrl_sb3.store.records import EPISODE_COLUMNS, EVAL_COLUMNS
+from gbsrl_sb3.store.rundir import read_csv
 
 irsim = pytest.importorskip("irsim")
 

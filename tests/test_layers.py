@@ -83,7 +83,8 @@ def test_the_rule_catches_a_wrong_import(tmp_path):
 @pytest.mark.parametrize("modules, forbidden", [
     ("envs.coop_nav_v0, envs.rendering, envs.irsim, envs.worlds", ("torch", "stable_baselines3", "supersuit")),
     ("gbsrl_sb3.report.tables, gbsrl_sb3.report.plots", ("torch", "stable_baselines3")),
-    ("gbsrl_sb3.store.rundir, gbsrl_sb3.store.records, gbsrl_sb3.store.diff, gbsrl_sb3.store.provenance",
+    ("gbsrl_sb3.store.rundir, gbsrl_sb3.store.models, gbsrl_sb3.store.runconfig, gbsrl_sb3.store.records, "
+     "gbsrl_sb3.store.diff, gbsrl_sb3.store.provenance",
      ("torch", "stable_baselines3", "gymnasium")),
     ("gbsrl_sb3.safety.cblf, gbsrl_sb3.safety.adapter", ("torch", "stable_baselines3", "gymnasium")),
     ("gbsrl_sb3.export.runtime", ("torch", "stable_baselines3", "gymnasium", "envs")),

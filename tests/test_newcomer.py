@@ -19,7 +19,9 @@ from gbsrl_sb3.run.config import load_config, override_name
 from gbsrl_sb3.run.progress import TrainingLog, episode_rates
 from gbsrl_sb3.run.train import train
 from gbsrl_sb3.store.diff import config_differences
-from gbsrl_sb3.store.rundir import EVAL_FILE, SEED_INDEPENDENT_KEYS, check_seed_group, checkpoints, write_csv
+from gbsrl_sb3.store.models import checkpoints
+from gbsrl_sb3.store.runconfig import SEED_INDEPENDENT_KEYS, check_seed_group
+from gbsrl_sb3.store.rundir import EVAL_FILE, write_csv
 
 ROOT = Path(__file__).resolve().parents[1]
 MAPPO = ROOT / "zoo" / "mappo.yml"

@@ -22,7 +22,8 @@ from gbsrl_sb3.run.config import load_config
 from gbsrl_sb3.run.train import train
 from gbsrl_sb3.safety.cblf import CBLFConfig, screen
 from gbsrl_sb3.safety.wrappers import CBLFActionWrapper, CBLFVecEnvWrapper
-from gbsrl_sb3.store.rundir import RunDirBusy, RunDirLock, checkpoints, model_timesteps, read_csv
+from gbsrl_sb3.store.models import checkpoints, model_timesteps
+from gbsrl_sb3.store.rundir import RunDirBusy, RunDirLock, read_csv
 from gbsrl_sb3.vec_env import make_vec_env
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -37,7 +37,8 @@ from gbsrl_sb3.run.sweep import (
     sweep,
     wait_for_address,
 )
-from gbsrl_sb3.store.rundir import checkpoints, model_timesteps, read_csv, read_eval
+from gbsrl_sb3.store.models import checkpoints, model_timesteps
+from gbsrl_sb3.store.rundir import read_csv, read_eval
 
 ROOT = Path(__file__).resolve().parents[1]
 OURS, MAPPO = ROOT / "zoo" / "ours.yml", ROOT / "zoo" / "mappo.yml"

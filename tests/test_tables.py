@@ -311,8 +311,8 @@ def test_interval_column_names():
 
 def test_the_declared_metrics_are_the_run_dirs_columns():
     """One declaration (gbsrl_sb3/store/records.py): the CSV columns, the tables' names and headers."""
-    assert records.EVAL_COLUMNS == rundir.EVAL_COLUMNS and records.EPISODE_COLUMNS == rundir.EPISODE_COLUMNS
-    assert records.RATE_COLUMNS == rundir.RATE_COLUMNS
+    assert not hasattr(rundir, "EVAL_COLUMNS") and not hasattr(rundir, "EPISODE_COLUMNS")  # no second copy to drift
+    assert set(rundir.EVAL_METRICS) == {m.column for m in records.METRICS} | {records.EPISODES}
     tabled = ("config", "n_agents", "arrival_distance", *(m.column for m in records.TABLED))
     assert tabled == rundir.EVAL_REQUIRED
     assert [(m.name, m.title) for m in TABLE1_METRICS] == [("success", "Success ↑"), ("collisions", "Collisions ↓"),

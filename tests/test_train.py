@@ -16,7 +16,8 @@ from envs import coop_nav_v0
 from gbsrl_sb3.run.config import load_config
 from gbsrl_sb3.run.monitor import WorldMonitor
 from gbsrl_sb3.run.train import train
-from gbsrl_sb3.store.rundir import checkpoints, read_csv, read_monitor_rows
+from gbsrl_sb3.store.models import checkpoints
+from gbsrl_sb3.store.rundir import read_csv, read_monitor_rows
 from gbsrl_sb3.vec_env import make_vec_env
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -18,13 +18,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from gbsrl_sb3.run.build import build_vec_env, load_trained
 from gbsrl_sb3.run.config import load_config, read_run_config_file
 from gbsrl_sb3.run.train import train
-from gbsrl_sb3.store.rundir import (
-    REWARD_STATS_ENTRY,
-    checkpoints,
-    clean_leftovers,
-    model_data,
-    read_reward_stats,
-)
+from gbsrl_sb3.store.models import REWARD_STATS_ENTRY, checkpoints, clean_leftovers, model_data, read_reward_stats
 
 ROOT = Path(__file__).resolve().parents[1]
 MAPPO = ROOT / "zoo" / "mappo.yml"
@@ -371,3 +365,17 @@ def _csv_rows(path: Path) -> list[dict[str, str]]:
 def test_a_minibatch_larger_than_the_rollout_is_refused():
     with pytest.raises(ValueError, match=r"hyperparams\.batch_size: 128 is larger than one rollout, .* = 16 x 1 x 4 = 64"):
         load_config(MAPPO, [*TINY, "hyperparams.batch_size=128"])
+
+
+def test_a_run_dir_that_cannot_be_made_is_one_line_naming_it(tmp_path):
+    import subprocess
+    import sys
+
+    blocker = tmp_path / "file"
+    blocker.write_text("a file, not a folder")
+    res = subprocess.run([sys.executable, "-m", "gbsrl_sb3", "train", str(MAPPO), "--run-dir", str(blocker / "run"),
+                          "--timesteps", "64", "--no-progress", *[a for s in TINY for a in ("--set", s)]],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode != 0 and "Traceback" not in res.stderr
+    (line,) = res.stderr.strip().splitlines()
+    assert line.startswith("gbsrl train: ") and str(blocker) in line

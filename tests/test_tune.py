@@ -31,7 +31,8 @@ from gbsrl_sb3.run.tune import (
     read_space,
     tune,
 )
-from gbsrl_sb3.store.rundir import model_timesteps, read_csv
+from gbsrl_sb3.store.models import model_timesteps
+from gbsrl_sb3.store.rundir import read_csv
 
 ROOT = Path(__file__).resolve().parents[1]
 MAPPO = ROOT / "zoo" / "mappo.yml"

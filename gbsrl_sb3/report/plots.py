@@ -13,7 +13,7 @@ all against ``timesteps`` (SB3's ``num_timesteps`` when the world episode ended,
 
 Runs are grouped by the ``name`` in their ``config.yml``; one line per config, in the same colour
 in every panel. Only seeds of one configuration are grouped (runs of one name whose configs
-differ in anything but the seed are refused, see :func:`gbsrl_sb3.store.rundir.check_seed_group`).
+differ in anything but the seed are refused, see :func:`gbsrl_sb3.store.runconfig.check_seed_group`).
 Each run is smoothed with a trailing rolling mean over ``smooth`` *world* episodes (shorter
 windows at the start; episodes with a nan figure are left out of the mean), then linearly
 interpolated onto a grid of ``x_points`` timesteps that spans the part of training every run of
@@ -48,7 +48,8 @@ import numpy as np
 
 from gbsrl_sb3.atomic import atomic_write
 from gbsrl_sb3.report.stats import BOOTSTRAP_REPS, CONFIDENCE, check_reps, seed_band, seeds_label
-from gbsrl_sb3.store.rundir import MONITOR_FILE, Monitor, check_seed_group, read_monitor, read_run_config, unique_run_dirs
+from gbsrl_sb3.store.runconfig import check_seed_group, read_run_config, unique_run_dirs
+from gbsrl_sb3.store.rundir import MONITOR_FILE, Monitor, read_monitor
 
 #: the monitor columns each metric needs
 METRIC_COLUMNS = {

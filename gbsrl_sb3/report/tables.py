@@ -80,18 +80,8 @@ from gbsrl_sb3.store.records import (
     UNSCREENED_COLLISIONS,
     Metric,
 )
-from gbsrl_sb3.store.rundir import (
-    CONFIG_FILE,
-    EVAL_FILE,
-    EVAL_NOSCREEN_FILE,
-    check_seed_group,
-    read_eval,
-    read_eval_file,
-    read_run_config,
-    read_scenario_evals,
-    training_n_agents,
-    unique_run_dirs,
-)
+from gbsrl_sb3.store.runconfig import check_seed_group, read_run_config, training_n_agents, unique_run_dirs
+from gbsrl_sb3.store.rundir import CONFIG_FILE, EVAL_FILE, EVAL_NOSCREEN_FILE, read_eval, read_eval_file, read_scenario_evals
 
 TABLE1_METRICS = (SUCCESS_RATE, COLLISION_RATE, AVG_STEPS)
 """Table I's metrics, at every arrival distance."""

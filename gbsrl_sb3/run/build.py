@@ -18,7 +18,8 @@ from stable_baselines3.common.vec_env import VecEnv
 from envs import coop_nav_v0
 from gbsrl_sb3.run.config import TrainConfig, import_path, model_kwargs, policy_of, read_run_config_file, screen_config
 from gbsrl_sb3.safety.adapter import ScreenAdapter
-from gbsrl_sb3.store.rundir import CONFIG_FILE, MODEL_FILE, model_data, pickled_keys
+from gbsrl_sb3.store.models import model_data, pickled_keys
+from gbsrl_sb3.store.rundir import CONFIG_FILE, MODEL_FILE
 from gbsrl_sb3.vec_env import make_vec_env
 
 Controller = Callable[[np.ndarray], tuple[np.ndarray, "np.ndarray | None"]]
@@ -80,7 +81,7 @@ def rebuilt_objects(cfg: TrainConfig, algo: type, data: dict[str, Any], world: A
 
     :param cfg: the run's configuration
     :param algo: its algorithm class
-    :param data: the zip's ``data`` as JSON (:func:`~gbsrl_sb3.store.rundir.model_data`)
+    :param data: the zip's ``data`` as JSON (:func:`~gbsrl_sb3.store.models.model_data`)
     :param world: one world of the run's env (its spaces and layout)
     :param params: the zip's state dicts (for models saved before ``critic_graph`` existed)
     :param path: the zip, for messages

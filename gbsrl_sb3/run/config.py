@@ -29,7 +29,7 @@ from typing import Any
 import yaml
 
 from gbsrl_sb3.dataclass_io import check_keys, from_dict, merge, read_yaml_mapping, suggest
-from gbsrl_sb3.store.rundir import check_run_name, upgrade_config
+from gbsrl_sb3.store.runconfig import check_run_name, upgrade_config
 
 POLICY_CLASS_KEYS = ("activation_fn", "features_extractor_class", "optimizer_class")
 """``policy_kwargs`` keys whose value is a class given by import path."""
@@ -120,7 +120,7 @@ def set_dotted(data: dict, assignment: str) -> dict:
 
 def upgrade_keys(data: dict, where: str, warn: bool = True) -> dict:
     """A config mapping with the keys and class paths of earlier versions under today's names
-    (:func:`gbsrl_sb3.store.rundir.upgrade_config`).
+    (:func:`gbsrl_sb3.store.runconfig.upgrade_config`).
 
     :param data: the mapping read from a file
     :param where: the file, for messages
@@ -157,7 +157,7 @@ def override_name(name: str, overrides: list[str]) -> str:
 
     A run trained with other settings than its zoo file must not share the file's name, or tables
     and plots would take it for another seed of it (they refuse such groups, see
-    :func:`gbsrl_sb3.store.rundir.check_seed_group`). Keys of :data:`UNNAMED_OVERRIDES` are left out;
+    :func:`gbsrl_sb3.store.runconfig.check_seed_group`). Keys of :data:`UNNAMED_OVERRIDES` are left out;
     an explicit ``name=...`` override wins. The result is safe as a folder name.
 
     :param name: the config's own name

@@ -29,6 +29,7 @@ from gbsrl_sb3.run.config import TrainConfig
 from gbsrl_sb3.run.irsim_eval import check_irsim_file, import_irsim, is_irsim_file, run_irsim_trials, seeded_env_fn
 from gbsrl_sb3.run.monitor import count_interventions, intervention_rate
 from gbsrl_sb3.run.scale import grown_world, with_layout
+from gbsrl_sb3.store.models import checkpoint_path, checkpoints
 from gbsrl_sb3.store.records import (
     AVG_STEPS,
     EPISODE_COLUMNS,
@@ -41,7 +42,7 @@ from gbsrl_sb3.store.records import (
     Cell,
     Trial,
 )
-from gbsrl_sb3.store.rundir import EVAL_FILE, NO_SCREEN, check_writable, checkpoint_path, checkpoints, write_csv
+from gbsrl_sb3.store.rundir import EVAL_FILE, NO_SCREEN, check_writable, write_csv
 
 EVAL_SEED_BASE = 1_000_000
 """Seed of trial 0; trial k uses EVAL_SEED_BASE + k."""

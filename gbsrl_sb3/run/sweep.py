@@ -61,17 +61,8 @@ from typing import Any
 
 from gbsrl_sb3.run.config import TrainConfig, load_config, override_name, read_run_config_file
 from gbsrl_sb3.store.diff import config_differences, show_differences
-from gbsrl_sb3.store.rundir import (
-    CONFIG_FILE,
-    EVAL_FILE,
-    META_FILE,
-    MODEL_FILE,
-    RunDirBusy,
-    holds_a_run,
-    model_timesteps,
-    read_eval_file,
-    write_csv,
-)
+from gbsrl_sb3.store.models import holds_a_run, model_timesteps
+from gbsrl_sb3.store.rundir import CONFIG_FILE, EVAL_FILE, META_FILE, MODEL_FILE, RunDirBusy, read_eval_file, write_csv
 
 DEFAULT_THREADS_PER_TASK = 1
 """Torch threads per task by default: measured on 2 cores in ``results/sweep_threads.md``."""

@@ -31,6 +31,16 @@ from gbsrl_sb3.run.monitor import WorldMonitor
 from gbsrl_sb3.run.progress import TrainingLog
 from gbsrl_sb3.safety.wrappers import CBLFVecEnvWrapper
 from gbsrl_sb3.store.diff import config_differences, show_differences
+from gbsrl_sb3.store.models import (
+    REWARD_STATS_ENTRY,
+    checkpoint_path,
+    clean_leftovers,
+    holds_a_run,
+    legacy_stats_path,
+    read_reward_stats,
+    save_model,
+    saved_models,
+)
 from gbsrl_sb3.store.provenance import git_commit, versions
 from gbsrl_sb3.store.rundir import (
     CHECKPOINT_DIR,
@@ -40,16 +50,8 @@ from gbsrl_sb3.store.rundir import (
     MODEL_FILE,
     MONITOR_FILE,
     PROGRESS_FILE,
-    REWARD_STATS_ENTRY,
     RunDirLock,
-    checkpoint_path,
-    clean_leftovers,
-    holds_a_run,
-    legacy_stats_path,
     mark_eval_stale,
-    read_reward_stats,
-    save_model,
-    saved_models,
     write_json,
 )
 
@@ -110,7 +112,7 @@ class CheckpointAndLog(BaseCallback):
 
 def reward_stats(model: Any) -> dict[str, Any] | None:
     """The reward-scaling statistics of a model's env as plain numbers, or None without reward scaling
-    (:data:`~gbsrl_sb3.store.rundir.REWARD_STATS_KEYS`)."""
+    (:data:`~gbsrl_sb3.store.models.REWARD_STATS_KEYS`)."""
     norm = model.get_vec_normalize_env()
     if norm is None:
         return None

@@ -45,7 +45,8 @@ from gbsrl_sb3.run.config import TrainConfig, import_path, load_config, override
 from gbsrl_sb3.run.evaluate import EVAL_SEED_BASE, run_trials, summarise
 from gbsrl_sb3.run.train import train
 from gbsrl_sb3.store.diff import config_differences, show_differences
-from gbsrl_sb3.store.rundir import holds_a_run, write_csv
+from gbsrl_sb3.store.models import holds_a_run
+from gbsrl_sb3.store.rundir import write_csv
 
 TUNE_SEED_BASE = 500_000
 """Seed of tuning episode 0; episode k uses TUNE_SEED_BASE + k. A block of its own, far from the

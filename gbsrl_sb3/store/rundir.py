@@ -10,12 +10,18 @@ A run dir written by ``gbsrl train`` and ``gbsrl evaluate`` holds::
     model.zip             the final model; with reward scaling its statistics ride inside the zip
                           (REWARD_STATS_ENTRY, plain arrays), so a model and its statistics are
                           written, and lost, together
-    eval.csv              one row per (N, arrival distance) (EVAL_COLUMNS)
-    eval_episodes.csv     one row per evaluation trial (EPISODE_COLUMNS)
+    eval.csv              one row per (N, arrival distance) (records.EVAL_COLUMNS)
+    eval_episodes.csv     one row per evaluation trial (records.EPISODE_COLUMNS)
+    eval_noscreen.csv     the policy alone, without its screen (`gbsrl evaluate --no-screen`)
+
+The model files are :mod:`gbsrl_sb3.store.models`' and the ``config.yml`` of earlier versions
+:mod:`gbsrl_sb3.store.runconfig`'s; the columns of the evaluation's CSVs are declared in
+:mod:`gbsrl_sb3.store.records`.
 
 Every writer here is atomic (a temporary file in the same folder, then a rename), so a reader
 never sees half a file and an interrupted write leaves the old file or none; the temporaries a
-killed process leaves are removed by :func:`clean_leftovers` when the run dir is next opened. Nothing here imports
+killed process leaves are removed by :func:`gbsrl_sb3.store.models.clean_leftovers` when the
+run dir is next opened. Nothing here imports
 SB3 or torch: the report layer reads run dirs through this module alone.
 """
 
@@ -30,7 +36,6 @@ import os
 import re
 import tempfile
 import warnings
-import zipfile
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,8 +44,7 @@ from typing import Any
 import numpy as np
 
 from gbsrl_sb3.atomic import atomic_write
-from gbsrl_sb3.dataclass_io import read_yaml_mapping
-from gbsrl_sb3.store.diff import config_differences, show_differences
+from gbsrl_sb3.store.records import EPISODES, METRICS, RATE_COLUMNS, TABLED
 
 CONFIG_FILE = "config.yml"
 META_FILE = "meta.json"
@@ -61,26 +65,13 @@ MONITOR_COLUMNS = ("timesteps", "r", "l", "t", "outcome", "min_separation", "int
 length in env steps, wall seconds since the start, outcome, the smallest centre distance
 between two robots (nan with one robot), and the screen's intervention rate over the episode
 (:func:`gbsrl_sb3.run.monitor.intervention_rate`; nan without a screen)."""
-EVAL_COLUMNS = ("config", "seed", "n_agents", "arrival_distance", "episodes", "success_rate", "collision_rate",
-                "timeout_rate", "avg_steps", "min_separation", "intervention_rate", "width", "height", "scenario")
-"""Columns of ``eval.csv``: rates are fractions of the trials, ``avg_steps`` is the mean length
-of the successful trials, ``min_separation`` the mean over trials of the smallest centre distance
-between two robots, ``intervention_rate`` as in ``monitor.csv`` over all trials, ``width`` and
-``height`` the world's size in metres, ``scenario`` the scenario evaluated on (files written
-before 0.3 have none of the three)."""
-EVAL_REQUIRED = ("config", "n_agents", "arrival_distance", "success_rate", "collision_rate", "timeout_rate", "avg_steps")
-"""The ``eval.csv`` columns a table needs (the others are read when present)."""
-EPISODE_COLUMNS = ("config", "seed", "n_agents", "arrival_distance", "trial", "env_seed", "outcome", "length",
-                   "team_return", "min_separation", "interventions", "moving_steps", "width", "height", "scenario")
-"""Columns of ``eval_episodes.csv``: one evaluation trial each."""
-RATE_COLUMNS = ("success_rate", "collision_rate", "timeout_rate")
-EVAL_METRICS = (*RATE_COLUMNS, "avg_steps", "episodes", "min_separation", "intervention_rate")
+EVAL_REQUIRED = ("config", "n_agents", "arrival_distance", *(m.column for m in TABLED))
+"""The ``eval.csv`` columns a table needs; the others (:data:`~gbsrl_sb3.store.records.EVAL_COLUMNS`)
+are read when present (``width``, ``height`` and ``scenario`` are missing from files of 0.2)."""
+EVAL_METRICS = (*(m.column for m in METRICS), EPISODES)
 """Numeric ``eval.csv`` columns kept in :attr:`EvalRow.metrics`."""
 
-_CKPT_RE = re.compile(r"model_(\d+)\.zip$")
 
-
-# --- writing -----------------------------------------------------------------------------------
 def write_csv(path: str | Path, rows: Iterable[dict], columns: Iterable[str]) -> Path:
     """Write dict rows as CSV, atomically.
 
@@ -97,24 +88,6 @@ def write_csv(path: str | Path, rows: Iterable[dict], columns: Iterable[str]) ->
         writer.writerows(rows)
 
     return atomic_write(path, write)
-
-
-def check_run_name(name: Any, where: str = "name") -> str:
-    """Check that a run's name can become one folder of a run dir (``runs/<name>/seed<k>``):
-    a non-empty string that is not ``.`` or ``..`` and holds no path separator or NUL, so that
-    no name leads outside the folder it is joined to.
-
-    :param name: the name, from a config file, ``--set name=...`` or a sweep
-    :param where: the file and key, for the message
-    :return: the name
-    :raises ValueError: naming it and what is allowed
-    """
-    bad = (not isinstance(name, str) or not name.strip() or name in (".", "..") or "\0" in name
-           or any(sep in name for sep in ("/", "\\", os.sep)) or Path(name).is_absolute())
-    if bad:
-        raise ValueError(f"{where}: {name!r} cannot name a run: a run name becomes one folder of its run dir "
-                         "(runs/<name>/seed<k>); use letters, digits and _ . = , + - (no '/', '\\', '..')")
-    return name
 
 
 def check_writable(*paths: str | Path) -> None:
@@ -140,150 +113,6 @@ def check_writable(*paths: str | Path) -> None:
 def write_json(path: str | Path, data: Any) -> Path:
     """Write JSON (indented), atomically."""
     return atomic_write(path, json.dumps(data, indent=2))
-
-
-REWARD_STATS_ENTRY = "reward_scaling.npz"
-"""The entry of a model zip that holds its reward-scaling statistics (SB3's loader ignores it)."""
-REWARD_STATS_KEYS = ("mean", "var", "count", "gamma", "epsilon", "clip_reward")
-"""The arrays of :data:`REWARD_STATS_ENTRY`: the running return's mean, var and count, and VecNormalize's settings."""
-LEGACY_STATS_SUFFIX = "_vecnormalize.pkl"
-"""Where versions before 0.3 kept the statistics: a pickle beside the zip (loaded only when trusted)."""
-
-
-def legacy_stats_path(model_path: str | Path) -> Path:
-    """The pickle of reward statistics that versions before 0.3 wrote beside ``model_path``."""
-    model_path = Path(model_path)
-    return model_path.with_name(f"{model_path.stem}{LEGACY_STATS_SUFFIX}")
-
-
-def save_model(model: Any, path: Path, reward_stats: dict[str, Any] | None = None) -> None:
-    """Save an SB3 model atomically, its reward statistics (if any) inside the same zip.
-
-    One file holds both, so a kill leaves the old pair or the new one, never half of it.
-
-    :param model: an SB3 model
-    :param path: the ``.zip`` to write
-    :param reward_stats: the arrays of :data:`REWARD_STATS_KEYS`, or None without reward scaling
-    """
-    buffer = io.BytesIO()
-    model.save(buffer)
-    if reward_stats is not None:
-        stats = io.BytesIO()
-        np.savez(stats, **{k: np.asarray(reward_stats[k], dtype=np.float64) for k in REWARD_STATS_KEYS})
-        with zipfile.ZipFile(buffer, "a") as archive:
-            archive.writestr(REWARD_STATS_ENTRY, stats.getvalue())
-    atomic_write(path, buffer.getvalue(), mode="wb")
-
-
-def read_reward_stats(path: str | Path) -> dict[str, np.ndarray] | None:
-    """The reward statistics saved inside a model zip (plain arrays, no pickle), or None if it has none.
-
-    :param path: the ``.zip``
-    :raises ValueError: when the file or its statistics are unreadable
-    """
-    try:
-        with zipfile.ZipFile(path) as archive:
-            if REWARD_STATS_ENTRY not in archive.namelist():
-                return None
-            with np.load(io.BytesIO(archive.read(REWARD_STATS_ENTRY)), allow_pickle=False) as npz:
-                stats = {k: npz[k] for k in REWARD_STATS_KEYS}
-    except (OSError, zipfile.BadZipFile, KeyError, ValueError) as err:
-        raise ValueError(f"{path}: unreadable {REWARD_STATS_ENTRY} ({type(err).__name__}: {err})") from None
-    return stats
-
-
-def model_data(path: str | Path) -> dict[str, Any]:
-    """The ``data`` entry of an SB3 model zip as JSON, nothing unpickled.
-
-    :param path: the ``.zip``
-    :raises ValueError: naming the file, when it is not a zip or its ``data`` is not a JSON object
-    """
-    try:
-        with zipfile.ZipFile(path) as archive:
-            data = json.loads(archive.read("data"))
-    except (OSError, zipfile.BadZipFile, KeyError, ValueError, UnicodeDecodeError) as err:
-        raise ValueError(f"{path}: not a readable SB3 model ({type(err).__name__}: {err})") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: not a readable SB3 model (its 'data' entry is JSON {type(data).__name__}, not an object)")
-    return data
-
-
-def pickled_keys(data: dict[str, Any]) -> list[str]:
-    """The keys of a model's ``data`` that SB3 would unpickle (cloudpickle) when loading it."""
-    return [k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v]
-
-
-def checkpoints(run_dir: str | Path) -> list[tuple[int, Path]]:
-    """Checkpoints of a run dir, oldest first, as (timesteps, path)."""
-    folder = Path(run_dir) / CHECKPOINT_DIR
-    found = [(int(m.group(1)), p) for p in folder.glob("model_*.zip") if (m := _CKPT_RE.search(p.name))]
-    return sorted(found)
-
-
-def checkpoint_path(run_dir: str | Path, timesteps: int) -> Path:
-    """The checkpoint file of a run dir at ``timesteps``."""
-    return Path(run_dir) / CHECKPOINT_DIR / f"model_{int(timesteps)}.zip"
-
-
-def model_timesteps(path: str | Path) -> int:
-    """The ``num_timesteps`` an SB3 model zip was saved at, read from its ``data`` entry (no torch).
-
-    :param path: the ``.zip``
-    :raises ValueError: when the file is not a readable SB3 zip
-    """
-    data = model_data(path)
-    try:
-        return int(data["num_timesteps"])
-    except (KeyError, ValueError, TypeError) as err:
-        raise ValueError(f"{path}: not a readable SB3 model (no integer num_timesteps: {type(err).__name__}: {err})") from None
-
-
-def saved_models(run_dir: str | Path) -> list[tuple[int, Path]]:
-    """The final model and the checkpoints of a run dir, newest first, as (timesteps, path).
-
-    The final ``model.zip`` (a finished or an interrupted run) comes before a checkpoint of the
-    same timesteps. An unreadable ``model.zip`` is left out with a warning (its checkpoints remain).
-    """
-    found = [(t, 0, p) for t, p in checkpoints(run_dir)]
-    final = Path(run_dir) / MODEL_FILE
-    if final.is_file():
-        try:
-            found.append((model_timesteps(final), 1, final))
-        except ValueError as err:
-            warnings.warn(f"{err}; using the checkpoints")
-    return [(t, p) for t, _, p in sorted(found, reverse=True)]
-
-
-def holds_a_run(run_dir: str | Path) -> bool:
-    """Whether ``gbsrl train`` has written into this run dir (a config, a checkpoint or a model)."""
-    run_dir = Path(run_dir)
-    return (run_dir / CONFIG_FILE).exists() or (run_dir / MODEL_FILE).exists() or bool(checkpoints(run_dir))
-
-
-_TEMPORARY_RE = re.compile(r"^\..+\.[A-Za-z0-9_]+\.tmp$")
-"""The names :func:`gbsrl_sb3.atomic.atomic_write` gives its temporary files: ``.<name>.<random>.tmp``."""
-
-
-def clean_leftovers(run_dir: str | Path) -> list[Path]:
-    """Remove what a killed writer left in a run dir: temporary files of interrupted atomic
-    writes, and legacy statistics pickles whose model zip is gone. Call it only while holding
-    the run dir's :class:`RunDirLock` (another writer's temporary file is then impossible).
-
-    :param run_dir: the run dir
-    :return: the paths removed
-    """
-    run_dir = Path(run_dir)
-    removed = []
-    for folder in (run_dir, run_dir / CHECKPOINT_DIR):
-        if not folder.is_dir():
-            continue
-        for path in folder.iterdir():
-            orphan = path.name.endswith(LEGACY_STATS_SUFFIX) and not path.with_name(
-                path.name.removesuffix(LEGACY_STATS_SUFFIX) + ".zip").exists()
-            if path.is_file() and (_TEMPORARY_RE.match(path.name) or orphan):
-                path.unlink()
-                removed.append(path)
-    return removed
 
 
 def mark_eval_stale(run_dir: str | Path) -> list[Path]:
@@ -342,7 +171,6 @@ class RunDirLock:
             self._fd = None
 
 
-# --- reading -----------------------------------------------------------------------------------
 def read_csv(path: str | Path) -> list[dict]:
     """Rows of a plain CSV file as dicts of strings.
 
@@ -354,145 +182,6 @@ def read_csv(path: str | Path) -> list[dict]:
         raise FileNotFoundError(f"{path}: no such file")
     with path.open(newline="") as f:
         return list(csv.DictReader(f))
-
-
-RENAMED_KEYS = {"n_envs": "n_worlds", "normalize_reward": "scale_reward"}
-"""Top-level config keys renamed since 0.1 (old name -> new name); run dirs written before are read with the new names."""
-MOVED_MODULES = {
-    "gbsrl_sb3.policies": "gbsrl_sb3.nn.policies",
-    "gbsrl_sb3.actor": "gbsrl_sb3.nn.actor",
-    "gbsrl_sb3.critic": "gbsrl_sb3.nn.critic",
-}
-"""Modules of 0.1 whose classes a ``config.yml`` may name (old module -> new module)."""
-MOVED_CLASSES = {
-    "gbsrl_sb3.algos.offpolicy.MATD3": "gbsrl_sb3.algos.matd3.MATD3",
-    "gbsrl_sb3.algos.offpolicy.MADDPG": "gbsrl_sb3.algos.matd3.MADDPG",
-    "gbsrl_sb3.algos.offpolicy.MATD3Policy": "gbsrl_sb3.algos.matd3.MATD3Policy",
-    "gbsrl_sb3.algos.offpolicy.MASAC": "gbsrl_sb3.algos.masac.MASAC",
-    "gbsrl_sb3.algos.offpolicy.MASACPolicy": "gbsrl_sb3.algos.masac.MASACPolicy",
-    "gbsrl_sb3.nn.policies.GraphFeaturesExtractor": "gbsrl_sb3.nn.extractors.GraphActorExtractor",
-    "gbsrl_sb3.nn.policies.GraphActorExtractor": "gbsrl_sb3.nn.extractors.GraphActorExtractor",
-    "gbsrl_sb3.nn.policies.GraphCriticExtractor": "gbsrl_sb3.nn.extractors.GraphCriticExtractor",
-}
-"""Classes that moved since a ``config.yml`` named them (old import path -> new one)."""
-CLASS_KEYS = ("algo", "policy", "policy_kwargs.features_extractor_class")
-"""The dotted ``config.yml`` keys that name a class by import path."""
-
-
-def current_path(path: str) -> str:
-    """The import path of today for one a ``config.yml`` of an earlier version wrote (unchanged if it did not move).
-
-    :param path: a dotted import path, e.g. ``gbsrl_sb3.policies.GraphActorCriticPolicy``
-    :return: e.g. ``gbsrl_sb3.nn.policies.GraphActorCriticPolicy``
-    """
-    module, _, name = path.rpartition(".")
-    path = f"{MOVED_MODULES.get(module, module)}.{name}" if module else path
-    return MOVED_CLASSES.get(path, path)
-
-
-def upgrade_config(data: dict[str, Any]) -> tuple[dict[str, Any], list[tuple[str, str, str]]]:
-    """A ``config.yml`` mapping with the renamed keys (:data:`RENAMED_KEYS`) and moved class paths
-    (:func:`current_path`) of earlier versions under today's names.
-
-    :param data: the mapping as read
-    :return: the upgraded copy, and what changed as ``(key, old, new)``
-    """
-    out = dict(data)
-    changes = []
-    for old, new in RENAMED_KEYS.items():
-        if old in out:
-            if new in out:
-                raise ValueError(f"both {old!r} and {new!r} are given; {old!r} is the old name of {new!r}, keep one")
-            out[new] = out.pop(old)
-            changes.append(("key", old, new))
-    for key in CLASS_KEYS:
-        head, _, leaf = key.rpartition(".")
-        node = out.get(head) if head else out
-        if isinstance(node, dict) and isinstance(node.get(leaf), str) and current_path(node[leaf]) != node[leaf]:
-            if head:
-                node = out[head] = dict(node)
-            changes.append((key, node[leaf], current_path(node[leaf])))
-            node[leaf] = current_path(node[leaf])
-    return out, changes
-
-
-def read_run_config(run_dir: str | Path) -> dict[str, Any]:
-    """Read a run dir's ``config.yml`` as a mapping and check that it names its config.
-
-    :param run_dir: a run dir written by ``gbsrl train``
-    :return: the resolved training config (a mapping with at least ``name``)
-    :raises FileNotFoundError: when the run dir or its ``config.yml`` is missing
-    :raises ValueError: when the file is not a YAML mapping with a string ``name``
-    """
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        raise FileNotFoundError(f"{run_dir}: no such run dir")
-    path = run_dir / CONFIG_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{run_dir}: no {CONFIG_FILE} (is this a run dir written by `gbsrl train`?)")
-    data = read_yaml_mapping(path, CONFIG_FILE)
-    if not isinstance(data.get("name"), str) or not data["name"]:
-        raise ValueError(f"{path}: key 'name' must be a non-empty string (the config name), got {data.get('name')!r}")
-    return upgrade_config(data)[0]
-
-
-def training_n_agents(config: dict[str, Any], run_dir: str | Path) -> int:
-    """The number of robots a run was trained with (``env.n_agents`` of its ``config.yml``).
-
-    :param config: the mapping returned by :func:`read_run_config`
-    :param run_dir: the run dir, for the message
-    :return: N at training time
-    :raises ValueError: when ``env.n_agents`` is missing or not a positive integer
-    """
-    env = config.get("env")
-    n = env.get("n_agents") if isinstance(env, dict) else None
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ValueError(f"{Path(run_dir) / CONFIG_FILE}: key 'env.n_agents' must be a positive integer, got {n!r}")
-    return n
-
-
-SEED_INDEPENDENT_KEYS = ("seed", "checkpoint_freq", "device")
-"""Config keys in which runs of one configuration may differ and still count as its seeds."""
-
-
-def check_seed_group(runs: list[tuple[Path, dict[str, Any]]]) -> None:
-    """Check that run dirs grouped under one name are seeds of one configuration.
-
-    Tables and plots average the runs of a name as seeds; runs whose configs differ in anything
-    but :data:`SEED_INDEPENDENT_KEYS` (e.g. ``env.n_agents`` or the budget) must never be averaged silently.
-
-    :param runs: ``(run_dir, config mapping)`` of the runs sharing a ``name``
-    :raises ValueError: naming both run dirs and the keys that differ
-    """
-    (first, base), rest = runs[0], runs[1:]
-    for run_dir, config in rest:
-        diff = config_differences(base, config, allow=SEED_INDEPENDENT_KEYS)
-        if diff:
-            shown = show_differences(base, config, diff, fmt="{key} ({saved!r} vs {now!r})")
-            raise ValueError(f"{first} and {run_dir} are both named {base['name']!r} but are not seeds of one "
-                             f"configuration: {shown} differ; give one of them its "
-                             "own name (`gbsrl train ... --set name=...`) or pass them in separate commands")
-
-
-def unique_run_dirs(run_dirs: Iterable[str | Path]) -> list[Path]:
-    """The run dirs in the given order, without repeats (a repeat is warned about and dropped).
-
-    :param run_dirs: run dirs as given on the command line
-    :return: distinct paths, first occurrence kept
-    :raises ValueError: when no run dir is given
-    """
-    if isinstance(run_dirs, (str, Path)):
-        run_dirs = [run_dirs]
-    seen: dict[Path, Path] = {}
-    for run_dir in map(Path, run_dirs):
-        key = run_dir.resolve()
-        if key in seen:
-            warnings.warn(f"{run_dir}: run dir given twice; using it once")
-            continue
-        seen[key] = run_dir
-    if not seen:
-        raise ValueError("no run dirs given; pass at least one run dir written by `gbsrl train`")
-    return list(seen.values())
 
 
 def split_monitor(text: str, path: str | Path, strict: bool = True) -> tuple[dict[str, Any], str]:
