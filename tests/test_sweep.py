@@ -21,8 +21,8 @@ from ray import cloudpickle
 from stable_baselines3.common.callbacks import BaseCallback
 
 from gbsrl_sb3.report.tables import build_tables
+from gbsrl_sb3.run.ray_cluster import CONNECT_TIMEOUT_S, wait_for_address
 from gbsrl_sb3.run.sweep import (
-    CONNECT_TIMEOUT_S,
     EVAL_OFF,
     EVAL_UP_TO_DATE,
     EVALUATED,
@@ -35,7 +35,6 @@ from gbsrl_sb3.run.sweep import (
     load_tasks,
     parse_seeds,
     sweep,
-    wait_for_address,
 )
 from gbsrl_sb3.store.models import checkpoints, model_timesteps
 from gbsrl_sb3.store.rundir import read_csv, read_eval

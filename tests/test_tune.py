@@ -20,17 +20,14 @@ from gbsrl_sb3.run.config import load_config
 from gbsrl_sb3.run.evaluate import EVAL_SEED_BASE, evaluate_run
 from gbsrl_sb3.run.tune import (
     TUNE_SEED_BASE,
-    Param,
     TiedTrialsWarning,
-    check_space,
     choose_best,
     make_pruner,
     make_sampler,
     open_storage,
-    parse_space,
-    read_space,
     tune,
 )
+from gbsrl_sb3.run.tune_space import Param, check_space, parse_space, read_space
 from gbsrl_sb3.store.models import model_timesteps
 from gbsrl_sb3.store.rundir import read_csv
 
