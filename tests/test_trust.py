@@ -151,12 +151,14 @@ def test_every_counted_step_was_trained_on_after_repeated_interruptions(tmp_path
     run = tmp_path / "run"
     cfg = load_config(MAPPO, [*TINY, "n_timesteps=1200"])
     newest = 0
-    for _ in range(4):  # interrupted right after each of four checkpoints, then resumed
+    for k in range(4):  # interrupted right after each of four checkpoints, then resumed
         with pytest.raises(KeyboardInterrupt):
             train(cfg, run, resume=newest > 0, progress_bar=False, verbose=0,
                   callback=_StopAfterNewCheckpoint(run, newest))
         newest = checkpoints(run)[-1][0]
         _updates_match_steps(run / "model.zip")  # the interrupted model: its rollout in progress is not counted
+        if k % 2:
+            (run / "model.zip").unlink()  # as after kill -9, which saves nothing: the resume takes the checkpoint
     train(cfg, run, resume=True, progress_bar=False, verbose=0)
     for _, path in checkpoints(run):
         _updates_match_steps(path)
