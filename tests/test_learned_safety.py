@@ -47,3 +47,28 @@ def test_no_screen_on_a_run_without_a_screen_is_refused(tmp_path):
     shutil.copytree(SHIPPED / "mappo" / "seed0", run, ignore=shutil.ignore_patterns("eval*", "monitor.csv", "progress*"))
     with pytest.raises(ValueError, match="trained without a screen"):
         evaluate_run(run, episodes=1, arrivals=[1.0], screen=False)
+
+
+# --- issue 31: the steps the screen cannot verify are counted ---------------------------------------
+def test_evaluation_counts_the_steps_the_screen_could_not_verify(ours):
+    rows = evaluate_run(ours, episodes=3, arrivals=[1.0], scenario="corridor")
+    (episodes,) = [p for p in ours.glob("eval_corridor_episodes.csv")]
+    per_trial = [int(r["unverified"]) for r in __import__("csv").DictReader(episodes.open())]
+    assert rows[0]["unverified_steps"] == sum(per_trial)
+    (row,) = read_eval_file(ours / "eval_corridor.csv")
+    assert row.metrics["unverified_steps"] == sum(per_trial)
+    alone = evaluate_run(ours, episodes=1, arrivals=[1.0], scenario="corridor", screen=False)
+    assert math.isnan(alone[0]["unverified_steps"])  # no screen, nothing to verify
+
+
+def test_the_training_monitor_counts_unverified_steps(tmp_path):
+    from gbsrl_sb3.run.config import load_config
+    from gbsrl_sb3.run.train import train
+    from gbsrl_sb3.store.rundir import read_monitor
+
+    tiny = ["n_worlds=1", "hyperparams.n_steps=32", "hyperparams.batch_size=64", "hyperparams.n_epochs=1",
+            "env.t_max=30", "policy_kwargs.d_model=16", "n_timesteps=256"]
+    train(load_config(ROOT / "zoo" / "ours.yml", tiny), tmp_path / "run", progress_bar=False, verbose=0)
+    monitor = read_monitor(tmp_path / "run", columns=("timesteps", "unverified"))
+    values = monitor.columns["unverified"]
+    assert len(values) and (values >= 0).all() and (values == values.round()).all()

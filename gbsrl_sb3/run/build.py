@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
@@ -21,9 +21,6 @@ from gbsrl_sb3.safety.adapter import ScreenAdapter
 from gbsrl_sb3.store.models import model_data, pickled_keys
 from gbsrl_sb3.store.rundir import CONFIG_FILE, MODEL_FILE
 from gbsrl_sb3.vec_env import make_vec_env
-
-Controller = Callable[[np.ndarray], tuple[np.ndarray, "np.ndarray | None"]]
-"""``act(rows [R, obs]) -> (executed actions [R, 2], intervened [R] or None without a screen)``."""
 
 
 def make_env_fn(cfg: TrainConfig, **overrides: Any) -> Callable[[], Any]:
@@ -181,26 +178,63 @@ def load_trained(run_dir: str | Path, model_path: str | Path | None = None, trus
     return cfg, load_model(cfg, model_path, make_env_fn(cfg)(), cfg.device, trust)
 
 
-def make_controller(model: Any, cfg: TrainConfig, world: Any, deterministic: bool = True) -> Controller:
+class Screened(NamedTuple):
+    """One step of a controller for a batch of rows."""
+
+    actions: np.ndarray
+    """``[R, 2]`` the executed actions, in the env's action space"""
+    intervened: np.ndarray | None
+    """``[R]`` the screen replaced the policy's action (None without a screen)"""
+    unverified: np.ndarray | None
+    """``[R]`` the executed action's h < 0: not even the stop could be verified (None without a screen)"""
+
+
+class Controller:
     """The deployed controller of a run: the policy, then the configuration's screen.
+
+    ``controller(rows)`` gives ``(executed actions, intervened)``, :meth:`step` the whole
+    :class:`Screened` step.
+
+    :param model: an SB3 model (or policy: ``predict``)
+    :param cfg: its configuration
+    :param world: one world of the env (it offers the screen's specs)
+    :param deterministic: act with the policy's mean action (else sample it)
+    """
+
+    def __init__(self, model: Any, cfg: TrainConfig, world: Any, deterministic: bool = True) -> None:
+        self.model, self.deterministic = model, deterministic
+        self.screen = screen_config(cfg, world)
+        self._adapter = None if self.screen is None else ScreenAdapter.for_layout(world.layout, world.robot, world.lidar)
+
+    def step(self, rows: np.ndarray) -> Screened:
+        """The policy's actions for ``rows`` ``[R, obs]``, screened.
+
+        :param rows: observation rows
+        :return: executed actions, and the screen's flags
+        """
+        actions = self.model.predict(rows, deterministic=self.deterministic)[0]
+        if self.screen is None:
+            return Screened(actions, None, None)
+        from gbsrl_sb3.safety.wrappers import screen_rows
+
+        a = self._adapter
+        executed, intervened, h = screen_rows(actions, a.scan_fn(rows, None), self.screen, a.to_unicycle, a.from_unicycle)
+        return Screened(executed, intervened, h < 0.0)
+
+    def __call__(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """``(executed actions [R, 2], intervened [R] or None without a screen)`` for ``rows``."""
+        step = self.step(rows)
+        return step.actions, step.intervened
+
+
+def make_controller(model: Any, cfg: TrainConfig, world: Any, deterministic: bool = True) -> Controller:
+    """The deployed controller of a run (:class:`Controller`): the policy, then the configuration's screen.
 
     :param model: an SB3 model
     :param cfg: its configuration
     :param world: one world of the env (it offers the screen's specs)
     :param deterministic: act with the policy's mean action (else sample it)
-    :return: ``act(rows) -> (executed actions [R, 2], intervened [R] or None)``
+    :return: ``act(rows) -> (executed actions [R, 2], intervened [R] or None)``; ``act.step(rows)`` adds
+        the unverified flags
     """
-    config = screen_config(cfg, world)
-    if config is None:
-        return lambda rows: (model.predict(rows, deterministic=deterministic)[0], None)
-    from gbsrl_sb3.safety.wrappers import screen_rows
-
-    adapter = ScreenAdapter.for_layout(world.layout, world.robot, world.lidar)
-
-    def act(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        actions = model.predict(rows, deterministic=deterministic)[0]
-        executed, intervened, _ = screen_rows(actions, adapter.scan_fn(rows, None), config, adapter.to_unicycle,
-                                              adapter.from_unicycle)
-        return executed, intervened
-
-    return act
+    return Controller(model, cfg, world, deterministic)

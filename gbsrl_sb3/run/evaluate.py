@@ -39,6 +39,7 @@ from gbsrl_sb3.store.records import (
     MIN_SEPARATION,
     RATES,
     SUCCESS_RATE,
+    UNVERIFIED_STEPS,
     Cell,
     Trial,
 )
@@ -59,16 +60,19 @@ class _Running:
     obs: dict
     interventions: int = 0
     moving_steps: int = 0
+    unverified: int = 0
 
-    def count(self, intervened: np.ndarray, arrived: np.ndarray) -> None:
-        """Add one step's screened robot-steps (:func:`gbsrl_sb3.run.monitor.count_interventions`).
+    def count(self, intervened: np.ndarray, unverified: np.ndarray, arrived: np.ndarray) -> None:
+        """Add one step's screened and unverified robot-steps (:func:`gbsrl_sb3.run.monitor.count_interventions`).
 
         :param intervened: ``[N]`` the screen changed the robot's action
+        :param unverified: ``[N]`` the executed action's h < 0
         :param arrived: ``[N]`` the robot had arrived
         """
         hits, moving = count_interventions(intervened, arrived)
         self.interventions += int(hits)
         self.moving_steps += int(moving)
+        self.unverified += int(count_interventions(unverified, arrived)[0])
 
     def record(self, info: dict) -> Trial:
         """The finished trial's record.
@@ -77,7 +81,7 @@ class _Running:
         """
         return Trial(trial=self.trial, env_seed=self.seed, outcome=info["outcome"], length=info["episode_length"],
                      team_return=info["team_return"], min_separation=info["min_separation"],
-                     interventions=self.interventions, moving_steps=self.moving_steps)
+                     interventions=self.interventions, moving_steps=self.moving_steps, unverified=self.unverified)
 
 
 def _start(envs: list, i: int, pending: list[tuple[int, int]], env_of: Callable[[int], Any] | None) -> _Running:
@@ -126,13 +130,14 @@ def run_trials(model: Any, cfg: TrainConfig, seeds: Sequence[int], n_parallel: i
     act = make_controller(model, cfg, envs[0], deterministic)
     while active:
         order = sorted(active)
-        actions, intervened = act(np.concatenate([np.stack(list(active[i].obs.values())) for i in order]))
+        actions, intervened, unverified = act.step(np.concatenate([np.stack(list(active[i].obs.values()))
+                                                                   for i in order]))
         k = 0
         for i in order:
             env, state = envs[i], active[i]
             n = len(env.agents)
             if screened:
-                state.count(intervened[k : k + n], env.arrived)
+                state.count(intervened[k : k + n], unverified[k : k + n], env.arrived)
             state.obs, _, _, _, infos = env.step(dict(zip(env.agents, actions[k : k + n])))
             k += n
             if not env.agents:
@@ -153,13 +158,15 @@ def summarise(trials: Sequence[Trial], screened: bool) -> dict[str, float]:
     outcomes = np.array([t.outcome for t in trials])
     lengths = np.array([t.length for t in trials], dtype=float)
     ok = outcomes == SUCCESS_RATE.outcome
+    nan = float("nan")
     return {
         EPISODES: len(trials),
         **{m.column: float((outcomes == m.outcome).mean()) for m in RATES},
         AVG_STEPS.column: float(lengths[ok].mean()) if ok.any() else float("nan"),
         MIN_SEPARATION.column: float(np.mean([t.min_separation for t in trials])),  # nan for N = 1
         INTERVENTION_RATE.column: intervention_rate(sum(t.interventions for t in trials),
-                                                    sum(t.moving_steps for t in trials)) if screened else float("nan"),
+                                                    sum(t.moving_steps for t in trials)) if screened else nan,
+        UNVERIFIED_STEPS.column: sum(t.unverified for t in trials) if screened else nan,
     }
 
 

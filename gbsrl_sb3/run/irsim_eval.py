@@ -227,18 +227,23 @@ class IrsimTrial:
     t: int = 0
     interventions: int = 0
     moving_steps: int = 0
+    unverified: int = 0
 
-    def advance(self, actions: np.ndarray, intervened: np.ndarray | None) -> str | None:
+    def advance(self, actions: np.ndarray, intervened: np.ndarray | None, unverified: np.ndarray | None = None
+                ) -> str | None:
         """Send one step's executed actions to ir-sim and read its flags.
 
         :param actions: ``[N, 2]`` the controller's executed normalised actions
         :param intervened: ``[N]`` the screen changed the robot's action, or None without screen
+        :param unverified: ``[N]`` the executed action's h < 0, or None without screen
         :return: the outcome once the trial is over (``collision``, ``success``, ``timeout``), else None
         """
         robots = self.env.robot_list
         if intervened is not None:
             hits, moving = count_interventions(np.asarray(intervened, dtype=bool), self.arrived)
             self.interventions, self.moving_steps = self.interventions + int(hits), self.moving_steps + int(moving)
+        if unverified is not None:
+            self.unverified += int(count_interventions(np.asarray(unverified, dtype=bool), self.arrived)[0])
         u = self.batch.robot.saturate(actions)  # [N, 2] (v, w)
         u[self.arrived] = 0.0  # arrived robots stop and stay, as in the built-in env
         self.env.step([u[k].reshape(2, 1) for k in range(len(robots))], action_id=[robot.id for robot in robots])
@@ -257,7 +262,8 @@ class IrsimTrial:
         :param outcome: how it ended (:meth:`advance`)
         """
         return Trial(trial=self.trial, env_seed=self.seed, outcome=outcome, length=self.t, team_return=float("nan"),
-                     min_separation=self.separation, interventions=self.interventions, moving_steps=self.moving_steps)
+                     min_separation=self.separation, interventions=self.interventions, moving_steps=self.moving_steps,
+                     unverified=self.unverified)
 
 
 def start_trial(path: Path, trial: int, seed: int, arrival_distance: float | None) -> IrsimTrial:
@@ -306,11 +312,12 @@ def run_irsim_trials(model: Any, cfg: TrainConfig, world_path: str | Path, seeds
     act = make_controller(model, cfg, world, deterministic)
     records: dict[int, Trial] = {}
     while active:
-        actions, intervened = act(np.concatenate([irsim_rows(state.env, state.batch) for state in active]))
+        actions, intervened, unverified = act.step(np.concatenate([irsim_rows(state.env, state.batch) for state in active]))
         k, running = 0, []
         for state in active:
             n = state.batch.n_agents
-            outcome = state.advance(actions[k : k + n], None if intervened is None else intervened[k : k + n])
+            outcome = state.advance(actions[k : k + n], None if intervened is None else intervened[k : k + n],
+                                    None if unverified is None else unverified[k : k + n])
             k += n
             if outcome is None:
                 running.append(state)

@@ -65,6 +65,7 @@ class WorldMonitor(VecEnvWrapper):
         self.episodes: list[dict] = []
         self._interventions = np.zeros(self.n_worlds)  # screened steps of moving robots, per world
         self._moving = np.zeros(self.n_worlds)  # steps of robots not yet arrived, per world
+        self._unverified = np.zeros(self.n_worlds)  # steps of moving robots whose executed action had h < 0
         self._arrived = np.zeros(self.num_envs, dtype=bool)  # [rows] arrived before the current step
         self._file = None
         if filename is not None:
@@ -98,6 +99,7 @@ class WorldMonitor(VecEnvWrapper):
     def reset(self) -> np.ndarray:
         self._interventions[:] = 0
         self._moving[:] = 0
+        self._unverified[:] = 0
         self._arrived[:] = False
         return self.venv.reset()
 
@@ -110,6 +112,9 @@ class WorldMonitor(VecEnvWrapper):
             hits, moving = count_interventions(hit.reshape(shape), self._arrived.reshape(shape))
             self._interventions += hits
             self._moving += moving
+            if "cblf_unverified" in infos[0]:
+                bad = np.fromiter((info["cblf_unverified"] for info in infos), dtype=bool, count=self.num_envs)
+                self._unverified += count_interventions(bad.reshape(shape), self._arrived.reshape(shape))[0]
             self._arrived = ~can_act_next(arrived_rows(infos), dones)  # a new episode starts with nobody arrived
         for k in np.flatnonzero(dones[:: self.n_agents]):
             info = infos[k * self.n_agents]
@@ -123,8 +128,9 @@ class WorldMonitor(VecEnvWrapper):
                 "outcome": info.get("outcome", ""),
                 "min_separation": float(info.get("min_separation", np.nan)),
                 "intervention_rate": intervention_rate(self._interventions[k], self._moving[k]) if screened else np.nan,
+                "unverified": int(self._unverified[k]) if screened else np.nan,
             }
-            self._interventions[k] = self._moving[k] = 0
+            self._interventions[k] = self._moving[k] = self._unverified[k] = 0
             self.episodes.append(record)
             info["episode"] = {"r": record["r"], "l": length, "t": record["t"]}
             info["is_success"] = record["outcome"] == "success"

@@ -46,6 +46,9 @@ class Trial(Mapping):
     """moving robot-steps whose action the screen replaced (0 without a screen)"""
     moving_steps: int
     """robot-steps of robots that had not arrived, counted with a screen only (0 without one)"""
+    unverified: int = 0
+    """moving robot-steps whose executed action the screen could not verify, not even its stop (h < 0;
+    ``docs/screen.md``, "When the stop cannot be verified"; 0 without a screen)"""
 
     def __getitem__(self, key: str) -> Any:
         """The field ``key``.
@@ -143,6 +146,8 @@ MIN_SEPARATION = Metric("min_separation", "min_separation", "Min separation", No
 """The mean over trials of :attr:`Trial.min_separation`."""
 INTERVENTION_RATE = Metric("intervention_rate", "intervention_rate", "Intervention rate", None)
 """The screen's share of moving robot-steps over all trials (nan without a screen)."""
+UNVERIFIED_STEPS = Metric("unverified_steps", "unverified", "Unverified steps", False)
+"""Moving robot-steps over all trials whose executed action had h < 0 (:attr:`Trial.unverified`; nan without a screen)."""
 
 SCREEN_NEED = Metric("intervention_rate", "interventions", "Interventions", False)
 """Table I's reading of the intervention rate: a policy that needs its screen less is a better policy."""
@@ -152,7 +157,7 @@ UNSCREENED_COLLISIONS = Metric("collision_rate", "collisions_unscreened", "Colli
 LEARNED_SAFETY = (SCREEN_NEED, UNSCREENED_COLLISIONS)
 """The columns Table I adds for screened configs evaluated without their screen too."""
 
-METRICS = (SUCCESS_RATE, COLLISION_RATE, TIMEOUT_RATE, AVG_STEPS, MIN_SEPARATION, INTERVENTION_RATE)
+METRICS = (SUCCESS_RATE, COLLISION_RATE, TIMEOUT_RATE, AVG_STEPS, MIN_SEPARATION, INTERVENTION_RATE, UNVERIFIED_STEPS)
 """Every figure of ``eval.csv``, in its column order."""
 RATES = tuple(m for m in METRICS if m.is_rate)
 """The outcome rates."""

@@ -60,11 +60,13 @@ EVAL_NOSCREEN_FILE = f"eval_{NO_SCREEN}.csv"
 """The run's own evaluation of its policy without the screen."""
 LOCK_FILE = ".lock"
 
-MONITOR_COLUMNS = ("timesteps", "r", "l", "t", "outcome", "min_separation", "intervention_rate")
+MONITOR_COLUMNS = ("timesteps", "r", "l", "t", "outcome", "min_separation", "intervention_rate", "unverified")
 """Columns of ``monitor.csv``: SB3 timesteps (agent-steps) at the episode's end, team return,
 length in env steps, wall seconds since the start, outcome, the smallest centre distance
-between two robots (nan with one robot), and the screen's intervention rate over the episode
-(:func:`gbsrl_sb3.run.monitor.intervention_rate`; nan without a screen)."""
+between two robots (nan with one robot), the screen's intervention rate over the episode
+(:func:`gbsrl_sb3.run.monitor.intervention_rate`; nan without a screen) and its moving
+robot-steps whose executed action had h < 0 (``info["cblf_unverified"]``; nan without a screen;
+files of 0.2 have no such column)."""
 EVAL_REQUIRED = ("config", "n_agents", "arrival_distance", *(m.column for m in TABLED))
 """The ``eval.csv`` columns a table needs; the others (:data:`~gbsrl_sb3.store.records.EVAL_COLUMNS`)
 are read when present (``width``, ``height`` and ``scenario`` are missing from files of 0.2)."""
