@@ -15,6 +15,22 @@ TRUST_HELP = ("let SB3 unpickle what a model file holds beyond what config.yml r
               "the file): only for run dirs you made yourself (docs/design.md, 'Model files are data')")
 
 
+def zoo_config(name: str) -> Path:
+    """A config argument as a file: a path as given, or the name of a zoo config (``ours`` -> ``zoo/ours.yml``).
+
+    :param name: what the user typed
+    :return: the file (a missing one is reported by the loader, with the zoo's names)
+    """
+    path = Path(name)
+    if path.exists() or path.suffix in (".yml", ".yaml") or len(path.parts) > 1:
+        return path
+    for candidate in (ZOO / f"{name}.yml", ZOO / f"{name}.yaml"):
+        if candidate.is_file():
+            return candidate
+    names = sorted(p.stem for p in ZOO.glob("*.yml"))
+    raise FileNotFoundError(f"{name}: neither a config file nor a zoo config (gbsrl list: {', '.join(names)})")
+
+
 def _train(args: argparse.Namespace) -> None:
     import dataclasses
 
@@ -28,7 +44,7 @@ def _train(args: argparse.Namespace) -> None:
         overrides.append(f"n_timesteps={args.timesteps}")
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
-    cfg = load_config(args.config, overrides)
+    cfg = load_config(zoo_config(args.config), overrides)
     name = override_name(cfg.name, list(args.set))
     if name != cfg.name:  # a run with other settings than its zoo file gets a name that says so
         cfg = dataclasses.replace(cfg, name=name)
@@ -55,13 +71,13 @@ def _tune(args: argparse.Namespace) -> None:
         raise SystemExit(f"gbsrl tune: needs Optuna ({err}); pip install 'gbsrl-sb3[tune]'") from None
 
     if args.show_space:
-        print(show_space(args.config, args.set, args.space), end="")
+        print(show_space(zoo_config(args.config), args.set, args.space), end="")
         return
     command = "gbsrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", TiedTrialsWarning)  # printed below, as one line
-            result = tune(args.config, args.trials, args.set, space=args.space, storage=args.storage,
+            result = tune(zoo_config(args.config), args.trials, args.set, space=args.space, storage=args.storage,
                           study_name=args.study_name, n_timesteps=args.timesteps, eval_freq=args.eval_freq,
                           eval_episodes=args.eval_episodes, sampler=args.sampler, pruner=args.pruner,
                           n_startup_trials=args.n_startup_trials, sampler_seed=args.sampler_seed,
@@ -94,11 +110,17 @@ def _expand_suite(names: list[str]) -> list[str]:
 def _evaluate(args: argparse.Namespace) -> None:
     import time
 
-    from gbsrl_sb3.run.evaluate import evaluate_run
+    from gbsrl_sb3.run.evaluate import evaluate_run, resolve_checkpoint
+    from gbsrl_sb3.store.runconfig import read_run_config
+    from gbsrl_sb3.store.rundir import MODEL_FILE
 
+    read_run_config(args.run_dir)  # a wrong run dir is one line before anything is printed
+    model = resolve_checkpoint(args.run_dir, args.checkpoint) if args.checkpoint else Path(args.run_dir) / MODEL_FILE
+    if not model.is_file():
+        raise FileNotFoundError(f"{args.run_dir}: no {MODEL_FILE}; is this a finished `gbsrl train` run dir?")
     scenarios = _expand_suite(args.scenario) if args.scenario else [None]
     if len(scenarios) > 1 and args.out and Path(args.out).suffix == ".csv":
-        raise SystemExit(f"gbsrl evaluate: --out {args.out}: with several scenarios --out is a folder "
+        raise SystemExit(f"gbsrl evaluate: --output {args.out}: with several scenarios --output is a folder "
                          "(one eval_<scenario>.csv each)")
     cells = len(args.n_agents or [0]) * len(args.arrival)
     for scenario in scenarios:
@@ -142,7 +164,7 @@ def _sweep(args: argparse.Namespace) -> None:
         return {**build_tables(runs, out_dir), **{f"generalisation_{k}": v for k, v in matrix.items()}}
 
     out = Path(args.output) if args.output else Path(args.runs_root) / "tables"
-    spec = SweepSpec([Path(c) for c in args.configs], parse_seeds(args.seeds), runs_root=Path(args.runs_root),
+    spec = SweepSpec([zoo_config(c) for c in args.configs], parse_seeds(args.seeds), runs_root=Path(args.runs_root),
                      sets=list(args.set), timesteps=args.timesteps, threads_per_task=args.threads_per_task,
                      cpus_per_task=args.cpus_per_task, gpus_per_task=args.gpus_per_task, max_retries=args.max_retries,
                      evaluate=evaluate, tables_out=out)
@@ -213,15 +235,19 @@ def _render(args: argparse.Namespace) -> None:
     from envs import coop_nav_v0
     from envs.rendering import episode_gif
 
+    if args.run_dir and args.run_dir_opt and args.run_dir != args.run_dir_opt:
+        raise ValueError(f"two run dirs given: {args.run_dir} and --run-dir {args.run_dir_opt}; give one")
+    run_dir = args.run_dir or args.run_dir_opt
     overrides = {k: v for k, v in (("n_agents", args.n_agents), ("arrival_distance", args.arrival)) if v is not None}
     policy = None
-    if args.run_dir:
+    if run_dir:
         import numpy as np
 
         from gbsrl_sb3.run.build import load_trained, make_controller, make_env_fn
+        from gbsrl_sb3.run.evaluate import eval_config
 
-        cfg, model = load_trained(args.run_dir, trust=args.trust)
-        env = make_env_fn(cfg, render_mode="rgb_array", **overrides)()
+        cfg, model = load_trained(run_dir, trust=args.trust)
+        env = make_env_fn(eval_config(cfg, args.scenario), render_mode="rgb_array", **overrides)()
         act = make_controller(model, cfg, env)
 
         def policy(obs: dict) -> dict:
@@ -229,8 +255,9 @@ def _render(args: argparse.Namespace) -> None:
             env.screen_flags = intervened  # drawn as a red outline
             return dict(zip(obs, actions))
     else:
-        env = coop_nav_v0.parallel_env(args.scenario, render_mode="rgb_array", **overrides)
-    caption = f"policy: {args.run_dir} (deterministic, with its screen)" if args.run_dir else None
+        env = coop_nav_v0.parallel_env(args.scenario or "random", render_mode="rgb_array", **overrides)
+    where = f" on {args.scenario}" if args.scenario and run_dir else ""
+    caption = f"policy: {run_dir} (deterministic, with its screen){where}" if run_dir else None
     info = episode_gif(env, args.output, policy=policy, seed=args.seed, max_steps=args.max_steps, every=args.every,
                        strip=args.strip, caption=caption, lidar=args.lidar)
     print(f"{args.output}: {info.get('outcome', 'cut short')} after {info.get('episode_length', args.max_steps)} steps")
@@ -251,14 +278,16 @@ def _export(args: argparse.Namespace) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``gbsrl``."""
     fmt = argparse.ArgumentDefaultsHelpFormatter
-    parser = argparse.ArgumentParser(prog="gbsrl", description=__doc__, formatter_class=fmt,
+    parser = argparse.ArgumentParser(prog="gbsrl", formatter_class=fmt, allow_abbrev=False,
+                                     description="Safe multi-robot RL with Stable-Baselines3: train, tune, evaluate, "
+                                                 "sweep, export, plot, table, render, list. Also python -m gbsrl_sb3.",
                                      epilog=f"zoo configs: gbsrl list (in {ZOO})")
     parser.add_argument("--version", action="version", version=f"gbsrl-sb3 {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("train", help="train one zoo config into a run dir", formatter_class=fmt,
                        description="Train one zoo config into a run dir. `gbsrl list` shows the zoo.")
-    p.add_argument("config", help="a zoo YAML file, e.g. zoo/ours.yml")
+    p.add_argument("config", help="a config file or a zoo config's name, e.g. zoo/ours.yml or ours")
     p.add_argument("--timesteps", type=int, help="override n_timesteps (agent-steps); training stops at the first "
                                                  "rollout boundary at or past it (n_steps x worlds x robots per rollout)")
     p.add_argument("--seed", type=int, help="override seed")
@@ -279,7 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "the config with sampled hyperparameters, are evaluated on fixed tuning seeds "
                                    "and pruned when they fall behind. The study lives in a database, so several "
                                    "processes (or machines, with --storage) can add trials to it. See docs/tuning.md.")
-    p.add_argument("config", help="a zoo YAML file, e.g. zoo/ours.yml")
+    p.add_argument("config", help="a config file or a zoo config's name, e.g. zoo/ours.yml or ours")
     p.add_argument("--trials", type=int, default=10, help="trials this process runs")
     p.add_argument("--timesteps", type=int, help="each trial's budget (agent-steps); none = the config's n_timesteps")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -289,7 +318,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--study-name", help="none = the config's name with the --set overrides")
     p.add_argument("--storage", help="Optuna storage: a database URL (sqlite:///f.db, postgresql://...), a .db file or "
                                      "a .log journal file; none = OUT_DIR/<study>.db")
-    p.add_argument("--out-dir", default="runs/tune", help="folder of the default database and of <study>/trial_<k>")
+    p.add_argument("-o", "--output", "--out-dir", dest="out_dir", default="runs/tune",
+                   help="folder of the default database and of <study>/trial_<k> (--out-dir: its old name)")
     p.add_argument("--eval-freq", type=int, help="timesteps between evaluations (pruning points); none = a fifth of "
                                                  "the budget")
     p.add_argument("--eval-episodes", type=int, default=20, help="tuning episodes per evaluation")
@@ -303,7 +333,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout", type=float, metavar="SECONDS", help="start no trial after this long")
     p.set_defaults(func=_tune)
 
-    p = sub.add_parser("evaluate", help="the evaluation protocol on a run dir: writes eval.csv", formatter_class=fmt)
+    p = sub.add_parser("evaluate", help="the evaluation protocol on a run dir: writes eval.csv", formatter_class=fmt,
+                       description="The evaluation protocol (docs/evaluation.md) on a run dir: every (N, arrival "
+                                   "distance) over the same seeded trials for every method, with the run's screen; "
+                                   "one row per cell in eval.csv, one per trial in eval_episodes.csv.")
     p.add_argument("run_dir", help="a run dir written by `gbsrl train`, e.g. runs/ours/seed0")
     p.add_argument("--episodes", type=int, default=100, help="trials per (N, arrival distance)")
     p.add_argument("--arrival", type=float, nargs="+", default=[1.0, 0.8, 0.3], help="arrival distances in metres")
@@ -313,7 +346,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scale-world", action=argparse.BooleanOptionalAction, default=None,
                    help="grow the world with N at the training density for every N above the training N "
                         "(default: only above the training n_max)")
-    p.add_argument("--out", help="output CSV (a folder with several --scenario); none = RUN_DIR/eval.csv "
+    p.add_argument("-o", "--output", "--out", dest="out",
+                   help="output CSV (a folder with several --scenario; --out: its old name); none = RUN_DIR/eval.csv "
                                  "(RUN_DIR/eval_<checkpoint>.csv for a checkpoint, _irsim and _<scenario> added with "
                                  "--sim irsim and --scenario)")
     p.add_argument("--checkpoint", help="evaluate a checkpoint instead of the final model: a timestep count "
@@ -339,7 +373,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "(as `gbsrl train` names it), evaluated with the evaluation protocol, then the "
                                    "tables of all of them. Run it again to resume: finished runs are skipped, "
                                    "killed ones continue from their checkpoints. See docs/sweeps.md.")
-    p.add_argument("configs", nargs="+", help="zoo YAML files, e.g. zoo/ours.yml zoo/mappo.yml")
+    p.add_argument("configs", nargs="+", help="config files or zoo names, e.g. zoo/ours.yml mappo")
     p.add_argument("--seeds", default="0", help="seeds: 0-4 (both ends), 0,2,5 or 3")
     p.add_argument("--address", help="a Ray cluster: ray://head:10001, head:6379 or auto (gives up after 30 s when "
                                      "nothing answers); none = start a local Ray on this machine (shut down at the end)")
@@ -385,16 +419,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_list)
 
     p = sub.add_parser("plot", help="learning curves of run dirs, one line per config", formatter_class=fmt)
-    p.add_argument("run_dirs", nargs="+")
+    p.add_argument("run_dirs", nargs="+", help="run dirs written by `gbsrl train`; runs of one config name are "
+                                               "its seeds (mean and 95%% band)")
     p.add_argument("-o", "--output", required=True,
                    help="image file (panels: return, success, collision and screen intervention rates)")
     p.add_argument("--smooth", type=int, default=20, help="rolling mean over this many world episodes")
-    p.add_argument("--title")
+    p.add_argument("--title", help="the figure's title; none = no title")
     p.add_argument("--reps", type=int, default=2000, help="bootstrap resamples of the 95%% band over seeds (rliable)")
     p.set_defaults(func=_plot)
 
     p = sub.add_parser("table", help="the paper's tables I and II from evaluated run dirs", formatter_class=fmt)
-    p.add_argument("run_dirs", nargs="+")
+    p.add_argument("run_dirs", nargs="+", help="run dirs with an eval.csv (`gbsrl evaluate` writes it into the run "
+                                               "dir); runs of one config name are its seeds")
     p.add_argument("-o", "--output", required=True,
                    help="folder for table1.csv, table2.csv, improvement.csv and tables.md")
     p.add_argument("--reference", default="ours",
@@ -403,12 +439,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_table)
 
     p = sub.add_parser("render", help="write a GIF of one episode", formatter_class=fmt)
-    p.add_argument("--run-dir", help="play the run's final policy; none = random actions")
-    p.add_argument("--scenario", default="random", help="scenario name or YAML file (without --run-dir)")
-    p.add_argument("--n-agents", type=int)
-    p.add_argument("--arrival", type=float)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--max-steps", type=int)
+    p.add_argument("run_dir", nargs="?", help="a run dir written by `gbsrl train`: play its final policy with its "
+                                             "screen; none = random actions")
+    p.add_argument("--run-dir", dest="run_dir_opt", metavar="RUN_DIR", help="the same as the positional RUN_DIR")
+    p.add_argument("--scenario", help="scenario name or YAML file; none = the run's own (random without a run)")
+    p.add_argument("--n-agents", type=int, help="robots in the world; none = the scenario's")
+    p.add_argument("--arrival", type=float, help="arrival distance in metres; none = the scenario's")
+    p.add_argument("--seed", type=int, default=0, help="reset seed of the episode (the evaluation's trial k is "
+                                                       "1000000 + k)")
+    p.add_argument("--max-steps", type=int, help="cut the episode after this many steps; none = until it ends")
     p.add_argument("--every", type=int, default=2, help="keep one frame in this many")
     p.add_argument("--strip", help="also write a PNG strip of 5 frames of the episode")
     p.add_argument("--lidar", default="hits", choices=["hits", "rays", "none"],
@@ -416,12 +455,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, help="GIF file")
     p.add_argument("--trust", action="store_true", help=TRUST_HELP)
     p.set_defaults(func=_render)
+    for command in sub.choices.values():
+        command.allow_abbrev = False  # --episode is not --episodes
+    parser.commands = sub.choices  # for the subcommand's own usage line on an unknown argument
     return parser
 
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``gbsrl`` console script."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:  # the subcommand's usage, not the top level's
+        parser.commands[args.command].error(f"unrecognized arguments: {' '.join(unknown)}")
     try:
         args.func(args)
     except (ValueError, TypeError, OSError) as err:  # bad input, a missing or unwritable file, a full disk
