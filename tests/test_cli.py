@@ -31,7 +31,8 @@ def test_abbreviations_are_refused_with_the_subcommands_usage(capsys):
 
 def test_one_output_flag_with_the_old_names_kept():
     parser = cli.build_parser()
-    for argv in (["evaluate", "r", "-o", "x.csv"], ["evaluate", "r", "--output", "x.csv"], ["evaluate", "r", "--out", "x.csv"]):
+    for flag in ("-o", "--output", "--out"):
+        argv = ["evaluate", "r", flag, "x.csv"]
         assert parser.parse_args(argv).out == "x.csv"
     for argv in (["tune", "ours", "-o", "d"], ["tune", "ours", "--out-dir", "d"]):
         assert parser.parse_args(argv).out_dir == "d"
