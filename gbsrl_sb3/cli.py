@@ -44,6 +44,8 @@ def _train(args: argparse.Namespace) -> None:
         overrides.append(f"n_timesteps={args.timesteps}")
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
+    if args.tensorboard_log is not None:
+        overrides.append(f"hyperparams.tensorboard_log={args.tensorboard_log}")
     cfg = load_config(zoo_config(args.config), overrides)
     name = override_name(cfg.name, list(args.set))
     if name != cfg.name:  # a run with other settings than its zoo file gets a name that says so
@@ -299,6 +301,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log-every", type=float, default=30.0, metavar="SECONDS",
                    help="print a training log line this often (0: every rollout, -1: never)")
     p.add_argument("--sb3-log", action="store_true", help="also print SB3's table of logged values")
+    p.add_argument("--tensorboard-log", metavar="DIR", help="also log to TensorBoard under DIR/<name>_seed<seed> "
+                                                           "(hyperparams.tensorboard_log; needs pip install tensorboard)")
     p.add_argument("--trust", action="store_true", help=TRUST_HELP)
     p.set_defaults(func=_train)
 

@@ -64,3 +64,21 @@ def test_render_takes_the_run_dir_as_evaluate_does_and_plays_the_scenario_asked(
     assert seen["layout"] == "corridor" and "on corridor" in seen["caption"]
     cli.main(["render", "--run-dir", str(OURS), "--max-steps", "2", "-o", str(tmp_path / "b.gif")])
     assert seen["layout"] != "corridor"  # the run's own scenario
+
+
+def test_tensorboard_log_is_a_flag_that_changes_neither_the_name_nor_the_seed_group(tmp_path):
+    from gbsrl_sb3.store.runconfig import check_seed_group
+
+    res = __import__("subprocess").run(
+        [__import__("sys").executable, "-m", "gbsrl_sb3", "train", "mappo", "--tensorboard-log", str(tmp_path / "tb"),
+         "--timesteps", "64", "--set", "n_worlds=1", "--set", "hyperparams.n_steps=16", "--set", "hyperparams.batch_size=64",
+         "--set", "hyperparams.n_epochs=1", "--run-dir", str(tmp_path / "run"), "--no-progress"],
+        capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 0, res.stderr
+    assert any((tmp_path / "tb").rglob("events.out.tfevents.*"))
+    import yaml
+
+    cfg = yaml.safe_load((tmp_path / "run" / "config.yml").read_text())
+    assert cfg["name"].startswith("mappo+") and "tensorboard" not in cfg["name"]
+    other = {**cfg, "seed": 1, "hyperparams": {k: v for k, v in cfg["hyperparams"].items() if k != "tensorboard_log"}}
+    check_seed_group([(tmp_path / "run", cfg), (tmp_path / "other", other)])  # seeds of one configuration

@@ -62,6 +62,7 @@ from gbsrl_sb3.run.config import TrainConfig, load_config, override_name, read_r
 from gbsrl_sb3.run.ray_cluster import connect_ray
 from gbsrl_sb3.store.diff import config_differences, show_differences
 from gbsrl_sb3.store.models import holds_a_run, model_timesteps
+from gbsrl_sb3.store.runconfig import LOGGING_KEYS
 from gbsrl_sb3.store.rundir import CONFIG_FILE, EVAL_FILE, META_FILE, MODEL_FILE, RunDirBusy, read_eval_file, write_csv
 
 DEFAULT_THREADS_PER_TASK = 1
@@ -339,7 +340,7 @@ def run_state(cfg: TrainConfig, run_dir: Path) -> str:
         raise RunDirConflict(f"{run_dir}: holds checkpoints or a model but no {CONFIG_FILE}; cannot tell whether it "
                              "is this configuration's run; move it away or choose another --runs-root")
     saved, now = read_run_config_file(run_dir / CONFIG_FILE).to_dict(), cfg.to_dict()
-    changed = config_differences(saved, now, allow=("n_timesteps",))
+    changed = config_differences(saved, now, allow=("n_timesteps", *LOGGING_KEYS))
     if changed:
         raise RunDirConflict(f"{run_dir}: holds a run of another configuration: {show_differences(saved, now, changed)}"
                              "; left untouched. Move it away, or give the sweep "

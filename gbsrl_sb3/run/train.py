@@ -42,6 +42,7 @@ from gbsrl_sb3.store.models import (
     saved_models,
 )
 from gbsrl_sb3.store.provenance import git_commit, versions
+from gbsrl_sb3.store.runconfig import LOGGING_KEYS
 from gbsrl_sb3.store.rundir import (
     CHECKPOINT_DIR,
     CONFIG_FILE,
@@ -228,10 +229,10 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, resume: bool, progress_bar: b
                               "or choose another --run-dir")
     if resume:
         saved_cfg, now = read_run_config_file(run_dir / CONFIG_FILE).to_dict(), cfg.to_dict()
-        changed = config_differences(saved_cfg, now, allow=("n_timesteps",))
+        changed = config_differences(saved_cfg, now, allow=("n_timesteps", *LOGGING_KEYS))
         if changed:
             raise ValueError(f"--resume: {show_differences(saved_cfg, now, changed)} differ from "
-                             f"{run_dir / CONFIG_FILE}; only n_timesteps may change")
+                             f"{run_dir / CONFIG_FILE}; only n_timesteps (and where it logs) may change")
         if saved and saved[0][0] >= cfg.n_timesteps:
             say(f"{run_dir}: already trained to {saved[0][0]} timesteps (n_timesteps={cfg.n_timesteps}); "
                 "nothing to do (raise --timesteps to train further)")

@@ -129,7 +129,9 @@ def training_n_agents(config: dict[str, Any], run_dir: str | Path) -> int:
     return n
 
 
-SEED_INDEPENDENT_KEYS = ("seed", "checkpoint_freq", "device")
+LOGGING_KEYS = ("hyperparams.tensorboard_log",)
+"""Config keys that say where a run logs, not what it trains: a resume may change them."""
+SEED_INDEPENDENT_KEYS = ("seed", "checkpoint_freq", "device", *LOGGING_KEYS)
 """Config keys in which runs of one configuration may differ and still count as its seeds."""
 
 
