@@ -191,6 +191,8 @@ def reference_h(ranges, v, w, cfg: CBLFConfig) -> float:
     for k in range(1, cfg.horizon_steps + 1):
         cx, cy, _ = paper_arc(0.0, 0.0, 0.0, v, w, k * cfg.dt)
         rho = rr + abs(v) * cfg.dt + (cfg.obstacle_speed * cfg.dt if k == 1 else 0.0)
+        if k == 1 and cfg.keep_r_safe and v != 0.0:  # a moving robot keeps r_safe and the one-step reach
+            rho = max(rho, cfg.r_safe + cfg.obstacle_speed * cfg.dt)
         if k == cfg.horizon_steps:
             rho = max(rho, cfg.r_safe)
         d = math.hypot(cx, cy)
@@ -220,7 +222,9 @@ def scan_cases(draw, max_beams=40):
     n = draw(st.integers(1, max_beams))
     fov = draw(st.sampled_from([np.pi, 2 * np.pi, np.pi / 2, 1.5 * np.pi, 0.3]))
     cfg = CBLFConfig(n_beams=n, fov=fov, horizon_steps=draw(st.integers(1, 12)), v_min=draw(st.sampled_from([0.0, -0.2])),
-                     r_safe=draw(st.floats(0.105, 0.5)), obstacle_speed=draw(st.sampled_from([0.0, 0.22])))
+                     r_safe=draw(st.floats(0.105, 0.5)), obstacle_speed=draw(st.sampled_from([0.0, 0.22])),
+                     keep_r_safe=draw(st.booleans()), liveness=draw(st.sampled_from(["none", "escape"])),
+                     stop_last=draw(st.booleans()))
     ranges = np.array(draw(st.lists(st.floats(0.0, cfg.r_max), min_size=n, max_size=n)))
     v = draw(st.floats(-0.3, 0.3))
     w = draw(st.floats(-3.0, 3.0))
@@ -244,16 +248,17 @@ def distance(v, w, v0, w0, cfg):
     return ((v - v0) / (cfg.v_max - cfg.v_min)) ** 2 + ((w - w0) / (cfg.w_max - cfg.w_min)) ** 2
 
 
-@given(case=scan_cases(), rows=st.integers(1, 4))
+@given(case=scan_cases(), rows=st.integers(1, 4), turn=st.one_of(st.none(), st.floats(-4.0, 4.0)))
 @SETTINGS
-def test_screen_properties(case, rows):
-    """Limits respected, safe actions unchanged, the nearest feasible candidate else the fallback,
-    h of the executed action, no NaN."""
+def test_screen_properties(case, rows, turn):
+    """Limits respected, safe actions unchanged, the nearest feasible candidate, else (liveness) the
+    nearest feasible escape candidate, else the fallback (turning as asked, if asked), h of the
+    executed action, no NaN."""
     cfg, ranges, v, w = case
     scans = np.stack([ranges * f for f in np.linspace(1.0, 0.5, rows)])  # [rows, n]
     v_in = np.full(rows, v)
     w_in = np.linspace(w, -w, rows)
-    v_s, w_s, intervened, h = screen(scans, v_in, w_in, cfg)
+    v_s, w_s, intervened, h = screen(scans, v_in, w_in, cfg, turn)
     assert v_s.shape == w_s.shape == intervened.shape == h.shape == (rows,)
     assert np.all(np.isfinite(v_s)) and np.all(np.isfinite(w_s)) and np.all(np.isfinite(h))
     assert np.all((cfg.v_min <= v_s) & (v_s <= cfg.v_max) & (cfg.w_min <= w_s) & (w_s <= cfg.w_max))
@@ -265,16 +270,27 @@ def test_screen_properties(case, rows):
     assert np.array_equal(v_s[safe], v0[safe]) and np.array_equal(w_s[safe], w0[safe])  # bitwise
     v_c, w_c = candidates(v0, cfg)  # [rows, C]
     h_c = safety_value(scans, v_c, w_c, cfg)
+    v_e, w_e = cblf.escape_candidates(rows, cfg)  # [rows, E]
+    assert v_e.shape[1] == (0 if cfg.liveness == "none" else len(cfg.escape_speeds) * len(np.unique(w_c[0])))
+    if not (cfg.stop_last or turn is not None):  # only a row that holds an escape (its turn given) tries them
+        v_e, w_e = v_e[:, :0], w_e[:, :0]
+    h_e = safety_value(scans, v_e, w_e, cfg) if v_e.shape[1] else np.zeros((rows, 0))
     for i in np.flatnonzero(intervened):
-        feasible = h_c[i] >= 0
-        if feasible.any():
-            assert h[i] >= 0
-            assert np.any((v_c[i] == v_s[i]) & (w_c[i] == w_s[i]) & feasible)
-            assert distance(v_s[i], w_s[i], v0[i], w0[i], cfg) <= distance(v_c[i, feasible], w_c[i, feasible], v0[i], w0[i],
-                                                                            cfg).min() + 1e-15
+        for v_k, w_k, h_k in ((v_c[i], w_c[i], h_c[i]), (v_e[i], w_e[i], h_e[i])):  # eq. (9)'s, then the escape's
+            feasible = h_k >= 0
+            if feasible.any():
+                assert h[i] >= 0
+                assert np.any((v_k == v_s[i]) & (w_k == w_s[i]) & feasible)
+                assert distance(v_s[i], w_s[i], v0[i], w0[i], cfg) <= distance(v_k[feasible], w_k[feasible], v0[i], w0[i],
+                                                                                cfg).min() + 1e-15
+                break
         else:
-            assert v_s[i] == np.clip(0.0, cfg.v_min, cfg.v_max)  # stop, and turn toward a beam
-            assert np.any(np.isclose(w_s[i], np.clip(2 * cfg.angles / cfg.horizon, cfg.w_min, cfg.w_max), rtol=0, atol=1e-12))
+            assert v_s[i] == np.clip(0.0, cfg.v_min, cfg.v_max)  # stop, and turn as asked or toward a beam
+            if turn is not None:
+                assert w_s[i] == np.clip(turn, cfg.w_min, cfg.w_max)
+            else:
+                w_beam = np.clip(2 * cfg.angles / cfg.horizon, cfg.w_min, cfg.w_max)
+                assert np.any(np.isclose(w_s[i], w_beam, rtol=0, atol=1e-12))
 
 
 @pytest.mark.skipif(not cblf_jit.AVAILABLE, reason="numba does not import here")
@@ -284,7 +300,8 @@ def test_screen_properties(case, rows):
 def test_compiled_screen_is_the_numpy_screen(case, seed, fallback, shuffled):
     """The compiled loop (what screen() runs with numba) and the batched numpy reference agree on
     every row of a batch: h to 1e-9 m, and the same executed actions and interventions wherever the
-    nominal h is not within 1e-9 m of 0; NaN and infinite actions included, beams in any order."""
+    nominal h is not within 1e-9 m of 0; NaN and infinite actions included, beams in any order, the
+    fallback's turn per row given or not, keep_r_safe and the liveness layer's escape candidates."""
     cfg, ranges, v, w = case
     rng = np.random.default_rng(seed)
     if shuffled and cfg.n_beams > 1:  # the same LiDAR, its scan in another order
@@ -299,9 +316,10 @@ def test_compiled_screen_is_the_numpy_screen(case, seed, fallback, shuffled):
     v_in = rng.uniform(cfg.v_min - 0.1, cfg.v_max + 0.1, rows)
     w_in = rng.uniform(cfg.w_min - 1.0, cfg.w_max + 1.0, rows)
     v_in[:3], w_in[3:5], v_in[5] = [np.nan, v, np.inf], [np.nan, w], -np.inf
+    turn = np.where(rng.random(rows) < 0.5, np.nan, rng.uniform(cfg.w_min - 1.0, cfg.w_max + 1.0, rows))  # NaN: the rule
     r, v_r, w_r, _ = cblf._as_rows(scans, v_in, w_in, cfg)
-    got = cblf_jit.screen_rows(r, v_r, w_r, cfg)
-    want = cblf._screen_reference(r, v_r, w_r, cfg)
+    got = cblf_jit.screen_rows(r, v_r, w_r, cfg, turn)
+    want = cblf._screen_reference(r, v_r, w_r, cfg, turn)
     np.testing.assert_allclose(got[3], want[3], rtol=0, atol=1e-9)
     bad = np.isnan(v_in) | np.isnan(w_in)  # screened from the stop
     v0 = np.where(bad, np.clip(0.0, cfg.v_min, cfg.v_max), np.clip(v_in, cfg.v_min, cfg.v_max))
@@ -509,6 +527,61 @@ def test_fallback_turn_validated():
         CBLFConfig(fallback_turn="left")
 
 
+def test_fallback_turns_as_asked_per_row():
+    """``turn``: the fallback's w per row (saturated), NaN rows by the config's rule; h computed with it."""
+    ranges = np.tile(wall_ahead(CFG, 0.15), (3, 1))  # nothing is verifiable
+    v, w, intervened, h = screen(ranges, np.full(3, 0.2), np.zeros(3), CFG, np.array([-1.0, np.nan, 9.0]))
+    assert intervened.all() and (v == 0).all() and w[0] == -1.0 and w[2] == CFG.w_max
+    assert w[1] == screen(ranges[1], 0.2, 0.0, CFG)[1]
+    np.testing.assert_array_equal(h, safety_value(ranges, v, w, CFG))
+    assert screen(ranges[0], 0.2, 0.0, CFG, -1.0)[1] == -1.0  # one scan, a scalar turn
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(liveness="always"), r"CBLFConfig\.liveness: must be one of \['none', 'escape'\]"),
+    (dict(escape_side="up"), r"escape_side: must be 'right' or 'left'"),
+    (dict(stall_steps=0), r"stall_steps: must be an integer >= 1"),
+    (dict(escape_steps=2.5), r"escape_steps: must be an integer >= 1"),
+    (dict(stall_distance=0.0), r"stall_distance: must be > 0"),
+    (dict(escape_speed=0.0), r"escape_speed: must be a fraction of v_max in \(0, 1\]"),
+    (dict(escape_speed=1.5), r"escape_speed"),
+    (dict(escape_angle=-0.1), r"escape_angle: must be in \[0, pi\]"),
+    (dict(escape_turn=0.0), r"escape_turn: must be > 0"),
+    (dict(escape_speeds=(0.5, 0.0)), r"escape_speeds: must be fractions of v_max"),
+    (dict(escape_speeds=3), r"escape_speeds: must be a sequence"),
+    (dict(keep_r_safe="yes"), r"keep_r_safe: must be True or False"),
+    (dict(stop_last=1), r"stop_last: must be True or False"),
+])
+def test_liveness_config_validation(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        CBLFConfig(**kwargs)
+
+
+def test_liveness_defaults_are_the_papers_screen():
+    """``liveness="none"`` and ``keep_r_safe=False`` by default: no escape candidates, the same
+    kernel settings as before but for the two new slots."""
+    assert CFG.liveness == "none" and not CFG.keep_r_safe and CFG._beams.v_escape.size == 0
+    live = CBLFConfig(liveness="escape", escape_speeds=[1.0, 0.5])
+    assert live.escape_speeds == (1.0, 0.5) and live.escape_sign == -1.0 and CBLFConfig(escape_side="left").escape_sign == 1.0
+    a = len(np.unique(CFG._beams.w_cand))
+    np.testing.assert_array_equal(live._beams.v_escape, np.repeat([CFG.v_max, 0.5 * CFG.v_max], a))
+    assert live != CFG and "liveness='escape'" in repr(live) and "liveness" not in repr(CFG)
+    stop_last = cblf_jit.P_STOP_LAST
+    assert live._kernel_args[0][stop_last] == 1.0 and CFG._kernel_args[0][stop_last] == 0.0  # stop_last: escape only
+    assert "keep_r_safe=True" in repr(CBLFConfig(keep_r_safe=True))
+
+
+def test_keep_r_safe_widens_a_moving_actions_first_step_only():
+    """A side wall 0.21 m away: the paper's screen lets the robot drive along it (its first disk
+    is 0.127 m + 0.022 m), keep_r_safe asks 0.2 m + 0.022 m and stops it; the stop is the same."""
+    cfg = CBLFConfig(horizon_steps=5, obstacle_speed=0.22)
+    keep = dataclasses.replace(cfg, keep_r_safe=True)
+    ranges = wall_left(cfg, 0.21)
+    assert safety_value(ranges, 0.22, 0.0, cfg) >= 0 > safety_value(ranges, 0.22, 0.0, keep)
+    assert safety_value(ranges, 0.0, 1.0, cfg) == safety_value(ranges, 0.0, 1.0, keep)
+    assert -0.02 < safety_value(ranges, 0.22, 0.0, keep) < 0.21 - 0.222  # its first disk pokes 12 - 20 mm into the wall
+
+
 # --- beam order: any order, any wrapping, the same screen ------------------------------------------
 TWO_PI = 2 * np.pi
 CCW36 = tuple(np.arange(36) * TWO_PI / 36)
@@ -574,7 +647,9 @@ def permuted_cases(draw):
     n = draw(st.integers(1, 40))
     fov = draw(st.sampled_from([np.pi, TWO_PI, np.pi / 2, 1.5 * np.pi, 0.3]))
     cfg = CBLFConfig(n_beams=n, fov=fov, horizon_steps=draw(st.integers(1, 12)), v_min=draw(st.sampled_from([0.0, -0.2])),
-                     r_safe=draw(st.floats(0.105, 0.5)), obstacle_speed=draw(st.sampled_from([0.0, 0.22])))
+                     r_safe=draw(st.floats(0.105, 0.5)), obstacle_speed=draw(st.sampled_from([0.0, 0.22])),
+                     keep_r_safe=draw(st.booleans()), liveness=draw(st.sampled_from(["none", "escape"])),
+                     stop_last=draw(st.booleans()))
     # rewrapped angles of a scan whose beam gap equals its blind cone (2 beams over 180 deg) have no
     # one blind cone: there, and only there, another order may put it elsewhere
     tie = n > 1 and fov < TWO_PI - 1e-9 and abs(fov / (n - 1) - (TWO_PI - fov)) < 1e-6

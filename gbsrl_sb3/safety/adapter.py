@@ -35,7 +35,8 @@ from gbsrl_sb3.safety import cblf_jit
 ScanFn = Callable[[Any, Any], np.ndarray]
 ToUnicycle = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 FromUnicycle = Callable[[np.ndarray, np.ndarray], np.ndarray]
-ScreenObs = Callable[[Any, np.ndarray, Any], "tuple[np.ndarray, np.ndarray, np.ndarray] | None"]
+ScreenObs = Callable[..., "tuple[np.ndarray, np.ndarray, np.ndarray] | None"]
+"""``(obs, actions, config, turn=None) -> (executed actions, intervened, h)`` or None (see ScreenAdapter.screen_obs)."""
 
 SPEC_ATTRS = ("layout", "robot", "lidar", "dt")
 """The attributes an env offers the screen (see the module docstring)."""
@@ -90,9 +91,10 @@ class ScreenAdapter:
     from_unicycle: FromUnicycle
     """``(v, w) -> actions [..., A]``"""
     screen_obs: ScreenObs | None = None
-    """``(obs, actions, config) -> (executed actions, intervened, h)``: the three maps and the
+    """``(obs, actions, config, turn=None) -> (executed actions, intervened, h)``: the three maps and the
     screen in one compiled call, the same values as :func:`gbsrl_sb3.safety.wrappers.screen_rows`
-    after the maps; it returns None for arrays it does not take (then the maps are called).
+    after the maps (``turn``: the fallback's turn per row, as :func:`gbsrl_sb3.safety.cblf.screen`
+    takes it); it returns None for arrays it does not take (then the maps are called).
     None when numba is missing or the robot's action map is not known to be affine."""
 
     @classmethod
@@ -124,7 +126,7 @@ class ScreenAdapter:
 
             last: list[tuple[Any, np.ndarray]] = [(None, cols)]  # (config, the scan columns in its beam order)
 
-            def screen_obs(obs: Any, actions: np.ndarray, config: Any) -> tuple | None:
+            def screen_obs(obs: Any, actions: np.ndarray, config: Any, turn: np.ndarray | None = None) -> tuple | None:
                 obs, actions = np.asarray(obs), np.asarray(actions)
                 if (obs.dtype != np.float32 or actions.dtype != np.float32 or obs.ndim != 2 or obs.shape[1] != layout.size
                         or actions.shape != (len(obs), 2) or config.n_beams != len(cols)):
@@ -135,7 +137,7 @@ class ScreenAdapter:
                     ordered = cols if perm is None else np.ascontiguousarray(cols[perm])
                     last[0] = (config, ordered)  # one item: a thread reads a config with its own columns
                 # checked above (cblf_jit.screen_obs checks the same for any caller): the compiled call itself
-                return cblf_jit.screen_obs_unchecked(obs, ordered, r_max, actions, bounds, config)
+                return cblf_jit.screen_obs_unchecked(obs, ordered, r_max, actions, bounds, config, turn)
 
         return cls(scan_fn, robot.to_unicycle, robot.from_unicycle, screen_obs)
 

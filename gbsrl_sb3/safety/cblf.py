@@ -44,7 +44,10 @@ Safety value, eq. (8)
     ``|v| dt`` covers the footprint between two checkpoints (the centre is never farther than one
     step's arc length from the next checkpoint), so the checkpoint disks contain the whole swept
     footprint: a safe end disk beyond a thin obstacle is not safe. ``v_obs dt``
-    (``obstacle_speed``) keeps two screened robots from stepping into the same gap. The horizon
+    (``obstacle_speed``) keeps two screened robots from stepping into the same gap. With
+    ``keep_r_safe``, a moving action's first disk is at least ``r_safe + v_obs dt``
+    (``rho_1 <- max(rho_1, r_safe + v_obs dt)`` for ``v != 0``): then the stop at the next step is
+    verified again (``docs/screen.md``, "When the stop cannot be verified"). The horizon
     disk is the paper's safety disk ``C(s_{t+n}, r_safe)``. For a disk of centre ``c`` (bearing
     ``alpha``) and radius ``rho``:
 
@@ -97,6 +100,12 @@ Screening, eq. (9)
     normalised units (``dv / (v_max - v_min)``, ``dw / (w_max - w_min)``) wins. For a fixed v that
     is the search expanding outward from the beam nearest the nominal direction
     ``w_t Delta T / 2``; exact ties go to the earlier v factor, then to the beam on the right.
+
+    With the liveness layer (``liveness="escape"``, :mod:`gbsrl_sb3.safety.liveness`), a row that
+    holds an escape is given its fallback's turn (``screen``'s ``turn``) and, when no candidate is
+    feasible, first tries the escape candidates (:func:`escape_candidates`: the speeds
+    ``escape_speeds`` x v_max along Omega_align), nearest first, before the fallback; with
+    ``stop_last`` (default) every row tries them: a robot is stopped only when nothing moves it.
 
     Fallback: when no candidate is feasible the robot stops and turns in place,
     ``u* = (clip(0, v_min, v_max), w_fb)``. A disk robot turning in place keeps its footprint,
@@ -303,6 +312,8 @@ def _checkpoints(v: np.ndarray, w: np.ndarray, config: CBLFConfig) -> tuple[np.n
     b = config._beams
     c, _ = _arc(v[..., None], w[..., None], b.tau, config.epsilon)  # [B, M, n]
     rho = (config.robot_radius + np.abs(v) * config.dt)[..., None] + b.bump  # [B, M, n] sweep radius
+    if config.keep_r_safe:  # a moving robot keeps r_safe and a neighbour's one-step reach round its next centre
+        np.copyto(rho[..., 0], np.maximum(rho[..., 0], config.r_safe + b.bump[0]), where=v != 0.0)
     np.maximum(rho[..., -1], config.r_safe, out=rho[..., -1])  # horizon disk C(s_{t+n}, r_safe)
     return c, rho
 
@@ -374,6 +385,20 @@ def candidates(v: Any, config: CBLFConfig) -> tuple[np.ndarray, np.ndarray]:
     return v_c, np.broadcast_to(b.w_cand, v_c.shape)
 
 
+def escape_candidates(rows: int, config: CBLFConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The escape candidates of ``liveness="escape"``: every speed of ``escape_speeds`` (fractions
+    of v_max, not of the nominal v) along every beam of Omega_align. :func:`screen` tries them for
+    a row that holds an escape (with ``stop_last``, for every row), nearest to the nominal action
+    first, where no candidate of eq. (9) is feasible, before the fallback stops the robot.
+
+    :param rows: the number of rows
+    :param config: the screen's settings
+    :return: ``(v_e, w_e)``, each ``[rows, E * A]`` (E = 0 without liveness): speed-major, w ascending
+    """
+    b = config._beams
+    return np.broadcast_to(b.v_escape, (rows, b.v_escape.size)), np.broadcast_to(b.w_escape, (rows, b.w_escape.size))
+
+
 def _fallback_turn(free: _Free, w: np.ndarray, config: CBLFConfig) -> np.ndarray:
     """w of the fallback stop: toward the beam beside the most free space (``"open"``), or the
     saturated nominal w (``"nominal"``).
@@ -389,9 +414,12 @@ def _fallback_turn(free: _Free, w: np.ndarray, config: CBLFConfig) -> np.ndarray
     return np.clip(2.0 * phi / config.horizon, config.w_min, config.w_max)
 
 
-def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig) -> tuple:
+def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig, turn: Any = None) -> tuple:
     """Screen nominal actions, eq. (9): keep the safe ones, replace the others by the nearest
-    feasible candidate, else by the fallback (stop, turn toward open space or as asked).
+    feasible candidate, else by the fallback (stop, turn toward open space or as asked). A row
+    given its fallback's ``turn`` holds an escape of the liveness layer (``liveness="escape"``):
+    before its fallback it tries the nearest feasible escape candidate (:func:`escape_candidates`);
+    with ``stop_last`` (the default of that mode) every row does.
 
     The search runs as one compiled loop over rows (:mod:`gbsrl_sb3.safety.cblf_jit`): the
     candidates nearest first, each against its horizon disk (a necessary condition) before its
@@ -403,6 +431,10 @@ def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig) -> tuple:
     :param v: ``[B]`` nominal linear velocities
     :param w: ``[B]`` nominal angular velocities
     :param config: the screen's settings
+    :param turn: ``[B]`` (or a scalar) the fallback's angular velocity per row, saturated, instead of
+        ``config.fallback_turn``'s, for the rows that hold an escape (they also try the escape
+        candidates); NaN or None (default): the config's rule. The liveness layer's persistent turn
+        (:mod:`gbsrl_sb3.safety.liveness`); the fallback's h is computed with it
     :return: ``(v*, w*, intervened, h)``, each ``[B]``: the executed action (inside the limits),
         whether the nominal action failed the check (the screen then chose), and h of the executed one
 
@@ -413,17 +445,20 @@ def screen(ranges: Any, v: Any, w: Any, config: CBLFConfig) -> tuple:
     r, v, w, single = _as_rows(ranges, v, w, config)
     if v.ndim != 1:
         raise ValueError(f"screen takes one action per row, got v of shape {v.shape}")
+    turn = cblf_jit._turns(turn, r.shape[0])  # [B] NaN: the config's rule
     run = cblf_jit.screen_rows if cblf_jit.AVAILABLE else _screen_reference
-    v_out, w_out, intervened, h_out = run(r, v, w, config)
+    v_out, w_out, intervened, h_out = run(r, v, w, config, turn)
     if single:
         return v_out[0], w_out[0], intervened[0], h_out[0]
     return v_out, w_out, intervened, h_out
 
 
-def _screen_reference(r: np.ndarray, v: np.ndarray, w: np.ndarray, config: CBLFConfig) -> tuple:
+def _screen_reference(r: np.ndarray, v: np.ndarray, w: np.ndarray, config: CBLFConfig,
+                      turn: np.ndarray | None = None) -> tuple:
     """:func:`screen` in numpy, on rows read by :func:`_as_rows`: every candidate checked in full,
-    the nearest feasible one taken (ties in candidate order). The reference the compiled loop is
-    tested against, and what runs without numba."""
+    the nearest feasible one taken (ties in candidate order), then the same for the escape
+    candidates. The reference the compiled loop is tested against, and what runs without numba."""
+    turn = cblf_jit._turns(turn, r.shape[0])  # [B]
     v0 = np.clip(v, config.v_min, config.v_max)  # [B] actuator saturation (+-inf clip to the limits)
     w0 = np.clip(w, config.w_min, config.w_max)  # [B]
     bad = np.isnan(v0) | np.isnan(w0)  # [B] a NaN command is never executed
@@ -442,10 +477,23 @@ def _screen_reference(r: np.ndarray, v: np.ndarray, w: np.ndarray, config: CBLFC
         dist += ((w_c - w0[rows, None]) / (config.w_max - config.w_min)) ** 2  # [R, C]
         h_c = _h_actions(fr, v_c, w_c, config)  # [R, C]
         ok = h_c >= 0.0  # [R, C]
+        v_e, w_e = escape_candidates(rows.size, config)  # [R, E] (E = 0 without liveness)
+        if v_e.shape[1]:  # tried by escaping rows where no candidate is feasible: appended after every candidate
+            d_e = ((v_e - v0[rows, None]) / (config.v_max - config.v_min)) ** 2
+            d_e += ((w_e - w0[rows, None]) / (config.w_max - config.w_min)) ** 2  # [R, E]
+            h_e = _h_actions(fr, v_e, w_e, config)  # [R, E]
+            ok_e = h_e >= 0.0
+            if not config.stop_last:  # only a row that holds an escape (its turn given) tries them
+                ok_e &= ~np.isnan(turn[rows, None])  # [R, E]
+            first = ok.any(axis=1, keepdims=True)  # [R, 1] a candidate of eq. (9) wins over every escape candidate
+            v_c, w_c, h_c = np.concatenate([v_c, v_e], 1), np.concatenate([w_c, w_e], 1), np.concatenate([h_c, h_e], 1)
+            dist = np.concatenate([np.where(first, dist, np.inf), np.where(first, np.inf, d_e)], axis=1)
+            ok = np.concatenate([ok, ok_e], axis=1)
         at = np.arange(rows.size), np.argmin(np.where(ok, dist, np.inf), axis=1)  # [R] the nearest feasible, if any
         hit = ok.any(axis=1)  # [R]
         v_fb = np.full(rows.size, np.clip(0.0, config.v_min, config.v_max))  # [R] fallback: stop and turn
-        w_fb = _fallback_turn(fr, w0[rows], config)  # [R]
+        w_fb = np.where(np.isnan(turn[rows]), _fallback_turn(fr, w0[rows], config),
+                        np.clip(turn[rows], config.w_min, config.w_max))  # [R] as asked, else the config's rule
         h_fb = _h_actions(fr, v_fb[:, None], w_fb[:, None], config)[:, 0]  # [R]
         v_out[rows] = np.where(hit, v_c[at], v_fb)
         w_out[rows] = np.where(hit, w_c[at], w_fb)
@@ -453,4 +501,4 @@ def _screen_reference(r: np.ndarray, v: np.ndarray, w: np.ndarray, config: CBLFC
     return v_out, w_out, unsafe | bad, h_out
 
 
-__all__ = ["CBLFConfig", "CBLFWiringWarning", "candidates", "predict_arc", "safety_value", "screen"]
+__all__ = ["CBLFConfig", "CBLFWiringWarning", "candidates", "escape_candidates", "predict_arc", "safety_value", "screen"]

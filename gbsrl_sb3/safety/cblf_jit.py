@@ -62,7 +62,10 @@ P_FIRST_UY = 17  # and y
 P_LAST_UX = 18  # unit vector of the last sorted beam, x
 P_LAST_UY = 19  # and y
 P_INV_GAP = 20  # the inverse mean beam gap (first guess of a centre's wedge, _wedge_of)
-N_P = 21
+P_KEEP_R_SAFE = 21  # 1.0: a moving action's first checkpoint disk is at least r_safe + obstacle_speed dt
+P_N_REGULAR = 22  # the number of candidates of eq. (9); the ones after them are the escape's (absolute speeds)
+P_STOP_LAST = 23  # 1.0: every row tries the escape candidates before its fallback (liveness "escape", stop_last)
+N_P = 24
 """The number of slots of ``p``."""
 
 
@@ -182,11 +185,14 @@ def _arc(w, eps, tau, arc):  # pragma: no cover - runs compiled
 
 def _checkpoint(v, arc, k, p, tau, bump):  # pragma: no cover - runs compiled
     """Centre and radius of checkpoint disk ``k`` of eq. (7): the chord ``v tau sinc(w tau / 2)``
-    along ``w tau / 2``, radius ``robot_radius + |v| dt`` (+ the obstacles' reach at step 1); the
-    horizon disk ``k = n - 1`` is ``C(s_{t+n}, r_safe)`` at least."""
+    along ``w tau / 2``, radius ``robot_radius + |v| dt`` (+ the obstacles' reach at step 1; with
+    ``keep_r_safe``, at least ``r_safe`` + that reach for ``v != 0``); the horizon disk ``k = n - 1``
+    is ``C(s_{t+n}, r_safe)`` at least."""
     tk = tau[k]
     length = arc[2, k] * (v * tk)
     rho = (p[P_ROBOT_RADIUS] + abs(v) * p[P_DT]) + bump[k]
+    if k == 0 and p[P_KEEP_R_SAFE] != 0.0 and v != 0.0:
+        rho = max(rho, p[P_R_SAFE] + bump[0])
     return arc[0, k] * length, arc[1, k] * length, max(rho, p[P_R_SAFE]) if k == tau.shape[0] - 1 else rho
 
 
@@ -241,10 +247,13 @@ def _reaches_out(cx, cy, rho, hx, hy, h_rho):  # pragma: no cover - runs compile
     return math.hypot(cx - hx, cy - hy) + rho > h_rho
 
 
-def _screen(r, v_nom, w_nom, p, beams, steps, cands, arcs):  # pragma: no cover - runs compiled
+def _screen(r, v_nom, w_nom, turn, p, beams, steps, cands, arcs):  # pragma: no cover - runs compiled
     """Every row: saturate the nominal action (a NaN one becomes the stop), keep it if safe, else
-    the nearest feasible candidate, else the fallback. The settings come packed in five arrays
-    (:func:`kernel_args`: a call's cost grows with its argument count).
+    the nearest feasible candidate, else the fallback. A row whose ``turn[row]`` is not NaN holds an
+    escape (``liveness="escape"``): before its fallback it tries the nearest feasible escape
+    candidate (with ``stop_last`` every row does), and its fallback turns at ``turn[row]`` (saturated).
+    The settings come packed in five arrays (:func:`kernel_args`: a call's cost grows with its
+    argument count).
 
     The search tries first, for each candidate, the last beam term that failed a check (of an
     earlier candidate, or of the nominal action): the same checkpoint disk against the same beam.
@@ -254,7 +263,8 @@ def _screen(r, v_nom, w_nom, p, beams, steps, cands, arcs):  # pragma: no cover 
     :func:`_h_disk` and :func:`_h_action`, :func:`_ray_term` and :func:`_reaches_out`;
     ``tests/test_cblf.py`` holds them bitwise alike)."""
     v_min, v_max, w_min, w_max, horizon = p[P_V_MIN], p[P_V_MAX], p[P_W_MIN], p[P_W_MAX], p[P_HORIZON]
-    fallback_open, n_w = p[P_FALLBACK_OPEN] != 0.0, int(p[P_N_WEDGES])
+    fallback_open, n_w, n_reg = p[P_FALLBACK_OPEN] != 0.0, int(p[P_N_WEDGES]), int(p[P_N_REGULAR])
+    stop_last = p[P_STOP_LAST] != 0.0
     uv_edge = np.empty((2, 2))
     uv_edge[0, 0], uv_edge[1, 0], uv_edge[0, 1], uv_edge[1, 1] = p[P_FIRST_UX], p[P_FIRST_UY], p[P_LAST_UX], p[P_LAST_UY]
     uv, phi_rel, phi_turn, cos_half_gap = beams[0:2], beams[2], beams[3], beams[4, :n_w]
@@ -283,38 +293,59 @@ def _screen(r, v_nom, w_nom, p, beams, steps, cands, arcs):  # pragma: no cover 
             continue
         intervened[row] = True
         probe_k, probe_i = fail[0], fail[1]  # the last beam term that failed: checkpoint, beam (-1: none yet)
-        for k in range(n_c):  # eq. (9): nearest to the nominal action in normalised units first
-            v_c[k] = min(max(v * f_cand[k], v_min), v_max)
-            dist[k] = ((v_c[k] - v) / (v_max - v_min)) ** 2 + ((cands[1, k] - w) / (w_max - w_min)) ** 2
+        _distances(v, w, cands, n_reg, v_min, v_max, w_min, w_max, v_c, dist)
         found = False
-        for _ in range(n_c):  # the candidates nearest first, ties in candidate order (a stable sort, lazily)
-            k = np.argmin(dist)
-            if dist[k] == np.inf:
+        escaping = stop_last or not np.isnan(turn[row])  # a row given its fallback's turn holds an escape
+        for lo, hi in ((0, n_reg), (n_reg, n_c if escaping else n_reg)):  # eq. (9)'s candidates, then the escape's
+            if found:
                 break
-            dist[k] = np.inf  # taken
-            vk, wk, arc_k = v_c[k], cands[1, k], arcs[k]
-            if probe_i >= 0 and _fails_term(vk, arc_k, probe_k, probe_i, p, tau, bump, beam, uv):
-                continue  # the last failing term fails this one too
-            if _h_action(vk, wk, arc_k, True, True, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho, val,
-                         fail) < 0.0:  # the horizon disk alone fails: a necessary condition
+            for _ in range(hi - lo):  # the candidates nearest first, ties in candidate order (a stable sort, lazily)
+                k = lo + np.argmin(dist[lo:hi])
+                if dist[k] == np.inf:
+                    break
+                dist[k] = np.inf  # taken
+                vk, wk, arc_k = v_c[k], cands[1, k], arcs[k]
+                if probe_i >= 0 and _fails_term(vk, arc_k, probe_k, probe_i, p, tau, bump, beam, uv):
+                    continue  # the last failing term fails this one too
+                if _h_action(vk, wk, arc_k, True, True, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho, val,
+                             fail) < 0.0:  # the horizon disk alone fails: a necessary condition
+                    if fail[1] >= 0:
+                        probe_k, probe_i = fail[0], fail[1]
+                    continue
+                hk = _h_action(vk, wk, arc_k, False, True, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho,
+                               val, fail)
+                if hk >= 0.0:
+                    v_out[row], w_out[row], h_out[row], found = vk, wk, hk, True
+                    break
                 if fail[1] >= 0:
                     probe_k, probe_i = fail[0], fail[1]
-                continue
-            hk = _h_action(vk, wk, arc_k, False, True, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy, rho, val,
-                           fail)
-            if hk >= 0.0:
-                v_out[row], w_out[row], h_out[row], found = vk, wk, hk, True
-                break
-            if fail[1] >= 0:
-                probe_k, probe_i = fail[0], fail[1]
-        if not found:  # stop, and turn toward the most open beam or as the policy asked
-            w_fb = min(max(2.0 * phi_turn[np.argmax(beam)] / horizon, w_min), w_max) if fallback_open else w
+        if not found:  # stop, and turn as asked (turn), toward the most open beam or as the policy asked
+            w_fb = _fallback_w(turn[row], fallback_open, beam, phi_turn, horizon, w, w_min, w_max)
             v_fb = min(max(0.0, v_min), v_max)
             v_out[row], w_out[row] = v_fb, w_fb
             _arc(w_fb, p[P_EPSILON], tau, arc)
             h_out[row] = _h_action(v_fb, w_fb, arc, False, False, wedge, beam, p, uv, uv_edge, phi_rel, tau, bump, cx, cy,
                                    rho, val, fail)
     return v_out, w_out, intervened, h_out
+
+
+def _distances(v, w, cands, n_reg, v_min, v_max, w_min, w_max, v_c, dist):  # pragma: no cover - runs compiled
+    """Every candidate's v into ``v_c`` (eq. 9's: ``v`` times its factor; the escape's, from
+    ``n_reg`` on: its absolute speed; saturated) and its distance to the nominal ``(v, w)`` in
+    normalised units into ``dist``."""
+    for k in range(cands.shape[1]):
+        v_c[k] = min(max(v * cands[0, k] if k < n_reg else cands[0, k], v_min), v_max)
+        dist[k] = ((v_c[k] - v) / (v_max - v_min)) ** 2 + ((cands[1, k] - w) / (w_max - w_min)) ** 2
+
+
+def _fallback_w(turn, fallback_open, beam, phi_turn, horizon, w, w_min, w_max):  # pragma: no cover - runs compiled
+    """The fallback's w: ``turn`` where it is not NaN, else toward the beam beside the most free
+    space (``fallback_open``) or the nominal ``w``; saturated."""
+    if not np.isnan(turn):
+        return min(max(turn, w_min), w_max)
+    if fallback_open:
+        return min(max(2.0 * phi_turn[np.argmax(beam)] / horizon, w_min), w_max)
+    return w
 
 
 def _fails_term(v, arc, k, i, p, tau, bump, beam, uv):  # pragma: no cover - runs compiled
@@ -329,8 +360,9 @@ def _fails_term(v, arc, k, i, p, tau, bump, beam, uv):  # pragma: no cover - run
     return _beam_term(cx, cy, rho, i, beam, uv) < 0.0
 
 
-def _screen_obs(obs, cols, r_scale, actions, bounds, p, beams, steps, cands, arcs):  # pragma: no cover - runs compiled
-    """:func:`_screen` on float32 observation rows whose columns ``cols`` hold the scan divided by
+def _screen_obs(obs, cols, r_scale, actions, bounds, turn, p, beams, steps, cands, arcs):  # pragma: no cover - compiled
+    """:func:`_screen` (the fallback's ``turn`` per row, NaN: the config's) on float32 observation
+    rows whose columns ``cols`` hold the scan divided by
     ``r_scale`` (in the sorted beam order), with actions in [-1, 1]^2 mapped affinely onto
     ``bounds = (low, high)`` of (v, w) and back: the same arithmetic, in the same order, as the
     layout's ``scan_fn``, ``RobotSpec.to_unicycle`` / ``from_unicycle`` and
@@ -347,7 +379,7 @@ def _screen_obs(obs, cols, r_scale, actions, bounds, p, beams, steps, cands, arc
         a_v, a_w = np.float64(actions[row, 0]), np.float64(actions[row, 1])  # saturated; NaN stays NaN
         v[row] = a_v if np.isnan(a_v) else lo_v + (min(max(a_v, -1.0), 1.0) + 1.0) * half_v
         w[row] = a_w if np.isnan(a_w) else lo_w + (min(max(a_w, -1.0), 1.0) + 1.0) * half_w
-    v_out, w_out, intervened, h = _screen(r, v, w, p, beams, steps, cands, arcs)
+    v_out, w_out, intervened, h = _screen(r, v, w, turn, p, beams, steps, cands, arcs)
     out = actions.copy()
     for row in range(n_rows):
         if intervened[row]:  # the executed (v*, w*) back to normalised actions
@@ -363,7 +395,7 @@ if AVAILABLE:
     _h_disk, _blind_cone, _h_action = _inline(_h_disk), _inline(_blind_cone), _inline(_h_action)
     _arc, _checkpoint, _beam_term = _inline(_arc), _inline(_checkpoint), _inline(_beam_term)
     _ray_term, _reaches_out = _inline(_ray_term), _inline(_reaches_out)
-    _fails_term = _inline(_fails_term)
+    _fails_term, _distances, _fallback_w = _inline(_fails_term), _inline(_distances), _inline(_fallback_w)
     _screen = numba.njit(cache=True, error_model="numpy")(_screen)
     _screen_obs = numba.njit(cache=True, error_model="numpy")(_screen_obs)
 
@@ -373,7 +405,8 @@ def kernel_args(config) -> tuple:
     compiled loop takes them, built once with the config: ``(p, beams, steps, cands, arcs)`` with
     the scalars ``p`` (``[N_P]``, the ``P_*`` slots), the per-beam rows ``beams`` (unit vectors,
     angles from the first beam, turn angles, cos of the half gaps), ``steps`` (checkpoint times,
-    bumps), ``cands`` (v factors, w) and ``arcs`` (``[C, 3, n]``, every candidate's turn, :func:`_arc`)."""
+    bumps), ``cands`` (v factors, w; then the escape candidates' absolute v, w, from slot ``P_N_REGULAR``
+    on) and ``arcs`` (``[C, 3, n]``, every candidate's turn, :func:`_arc`)."""
     b, c = config._beams, config
     n_b, n_w = len(b.phi), len(b.cos_half_gap)
     slots = {
@@ -384,32 +417,44 @@ def kernel_args(config) -> tuple:
         P_N_WEDGES: float(n_w), P_FIRST_UX: b.uv_edge[0, 0], P_FIRST_UY: b.uv_edge[1, 0],
         P_LAST_UX: b.uv_edge[0, 1], P_LAST_UY: b.uv_edge[1, 1],
         P_INV_GAP: (n_b - 1) / b.phi_rel[-1] if n_b > 1 and b.phi_rel[-1] > 0 else 0.0,
+        P_KEEP_R_SAFE: float(c.keep_r_safe), P_N_REGULAR: float(len(b.f_cand)),
+        P_STOP_LAST: float(c.stop_last and c.liveness == "escape"),
     }
     p = np.array([slots[i] for i in range(N_P)])  # every slot once (a KeyError for a missing one)
     beams = np.ones((5, n_b))  # n_w <= n_b: n_b - 1 wedges, or n_b round a ring
     beams[0:2], beams[2], beams[3], beams[4, :n_w] = b.uv, b.phi_rel, b.phi_turn, b.cos_half_gap
-    arcs = np.empty((len(b.w_cand), 3, len(b.tau)))
+    f_all, w_all = np.concatenate([b.f_cand, b.v_escape]), np.concatenate([b.w_cand, b.w_escape])  # eq. (9), the escape's
+    arcs = np.empty((len(w_all), 3, len(b.tau)))
     arc = getattr(_arc, "py_func", _arc)  # in Python, with the C library's sin and cos as the compiled code
-    for k, w in enumerate(b.w_cand):  # (a config builds without starting numba; tests hold the two bitwise alike)
+    for k, w in enumerate(w_all):  # (a config builds without starting numba; tests hold the two bitwise alike)
         arc(float(w), c.epsilon, b.tau, arcs[k])
-    return p, beams, np.stack([b.tau, b.bump]), np.stack([b.f_cand, b.w_cand]), arcs
+    return p, beams, np.stack([b.tau, b.bump]), np.stack([f_all, w_all]), arcs
 
 
-def screen_rows(r: np.ndarray, v: np.ndarray, w: np.ndarray, config) -> tuple:
+def _turns(turn, rows: int) -> np.ndarray:
+    """The fallback's turn per row as the compiled loop takes it: ``[rows]`` float64, NaN = the config's rule."""
+    if turn is None:
+        return np.full(rows, np.nan)
+    out = np.ascontiguousarray(np.broadcast_to(np.asarray(turn, dtype=np.float64), (rows,)))
+    return out
+
+
+def screen_rows(r: np.ndarray, v: np.ndarray, w: np.ndarray, config, turn: np.ndarray | None = None) -> tuple:
     """Eq. (9) for every row, compiled (:func:`gbsrl_sb3.safety.cblf.screen` calls it).
 
     :param r: ``[B, n_b]`` float64 scans in the sorted beam order, clipped to [0, r_max]
     :param v: ``[B]`` float64 nominal linear velocities (saturated here; NaN: the row is screened from the stop)
     :param w: ``[B]`` float64 nominal angular velocities
     :param config: a :class:`~gbsrl_sb3.safety.cblf.CBLFConfig`
+    :param turn: ``[B]`` the fallback's angular velocity per row (saturated), NaN or None: the config's rule
     :return: ``(v*, w*, intervened, h)``, each ``[B]``
     """
     return _screen(np.ascontiguousarray(r, dtype=np.float64), np.ascontiguousarray(v, dtype=np.float64),
-                   np.ascontiguousarray(w, dtype=np.float64), *config._kernel_args)
+                   np.ascontiguousarray(w, dtype=np.float64), _turns(turn, len(r)), *config._kernel_args)
 
 
 def screen_obs(obs: np.ndarray, cols: np.ndarray, r_scale: float, actions: np.ndarray, bounds: np.ndarray,
-               config) -> tuple:
+               config, turn: np.ndarray | None = None) -> tuple:
     """Read the scans from observation rows, map the actions to (v, w), screen and map back, in
     one compiled call (:class:`gbsrl_sb3.safety.adapter.ScreenAdapter` ``.screen_obs``).
 
@@ -419,20 +464,21 @@ def screen_obs(obs: np.ndarray, cols: np.ndarray, r_scale: float, actions: np.nd
     :param actions: ``[B, 2]`` float32 normalised actions
     :param bounds: ``[2, 2]`` rows ``(v_min, w_min)`` and ``(v_max, w_max)`` of the affine action map
     :param config: a :class:`~gbsrl_sb3.safety.cblf.CBLFConfig`
+    :param turn: ``[B]`` the fallback's angular velocity per row, NaN or None: the config's rule
     :return: ``(executed actions [B, 2] float32, intervened [B], h [B])``; rows not intervened keep
         their actions bitwise
     """
     if obs.ndim != 2 or actions.shape != (len(obs), 2) or len(cols) != config.n_beams or cols.max(initial=-1) >= obs.shape[1]:
         raise ValueError(f"screen_obs: rows {obs.shape}, actions {actions.shape} and {len(cols)} scan columns do not fit "
                          f"a config of {config.n_beams} beams")
-    return screen_obs_unchecked(obs, cols, r_scale, actions, bounds, config)
+    return screen_obs_unchecked(obs, cols, r_scale, actions, bounds, config, turn)
 
 
 def screen_obs_unchecked(obs: np.ndarray, cols: np.ndarray, r_scale: float, actions: np.ndarray, bounds: np.ndarray,
-                         config) -> tuple:
+                         config, turn: np.ndarray | None = None) -> tuple:
     """:func:`screen_obs` without its checks of the shapes, for a caller that made them
     (:class:`gbsrl_sb3.safety.adapter.ScreenAdapter`, at every step)."""
-    return _screen_obs(obs, cols, r_scale, actions, bounds, *config._kernel_args)
+    return _screen_obs(obs, cols, r_scale, actions, bounds, _turns(turn, len(obs)), *config._kernel_args)
 
 
 __all__ = ["AVAILABLE", "MISS", "TOL", "kernel_args", "screen_obs", "screen_obs_unchecked", "screen_rows"]

@@ -23,6 +23,8 @@ class CBLFWiringWarning(UserWarning):
 
 
 _TWO_PI = 2.0 * np.pi
+LIVENESS = ("none", "escape")
+"""The values of :attr:`CBLFConfig.liveness`."""
 
 
 def _fail(name: str, msg: str) -> None:
@@ -133,6 +135,8 @@ class _Beams:
     cone_vacuous: bool  # the blind-cone condition holds for every admissible action (no need to check it)
     f_cand: np.ndarray  # [F A] v factor of every candidate, factor-major
     w_cand: np.ndarray  # [F A] w of every candidate: Omega_align (eq. 9) for every factor
+    v_escape: np.ndarray  # [E A] the escape candidates' v (liveness "escape": escape_speeds x v_max), speed-major; [0] else
+    w_escape: np.ndarray  # [E A] their w: Omega_align for every speed
 
 
 @dataclass(frozen=True)
@@ -187,6 +191,41 @@ class CBLFConfig:
     """Turn of the fallback stop: ``"open"`` turns toward the beam with the most free space
     (``w = 2 phi / Delta T``, clipped), which breaks face-to-face deadlocks; ``"nominal"`` keeps
     the policy's w."""
+    keep_r_safe: bool = False
+    """Every moving action's first checkpoint disk is at least ``r_safe + obstacle_speed dt``: a
+    moving robot keeps ``r_safe`` round its next centre, plus a neighbour's reach in one step, so
+    that its stop at the next step is verified again (``docs/screen.md``, "When the stop cannot be
+    verified"). False: the paper's disk, ``robot_radius + |v| dt + obstacle_speed dt``."""
+    liveness: str = "none"
+    """``"none"``: the paper's screen, a pure function of the scan and the action. ``"escape"``: the
+    wrappers add a way out of deadlocks (``docs/screen.md``, "Liveness"): a row screened for
+    ``stall_steps`` steps in a row without moving ``stall_distance`` is *stalled*; it then holds an
+    escape for ``escape_steps`` steps, a nominal action toward a heading ``escape_angle`` to the
+    ``escape_side`` of its own at the stall, at ``escape_speed``, which the same check screens, and
+    a fallback that turns in place toward that side. An escaping row (with ``stop_last``, every
+    row) also tries ``escape_speeds`` before it falls back to the stop."""
+    stall_steps: int = 10
+    """Screened steps in a row without progress after which a row is stalled (``liveness="escape"``)."""
+    stall_distance: float = 0.05
+    """Progress, metres: a row that moves this far from where its screened steps began is not stalled."""
+    escape_steps: int = 20
+    """Steps an escape is held (hysteresis: it is not dropped when the policy's action becomes safe)."""
+    escape_side: str = "right"
+    """The side every robot clears to: ``"right"`` (clockwise) or ``"left"``, the same for all robots."""
+    escape_angle: float = 1.2
+    """How far the escape's heading lies to ``escape_side`` of the heading at the stall, radians."""
+    escape_speed: float = 0.5
+    """Linear velocity of the escape's nominal action as a fraction of v_max."""
+    escape_turn: float = 1.42
+    """Largest turn rate of the escape's nominal action, and the turn rate of its fallback, rad/s."""
+    escape_speeds: tuple[float, ...] = (1.0, 0.5)
+    """Extra candidate speeds of an escaping row, as fractions of v_max (``liveness="escape"``):
+    tried along every beam, nearest to the nominal action first, when no candidate of eq. (9) is
+    feasible, before the fallback stops the robot."""
+    stop_last: bool = True
+    """With ``liveness="escape"``: every row, not only an escaping one, tries ``escape_speeds``
+    before its fallback stops it, so that the screen stops a robot only when no speed moves it
+    safely. False: a row that holds no escape is screened as by the paper's screen, bitwise."""
     _beams: _Beams = field(init=False, repr=False, compare=False)
     _kernel_args: tuple = field(init=False, repr=False, compare=False)  # the compiled screen's view of _beams
 
@@ -212,6 +251,7 @@ class CBLFConfig:
             _fail("fallback_turn", f"must be 'open' or 'nominal', got {self.fallback_turn!r}")
         if self.obstacle_speed < 0:
             _fail("obstacle_speed", f"must be >= 0 m/s, got {self.obstacle_speed}")
+        self._check_liveness()
         try:
             factors = tuple(_real("v_factors", f) for f in self.v_factors)
         except TypeError:
@@ -225,6 +265,45 @@ class CBLFConfig:
                 f"CBLFConfig: v range [{self.v_min}, {self.v_max}] excludes 0, so the fallback cannot stop the robot "
                 "and is not guaranteed safe"
             )
+
+    def _check_liveness(self) -> None:
+        """Validate and normalise ``keep_r_safe`` and the liveness fields."""
+        set_ = object.__setattr__
+        for name in ("keep_r_safe", "stop_last"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                _fail(name, f"must be True or False, got {getattr(self, name)!r}")
+            set_(self, name, bool(getattr(self, name)))
+        if self.liveness not in LIVENESS:
+            _fail("liveness", f"must be one of {list(LIVENESS)}, got {self.liveness!r}")
+        if self.escape_side not in ("right", "left"):
+            _fail("escape_side", f"must be 'right' or 'left', got {self.escape_side!r}")
+        for name in ("stall_steps", "escape_steps"):
+            n = getattr(self, name)
+            if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+                _fail(name, f"must be an integer >= 1, got {n!r}")
+            set_(self, name, int(n))
+        for name in ("stall_distance", "escape_angle", "escape_speed", "escape_turn"):
+            set_(self, name, _real(name, getattr(self, name)))
+        if self.stall_distance <= 0:
+            _fail("stall_distance", f"must be > 0 metres, got {self.stall_distance}")
+        if not 0 < self.escape_speed <= 1:
+            _fail("escape_speed", f"must be a fraction of v_max in (0, 1], got {self.escape_speed}")
+        if not 0 <= self.escape_angle <= np.pi:
+            _fail("escape_angle", f"must be in [0, pi] radians, got {self.escape_angle}")
+        if self.escape_turn <= 0:
+            _fail("escape_turn", f"must be > 0 rad/s, got {self.escape_turn}")
+        try:
+            speeds = tuple(_real("escape_speeds", f) for f in self.escape_speeds)
+        except TypeError:
+            _fail("escape_speeds", f"must be a sequence of numbers, got {self.escape_speeds!r}")
+        if any(not 0 < f <= 1 for f in speeds):
+            _fail("escape_speeds", f"must be fractions of v_max in (0, 1], got {self.escape_speeds!r}")
+        set_(self, "escape_speeds", speeds)
+
+    @property
+    def escape_sign(self) -> float:
+        """The sign of a turn toward ``escape_side``: -1 (clockwise) for ``"right"``, +1 for ``"left"``."""
+        return -1.0 if self.escape_side == "right" else 1.0
 
     def _set_beams(self) -> None:
         set_ = object.__setattr__
@@ -276,8 +355,11 @@ class CBLFConfig:
         vacuous = wraps or (front and self.v_min >= 0.0 and turn <= np.pi / 3)
         f_cand = np.repeat(self.v_factors, w_align.size)  # [F A]
         w_cand = np.tile(w_align, len(self.v_factors))  # [F A]
+        speeds = self.escape_speeds if self.liveness == "escape" else ()
+        v_escape = np.clip(np.repeat(np.asarray(speeds, dtype=np.float64) * self.v_max, w_align.size), self.v_min, self.v_max)
+        w_escape = np.tile(w_align, len(speeds))  # [E A]
         beams = _Beams(phi, perm, phi_turn, np.cos(gaps / 2), wraps, uv, uv[:, [0, -1]], tau, bump, phi - phi[0], vacuous,
-                       f_cand, w_cand)
+                       f_cand, w_cand, v_escape, w_escape)
         set_(self, "_beams", beams)
         set_(self, "_kernel_args", cblf_jit.kernel_args(self))
 
@@ -391,8 +473,10 @@ class CBLFConfig:
             f"horizon={self.horizon_steps}x{self.dt:g}s, {beams}, r_max={self.r_max:g}, "
             f"v=[{self.v_min:g}, {self.v_max:g}], w=[{self.w_min:g}, {self.w_max:g}], "
             f"v_factors={self.v_factors}, epsilon={self.epsilon:g}, obstacle_speed={self.obstacle_speed:g}, "
-            f"fallback_turn={self.fallback_turn!r})"
+            f"fallback_turn={self.fallback_turn!r}"
+            + (", keep_r_safe=True" if self.keep_r_safe else "")
+            + (f", liveness={self.liveness!r}" if self.liveness != "none" else "") + ")"
         )
 
 
-__all__ = ["CBLFConfig", "CBLFWiringWarning"]
+__all__ = ["LIVENESS", "CBLFConfig", "CBLFWiringWarning"]
