@@ -1,14 +1,19 @@
 """The screen in a jam (issues 31 and 27): a scripted jam of three robots in a corridor mouth,
-built with envs.coop_nav_v0 on a fixed layout and screened by CBLFVecEnvWrapper."""
+built with envs.coop_nav_v0 on a fixed layout and screened by CBLFVecEnvWrapper; the liveness
+layer (gbsrl_sb3.safety.liveness) on its own and behind both wrappers."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
 
 from envs import coop_nav_v0
-from gbsrl_sb3.safety.cblf import CBLFConfig
-from gbsrl_sb3.safety.wrappers import CBLFVecEnvWrapper
+from gbsrl_sb3.safety import cblf_jit
+from gbsrl_sb3.safety.cblf import CBLFConfig, safety_value
+from gbsrl_sb3.safety.liveness import Liveness
+from gbsrl_sb3.safety.wrappers import CBLFActionWrapper, CBLFVecEnvWrapper
 from gbsrl_sb3.vec_env import make_vec_env
 
 CORRIDOR = [  # a wall across a 5 x 3 m world at x in [2, 3], with a corridor 0.8 m wide at y in [1.1, 1.9]
@@ -60,15 +65,33 @@ def run_jam(steps: int = 400, **screen: object) -> tuple[CBLFVecEnvWrapper, list
 
 
 def test_the_paper_screen_cannot_verify_every_step_of_a_jam():
-    """Issue 31, today's screen (``liveness="none"``): robots that squeeze past a robot the screen has
-    stopped come nearer its centre than r_safe, so its stop is not verified (h < 0) for a few steps.
-    The one-step reach of a neighbour (robot_radius + obstacle_speed dt) is never entered: no
-    collision. The counter and the info key see every such step."""
+    """Issue 31, the paper's screen (the default, ``liveness="none"``, ``keep_r_safe=False``): robots
+    that squeeze past a robot the screen has stopped come nearer its centre than r_safe, so its
+    stop is not verified (h < 0) for a few steps. The one-step reach of a neighbour (robot_radius +
+    obstacle_speed dt) is never entered: no collision. The counter and the info key see every
+    such step. This is what the fix below (keep_r_safe with the liveness layer) removes."""
     venv, infos, near = run_jam()
     assert infos[0]["outcome"] == "success"
-    assert venv.n_unverified == len(near) > 0
+    assert venv.n_unverified == len(near) > 0 and venv.n_escapes == 0
     cfg = venv.config
     assert all(cfg.robot_radius + cfg.obstacle_speed * cfg.dt <= d < cfg.r_safe for d in near)
+
+
+def test_the_fix_verifies_every_step_of_the_jam_and_clears_it():
+    """Issues 31 and 27 part 1: with ``keep_r_safe`` no robot passes another nearer than r_safe plus
+    a neighbour's one-step reach, so every stop stays verified (0 unverified steps); the jam that
+    this makes one lane wide is cleared by the liveness layer's escapes (every robot arrives)."""
+    venv, infos, near = run_jam(liveness="escape", keep_r_safe=True)
+    assert infos[0]["outcome"] == "success"
+    assert venv.n_unverified == 0 and near == [] and venv.n_escapes > 0
+
+
+def test_keep_r_safe_alone_verifies_every_step_but_deadlocks():
+    """Why the fix needs both: keep_r_safe alone keeps every step verified, and the three robots
+    stand in the corridor's mouth until the episode times out."""
+    venv, infos, _ = run_jam(keep_r_safe=True)
+    assert infos[0]["outcome"] == "timeout" and not all(info["arrived"] for info in infos)
+    assert venv.n_unverified == 0 and venv.n_escapes == 0
 
 
 @pytest.mark.parametrize("steps", [1, 5])
@@ -80,3 +103,184 @@ def test_the_counters_start_at_zero_and_count_rows(steps):
         obs, _, _, infos = venv.step(goal_seeking(venv, obs))
     assert venv.n_steps == 6 * steps and 0 <= venv.n_unverified <= venv.n_steps
     assert all(isinstance(info["cblf_unverified"], bool) for info in infos)
+
+
+def test_until_a_row_stalls_the_screen_is_the_papers_bitwise():
+    """liveness="escape" with stop_last=False changes nothing before a stall: with stalls out of
+    reach the jam runs as under the paper's screen, step for step. (stop_last, the default, lets
+    every robot try the escape speeds before it is stopped.)"""
+    paper, _, _ = run_jam(steps=120)
+    never, _, _ = run_jam(steps=120, liveness="escape", stall_steps=10**6, stop_last=False)
+    assert never.n_escapes == 0
+    np.testing.assert_array_equal(paper._obs, never._obs)
+    assert (paper.n_interventions, paper.n_unverified) == (never.n_interventions, never.n_unverified)
+
+
+# --- the liveness state on its own -------------------------------------------------------------
+LIVE = CBLFConfig(horizon_steps=5, liveness="escape")
+
+
+def stuck(live: Liveness, steps: int, rows: np.ndarray | None = None) -> list[np.ndarray]:
+    """``steps`` steps of rows the screen stops (intervened, v = 0, a turn); the stalls of each."""
+    n = live.rows if rows is None else len(rows)
+    out = []
+    for _ in range(steps):
+        _, _, turn, esc = live.plan(np.full(n, 0.22), np.zeros(n), rows)
+        out.append(live.update(np.zeros(n), np.where(esc, turn, 1.0), np.ones(n, dtype=bool), esc, rows))
+    return out
+
+
+def test_a_row_stopped_for_stall_steps_escapes_for_escape_steps():
+    live = Liveness(LIVE, 3)
+    stalls = stuck(live, LIVE.stall_steps)
+    assert not any(s.any() for s in stalls[:-1]) and stalls[-1].all() and live.n_escapes == 3
+    v, w, turn, esc = live.plan(np.array([0.22, 0.1, 0.0]), np.array([2.0, -2.0, 0.0]))
+    assert esc.all() and np.all(v == LIVE.escape_speed * LIVE.v_max)
+    assert np.all(turn == -LIVE.escape_turn)  # the fallback turns right, the same way every step
+    assert np.all(w == -LIVE.escape_turn)  # toward the heading escape_angle to the right (clipped)
+    for _ in range(LIVE.escape_steps - 1):
+        live.update(v, w, np.ones(3, dtype=bool), esc)
+        v, w, turn, esc = live.plan(v, w)
+        assert esc.all() and np.all(turn == -LIVE.escape_turn)
+    live.update(v, w, np.ones(3, dtype=bool), esc)
+    v, w, turn, esc = live.plan(np.full(3, 0.2), np.full(3, 0.5))  # held for escape_steps, then the policy's again
+    assert not esc.any() and np.all(v == 0.2) and np.all(w == 0.5) and np.isnan(turn).all()
+
+
+def test_the_escape_turns_toward_its_heading_and_never_reverses():
+    cfg = dataclasses.replace(LIVE, v_min=-0.2, escape_side="left", escape_angle=0.3)
+    live = Liveness(cfg, 1)
+    stuck(live, cfg.stall_steps)
+    v, w, _, esc = live.plan(np.array([-0.2]), np.array([0.0]))
+    assert esc[0] and v[0] > 0  # forward, never into the blind cone behind
+    assert w[0] == pytest.approx(2 * 0.3 / cfg.horizon)  # the screen's alignment: the chord along the target
+    live.update(v, np.array([0.3 / cfg.dt]), np.array([True]), esc)  # turned by exactly 0.3 rad in one step
+    assert live.plan(v, w)[1][0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_progress_or_an_unscreened_step_is_no_stall():
+    live = Liveness(LIVE, 2)
+    for _ in range(5 * LIVE.stall_steps):  # screened, but moving at full speed; not screened, standing still
+        live.plan(np.zeros(2), np.zeros(2))
+        assert not live.update(np.array([0.22, 0.0]), np.zeros(2), np.array([True, False]), np.zeros(2, dtype=bool)).any()
+    passes = np.zeros(2, dtype=bool)
+    for _ in range(3):
+        live.update(np.zeros(2), np.zeros(2), passes, passes)  # a step the policy's action passes: a new run
+        assert not any(s.any() for s in stuck(live, LIVE.stall_steps - 1))
+    assert live.n_escapes == 0 and stuck(live, 1)[0].all()
+
+
+def test_rows_subsets_and_resets():
+    whole, parts = Liveness(LIVE, 4), Liveness(LIVE, 4)
+    stuck(whole, LIVE.stall_steps)
+    stuck(parts, LIVE.stall_steps, np.array([0, 1]))
+    stuck(parts, LIVE.stall_steps, np.array([3, 2]))
+    for name in Liveness.STATE:
+        np.testing.assert_array_equal(getattr(whole, name), getattr(parts, name))
+    whole.reset(np.array([False, True, False, True]))
+    assert list(whole.escaping) == [True, False, True, False] and not whole.pose[[1, 3]].any()
+    grown = whole.resized(6)
+    assert grown.rows == 6 and list(grown.escaping) == [True, False, True, False, False, False] and grown.n_escapes == 4
+    with pytest.raises(ValueError, match="would drop"):
+        whole.resized(3)
+    whole.reset()
+    assert not whole.escaping.any() and whole.n_escapes == 4
+    with pytest.raises(ValueError, match="liveness is 'none'"):
+        Liveness(CBLFConfig(), 1)
+
+
+# --- the liveness layer behind the wrappers ------------------------------------------------------
+MAPS = {"scan_fn": lambda obs, infos: scan_of(obs), "to_unicycle": lambda a: jam_env().robot.to_unicycle(a),
+        "from_unicycle": lambda v, w: jam_env().robot.from_unicycle(v, w)}
+"""The maps a user would pass: the wrappers then screen with them instead of the fused compiled call."""
+
+
+def scan_of(obs: np.ndarray) -> np.ndarray:
+    lay = jam_env().layout
+    return lay.split(np.asarray(obs)).nodes[..., 0, lay.lidar_slice] * 3.5
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_the_vec_wrapper_escapes_and_starts_a_world_afresh(fused):
+    """The jam under the liveness layer, two worlds: stalled rows escape (flagged in the info,
+    counted as intervened), nothing collides, and the rows of a world that ends start afresh."""
+    cfg = CBLFConfig.from_env(jam_env(), horizon_steps=5, liveness="escape")
+    venv = CBLFVecEnvWrapper(make_vec_env(lambda: jam_env(t_max=120), 2, seed=0), cfg, **({} if fused else MAPS))
+    assert (venv._screen_obs is not None) == (fused and cblf_jit.AVAILABLE)
+    obs = venv.reset()
+    escaped = np.zeros(6, dtype=bool)
+    for t in range(120):
+        obs, _, dones, infos = venv.step(goal_seeking(venv, obs))
+        esc = np.array([info["cblf_escape"] for info in infos])
+        escaped |= esc
+        assert np.all(venv.last_intervened[esc]) and not any(info["collided"] for info in infos)
+        if t < cfg.stall_steps:
+            assert not esc.any()
+    assert dones.all() and escaped.any() and venv.n_escapes >= escaped.sum()
+    assert not venv.liveness.escaping.any() and not venv.liveness.pose.any()  # the worlds ended: every row afresh
+
+
+def test_fused_and_mapped_liveness_execute_the_same_actions():
+    cfg = CBLFConfig.from_env(jam_env(), horizon_steps=5, liveness="escape")
+    runs = []
+    for maps in ({}, MAPS):
+        venv = CBLFVecEnvWrapper(make_vec_env(jam_env, 1, seed=0), cfg, **maps)
+        obs, seen = venv.reset(), []
+        for _ in range(150):
+            obs, _, _, _ = venv.step(goal_seeking(venv, obs))
+            seen.append(obs.copy())
+        runs.append((np.stack(seen), venv.n_escapes))
+    assert runs[0][1] > 0
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+
+
+def pocket_env():
+    """One robot 0.25 m from the walls of a dead end (ahead, left, right): it can only turn in place."""
+    walls = [{"shape": "rectangle", "name": "end", "center": [1.35, 1.5], "length": 0.2, "width": 0.9},
+             {"shape": "rectangle", "name": "south", "center": [0.9, 1.15], "length": 1.1, "width": 0.2},
+             {"shape": "rectangle", "name": "north", "center": [0.9, 1.85], "length": 1.1, "width": 0.2}]
+    return coop_nav_v0.single_robot_env("random", layout="fixed", n_agents=1, width=4.0, height=3.0, t_max=200,
+                                        fixed={"robots": [{"start": [1.0, 1.5, 0.0], "goal": [3.0, 1.5]}], "obstacles": walls})
+
+
+def test_the_action_wrapper_escapes_a_dead_end():
+    """Full speed ahead into a dead end, the fallback turning as the policy asks (not at all): the
+    paper's screen stops the robot for good; the liveness layer's escape turns it round, always to
+    the right, and it drives out. Every step verified."""
+    for liveness in ("none", "escape"):
+        env = CBLFActionWrapper(pocket_env(), CBLFConfig.from_env(pocket_env(), horizon_steps=5, fallback_turn="nominal",
+                                                                  liveness=liveness))
+        env.reset(seed=0)
+        flags = []
+        for _ in range(60):
+            _, _, _, _, info = env.step(np.array([1.0, 0.0], dtype=np.float32))
+            assert info["cblf_h"] >= 0
+            flags.append(info.get("cblf_escape", False))
+        x = env.unwrapped.par_env.pose[0, 0]
+        if liveness == "none":
+            assert x == pytest.approx(1.0) and env.n_escapes == 0 and "cblf_escape" not in info
+        else:
+            assert not any(flags[: env.config.stall_steps]) and flags[env.config.stall_steps] and env.n_escapes >= 1
+            assert x < 0.9  # out of the dead end, backwards from where it faced
+            env.reset(seed=0)
+            assert not env.liveness.escaping.any()
+
+
+@pytest.mark.parametrize("scenario", ["swap", "corridor"])
+def test_no_collision_with_liveness_under_a_policy_that_never_yields(scenario):
+    """The escape is a nominal action the same screen checks: robots that drive at their goals at
+    full speed, never yielding, do not collide with the liveness layer on; every executed action
+    is verified (h >= 0) or the fallback stop."""
+    fn = lambda: coop_nav_v0.parallel_env(scenario, t_max=150)  # noqa: E731
+    venv = CBLFVecEnvWrapper(make_vec_env(fn, 4, seed=0), CBLFConfig.from_env(fn(), horizon_steps=5, liveness="escape"))
+    obs = venv.reset()
+    for _ in range(450):
+        scans = venv.scan_fn(obs, None)
+        actions = goal_seeking(venv, obs)
+        obs, _, _, infos = venv.step(actions)
+        assert not any(info["collided"] for info in infos)
+        stopped = venv.last_h < 0
+        if stopped.any():  # an unverified step is the fallback: v = 0 (its h is the stop's)
+            h_stop = safety_value(scans[stopped], np.zeros(stopped.sum()), np.zeros(stopped.sum()), venv.config)
+            np.testing.assert_allclose(venv.last_h[stopped], h_stop, atol=1e-9)
+    assert venv.n_escapes > 0

@@ -25,6 +25,12 @@ cannot be verified") into every step's info, and count ``n_steps``, ``n_interven
 ``n_unverified`` and ``intervention_rate`` since construction. The wrappers do not know which
 robots have arrived: a parked robot's rows are counted like the others.
 
+With ``CBLFConfig.liveness = "escape"`` the wrappers keep the liveness state of every row
+(:class:`gbsrl_sb3.safety.liveness.Liveness`; reset with its world: at ``reset`` and, in the
+VecEnv, for the rows whose ``dones`` is True): a stalled row's nominal action is replaced by its
+escape, which the same screen checks. Such a row counts as intervened; ``cblf_escape`` (bool) says
+that it held an escape, ``n_escapes`` counts the escapes begun.
+
 Wiring check: ``scan_fn`` must return range ``i`` along ``config.angles[i]`` (``beam_angles``;
 ``docs/screen.md``). A scan in another order makes the screen look the wrong way, and the first
 sign is a collision after an action the screen had verified. So both wrappers watch for one: a
@@ -49,6 +55,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from gbsrl_sb3.safety.adapter import SPEC_ATTRS, FromUnicycle, ScanFn, ScreenAdapter, ScreenObs, ToUnicycle, env_specs
 from gbsrl_sb3.safety.cblf import CBLFConfig, CBLFWiringWarning, screen
+from gbsrl_sb3.safety.liveness import Liveness
 
 COLLISION_KEYS = ("collided", "collision")
 """Info keys read as "this robot collided in this step" (bool), in this order."""
@@ -103,7 +110,7 @@ def _inside_footprint(ranges: np.ndarray, config: CBLFConfig) -> np.ndarray:
 
 
 def screen_rows(actions: np.ndarray, ranges: Any, config: CBLFConfig, to_unicycle: ToUnicycle,
-                from_unicycle: FromUnicycle) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                from_unicycle: FromUnicycle, turn: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Screen a batch of env actions: the rows the screen changed are replaced, the others are
     returned bitwise unchanged.
 
@@ -112,10 +119,11 @@ def screen_rows(actions: np.ndarray, ranges: Any, config: CBLFConfig, to_unicycl
     :param config: the screen's settings
     :param to_unicycle: env action -> (v, w)
     :param from_unicycle: (v, w) -> env action
+    :param turn: ``[B]`` the fallback's turn per row (:func:`gbsrl_sb3.safety.cblf.screen`), None: the config's
     :return: ``(executed actions, intervened [B], h [B])``
     """
     v, w = to_unicycle(actions)  # [B] each
-    v_s, w_s, intervened, h = screen(np.asarray(ranges, dtype=np.float64), v, w, config)
+    v_s, w_s, intervened, h = screen(np.asarray(ranges, dtype=np.float64), v, w, config, turn)
     out = actions
     if intervened.any():
         out = actions.copy()
@@ -194,7 +202,10 @@ class CBLFActionWrapper(gym.ActionWrapper):
         """Of those, the ones whose nominal action failed the check."""
         self.n_unverified = 0
         """Of those, the ones whose executed action has h < 0 (not even the fallback was verified)."""
+        self.liveness = Liveness(self.config, 1) if self.config.liveness == "escape" else None
+        """The liveness state (``config.liveness == "escape"``), else None."""
         self.last_intervened = False
+        self.last_escape = False
         self.last_h = 0.0
         self.wiring_warned = False
         """The wiring warning was given (see the module docstring); it is given once."""
@@ -218,9 +229,16 @@ class CBLFActionWrapper(gym.ActionWrapper):
             self.wiring_warned = True
             _warn_wiring(type(self).__name__, self.config, how, self.last_h)
 
+    @property
+    def n_escapes(self) -> int:
+        """Escapes begun since construction (0 without liveness)."""
+        return self.liveness.n_escapes if self.liveness is not None else 0
+
     def reset(self, **kwargs: Any) -> tuple[Any, dict]:
         obs, info = self.env.reset(**kwargs)
         self._last = (obs, info)
+        if self.liveness is not None:
+            self.liveness.reset()
         return obs, info
 
     def action(self, action: Any) -> Any:
@@ -229,9 +247,16 @@ class CBLFActionWrapper(gym.ActionWrapper):
             raise RuntimeError(f"{type(self).__name__}: call reset() before step(): the screen needs a scan")
         ranges = np.asarray(self.scan_fn(*self._last), dtype=np.float64).reshape(-1)  # [n_beams]
         v, w = self.to_unicycle(np.asarray(action))
-        v_s, w_s, intervened, h = screen(ranges, np.asarray(v, dtype=np.float64).reshape(()),
-                                         np.asarray(w, dtype=np.float64).reshape(()), self.config)
-        self.last_intervened, self.last_h = bool(intervened), float(h)
+        v, w = np.asarray(v, dtype=np.float64).reshape(()), np.asarray(w, dtype=np.float64).reshape(())
+        escape, turn = False, None
+        if self.liveness is not None:
+            v_n, w_n, turn_n, esc = self.liveness.plan(v.reshape(1), w.reshape(1))
+            v, w, turn, escape = v_n.reshape(()), w_n.reshape(()), turn_n[0], bool(esc[0])
+        v_s, w_s, intervened, h = screen(ranges, v, w, self.config, turn)
+        intervened = bool(intervened) or escape
+        if self.liveness is not None:
+            self.liveness.update(np.atleast_1d(v_s), np.atleast_1d(w_s), np.array([intervened]), np.array([escape]))
+        self.last_intervened, self.last_escape, self.last_h = intervened, escape, float(h)
         self.n_steps += 1
         self.n_interventions += self.last_intervened
         self.n_unverified += self.last_h < 0.0
@@ -243,6 +268,8 @@ class CBLFActionWrapper(gym.ActionWrapper):
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
         obs, reward, terminated, truncated, info = self.env.step(self.action(action))
         info = {**info, "cblf_intervened": self.last_intervened, "cblf_h": self.last_h, "cblf_unverified": self.last_h < 0.0}
+        if self.liveness is not None:
+            info["cblf_escape"] = self.last_escape
         self._watch(obs, info)
         self._last = (obs, info)
         return obs, reward, terminated, truncated, info
@@ -292,6 +319,10 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         """``[num_envs]`` rows the screen changed at the last step."""
         self.last_h = np.zeros(self.num_envs)
         """``[num_envs]`` h of the actions executed at the last step."""
+        self.last_escape = np.zeros(self.num_envs, dtype=bool)
+        """``[num_envs]`` rows that held an escape at the last step (liveness)."""
+        self.liveness = Liveness(self.config, self.num_envs) if self.config.liveness == "escape" else None
+        """The liveness state of every row (``config.liveness == "escape"``), else None."""
         self.n_steps = 0
         """Row-steps (agent-steps) screened since construction."""
         self.n_interventions = 0
@@ -330,9 +361,16 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
             self.wiring_warned = True
             _warn_wiring(type(self).__name__, self.config, hits[0][1], float(self.last_h[hits[0][0]]))
 
+    @property
+    def n_escapes(self) -> int:
+        """Escapes begun since construction (0 without liveness)."""
+        return self.liveness.n_escapes if self.liveness is not None else 0
+
     def reset(self) -> Any:
         obs = self.venv.reset()
         self._obs = obs
+        if self.liveness is not None:
+            self.liveness.reset()
         self._infos = list(getattr(self.venv, "reset_infos", None) or [{} for _ in range(self.num_envs)])
         self.reset_infos = self._infos  # SB3's place for the infos of a reset
         return obs
@@ -340,27 +378,51 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
     def step_async(self, actions: np.ndarray) -> None:
         if self._obs is None:
             raise RuntimeError(f"{type(self).__name__}: call reset() before step(): the screen needs a scan")
-        out, intervened, h = self.screen_actions(self._obs, self._infos, np.asarray(actions))
+        actions = np.asarray(actions)
+        if self.liveness is None:
+            out, intervened, h = self.screen_actions(self._obs, self._infos, actions)
+        else:
+            out, intervened, h = self._screen_live(actions)
         self.last_intervened, self.last_h = intervened, h
         self.n_steps += self.num_envs
         self.n_interventions += int(intervened.sum())
         self.n_unverified += int((h < 0.0).sum())
         self.venv.step_async(out)
 
-    def screen_actions(self, obs: Any, infos: list[dict], actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """What :meth:`step` executes for ``actions`` after ``obs``: :func:`screen_rows` on the
-        scan, or, with the env's own maps, the adapter's single compiled call (the same values).
+    def screen_actions(self, obs: Any, infos: list[dict], actions: np.ndarray,
+                       turn: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The screen of ``actions`` after ``obs`` (what :meth:`step` executes, without liveness):
+        :func:`screen_rows` on the scan, or, with the env's own maps, the adapter's single
+        compiled call (the same values).
 
         :param obs: ``[num_envs, ...]`` the observations the actions answer
         :param infos: their infos (for ``scan_fn``)
-        :param actions: ``[num_envs, ...]`` the policy's actions
+        :param actions: ``[num_envs, ...]`` the nominal actions
+        :param turn: ``[num_envs]`` the fallback's turn per row (:func:`gbsrl_sb3.safety.cblf.screen`), None: the config's
         :return: ``(executed actions, intervened [num_envs], h [num_envs])``
         """
         if self._screen_obs is not None:
-            fused = self._screen_obs(obs, actions, self.config)
+            fused = self._screen_obs(obs, actions, self.config, turn)
             if fused is not None:
                 return fused
-        return screen_rows(actions, self.scan_fn(obs, infos), self.config, self.to_unicycle, self.from_unicycle)
+        return screen_rows(actions, self.scan_fn(obs, infos), self.config, self.to_unicycle, self.from_unicycle, turn)
+
+    def _screen_live(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`screen_actions` behind the liveness layer: the escaping rows' actions replaced by
+        their escapes (checked by the same screen), then the executed actions read back."""
+        live = self.liveness
+        v, w = self.to_unicycle(actions)
+        v_n, w_n, turn, escaping = live.plan(v, w)
+        nominal = actions
+        if escaping.any():
+            nominal = actions.copy()
+            nominal[escaping] = np.asarray(self.from_unicycle(v_n[escaping], w_n[escaping]), dtype=actions.dtype)
+        out, intervened, h = self.screen_actions(self._obs, self._infos, nominal, turn)
+        intervened = intervened | escaping
+        v_x, w_x = self.to_unicycle(out)
+        live.update(v_x, w_x, intervened, escaping)
+        self.last_escape = escaping
+        return out, intervened, h
 
     def step_wait(self) -> tuple:
         obs, rewards, dones, infos = self.venv.step_wait()
@@ -368,6 +430,10 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
             info["cblf_intervened"] = iv
             info["cblf_h"] = h
             info["cblf_unverified"] = h < 0.0
+        if self.liveness is not None:
+            for info, esc in zip(infos, self.last_escape.tolist()):
+                info["cblf_escape"] = esc
+            self.liveness.reset(np.asarray(dones, dtype=bool))  # a world that ended starts its rows afresh
         self._watch(obs, np.asarray(dones), infos)
         self._obs, self._infos = obs, infos
         return obs, rewards, dones, infos

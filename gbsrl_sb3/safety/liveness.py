@@ -1,0 +1,184 @@
+"""A way out of deadlocks for the screen (``CBLFConfig.liveness = "escape"``): the per-row state
+that the wrappers keep, around the screen's pure function.
+
+The screen alone (:func:`gbsrl_sb3.safety.cblf.screen`) answers each step on its own. In a jam
+that is not enough: robots whose policy asks, every step, for full speed into a blocked
+direction are stopped every step, and the fallback's turn toward the most open beam flips side
+as the robot turns (issue 27). :class:`Liveness` remembers, per row:
+
+Stall
+    A row is *stalled* when the screen changed its action on ``stall_steps`` steps in a row
+    while it moved less than ``stall_distance`` from where that run of steps began (dead
+    reckoning of the executed actions along the arcs of eq. 7: the screen sees no pose). 
+
+Escape
+    A stalled row holds an *escape* for ``escape_steps`` steps, whatever the policy asks:
+
+    * its nominal action becomes ``(escape_speed v_max, w)``, with ``w`` turning toward the
+      heading ``escape_angle`` to the ``escape_side`` of the one it had at the stall (the
+      screen's own alignment, ``w = 2 error / Delta T``, at most ``escape_turn``);
+    * the fallback, where nothing is feasible, turns in place toward ``escape_side`` at
+      ``escape_turn``, every step the same way.
+
+    Every robot clears to the same side (the right, by default): two robots face to face veer
+    apart, several round one centre circle it the same way, one facing a robot in a one-lane
+    corridor turns round (the side it turns is fixed, so it does not chatter) and leaves. The
+    escape is dropped after ``escape_steps`` only (hysteresis), then the policy acts again and a
+    new stall needs ``stall_steps`` more screened steps.
+
+The screen's own part of the mode is in :func:`gbsrl_sb3.safety.cblf.screen`: the escape
+candidates (``escape_speeds`` along every beam), which an escaping row tries before its fallback
+(with ``stop_last``, the default, every row does), and the fallback's per-row ``turn``.
+
+Nothing here executes an action. The escape is a nominal action that the same screen checks:
+the executed one is still the escape when verified, the nearest feasible candidate of eq. (9) or
+escape candidate, or the fallback (a stop that turns in place, which keeps the footprint where
+it is). So the liveness layer cannot cause a collision the screen would not: the guarantee of
+:mod:`gbsrl_sb3.safety.cblf` holds step by step, and a step it cannot verify is reported as
+before (``cblf_unverified``). It never asks for a negative speed (``escape_speed > 0``): the
+robot is never sent backwards into the LiDAR's blind cone.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from gbsrl_sb3.safety.config import CBLFConfig
+
+
+class Liveness:
+    """The liveness state of ``rows`` screened rows (see the module docstring).
+
+    Per step, :meth:`plan` turns the policy's (v, w) into the nominal action the screen is given
+    and the fallback turn it uses, and :meth:`update` reads what was executed. :meth:`reset` starts
+    rows afresh (a world that reset: SB3's ``dones``).
+
+    :param config: the screen's settings; its ``liveness`` must be ``"escape"``
+    :param rows: the number of rows (robots) screened together
+    """
+
+    def __init__(self, config: CBLFConfig, rows: int) -> None:
+        if config.liveness != "escape":
+            raise ValueError(f"Liveness: the config's liveness is {config.liveness!r}; it takes 'escape'")
+        self.config = config
+        self.pose = np.zeros((rows, 3))
+        """``[rows, 3]`` dead-reckoned pose (x, y, theta) of every row since its reset, from the executed actions."""
+        self.anchor = np.zeros((rows, 2))
+        """``[rows, 2]`` where the current run of screened steps began."""
+        self.count = np.zeros(rows, dtype=np.int64)
+        """``[rows]`` screened steps in a row without progress."""
+        self.hold = np.zeros(rows, dtype=np.int64)
+        """``[rows]`` escape steps left (0: the policy acts)."""
+        self.target = np.zeros(rows)
+        """``[rows]`` heading the escape turns toward (dead-reckoned frame)."""
+        self.n_escapes = 0
+        """Escapes begun since construction."""
+
+    STATE = ("pose", "anchor", "count", "hold", "target")
+    """The per-row state arrays (what :meth:`reset` clears and :meth:`resized` carries over)."""
+
+    def resized(self, rows: int) -> Liveness:
+        """A state of ``rows`` rows that keeps this one's rows (and escape count); new rows start afresh.
+
+        :param rows: the number of rows, at least this state's
+        """
+        if rows < self.rows:
+            raise ValueError(f"Liveness.resized: {rows} rows would drop some of this state's {self.rows}")
+        grown = Liveness(self.config, rows)
+        for name in self.STATE:
+            getattr(grown, name)[: self.rows] = getattr(self, name)
+        grown.n_escapes = self.n_escapes
+        return grown
+
+    @property
+    def rows(self) -> int:
+        """The number of rows."""
+        return len(self.hold)
+
+    @property
+    def escaping(self) -> np.ndarray:
+        """``[rows]`` the rows that hold an escape at the next step."""
+        return self.hold > 0
+
+    def reset(self, rows: Any = None) -> None:
+        """Start rows afresh: no stall, no escape, the dead reckoning at the origin.
+
+        :param rows: a ``[rows]`` bool mask or indices; None: every row
+        """
+        sel = slice(None) if rows is None else rows
+        for name in self.STATE:
+            getattr(self, name)[sel] = 0
+
+    def plan(self, v: np.ndarray, w: np.ndarray, rows: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The nominal actions the screen checks and the fallback's turn, for the policy's (v, w).
+
+        :param v: ``[R]`` the policy's linear velocities
+        :param w: ``[R]`` its angular velocities
+        :param rows: ``[R]`` the rows they belong to (indices); None: every row, in order
+        :return: ``(v, w, turn, escaping)``, each ``[R]``: the policy's action where no escape
+            is held, the escape's where one is; the fallback's turn (NaN: the config's rule); and
+            which rows escape
+        """
+        c = self.config
+        sel = np.arange(self.rows) if rows is None else np.asarray(rows, dtype=np.int64)
+        esc = self.hold[sel] > 0
+        v = np.array(v, dtype=np.float64, copy=True).reshape(sel.size)
+        w = np.array(w, dtype=np.float64, copy=True).reshape(sel.size)
+        turn = np.full(sel.size, np.nan)
+        if esc.any():
+            at = sel[esc]
+            error = np.mod(self.target[at] - self.pose[at, 2] + np.pi, 2 * np.pi) - np.pi  # [E] in [-pi, pi)
+            v[esc] = min(max(c.escape_speed * c.v_max, c.v_min), c.v_max)
+            w[esc] = np.clip(2.0 * error / c.horizon, -c.escape_turn, c.escape_turn)
+            turn[esc] = c.escape_sign * c.escape_turn
+        return v, w, turn, esc
+
+    def update(self, v: np.ndarray, w: np.ndarray, intervened: np.ndarray, escaping: np.ndarray,
+               rows: Any = None) -> np.ndarray:
+        """Read one step's executed actions: dead reckoning, the escapes' countdown, new stalls.
+
+        :param v: ``[R]`` executed linear velocities
+        :param w: ``[R]`` executed angular velocities
+        :param intervened: ``[R]`` the screen changed the row's action (escaping rows count)
+        :param escaping: ``[R]`` the rows that held an escape at this step (from :meth:`plan`)
+        :param rows: ``[R]`` the rows they belong to (indices, as given to :meth:`plan`); None: every row
+        :return: ``[R]`` the rows that stalled at this step (they escape from the next one)
+        """
+        c = self.config
+        sel = np.arange(self.rows) if rows is None else np.asarray(rows, dtype=np.int64)
+        v = np.asarray(v, dtype=np.float64).reshape(sel.size)
+        w = np.asarray(w, dtype=np.float64).reshape(sel.size)
+        escaping = np.asarray(escaping, dtype=bool).reshape(sel.size)
+        pose = self.pose[sel]  # [R, 3] a copy
+        before = pose[:, :2].copy()
+        half = 0.5 * w * c.dt  # [R] the arc of eq. (7) over one step, in its chord form
+        sinc = np.divide(np.sin(half), half, out=np.ones_like(half), where=half != 0.0)
+        length = v * c.dt * sinc
+        heading = pose[:, 2] + half
+        pose[:, 0] += length * np.cos(heading)
+        pose[:, 1] += length * np.sin(heading)
+        pose[:, 2] += 2.0 * half
+        self.pose[sel] = pose
+        self.hold[sel[escaping]] -= 1
+        run = np.asarray(intervened, dtype=bool).reshape(sel.size) & ~escaping  # [R] screened while the policy acts
+        count, anchor = self.count[sel], self.anchor[sel]
+        count[~run] = 0
+        begin = run & (count == 0)
+        anchor[begin] = before[begin]
+        count[run] += 1
+        moved = np.hypot(pose[:, 0] - anchor[:, 0], pose[:, 1] - anchor[:, 1]) >= c.stall_distance  # [R] progress
+        count[run & moved] = 0
+        stalled = count >= c.stall_steps
+        if stalled.any():
+            at = sel[stalled]
+            self.hold[at] = c.escape_steps
+            self.target[at] = pose[stalled, 2] + c.escape_sign * c.escape_angle
+            count[stalled] = 0
+            self.n_escapes += int(stalled.sum())
+        self.count[sel], self.anchor[sel] = count, anchor
+        return stalled
+
+
+__all__ = ["Liveness"]
