@@ -72,3 +72,41 @@ def test_the_training_monitor_counts_unverified_steps(tmp_path):
     monitor = read_monitor(tmp_path / "run", columns=("timesteps", "unverified"))
     values = monitor.columns["unverified"]
     assert len(values) and (values >= 0).all() and (values == values.round()).all()
+
+
+# --- the liveness layer in the evaluation: its state is each trial's own ----------------------------
+def test_an_escaping_screen_keeps_each_trials_state_in_the_evaluation():
+    import dataclasses
+
+    from gbsrl_sb3.run.build import load_trained
+    from gbsrl_sb3.run.evaluate import EVAL_SEED_BASE, run_trials
+
+    cfg, model = load_trained(SHIPPED / "ours" / "seed0")
+    cfg = dataclasses.replace(cfg, env={"scenario": "corridor"}, screen={**cfg.screen, "liveness": "escape"})
+    seeds = [EVAL_SEED_BASE + k for k in range(3)]
+    together = run_trials(model, cfg, seeds, n_parallel=1)  # one world, reused: each new trial must start afresh
+    alone = [run_trials(model, cfg, [seed], n_parallel=1)[0] for seed in seeds]
+    assert [dataclasses.replace(t, trial=0) for t in together] == alone
+    assert sum(t.interventions for t in together) > 0
+
+
+def test_the_controller_keeps_liveness_by_slot_and_resets_only_the_slots_asked():
+    import dataclasses
+
+    import numpy as np
+
+    from gbsrl_sb3.run.build import load_trained, make_controller, make_env_fn
+
+    cfg, model = load_trained(SHIPPED / "ours" / "seed0")
+    cfg = dataclasses.replace(cfg, screen={**cfg.screen, "liveness": "escape"})
+    world = make_env_fn(cfg)()
+    obs, _ = world.reset(seed=3)
+    rows = np.stack(list(obs.values()))
+    act = make_controller(model, cfg, world)
+    act.step(rows, index=np.arange(4) + 8)  # slots 8 .. 11: the state grows to hold them
+    live = act.liveness
+    assert live.rows >= 12 and np.abs(live.pose[8:12]).sum() > 0 and not np.abs(live.pose[:8]).any()
+    live.hold[8:12] = 5
+    act.reset(np.arange(8, 10))
+    assert (live.hold[8:10] == 0).all() and (live.hold[10:12] == 5).all()
+    assert not np.abs(live.pose[8:10]).any() and np.abs(live.pose[10:12]).sum() > 0

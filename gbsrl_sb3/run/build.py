@@ -193,7 +193,10 @@ class Controller:
     """The deployed controller of a run: the policy, then the configuration's screen.
 
     ``controller(rows)`` gives ``(executed actions, intervened)``, :meth:`step` the whole
-    :class:`Screened` step.
+    :class:`Screened` step. With a screen whose ``liveness`` is ``"escape"`` the controller keeps
+    each robot's liveness state (:class:`gbsrl_sb3.safety.liveness.Liveness`) by its *slot*: the
+    ``index`` a caller gives each row (default: its position), started afresh by :meth:`reset`
+    when that robot's episode starts.
 
     :param model: an SB3 model (or policy: ``predict``)
     :param cfg: its configuration
@@ -205,20 +208,55 @@ class Controller:
         self.model, self.deterministic = model, deterministic
         self.screen = screen_config(cfg, world)
         self._adapter = None if self.screen is None else ScreenAdapter.for_layout(world.layout, world.robot, world.lidar)
+        self.liveness = None
+        """The liveness state of every slot seen so far (a screen with ``liveness="escape"``), else None."""
 
-    def step(self, rows: np.ndarray) -> Screened:
+    def reset(self, index: Any = None) -> None:
+        """Start the liveness state of these slots afresh (a new episode); None: every slot."""
+        if self.liveness is not None:
+            if index is None:
+                self.liveness.reset()
+            else:
+                index = np.asarray(index, dtype=np.int64)
+                self.liveness.reset(index[index < self.liveness.rows])  # slots not seen yet start afresh anyway
+
+    def _live(self, slots: int) -> Any:
+        """The liveness state, grown to hold ``slots`` slots (new ones start afresh)."""
+        from gbsrl_sb3.safety.liveness import Liveness
+
+        if self.liveness is None or self.liveness.rows < slots:
+            grown = Liveness(self.screen, slots)
+            if self.liveness is not None:
+                for name in ("pose", "anchor", "count", "denied", "hold", "target"):
+                    getattr(grown, name)[: self.liveness.rows] = getattr(self.liveness, name)
+                grown.n_escapes = self.liveness.n_escapes
+            self.liveness = grown
+        return self.liveness
+
+    def step(self, rows: np.ndarray, index: Any = None) -> Screened:
         """The policy's actions for ``rows`` ``[R, obs]``, screened.
 
         :param rows: observation rows
+        :param index: ``[R]`` each row's slot in the liveness state (default: ``0 .. R-1``)
         :return: executed actions, and the screen's flags
         """
         actions = self.model.predict(rows, deterministic=self.deterministic)[0]
         if self.screen is None:
             return Screened(actions, None, None)
+        from gbsrl_sb3.safety.liveness import screen_live
         from gbsrl_sb3.safety.wrappers import screen_rows
 
         a = self._adapter
-        executed, intervened, h = screen_rows(actions, a.scan_fn(rows, None), self.screen, a.to_unicycle, a.from_unicycle)
+        scan = a.scan_fn(rows, None)
+        if self.screen.liveness != "escape":
+            executed, intervened, h = screen_rows(actions, scan, self.screen, a.to_unicycle, a.from_unicycle)
+            return Screened(executed, intervened, h < 0.0)
+        index = np.arange(len(rows)) if index is None else np.asarray(index, dtype=np.int64)
+        live = self._live(int(index.max()) + 1 if index.size else 0)
+        executed, intervened, h, _ = screen_live(
+            live, actions, lambda nominal, turn: screen_rows(nominal, scan, self.screen, a.to_unicycle, a.from_unicycle,
+                                                             turn),
+            a.to_unicycle, a.from_unicycle, index)
         return Screened(executed, intervened, h < 0.0)
 
     def __call__(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:

@@ -128,10 +128,12 @@ def run_trials(model: Any, cfg: TrainConfig, seeds: Sequence[int], n_parallel: i
     active = {i: _start(envs, i, pending, env_of) for i in range(len(envs))}  # env index -> trial
     results: dict[int, Trial] = {}
     act = make_controller(model, cfg, envs[0], deterministic)
+    stride = envs[0].layout.n_max  # env i's robots hold the controller's slots i * stride + 0, 1, ...
     while active:
         order = sorted(active)
+        index = np.concatenate([i * stride + np.arange(len(envs[i].agents)) for i in order])
         actions, intervened, unverified = act.step(np.concatenate([np.stack(list(active[i].obs.values()))
-                                                                   for i in order]))
+                                                                   for i in order]), index)
         k = 0
         for i in order:
             env, state = envs[i], active[i]
@@ -145,6 +147,7 @@ def run_trials(model: Any, cfg: TrainConfig, seeds: Sequence[int], n_parallel: i
                 del active[i]
                 if pending:
                     active[i] = _start(envs, i, pending, env_of)
+                    act.reset(i * stride + np.arange(stride))  # a new trial: its robots' liveness afresh
     return [results[t] for t in range(len(seeds))]
 
 

@@ -310,23 +310,30 @@ def run_irsim_trials(model: Any, cfg: TrainConfig, world_path: str | Path, seeds
         return []
     world = coop_nav_v0.parallel_env(active[0].batch.config)  # every trial shares robot, LiDAR and layout
     act = make_controller(model, cfg, world, deterministic)
+    stride = world.layout.n_max  # a trial in slot s holds the controller's slots s * stride + 0, 1, ...
+    slots = list(range(len(active)))
     records: dict[int, Trial] = {}
     while active:
-        actions, intervened, unverified = act.step(np.concatenate([irsim_rows(state.env, state.batch) for state in active]))
-        k, running = 0, []
-        for state in active:
+        index = np.concatenate([s * stride + np.arange(state.batch.n_agents) for s, state in zip(slots, active)])
+        actions, intervened, unverified = act.step(np.concatenate([irsim_rows(state.env, state.batch)
+                                                                   for state in active]), index)
+        k, running, kept = 0, [], []
+        for slot, state in zip(slots, active):
             n = state.batch.n_agents
             outcome = state.advance(actions[k : k + n], None if intervened is None else intervened[k : k + n],
                                     None if unverified is None else unverified[k : k + n])
             k += n
             if outcome is None:
                 running.append(state)
+                kept.append(slot)
                 continue
             records[state.trial] = state.record(outcome)
             state.env.end(ending_time=0.0)
             if pending:
                 running.append(start_trial(path, *pending.pop(), arrival_distance))
-        active = running
+                kept.append(slot)
+                act.reset(slot * stride + np.arange(stride))  # a new trial: its robots' liveness afresh
+        active, slots = running, kept
     return [records[t] for t in range(len(seeds))]
 
 

@@ -181,4 +181,29 @@ class Liveness:
         return stalled
 
 
-__all__ = ["Liveness"]
+def screen_live(live: Liveness, actions: np.ndarray, screen_fn: Any, to_unicycle: Any, from_unicycle: Any,
+                rows: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One screened step behind the liveness layer: the escaping rows' actions replaced by their
+    escapes, all of them checked by the same screen, then the executed actions read back into
+    the state. The wrappers and the evaluation's controller both step so.
+
+    :param live: the liveness state
+    :param actions: ``[R, ...]`` the policy's actions in the env's action space
+    :param screen_fn: ``screen_fn(nominal actions, fallback turns) -> (executed, intervened [R], h [R])``
+    :param to_unicycle: env action -> (v, w)
+    :param from_unicycle: (v, w) -> env action
+    :param rows: ``[R]`` the rows of ``live`` they belong to (indices); None: every row, in order
+    :return: ``(executed actions, intervened [R] (escaping rows included), h [R], escaping [R])``
+    """
+    v_n, w_n, turn, escaping = live.plan(*to_unicycle(actions), rows)
+    nominal = actions
+    if escaping.any():
+        nominal = actions.copy()
+        nominal[escaping] = np.asarray(from_unicycle(v_n[escaping], w_n[escaping]), dtype=actions.dtype)
+    out, intervened, h = screen_fn(nominal, turn)
+    intervened = intervened | escaping
+    live.update(*to_unicycle(out), intervened, escaping, rows)
+    return out, intervened, h, escaping
+
+
+__all__ = ["Liveness", "screen_live"]

@@ -55,7 +55,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from gbsrl_sb3.safety.adapter import SPEC_ATTRS, FromUnicycle, ScanFn, ScreenAdapter, ScreenObs, ToUnicycle, env_specs
 from gbsrl_sb3.safety.cblf import CBLFConfig, CBLFWiringWarning, screen
-from gbsrl_sb3.safety.liveness import Liveness
+from gbsrl_sb3.safety.liveness import Liveness, screen_live
 
 COLLISION_KEYS = ("collided", "collision")
 """Info keys read as "this robot collided in this step" (bool), in this order."""
@@ -410,17 +410,9 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
     def _screen_live(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`screen_actions` behind the liveness layer: the escaping rows' actions replaced by
         their escapes (checked by the same screen), then the executed actions read back."""
-        live = self.liveness
-        v, w = self.to_unicycle(actions)
-        v_n, w_n, turn, escaping = live.plan(v, w)
-        nominal = actions
-        if escaping.any():
-            nominal = actions.copy()
-            nominal[escaping] = np.asarray(self.from_unicycle(v_n[escaping], w_n[escaping]), dtype=actions.dtype)
-        out, intervened, h = self.screen_actions(self._obs, self._infos, nominal, turn)
-        intervened = intervened | escaping
-        v_x, w_x = self.to_unicycle(out)
-        live.update(v_x, w_x, intervened, escaping)
+        out, intervened, h, escaping = screen_live(
+            self.liveness, actions, lambda nominal, turn: self.screen_actions(self._obs, self._infos, nominal, turn),
+            self.to_unicycle, self.from_unicycle)
         self.last_escape = escaping
         return out, intervened, h
 
