@@ -147,37 +147,36 @@ class Liveness:
         :return: ``[R]`` the rows that stalled at this step (they escape from the next one)
         """
         c = self.config
-        sel = np.arange(self.rows) if rows is None else np.asarray(rows, dtype=np.int64)
-        v = np.asarray(v, dtype=np.float64).reshape(sel.size)
-        w = np.asarray(w, dtype=np.float64).reshape(sel.size)
-        escaping = np.asarray(escaping, dtype=bool).reshape(sel.size)
-        pose = self.pose[sel]  # [R, 3] a copy
-        before = pose[:, :2].copy()
-        half = 0.5 * w * c.dt  # [R] the arc of eq. (7) over one step, in its chord form
-        sinc = np.divide(np.sin(half), half, out=np.ones_like(half), where=half != 0.0)
-        length = v * c.dt * sinc
+        sel = slice(None) if rows is None else np.asarray(rows, dtype=np.int64)  # a slice: views, no copies
+        pose, anchor, count = self.pose[sel], self.anchor[sel], self.count[sel]
+        n = len(count)
+        v = np.asarray(v, dtype=np.float64).reshape(n)
+        w = np.asarray(w, dtype=np.float64).reshape(n)
+        escaping = np.asarray(escaping, dtype=bool).reshape(n)
+        run = np.asarray(intervened, dtype=bool).reshape(n) & ~escaping  # [R] screened while the policy acts
+        x0, y0 = pose[:, 0].copy(), pose[:, 1].copy()
+        half = (0.5 * c.dt) * w  # [R] the arc of eq. (7) over one step, in its chord form
+        length = (c.dt * v) * np.sinc(half / np.pi)  # sin(half) / half
         heading = pose[:, 2] + half
         pose[:, 0] += length * np.cos(heading)
         pose[:, 1] += length * np.sin(heading)
         pose[:, 2] += 2.0 * half
-        self.pose[sel] = pose
-        self.hold[sel[escaping]] -= 1
-        run = np.asarray(intervened, dtype=bool).reshape(sel.size) & ~escaping  # [R] screened while the policy acts
-        count, anchor = self.count[sel], self.anchor[sel]
-        count[~run] = 0
         begin = run & (count == 0)
-        anchor[begin] = before[begin]
+        anchor[begin, 0], anchor[begin, 1] = x0[begin], y0[begin]
+        count[~run] = 0
         count[run] += 1
         moved = np.hypot(pose[:, 0] - anchor[:, 0], pose[:, 1] - anchor[:, 1]) >= c.stall_distance  # [R] progress
         count[run & moved] = 0
         stalled = count >= c.stall_steps
+        hold = self.hold[sel]
+        hold[escaping] -= 1
         if stalled.any():
-            at = sel[stalled]
-            self.hold[at] = c.escape_steps
-            self.target[at] = pose[stalled, 2] + c.escape_sign * c.escape_angle
+            hold[stalled] = c.escape_steps
+            self.target[sel[stalled] if rows is not None else stalled] = pose[stalled, 2] + c.escape_sign * c.escape_angle
             count[stalled] = 0
             self.n_escapes += int(stalled.sum())
-        self.count[sel], self.anchor[sel] = count, anchor
+        if rows is not None:  # fancy indexing gave copies: write them back
+            self.pose[sel], self.anchor[sel], self.count[sel], self.hold[sel] = pose, anchor, count, hold
         return stalled
 
 
