@@ -122,7 +122,7 @@ def _evaluate(args: argparse.Namespace) -> None:
         raise FileNotFoundError(f"{args.run_dir}: no {MODEL_FILE}; is this a finished `gbsrl train` run dir?")
     scenarios = _expand_suite(args.scenario) if args.scenario else [None]
     if len(scenarios) > 1 and args.out and Path(args.out).suffix == ".csv":
-        raise SystemExit(f"gbsrl evaluate: --output {args.out}: with several scenarios --output is a folder "
+        raise SystemExit(f"gbsrl evaluate: -o/--out {args.out}: with several scenarios -o/--out is a folder "
                          "(one eval_<scenario>.csv each)")
     cells = len(args.n_agents or [0]) * len(args.arrival)
     for scenario in scenarios:

@@ -224,13 +224,10 @@ class Controller:
         """The liveness state, grown to hold ``slots`` slots (new ones start afresh)."""
         from gbsrl_sb3.safety.liveness import Liveness
 
-        if self.liveness is None or self.liveness.rows < slots:
-            grown = Liveness(self.screen, slots)
-            if self.liveness is not None:
-                for name in ("pose", "anchor", "count", "denied", "hold", "target"):
-                    getattr(grown, name)[: self.liveness.rows] = getattr(self.liveness, name)
-                grown.n_escapes = self.liveness.n_escapes
-            self.liveness = grown
+        if self.liveness is None:
+            self.liveness = Liveness(self.screen, slots)
+        elif self.liveness.rows < slots:
+            self.liveness = self.liveness.resized(slots)
         return self.liveness
 
     def step(self, rows: np.ndarray, index: Any = None) -> Screened:
