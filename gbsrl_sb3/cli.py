@@ -112,14 +112,11 @@ def _expand_suite(names: list[str]) -> list[str]:
 def _evaluate(args: argparse.Namespace) -> None:
     import time
 
+    from gbsrl_sb3.run.build import check_trained
     from gbsrl_sb3.run.evaluate import evaluate_run, resolve_checkpoint
-    from gbsrl_sb3.store.runconfig import read_run_config
-    from gbsrl_sb3.store.rundir import MODEL_FILE
 
-    read_run_config(args.run_dir)  # a wrong run dir is one line before anything is printed
-    model = resolve_checkpoint(args.run_dir, args.checkpoint) if args.checkpoint else Path(args.run_dir) / MODEL_FILE
-    if not model.is_file():
-        raise FileNotFoundError(f"{args.run_dir}: no {MODEL_FILE}; is this a finished `gbsrl train` run dir?")
+    # a wrong run dir is one line before anything is printed
+    check_trained(args.run_dir, resolve_checkpoint(args.run_dir, args.checkpoint) if args.checkpoint else None)
     scenarios = _expand_suite(args.scenario) if args.scenario else [None]
     if len(scenarios) > 1 and args.out and Path(args.out).suffix == ".csv":
         raise SystemExit(f"gbsrl evaluate: -o/--out {args.out}: with several scenarios -o/--out is a folder "

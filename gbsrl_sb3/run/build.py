@@ -16,7 +16,15 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
 from envs import coop_nav_v0
-from gbsrl_sb3.run.config import TrainConfig, import_path, model_kwargs, policy_of, read_run_config_file, screen_config
+from gbsrl_sb3.run.config import (
+    TrainConfig,
+    import_path,
+    model_kwargs,
+    policy_of,
+    read_run_config_file,
+    screen_config,
+    spaces_of,
+)
 from gbsrl_sb3.safety.adapter import ScreenAdapter
 from gbsrl_sb3.store.models import model_data, pickled_keys
 from gbsrl_sb3.store.rundir import CONFIG_FILE, MODEL_FILE
@@ -58,12 +66,6 @@ RUNTIME_STATE = ("_last_obs", "_last_episode_starts", "_last_original_obs", "ep_
 """What SB3 pickles of a model's run-time state; a loaded model starts it afresh (``learn`` resets the env)."""
 SCHEDULES = ("lr_schedule",)
 """Pickled functions that SB3 rebuilds from plain numbers when it sets a loaded model up."""
-
-
-def spaces_of(world: Any) -> tuple[Any, Any]:
-    """The observation and action spaces of one robot's row in a world (all robots share them)."""
-    agent = world.possible_agents[0]
-    return world.observation_space(agent), world.action_space(agent)
 
 
 def rebuilt_objects(cfg: TrainConfig, algo: type, data: dict[str, Any], world: Any, params: dict[str, Any],
@@ -161,6 +163,24 @@ def load_model(cfg: TrainConfig, path: str | Path, world: Any, device: str = "cp
                          f"({type(err).__name__}: {str(err).splitlines()[0]})") from None
 
 
+def check_trained(run_dir: str | Path, model_path: str | Path | None = None) -> Path:
+    """Check that a run dir holds its ``config.yml`` and the model to load, before anything is done with it.
+
+    :param run_dir: a dir written by ``gbsrl train``
+    :param model_path: the model (default: the run's final ``model.zip``)
+    :return: the model's path
+    :raises FileNotFoundError: naming the run dir and what it lacks
+    """
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"{run_dir}: no such run dir")
+    model_path = Path(model_path) if model_path is not None else run_dir / MODEL_FILE
+    for path in (run_dir / CONFIG_FILE, model_path):
+        if not path.is_file():
+            raise FileNotFoundError(f"{run_dir}: no {path.name}; is this a finished `gbsrl train` run dir?")
+    return model_path
+
+
 def load_trained(run_dir: str | Path, model_path: str | Path | None = None, trust: bool = False) -> tuple[TrainConfig, Any]:
     """The configuration and a trained model of a run dir (nothing unpickled, see :func:`load_model`).
 
@@ -169,11 +189,7 @@ def load_trained(run_dir: str | Path, model_path: str | Path | None = None, trus
     :param trust: let SB3 unpickle what cannot be rebuilt from ``config.yml``
     :return: (config, model)
     """
-    run_dir = Path(run_dir)
-    model_path = Path(model_path) if model_path is not None else run_dir / MODEL_FILE
-    for path in (run_dir / CONFIG_FILE, model_path):
-        if not path.is_file():
-            raise FileNotFoundError(f"{run_dir}: no {path.name}; is this a finished `gbsrl train` run dir?")
+    run_dir, model_path = Path(run_dir), check_trained(run_dir, model_path)
     cfg = read_run_config_file(run_dir / CONFIG_FILE)
     return cfg, load_model(cfg, model_path, make_env_fn(cfg)(), cfg.device, trust)
 

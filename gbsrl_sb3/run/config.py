@@ -379,6 +379,12 @@ def screen_config(cfg: TrainConfig, world: Any) -> Any:
     return None if cfg.screen is None else CBLFConfig.from_env(world, **cfg.screen)
 
 
+def spaces_of(world: Any) -> tuple[Any, Any]:
+    """The observation and action spaces of one robot's row in a world (all robots share them)."""
+    agent = world.possible_agents[0]
+    return world.observation_space(agent), world.action_space(agent)
+
+
 def check_policy(cfg: TrainConfig, algo: type, world: Any, where: str) -> None:
     """Build a configuration's policy once on a world's spaces, with the keyword arguments
     training gives it: every ``policy_kwargs`` mistake shows here, with the file.
@@ -394,8 +400,7 @@ def check_policy(cfg: TrainConfig, algo: type, world: Any, where: str) -> None:
     if policy is None:
         raise ValueError(f"{where}: policy: {cfg.policy!r} is neither an import path nor one of {cfg.algo}'s "
                          f"{sorted(aliases)}{suggest(cfg.policy, aliases)}")
-    agent = world.possible_agents[0]
-    observation_space, action_space = world.observation_space(agent), world.action_space(agent)
+    observation_space, action_space = spaces_of(world)
     try:
         kwargs = model_kwargs(cfg, world.layout, action_space)["policy_kwargs"]
         policy(observation_space, action_space, lambda _: 1e-3, **kwargs)
