@@ -284,3 +284,56 @@ def test_no_collision_with_liveness_under_a_policy_that_never_yields(scenario):
             h_stop = safety_value(scans[stopped], np.zeros(stopped.sum()), np.zeros(stopped.sum()), venv.config)
             np.testing.assert_allclose(venv.last_h[stopped], h_stop, atol=1e-9)
     assert venv.n_escapes > 0
+
+
+def test_the_intervention_penalty_takes_c_times_the_squared_gap_and_changes_nothing_executed():
+    """``intervention_penalty``: each row's reward is the env's minus c ||clip(a) - a*||^2 (0 where
+    the screen kept the action), in ``info["cblf_penalty"]``; observations (what was executed) are
+    the paper screen's, bitwise."""
+    c = 0.05
+    runs = []
+    for penalty in (0.0, c):
+        venv = CBLFVecEnvWrapper(make_vec_env(jam_env, 1, seed=0),
+                                 CBLFConfig.from_env(jam_env(), horizon_steps=5, intervention_penalty=penalty))
+        obs, seen, rewards, taken = venv.reset(), [], [], []
+        for _ in range(120):
+            actions = goal_seeking(venv, obs)
+            actions[:, 0] = 1.5  # outside the action space: clipped before the gap, never penalised as such
+            before = obs
+            obs, reward, _, infos = venv.step(actions)
+            seen.append(obs.copy())
+            rewards.append(reward.copy())
+            if penalty:
+                executed = np.clip(actions, -1, 1)
+                screened = venv.screen_actions(before, None, actions)[0]
+                executed[venv.last_intervened] = screened[venv.last_intervened]
+                gap = ((np.clip(actions, -1, 1) - executed) ** 2).sum(axis=1)
+                np.testing.assert_allclose([i["cblf_penalty"] for i in infos], c * gap, rtol=1e-5, atol=1e-7)
+                taken.append(c * gap)
+            else:
+                assert "cblf_penalty" not in infos[0]
+        runs.append((np.stack(seen), np.stack(rewards), taken))
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    taken = np.stack(runs[1][2])
+    assert taken.max() > 0 and (taken == 0).any()
+    np.testing.assert_allclose(runs[0][1] - runs[1][1], taken, rtol=1e-5, atol=1e-6)
+
+
+def test_the_action_wrapper_takes_the_penalty_from_its_reward():
+    cfg = dict(horizon_steps=5, fallback_turn="nominal")
+    plain = CBLFActionWrapper(pocket_env(), CBLFConfig.from_env(pocket_env(), **cfg))
+    paid = CBLFActionWrapper(pocket_env(), CBLFConfig.from_env(pocket_env(), intervention_penalty=0.1, **cfg))
+    plain.reset(seed=0), paid.reset(seed=0)
+    a = np.array([1.0, 0.0], dtype=np.float32)
+    for _ in range(5):
+        _, r0, _, _, i0 = plain.step(a)
+        _, r1, _, _, i1 = paid.step(a)
+    assert i1["cblf_intervened"] and "cblf_penalty" not in i0
+    stop = paid.from_unicycle(0.0, 0.0)  # the fallback: v = 0, no turn
+    assert i1["cblf_penalty"] == pytest.approx(0.1 * float(((a - stop) ** 2).sum()))
+    assert r0 - r1 == pytest.approx(i1["cblf_penalty"])
+
+
+def test_a_negative_penalty_is_refused():
+    with pytest.raises(ValueError, match="intervention_penalty"):
+        CBLFConfig(intervention_penalty=-0.1)

@@ -226,6 +226,12 @@ class CBLFConfig:
     """With ``liveness="escape"``: every row, not only an escaping one, tries ``escape_speeds``
     before its fallback stops it, so that the screen stops a robot only when no speed moves it
     safely. False: a row that holds no escape is screened as by the paper's screen, bitwise."""
+    intervention_penalty: float = 0.0
+    """Reward a row loses at each step per unit of ``||a - a*||^2``, the squared distance between the
+    policy's action ``a`` (clipped to the action space) and the executed one ``a*``, in the env's
+    action units (normalised to [-1, 1] in coop_nav). A learning signal that the screen replaced the
+    action (``docs/screen.md``, "Learning to yield"); 0: the paper's, the reward is untouched. It
+    changes the reward only, never what is executed."""
     _beams: _Beams = field(init=False, repr=False, compare=False)
     _kernel_args: tuple = field(init=False, repr=False, compare=False)  # the compiled screen's view of _beams
 
@@ -267,7 +273,7 @@ class CBLFConfig:
             )
 
     def _check_liveness(self) -> None:
-        """Validate and normalise ``keep_r_safe`` and the liveness fields."""
+        """Validate and normalise ``keep_r_safe``, the liveness fields and ``intervention_penalty``."""
         set_ = object.__setattr__
         for name in ("keep_r_safe", "stop_last"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
@@ -282,8 +288,10 @@ class CBLFConfig:
             if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
                 _fail(name, f"must be an integer >= 1, got {n!r}")
             set_(self, name, int(n))
-        for name in ("stall_distance", "escape_angle", "escape_speed", "escape_turn"):
+        for name in ("stall_distance", "escape_angle", "escape_speed", "escape_turn", "intervention_penalty"):
             set_(self, name, _real(name, getattr(self, name)))
+        if self.intervention_penalty < 0:
+            _fail("intervention_penalty", f"must be >= 0 (a reward lost per unit of ||a - a*||^2), got {self.intervention_penalty}")
         if self.stall_distance <= 0:
             _fail("stall_distance", f"must be > 0 metres, got {self.stall_distance}")
         if not 0 < self.escape_speed <= 1:

@@ -31,6 +31,11 @@ VecEnv, for the rows whose ``dones`` is True): a stalled row's nominal action is
 escape, which the same screen checks. Such a row counts as intervened; ``cblf_escape`` (bool) says
 that it held an escape, ``n_escapes`` counts the escapes begun.
 
+With ``CBLFConfig.intervention_penalty = c > 0`` the wrappers subtract ``c ||a - a*||^2`` from
+each row's reward (``a`` the policy's action clipped to the action space, ``a*`` the executed one)
+and put the amount into ``info["cblf_penalty"]``: the one signal a learner gets that the screen
+replaced its action. Nothing executed changes.
+
 Wiring check: ``scan_fn`` must return range ``i`` along ``config.angles[i]`` (``beam_angles``;
 ``docs/screen.md``). A scan in another order makes the screen look the wrong way, and the first
 sign is a collision after an action the screen had verified. So both wrappers watch for one: a
@@ -58,6 +63,13 @@ from gbsrl_sb3.safety.cblf import CBLFConfig, CBLFWiringWarning, screen
 from gbsrl_sb3.safety.liveness import Liveness, screen_live
 
 COLLISION_KEYS = ("collided", "collision")
+
+
+def _gap2(space: gym.spaces.Box, nominal: Any, executed: np.ndarray) -> np.ndarray:
+    """``(clip(nominal) - executed)^2`` per element: the policy's action clipped to ``space`` (what
+    the env would have executed unscreened) against the executed one."""
+    d = np.clip(np.asarray(nominal, dtype=np.float64), space.low, space.high) - executed
+    return d * d
 """Info keys read as "this robot collided in this step" (bool), in this order."""
 
 
@@ -207,6 +219,8 @@ class CBLFActionWrapper(gym.ActionWrapper):
         self.last_intervened = False
         self.last_escape = False
         self.last_h = 0.0
+        self.last_penalty = 0.0
+        """Reward taken at the last step (``config.intervention_penalty``)."""
         self.wiring_warned = False
         """The wiring warning was given (see the module docstring); it is given once."""
 
@@ -260,16 +274,22 @@ class CBLFActionWrapper(gym.ActionWrapper):
         self.n_steps += 1
         self.n_interventions += self.last_intervened
         self.n_unverified += self.last_h < 0.0
+        self.last_penalty = 0.0
         if not self.last_intervened:
             return action
-        out = np.asarray(self.from_unicycle(v_s, w_s))
-        return out.astype(self.action_space.dtype, copy=False)
+        out = np.asarray(self.from_unicycle(v_s, w_s)).astype(self.action_space.dtype, copy=False)
+        if self.config.intervention_penalty:
+            self.last_penalty = float(self.config.intervention_penalty * _gap2(self.action_space, action, out).sum())
+        return out
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
         obs, reward, terminated, truncated, info = self.env.step(self.action(action))
         info = {**info, "cblf_intervened": self.last_intervened, "cblf_h": self.last_h, "cblf_unverified": self.last_h < 0.0}
         if self.liveness is not None:
             info["cblf_escape"] = self.last_escape
+        if self.config.intervention_penalty:
+            info["cblf_penalty"] = self.last_penalty
+            reward = reward - self.last_penalty
         self._watch(obs, info)
         self._last = (obs, info)
         return obs, reward, terminated, truncated, info
@@ -321,6 +341,8 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         """``[num_envs]`` h of the actions executed at the last step."""
         self.last_escape = np.zeros(self.num_envs, dtype=bool)
         """``[num_envs]`` rows that held an escape at the last step (liveness)."""
+        self.last_penalty = np.zeros(self.num_envs, dtype=np.float32)
+        """``[num_envs]`` reward taken from each row at the last step (``config.intervention_penalty``)."""
         self.liveness = Liveness(self.config, self.num_envs) if self.config.liveness == "escape" else None
         """The liveness state of every row (``config.liveness == "escape"``), else None."""
         self.n_steps = 0
@@ -387,6 +409,9 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         self.n_steps += self.num_envs
         self.n_interventions += int(intervened.sum())
         self.n_unverified += int((h < 0.0).sum())
+        if self.config.intervention_penalty:
+            gap = _gap2(self.action_space, actions.reshape(out.shape), out).reshape(self.num_envs, -1).sum(axis=1)
+            self.last_penalty = (self.config.intervention_penalty * gap * intervened).astype(np.float32)
         self.venv.step_async(out)
 
     def screen_actions(self, obs: Any, infos: list[dict], actions: np.ndarray,
@@ -426,6 +451,10 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
             for info, esc in zip(infos, self.last_escape.tolist()):
                 info["cblf_escape"] = esc
             self.liveness.reset(np.asarray(dones, dtype=bool))  # a world that ended starts its rows afresh
+        if self.config.intervention_penalty:
+            rewards = rewards - self.last_penalty
+            for info, p in zip(infos, self.last_penalty.tolist()):
+                info["cblf_penalty"] = p
         self._watch(obs, np.asarray(dones), infos)
         self._obs, self._infos = obs, infos
         return obs, rewards, dones, infos
