@@ -9,7 +9,8 @@ screen, the evaluation protocol's trials (:func:`gbsrl_sb3.run.evaluate._cell_tr
 action, ``--arrival`` metres, the scenario's own robot count) with the run's configuration whose
 screen settings are replaced (``dataclasses.replace(cfg, screen={**cfg.screen, **variant})``):
 
-- ``old``: the run's own screen (``liveness="none"``, the paper's);
+- ``old``: the run's own screen (``liveness="none"``, the paper's, for the runs of ``zoo/`` before 0.3);
+- ``paper``: the paper's screen whatever the run trained with (``liveness="none"``, ``keep_r_safe=False``);
 - ``new``: ``liveness="escape"`` (:mod:`gbsrl_sb3.safety.liveness`), its default parameters;
 - ``new+keep``: ``new`` with ``keep_r_safe=True`` (the stop stays verifiable, ``docs/screen.md``).
 
@@ -52,7 +53,8 @@ from gbsrl_sb3.run.build import load_trained  # noqa: E402
 
 HELD_OUT = ("corridor_long", "swap_crowd", "door")
 """Evaluation-only scenarios (``envs/scenarios``, not in ``suite.yaml``)."""
-VARIANTS = {"old": {}, "new": {"liveness": "escape"}, "new+keep": {"liveness": "escape", "keep_r_safe": True}}
+VARIANTS = {"old": {}, "paper": {"liveness": "none", "keep_r_safe": False}, "new": {"liveness": "escape"},
+            "new+keep": {"liveness": "escape", "keep_r_safe": True}}
 """Screen settings laid over the run's own, by name."""
 COLUMNS = ("run", "scenario", "variant", "n_agents", "episodes", "success", "collision", "timeout", "avg_steps",
            "unverified", "escapes", "wall_s")
@@ -92,7 +94,7 @@ def cell(run_dir: Path, cfg: Any, model: Any, scenario: str, variant: str, episo
     wall = time.perf_counter() - t0
     fig = evaluate.summarise(trials, True)
     escapes = sum(c.liveness.n_escapes for c in controllers if getattr(c, "liveness", None) is not None)
-    return {"run": run_dir.name, "scenario": scenario, "variant": variant, "n_agents": world.n_agents,
+    return {"run": f"{run_dir.parent.name}/{run_dir.name}", "scenario": scenario, "variant": variant, "n_agents": world.n_agents,
             "episodes": len(trials), "success": fig["success_rate"], "collision": fig["collision_rate"],
             "timeout": fig["timeout_rate"], "avg_steps": fig["avg_steps"],
             "unverified": sum(t.unverified for t in trials), "escapes": escapes, "wall_s": wall}
@@ -111,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     scenarios = args.scenarios or [item.scenario for item in load_scenario("suite").mixture] + list(HELD_OUT)
     rows = []
-    print(f"{'run':6s} {'scenario':14s} {'variant':9s} {'N':>2s} {'eps':>4s} {'success':>7s} {'coll':>5s} {'timeout':>7s} "
+    print(f"{'run':24s} {'scenario':14s} {'variant':9s} {'N':>2s} {'eps':>4s} {'success':>7s} {'coll':>5s} {'timeout':>7s} "
           f"{'steps':>6s} {'unverified':>10s} {'escapes':>7s} {'wall_s':>6s}", flush=True)
     for run in map(Path, args.runs):
         if not (run / "model.zip").is_file():
@@ -122,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
             for variant in args.variant:
                 r = cell(run, cfg, model, scenario, variant, args.episodes, args.arrival, args.parallel)
                 rows.append(r)
-                print(f"{r['run']:6s} {scenario:14s} {variant:9s} {r['n_agents']:2d} {r['episodes']:4d} {r['success']:7.2f} "
+                print(f"{r['run']:24s} {scenario:14s} {variant:9s} {r['n_agents']:2d} {r['episodes']:4d} {r['success']:7.2f} "
                       f"{r['collision']:5.2f} {r['timeout']:7.2f} {r['avg_steps']:6.1f} {r['unverified']:10d} "
                       f"{r['escapes']:7d} {r['wall_s']:6.1f}", flush=True)
     if args.out:

@@ -69,6 +69,29 @@ def test_generalisation_matrix_reads_one_n_per_scenario(tmp_path):
     assert row["success@suite"] == pytest.approx(0.9) and row["success@dense"] == pytest.approx(0.5)
 
 
+def test_the_matrix_shows_learned_safety_where_runs_were_evaluated_without_the_screen(tmp_path):
+    """The intervention rate of every screened cell, and the collision rate of the policy alone from
+    ``eval_<scenario>_noscreen.csv`` (mean over the seeds that have it), in the CSV and in a second
+    Markdown table; a scenario without a --no-screen evaluation shows '-'."""
+    runs = [fake_run(tmp_path, "ours", s, "suite", {"swap": 0.9, "corridor": 0.8}) for s in range(2)]
+    for s, run in enumerate(runs):
+        row = {**read_csv(run / "eval_swap.csv")[0], "success_rate": 0.3, "collision_rate": 0.4 + 0.2 * s}
+        write_csv(run / "eval_swap_noscreen.csv", [row], EVAL_COLUMNS)
+    assert [r.metrics["collision_rate"] for r in read_scenario_evals(runs[1], unscreened=True)] == [pytest.approx(0.6)]
+    assert [r.scenario for r in read_scenario_evals(runs[1])] == ["corridor", "swap"]  # the screened ones only
+    _, (row,), _ = generalisation_rows(runs, reps=200)
+    assert row["success@swap"] == pytest.approx(0.9)  # the screened evaluation's, not the unscreened
+    assert row["interventions@swap"] == pytest.approx(0.1) and row["collisions_unscreened@swap"] == pytest.approx(0.5)
+    assert row["collisions_unscreened@corridor"] != row["collisions_unscreened@corridor"]  # nan: none evaluated
+    text = build_generalisation(runs, tmp_path / "out", reps=200)["markdown"].read_text()
+    assert "## Learned safety" in text and "| ours | suite | 2 | 10% / - | 10% / 50% |" in text
+
+
+def test_no_learned_safety_table_without_unscreened_evaluations(tmp_path):
+    runs = [fake_run(tmp_path, "ours", 0, "suite", {"swap": 0.9})]
+    assert "Learned safety" not in build_generalisation(runs, tmp_path / "out", reps=200)["markdown"].read_text()
+
+
 def test_no_scenario_evals_no_matrix(tmp_path):
     run = fake_run(tmp_path, "ours", 0, "random", {})
     assert generalisation_rows([run])[1] == [] and build_generalisation([run], tmp_path / "out") == {}

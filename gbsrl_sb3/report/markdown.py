@@ -182,14 +182,18 @@ def improvement_markdown(columns: Sequence[str], rows: Sequence[dict], reference
 
 
 def generalisation_markdown(rows: Sequence[dict], scenarios: Sequence[str], arrival: float, success: str,
-                            collisions: str) -> str:
-    """The generalisation matrix: the success rate with its interval, the collision rate in brackets.
+                            collisions: str, need: str | None = None, alone: str | None = None) -> str:
+    """The generalisation matrix: the success rate with its interval, the collision rate in brackets;
+    then, when some run was evaluated without its screen, the learned safety: the intervention rate /
+    the collision rate without the screen.
 
     :param rows: its rows (:func:`gbsrl_sb3.report.tables.generalisation_rows`)
     :param scenarios: its scenarios, in column order
     :param arrival: its arrival distance
     :param success: the success rate's name in the rows' keys (``success@<scenario>``, ``success_lo@...``)
     :param collisions: the collision rate's
+    :param need: the intervention rate's (None: no learned-safety table)
+    :param alone: the unscreened collision rate's
     :return: the text
     """
     head = "| config | trained on | seeds | " + " | ".join(scenarios) + " |"
@@ -203,4 +207,11 @@ def generalisation_markdown(rows: Sequence[dict], scenarios: Sequence[str], arri
             coll = row[f"{collisions}@{s}"]
             cells.append(text if math.isnan(coll) else f"{text} ({percent(coll)})")
         lines.append(f"| {row['config']} | {row['train_scenario']} | {row['n_seeds']} | " + " | ".join(cells) + " |")
+    if need and alone and any(not math.isnan(row.get(f"{alone}@{s}", math.nan)) for row in rows for s in scenarios):
+        lines += ["", "## Learned safety: interventions of the screen / collisions without it (`--no-screen`), mean over seeds",
+                  "", head, "|" + "---|" * (3 + len(scenarios))]
+        for row in rows:
+            cells = [" / ".join("-" if math.isnan(v) else percent(v) for v in (row[f"{need}@{s}"], row[f"{alone}@{s}"]))
+                     for s in scenarios]
+            lines.append(f"| {row['config']} | {row['train_scenario']} | {row['n_seeds']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

@@ -516,8 +516,9 @@ def _one_n_per_scenario(rows: Sequence[Any], train_n: int) -> list[Any]:
     return [r for r in rows if r.n_agents == keep[r.scenario]]
 
 
-GENERALISATION_METRICS = (SUCCESS_RATE, COLLISION_RATE)
-"""The figures of the generalisation matrix: the success rate with its interval, the collision rate's mean."""
+GENERALISATION_METRICS = (SUCCESS_RATE, COLLISION_RATE, SCREEN_NEED)
+"""The figures of the generalisation matrix from the screened evaluations: the success rate with
+its interval, the means of the collision and intervention rates."""
 
 
 @dataclass
@@ -531,6 +532,8 @@ class _ScenarioScores:
     scores: dict[str, dict[str, list[float]]] = field(default_factory=lambda: {m.column: {} for m in
                                                                                GENERALISATION_METRICS})
     """the seeds' figures by eval.csv column, then by scenario"""
+    unscreened: dict[str, list[float]] = field(default_factory=dict)
+    """the seeds' collision rates without the screen (``--no-screen``), by scenario"""
 
 
 def _scenario_scores(run_dirs: Iterable[str | Path], arrival: float) -> tuple[dict[str, _ScenarioScores], list[str]]:
@@ -554,6 +557,10 @@ def _scenario_scores(run_dirs: Iterable[str | Path], arrival: float) -> tuple[di
             scenarios.add(r.scenario)
             for m in GENERALISATION_METRICS:
                 entry.scores[m.column].setdefault(r.scenario, []).append(r.metrics[m.column])
+        screened = {(r.scenario, r.n_agents) for r in rows}
+        for r in read_scenario_evals(run_dir, unscreened=True):
+            if math.isclose(r.arrival_distance, arrival) and (r.scenario, r.n_agents) in screened:
+                entry.unscreened.setdefault(r.scenario, []).append(r.metrics[UNSCREENED_COLLISIONS.column])
     return per_config, sorted(scenarios)
 
 
@@ -563,6 +570,9 @@ def generalisation_rows(run_dirs: Iterable[str | Path], arrival: float = SCALABI
     scenario it was evaluated on (``gbsrl evaluate RUN --scenario ...``), mean over seeds with 95%
     intervals, at one arrival distance and one N per scenario: the training N where the run was
     evaluated at it (its own scenario next to the N of Table II), else the scenario's smallest N.
+    Its learned safety beside them: the screen's intervention rate (nan without a screen) and,
+    where the runs were also evaluated with ``--no-screen`` on that scenario, the collision rate
+    of the policy alone (mean over the seeds that have it; nan where none has).
 
     :param run_dirs: run dirs (seeds of a config are grouped by config name)
     :param arrival: the arrival distance of the matrix
@@ -574,9 +584,11 @@ def generalisation_rows(run_dirs: Iterable[str | Path], arrival: float = SCALABI
     check_reps(reps)
     per_config, scenarios = _scenario_scores(run_dirs, arrival)
     success, collisions = SUCCESS_RATE.name, COLLISION_RATE.name
+    need, alone = SCREEN_NEED.name, UNSCREENED_COLLISIONS.name
     columns = ["config", "train_scenario", "n_seeds", "arrival_distance"]
     for s in scenarios:
-        columns += [f"{success}@{s}", f"{success}_lo@{s}", f"{success}_hi@{s}", f"{collisions}@{s}"]
+        columns += [f"{success}@{s}", f"{success}_lo@{s}", f"{success}_hi@{s}", f"{collisions}@{s}", f"{need}@{s}",
+                    f"{alone}@{s}"]
     out = []
     for name, entry in per_config.items():
         est = {m: seed_estimates(entry.scores[m.column], reps, seed) for m in GENERALISATION_METRICS}
@@ -584,8 +596,11 @@ def generalisation_rows(run_dirs: Iterable[str | Path], arrival: float = SCALABI
                                "arrival_distance": arrival}
         for s in scenarios:
             ok = est[SUCCESS_RATE].get(s, MISSING)
+            unscreened = entry.unscreened.get(s)
             row.update({f"{success}@{s}": ok.mean, f"{success}_lo@{s}": ok.lo, f"{success}_hi@{s}": ok.hi,
-                        f"{collisions}@{s}": est[COLLISION_RATE].get(s, MISSING).mean})
+                        f"{collisions}@{s}": est[COLLISION_RATE].get(s, MISSING).mean,
+                        f"{need}@{s}": est[SCREEN_NEED].get(s, MISSING).mean,
+                        f"{alone}@{s}": float(np.mean(unscreened)) if unscreened else math.nan})
         out.append(row)
     return columns, out, scenarios
 
@@ -605,5 +620,6 @@ def build_generalisation(run_dirs: Iterable[str | Path], out_dir: str | Path, ar
     if not rows:
         return {}
     texts = {"csv": to_csv(columns, rows),
-             "markdown": generalisation_markdown(rows, scenarios, arrival, SUCCESS_RATE.name, COLLISION_RATE.name)}
+             "markdown": generalisation_markdown(rows, scenarios, arrival, SUCCESS_RATE.name, COLLISION_RATE.name,
+                                                 SCREEN_NEED.name, UNSCREENED_COLLISIONS.name)}
     return {key: atomic_write(Path(out_dir) / GENERALISATION_FILES[key], text) for key, text in texts.items()}

@@ -470,20 +470,23 @@ def read_eval_file(path: str | Path) -> list[EvalRow]:
     return rows
 
 
-def read_scenario_evals(run_dir: str | Path) -> list[EvalRow]:
+def read_scenario_evals(run_dir: str | Path, unscreened: bool = False) -> list[EvalRow]:
     """Every row, of every scenario, of a run dir's evaluations on named scenarios: the files
     ``eval_<scenario>.csv`` that ``gbsrl evaluate --scenario`` writes (rows with a ``scenario``),
-    the run's own ``eval.csv`` included when it names its scenario. Checkpoint, ir-sim and
-    unscreened (``--no-screen``) evaluations are left out.
+    the run's own ``eval.csv`` included when it names its scenario. Checkpoint and ir-sim
+    evaluations are left out.
 
     :param run_dir: a run dir
+    :param unscreened: read the evaluations of the policy without its screen (``--no-screen``:
+        ``eval_<scenario>_noscreen.csv``, ``eval_noscreen.csv``) instead of the screened ones
     :return: the rows (empty when the run has none)
     """
     run_dir = Path(run_dir)
     rows, seen = [], set()
     for path in sorted(run_dir.glob("eval*.csv")):
         stem = path.stem
-        if stem.endswith(("_episodes", f"_{NO_SCREEN}")) or "_model_" in f"_{stem}_" or "_irsim" in stem:
+        if (stem.endswith("_episodes") or stem.endswith(f"_{NO_SCREEN}") != unscreened
+                or "_model_" in f"_{stem}_" or "_irsim" in stem):
             continue
         for row in read_eval_file(path):
             key = (row.scenario, row.n_agents, row.arrival_distance)
