@@ -245,7 +245,7 @@ def test_one_seed_draws_no_band_and_says_so(tmp_path):
     b = write_run(tmp_path, "b", "mappo", 0, [10, 20, 30], [1.0, 1.0, 1.0])
     fig = curves_figure([a, b], smooth=1)
     assert bands(fig) == []
-    legend = panels(fig)["return"].get_legend()
+    (legend,) = fig.legends
     assert legend.get_title().get_text() == "config (seeds)"
     assert [t.get_text() for t in legend.get_texts()] == ["ours (1 seed)", "mappo (1 seed)"]
     assert "min" not in legend.get_title().get_text()
@@ -254,7 +254,7 @@ def test_one_seed_draws_no_band_and_says_so(tmp_path):
 def test_band_only_for_configs_with_several_seeds(runs):
     fig = curves_figure(runs, smooth=5, metrics=["return", "success"])
     assert bands(fig) == ["band:ours", "band:ours"]  # mappo has one seed
-    legend = panels(fig)["return"].get_legend()
+    (legend,) = fig.legends
     assert legend.get_title().get_text() == f"config (seeds); shaded: {SPREAD}"
     assert [t.get_text() for t in legend.get_texts()] == ["ours (3 seeds)", "mappo (1 seed)"]
 
@@ -316,7 +316,7 @@ def test_figure_draws_the_band_as_a_fill_between(tmp_path):
     ys = found["band:ours"].get_paths()[0].vertices[:, 1]
     assert ys.min() == pytest.approx(curve.low.min()) and ys.max() == pytest.approx(curve.high.max())
     assert curve.low.min() > 0.0 and curve.high.max() < 3.0  # not the seeds' range
-    assert "95% bootstrap interval of the mean over seeds" in ax.get_legend().get_title().get_text()
+    assert "95% bootstrap interval of the mean over seeds" in fig.legends[0].get_title().get_text()
 
 
 def test_band_skips_grid_points_where_a_seed_has_no_figure():
@@ -326,3 +326,24 @@ def test_band_skips_grid_points_where_a_seed_has_no_figure():
     np.testing.assert_allclose(low[[0, 2]], [0.1, 0.3])
     np.testing.assert_allclose(high[[0, 2]], [0.3, 0.5])
     assert np.isnan(seed_band(values[:1], reps=200)[0]).all()  # one seed: no band
+
+
+def test_the_legend_is_below_the_panels_and_coinciding_lines_stay_apart(tmp_path):
+    """Three screened configs with no collision draw three lines on y = 0: each its own style,
+    markers at different points; one legend for the figure, covering no panel."""
+    names = ("ours", "ours_no_gat", "ours_no_attention")
+    runs = [write_run(tmp_path, name, name, 0, list(range(10, 1010, 10)), [1.0] * 100, ["success"] * 100)
+            for name in names]
+    fig = curves_figure(runs, smooth=5)
+    assert all(ax.get_legend() is None for ax in fig.axes)
+    (legend,) = fig.legends
+    assert [t.get_text() for t in legend.get_texts()] == [f"{n} (1 seed)" for n in names]
+    fig.canvas.draw()
+    box = legend.get_window_extent()
+    assert all(not box.overlaps(ax.get_window_extent()) for ax in fig.axes)
+    lines = [line(panels(fig)["collision"], n) for n in names]
+    assert all((ln.get_ydata() == 0).all() for ln in lines)  # the lines coincide...
+    assert len({(ln.get_linestyle(), ln.get_marker()) for ln in lines}) == 3  # ...but are drawn apart
+    starts = [ln.get_markevery()[0] for ln in lines]
+    assert len(set(starts)) == 3  # and their markers sit at different timesteps
+    assert len({ln.get_color() for ln in lines}) == 3

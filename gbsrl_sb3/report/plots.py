@@ -24,9 +24,12 @@ the **95% stratified-bootstrap interval of that mean over seeds** at every grid 
 their own: a pointwise interval; ``reps`` resamples, seeded with
 :data:`gbsrl_sb3.report.stats.BOOTSTRAP_SEED`, so the same runs give the same figure). It is
 drawn only for a config with two or more runs (one seed: the line alone), and the legend only
-mentions a band when one is drawn. The legend shows each config's name and number of seeds, the
-y labels the smoothing window. With few seeds the bootstrap interval is narrow (two seeds: about
-their range); read it with the number of seeds.
+mentions a band when one is drawn. The legend, one for the figure below the panels (where it
+covers no data), shows each config's name and number of seeds; the y labels the smoothing window.
+Each config has its own colour, line style and marker (markers staggered along the line, a
+different start per config), so that lines that coincide, such as the zero collision rate of
+every screened config, stay told apart. With few seeds the bootstrap interval is narrow (two
+seeds: about their range); read it with the number of seeds.
 
 The screen's figure is read from ``monitor.csv`` (per world episode, like the other panels), not
 from ``progress.csv``'s ``screen/intervention_rate`` (per rollout of SB3's logger).
@@ -77,6 +80,12 @@ AXIS_LABELS = {
 RATES = frozenset({"success", "collision", "intervention"})
 X_LABEL = "timesteps (agent-steps)"
 SPREAD = f"{CONFIDENCE:.0%} bootstrap interval of the mean over seeds"
+LINE_STYLES = ("-", "--", ":", "-.", (0, (5, 1, 1, 1, 1, 1)), (0, (1, 2)), (0, (8, 2)), (0, (3, 1, 3, 1, 1, 1)))
+"""One per config in turn (with :data:`MARKERS` and the colour), so that coinciding lines stay apart."""
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "*")
+"""One per config in turn, drawn every :data:`MARKER_EVERY` grid points, each config starting elsewhere."""
+MARKER_EVERY = 20
+"""Grid points between two markers of a line."""
 
 
 def smoothing_label(smooth: int) -> str:
@@ -241,16 +250,33 @@ def learning_curves(
 
 
 # --- drawing -----------------------------------------------------------------------------------
+def line_style(k: int, n_configs: int, x_points: int) -> dict[str, Any]:
+    """How config ``k`` (in order of appearance) is drawn in every panel: colour, line style and
+    markers, the markers of the ``n_configs`` configs staggered so that they do not sit on each other.
+
+    :param k: the config's index
+    :param n_configs: configs in the figure
+    :param x_points: points of each line
+    :return: keyword arguments of ``Axes.plot``
+    """
+    every = max(1, min(MARKER_EVERY, x_points // 4))
+    start = (k * every) // max(n_configs, 1)
+    return {"color": f"C{k % 10}", "ls": LINE_STYLES[k % len(LINE_STYLES)], "marker": MARKERS[k % len(MARKERS)],
+            "markevery": (start, every), "ms": 4.5, "mew": 0.8, "mfc": "white"}
+
+
 def _draw(ax: Any, curves: dict[str, Curve], metric: str, smooth: int) -> None:
-    """Mean lines (and interval bands of configs with several seeds) on one axis, colours fixed by config order."""
+    """Mean lines (and interval bands of configs with several seeds) on one axis; colour, line
+    style and markers fixed by config order (:func:`line_style`)."""
     missing = []
     for k, curve in enumerate(curves.values()):
         if not curve.has_data:
             missing.append(curve.name)
             continue
-        color = f"C{k % 10}"
-        ax.plot(curve.timesteps, curve.mean, color=color, lw=1.6, label=f"{curve.name} ({seeds_label(curve.n_seeds)})",
-                gid=f"mean:{curve.name}")
+        style = line_style(k, len(curves), len(curve.timesteps))
+        color = style["color"]
+        ax.plot(curve.timesteps, curve.mean, lw=1.6, label=f"{curve.name} ({seeds_label(curve.n_seeds)})",
+                gid=f"mean:{curve.name}", **style)
         if curve.has_band:
             ax.fill_between(curve.timesteps, curve.low, curve.high, color=color, alpha=0.2, lw=0,
                             gid=f"band:{curve.name}")
@@ -279,7 +305,8 @@ def curves_figure(
     """The figure of :func:`plot_learning_curves`, not written (an Agg ``Figure``, for tests and notebooks).
 
     Each panel's axes has the gid ``"panel:<metric>"``; its lines ``"mean:<config>"``, its bands
-    ``"band:<config>"`` and a note on configs without figures (no screen) ``"missing"``.
+    ``"band:<config>"`` and a note on configs without figures (no screen) ``"missing"``. The legend
+    is the figure's (``fig.legends[0]``), below the panels.
 
     :param run_dirs: run dirs with ``config.yml`` (``name``, ``seed``) and ``monitor.csv``
     :param smooth: world episodes per trailing rolling mean, applied to each run before averaging
@@ -298,20 +325,25 @@ def curves_figure(
     groups = _load_groups(unique_run_dirs(run_dirs), _columns(metrics))
     cols = 1 if len(metrics) == 1 else 2
     rows = -(-len(metrics) // cols)
-    fig = Figure(figsize=(6.0 if cols == 1 else 11.0, 4.2 * rows), layout="constrained")
+    legend_rows = -(-len(groups) // 4)  # the figure's legend, below the panels, 4 configs a row
+    fig = Figure(figsize=(6.0 if cols == 1 else 11.0, 4.2 * rows + 0.25 * legend_rows + 0.45), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(rows, cols, squeeze=False).ravel()
     band = False
+    handles: dict[str, Any] = {}
     for ax, metric in zip(axes, metrics):
         curves = {name: _group_curve(name, runs, metric, smooth, x_points, reps) for name, runs in groups.items()}
         _draw(ax, curves, metric, smooth)
         ax.set_gid(f"panel:{metric}")
         band = band or any(curve.has_band for curve in curves.values())
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, handle)  # every config once, whichever panel has its line
     for ax in axes[len(metrics):]:
         ax.remove()
-    if axes[0].get_legend_handles_labels()[0]:
-        axes[0].legend(title=f"config (seeds){'; shaded: ' + SPREAD if band else ''}", fontsize="small",
-                       title_fontsize="small")
+    if handles:
+        fig.legend(list(handles.values()), list(handles), loc="outside lower center", ncols=min(4, len(handles)),
+                   title=f"config (seeds){'; shaded: ' + SPREAD if band else ''}", fontsize="small",
+                   title_fontsize="small")
     if title:
         fig.suptitle(title)
     return fig
