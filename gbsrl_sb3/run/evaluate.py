@@ -101,7 +101,8 @@ def _start(envs: list, i: int, pending: list[tuple[int, int]], env_of: Callable[
 
 
 def run_trials(model: Any, cfg: TrainConfig, seeds: Sequence[int], n_parallel: int = 10, deterministic: bool = True,
-               env_of: Callable[[int], Any] | None = None, **env_overrides: Any) -> list[Trial]:
+               env_of: Callable[[int], Any] | None = None, on_trial: Callable[[int], None] | None = None,
+               **env_overrides: Any) -> list[Trial]:
     """Play one episode per seed, ``n_parallel`` worlds at a time, one policy call per step.
 
     :param model: an SB3 model or policy (``predict``)
@@ -112,6 +113,7 @@ def run_trials(model: Any, cfg: TrainConfig, seeds: Sequence[int], n_parallel: i
     :param env_of: builds each trial's env from its seed, for worlds drawn once per seed (an
         ir-sim world's random groups: :func:`gbsrl_sb3.run.irsim_eval.seeded_env_fn`); every env
         must share robot, LiDAR and layout. None: the configuration's env, reset with the seed
+    :param on_trial: called with the number of finished trials each time a trial ends (progress)
     :param env_overrides: scenario keys (``n_agents``, ``arrival_distance`` ...), without ``env_of``
     :return: one record per trial, in seed order
     """
@@ -145,6 +147,8 @@ def run_trials(model: Any, cfg: TrainConfig, seeds: Sequence[int], n_parallel: i
             if not env.agents:
                 results[state.trial] = state.record(infos[env.possible_agents[0]])
                 del active[i]
+                if on_trial is not None:
+                    on_trial(len(results))
                 if pending:
                     active[i] = _start(envs, i, pending, env_of)
                     act.reset(i * stride + np.arange(stride))  # a new trial: its robots' liveness afresh
@@ -265,7 +269,7 @@ def _check_sim(sim: str, scenario: str | Path | None) -> Path | None:
 
 
 def _cell_trials(actor: Any, cfg: TrainConfig, sim: str, irsim_path: Path | None, seeds: list[int], n_parallel: int,
-                 arrival: float, overrides: dict[str, Any]) -> list[Trial]:
+                 arrival: float, overrides: dict[str, Any], on_trial: Callable[[int], None] | None = None) -> list[Trial]:
     """The trials of one (N, arrival distance) cell in the chosen simulator.
 
     :param actor: the model or rebuilt policy
@@ -276,13 +280,16 @@ def _cell_trials(actor: Any, cfg: TrainConfig, sim: str, irsim_path: Path | None
     :param n_parallel: worlds stepped together
     :param arrival: the arrival distance (ir-sim: every robot's ``goal_threshold``)
     :param overrides: scenario keys of the cell
+    :param on_trial: called with the number of finished trials (built-in env only)
     """
     if sim == "irsim":
         return run_irsim_trials(actor, cfg, irsim_path, seeds, arrival_distance=arrival, n_parallel=n_parallel)
     if irsim_path is not None:
-        return run_trials(actor, cfg, seeds, n_parallel, env_of=seeded_env_fn(irsim_path, arrival_distance=arrival))
+        return run_trials(actor, cfg, seeds, n_parallel, env_of=seeded_env_fn(irsim_path, arrival_distance=arrival),
+                          on_trial=on_trial)
     # a cell has one arrival distance: a run trained on several (arrival_distances) is evaluated at each
-    return run_trials(actor, cfg, seeds, n_parallel, arrival_distance=arrival, arrival_distances=[], **overrides)
+    return run_trials(actor, cfg, seeds, n_parallel, on_trial=on_trial, arrival_distance=arrival, arrival_distances=[],
+                      **overrides)
 
 
 def _actor_for(model: Any, world: ScenarioConfig, train: ScenarioConfig, scenario: str | Path | None) -> Any:
@@ -324,7 +331,8 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
                  n_agents: Iterable[int] | None = None, out: str | Path | None = None, n_parallel: int = 10,
                  checkpoint: str | int | None = None, progress: Callable[[dict], None] | None = None,
                  scale_world: bool | None = None, sim: str = "builtin", scenario: str | Path | None = None,
-                 trust: bool = False, screen: bool = True) -> list[dict]:
+                 trust: bool = False, screen: bool = True,
+                 trial_progress: Callable[[int, int], None] | None = None) -> list[dict]:
     """The evaluation protocol on a finished run: every (N, arrival distance) pair over the
     same ``episodes`` seeds. Writes ``eval.csv`` and ``eval_episodes.csv`` (one row per trial).
 
@@ -352,6 +360,9 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
         (:func:`gbsrl_sb3.run.build.load_model`); only for a file you made yourself
     :param screen: False evaluates the policy alone, without the run's screen: the safety it has
         learned (its collision rate), written to ``eval_noscreen.csv`` by default
+    :param trial_progress: called with (trials finished, trials) of the running cell each time one
+        of its trials ends, for progress within a cell (built-in env only; ir-sim cells report
+        through ``progress`` alone)
     :return: the rows of ``eval.csv`` (``width`` / ``height``: the world's size)
     :raises PermissionError: before any trial, when the output files cannot be written
     """
@@ -378,7 +389,9 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
         world = world_config(evaluated, **overrides)
         actor = _actor_for(model, world, train, scenario)
         for arrival in arrivals:
-            trials = _cell_trials(actor, evaluated, sim, irsim_path, seeds, n_parallel, float(arrival), overrides)
+            on_trial = None if trial_progress is None else (lambda done: trial_progress(done, len(seeds)))
+            trials = _cell_trials(actor, evaluated, sim, irsim_path, seeds, n_parallel, float(arrival), overrides,
+                                  on_trial)
             cell = Cell(cfg.name, cfg.seed, n, float(arrival), world.width, world.height, label)
             rows.append(cell.row(summarise(trials, evaluated.screen is not None)))
             trials_out += [cell.row(trial) for trial in trials]

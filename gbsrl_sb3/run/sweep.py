@@ -7,7 +7,9 @@ use (``<runs_root>/<name>/seed<seed>``, the name carrying the ``--set`` override
 :func:`gbsrl_sb3.run.config.override_name`), then evaluates it with the evaluation protocol
 (:func:`gbsrl_sb3.run.evaluate.evaluate_run`, the same shared trial seeds as ``gbsrl evaluate``).
 Tasks write into their own run dir only; the driver waits with ``ray.wait``, reports each task
-as it ends, and at the end builds the tables of the evaluated runs (``make_tables``, e.g.
+as it starts (``on_start``: the tasks tell a small Ray actor, :class:`StartLog`) and as it ends
+(``progress``), says every ``status_every`` seconds what is done, running and waiting
+(``on_status``, :class:`SweepStatus`), and at the end builds the tables of the evaluated runs (``make_tables``, e.g.
 :func:`gbsrl_sb3.report.tables.build_tables`, given by the caller because the report layer sits
 above this one) and writes ``sweep.csv`` (one row per task) beside them.
 
@@ -76,8 +78,12 @@ EVALUATED, EVAL_UP_TO_DATE, EVAL_OFF = "evaluated", "up to date", "off"
 
 SUMMARY_FILE = "sweep.csv"
 """The sweep's summary, one row per task, written beside the tables."""
-SUMMARY_COLUMNS = ("config", "name", "seed", "status", "evaluation", "timesteps", "resumed_from", "steps_per_s",
-                   "train_s", "eval_s", "wall_s", "host", "run_dir", "error")
+SUMMARY_COLUMNS = ("config", "name", "seed", "status", "evaluation", "timesteps", "resumed_from",
+                   "learn_steps_per_s", "train_s", "eval_s", "wall_s", "host", "run_dir", "error")
+OLD_SUMMARY_COLUMNS = {"steps_per_s": "learn_steps_per_s"}
+"""Columns that earlier versions wrote into ``sweep.csv`` under another name (:func:`read_summary` renames them)."""
+STATUS_EVERY_S = 60.0
+"""Seconds between two status lines of a sweep (:class:`SweepStatus`) by default."""
 
 MakeTables = Callable[[list[Path], Path], dict[str, Path]]
 """Builds tables from evaluated run dirs into a folder (:func:`gbsrl_sb3.report.tables.build_tables`)."""
@@ -240,10 +246,13 @@ class TaskResult:
     """timesteps of the final model"""
     resumed_from: int | None = None
     """the timesteps training continued from (a resumed task)"""
-    steps_per_s: float | None = None
-    """agent-steps per second of the training done by this task (None when nothing was trained)"""
+    learn_steps_per_s: float | None = None
+    """agent-steps per second of SB3's ``learn`` in this task: the timesteps trained in its last
+    segment over that segment's ``wall_seconds`` in ``meta.json`` (rollouts, updates and
+    checkpoints; not building the env and model, nor the evaluation, which ``train_s`` and
+    ``wall_s`` include), so not ``timesteps / train_s``. None when nothing was trained"""
     train_s: float = 0.0
-    """seconds training (the last attempt)"""
+    """seconds in ``train()`` (the last attempt): building the env and model, then learning"""
     eval_s: float = 0.0
     """seconds evaluating"""
     wall_s: float | None = None
@@ -253,9 +262,44 @@ class TaskResult:
     error: str | None = None
     """why it failed"""
 
+    @property
+    def steps_per_s(self) -> float | None:
+        """The old name of :attr:`learn_steps_per_s`."""
+        return self.learn_steps_per_s
+
     def row(self) -> dict[str, Any]:
         """The task as a ``sweep.csv`` row."""
         return {**dataclasses.asdict(self), "run_dir": str(self.run_dir or ""), "error": self.error or ""}
+
+
+def read_summary(path: str | Path) -> list[dict[str, str]]:
+    """The rows of a ``sweep.csv``, columns of older versions under their current names
+    (:data:`OLD_SUMMARY_COLUMNS`: ``steps_per_s`` is ``learn_steps_per_s``).
+
+    :param path: the file
+    :raises FileNotFoundError: when it does not exist
+    """
+    from gbsrl_sb3.store.rundir import read_csv
+
+    return [{OLD_SUMMARY_COLUMNS.get(k, k): v for k, v in row.items()} for row in read_csv(path)]
+
+
+@dataclass
+class SweepStatus:
+    """Where a sweep stands, for its periodic status line."""
+
+    total: int
+    """tasks of the sweep"""
+    done: int
+    """tasks ended (failed ones included)"""
+    failed: int
+    """tasks ended as failed"""
+    running: list[tuple[str, float]]
+    """``name seed S`` and seconds since it started, of every task running"""
+    waiting: int
+    """tasks not started yet (as far as the driver has heard)"""
+    elapsed_s: float
+    """seconds since the sweep started"""
 
 
 @dataclass
@@ -415,7 +459,7 @@ def _train(task: TaskSpec, resume: bool, result: TaskResult) -> None:
     result.status = RESUMED if start else TRAINED
     result.resumed_from = start or None
     if segment.get("wall_seconds"):
-        result.steps_per_s = round((segment["timesteps"] - start) / segment["wall_seconds"], 1)
+        result.learn_steps_per_s = round((segment["timesteps"] - start) / segment["wall_seconds"], 1)
 
 
 def _holds_protocol(path: Path, model: Path, spec: EvalSpec, counts: Sequence[int] | None) -> bool:
@@ -492,6 +536,95 @@ def _evaluate(task: TaskSpec, result: TaskResult) -> str:
     return EVALUATED
 
 
+class StartLog:
+    """A Ray actor that the tasks tell when an attempt starts: the driver learns which tasks run
+    (``ray.wait`` only says when they end). Holds no CPU (``num_cpus=0``)."""
+
+    def __init__(self) -> None:
+        self._events: list[tuple[int, str]] = []
+
+    def started(self, index: int, host: str) -> None:
+        """An attempt of task ``index`` started on ``host``."""
+        self._events.append((index, host))
+
+    def take(self) -> list[tuple[int, str]]:
+        """The start events since the last call, oldest first."""
+        events, self._events = self._events, []
+        return events
+
+
+def tracked_task(task: TaskSpec, index: int, log: Any | None) -> TaskResult:
+    """The body of a sweep's Ray task: tell the driver's :class:`StartLog` this attempt started, then
+    :func:`run_task`.
+
+    :param task: the task
+    :param index: its number in the sweep (the driver's key)
+    :param log: a :class:`StartLog` actor handle, or None
+    """
+    if log is not None:
+        log.started.remote(index, socket.gethostname())
+    return run_task(task)
+
+
+@dataclass
+class _Watch:
+    """The driver's view of the tasks between their ends: start events, the tasks running, the status line."""
+
+    log: Any
+    """the :class:`StartLog` actor"""
+    tasks: dict[int, TaskSpec]
+    total: int
+    """tasks of the sweep (those whose config did not load included)"""
+    ended_before: int
+    """tasks ended before Ray was asked (configs that did not load)"""
+    on_start: Callable[[TaskSpec, str, int], None] | None
+    on_status: Callable[[SweepStatus], None] | None
+    every: float
+    t0: float
+    running: dict[int, float] = field(default_factory=dict)
+    attempts: dict[int, int] = field(default_factory=dict)
+    ended: set[int] = field(default_factory=set)
+    failed: int = 0
+    last_status: float = field(default_factory=time.time)
+
+    @property
+    def poll_s(self) -> float:
+        """How long the driver waits for a task's end before it looks at the start events again."""
+        return max(0.5, min(5.0, self.every))
+
+    def poll(self) -> None:
+        """Report the start events that arrived, and the status when it is due."""
+        import ray
+
+        try:
+            events = ray.get(self.log.take.remote(), timeout=30)
+        except Exception:  # a lost actor (its node died): no start lines from now on; the tasks go on
+            events = []
+        for index, host in events:
+            if index in self.ended:
+                continue  # it ended before its start was heard of
+            self.attempts[index] = self.attempts.get(index, 0) + 1
+            self.running[index] = time.time()
+            if self.on_start is not None:
+                self.on_start(self.tasks[index], host, self.attempts[index])
+        now = time.time()
+        if self.on_status is not None and now - self.last_status >= self.every:
+            self.last_status = now
+            self.on_status(self.status(now))
+
+    def status(self, now: float) -> SweepStatus:
+        """Where the sweep stands now."""
+        running = [(f"{self.tasks[i].cfg.name} seed {self.tasks[i].seed}", now - t) for i, t in sorted(self.running.items())]
+        done = self.ended_before + len(self.ended)
+        return SweepStatus(self.total, done, self.failed, running, self.total - done - len(running), now - self.t0)
+
+    def end(self, index: int, result: TaskResult) -> None:
+        """Task ``index`` ended with ``result``."""
+        self.running.pop(index, None)
+        self.ended.add(index)
+        self.failed += result.status == FAILED
+
+
 def _failure(task: TaskSpec, err: Exception, retries: int, since: float) -> TaskResult:
     """The result of a task whose last attempt raised or died."""
     import ray
@@ -510,7 +643,9 @@ def _failure(task: TaskSpec, err: Exception, retries: int, since: float) -> Task
 
 def sweep(spec: SweepSpec, address: str | None = None, num_cpus: int | None = None, log_to_driver: bool = False,
           progress: Callable[[TaskResult], None] | None = None, make_tables: MakeTables | None = None,
-          callback: CallbackFactory | None = None, command: str = "") -> SweepResult:
+          callback: CallbackFactory | None = None, command: str = "",
+          on_start: Callable[[TaskSpec, str, int], None] | None = None,
+          on_status: Callable[[SweepStatus], None] | None = None, status_every: float = STATUS_EVERY_S) -> SweepResult:
     """Run a sweep: every (config, seed) of ``spec`` as one Ray task, then the tables.
 
     See the module's docstring for resume, retry and Ray's lifetime.
@@ -524,16 +659,27 @@ def sweep(spec: SweepSpec, address: str | None = None, num_cpus: int | None = No
         (:func:`gbsrl_sb3.report.tables.build_tables`); None = no tables
     :param callback: extra SB3 callbacks of every training, built in the worker from (config, run dir)
     :param command: the command line, recorded in each run's ``meta.json``
+    :param on_start: called with (task, host, attempt) when an attempt of a task starts in its
+        worker (attempt 2 and on: Ray's retries); heard of within a few seconds
+    :param on_status: called every ``status_every`` seconds with where the sweep stands
+        (:class:`SweepStatus`) while tasks run
+    :param status_every: seconds between two ``on_status`` calls
     :return: every task's result, the tables and ``sweep.csv``
     """
     if make_tables is not None and spec.evaluate is None:
         raise ValueError("tables need evaluated runs; give an evaluation (EvalSpec) or no make_tables")
+    if not status_every > 0:
+        raise ValueError(f"--status-every: must be > 0 seconds, got {status_every}")
     t0 = time.time()
     tasks, results = load_tasks(spec, command, callback)
     for failed in results:
         _report(progress, failed)
     if tasks:
-        results += _run_all(spec, tasks, address, num_cpus, log_to_driver, progress, t0)
+        watch = None
+        if on_start is not None or on_status is not None:
+            watch = _Watch(None, dict(enumerate(tasks)), len(tasks) + len(results), len(results), on_start, on_status,
+                           status_every, t0)
+        results += _run_all(spec, tasks, address, num_cpus, log_to_driver, progress, t0, watch)
     out = SweepResult(results)
     if spec.tables_out is not None:
         if make_tables is not None:
@@ -549,39 +695,48 @@ def _report(progress: Callable[[TaskResult], None] | None, result: TaskResult) -
 
 
 def _run_all(spec: SweepSpec, tasks: list[TaskSpec], address: str | None, num_cpus: int | None, log_to_driver: bool,
-             progress: Callable[[TaskResult], None] | None, t0: float) -> list[TaskResult]:
+             progress: Callable[[TaskResult], None] | None, t0: float, watch: _Watch | None = None) -> list[TaskResult]:
     """Submit every task to Ray and collect the results as they come (the driver's loop)."""
     import ray
 
     started = connect_ray(address, num_cpus, log_to_driver)
     try:
-        remote = ray.remote(run_task)
+        if watch is not None:
+            watch.log = ray.remote(num_cpus=0)(StartLog).remote()
+        remote = ray.remote(tracked_task)
         pending = {}
-        for task in tasks:
+        for index, task in enumerate(tasks):
             options = dict(num_cpus=spec.cpus, num_gpus=spec.gpus_per_task, max_retries=spec.max_retries,
                            retry_exceptions=True, name=f"{task.cfg.name}/seed{task.seed}")
-            pending[remote.options(**options).remote(task)] = task
-        return _collect(pending, spec.max_retries, progress, t0)
+            pending[remote.options(**options).remote(task, index, None if watch is None else watch.log)] = (index, task)
+        return _collect(pending, spec.max_retries, progress, t0, watch)
     finally:
         if started:
             ray.shutdown()
 
 
-def _collect(pending: dict[Any, TaskSpec], retries: int, progress: Callable[[TaskResult], None] | None,
-             t0: float) -> list[TaskResult]:
-    """Wait for the tasks one at a time; Ctrl-C cancels those left (training saves an interrupted model)."""
+def _collect(pending: dict[Any, tuple[int, TaskSpec]], retries: int, progress: Callable[[TaskResult], None] | None,
+             t0: float, watch: _Watch | None = None) -> list[TaskResult]:
+    """Wait for the tasks one at a time (looking at ``watch``'s start events every few seconds);
+    Ctrl-C cancels those left (training saves an interrupted model)."""
     import ray
 
     results = []
     try:
         while pending:
-            (ref,), _ = ray.wait(list(pending), num_returns=1)
-            task = pending.pop(ref)
+            ready, _ = ray.wait(list(pending), num_returns=1, timeout=None if watch is None else watch.poll_s)
+            if watch is not None:
+                watch.poll()
+            if not ready:
+                continue
+            index, task = pending.pop(ready[0])
             try:
-                result = ray.get(ref)
+                result = ray.get(ready[0])
             except ray.exceptions.RayError as err:
                 result = _failure(task, err, retries, t0)
             results.append(result)
+            if watch is not None:
+                watch.end(index, result)
             _report(progress, result)
     except KeyboardInterrupt:
         for ref in pending:

@@ -6,6 +6,10 @@ per-world-episode monitor, a checkpoint every ``checkpoint_freq`` timesteps and 
 Every file is written atomically; one process owns a run dir at a time; ``resume=True``
 continues from the newest saved state with the same timestep count (see :func:`train`).
 The builders it uses are in :mod:`gbsrl_sb3.run.build`.
+
+With ``eval_freq`` (``gbsrl train --eval-freq N``, RL Zoo's habit) the model is also validated
+every ``eval_freq`` timesteps on :data:`VALIDATION_SEED_BASE` + k and the best one is kept as
+``best_model.zip`` (:class:`ValidateAndKeepBest`).
 """
 
 from __future__ import annotations
@@ -16,9 +20,11 @@ import platform
 import sys
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger, make_output_format
@@ -27,6 +33,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize, unwrap_vec_wr
 from gbsrl_sb3.atomic import atomic_write
 from gbsrl_sb3.run.build import build_vec_env, load_model, make_model
 from gbsrl_sb3.run.config import TrainConfig, import_path, read_run_config_file
+from gbsrl_sb3.run.evaluate import EVAL_SEED_BASE, run_trials, summarise
 from gbsrl_sb3.run.monitor import WorldMonitor
 from gbsrl_sb3.run.progress import TrainingLog
 from gbsrl_sb3.safety.wrappers import CBLFVecEnvWrapper
@@ -53,8 +60,24 @@ from gbsrl_sb3.store.rundir import (
     PROGRESS_FILE,
     RunDirLock,
     mark_eval_stale,
+    read_csv,
+    write_csv,
     write_json,
 )
+
+BEST_MODEL_FILE = "best_model.zip"
+"""The best validated model of a run trained with ``eval_freq`` (``gbsrl evaluate RUN --checkpoint best``)."""
+VALIDATION_FILE = "validation.csv"
+"""One row per validation of a run trained with ``eval_freq`` (:data:`VALIDATION_COLUMNS`)."""
+VALIDATION_COLUMNS = ("timesteps", "episodes", "success_rate", "collision_rate", "timeout_rate", "team_return", "best")
+VALIDATION_SEED_BASE = 700_000
+"""Seed of validation episode 0; episode k uses VALIDATION_SEED_BASE + k. A block of its own, apart from
+the tuning seeds (500,000 + k, :data:`gbsrl_sb3.run.tune.TUNE_SEED_BASE`) and the evaluation
+protocol's (1,000,000 + k, :data:`~gbsrl_sb3.run.evaluate.EVAL_SEED_BASE`), so that the model kept
+as best is never chosen on the scenarios the results are reported on."""
+MAX_VALIDATION_EPISODES = 100_000
+"""At most this many validation episodes: VALIDATION_SEED_BASE + k stays below the evaluation's seeds."""
+assert VALIDATION_SEED_BASE + MAX_VALIDATION_EPISODES < EVAL_SEED_BASE
 
 
 class CheckpointAndLog(BaseCallback):
@@ -111,6 +134,102 @@ class CheckpointAndLog(BaseCallback):
                 self.logger.record("screen/intervention_rate", dk / dn)
 
 
+def validation_seeds(episodes: int) -> list[int]:
+    """The reset seeds of the validation episodes, the same at every validation of every run.
+
+    :param episodes: episodes per validation, 1 .. :data:`MAX_VALIDATION_EPISODES`
+    :raises ValueError: naming ``--eval-episodes`` when out of range
+    """
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or not 1 <= episodes <= MAX_VALIDATION_EPISODES:
+        raise ValueError(f"--eval-episodes: must be an integer in 1 .. {MAX_VALIDATION_EPISODES}, got {episodes!r}")
+    return [VALIDATION_SEED_BASE + k for k in range(episodes)]
+
+
+def _better(row: dict[str, float], best: dict[str, float] | None) -> bool:
+    """Whether a validation beats the best so far: a higher team success rate, ties by a higher team return."""
+    if best is None:
+        return True
+    key = [(r["success_rate"], r["team_return"]) for r in (row, best)]
+    return key[0] > key[1]
+
+
+class ValidateAndKeepBest(BaseCallback):
+    """RL Zoo's evaluation during training: every ``freq`` timesteps, plays ``episodes`` validation
+    episodes (:func:`validation_seeds`) with the model as deployed (deterministic policy, the run's
+    screen: :func:`~gbsrl_sb3.run.evaluate.run_trials`) and keeps the best model so far as
+    ``best_model.zip``: the highest team success rate (share of world episodes in which every robot
+    arrived), ties broken by the higher mean team return. Every validation is a row of
+    ``validation.csv``; a resumed run goes on from the best row of that file.
+
+    Validations run between rollouts, where every counted timestep has been trained on (as
+    checkpoints are written), and once more at the end of a training that finished its last
+    rollout. They draw on no random generator the training uses.
+
+    :param cfg: the run's configuration (its env and screen)
+    :param run_dir: the run dir
+    :param freq: timesteps between validations
+    :param episodes: episodes per validation
+    :param say: prints one line per validation
+    """
+
+    def __init__(self, cfg: TrainConfig, run_dir: Path, freq: int, episodes: int,
+                 say: Callable[[str], None] = print) -> None:
+        super().__init__()
+        if isinstance(freq, bool) or not isinstance(freq, int) or freq < 1:
+            raise ValueError(f"--eval-freq: must be an integer >= 1 (timesteps between validations), got {freq!r}")
+        self.cfg, self.run_dir, self.freq, self.seeds, self.say = cfg, run_dir, freq, validation_seeds(episodes), say
+        self.rows: list[dict[str, Any]] = []
+        self.best: dict[str, Any] | None = None
+        self._next = freq
+        self._collected = -1
+
+    def _on_training_start(self) -> None:
+        self._next = (self.num_timesteps // self.freq + 1) * self.freq
+        path = self.run_dir / VALIDATION_FILE
+        self.rows = [{k: float(v) for k, v in r.items()} for r in read_csv(path)] if path.is_file() else []
+        kept = [r for r in self.rows if r["best"] and r["episodes"] == len(self.seeds)]
+        self.best = kept[-1] if kept and (self.run_dir / BEST_MODEL_FILE).is_file() else None
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_start(self) -> None:
+        if self.num_timesteps >= self._next:
+            self._next = (self.num_timesteps // self.freq + 1) * self.freq
+            self.validate()
+
+    def _on_rollout_end(self) -> None:
+        self._collected = self.num_timesteps
+
+    def _on_training_end(self) -> None:
+        done = self.rows[-1]["timesteps"] if self.rows else -1
+        if self._collected == self.num_timesteps and done != self.num_timesteps:
+            self.validate()
+
+    def validate(self) -> dict[str, Any]:
+        """Play the validation episodes now; save ``best_model.zip`` if they beat the best so far.
+
+        :return: the ``validation.csv`` row
+        """
+        trials = run_trials(self.model, self.cfg, self.seeds, min(10, len(self.seeds)))
+        figures = summarise(trials, self.cfg.screen is not None)
+        row = {"timesteps": int(self.num_timesteps), "episodes": len(trials),
+               **{k: figures[k] for k in ("success_rate", "collision_rate", "timeout_rate")},
+               "team_return": float(np.mean([t.team_return for t in trials]))}
+        row["best"] = int(_better(row, self.best))
+        if row["best"]:
+            save_model(self.model, self.run_dir / BEST_MODEL_FILE, reward_stats(self.model))
+            self.best = row
+        self.rows.append(row)
+        write_csv(self.run_dir / VALIDATION_FILE, self.rows, VALIDATION_COLUMNS)
+        for key in ("success_rate", "collision_rate", "team_return"):
+            self.logger.record(f"eval/{key}", row[key])
+        self.say(f"{self.cfg.name}  validation at {row['timesteps']:,} agent-steps: success {row['success_rate']:.0%}  "
+                 f"collision {row['collision_rate']:.0%}  return {row['team_return']:.1f}  ({len(trials)} episodes)"
+                 + (f"  new best: {BEST_MODEL_FILE}" if row["best"] else ""))
+        return row
+
+
 def reward_stats(model: Any) -> dict[str, Any] | None:
     """The reward-scaling statistics of a model's env as plain numbers, or None without reward scaling
     (:data:`~gbsrl_sb3.store.models.REWARD_STATS_KEYS`)."""
@@ -164,7 +283,8 @@ def _load_newest(cfg: TrainConfig, saved: list[tuple[int, Path]], world: Any, tr
 
 def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_bar: bool = True,
           command: str | None = None, verbose: int = 1, log_every: float | None = 30.0, sb3_log: bool = False,
-          callback: BaseCallback | list[BaseCallback] | None = None, trust: bool = False) -> Path:
+          callback: BaseCallback | list[BaseCallback] | None = None, trust: bool = False,
+          eval_freq: int | None = None, eval_episodes: int = 20) -> Path:
     """Train one configuration into a run dir.
 
     One process owns a run dir at a time (:class:`~gbsrl_sb3.store.rundir.RunDirLock`); a second
@@ -191,6 +311,9 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_
     :param trust: on resume, let SB3 unpickle what a model file holds beyond what ``config.yml``
         rebuilds, and read the reward statistics of a run dir of version 0.2 (a pickle); only for
         run dirs you made yourself
+    :param eval_freq: validate every this many timesteps and keep the best model as
+        ``best_model.zip`` (:class:`ValidateAndKeepBest`); None: no validation
+    :param eval_episodes: validation episodes each time (seeds :data:`VALIDATION_SEED_BASE` + k)
     :return: the final model's path
 
     TensorBoard: with ``hyperparams.tensorboard_log=DIR`` the same entries as ``progress.csv``
@@ -198,6 +321,11 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress_
     """
     run_dir = Path(run_dir)
     say = print if verbose else (lambda *_: None)
+    if eval_freq is not None:  # bad settings fail before the run dir is touched
+        echo = (lambda line: print(line, flush=True)) if verbose else (lambda line: None)
+        validation = ValidateAndKeepBest(cfg, run_dir, eval_freq, eval_episodes, echo)
+        callback = [validation, *([] if callback is None else [callback] if isinstance(callback, BaseCallback)
+                                  else callback)]
     created = not run_dir.exists()
     with RunDirLock(run_dir):
         try:
