@@ -26,6 +26,10 @@ reads the groups, robots, obstacles and the world; :mod:`envs.irsim_values` read
   ``alpha``, ``gui``, ...), ir-sim's own controllers (``behavior`` of a learning robot,
   ``control_mode``, ...), contact physics (``mass``, ``friction``, ...) and values a
   distribution overrides.
+- **Robots without a LiDAR** (no ``sensors``, as in most of ir-sim's own example worlds, or
+  only ``contact2d``) get this env's LiDAR: the scenario's ``lidar`` (:class:`envs.spec.LidarSpec`'s
+  defaults, or the ``lidar=`` override), named in the same one warning.
+  :func:`irsim_with_lidar` writes that LiDAR into the world for ir-sim itself.
 - **Refused** with an error naming file, key and why: anything that would change what a
   learning robot does or sees (other kinematics than diff, motion noise, acceleration limits,
   a non-disk robot, moving obstacles, obstacle maps, ``collision_mode: contact``, several
@@ -39,6 +43,7 @@ file once groups are expanded (``fixed.robots[k]`` in messages, ir-sim's ``robot
 
 from __future__ import annotations
 
+import copy
 import re
 import warnings
 from typing import Any
@@ -47,6 +52,7 @@ import numpy as np
 
 from envs.irsim_shapes import _Local, _shape
 from envs.irsim_values import _count, _flag, _is_numbers, _num, _nums, _Object, _Reader
+from envs.spec import LidarSpec
 from gbsrl_sb3.dataclass_io import check_keys
 
 DEFAULT_SEED = 0
@@ -300,25 +306,34 @@ def _lidar(sensor: dict, path: str, ctx: _Reader) -> dict:
             "range_std": std if noise else 0.0, "angle_std": angle_std if noise else 0.0}
 
 
-def _robot_lidar(obj: _Object, ctx: _Reader) -> dict:
-    """The robot's one LiDAR (``contact2d`` sensors are accepted and ignored)."""
+def _sensor_kind(sensor: Any) -> str | None:
+    """A sensor entry's kind as ir-sim reads it (``name``, else ``type``, else ``lidar2d``); None for a non-mapping."""
+    return sensor.get("name", sensor.get("type", "lidar2d")) if isinstance(sensor, dict) else None
+
+
+def _robot_lidar(obj: _Object, ctx: _Reader) -> dict | None:
+    """The robot's one LiDAR (``contact2d`` sensors are accepted and ignored), or None for a
+    robot without a ``lidar2d``: it gets this env's LiDAR (recorded for the warning)."""
     sensors, path = obj.get("sensors"), obj.path_of("sensors")
-    if not sensors:
-        raise ctx.error(path, "a learning robot observes with a LiDAR: give it one sensor {name: lidar2d, ...}")
+    if sensors is None:
+        sensors = []
     if not isinstance(sensors, list):
         raise ctx.error(path, f"expected a list of sensors, got {sensors!r}")
     lidars = []
     for j, sensor in enumerate(sensors):
         at = f"{path}[{j}]"
-        kind = sensor.get("name", sensor.get("type", "lidar2d")) if isinstance(sensor, dict) else None
+        kind = _sensor_kind(sensor)
         if kind == "contact2d":
             ctx.ignored.add(f"{at} (contact2d)")
         elif kind == "lidar2d":
             lidars.append(_lidar(sensor, at, ctx))
         else:
             raise ctx.error(at, f"{sensor!r} cannot be honoured: only lidar2d sensors are supported (contact2d is ignored)")
-    if len(lidars) != 1:
+    if len(lidars) > 1:
         raise ctx.error(path, f"this env's robots carry exactly one lidar2d, got {len(lidars)}")
+    if not lidars:
+        ctx.no_lidar.add(path)
+        return None
     return lidars[0]
 
 
@@ -348,6 +363,11 @@ def _check_shared(shared: list[dict[str, tuple[Any, str]]], ctx: _Reader) -> Non
     for k, robot in enumerate(shared[1:], 1):
         for key, (value, path) in robot.items():
             first = shared[0][key][0]
+            if key == "sensors" and (value is None) != (first is None):
+                which, other = (k, 0) if value is None else (0, k)
+                raise ctx.error(path, f"robot {which} has no lidar2d (it would get this env's LiDAR), robot {other} "
+                                      "has one: give every robot the same lidar2d, or none (then all get this env's "
+                                      "LiDAR, or the lidar= override)")
             if value != first:
                 raise ctx.error(path, f"robot {k} has {key} {value}, robot 0 has {first}: all robots must share one "
                                       "footprint, velocity limits, LiDAR and goal threshold (the policies share parameters)")
@@ -457,8 +477,16 @@ def _warn(ctx: _Reader) -> None:
     if ctx.dropped:
         parts.append("left out, as nothing collides with or sees unobstructed obstacles (only their drawing is lost): "
                      f"{', '.join(_compress(ctx.dropped))}")
+    if ctx.no_lidar:
+        parts.append(f"robots without a lidar2d get this env's LiDAR ({_describe(LidarSpec())}, or the lidar= "
+                     f"override; a learning robot observes with a LiDAR): {', '.join(_compress(ctx.no_lidar))}")
     if parts:
         warnings.warn(f"{ctx.where}: " + "; ".join(parts), UserWarning, stacklevel=3)
+
+
+def _describe(lidar: LidarSpec) -> str:
+    """``36 beams over 180 degrees, 0-3.5 m``: a LiDAR in a few words, for messages."""
+    return f"{lidar.n_beams} beams over {np.degrees(lidar.fov):g} degrees, {lidar.r_min:g}-{lidar.r_max:g} m"
 
 
 def _unwrap(data: dict) -> dict:
@@ -510,10 +538,69 @@ def irsim_to_scenario(data: dict, where: str = "world.yaml", seed: int | None = 
                  for obj in _expand(entry, path, ctx) for ob in _obstacle(obj, ctx)]
     _warn(ctx)
     first = shared[0]
+    lidar = {} if first["sensors"][0] is None else {"lidar": first["sensors"][0]}  # None: the scenario's own LiDAR
     return {"name": "irsim", "layout": "fixed", "n_agents": len(robots), "n_max": max(8, len(robots)), **world,
             "boundary_walls": False, "robot": {"radius": first["shape"][0], **first["vel_min/vel_max"][0]},
-            "lidar": first["sensors"][0], "arrival_distance": first["goal_threshold"][0],
+            **lidar, "arrival_distance": first["goal_threshold"][0],
             "fixed": {"robots": robots, "obstacles": obstacles}}
 
 
-__all__ = ["DEFAULT_SEED", "irsim_to_scenario", "is_irsim_world"]
+# --- a world for ir-sim itself ------------------------------------------------------------------
+def irsim_lidar(lidar: LidarSpec) -> dict:
+    """A :class:`envs.spec.LidarSpec` as ir-sim's ``lidar2d`` sensor entry (the inverse of the translation).
+
+    :param lidar: the LiDAR
+    :return: the sensor mapping (``noise`` on when either standard deviation is positive)
+    """
+    return {"name": "lidar2d", "number": int(lidar.n_beams), "range_min": float(lidar.r_min),
+            "range_max": float(lidar.r_max), "angle_range": float(lidar.fov), "offset": [float(v) for v in lidar.offset],
+            "noise": bool(lidar.noisy), "std": float(lidar.range_std), "angle_std": float(lidar.angle_std)}
+
+
+def _with_lidar2d(sensors: Any, sensor: dict) -> Any:
+    """One robot's (or a group's shared) ``sensors`` with ``sensor`` added when it holds no lidar2d."""
+    if sensors is None or sensors == []:
+        return [copy.deepcopy(sensor)]
+    if isinstance(sensors, list) and all(isinstance(s, dict) for s in sensors):
+        return sensors if any(_sensor_kind(s) == "lidar2d" for s in sensors) else [*sensors, copy.deepcopy(sensor)]
+    return sensors  # not a list of sensors: left to the translation's message
+
+
+def lacks_lidar(data: dict) -> bool:
+    """Whether a robot group of an ir-sim world gives its robots no ``lidar2d`` (see :func:`irsim_with_lidar`).
+
+    :param data: the parsed YAML of an ir-sim world
+    """
+    return irsim_with_lidar(data, {"name": "lidar2d"}) != data  # a copy that differs: some robot got the sensor
+
+
+def irsim_with_lidar(data: dict, lidar: LidarSpec | dict) -> dict:
+    """The world with every robot that has no ``lidar2d`` given ``lidar``, for ir-sim to run it.
+
+    The translation (:func:`irsim_to_scenario`) gives such robots this env's LiDAR; ir-sim
+    itself needs the sensor in the file. A group's shared ``sensors`` list, or each entry of a
+    per-robot list, gets the sensor appended when it holds no ``lidar2d``; everything else is
+    left as it is (a copy: ``data`` is not changed).
+
+    :param data: the parsed YAML of an ir-sim world (an ``irsim:`` block too)
+    :param lidar: the LiDAR to give (the scenario's: ``load_scenario(path).lidar``), or a sensor mapping
+    :return: the world, ready for ``yaml.safe_dump``
+    """
+    sensor = irsim_lidar(lidar) if isinstance(lidar, LidarSpec) else dict(lidar)
+    out = copy.deepcopy(data)
+    world = _unwrap(out)
+    robots = world.get("robot")
+    entries = [robots] if isinstance(robots, dict) else robots if isinstance(robots, list) else []
+    for entry in entries:
+        if not isinstance(entry, dict):
+            continue
+        sensors = entry.get("sensors")
+        per_robot = isinstance(sensors, list) and bool(sensors) and not all(isinstance(s, dict) for s in sensors)
+        if per_robot:
+            entry["sensors"] = [_with_lidar2d(s, sensor) for s in sensors]
+        else:
+            entry["sensors"] = _with_lidar2d(sensors, sensor)
+    return out
+
+
+__all__ = ["DEFAULT_SEED", "irsim_lidar", "irsim_to_scenario", "irsim_with_lidar", "is_irsim_world", "lacks_lidar"]

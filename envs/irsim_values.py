@@ -90,6 +90,8 @@ class _Reader:
     """Key paths accepted without effect, for the warning."""
     dropped: set[str] = field(default_factory=set)
     """Unobstructed obstacles left out, for the warning."""
+    no_lidar: set[str] = field(default_factory=set)
+    """Robots' ``sensors`` paths without a lidar2d: they get this env's LiDAR (for the warning)."""
     next_id: int = 0
     """ir-sim's object id of the next object (robots first, then obstacles): default names."""
 
