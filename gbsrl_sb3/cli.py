@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import re
 import shlex
 import sys
+import time
+import warnings
 from pathlib import Path
+from typing import Any
 
 from gbsrl_sb3 import __version__
 
@@ -56,7 +60,7 @@ def _train(args: argparse.Namespace) -> None:
     try:
         final = train(cfg, run_dir, resume=args.resume, progress_bar=not args.no_progress and sys.stdout.isatty(),
                       command=command, log_every=None if args.log_every < 0 else args.log_every, sb3_log=args.sb3_log,
-                      trust=args.trust)
+                      trust=args.trust, eval_freq=args.eval_freq, eval_episodes=args.eval_episodes)
     except KeyboardInterrupt:
         saved = run_dir / MODEL_FILE
         done = f"{model_timesteps(saved)} timesteps saved in {saved}" if saved.is_file() else "nothing saved"
@@ -109,50 +113,197 @@ def _expand_suite(names: list[str]) -> list[str]:
     return [s for name in names for s in (suite if name == "suite" else [name])]
 
 
+def checkpoint_arg(run_dir: str | Path, checkpoint: str | None) -> str | None:
+    """``--checkpoint`` as :func:`gbsrl_sb3.run.evaluate.resolve_checkpoint` takes it: ``best`` is the
+    run's ``best_model.zip`` (``gbsrl train --eval-freq``), anything else is passed on.
+
+    :param run_dir: the run dir
+    :param checkpoint: the argument (a timestep count, a model file, ``best``), or None
+    :raises FileNotFoundError: for ``best`` when the run kept no best model
+    """
+    from gbsrl_sb3.run.train import BEST_MODEL_FILE
+
+    if checkpoint != "best":
+        return checkpoint
+    path = Path(run_dir) / BEST_MODEL_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"--checkpoint best: {path} does not exist; a run keeps its best model when trained "
+                                "with --eval-freq N")
+    return str(path)
+
+
+class CellProgress:
+    """Progress within an evaluation cell on stderr: on a terminal one line rewritten in place, else
+    (a redirected log) one line every ``every`` seconds, as ``gbsrl train`` logs.
+
+    :param every: seconds between two lines in a log (None: none); a terminal is refreshed at most 4 times a second
+    :param live: rewrite one line in place (stderr is a terminal and the progress is not hidden)
+    :param stream: where the lines go (default: stderr)
+    """
+
+    def __init__(self, every: float | None, live: bool, stream: Any = None) -> None:
+        self.every, self.live, self.stream = every, live, stream or sys.stderr
+        self.cell, self.cells = 1, 1
+        self._t0 = self._last = time.time()
+        self._shown = 0
+
+    def start(self, cell: int, cells: int) -> None:
+        """A new cell starts: clear the live line and restart the clock.
+
+        :param cell: its number, from 1
+        :param cells: cells of the evaluation
+        """
+        self.clear()
+        self.cell, self.cells = cell, cells
+        self._t0 = self._last = time.time()
+
+    def __call__(self, done: int, total: int) -> None:
+        """One more trial of the running cell has ended (:func:`gbsrl_sb3.run.evaluate.evaluate_run`'s ``trial_progress``).
+
+        :param done: trials finished in the cell
+        :param total: trials of the cell
+        """
+        now = time.time()
+        due = (now - self._last >= 0.25) if self.live else (self.every is not None and now - self._last >= self.every)
+        if not due or done == total:
+            return
+        self._last = now
+        line = f"  cell {self.cell}/{self.cells}: {done}/{total} trials, {now - self._t0:.0f}s"
+        if self.live:
+            self.stream.write("\r" + line.ljust(self._shown))
+            self._shown = len(line)
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+    def clear(self) -> None:
+        """Remove the live line (before a cell's row is printed)."""
+        if self.live and self._shown:
+            self.stream.write("\r" + " " * self._shown + "\r")
+            self.stream.flush()
+            self._shown = 0
+
+
+def irsim_world_for(scenario: str, folder: Path) -> str:
+    """The world file ir-sim runs for ``--sim irsim --scenario``: the file itself, or, when robots of
+    it carry no LiDAR, a copy in ``folder`` (same name) in which they carry the LiDAR this env gives
+    them (:func:`envs.irsim.irsim_with_lidar`), so that ir-sim scans as the translated world does.
+
+    :param scenario: an ir-sim world file
+    :param folder: where the copy goes (a temporary folder)
+    :return: the path to hand to the evaluation
+    """
+    import yaml
+
+    from envs.irsim import irsim_with_lidar, lacks_lidar
+    from envs.scenario import load_scenario
+    from gbsrl_sb3.dataclass_io import read_yaml_mapping
+    from gbsrl_sb3.run.irsim_eval import is_irsim_file
+
+    if not is_irsim_file(scenario):
+        return scenario  # the evaluation says what is wrong
+    data = read_yaml_mapping(scenario, "--scenario")
+    if not lacks_lidar(data):
+        return scenario
+    lidar = load_scenario(scenario).lidar  # the LiDAR the translation gives them; its one warning says so
+    copy = folder / Path(scenario).name
+    copy.write_text(yaml.safe_dump(irsim_with_lidar(data, lidar), sort_keys=False))
+    warnings.filterwarnings("ignore", message=re.escape(str(copy)))  # the file's warning was given for the original
+    return str(copy)
+
+
+def config_beside(run_dir: str | Path, out: str | Path | None) -> Path | None:
+    """Where the run's ``config.yml`` goes when ``-o`` writes what ``gbsrl table`` reads (``eval.csv``,
+    ``eval_<scenario>.csv``, or a folder of them) outside the run dir: beside it, so that
+    ``gbsrl table FOLDER`` reads the folder as it reads a run dir. Checked before the evaluation.
+
+    :param run_dir: the evaluated run dir
+    :param out: the ``-o`` argument (None: the run dir itself)
+    :return: the ``config.yml`` to write after the evaluation, or None
+    :raises FileExistsError: when the folder holds the ``config.yml`` of another run
+    """
+    from gbsrl_sb3.store.rundir import CONFIG_FILE, EVAL_FILE
+
+    if out is None:
+        return None
+    out = Path(out)
+    name = Path(EVAL_FILE)
+    if out.suffix != name.suffix:
+        folder = out  # several scenarios: a folder of eval_<scenario>.csv
+    elif out.name == name.name or out.name.startswith(f"{name.stem}_"):
+        folder = out.parent
+    else:
+        return None  # a file `gbsrl table` does not read
+    there = folder / CONFIG_FILE
+    if folder.resolve() == Path(run_dir).resolve():
+        return None
+    if there.is_file() and there.read_bytes() != (Path(run_dir) / CONFIG_FILE).read_bytes():
+        raise FileExistsError(f"-o/--output {out}: {there} is another run's; one folder per evaluated run, as "
+                              "`gbsrl table` reads them (choose another folder)")
+    return there
+
+
 def _evaluate(args: argparse.Namespace) -> None:
-    import time
+    import tempfile
 
     from gbsrl_sb3.run.build import check_trained
     from gbsrl_sb3.run.evaluate import evaluate_run, resolve_checkpoint
 
     # a wrong run dir is one line before anything is printed
-    check_trained(args.run_dir, resolve_checkpoint(args.run_dir, args.checkpoint) if args.checkpoint else None)
+    checkpoint = checkpoint_arg(args.run_dir, args.checkpoint)
+    check_trained(args.run_dir, resolve_checkpoint(args.run_dir, checkpoint) if checkpoint else None)
     scenarios = _expand_suite(args.scenario) if args.scenario else [None]
     if len(scenarios) > 1 and args.out and Path(args.out).suffix == ".csv":
         raise SystemExit(f"gbsrl evaluate: -o/--out {args.out}: with several scenarios -o/--out is a folder "
                          "(one eval_<scenario>.csv each)")
+    beside = config_beside(args.run_dir, args.out)
     cells = len(args.n_agents or [0]) * len(args.arrival)
+    cell = CellProgress(None if args.log_every < 0 else args.log_every, not args.no_progress and sys.stderr.isatty())
     for scenario in scenarios:
         where = " in ir-sim" if args.sim == "irsim" else ""
         where += f" on {scenario}" if scenario else ""
         print(f"{args.run_dir}: {cells} cell(s) of {args.episodes} trials{where}", flush=True)
         print(f"{'N':>3} {'world':>9} {'arrival':>8} {'success':>8} {'collision':>10} {'timeout':>8} {'steps':>7} "
               f"{'interv.':>8} {'time':>7}", flush=True)
-        t0 = [time.time()]
+        t0, done = [time.time()], [0]
+        cell.start(1, cells)
 
-        def show(r: dict, t0: list = t0) -> None:  # one line per cell as soon as it is done
+        def show(r: dict, t0: list = t0, done: list = done) -> None:  # one line per cell as soon as it is done
+            cell.clear()
             world = f"{r['width']:.1f}x{r['height']:.1f}"
             print(f"{r['n_agents']:>3} {world:>9} {r['arrival_distance']:>8.2f} {r['success_rate']:>8.0%} "
                   f"{r['collision_rate']:>10.0%} {r['timeout_rate']:>8.0%} {r['avg_steps']:>7.1f} "
                   f"{_pct(r['intervention_rate']):>8} {time.time() - t0[0]:>6.0f}s", flush=True)
             t0[0] = time.time()
+            done[0] += 1
+            cell.start(done[0] + 1, cells)
 
         out = args.out
         if out and len(scenarios) > 1:
             out = Path(out) / f"eval_{Path(scenario).stem}.csv"
         try:
-            evaluate_run(args.run_dir, episodes=args.episodes, arrivals=args.arrival, n_agents=args.n_agents, out=out,
-                         checkpoint=args.checkpoint, progress=show, scale_world=args.scale_world, sim=args.sim,
-                         scenario=scenario, trust=args.trust, screen=not args.no_screen)
+            with tempfile.TemporaryDirectory(prefix="gbsrl-irsim-") as tmp, warnings.catch_warnings():
+                world = irsim_world_for(scenario, Path(tmp)) if args.sim == "irsim" and scenario else scenario
+                evaluate_run(args.run_dir, episodes=args.episodes, arrivals=args.arrival, n_agents=args.n_agents,
+                             out=out, checkpoint=checkpoint, progress=show, scale_world=args.scale_world, sim=args.sim,
+                             scenario=world, trust=args.trust, screen=not args.no_screen, trial_progress=cell)
         except ImportError as err:  # ir-sim, an optional extra
             raise SystemExit(f"gbsrl evaluate: {err}") from None
+        finally:
+            cell.clear()
+    if beside is not None:
+        from gbsrl_sb3.atomic import atomic_write
+
+        atomic_write(beside, (Path(args.run_dir) / beside.name).read_bytes(), mode="wb")
+        print(f"{beside}: the run's config, so that `gbsrl table {beside.parent}` reads the folder as a run dir")
 
 
 def _sweep(args: argparse.Namespace) -> None:
     import os
 
     from gbsrl_sb3.report.tables import build_generalisation, build_tables
-    from gbsrl_sb3.run.sweep import FAILED, EvalSpec, SweepSpec, TaskResult, parse_seeds, sweep
+    from gbsrl_sb3.run.progress import _clock
+    from gbsrl_sb3.run.sweep import FAILED, EvalSpec, SweepSpec, SweepStatus, TaskResult, TaskSpec, parse_seeds, sweep
 
     scenarios = tuple(_expand_suite(args.scenario or []))
     evaluate = None if args.no_evaluate else EvalSpec(args.episodes, tuple(args.arrival),
@@ -179,14 +330,25 @@ def _sweep(args: argparse.Namespace) -> None:
             print(f"{head}: {t.error}", flush=True)
             return
         resumed = f" (from {t.resumed_from})" if t.resumed_from else ""
-        speed = f", {t.steps_per_s:,.0f} agent-steps/s" if t.steps_per_s else ""
+        speed = f", {t.learn_steps_per_s:,.0f} agent-steps/s while learning" if t.learn_steps_per_s else ""
         print(f"{head}, {t.timesteps} timesteps{resumed}{speed}, evaluation {t.evaluation}, {t.wall_s:.0f}s; "
               f"{t.run_dir}", flush=True)
+
+    def started(task: TaskSpec, host: str, attempt: int) -> None:  # one line per task as it starts in a worker
+        again = f" (attempt {attempt}: Ray retries it)" if attempt > 1 else ""
+        print(f"started {task.cfg.name} seed {task.seed} on {host}{again}", flush=True)
+
+    def status(st: SweepStatus) -> None:  # every --status-every seconds while tasks run
+        running = ", ".join(f"{name} ({_clock(s)})" for name, s in st.running) or "none heard of yet"
+        failed = f" ({st.failed} failed)" if st.failed else ""
+        print(f"sweep {_clock(st.elapsed_s)}: {st.done}/{st.total} done{failed}; running {running}; "
+              f"{st.waiting} waiting", flush=True)
 
     command = "gbsrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     try:
         result = sweep(spec, address=args.address, num_cpus=args.num_cpus, log_to_driver=args.worker_logs,
-                       progress=show, make_tables=None if evaluate is None else tables, command=command)
+                       progress=show, make_tables=None if evaluate is None else tables, command=command,
+                       on_start=started, on_status=status, status_every=args.status_every)
     except KeyboardInterrupt:
         raise SystemExit("gbsrl sweep: interrupted; the runs keep their checkpoints; the same command resumes "
                          "them (finished runs are skipped)") from None
@@ -266,7 +428,8 @@ def _export(args: argparse.Namespace) -> None:
     from gbsrl_sb3.export.exporter import ExportError, export_run
 
     try:
-        result = export_run(args.run_dir, args.output, checkpoint=args.checkpoint, opset=args.opset, trust=args.trust)
+        result = export_run(args.run_dir, args.output, checkpoint=checkpoint_arg(args.run_dir, args.checkpoint),
+                            opset=args.opset, trust=args.trust)
     except (ExportError, ImportError) as err:
         raise SystemExit(f"gbsrl export: {err}") from None
     print(f"{result.onnx}: the deterministic actor (|ONNX - predict| <= {result.max_error:.2g} on {result.rows_checked} rows)")
@@ -298,6 +461,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log-every", type=float, default=30.0, metavar="SECONDS",
                    help="print a training log line this often (0: every rollout, -1: never)")
     p.add_argument("--sb3-log", action="store_true", help="also print SB3's table of logged values")
+    p.add_argument("--eval-freq", type=int, metavar="N",
+                   help="validate every N timesteps on the validation seeds 700000 + k (never the evaluation's) and "
+                        "keep the best model (team success rate, ties by return) as RUN_DIR/best_model.zip, each "
+                        "validation in validation.csv; none = no validation")
+    p.add_argument("--eval-episodes", type=int, default=20, metavar="K", help="episodes per validation")
     p.add_argument("--tensorboard-log", metavar="DIR", help="also log to TensorBoard under DIR/<name>_seed<seed> "
                                                            "(hyperparams.tensorboard_log; needs pip install tensorboard)")
     p.add_argument("--trust", action="store_true", help=TRUST_HELP)
@@ -350,9 +518,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", "--out", dest="out",
                    help="output CSV (a folder with several --scenario; --out: its old name); none = RUN_DIR/eval.csv "
                                  "(RUN_DIR/eval_<checkpoint>.csv for a checkpoint, _irsim and _<scenario> added with "
-                                 "--sim irsim and --scenario)")
+                                 "--sim irsim and --scenario). DIR/eval.csv or DIR/eval_<scenario>.csv elsewhere also "
+                                 "gets the run's config.yml, so that `gbsrl table DIR` reads DIR as a run dir")
     p.add_argument("--checkpoint", help="evaluate a checkpoint instead of the final model: a timestep count "
-                                        "(e.g. 400000) or a model file")
+                                        "(e.g. 400000), best (best_model.zip, kept by train --eval-freq) or a model "
+                                        "file; the output is then eval_<model>.csv")
+    p.add_argument("--no-progress", action="store_true",
+                   help="hide the trials-done line within a cell (shown on stderr only when it is a terminal)")
+    p.add_argument("--log-every", type=float, default=30.0, metavar="SECONDS",
+                   help="when stderr is not a terminal (a log), a trials-done line within a cell this often "
+                        "(-1: never; built-in env)")
     p.add_argument("--sim", choices=["builtin", "irsim"], default="builtin",
                    help="builtin: this package's env; irsim: ir-sim 2.12 drives the robots with the run's policy and "
                         "screen (needs --scenario, an ir-sim world file, and pip install -e .[irsim]; docs/irsim.md)")
@@ -399,6 +574,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", help="folder of the tables and sweep.csv; none = RUNS_ROOT/tables")
     p.add_argument("--worker-logs", action="store_true",
                    help="print the tasks' training log lines here (they are in Ray's session logs anyway)")
+    p.add_argument("--status-every", type=float, default=60.0, metavar="SECONDS",
+                   help="print a status line (done, running, waiting) this often; a line per task is printed as it "
+                        "starts and as it ends in any case")
     p.set_defaults(func=_sweep)
 
     p = sub.add_parser("export", help="write a run's deterministic controller as ONNX + its screen (docs/export.md)",
@@ -410,7 +588,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir", help="a run dir written by `gbsrl train`, e.g. results/runs/ours/seed0")
     p.add_argument("-o", "--output", required=True, help="the .onnx file (OUTPUT.json is written beside it)")
     p.add_argument("--checkpoint", help="export a checkpoint instead of the final model: a timestep count "
-                                        "(e.g. 400000) or a model file")
+                                        "(e.g. 400000), best (best_model.zip, train --eval-freq) or a model file")
     p.add_argument("--opset", type=int, default=17, help="ONNX opset")
     p.add_argument("--trust", action="store_true", help=TRUST_HELP)
     p.set_defaults(func=_export)
@@ -431,7 +609,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("table", help="the paper's tables I and II from evaluated run dirs", formatter_class=fmt)
     p.add_argument("run_dirs", nargs="+", help="run dirs with an eval.csv (`gbsrl evaluate` writes it into the run "
-                                               "dir); runs of one config name are its seeds")
+                                               "dir), or folders `gbsrl evaluate RUN -o DIR/eval.csv` wrote (with "
+                                               "the run's config.yml); runs of one config name are its seeds")
     p.add_argument("-o", "--output", required=True,
                    help="folder for table1.csv, table2.csv, improvement.csv and tables.md")
     p.add_argument("--reference", default="ours",

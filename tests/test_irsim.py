@@ -21,8 +21,9 @@ import yaml
 
 from envs import coop_nav_v0
 from envs.geometry import cast_rays
-from envs.irsim import irsim_to_scenario, is_irsim_world
+from envs.irsim import irsim_lidar, irsim_to_scenario, irsim_with_lidar, is_irsim_world, lacks_lidar
 from envs.scenario import load_scenario
+from envs.spec import LidarSpec
 
 DATA = Path(__file__).resolve().parent / "data" / "irsim"
 SAMPLE = DATA.parent / "irsim_world.yaml"
@@ -263,6 +264,97 @@ def test_sample_world_and_fully_honoured_worlds_do_not_warn():
         coop_nav_v0.parallel_env(str(DATA / "lidar_shapes.yaml"))
 
 
+# --- robots without a LiDAR (most of ir-sim's own example worlds) --------------------------------
+NO_SENSOR = [DATA / "no_sensor_groups.yaml", DATA / "no_sensor_circle10.yaml"]
+
+
+def one_warning(path, **overrides):
+    """The scenario of a file and the one warning its translation gives."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        scenario = load_scenario(path, **overrides)
+    assert len(caught) == 1 and caught[0].category is UserWarning, [str(w.message) for w in caught]
+    return scenario, str(caught[0].message)
+
+
+@pytest.mark.parametrize("path", NO_SENSOR, ids=[p.stem for p in NO_SENSOR])
+def test_robots_without_sensors_get_the_envs_lidar_with_one_warning(path):
+    scenario, message = one_warning(path)
+    assert scenario.lidar == LidarSpec()  # the env's LiDAR
+    assert "robots without a lidar2d get this env's LiDAR (36 beams over 180 degrees, 0-3.5 m, or the lidar= " \
+           "override" in message and message.endswith(": robot[*].sensors")
+    assert "robot[*].behavior" in message  # the file's other ignored keys, in the same warning
+    wide, _ = one_warning(path, lidar={"n_beams": 24, "fov": 2 * np.pi})
+    assert (wide.lidar.n_beams, wide.lidar.fov, wide.lidar.r_max) == (24, 2 * np.pi, 3.5)  # the override wins
+    env = coop_nav_v0.parallel_env(scenario)
+    obs, _ = env.reset(seed=0)
+    assert ranges_from_obs(env, obs).shape == (scenario.n_agents, 36)
+
+
+def test_groups_circle_and_every_obstacle_shape_of_the_sensorless_worlds():
+    groups, _ = one_warning(NO_SENSOR[0])
+    assert groups.n_agents == 8 and groups.n_max == 8  # 2 manual + 3 random + 3 on a circle
+    starts = np.array([r.start for r in groups.fixed.robots])
+    np.testing.assert_allclose(starts[:2], [[1, 1, 0], [1, 9, 0]])
+    assert np.all((starts[2:5, :2] >= [1, 3]) & (starts[2:5, :2] <= [3, 7]))
+    np.testing.assert_allclose(np.linalg.norm(starts[5:, :2] - [7, 5], axis=1), 1.5)
+    placed = sorted((o.name, o.shape) for o in groups.fixed.obstacles)  # rectangles are polygons here
+    assert placed == [("crane", "circle"), ("crane", "polygon"), ("crate", "polygon"), ("pillar", "circle"),
+                      ("walls", "linestring"), ("wedge", "polygon")]  # the compound crane: its two parts
+    circle, _ = one_warning(NO_SENSOR[1])
+    assert circle.n_agents == 10 and circle.n_max == 10  # more than the training n_max of 8
+    starts = np.array([r.start for r in circle.fixed.robots])
+    np.testing.assert_allclose(np.linalg.norm(starts[:, :2] - [3, 3], axis=1), 1.6)
+
+
+def test_a_contact_sensor_alone_is_no_lidar():
+    out = convert(world(robot=[robot(sensors=[{"type": "contact2d"}])]))
+    assert "lidar" not in out  # the scenario's own LiDAR
+    assert load_scenario_data(out).lidar == LidarSpec()
+
+
+def load_scenario_data(data: dict):
+    """A scenario mapping as the env validates it."""
+    from envs.scenario import ScenarioConfig
+    from gbsrl_sb3.dataclass_io import from_dict
+
+    return from_dict(ScenarioConfig, data, where="w.yaml")
+
+
+def test_irsim_with_lidar_gives_the_sensor_where_none_is_and_changes_nothing_else():
+    lidar = LidarSpec(n_beams=24, fov=2 * np.pi, r_max=4.0, range_std=0.01)
+    data = world(robot=[robot(sensors=None), robot(number=2, state=[[2, 1, 0], [3, 1, 0]],
+                                                    sensors=[[{"type": "contact2d"}], [{"name": "lidar2d"}]])])
+    before = copy.deepcopy(data)
+    out = irsim_with_lidar(data, lidar)
+    assert data == before  # a copy
+    assert lacks_lidar(data) and not lacks_lidar(out)
+    sensor = irsim_lidar(lidar)
+    assert out["robot"][0]["sensors"] == [sensor]
+    assert out["robot"][1]["sensors"] == [[{"type": "contact2d"}, sensor], [{"name": "lidar2d"}]]
+    assert irsim_with_lidar(world(), lidar) == world()  # every robot has a lidar2d already
+    alone = convert(irsim_with_lidar(world(robot=[robot(sensors=None)]), lidar))["lidar"]
+    assert load_scenario_data({**convert(world()), "lidar": alone}).lidar == lidar  # the round trip
+    nested = irsim_with_lidar({"irsim": world(robot=[robot(sensors=None)])}, lidar)
+    assert nested["irsim"]["robot"][0]["sensors"] == [sensor]
+
+
+@pytest.mark.parametrize("path", NO_SENSOR, ids=[p.stem for p in NO_SENSOR])
+def test_a_sensorless_world_given_the_lidar_scans_in_irsim_as_here(path, tmp_path):
+    """ir-sim itself, on the world irsim_with_lidar writes: every robot's first scan is this env's."""
+    scenario, _ = one_warning(path)
+    copy_path = tmp_path / path.name
+    copy_path.write_text(yaml.safe_dump(irsim_with_lidar(yaml.safe_load(path.read_text()), scenario.lidar)))
+    ir = irsim_env(copy_path, seed=0)
+    env = coop_nav_v0.parallel_env(scenario)
+    obs, _ = env.reset(seed=0)
+    for k, rob in enumerate(ir.robot_list):
+        np.testing.assert_allclose(env.pose[k], rob.state[:3, 0], atol=1e-12)
+    theirs = np.stack([np.asarray(ir.get_lidar_scan(k)["ranges"]) for k in range(len(ir.robot_list))])
+    assert np.abs(ranges_from_obs(env, obs) - theirs).max() <= CIRCLE_TOL
+    assert (theirs < scenario.lidar.r_max).mean() > 0.2  # walls and neighbours are seen
+
+
 # --- refused -------------------------------------------------------------------------------------
 def _obstacle(**keys) -> dict:
     return {"obstacle": [{"shape": {"name": "circle", "radius": 0.3}, "state": [3, 3, 0], **keys}]}
@@ -280,7 +372,10 @@ REFUSED = [
     ({"robot": [robot(velocity=[0.2, 0])]}, r"robot\[0\]\.velocity: an initial velocity"),
     ({"robot": [robot(shape={"name": "rectangle", "length": 0.4, "width": 0.2})]}, r"robot\[0\]\.shape: .*disks"),
     ({"robot": [robot(shape={"name": "circle", "radius": 0.2, "center": [0.1, 0]})]}, r"robot\[0\]\.shape: an off-centre"),
-    ({"robot": [robot(sensors=None)]}, r"robot\[0\]\.sensors: a learning robot observes with a LiDAR"),
+    ({"robot": [robot(), robot(state=[2, 1, 0], sensors=None)]},
+     r"robot\[1\]\.sensors: robot 1 has no lidar2d \(it would get this env's LiDAR\), robot 0 has one"),
+    ({"robot": [robot(sensors=None), robot(state=[2, 1, 0])]}, r"robot\[1\]\.sensors: robot 0 has no lidar2d"),
+    ({"robot": [robot(sensors={"name": "lidar2d"})]}, r"robot\[0\]\.sensors: expected a list of sensors"),
     ({"robot": [robot(sensors=[{"name": "fmcw_lidar2d"}])]}, r"robot\[0\]\.sensors\[0\]: .*only lidar2d"),
     ({"robot": [robot(sensors=[{"name": "lidar2d"}] * 2)]}, r"robot\[0\]\.sensors: .*exactly one lidar2d, got 2"),
     ({"robot": [robot(sensors=[{"name": "lidar2d", "range_min": 4, "range_max": 3}])]}, r"sensors\[0\]: need 0 <= range_min"),
@@ -402,3 +497,33 @@ def test_random_world_draws_equal_irsims(tmp_path):
         else:
             np.testing.assert_allclose(mine["vertices"], ob.vertices.T - offset, atol=1e-9)
     assert math.isclose(out["lidar"]["r_max"], ir.get_lidar_scan(0)["range_max"])
+
+
+# --- a trained controller on a sensorless world, beyond n_max, in ir-sim and here ---------------------
+SHIPPED = Path(__file__).resolve().parents[1] / "results" / "runs" / "ours" / "seed0"
+
+
+@pytest.mark.skipif(not (SHIPPED / "model.zip").is_file(), reason="the shipped runs are not in this checkout")
+@pytest.mark.parametrize("sim", ["irsim", "builtin"])
+def test_zero_shot_beyond_n_max_on_a_sensorless_world(sim, tmp_path, capsys):
+    """`gbsrl evaluate --sim irsim` hands ir-sim a copy of the world whose robots carry the env's LiDAR;
+    10 robots are beyond the shipped policy's n_max (8): it is rebuilt for 10 slots."""
+    if sim == "irsim":
+        pytest.importorskip("irsim")
+    from gbsrl_sb3 import cli
+    from gbsrl_sb3.store.rundir import read_csv
+
+    out = tmp_path / "mine" / "eval_circle10.csv"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        cli.main(["evaluate", str(SHIPPED), "--sim", sim, "--scenario", str(NO_SENSOR[1]), "--episodes", "1",
+                  "--arrival", "1.0", "-o", str(out)])
+    (row,) = read_csv(out)
+    assert (row["n_agents"], row["episodes"], row["scenario"]) == ("10", "1", "no_sensor_circle10")
+    assert float(row["success_rate"]) + float(row["collision_rate"]) + float(row["timeout_rate"]) == 1.0
+    (trial,) = read_csv(out.with_name("eval_circle10_episodes.csv"))
+    assert trial["env_seed"] == "1000000"
+    told = [str(w.message) for w in caught if "robots without a lidar2d" in str(w.message)]
+    assert told and all(m.startswith(f"{NO_SENSOR[1]}: ") for m in told)  # the user's file, never the copy
+    assert (out.parent / "config.yml").read_bytes() == (SHIPPED / "config.yml").read_bytes()  # gbsrl table reads it
+    assert "10   6.0x6.0     1.00" in capsys.readouterr().out

@@ -309,3 +309,61 @@ def test_a_model_that_cannot_be_built_leaves_no_run_dir(tmp_path):
     with pytest.raises(ValueError, match="did you mean 'attention'"):
         train(cfg, tmp_path / "run", progress_bar=False)
     assert not (tmp_path / "run").exists()
+
+
+# --- validation during training and the best model (gbsrl train --eval-freq) ------------------------
+def test_eval_freq_keeps_the_best_model_and_evaluate_takes_it(tmp_path):
+    """RL Zoo's --eval-freq / --eval-episodes end to end: validation.csv, best_model.zip, evaluate --checkpoint best."""
+    path, run = ROOT / "zoo" / "ours.yml", tmp_path / "run"
+    sets = [a for s in tiny(path, 2048, checkpoint_freq=1024) for a in ("--set", s)]
+    res = gbsrl("train", "ours", "--run-dir", str(run), "--no-progress", "--eval-freq", "512", "--eval-episodes", "2",
+                *sets)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.count("validation at ") == 4 and "new best: best_model.zip" in res.stdout
+    rows = read_csv(run / "validation.csv")
+    assert [int(r["timesteps"]) for r in rows] == [512, 1024, 1536, 2048] and {r["episodes"] for r in rows} == {"2"}
+    best = None
+    for r in rows:  # a row is best when it beats every earlier one: success first, then the return
+        key = (float(r["success_rate"]), float(r["team_return"]))
+        assert r["best"] == ("1" if best is None or key > best else "0")
+        best = key if r["best"] == "1" else best
+    from gbsrl_sb3.store.models import model_timesteps
+
+    last_best = max(int(r["timesteps"]) for r in rows if r["best"] == "1")
+    assert model_timesteps(run / "best_model.zip") == last_best
+    res = gbsrl("evaluate", str(run), "--checkpoint", "best", "--episodes", "2", "--arrival", "1.0")
+    assert res.returncode == 0, res.stderr
+    assert len(read_csv(run / "eval_best_model.csv")) == 1 and not (run / "eval.csv").exists()
+    res = gbsrl("evaluate", str(run), "--checkpoint", "1024", "--episodes", "1", "--arrival", "1.0")
+    assert res.returncode == 0 and (run / "eval_model_1024.csv").is_file(), res.stderr
+    res = gbsrl("evaluate", str(run), "--checkpoint", "999", "--episodes", "1")
+    assert res.returncode != 0 and "checkpoints at: 1024, 2048" in res.stderr
+
+
+def test_validation_changes_nothing_in_training_and_uses_seeds_of_its_own(tmp_path):
+    from gbsrl_sb3.run.evaluate import EVAL_SEED_BASE
+    from gbsrl_sb3.run.train import MAX_VALIDATION_EPISODES, validation_seeds
+    from gbsrl_sb3.run.tune import TUNE_SEED_BASE
+
+    path = ROOT / "zoo" / "mappo.yml"
+    cfg = load_config(path, tiny(path, 256))
+    train(cfg, tmp_path / "plain", progress_bar=False)
+    train(cfg, tmp_path / "validated", progress_bar=False, eval_freq=128, eval_episodes=2)
+    assert len(read_csv(tmp_path / "validated" / "validation.csv")) == 2
+    from stable_baselines3 import PPO
+
+    a, b = (PPO.load(tmp_path / d / "model.zip").policy.state_dict() for d in ("plain", "validated"))
+    for key in a:
+        np.testing.assert_array_equal(a[key].numpy(), b[key].numpy())
+    seeds = validation_seeds(MAX_VALIDATION_EPISODES)
+    assert max(seeds) < EVAL_SEED_BASE and min(seeds) >= TUNE_SEED_BASE + 100_000  # neither the protocol's nor tuning's
+    with pytest.raises(ValueError, match=r"--eval-episodes: must be an integer in 1 \.\. 100000, got 0"):
+        train(cfg, tmp_path / "bad", eval_freq=128, eval_episodes=0)
+    with pytest.raises(ValueError, match=r"--eval-freq: must be an integer >= 1"):
+        train(cfg, tmp_path / "bad", eval_freq=0)
+    assert not (tmp_path / "bad").exists()
+
+
+def test_evaluate_checkpoint_best_without_a_best_model_says_how_to_keep_one():
+    res = gbsrl("evaluate", str(ROOT / "results" / "runs" / "mappo" / "seed0"), "--checkpoint", "best")
+    assert res.returncode != 0 and "best_model.zip does not exist" in res.stderr and "--eval-freq" in res.stderr
