@@ -12,6 +12,17 @@ Worlds may hold different numbers of obstacles (shape arrays are padded to the l
 with shapes that are never hit nor touched, see :func:`envs.geometry.cast_rays`). Every
 elementwise operation is the same whatever W, and reductions run over robots or shapes of one
 world only: a world's trajectory does not depend on the other worlds in the batch.
+
+**Two ways to find what is near.** With the default observation rows (every robot in every
+row, an ``N x N`` adjacency) the engine keeps the dense ``[W, N, N]`` robot distances: the
+rows need them anyway. With ``max_neighbours: K`` (rows of the ego and its K nearest robots
+within R_c, :meth:`WorldBatch.observe`) it never forms an ``N x N`` array: the robot pairs
+within ``max(R_c, 2 radius)`` come from a uniform grid (:func:`envs.neighbours.near_pairs`), the
+robot-obstacle collision candidates from a grid of the static shapes, and the LiDAR tests each
+robot against the shapes of the grid cells within its reach (:func:`envs.lidar_jit.cast_rays_jit`,
+in either mode for a large world). A step is then O(N) at a fixed density, and the physics
+(poses, ranges, collisions and what was hit, rewards, ends, the smallest separation) is that of
+the dense engine bit for bit (``tests/test_neighbours.py``).
 """
 
 from __future__ import annotations
@@ -19,7 +30,14 @@ from __future__ import annotations
 import numpy as np
 
 from envs import lidar_jit
-from envs.geometry import cast_rays, integrate_unicycle, point_segment_distance, relative_pose_components
+from envs.geometry import (
+    cast_rays,
+    integrate_unicycle,
+    point_segment_distance,
+    relative_pose_components,
+    relative_pose_pairs,
+)
+from envs.neighbours import CellList, box_of_circles, box_of_segments, grid_shape, near_pairs
 from envs.scenario import ScenarioConfig
 from envs.worlds import World
 from gbsrl_sb3.layout import ObsLayout
@@ -46,11 +64,14 @@ class WorldBatch:
         cfg, n, w = config, config.n_agents, int(n_worlds)
         self.config, self.n_worlds, self.n_agents = cfg, w, n
         self.robot, self.lidar, self.dt = cfg.robot, cfg.lidar, cfg.dt
+        self.max_neighbours = cfg.max_neighbours
+        """K of the nearest-neighbour rows, or None: every robot in every row (the dense engine)."""
+        self.sparse = cfg.max_neighbours is not None
         self.layout = ObsLayout(cfg.n_max, cfg.lidar.n_beams)
         rc = cfg.reward
-        self._order = np.array([[i] + [j for j in range(n) if j != i] for i in range(n)], dtype=np.int64)  # [N, N]
         self._pos_scale = np.full(w, position_scale(cfg))  # [W] per world: a mixture's worlds differ
         self._centre = np.tile([cfg.width / 2, cfg.height / 2], (w, 1))  # [W, 2]
+        self._origin = np.broadcast_to(self._centre[:, None], (w, n, 2)).copy()  # [W, N, 2] own position's origin
         self.arrival = np.full(w, cfg.arrival_distance)
         """``[W]`` arrival distance of every world's episode."""
         self.t_max = np.full(w, cfg.t_max)
@@ -58,12 +79,15 @@ class WorldBatch:
         self._v_scale = max(abs(cfg.robot.v_min), abs(cfg.robot.v_max))
         self._w_scale = max(abs(cfg.robot.w_min), abs(cfg.robot.w_max))
         self._beams = cfg.lidar.angles.astype(np.float32)  # [B]
-        self._pairs = np.triu_indices(n, 1)  # robot pairs i < j
+        self._near_radius = max(cfg.comm_range, 2 * cfg.robot.radius)  # metres: the robot pairs the sparse engine keeps
         self._tiers = np.array([rc.l0, rc.l1, rc.l2])
         self._tier_penalty = np.array([rc.beta1, rc.beta2, rc.beta3, 0.0])
         self._spin_v, self._spin_w = rc.spin_v * cfg.robot.v_max, rc.spin_w * self._w_scale
         self._stag_v = rc.stagnation_v * cfg.robot.v_max
-        self._gather = self._gather_index()  # [N, layout.size]
+        if not self.sparse:  # the dense rows' [N, N] index arrays
+            self._order = np.array([[i] + [j for j in range(n) if j != i] for i in range(n)], dtype=np.int64)  # [N, N]
+            self._pairs = np.triu_indices(n, 1)  # robot pairs i < j
+            self._gather = self._gather_index()  # [N, layout.size]
         self.worlds: list[World | None] = [None] * w
         """The static content of every world's current episode."""
         self.pose = np.zeros((w, n, 3))
@@ -82,8 +106,10 @@ class WorldBatch:
         """``[W]`` smallest centre distance between two robots so far (nan with one robot)."""
         self.ranges = np.zeros((w, n, cfg.lidar.n_beams), dtype=np.float32)
         """``[W, N, B]`` LiDAR ranges in metres."""
-        self.dists = np.zeros((w, n, n))
-        """``[W, N, N]`` centre distances between robots."""
+        self._dists = None if self.sparse else np.zeros((w, n, n))  # [W, N, N], the dense engine only
+        self._near = tuple(np.zeros(0, dtype=t) for t in (np.int64, np.int64, np.int64, np.float64))
+        """The sparse engine's robot pairs ``(world, i, j, d)`` within ``max(R_c, 2 radius)``, i != j."""
+        self._shape_cells: tuple[CellList, CellList] | None = None  # the sparse engine's static shapes
         self.l_min = np.zeros((w, n))
         """``[W, N]`` shortest LiDAR range (metres) after the last step."""
         self.collided_with: list[list[str]] = [[""] * n for _ in range(w)]
@@ -104,8 +130,7 @@ class WorldBatch:
         self._circles32 = np.zeros((w, n_circ + n, 3), dtype=np.float32)  # [W, C + N, 3] obstacles, then robots
         self._circles32[:, :n_circ, :2] = FAR
         self._circles32[:, n_circ:, 2] = self.robot.radius
-        self._self_mask = np.ones((n, n_circ + n), dtype=bool)  # [N, C + N]
-        self._self_mask[np.arange(n), n_circ + np.arange(n)] = False  # a robot does not see itself
+        self._self_mask = None  # [N, C + N] for the numpy cast, made when it first runs (:meth:`_robot_mask`)
         for k, world in enumerate(self.worlds):
             if world is not None:
                 self._write_shapes(k, world)
@@ -136,11 +161,13 @@ class WorldBatch:
             for k, world in zip(ks, worlds):
                 self._write_shapes(k, world)
         idx = np.asarray(ks, dtype=np.int64)
+        self._shape_cells = None  # the shapes changed: the sparse engine bins them again
         for k, world in zip(idx, worlds):  # the episode's own scenario (a mixture's component) and arrival distance
             comp = world.config or self.config
             self.arrival[k] = world.arrival_distance or comp.arrival_distance
             self.t_max[k] = comp.t_max
             self._centre[k] = (comp.width / 2, comp.height / 2)
+            self._origin[k] = self._centre[k] if world.origins is None else world.origins
             self._pos_scale[k] = position_scale(comp)
         self.pose[idx] = [w.starts for w in worlds]
         self.vel[idx] = 0.0
@@ -219,15 +246,39 @@ class WorldBatch:
         angles = headings[..., None] + self._beams  # [w, N, B]
         if lidar.angle_std > 0:  # every beam cast slightly off its nominal direction
             angles = angles + self._noise(idx, lidar.angle_std, angles.shape[1:])
-        cast = lidar_jit.cast_rays_jit if lidar_jit.AVAILABLE else cast_rays
-        ranges = cast(origins, angles, segs, circs, lidar.r_max, self._self_mask)
+        if lidar_jit.AVAILABLE:  # the robots' own footprints follow the obstacle circles
+            ranges = lidar_jit.cast_rays_jit(origins, angles, segs, circs, lidar.r_max, own=self.obstacles.shape[1],
+                                             sizes=2 * self._centre[idx])
+        else:
+            ranges = cast_rays(origins, angles, segs, circs, lidar.r_max, self._robot_mask())
         if lidar.range_std > 0:  # Gaussian noise on the returns that hit something, as ir-sim
             noise = self._noise(idx, lidar.range_std, ranges.shape[1:])
             ranges += np.where(ranges < lidar.r_max, noise, np.float32(0.0))
         if lidar.r_min > 0 or lidar.range_std > 0:
             np.clip(ranges, lidar.r_min, lidar.r_max, out=ranges)
         self.ranges[idx] = ranges
-        self.dists[idx] = np.hypot(pos[..., :, None, 0] - pos[..., None, :, 0], pos[..., :, None, 1] - pos[..., None, :, 1])
+        if self.sparse:  # every world's pairs (the others' did not move): one grid for the batch
+            self._near = near_pairs(self.pose[..., :2], 2 * self._centre, self._near_radius)
+        else:
+            self._dists[idx] = np.hypot(pos[..., :, None, 0] - pos[..., None, :, 0],
+                                        pos[..., :, None, 1] - pos[..., None, :, 1])
+
+    @property
+    def dists(self) -> np.ndarray:
+        """``[W, N, N]`` centre distances between robots: the dense engine's array (writable), or,
+        with ``max_neighbours``, computed when asked (rendering; O(N^2), not used by a step)."""
+        if self._dists is not None:
+            return self._dists
+        pos = self.pose[..., :2]
+        return np.hypot(pos[..., :, None, 0] - pos[..., None, :, 0], pos[..., :, None, 1] - pos[..., None, :, 1])
+
+    def _robot_mask(self) -> np.ndarray:
+        """``[N, C + N]`` the circles a robot's rays may hit: all but its own footprint (the numpy cast)."""
+        n, c = self.n_agents, self.obstacles.shape[1]
+        if self._self_mask is None or self._self_mask.shape[1] != c + n:
+            self._self_mask = np.ones((n, c + n), dtype=bool)
+            self._self_mask[np.arange(n), c + np.arange(n)] = False  # a robot does not see itself
+        return self._self_mask
 
     def _noise(self, idx: np.ndarray | slice, std: float, shape: tuple[int, ...]) -> np.ndarray:
         """``[w, *shape]`` float32 Gaussian noise of scale ``std`` for worlds ``idx``, each drawn
@@ -235,18 +286,33 @@ class WorldBatch:
         k = np.arange(self.n_worlds)[idx]
         return np.stack([self.noise_rngs[j].normal(0.0, std, shape) for j in k]).astype(np.float32)
 
-    def _separation(self, idx: np.ndarray) -> np.ndarray:
-        """``[w]`` smallest distance between two robots of worlds ``idx`` (needs N >= 2)."""
-        return self.dists[idx][:, self._pairs[0], self._pairs[1]].min(axis=-1)
+    def _separation(self, idx: np.ndarray | slice) -> np.ndarray:
+        """``[w]`` smallest distance between two robots of worlds ``idx`` (needs N >= 2).
+
+        The sparse engine takes it over its pairs within ``max(R_c, 2 radius)``; a world without
+        any such pair (robots far apart) computes all of its pairs, so the value is always the dense one."""
+        if not self.sparse:
+            return self._dists[idx][:, self._pairs[0], self._pairs[1]].min(axis=-1)
+        ks = np.arange(self.n_worlds)[idx]
+        best = np.full(self.n_worlds, np.inf)
+        world, _, _, d = self._near
+        np.minimum.at(best, world, d)
+        for k in ks[np.isinf(best[ks])]:  # no pair nearby: every pair of that world
+            pos = self.pose[k, :, :2]
+            i, j = np.triu_indices(self.n_agents, 1)
+            best[k] = np.hypot(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]).min()
+        return best[ks]
 
     def _collisions(self) -> np.ndarray:
         """``[W, N]`` robots that touch another robot, an obstacle or a wall; records with what."""
+        if self.sparse:
+            return self._collisions_near()
         r, pos = self.robot.radius, self.pose[..., :2]
         d_seg = point_segment_distance(pos, self.segments)  # [W, N, S]
         ob = self.obstacles
         d_circ = np.hypot(pos[..., :, None, 0] - ob[:, None, :, 0], pos[..., :, None, 1] - ob[:, None, :, 1]) \
             - ob[:, None, :, 2]  # [W, N, C]
-        close = self.dists < 2 * r  # [W, N, N], diagonal True
+        close = self._dists < 2 * r  # [W, N, N], diagonal True
         hit = (d_seg.min(axis=-1) < r) | (close.sum(axis=-1) > 1) | (d_circ.min(axis=-1) < r)
         for k in np.flatnonzero(hit.any(axis=1)):  # only on a world's (final) collision step
             world, names = self.worlds[k], [""] * self.n_agents
@@ -254,6 +320,53 @@ class WorldBatch:
                 others = [f"robot_{j}" for j in np.flatnonzero(close[k, i]) if j != i]
                 segs = [world.shape_names[world.segment_owner[s]] for s in np.flatnonzero(d_seg[k, i] < r)]
                 names[i] = ", ".join(others + segs + [world.circle_names[c] for c in np.flatnonzero(d_circ[k, i] < r)])
+            self.collided_with[k] = names
+        return hit
+
+    def _static_cells(self) -> tuple[CellList, CellList]:
+        """The segments and obstacle circles of every world, grown by the robot radius (+ 1 mm),
+        in a grid of 1 m cells: the robot-obstacle collision candidates (made once per load)."""
+        if self._shape_cells is None:
+            reach = self.robot.radius + 1e-3
+            side, nx, ny = grid_shape(2 * self._centre, 1.0)
+            cells = []
+            for boxes in (box_of_segments(self.segments, reach), box_of_circles(self.obstacles, reach)):
+                world = np.repeat(np.arange(self.n_worlds), len(boxes) // self.n_worlds)
+                real = boxes[:, 0] < FAR / 2  # padding lies at FAR: never within reach
+                cells.append(CellList(boxes[real], world[real], side, nx, ny, ids=np.flatnonzero(real)))
+            self._shape_cells = (cells[0], cells[1])
+        return self._shape_cells
+
+    def _collisions_near(self) -> np.ndarray:
+        """:meth:`_collisions` from the candidates of a grid: the same flags and names, in O(N)."""
+        r, n, w = self.robot.radius, self.n_agents, self.n_worlds
+        pos = self.pose[..., :2].reshape(-1, 2)  # [W N, 2]
+        robot_world = np.repeat(np.arange(w), n)
+        seg_cells, circ_cells = self._static_cells()
+        q, p = seg_cells.query(pos, robot_world)  # flat (world, segment), flat (world, robot)
+        segs = self.segments.reshape(-1, 2, 2)
+        d_seg = point_segment_distance(pos[p][:, None], segs[q][:, None])[:, 0, 0]  # [M]
+        seg_hit = d_seg < r
+        qc, pc = circ_cells.query(pos, robot_world)
+        ob = self.obstacles.reshape(-1, 3)
+        d_circ = np.hypot(pos[pc, 0] - ob[qc, 0], pos[pc, 1] - ob[qc, 1]) - ob[qc, 2]  # [M']
+        circ_hit = d_circ < r
+        world, i, j, d = self._near
+        close = d < 2 * r
+        hit = np.zeros(w * n, dtype=bool)
+        hit[p[seg_hit]] = True
+        hit[pc[circ_hit]] = True
+        hit[(world * n + i)[close]] = True
+        hit = hit.reshape(w, n)
+        n_seg, n_circ = self.segments.shape[1], self.obstacles.shape[1]
+        for k in np.flatnonzero(hit.any(axis=1)):  # only on a world's (final) collision step
+            wld, names = self.worlds[k], [""] * n
+            for a in np.flatnonzero(hit[k]):
+                row = k * n + a
+                others = [f"robot_{b}" for b in j[close & (world == k) & (i == a)]]
+                segs_hit = [wld.shape_names[wld.segment_owner[s % n_seg]] for s in q[seg_hit & (p == row)]]
+                circs_hit = [wld.circle_names[c % n_circ] for c in qc[circ_hit & (pc == row)]]
+                names[a] = ", ".join(others + segs_hit + circs_hit)
             self.collided_with[k] = names
         return hit
 
@@ -287,26 +400,91 @@ class WorldBatch:
     def observe(self, idx: np.ndarray | None = None) -> np.ndarray:
         """Observation rows of every robot of worlds ``idx`` (default all), ``[w, N, layout.size]``
         float32: the per-robot node columns, the relative poses E_ij and the R_c adjacency are
-        computed once per world, then every row is one gather from them (:meth:`_gather_index`)."""
+        computed once per world, then every row is one gather from them (:meth:`_gather_index`).
+        With ``max_neighbours`` the rows of :meth:`_observe_nearest` instead."""
         sel = slice(None) if idx is None else idx
-        pose, goals, vel = self.pose[sel], self.goals[sel], self.vel[sel]
+        if self.sparse:
+            return self._observe_nearest(sel)
+        pose = self.pose[sel]
+        ex, ey, eth = relative_pose_components(pose)  # [w, N, N] each: E_ij of sec. IV-C, j in i's frame
+        k, w = 1.0 / self._pos_scale[sel, None], len(pose)  # [w, 1]
+        src = np.concatenate([
+            (self.ranges[sel] / self.lidar.r_max).reshape(w, -1), *self._node_columns(sel, k),
+            (ex * k[..., None]).reshape(w, -1), (ey * k[..., None]).reshape(w, -1), (eth / np.pi).reshape(w, -1),
+            (self._dists[sel] <= self.config.comm_range).reshape(w, -1),  # [N x N], diagonal True
+            np.broadcast_to(np.array([1.0, 0.0]), (w, 2)),
+        ], axis=1, dtype=np.float32)
+        return src[:, self._gather]
+
+    def _node_columns(self, sel: np.ndarray | slice, k: np.ndarray) -> list[np.ndarray]:
+        """The 8 state and goal columns of every robot's node, ``[w, N]`` float64 each: own x, y about
+        its origin (the world centre, or its tile's) and theta, v, w, the goal's dx, dy in its
+        frame and bearing, scaled as the node of :class:`gbsrl_sb3.layout.ObsLayout` is.
+
+        :param sel: the worlds
+        :param k: ``[w, 1]`` 1 / position scale of every world
+        """
+        pose, goals, vel, origin = self.pose[sel], self.goals[sel], self.vel[sel], self._origin[sel]
         x, y, th = pose[..., 0], pose[..., 1], pose[..., 2]  # [w, N]
         c, s = np.cos(th), np.sin(th)
         gx, gy = goals[..., 0] - x, goals[..., 1] - y
         gx, gy = c * gx + s * gy, c * gy - s * gx  # goal in own frame
-        ex, ey, eth = relative_pose_components(pose)  # [w, N, N] each: E_ij of sec. IV-C, j in i's frame
-        k, w = 1.0 / self._pos_scale[sel, None], len(x)  # [w, 1]
-        centre = self._centre[sel]
-        src = np.concatenate([
-            (self.ranges[sel] / self.lidar.r_max).reshape(w, -1),
-            (x - centre[:, :1]) * k, (y - centre[:, 1:]) * k, th / np.pi,
-            vel[..., 0] / self._v_scale, vel[..., 1] / self._w_scale,
-            gx * k, gy * k, np.arctan2(gy, gx) / np.pi,
-            (ex * k[..., None]).reshape(w, -1), (ey * k[..., None]).reshape(w, -1), (eth / np.pi).reshape(w, -1),
-            (self.dists[sel] <= self.config.comm_range).reshape(w, -1),  # [N x N], diagonal True
-            np.broadcast_to(np.array([1.0, 0.0]), (w, 2)),
-        ], axis=1, dtype=np.float32)
-        return src[:, self._gather]
+        return [(x - origin[..., 0]) * k, (y - origin[..., 1]) * k, th / np.pi, vel[..., 0] / self._v_scale,
+                vel[..., 1] / self._w_scale, gx * k, gy * k, np.arctan2(gy, gx) / np.pi]
+
+    def neighbour_slots(self, sel: np.ndarray | slice) -> np.ndarray:
+        """The robot in every slot of every row of worlds ``sel`` with ``max_neighbours = K``: the ego,
+        then the K nearest other robots within R_c (eq. 9) by distance, ties by index, then -1 (padding).
+
+        :param sel: the worlds
+        :return: ``[w N, K + 1]`` int64, row ``k N + i`` robot i of the k-th selected world
+        """
+        n, cap = self.n_agents, self.max_neighbours
+        ks = np.arange(self.n_worlds)[sel]
+        local = np.full(self.n_worlds, -1)
+        local[ks] = np.arange(len(ks))
+        world, i, j, d = self._near
+        pick = (d <= self.config.comm_range) & (local[world] >= 0)
+        lw, i, j, d = local[world[pick]], i[pick], j[pick], d[pick]
+        order = np.lexsort((j, d, i, lw))  # by world, ego, distance, index
+        ego, j = (lw * n + i)[order], j[order]
+        rank = np.arange(len(ego)) - np.searchsorted(ego, ego, side="left")  # 0 = the nearest
+        near = rank < cap
+        slots = np.full((len(ks) * n, cap + 1), -1, dtype=np.int64)
+        slots[:, 0] = np.tile(np.arange(n), len(ks))
+        slots[ego[near], rank[near] + 1] = j[near]
+        return slots
+
+    def _observe_nearest(self, sel: np.ndarray | slice) -> np.ndarray:
+        """Rows over the ego and its ``max_neighbours`` nearest robots within R_c
+        (:meth:`neighbour_slots`), in the layout's format with ``n_max = K + 1`` slots: per slot
+        the node and E_ij, the R_c mask (1 for every robot there), presence, and the R_c adjacency
+        among the slots. O(N K^2) numbers for N robots; the entries of a slot are those the dense
+        rows hold for that robot (a policy reads such a row as the dense row of the same
+        neighbourhood, ``tests/test_neighbours.py``)."""
+        lay, n = self.layout, self.n_agents
+        k = 1.0 / self._pos_scale[sel, None]  # [w, 1]
+        w = len(k)
+        nodes = np.concatenate([self.ranges[sel] / self.lidar.r_max, np.stack(self._node_columns(sel, k), axis=-1)],
+                               axis=-1, dtype=np.float32).reshape(w * n, -1)  # [w N, F]
+        slots = self.neighbour_slots(sel)  # [w N, K + 1]
+        present = slots >= 0
+        base = np.repeat(np.arange(w) * n, n)[:, None]  # [w N, 1] the first row of each one's world
+        src = np.where(present, base + slots, base)  # [w N, K + 1] flat robot of every slot (padding: any)
+        rows = np.zeros((w * n, lay.size), dtype=np.float32)
+        p = lay.split(rows)
+        p.nodes[present] = nodes[src[present]]
+        pose = self.pose[sel].reshape(-1, 3)
+        ego = np.broadcast_to(np.arange(w * n)[:, None], src.shape)[present]
+        ex, ey, eth = relative_pose_pairs(pose[ego], pose[src[present]])  # [M] E_ij of sec. IV-C
+        scale = np.repeat(k[:, 0], n)[ego]
+        p.poses[present] = np.stack([ex * scale, ey * scale, eth / np.pi], axis=-1)
+        p.comm[present] = 1.0  # every slot lies within R_c: M_i of eq. (9)
+        p.present[present] = 1.0
+        pos = pose[src, :2]  # [w N, K + 1, 2]
+        d = np.hypot(pos[:, :, None, 0] - pos[:, None, :, 0], pos[:, :, None, 1] - pos[:, None, :, 1])
+        p.adjacency[:] = (d <= self.config.comm_range) & present[:, :, None] & present[:, None, :]
+        return rows.reshape(w, n, lay.size)
 
     def infos(self, collided: np.ndarray) -> list[dict]:
         """The per-robot info dicts of every world after a step, world by world (see :mod:`envs.coop_nav`).

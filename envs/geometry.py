@@ -188,6 +188,19 @@ def relative_pose_components(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
     return c * dx + s * dy, c * dy - s * dx, wrap_angle(th[..., None, :] - th[..., :, None])
 
 
+def relative_pose_pairs(pose_i: np.ndarray, pose_j: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """E_ij of given pairs: the pose of j in the frame of i (sec. IV-C), the arithmetic of
+    :func:`relative_pose_components` on ``[..., 3]`` poses paired elementwise.
+
+    :param pose_i: ``[..., 3]`` the egos' world poses
+    :param pose_j: ``[..., 3]`` the others' world poses
+    :return: ``(dx_ij, dy_ij, dtheta_ij)``, each ``[...]``
+    """
+    dx, dy = pose_j[..., 0] - pose_i[..., 0], pose_j[..., 1] - pose_i[..., 1]  # world frame
+    c, s = np.cos(pose_i[..., 2]), np.sin(pose_i[..., 2])
+    return c * dx + s * dy, c * dy - s * dx, wrap_angle(pose_j[..., 2] - pose_i[..., 2])
+
+
 def relative_poses(pose: np.ndarray) -> np.ndarray:
     """E_ij: the pose of j in the frame of i (sec. IV-C).
 

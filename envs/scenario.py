@@ -25,7 +25,8 @@ from gbsrl_sb3.dataclass_io import check_keys, from_dict, merge, read_yaml_mappi
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 LAYOUTS = ("random", "swap", "corridor", "sudden_stop", "crossing", "fixed", "mixture")
-SHARED_KEYS = ("n_agents", "n_max", "dt", "comm_range", "arrival_distance", "robot", "lidar", "reward")
+SHARED_KEYS = ("n_agents", "n_max", "max_neighbours", "dt", "comm_range", "arrival_distance", "robot", "lidar",
+               "reward")
 """Keys of a mixture always applied to every component scenario (defaults included)."""
 OWN_KEYS = ("name", "layout", "mixture", "arrival_distances", "component_overrides")
 """Keys of a mixture that are its own; every other key it sets applies to its components too."""
@@ -110,10 +111,20 @@ class RandomLayout:
     """Maximum start-to-goal distance."""
     max_tries: int = 2000
     """Rejection-sampling attempts before giving up with an error."""
+    tile: tuple[float, float] | None = None
+    """Draw the world as a grid of tiles of about this size (width, height in metres; the world's
+    sides split into ``round(side / tile)`` equal tiles), each drawn as a world of this layout
+    without walls: its share of the obstacles (circles and rectangles dealt round-robin), and the
+    robots ``i`` with ``i mod tiles`` its index, their starts and goals inside it. Each robot then
+    meets the task of a tile-sized world (its start-goal distance, the obstacles around it), and
+    observes its own position about its tile's centre; the robots and obstacles of the other
+    tiles are there too, and the world's walls only at its border. None (default): one world."""
 
     def __post_init__(self) -> None:
         if self.n_circles < 0 or self.n_rectangles < 0:
             raise ValueError("random.n_circles / n_rectangles must be >= 0")
+        if self.tile is not None and (len(self.tile) != 2 or not min(self.tile) > 0):
+            raise ValueError(f"random.tile: must be two sides > 0 (width, height in metres) or null, got {self.tile}")
         if not 0 < self.size[0] <= self.size[1]:
             raise ValueError(f"random.size must be 0 < low <= high, got {self.size}")
         if not 0 < self.min_goal_distance <= self.max_goal_distance:
@@ -270,7 +281,14 @@ class ScenarioConfig:
     n_agents: int = 4
     """Number of robots N (1 <= N <= n_max)."""
     n_max: int = 8
-    """Number of observation slots N_max: policies built for n_max run with any N <= n_max."""
+    """Number of observation slots N_max: policies built for n_max run with any N <= n_max (with
+    ``max_neighbours``: the ego and its neighbours, ``max_neighbours + 1``, for any N)."""
+    max_neighbours: int | None = None
+    """K: each observation row holds the ego and its K nearest robots within R_c (eq. 9; ties by
+    index) instead of every robot of the world, in the same layout with ``n_max = K + 1`` slots,
+    so that a row's size does not grow with N and a step is O(N) (``envs.engine``); a policy
+    trained on the full rows of ``n_max = K + 1`` reads them as they are. None (default): every
+    robot in every row."""
     width: float = 6.0
     """World width in metres (x from 0 to width)."""
     height: float = 6.0
@@ -327,8 +345,7 @@ class ScenarioConfig:
             raise ValueError(f"arrival_distances: every distance must be > 0, got {list(self.arrival_distances)}")
         if not self.n_max >= 1:
             raise ValueError(f"n_max: must be >= 1, got {self.n_max}")
-        if not 1 <= self.n_agents <= self.n_max:
-            raise ValueError(f"n_agents: must be between 1 and n_max={self.n_max}, got {self.n_agents}")
+        self._check_neighbours()
         if self.layout == "fixed" and len(self.fixed.robots) < self.n_agents:
             raise ValueError(f"n_agents: the fixed layout has {len(self.fixed.robots)} robots, n_agents is {self.n_agents}")
         for key in ("width", "height", "dt", "arrival_distance", "comm_range", "position_scale"):
@@ -340,6 +357,35 @@ class ScenarioConfig:
         if self.layout == "random" and min(self.width, self.height) <= room:
             raise ValueError(f"width/height: a random world needs both > 2 (random.clearance + robot.radius) = {room:g} m, "
                              f"got {self.width:g} x {self.height:g}")
+        if self.layout == "random" and self.random.tile is not None and min(tile_sides(self)) <= room:
+            raise ValueError(f"random.tile: a tile needs both sides > 2 (random.clearance + robot.radius) = {room:g} m, "
+                             f"got {self.random.tile} ({tile_sides(self)[0]:g} x {tile_sides(self)[1]:g} m in this world)")
+
+    def _check_neighbours(self) -> None:
+        """``n_agents`` against ``n_max``, and ``max_neighbours`` (see their docstrings)."""
+        k = self.max_neighbours
+        if k is None:
+            if not 1 <= self.n_agents <= self.n_max:
+                raise ValueError(f"n_agents: must be between 1 and n_max={self.n_max}, got {self.n_agents}")
+            return
+        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+            raise ValueError(f"max_neighbours: must be an integer >= 1 (the nearest robots within R_c a row holds) or "
+                             f"null, got {k!r}")
+        if self.n_max != k + 1:
+            raise ValueError(f"n_max: with max_neighbours={k} a row holds the ego and {k} neighbours, n_max must be "
+                             f"{k + 1}, got {self.n_max}")
+        if self.n_agents < 1:
+            raise ValueError(f"n_agents: must be >= 1, got {self.n_agents}")
+
+
+def tile_sides(cfg: ScenarioConfig) -> tuple[float, float, int, int]:
+    """The tiles of a ``random.tile`` world: ``(tile width, tile height, tiles along x, tiles along y)``.
+
+    :param cfg: a scenario with ``random.tile`` set
+    """
+    nx = max(1, round(cfg.width / cfg.random.tile[0]))
+    ny = max(1, round(cfg.height / cfg.random.tile[1]))
+    return cfg.width / nx, cfg.height / ny, nx, ny
 
 
 def mixture_components(cfg: ScenarioConfig) -> list[ScenarioConfig]:

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from envs.geometry import point_segment_distance, points_in_polygon, polygon_segments, rectangle_vertices
-from envs.scenario import FixedObstacle, ScenarioConfig, mixture_components
+from envs.scenario import FixedObstacle, RandomLayout, ScenarioConfig, mixture_components, tile_sides
 
 
 @dataclass
@@ -33,6 +33,9 @@ class World:
     """The scenario this episode was drawn from (a mixture's component); None = the env's own."""
     arrival_distance: float | None = None
     """This episode's arrival distance (drawn from ``arrival_distances``); None = the scenario's."""
+    origins: np.ndarray | None = None
+    """``[N, 2]`` the point each robot's own position is observed about (its tile's centre with
+    ``random.tile``); None = the world centre."""
 
     def __post_init__(self) -> None:
         segs, owner = [], []
@@ -77,12 +80,28 @@ def _heading_to(starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
 
 
 def _random(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
-    p, r, n = cfg.random, cfg.robot.radius, cfg.n_agents
+    if cfg.random.tile is not None:
+        return _random_tiled(cfg, rng)
+    p, n = cfg.random, cfg.n_agents
     lo, hi = np.array([0.0, 0.0]), np.array([cfg.width, cfg.height])
-    # obstacles: bounding disks (centre, radius) kept passage apart and clear of the walls
+    circles, polygons = _place_obstacles(p, p.n_circles, p.n_rectangles, lo, hi, rng)
+    world = World(np.zeros((n, 3)), np.zeros((n, 2)), np.array(circles).reshape(-1, 3), polygons, _walls(cfg),
+                  [f"circle_{k}" for k in range(len(circles))], _names(cfg, polygons))  # starts and goals below
+    starts, goals = _place_robots(p, cfg.robot.radius, n, world, lo, hi, rng)
+    world.starts[:, :2], world.starts[:, 2], world.goals[:] = starts, rng.uniform(-np.pi, np.pi, size=n), goals
+    return world
+
+
+def _place_obstacles(p: RandomLayout, n_circles: int, n_rectangles: int, lo: np.ndarray, hi: np.ndarray,
+                     rng: np.random.Generator) -> tuple[list[list[float]], list[np.ndarray]]:
+    """Round and rectangular obstacles in the box ``[lo, hi]``: bounding disks kept ``passage``
+    apart and clear of the box's sides (see :class:`envs.scenario.RandomLayout`).
+
+    :return: ``(circles [x, y, r], rectangles as [4, 2] vertices)``
+    """
     disks: list[tuple[np.ndarray, float]] = []
     circles, polygons = [], []
-    kinds = ["circle"] * p.n_circles + ["rectangle"] * p.n_rectangles
+    kinds = ["circle"] * n_circles + ["rectangle"] * n_rectangles
     for kind in kinds:
         for _ in range(p.max_tries):
             if kind == "circle":
@@ -102,8 +121,17 @@ def _random(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
             circles.append([centre[0], centre[1], rad])
         else:
             polygons.append(rectangle_vertices(centre[0], centre[1], rng.uniform(-np.pi, np.pi), length, width))
-    world = World(np.zeros((n, 3)), np.zeros((n, 2)), np.array(circles).reshape(-1, 3), polygons, _walls(cfg),
-                  [f"circle_{k}" for k in range(len(circles))], _names(cfg, polygons))  # starts and goals below
+    return circles, polygons
+
+
+def _place_robots(p: RandomLayout, r: float, n: int, world: World, lo: np.ndarray, hi: np.ndarray,
+                  rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Starts and goals of ``n`` robots of radius ``r`` in the box ``[lo, hi]``: ``clearance`` from
+    the box's sides and ``world``'s obstacles, ``2 r + clearance`` from each other, the start-goal
+    distance within ``[min_goal_distance, max_goal_distance]``.
+
+    :return: ``(starts [n, 2], goals [n, 2])``
+    """
     margin, sep = r + p.clearance, 2 * r + p.clearance
     starts, goals, k, drawn = np.zeros((n, 2)), np.zeros((n, 2)), 0, 0
     while k < n:  # rejection sampling, a batch of candidate (start, goal) pairs at a time
@@ -121,8 +149,39 @@ def _random(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
             k += 1
             if k == n:
                 break
-    world.starts[:, :2], world.starts[:, 2], world.goals[:] = starts, rng.uniform(-np.pi, np.pi, size=n), goals
-    return world
+    return starts, goals
+
+
+def _random_tiled(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
+    """The random layout drawn tile by tile (``random.tile``): tile t holds circles ``t, t + T, ...``
+    and rectangles likewise of the layout's counts, and robots ``t, t + T, ...`` (T tiles, row by
+    row from the origin), each tile drawn as :func:`_random` draws a world of its size.
+
+    Tiles are independent and the world stays feasible: every obstacle keeps ``passage`` from its
+    tile's sides, so from those of the other tiles too, and every start and goal keeps
+    ``clearance + radius`` from its tile's sides, so ``2 (clearance + radius)`` from another tile's.
+    """
+    p, n = cfg.random, cfg.n_agents
+    tw, th, nx, ny = tile_sides(cfg)
+    n_tiles = nx * ny
+    starts, goals, origins = np.zeros((n, 3)), np.zeros((n, 2)), np.zeros((n, 2))
+    circles: list[list[float]] = []
+    polygons: list[np.ndarray] = []
+    for t in range(n_tiles):
+        lo = np.array([(t % nx) * tw, (t // nx) * th])
+        hi = lo + np.array([tw, th])
+        circ, poly = _place_obstacles(p, len(range(t, p.n_circles, n_tiles)), len(range(t, p.n_rectangles, n_tiles)),
+                                      lo, hi, rng)  # the round-robin share of tile t
+        robots = np.arange(t, n, n_tiles)
+        if len(robots):
+            tile = World(np.zeros((0, 3)), np.zeros((0, 2)), np.array(circ).reshape(-1, 3), poly)
+            s, g = _place_robots(p, cfg.robot.radius, len(robots), tile, lo, hi, rng)
+            starts[robots, :2], starts[robots, 2], goals[robots] = s, rng.uniform(-np.pi, np.pi, size=len(robots)), g
+            origins[robots] = lo + 0.5 * (hi - lo)
+        circles += circ
+        polygons += poly
+    return World(starts, goals, np.array(circles).reshape(-1, 3), polygons, _walls(cfg),
+                 [f"circle_{k}" for k in range(len(circles))], _names(cfg, polygons), origins=origins)
 
 
 def _swap(cfg: ScenarioConfig, rng: np.random.Generator) -> World:

@@ -74,6 +74,25 @@ def test_batched_engine_is_supersuit_bit_for_bit(scenario, n, lidar):
     assert "timeout" in outcomes
 
 
+@pytest.mark.parametrize("extra", [{}, {"random": {"tile": [6.0, 6.0], "n_circles": 4, "n_rectangles": 4}}])
+def test_batched_engine_is_supersuit_bit_for_bit_with_nearest_rows(extra):
+    """The sparse engine of max_neighbours (grid neighbours, K-nearest rows), and tiled worlds."""
+    w, n, steps = 3, 8, 150
+    kw = {"scenario": "random", "n_agents": n, "n_max": 4, "max_neighbours": 3, "width": 12.0, "height": 12.0,
+          **SHORT, "arrival_distance": 4.2, **extra}
+    ours, ref = CoopNavVectorEnv(load_scenario(**kw), w), supersuit_stack(w, **kw)
+    assert ours.reset(seed=4)[0].tobytes() == ref.reset(seed=4)[0].tobytes()
+    actions = np.abs(np.random.default_rng(1).uniform(-1.2, 1.2, size=(steps, w * n, 2))).astype(np.float32)
+    outcomes = set()
+    for (obs, rew, term, trunc, infos), (obs2, rew2, term2, trunc2, infos2) in zip(drive(ours, actions), drive(ref, actions)):
+        assert obs.tobytes() == obs2.tobytes() and rew.tobytes() == rew2.tobytes()
+        np.testing.assert_array_equal(term, term2.astype(bool))
+        np.testing.assert_array_equal(trunc, trunc2.astype(bool))
+        assert_same_infos(infos, infos2)
+        outcomes |= {info["outcome"] for info in infos if "outcome" in info}
+    assert len(outcomes) >= 2
+
+
 def test_sb3_adapter_gives_the_same_rows_with_either_engine():
     fn = lambda: coop_nav_v0.parallel_env(n_agents=4, **SHORT)  # noqa: E731
     batched, ref = make_vec_env(fn, 4, seed=5), make_vec_env(fn, 4, seed=5, engine="supersuit")
