@@ -67,7 +67,7 @@ class WorldBatch:
         self.max_neighbours = cfg.max_neighbours
         """K of the nearest-neighbour rows, or None: every robot in every row (the dense engine)."""
         self.sparse = cfg.max_neighbours is not None
-        self.layout = ObsLayout(cfg.n_max, cfg.lidar.n_beams)
+        self.layout = ObsLayout(cfg.n_max, cfg.lidar.n_beams, nearest=self.sparse)
         rc = cfg.reward
         self._pos_scale = np.full(w, position_scale(cfg))  # [W] per world: a mixture's worlds differ
         self._centre = np.tile([cfg.width / 2, cfg.height / 2], (w, 1))  # [W, 2]

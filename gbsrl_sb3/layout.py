@@ -20,6 +20,13 @@ A row is the concatenation of five blocks::
 Masks follow one convention everywhere: 1 / True means connected (attend).
 The env builds rows with :meth:`ObsLayout.build`; policies slice them with
 :meth:`ObsLayout.split`, which works on numpy arrays and torch tensors alike.
+
+*Nearest rows* (``nearest=True``, the env's ``max_neighbours: K`` with ``n_max = K + 1``) have
+the same blocks, but slot 0 is the ego and slots ``1 .. K`` its K nearest robots within R_c (by
+distance, ties by index), then padding; the adjacency is the R_c topology among those slots. A
+row's size is then independent of the number of robots N. The slots are no longer the world's
+robots in robot order, so a critic cannot read a whole world from one row
+(:func:`gbsrl_sb3.nn.extractors.rows_per_world` answers None).
 """
 
 from __future__ import annotations
@@ -57,12 +64,15 @@ class ObsParts(NamedTuple):
 class ObsLayout:
     """Slices of one flat observation row.
 
-    :param n_max: number of agent slots (N_max >= N)
+    :param n_max: number of agent slots (N_max >= N; with ``nearest``, the ego and its neighbours)
     :param n_beams: LiDAR beams per robot (36 in the paper)
+    :param nearest: the slots hold the ego and its nearest robots within R_c, not every robot of
+        the world in robot order (the same blocks and size, see the module docstring)
     """
 
     n_max: int = 8
     n_beams: int = 36
+    nearest: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.n_max, (int, np.integer)) or self.n_max < 1:

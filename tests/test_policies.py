@@ -715,3 +715,20 @@ def test_rollout_caches_of_folded_weights_follow_every_weight_change():
         twin.w_q.weight.mul_(2.0)  # the copy's weights change, not the original's
         assert th.equal(outputs(actor, layer)[0], outputs(*other)[0])
         assert not th.equal(twin(nodes, poses, mask, mask), outputs(actor, layer)[0])
+
+
+def test_mappo_trains_on_nearest_rows_of_more_robots_than_slots():
+    """max_neighbours: 12 robots in rows of 4 slots; with the env's layout (as ``gbsrl train`` passes
+    it) MAPPO keeps row-by-row minibatches (nearest rows are not whole worlds) and learns."""
+    from envs import coop_nav_v0
+    from gbsrl_sb3.algos.ppo import MAPPO
+    from gbsrl_sb3.vec_env import make_vec_env
+
+    fn = lambda: coop_nav_v0.parallel_env(n_agents=12, n_max=4, max_neighbours=3, width=10.4, height=10.4, t_max=20)  # noqa: E731
+    venv = make_vec_env(fn, 2, seed=0)
+    assert venv.observation_space.shape == (ObsLayout(4, 36).size,)
+    model = MAPPO(GraphActorCriticPolicy, venv, n_steps=8, batch_size=24, n_epochs=1, seed=0,
+                  policy_kwargs={"d_model": 16, "gat_layers": 2, "layout": fn().layout})
+    model.learn(2 * 24 * 8)
+    assert model.rollout_buffer.world_size is None and model.policy.layout.nearest
+    assert np.isfinite(model.rollout_buffer.values).all()

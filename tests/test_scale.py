@@ -15,7 +15,7 @@ from envs.scenario import load_scenario
 from gbsrl_sb3.cli import main as gbsrl_main
 from gbsrl_sb3.layout import ObsLayout
 from gbsrl_sb3.nn.policies import GraphActorCriticPolicy
-from gbsrl_sb3.run.scale import grown_world, with_layout
+from gbsrl_sb3.run.scale import grown_world, trip_bounds, with_layout
 from gbsrl_sb3.store.rundir import read_csv
 from gbsrl_sb3.vec_env import make_vec_env
 
@@ -106,3 +106,53 @@ def test_evaluate_beyond_n_max_grows_the_world_and_writes_its_size(tmp_path, cap
     episodes = read_csv(tmp_path / "eval_episodes.csv")
     assert len(episodes) == 4 and sorted(float(e["height"]) for e in episodes) == pytest.approx([6.0, 6.0, 6 * math.sqrt(3),
                                                                                                   6 * math.sqrt(3)])
+
+
+@pytest.mark.parametrize("n", [16, 64, 128])
+def test_task_rule_keeps_every_robots_training_task(n):
+    """The task rule: the density rule's world, tiled into training worlds (every trip within the
+    training distances, own positions about the tile's centre), the training time limit (the
+    longest trip does not grow), nearest rows of the trained slot count."""
+    train = load_scenario("random")
+    keys = grown_world(train, n, rule="task")
+    dense = grown_world(train, n)
+    assert {k: v for k, v in keys.items() if k not in ("random", "t_max", "max_neighbours", "n_max")} == \
+        {k: v for k, v in dense.items() if k not in ("random", "n_max")}
+    assert keys["t_max"] == train.t_max and keys["max_neighbours"] == 7 and keys["n_max"] == 8
+    assert keys["random"] == {**dense["random"], "tile": [6.0, 6.0]}
+    world = load_scenario("random", **keys)
+    env = coop_nav_v0.parallel_env(world)
+    env.reset(seed=1)
+    trips = np.linalg.norm(env.world.goals - env.world.starts[:, :2], axis=1)
+    assert ((trips >= 2.0) & (trips <= 5.0)).all() and trip_bounds(world) == (2.0, 5.0)
+    assert env.layout == ObsLayout(8, 36, nearest=True)
+    assert np.abs(env.world.starts[:, :2] - env.world.origins).max() <= 3.0 * math.sqrt(2)
+
+
+def test_task_rule_time_limit_grows_with_the_swap_ring_and_bad_rules_are_named():
+    train = load_scenario("swap")
+    keys = grown_world(train, 16, rule="task", max_neighbours=3)
+    assert keys["t_max"] == math.ceil(train.t_max * 2.0) and keys["max_neighbours"] == 3 and keys["n_max"] == 4
+    assert trip_bounds(load_scenario("swap", **keys)) == (2 * train.swap.radius * 2, 2 * train.swap.radius * 2)
+    assert grown_world(load_scenario("random"), 16, max_neighbours=5)["n_max"] == 6  # density rule, nearest rows
+    with pytest.raises(ValueError, match=r"rule: 'tiles' is not one of \['density', 'task'\]"):
+        grown_world(train, 16, rule="tiles")
+    tiled = load_scenario("random", random={"tile": [3.0, 3.0]})
+    with pytest.raises(ValueError, match="already tiled"):
+        grown_world(tiled, 16, rule="task")
+
+
+def test_nearest_layout_rebuild_keeps_the_actor_and_reads_values_row_by_row():
+    """A policy rebuilt for nearest rows acts with the same weights; its GAT critic never reads a
+    batch of nearest rows as whole worlds (their slots are not the world's robots)."""
+    import torch as th
+
+    venv = make_vec_env(lambda: coop_nav_v0.parallel_env(n_agents=4), 1, seed=0)
+    model = PPO(GraphActorCriticPolicy, venv, policy_kwargs={"d_model": 16}, n_steps=8, batch_size=8, seed=0)
+    near = with_layout(model.policy, ObsLayout(8, 36, nearest=True))
+    rows = rows_of(8)
+    np.testing.assert_array_equal(near.predict(rows, deterministic=True)[0], model.policy.predict(rows, deterministic=True)[0])
+    assert model.policy.rows_per_world(th.as_tensor(rows)) == 4 and near.rows_per_world(th.as_tensor(rows)) is None
+    with th.no_grad():
+        np.testing.assert_allclose(near.predict_values(th.as_tensor(rows)).numpy(),
+                                   model.policy.predict_values(th.as_tensor(rows)).numpy(), atol=1e-5)

@@ -228,7 +228,9 @@ class GraphActorExtractor(_GraphExtractor):
 
 class GraphCriticExtractor(_GraphExtractor):
     """The centralised critic of sec. IV-D as an SB3 features extractor: the ego's features
-    from the nodes of all present agents of the world and the R_c topology (eq. 11).
+    from the nodes of all present agents of the world and the R_c topology (eq. 11). On nearest
+    rows (:class:`~gbsrl_sb3.layout.ObsLayout` ``nearest``) a row holds the ego's neighbourhood
+    only, and so does the value it reads: the GAT over the ego and its K neighbours, row by row.
 
     :param observation_space: a flat Box of ObsLayout rows
     :param layout: the observation layout; None recovers it from the space's size and ``n_beams``
@@ -279,7 +281,7 @@ class GraphCriticExtractor(_GraphExtractor):
         :return: ``[B, features_dim]``
         """
         if self.kind == "gat":
-            n = rows_per_world(parts)
+            n = None if self.layout.nearest else rows_per_world(parts)
             if n is not None:  # whole worlds: the GAT once per world, read at every robot's node
                 nodes, present, adjacency = parts.nodes[::n, :n], parts.present[::n, :n], parts.adjacency[::n, :n, :n]
                 out = self.net.forward_nodes(nodes, present, adjacency)  # [B / n, n, D]
@@ -291,8 +293,12 @@ class GraphCriticExtractor(_GraphExtractor):
         worlds of N robots, see :func:`rows_per_world`); None when it reads them row by row.
 
         :param observations: ``[B, layout.size]`` rows
+        :return: N, or None (also for nearest rows, :class:`~gbsrl_sb3.layout.ObsLayout`: each row's
+            critic reads the ego's neighbourhood)
         """
-        return rows_per_world(self.parts(observations)) if self.kind == "gat" else None
+        if self.kind != "gat" or self.layout.nearest:
+            return None
+        return rows_per_world(self.parts(observations))
 
 
 class GraphMlpExtractor(nn.Module):

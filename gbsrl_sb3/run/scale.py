@@ -10,7 +10,21 @@ with a warning (the rebuilt policy acts as trained; its value estimates are mean
 both sides grow by ``sqrt(N / N_train)`` and the random layout's obstacle counts by
 ``N / N_train``, so robots and obstacles per square metre stay those of training; goal distances,
 LiDAR and R_c are unchanged, and the observation keeps the training world's position scale
-(``position_scale``), so relative goals and poses read as in training.
+(``position_scale``), so relative goals and poses read as in training. That is the ``density``
+rule, the default. The ``task`` rule (:data:`RULES`) keeps, besides the density, the training
+task of every robot (``docs/evaluation.md``, "Zero-shot to many robots"):
+
+- **the world** is a grid of training-sized tiles (``random.tile``, ``round(sqrt(N / N_train))``
+  per side), each drawn as a training world without its walls: its share of the obstacles, and
+  robots ``t, t + T, ...``, their starts and goals inside it with the training margins, so every
+  robot's start-goal distance follows the training distribution (2 - 5 m for ``random``); its
+  own position reads about its tile's centre, in the training range;
+- **the time limit** grows with the longest trip the world can hold relative to training:
+  ``t_max = t_max_train * max(1, d_max(N) / d_max_train)``, which is ``t_max_train`` for the
+  tiled random layout (``d_max = random.max_goal_distance``) and ``t_max_train * sqrt(N / N_train)``
+  for the swap layout (``d_max = 2 * swap.radius``);
+- **the rows** are the ego and its K nearest robots within R_c (``max_neighbours``, default
+  ``n_max_train - 1``: the trained layout's own slot count), O(N) per step instead of O(N^3).
 """
 
 from __future__ import annotations
@@ -27,16 +41,58 @@ from gbsrl_sb3.layout import ObsLayout
 
 CRITIC_PREFIXES = ("vf_features_extractor", "mlp_extractor.value_net", "value_net", "critic", "value_head")
 """State-dict keys of the value side of a policy, not needed to act."""
+RULES = ("density", "task")
+"""Rules of :func:`grown_world`: the training density alone, or the density and every robot's training task."""
 
 
-def grown_world(train: ScenarioConfig, n_agents: int) -> dict[str, Any]:
+def grown_world(train: ScenarioConfig, n_agents: int, rule: str = "density",
+                max_neighbours: int | None = None) -> dict[str, Any]:
     """Scenario overrides for ``n_agents`` robots at the robot and obstacle density of ``train``.
 
     :param train: the training scenario
     :param n_agents: robots in the grown world (more than ``train.n_agents``)
+    :param rule: ``density`` (today's protocol) or ``task`` (also every robot's training task:
+        tiles, the time limit of the longest trip, nearest rows; the module docstring)
+    :param max_neighbours: K of the nearest rows (``n_max = K + 1``); None: full rows with
+        ``density``, ``train.n_max - 1`` with ``task``
     :return: overrides for :func:`envs.scenario.load_scenario`: ``n_agents``, ``n_max``,
-        ``width``, ``height``, ``position_scale``, and for the random layout the obstacle counts
+        ``width``, ``height``, ``position_scale``, for the random layout the obstacle counts; with
+        ``task`` or ``max_neighbours`` also ``max_neighbours``, with ``task`` ``t_max`` and ``random.tile``
     """
+    if rule not in RULES:
+        raise ValueError(f"rule: {rule!r} is not one of {list(RULES)}")
+    out = _density_world(train, n_agents)
+    k = max_neighbours if max_neighbours is not None or rule == "density" else max(train.n_max - 1, 1)
+    if k is not None:
+        out.update(max_neighbours=k, n_max=k + 1)
+    if rule == "task":
+        out.update(_task_keys(train, out))
+    return out
+
+
+def _task_keys(train: ScenarioConfig, grown: dict[str, Any]) -> dict[str, Any]:
+    """The ``task`` rule's keys on top of a density-grown world: tiles and the time limit."""
+    if train.layout == "random":
+        if train.random.tile is not None:
+            raise ValueError("rule: the task rule tiles the training world; a training world already tiled "
+                             f"(random.tile={list(train.random.tile)}) grows with the density rule")
+        return {"random": {**grown["random"], "tile": [train.width, train.height]}, "t_max": train.t_max}
+    d_max = 2 * grown["swap"]["radius"]  # the swap: every trip is a diameter of the ring
+    return {"t_max": math.ceil(train.t_max * max(1.0, d_max / (2 * train.swap.radius)))}
+
+
+def trip_bounds(world: ScenarioConfig) -> tuple[float, float]:
+    """The shortest and longest start-goal distance a world of the random or swap layout draws (metres).
+
+    :param world: a scenario of the ``random`` or ``swap`` layout
+    """
+    if world.layout == "swap":
+        return 2 * world.swap.radius, 2 * world.swap.radius
+    return world.random.min_goal_distance, world.random.max_goal_distance
+
+
+def _density_world(train: ScenarioConfig, n_agents: int) -> dict[str, Any]:
+    """The density rule's overrides (see :func:`grown_world`)."""
     if n_agents <= train.n_agents:
         raise ValueError(f"n_agents: a grown world holds more robots than training ({train.n_agents}), got {n_agents}")
     if train.layout not in ("random", "swap"):
@@ -95,4 +151,4 @@ def with_layout(policy: Any, layout: ObsLayout) -> Any:
     return new
 
 
-__all__ = ["grown_world", "with_layout"]
+__all__ = ["RULES", "grown_world", "trip_bounds", "with_layout"]
