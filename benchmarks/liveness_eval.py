@@ -11,7 +11,7 @@ screen settings are replaced (``dataclasses.replace(cfg, screen={**cfg.screen, *
 
 - ``old``: the run's own screen (``liveness="none"``, the paper's, for the runs of ``zoo/`` before 0.3);
 - ``paper``: the paper's screen whatever the run trained with (``liveness="none"``, ``keep_r_safe=False``);
-- ``new``: ``liveness="escape"`` (:mod:`gbsrl_sb3.safety.liveness`), its default parameters;
+- ``new``: ``liveness="escape"`` (:mod:`gbsrl_sb3.safety.liveness`), its default parameters, ``keep_r_safe=False``;
 - ``new+keep``: ``new`` with ``keep_r_safe=True`` (the stop stays verifiable, ``docs/screen.md``).
 
 Scenarios: the suite's components (``envs/scenarios/suite.yaml``) and the held-out,
@@ -53,8 +53,8 @@ from gbsrl_sb3.run.build import load_trained  # noqa: E402
 
 HELD_OUT = ("corridor_long", "swap_crowd", "door")
 """Evaluation-only scenarios (``envs/scenarios``, not in ``suite.yaml``)."""
-VARIANTS = {"old": {}, "paper": {"liveness": "none", "keep_r_safe": False}, "new": {"liveness": "escape"},
-            "new+keep": {"liveness": "escape", "keep_r_safe": True}}
+VARIANTS = {"old": {}, "paper": {"liveness": "none", "keep_r_safe": False},
+            "new": {"liveness": "escape", "keep_r_safe": False}, "new+keep": {"liveness": "escape", "keep_r_safe": True}}
 """Screen settings laid over the run's own, by name."""
 COLUMNS = ("run", "scenario", "variant", "n_agents", "episodes", "success", "collision", "timeout", "avg_steps",
            "unverified", "escapes", "wall_s")

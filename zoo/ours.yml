@@ -1,6 +1,8 @@
 # The paper's method: PPO with parameter sharing, attention actor (sec. IV-C), GAT centralised
 # critic (sec. IV-D) and the LiDAR CBLF screen (sec. IV-B) between the policy and the env.
-# PPO stores the policy's nominal action u_t; the env executes the screened u_t*.
+# PPO stores the policy's nominal action u_t; the env executes the screened u_t*. Two changes to the
+# paper's screen (0.3, docs/deviations.md): its liveness layer (a robot stalled in a jam escapes to
+# the right) and a reward penalty on every intervention; zoo/ours_paper.yml is the paper's screen.
 # MAPPO's active masks: robots that have arrived (their actions are ignored) are left out of the
 # losses. The critic attends over every robot of the world (critic_graph: full), with the R_c
 # topology as an edge feature; critic_graph: comm is eq. (11) as printed (R_c edges only).
@@ -19,6 +21,8 @@ env:
   n_agents: 4
 screen:                       # gbsrl_sb3.safety.cblf.CBLFConfig keys; the rest are its defaults
   horizon_steps: 5            # Delta T = 0.5 s (with 10 steps: more interventions and timeouts)
+  liveness: escape            # a stalled robot escapes to the right (docs/screen.md, "Liveness"); none = the paper's
+  intervention_penalty: 0.05  # reward lost per unit of ||u - u*||^2: the policy learns that it was overridden
 scale_reward: true
 checkpoint_freq: 100000
 hyperparams:

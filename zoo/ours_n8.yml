@@ -10,6 +10,8 @@ env:
   n_agents: 8
 screen:                       # gbsrl_sb3.safety.cblf.CBLFConfig keys; the rest are its defaults
   horizon_steps: 5            # Delta T = 0.5 s (with 10 steps: more interventions and timeouts)
+  liveness: escape            # a stalled robot escapes to the right (docs/screen.md, "Liveness"); none = the paper's
+  intervention_penalty: 0.05  # reward lost per unit of ||u - u*||^2: the policy learns that it was overridden
 scale_reward: true
 checkpoint_freq: 100000
 hyperparams:
