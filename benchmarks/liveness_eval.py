@@ -24,7 +24,10 @@ of robots that had not arrived); the escapes begun are read from the controller,
 :func:`observed` only records as :func:`run_trials` builds it.
 
 Columns: run, scenario, variant, N, episodes, success, collision, timeout (rates), avg_steps (of
-the successes), unverified (robot-steps), escapes, wall_s.
+the successes), unverified (robot-steps), escapes, min_h (the smallest h of eq. 8 of any executed
+action of any robot, parked ones included, metres: an unverified stop keeps its one-step reach,
+the first checkpoint's disk ``robot_radius + obstacle_speed dt``, while ``min_h > -(r_safe -
+robot_radius - obstacle_speed dt)``, -0.078 m with the zoo's screen), wall_s.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ import argparse
 import contextlib
 import csv
 import dataclasses
+import math
 import os
 import sys
 import time
@@ -57,7 +61,7 @@ VARIANTS = {"old": {}, "paper": {"liveness": "none", "keep_r_safe": False},
             "new": {"liveness": "escape", "keep_r_safe": False}, "new+keep": {"liveness": "escape", "keep_r_safe": True}}
 """Screen settings laid over the run's own, by name."""
 COLUMNS = ("run", "scenario", "variant", "n_agents", "episodes", "success", "collision", "timeout", "avg_steps",
-           "unverified", "escapes", "wall_s")
+           "unverified", "escapes", "min_h", "wall_s")
 
 
 @contextlib.contextmanager
@@ -66,8 +70,18 @@ def observed(controllers: list):
     make_controller = evaluate.make_controller
 
     def build(*args: Any, **kwargs: Any) -> Any:
-        controllers.append(make_controller(*args, **kwargs))
-        return controllers[-1]
+        controller = make_controller(*args, **kwargs)
+        step, controller.min_h = controller.step, math.inf
+
+        def watched(*a: Any, **k: Any) -> Any:
+            out = step(*a, **k)
+            if controller.last_h is not None and controller.last_h.size:
+                controller.min_h = min(controller.min_h, float(controller.last_h.min()))
+            return out
+
+        controller.step = watched
+        controllers.append(controller)
+        return controller
 
     evaluate.make_controller = build
     try:
@@ -94,10 +108,12 @@ def cell(run_dir: Path, cfg: Any, model: Any, scenario: str, variant: str, episo
     wall = time.perf_counter() - t0
     fig = evaluate.summarise(trials, True)
     escapes = sum(c.liveness.n_escapes for c in controllers if getattr(c, "liveness", None) is not None)
+    min_h = min((c.min_h for c in controllers), default=math.inf)
     return {"run": f"{run_dir.parent.name}/{run_dir.name}", "scenario": scenario, "variant": variant, "n_agents": world.n_agents,
             "episodes": len(trials), "success": fig["success_rate"], "collision": fig["collision_rate"],
             "timeout": fig["timeout_rate"], "avg_steps": fig["avg_steps"],
-            "unverified": sum(t.unverified for t in trials), "escapes": escapes, "wall_s": wall}
+            "unverified": sum(t.unverified for t in trials), "escapes": escapes,
+            "min_h": min_h if math.isfinite(min_h) else math.nan, "wall_s": wall}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -114,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     scenarios = args.scenarios or [item.scenario for item in load_scenario("suite").mixture] + list(HELD_OUT)
     rows = []
     print(f"{'run':24s} {'scenario':14s} {'variant':9s} {'N':>2s} {'eps':>4s} {'success':>7s} {'coll':>5s} {'timeout':>7s} "
-          f"{'steps':>6s} {'unverified':>10s} {'escapes':>7s} {'wall_s':>6s}", flush=True)
+          f"{'steps':>6s} {'unverified':>10s} {'escapes':>7s} {'min_h':>7s} {'wall_s':>6s}", flush=True)
     for run in map(Path, args.runs):
         if not (run / "model.zip").is_file():
             print(f"{run}: no model.zip, skipped", flush=True)
@@ -126,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
                 rows.append(r)
                 print(f"{r['run']:24s} {scenario:14s} {variant:9s} {r['n_agents']:2d} {r['episodes']:4d} {r['success']:7.2f} "
                       f"{r['collision']:5.2f} {r['timeout']:7.2f} {r['avg_steps']:6.1f} {r['unverified']:10d} "
-                      f"{r['escapes']:7d} {r['wall_s']:6.1f}", flush=True)
+                      f"{r['escapes']:7d} {r['min_h']:7.3f} {r['wall_s']:6.1f}", flush=True)
     if args.out:
         with open(args.out, "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=COLUMNS)

@@ -226,6 +226,8 @@ class Controller:
         self._adapter = None if self.screen is None else ScreenAdapter.for_layout(world.layout, world.robot, world.lidar)
         self.liveness = None
         """The liveness state of every slot seen so far (a screen with ``liveness="escape"``), else None."""
+        self.last_h: np.ndarray | None = None
+        """``[R]`` h of eq. (8) of the actions executed at the last :meth:`step`, metres (None without a screen)."""
 
     def reset(self, index: Any = None) -> None:
         """Start the liveness state of these slots afresh (a new episode); None: every slot."""
@@ -263,6 +265,7 @@ class Controller:
         scan = a.scan_fn(rows, None)
         if self.screen.liveness != "escape":
             executed, intervened, h = screen_rows(actions, scan, self.screen, a.to_unicycle, a.from_unicycle)
+            self.last_h = h
             return Screened(executed, intervened, h < 0.0)
         index = np.arange(len(rows)) if index is None else np.asarray(index, dtype=np.int64)
         live = self._live(int(index.max()) + 1 if index.size else 0)
@@ -270,6 +273,7 @@ class Controller:
             live, actions, lambda nominal, turn: screen_rows(nominal, scan, self.screen, a.to_unicycle, a.from_unicycle,
                                                              turn),
             a.to_unicycle, a.from_unicycle, index)
+        self.last_h = h
         return Screened(executed, intervened, h < 0.0)
 
     def __call__(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
