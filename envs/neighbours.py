@@ -21,6 +21,8 @@ import numpy as np
 
 MAX_CELLS = 1024
 """Grid cells per side at most: a larger world gets larger cells (still a superset, only slower)."""
+DENSE_BELOW = 32
+"""Worlds of fewer robots find their pairs among all of them (a few numpy calls beat the grid's)."""
 
 
 def grid_shape(size: np.ndarray, cell: float) -> tuple[float, int, int]:
@@ -121,7 +123,8 @@ def near_pairs(pos: np.ndarray, size: np.ndarray, radius: float) -> tuple[np.nda
     """Every ordered pair of distinct robots of a world within ``radius`` of each other.
 
     The distance is the engine's, ``hypot(x_i - x_j, y_i - y_j)`` (:attr:`envs.engine.WorldBatch.dists`),
-    with its bits; ``d <= radius`` is then the same test as on the dense matrix.
+    with its bits; ``d <= radius`` is then the same test as on the dense matrix. Worlds of fewer than
+    :data:`DENSE_BELOW` robots compute that matrix, larger ones the grid's candidates only.
 
     :param pos: ``[W, N, 2]`` positions
     :param size: ``[W, 2]`` every world's (width, height), for the grid
@@ -129,6 +132,10 @@ def near_pairs(pos: np.ndarray, size: np.ndarray, radius: float) -> tuple[np.nda
     :return: ``(world, i, j, d)``, each ``[M]``, by world, then i, then j
     """
     w, n = pos.shape[:2]
+    if n < DENSE_BELOW:
+        d = np.hypot(pos[..., :, None, 0] - pos[..., None, :, 0], pos[..., :, None, 1] - pos[..., None, :, 1])
+        world, i, j = np.nonzero((d <= radius) & ~np.eye(n, dtype=bool))
+        return world, i, j, d[world, i, j]
     flat = pos.reshape(-1, 2)
     world = np.repeat(np.arange(w), n)
     side, nx, ny = grid_shape(size, radius)
@@ -143,5 +150,5 @@ def near_pairs(pos: np.ndarray, size: np.ndarray, radius: float) -> tuple[np.nda
     return i // n, i % n, j % n, d
 
 
-__all__ = ["MAX_CELLS", "CellList", "box_of_circles", "box_of_points", "box_of_segments", "expand_ranges",
+__all__ = ["DENSE_BELOW", "MAX_CELLS", "CellList", "box_of_circles", "box_of_points", "box_of_segments", "expand_ranges",
            "grid_shape", "near_pairs"]
