@@ -5,8 +5,9 @@ Run: ``.venv/bin/python benchmarks/liveness_table.py lever_*.csv [-o liveness_le
 Each input CSV holds rows of ``liveness_eval.py`` (run = ``<config>/seed<k>``, scenario, variant,
 ...). A *lever* is a (config, variant) pair; each is shown per scenario as the mean success rate
 over its seeds with a 95% stratified-bootstrap interval (``gbsrl_sb3.report.stats.seed_estimates``,
-the tables' own statistics), its worst seed, and the sums over seeds of its collisions and
-unverified robot-steps, plus the smallest h of any executed action (``min_h``). Levers are named
+the tables' own statistics) and its worst seed in brackets (``90% [86, 94] (86)``), then the sums
+over seeds of its collisions and unverified robot-steps, and the smallest h of any executed
+action (``min_h``). Levers are named
 by ``--name config:variant=label`` (default: ``config:variant``).
 """
 
@@ -47,6 +48,11 @@ def lever_cells(rows: list[dict]) -> dict[tuple[str, str], dict[str, list[dict]]
     return out
 
 
+def _num(rate: float) -> str:
+    """A rate as a bare percentage number: ``0.86`` -> ``86``."""
+    return percent(rate).rstrip("%")
+
+
 def markdown(rows: list[dict], labels: dict[tuple[str, str], str]) -> str:
     """The table: a row per lever, a column per scenario."""
     cells = lever_cells(rows)
@@ -64,7 +70,7 @@ def markdown(rows: list[dict], labels: dict[tuple[str, str], str]) -> str:
                 texts.append("-")
                 continue
             e, worst = est[s], min(r["success"] for r in by_scenario[s])
-            texts.append(f"{percent(e.mean)} [{percent(e.lo)}, {percent(e.hi)}] (worst {percent(worst)})"
+            texts.append(f"{percent(e.mean)} [{_num(e.lo)}, {_num(e.hi)}] ({_num(worst)})"
                          if len(by_scenario[s]) > 1 else percent(e.mean))
         all_rows = [r for rs in by_scenario.values() for r in rs]
         collisions = sum(round(r["collision"] * r["episodes"]) for r in all_rows)

@@ -37,8 +37,8 @@ def test_levers_are_means_over_seeds_with_the_worst_seed_and_sums(tmp_path):
                                                                      ("ours_paper", "old"): "paper"})
     lines = text.splitlines()
     assert lines[0].startswith("| lever | seeds | corridor |")
-    assert lines[2].startswith("| (a) liveness | 3 | 97% [") and "(worst 90%)" in lines[2]  # labels in their order
-    assert lines[3].startswith("| paper | 3 | 80% [") and "(worst 60%)" in lines[3]
+    assert lines[2].startswith("| (a) liveness | 3 | 97% [") and "] (90) |" in lines[2]  # labels in their order
+    assert lines[3].startswith("| paper | 3 | 80% [") and "] (60) |" in lines[3]
     assert lines[3].endswith("| 0 | 30 | -0.020 |")
 
 
