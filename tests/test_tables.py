@@ -115,8 +115,8 @@ def test_markdown(runs, tmp_path):
     assert "Success ↑ @ 1.0 m" in text and "Timeouts ↓" in text
     assert text.count("1 seed, so no interval: mappo.") == 2  # under Table I and Table II
     assert "| mappo | 4 | 1 m | 2 / 1 | 1.00 (1 seed) |" in text
-    assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == ["improvement.csv", "table1.csv", "table2.csv",
-                                                                          "tables.md"]
+    assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == ["efficiency.csv", "improvement.csv",
+                                                                          "table1.csv", "table2.csv", "tables.md"]
 
 
 def test_scalability_falls_back_to_largest_distance(tmp_path):

@@ -215,3 +215,46 @@ def generalisation_markdown(rows: Sequence[dict], scenarios: Sequence[str], arri
                      for s in scenarios]
             lines.append(f"| {row['config']} | {row['train_scenario']} | {row['n_seeds']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _kilo(value: float) -> str:
+    """Agent-steps in thousands: ``251904`` -> ``252k`` (``-`` for nan)."""
+    return "-" if math.isnan(value) else f"{value / 1000:.0f}k"
+
+
+def _seconds(value: float) -> str:
+    """Seconds rounded: ``93.4`` -> ``93 s`` (``-`` for nan)."""
+    return "-" if math.isnan(value) else f"{value:.0f} s"
+
+
+def efficiency_markdown(rows: Sequence[dict], reference: str, window: int) -> list[str]:
+    """Sample efficiency per config (:func:`gbsrl_sb3.report.efficiency.efficiency_rows`).
+
+    :param rows: its rows
+    :param reference: the config of the probability column
+    :param window: the rolling window, world episodes (stated in the text)
+    :return: the lines (none without rows)
+    """
+    if not rows:
+        return []
+    lines = ["## Sample efficiency (training, from monitor.csv)", "",
+             f"Agent-steps and training seconds until the rolling success rate over the last {window} world episodes "
+             "first reaches 90% / 95% (a seed that never does counts at its budget: `reached` says how many did), and "
+             "the area under that curve over the budget (1.0: successful from the first episode on); mean over seeds "
+             f"[95% interval]. P({reference} > config): that a seed of `{reference}` has the larger area.", ""]
+    header = ["Config", "Seeds", "Steps to 90%", "Seconds to 90%", "Steps to 95%", "Reached 90% / 95%",
+              "Area under success", f"P({reference} > config)"]
+    body = []
+    for r in rows:
+        n = r["n_seeds"]
+        p = r["p_auc_improvement"]
+        body.append([r["config"], str(n),
+                     with_interval(_kilo, r["steps_to_90"], r["steps_to_90_lo"], r["steps_to_90_hi"], n, n),
+                     with_interval(_seconds, r["seconds_to_90"], r["seconds_to_90_lo"], r["seconds_to_90_hi"], n, n),
+                     with_interval(_kilo, r["steps_to_95"], r["steps_to_95_lo"], r["steps_to_95_hi"], n, n),
+                     f"{r['reached_90']} / {r['reached_95']}",
+                     with_interval(probability, r["success_auc"], r["success_auc_lo"], r["success_auc_hi"], n, n),
+                     "-" if math.isnan(p) else probability(p) + (
+                         f" [{probability(r['p_auc_improvement_lo'])}, {probability(r['p_auc_improvement_hi'])}]"
+                         if not math.isnan(r["p_auc_improvement_lo"]) else "")])
+    return [*lines, *md_table(header, body), ""]

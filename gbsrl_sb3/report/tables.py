@@ -52,8 +52,10 @@ from typing import Any
 import numpy as np
 
 from gbsrl_sb3.atomic import atomic_write
+from gbsrl_sb3.report.efficiency import WINDOW, efficiency_rows
 from gbsrl_sb3.report.markdown import (
     distance_label,
+    efficiency_markdown,
     generalisation_markdown,
     improvement_markdown,
     table1_markdown,
@@ -424,7 +426,8 @@ def to_csv(columns: Sequence[str], rows: Iterable[dict[str, Any]]) -> str:
 
 def to_markdown(table1: tuple[list[str], list[dict]], table2: tuple[list[str], list[dict]], run_dirs: Sequence[Path],
                 improvement: tuple[list[str], list[dict]] | None = None, reference: str = REFERENCE,
-                reps: int = BOOTSTRAP_REPS, names: Sequence[str] | None = None) -> str:
+                reps: int = BOOTSTRAP_REPS, names: Sequence[str] | None = None,
+                efficiency: Sequence[dict] = ()) -> str:
     """Render the tables like the paper: rates as ``99%``, steps rounded, each ``mean [lo, hi]``.
 
     :param table1: columns and rows from :func:`table1_rows`
@@ -434,6 +437,7 @@ def to_markdown(table1: tuple[list[str], list[dict]], table2: tuple[list[str], l
     :param reference: the reference config of ``improvement``
     :param reps: the bootstrap resamples (stated in the text)
     :param names: every config name (default: those of Table II)
+    :param efficiency: rows of :func:`~gbsrl_sb3.report.efficiency.efficiency_rows` (no section when empty)
     :return: the Markdown text
     """
     names = list(names) if names is not None else list(dict.fromkeys(row["config"] for row in table2[1]))
@@ -445,12 +449,13 @@ def to_markdown(table1: tuple[list[str], list[dict]], table2: tuple[list[str], l
     lines += table1_markdown(table1[1], metrics, IQM_METRIC) + table2_markdown(table2[1], TABLE2_METRICS)
     if improvement is not None:
         lines += improvement_markdown(*improvement, reference, names)
+    lines += efficiency_markdown(efficiency, reference, WINDOW)
     lines += ["Built by `gbsrl table` from: " + ", ".join(f"`{p}`" for p in run_dirs), ""]
     return "\n".join(lines)
 
 
 TABLE_FILES = {"table1": "table1.csv", "table2": "table2.csv", "improvement": "improvement.csv",
-               "markdown": "tables.md"}
+               "efficiency": "efficiency.csv", "markdown": "tables.md"}
 """What :func:`build_tables` writes into its output folder."""
 
 
@@ -459,7 +464,7 @@ def output_paths(out_dir: str | Path) -> dict[str, Path]:
 
     :param out_dir: a folder, e.g. ``results``
     :return: ``{"table1": out_dir/table1.csv, "table2": out_dir/table2.csv, "improvement":
-        out_dir/improvement.csv, "markdown": out_dir/tables.md}``
+        out_dir/improvement.csv, "efficiency": out_dir/efficiency.csv, "markdown": out_dir/tables.md}``
     :raises ValueError: when ``out_dir`` is an existing file
     """
     out_dir = Path(out_dir)
@@ -473,11 +478,12 @@ def build_tables(run_dirs: Iterable[str | Path], out_dir: str | Path, reference:
     """Build the paper's Table I and Table II, with intervals over seeds, from evaluated run dirs.
 
     :param run_dirs: run dirs, each with ``config.yml`` and ``eval.csv``; their order is the row order
-    :param out_dir: the folder for ``table1.csv``, ``table2.csv``, ``improvement.csv`` and ``tables.md``
+    :param out_dir: the folder for ``table1.csv``, ``table2.csv``, ``improvement.csv``, ``efficiency.csv``
+        (sample efficiency from the runs' ``monitor.csv``, :mod:`gbsrl_sb3.report.efficiency`) and ``tables.md``
     :param reference: the config whose probability of improvement over every other config is reported
     :param reps: bootstrap resamples per interval
     :param seed: seed of the bootstrap (the same run dirs and seed give the same tables)
-    :return: the written paths, keyed ``table1``, ``table2``, ``improvement``, ``markdown``
+    :return: the written paths, keyed ``table1``, ``table2``, ``improvement``, ``efficiency``, ``markdown``
     :raises FileNotFoundError: when a run dir, its ``config.yml`` or its ``eval.csv`` is missing
     :raises ValueError: for a missing column or a bad value (the message names the file), or bad ``reps``
     """
@@ -492,12 +498,14 @@ def build_tables(run_dirs: Iterable[str | Path], out_dir: str | Path, reference:
     estimates = cell_estimates(runs, reps, seed)
     table1, table2 = table1_rows(runs, estimates), table2_rows(runs, estimates)
     improvement = improvement_rows(runs, reference, reps, seed)
+    efficiency = efficiency_rows([run.run_dir for run in runs], reference, reps, seed)
     texts = {
         "table1": to_csv(*table1),
         "table2": to_csv(*table2),
         "improvement": to_csv(*improvement),
+        "efficiency": to_csv(*efficiency),
         "markdown": to_markdown(table1, table2, [run.run_dir for run in runs], improvement, reference, reps,
-                                list(groups)),
+                                list(groups), efficiency[1]),
     }
     return {key: atomic_write(paths[key], text) for key, text in texts.items()}
 
