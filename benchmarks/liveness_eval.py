@@ -109,7 +109,8 @@ def cell(run_dir: Path, cfg: Any, model: Any, scenario: str, variant: str, episo
     fig = evaluate.summarise(trials, True)
     escapes = sum(c.liveness.n_escapes for c in controllers if getattr(c, "liveness", None) is not None)
     min_h = min((c.min_h for c in controllers), default=math.inf)
-    return {"run": f"{run_dir.parent.name}/{run_dir.name}", "scenario": scenario, "variant": variant, "n_agents": world.n_agents,
+    return {"run": f"{run_dir.parent.name}/{run_dir.name}", "scenario": scenario, "variant": variant,
+            "n_agents": world.n_agents,
             "episodes": len(trials), "success": fig["success_rate"], "collision": fig["collision_rate"],
             "timeout": fig["timeout_rate"], "avg_steps": fig["avg_steps"],
             "unverified": sum(t.unverified for t in trials), "escapes": escapes,

@@ -208,8 +208,8 @@ def generalisation_markdown(rows: Sequence[dict], scenarios: Sequence[str], arri
             cells.append(text if math.isnan(coll) else f"{text} ({percent(coll)})")
         lines.append(f"| {row['config']} | {row['train_scenario']} | {row['n_seeds']} | " + " | ".join(cells) + " |")
     if need and alone and any(not math.isnan(row.get(f"{alone}@{s}", math.nan)) for row in rows for s in scenarios):
-        lines += ["", "## Learned safety: interventions of the screen / collisions without it (`--no-screen`), mean over seeds",
-                  "", head, "|" + "---|" * (3 + len(scenarios))]
+        lines += ["", "## Learned safety: interventions of the screen / collisions without it (`--no-screen`), "
+                  "mean over seeds", "", head, "|" + "---|" * (3 + len(scenarios))]
         for row in rows:
             cells = [" / ".join("-" if math.isnan(v) else percent(v) for v in (row[f"{need}@{s}"], row[f"{alone}@{s}"]))
                      for s in scenarios]

@@ -291,7 +291,8 @@ class CBLFConfig:
         for name in ("stall_distance", "escape_angle", "escape_speed", "escape_turn", "intervention_penalty"):
             set_(self, name, _real(name, getattr(self, name)))
         if self.intervention_penalty < 0:
-            _fail("intervention_penalty", f"must be >= 0 (a reward lost per unit of ||a - a*||^2), got {self.intervention_penalty}")
+            _fail("intervention_penalty",
+                  f"must be >= 0 (a reward lost per unit of ||a - a*||^2), got {self.intervention_penalty}")
         if self.stall_distance <= 0:
             _fail("stall_distance", f"must be > 0 metres, got {self.stall_distance}")
         if not 0 < self.escape_speed <= 1:
