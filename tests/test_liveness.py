@@ -86,6 +86,16 @@ def test_the_fix_verifies_every_step_of_the_jam_and_clears_it():
     assert venv.n_unverified == 0 and near == [] and venv.n_escapes > 0
 
 
+def test_the_zoo_screen_keeps_the_one_step_reach_in_every_unverified_step():
+    """Issue 31's stated bound for ``zoo/ours.yml``'s screen (liveness, no keep_r_safe): the jam
+    clears, and a stop that is not verified at r_safe still has nothing within a neighbour's
+    one-step reach (robot_radius + obstacle_speed dt) of its centre."""
+    venv, infos, near = run_jam(liveness="escape")
+    assert infos[0]["outcome"] == "success"
+    cfg = venv.config
+    assert all(cfg.robot_radius + cfg.obstacle_speed * cfg.dt <= d < cfg.r_safe for d in near)
+
+
 def test_keep_r_safe_alone_verifies_every_step_but_deadlocks():
     """Why the fix needs both: keep_r_safe alone keeps every step verified, and the three robots
     stand in the corridor's mouth until the episode times out."""
