@@ -1,14 +1,19 @@
-"""Cost of one control step as the team grows: env, policy and screen, per step and per robot.
+"""Cost of one control step as the team grows: env, policy and screen, per step and per robot, and memory.
 
-Run: ``.venv/bin/python benchmarks/scale_cost.py [--run results/runs/ours/seed0] [--n 4 8 16 32 64]``.
+Run: ``.venv/bin/python benchmarks/scale_cost.py [--run results/runs/ours/seed0] [--n 4 16 64 256 1024]
+[--rows nearest full] [--reps 20] [--clock wall]``.
 
-Each N is one world grown at the training density (``gbsrl_sb3.run.scale.grown_world``: 4
-robots and 4 obstacles per 36 m^2), the run's policy rebuilt for ``n_max = N`` with the same
-weights (``with_layout``), and the run's screen. Timed on one thread, median of repeated calls:
-``env`` = one ``step`` of the PettingZoo world (LiDAR, collisions, reward, the N rows of
-``N x n_max`` slots), ``policy`` = ``predict`` of the N rows, ``screen`` = the screen of the N
-rows. The observation row grows as O(N^2) (the adjacency block), the critic's attention as
-O(N^2) per row; the column ``x per robot`` is each cost per robot over that at N = 4.
+Each N is one world grown at the training density by the zero-shot protocol's ``task`` rule
+(``gbsrl_sb3.run.scale.grown_world``: 4 robots and 4 obstacles per 36 m^2, tiled into training
+worlds; N = 4 is the training world), the run's policy and its screen. ``--rows nearest``: the
+rows of the ego and its 7 nearest robots within R_c (``max_neighbours: 7``, the trained layout's 8
+slots: the policy as trained); ``--rows full``: every robot in every row (``n_max = N``, the policy
+rebuilt for it with ``with_layout``), today's rows before issue 29. Timed on one thread, median of
+``--reps`` calls after two warm-up calls (``--clock cpu``: the process's CPU time instead of wall
+time, for a machine shared with other jobs): ``env`` = one ``step`` of the PettingZoo world (LiDAR,
+collisions, reward, the N rows), ``policy`` = ``predict`` of the N rows, ``screen`` = the screen
+of the N rows. Every N runs in its own process, whose peak resident memory (``ru_maxrss``) is
+the column ``MB``. ``x per robot`` is each cost per robot over that of the first N.
 Without the shipped run (``--run`` missing) a fresh ``GraphActorCriticPolicy`` with the zoo's
 settings is timed instead.
 """
@@ -16,7 +21,12 @@ settings is timed instead.
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import resource
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -26,7 +36,7 @@ import torch as th
 from policy_cost import median_ms  # this directory: wall time, median after warm-up calls
 
 from envs import coop_nav_v0
-from envs.scenario import load_scenario
+from envs.scenario import ScenarioConfig, load_scenario
 from gbsrl_sb3.layout import ObsLayout
 from gbsrl_sb3.run.scale import grown_world, with_layout
 from gbsrl_sb3.safety.adapter import ScreenAdapter
@@ -34,6 +44,10 @@ from gbsrl_sb3.safety.cblf import CBLFConfig
 from gbsrl_sb3.safety.wrappers import screen_rows
 
 th.set_num_threads(1)
+ROWS = ("nearest", "full")
+"""Values of ``--rows``: the ego and its K nearest robots within R_c, or every robot of the world."""
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
+"""Values of ``--clock``."""
 
 
 def load_policy(run: Path):
@@ -53,17 +67,33 @@ def load_policy(run: Path):
     return PPO(GraphActorCriticPolicy, venv, policy_kwargs=kwargs, n_steps=8, batch_size=8).policy, {"horizon_steps": 5}
 
 
-def measure(n: int, policy, screen_kwargs: dict, reps: int) -> tuple[float, int, tuple[float, float, float]]:
-    """(world side, row length, (env, policy, screen) ms per step) for a grown world of n robots."""
+def world(n: int, rows: str) -> ScenarioConfig:
+    """The scenario of ``n`` robots: the task rule's grown world (the training world at its own N).
+
+    :param n: robots
+    :param rows: one of :data:`ROWS`
+    """
     train = load_scenario("random")
-    scenario = load_scenario("random", **grown_world(train, n)) if n > train.n_agents else train
+    if rows == "nearest":
+        keys = grown_world(train, n, rule="task") if n > train.n_agents else {"max_neighbours": train.n_max - 1}
+    else:
+        keys = {k: v for k, v in grown_world(train, n, rule="task").items() if k != "max_neighbours"} \
+            if n > train.n_agents else {}
+        keys["n_max"] = max(n, train.n_max)
+    return load_scenario("random", **keys)
+
+
+def measure(n: int, rows: str, run: Path, reps: int, clock: str = "wall") -> dict:
+    """One N's costs (ms per step) and this process's peak resident memory (MB)."""
+    policy, screen_kwargs = load_policy(run)
+    scenario = world(n, rows)
     env = coop_nav_v0.parallel_env(scenario)
     obs, _ = env.reset(seed=0)
-    rows = np.stack(list(obs.values()))
-    pol = with_layout(policy, ObsLayout(scenario.n_max, scenario.lidar.n_beams))
+    block = np.stack(list(obs.values()))
+    pol = policy if rows == "nearest" else with_layout(policy, ObsLayout(scenario.n_max, scenario.lidar.n_beams))
     config = CBLFConfig.from_env(env, **screen_kwargs)
     adapter = ScreenAdapter.for_layout(env.layout, env.robot, env.lidar)
-    actions = pol.predict(rows, deterministic=True)[0]
+    actions = pol.predict(block, deterministic=True)[0]
     still = dict(zip(env.agents, np.tile(np.array([-1.0, 0.0], np.float32), (n, 1))))  # stand still: no episode end
 
     def env_step() -> None:
@@ -72,31 +102,53 @@ def measure(n: int, policy, screen_kwargs: dict, reps: int) -> tuple[float, int,
             env.reset(seed=0)
 
     def screen() -> None:
-        screen_rows(actions, adapter.scan_fn(rows), config, adapter.to_unicycle, adapter.from_unicycle)
+        screen_rows(actions, adapter.scan_fn(block), config, adapter.to_unicycle, adapter.from_unicycle)
 
-    costs = tuple(median_ms(fn, reps, warmup=2) for fn in (env_step, lambda: pol.predict(rows, deterministic=True), screen))
-    return scenario.width, rows.shape[1], costs
+    costs = [median_ms(fn, reps, warmup=2, clock=CLOCKS[clock])
+             for fn in (env_step, lambda: pol.predict(block, deterministic=True), screen)]
+    return {"n": n, "rows": rows, "width": scenario.width, "row": block.shape[1], "env": costs[0], "policy": costs[1],
+            "screen": costs[2], "mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+
+
+def child(n: int, rows: str, run: Path, reps: int, clock: str) -> dict:
+    """:func:`measure` in a fresh process, so that its peak memory is that N's alone."""
+    out = subprocess.run([sys.executable, __file__, "--child", str(n), "--rows", rows, "--run", str(run),
+                          "--reps", str(reps), "--clock", clock], check=True, capture_output=True, text=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--run", type=Path, default=Path("results/runs/ours/seed0"), help="a trained run dir")
-    parser.add_argument("--n", type=int, nargs="+", default=[4, 8, 16, 32, 64], help="team sizes")
-    parser.add_argument("--reps", type=int, default=30, help="timed calls per cell")
+    parser.add_argument("--n", type=int, nargs="+", default=[4, 16, 64, 256, 1024], help="team sizes")
+    parser.add_argument("--rows", nargs="+", default=["nearest"], choices=ROWS, help="observation rows")
+    parser.add_argument("--reps", type=int, default=20, help="timed calls per cell")
+    parser.add_argument("--clock", default="wall", choices=sorted(CLOCKS), help="what a call's time is")
+    parser.add_argument("--max-full", type=int, default=256, help="largest N timed with full rows (memory: N^3)")
+    parser.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
-    policy, screen_kwargs = load_policy(args.run)
-    rows_out, base = [], None
-    for n in args.n:
-        width, size, costs = measure(n, policy, screen_kwargs, args.reps)
-        per_robot = [c / n for c in costs]
-        base = base or per_robot
-        rows_out.append((n, width, size, costs, [p / b for p, b in zip(per_robot, base)]))
-    print(f"policy: {type(policy).__name__} from {args.run if (args.run / 'model.zip').is_file() else 'a fresh init'}")
-    print(f"{'N':>3} {'world m':>8} {'row':>6} | {'env ms':>7} {'policy ms':>9} {'screen ms':>9} {'total ms':>8} | "
-          f"x per robot vs N={args.n[0]}: {'env':>5} {'policy':>6} {'screen':>6}")
-    for n, width, size, costs, ratio in rows_out:
-        print(f"{n:>3} {width:>8.1f} {size:>6} | {costs[0]:>7.2f} {costs[1]:>9.2f} {costs[2]:>9.2f} {sum(costs):>8.2f} | "
-              f"{'':>20}{ratio[0]:>5.2f} {ratio[1]:>6.2f} {ratio[2]:>6.2f}")
+    if args.child is not None:
+        print(json.dumps(measure(args.child, args.rows[0], args.run, args.reps, args.clock)))
+        return
+    print(f"policy from {args.run if (args.run / 'model.zip').is_file() else 'a fresh init'}; "
+          f"one thread, median of {args.reps} calls, {args.clock} time")
+    print(f"{'rows':>7} {'N':>5} {'world m':>8} {'row':>7} | {'env ms':>8} {'policy ms':>9} {'screen ms':>9} "
+          f"{'total ms':>8} | {'us/robot-step':>13} | x per robot vs first N: {'env':>5} {'policy':>6} {'screen':>6} | "
+          f"{'MB':>6}")
+    for rows in args.rows:
+        base = None
+        for n in args.n:
+            if rows == "full" and n > args.max_full:
+                gb = n * ObsLayout(n, 36).size * 12 / 1e9  # the rows (float32) and the env's gather index (int64)
+                print(f"{rows:>7} {n:>5}  skipped: full rows need about {gb:.0f} GB here (--max-full {args.max_full})")
+                continue
+            r = child(n, rows, args.run, args.reps, args.clock)
+            per = [r[k] / n for k in ("env", "policy", "screen")]
+            base = base or per
+            ratio = [p / b for p, b in zip(per, base)]
+            print(f"{rows:>7} {n:>5} {r['width']:>8.1f} {r['row']:>7} | {r['env']:>8.2f} {r['policy']:>9.2f} "
+                  f"{r['screen']:>9.2f} {r['env'] + r['policy'] + r['screen']:>8.2f} | {1000 * sum(per):>13.1f} | "
+                  f"{'':>23}{ratio[0]:>5.2f} {ratio[1]:>6.2f} {ratio[2]:>6.2f} | {r['mb']:>6.0f}", flush=True)
 
 
 if __name__ == "__main__":

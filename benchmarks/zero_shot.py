@@ -1,0 +1,129 @@
+"""Zero-shot to many robots: the protocol's trials on grown worlds, with per-robot arrivals and the rule's values.
+
+Run: ``.venv/bin/python benchmarks/zero_shot.py [--run results/runs/ours/seed0] [--n 16 64 256 1024]
+[--episodes 20 10 5 3] [--variant old new] [--rule task] [-o results/zero_shot/zero_shot.csv]``.
+
+The trials of ``gbsrl evaluate`` (seeds 1,000,000 + k, the policy's mean action, the run's
+screen, arrival at ``--arrival`` m), one world at a time, on the world that
+``gbsrl_sb3.run.scale.grown_world(train, N, rule)`` grows from the ``random`` scenario, with what
+``gbsrl evaluate`` cannot write: the rule's values in every row (``rule``, ``tile``, ``t_max``,
+``max_neighbours``, the start-goal distances it allows and the mean drawn), the share of robots
+that arrived (a team succeeds only when all N do, so at N = 1024 a trial fails on one robot in a
+thousand), and the screen variant (``old``: the run's own screen; ``new``: the same with
+``liveness: escape``, ``docs/screen.md``, as in ``benchmarks/liveness_eval.py``). ``--episodes``
+gives the trials per N (one value for all, or one per N: fewer at the top).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import os
+import subprocess
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np
+import torch as th
+
+from envs import coop_nav_v0
+from envs.scenario import load_scenario
+from gbsrl_sb3.run.build import load_trained, make_controller
+from gbsrl_sb3.run.evaluate import EVAL_SEED_BASE
+from gbsrl_sb3.run.monitor import count_interventions, intervention_rate
+from gbsrl_sb3.run.scale import RULES, grown_world, trip_bounds
+
+th.set_num_threads(1)
+ROOT = Path(__file__).resolve().parents[1]
+VARIANTS = {"old": {}, "new": {"liveness": "escape", "keep_r_safe": False}}
+"""Screen settings replaced on the run's own: none, or its liveness layer (``docs/screen.md``)."""
+COLUMNS = ("run", "commit", "variant", "rule", "n_agents", "width", "height", "tile", "t_max", "max_neighbours",
+           "trip_min", "trip_max", "trip_mean", "arrival_distance", "episodes", "success_rate", "collision_rate",
+           "timeout_rate", "avg_steps", "robots_arrived", "intervention_rate", "wall_s")
+
+
+def world_keys(n: int, rule: str) -> dict:
+    """The scenario keys of ``n`` robots grown from ``random`` (``n`` = 4: the training world in nearest rows)."""
+    train = load_scenario("random")
+    return grown_world(train, n, rule=rule) if n > train.n_agents else {"max_neighbours": train.n_max - 1}
+
+
+def trial(env, act, seed: int) -> dict:
+    """One episode: outcome, length, robots arrived, trips drawn, screen counts."""
+    obs, _ = env.reset(seed=seed)
+    act.reset()
+    trips = np.linalg.norm(env.world.goals - env.world.starts[:, :2], axis=1)
+    hits = moving = 0
+    index = np.arange(len(env.possible_agents))
+    while env.agents:
+        step = act.step(np.stack(list(obs.values())), index)
+        if step.intervened is not None:
+            h, m = count_interventions(step.intervened, env.arrived)
+            hits, moving = hits + int(h), moving + int(m)
+        obs, _, _, _, infos = env.step(dict(zip(env.agents, step.actions)))
+    last = infos[env.possible_agents[0]]
+    return {"outcome": last["outcome"], "length": last["episode_length"], "arrived": float(env.arrived.mean()),
+            "trip": float(trips.mean()), "hits": hits, "moving": moving}
+
+
+def cell(run: Path, cfg, model, variant: str, rule: str, n: int, episodes: int, arrival: float, commit: str) -> dict:
+    """Every trial of one (variant, N) cell, summarised in one row."""
+    keys = world_keys(n, rule)
+    world = load_scenario("random", **keys, arrival_distance=arrival)
+    env = coop_nav_v0.parallel_env(world)
+    run_cfg = dataclasses.replace(cfg, screen={**(cfg.screen or {}), **VARIANTS[variant]})
+    act = make_controller(model, run_cfg, env)
+    t0 = time.perf_counter()
+    trials = [trial(env, act, EVAL_SEED_BASE + k) for k in range(episodes)]
+    outcomes = np.array([t["outcome"] for t in trials])
+    ok = outcomes == "success"
+    trip_min, trip_max = trip_bounds(world)
+    return {"run": str(run), "commit": commit, "variant": variant, "rule": rule, "n_agents": n, "width": world.width,
+            "height": world.height, "tile": "x".join(f"{s:g}" for s in world.random.tile) if world.random.tile else "",
+            "t_max": world.t_max, "max_neighbours": world.max_neighbours, "trip_min": trip_min, "trip_max": trip_max,
+            "trip_mean": float(np.mean([t["trip"] for t in trials])), "arrival_distance": arrival, "episodes": episodes,
+            "success_rate": float(ok.mean()), "collision_rate": float((outcomes == "collision").mean()),
+            "timeout_rate": float((outcomes == "timeout").mean()),
+            "avg_steps": float(np.mean([t["length"] for t, s in zip(trials, ok) if s])) if ok.any() else float("nan"),
+            "robots_arrived": float(np.mean([t["arrived"] for t in trials])),
+            "intervention_rate": intervention_rate(sum(t["hits"] for t in trials), sum(t["moving"] for t in trials)),
+            "wall_s": time.perf_counter() - t0}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--run", type=Path, default=Path("results/runs/ours/seed0"))
+    parser.add_argument("--n", type=int, nargs="+", default=[16, 64, 256, 1024])
+    parser.add_argument("--episodes", type=int, nargs="+", default=[20, 10, 5, 3], help="one per N, or one for all")
+    parser.add_argument("--variant", nargs="+", default=["old", "new"], choices=sorted(VARIANTS))
+    parser.add_argument("--rule", default="task", choices=RULES)
+    parser.add_argument("--arrival", type=float, default=1.0)
+    parser.add_argument("-o", "--out", type=Path, default=None, help="CSV to write (appends a row per cell as it ends)")
+    args = parser.parse_args()
+    episodes = args.episodes * len(args.n) if len(args.episodes) == 1 else args.episodes
+    if len(episodes) != len(args.n):
+        raise SystemExit(f"--episodes: one value, or one per N ({len(args.n)}), got {len(args.episodes)}")
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    cfg, model = load_trained(args.run)
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        with open(args.out, "w", newline="") as f:
+            csv.DictWriter(f, fieldnames=COLUMNS).writeheader()
+    print(f"{'variant':7s} {'N':>5s} {'world':>9s} {'t_max':>5s} {'eps':>4s} {'success':>7s} {'coll':>5s} {'timeout':>7s} "
+          f"{'steps':>6s} {'arrived':>8s} {'interv':>6s} {'wall_s':>7s}", flush=True)
+    for variant in args.variant:
+        for n, eps in zip(args.n, episodes):
+            r = cell(args.run, cfg, model, variant, args.rule, n, eps, args.arrival, commit)
+            print(f"{variant:7s} {n:>5d} {r['width']:>4.0f}x{r['height']:<4.0f} {r['t_max']:>5d} {eps:>4d} "
+                  f"{r['success_rate']:>7.2f} {r['collision_rate']:>5.2f} {r['timeout_rate']:>7.2f} {r['avg_steps']:>6.1f} "
+                  f"{r['robots_arrived']:>8.4f} {r['intervention_rate']:>6.3f} {r['wall_s']:>7.0f}", flush=True)
+            if args.out is not None:
+                with open(args.out, "a", newline="") as f:
+                    csv.DictWriter(f, fieldnames=COLUMNS).writerow(r)
+
+
+if __name__ == "__main__":
+    main()
