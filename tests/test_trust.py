@@ -319,7 +319,8 @@ def test_a_cut_eval_row_is_an_error_naming_file_and_line(tmp_path):
     lines = (SHIPPED / "ours" / "seed0" / "eval.csv").read_text().splitlines()
     cut = ",".join(lines[1].split(",")[:11])
     path.write_text("\n".join([lines[0], cut, *lines[2:]]) + "\n")
-    with pytest.raises(ValueError, match=r"eval\.csv, line 2: 11 fields, the header has 14: a cut or mangled row"):
+    width = len(lines[0].split(","))
+    with pytest.raises(ValueError, match=rf"eval\.csv, line 2: 11 fields, the header has {width}: a cut or mangled row"):
         read_eval_file(path)
 
 

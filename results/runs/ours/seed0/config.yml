@@ -9,6 +9,8 @@ env:
   n_agents: 4
 screen:
   horizon_steps: 5
+  liveness: escape
+  intervention_penalty: 0.05
 hyperparams:
   n_steps: 256
   batch_size: 2048
