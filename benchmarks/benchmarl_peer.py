@@ -1,0 +1,112 @@
+"""End-to-end training throughput on one core: ``gbsrl train zoo/ours.yml`` beside BenchMARL's MAPPO on VMAS navigation.
+
+Run: ``.venv/bin/python benchmarks/benchmarl_peer.py [--timesteps 40960] [--frames 60000] [--config zoo/ours.yml]``.
+
+Both sides train from scratch, one process each, pinned to one core where the OS allows it
+(``os.sched_setaffinity``), with one torch / OpenMP thread, and the figure is **agent-steps per
+second** of the whole training loop (rollouts, the screen, the updates):
+
+- **ours**: ``gbsrl train CONFIG --timesteps T`` into a temporary run dir; the rate is SB3's own
+  ``time/fps`` of the last row of ``progress.csv`` (agent-steps: a row per robot);
+- **BenchMARL** (1.5.2, with VMAS and TorchRL; a benchmark-only install, ``pip install benchmarl vmas``,
+  never a dependency of this package): ``Experiment(task=VmasTask.NAVIGATION, MappoConfig,
+  MlpConfig, MlpConfig)`` on CPU for ``--frames`` frames (BenchMARL's frames are env steps of one
+  agent team), no evaluation, no logger, no rendering; the rate is ``frames x n_agents / wall``.
+
+Without BenchMARL (as in this package's own environment) its row says so and the script still
+measures ours, exit status 0. The issue-29 figures to beat: ours 5,834 agent-steps/s vs BenchMARL
+856 on one core (6.8x); goal >= 10x. Timings on a shared machine vary: run both in one call.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import importlib.util
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+ONE_THREAD = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def one_core() -> None:
+    """Pin this process (and its children) to one core and one thread, where the OS allows it."""
+    os.environ.update(ONE_THREAD)
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+
+def ours(config: str, timesteps: int) -> tuple[float, float]:
+    """(agent-steps/s of SB3's last ``time/fps``, wall seconds) of ``gbsrl train config`` for ``timesteps``."""
+    with tempfile.TemporaryDirectory() as tmp:
+        run_dir = Path(tmp) / "run"
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "gbsrl_sb3", "train", config, "--timesteps", str(timesteps), "--run-dir",
+                        str(run_dir), "--no-progress", "--log-every", "-1"], check=True, cwd=ROOT,
+                       env={**os.environ, **ONE_THREAD}, stdout=subprocess.DEVNULL)
+        wall = time.perf_counter() - t0
+        with open(run_dir / "progress.csv", newline="") as f:
+            last = list(csv.DictReader(f))[-1]
+        return float(last["time/fps"]), wall
+
+
+def benchmarl_available() -> bool:
+    """Whether BenchMARL and VMAS import here."""
+    return all(importlib.util.find_spec(name) is not None for name in ("benchmarl", "vmas"))
+
+
+def benchmarl(frames: int) -> tuple[float, float]:
+    """(agent-steps/s, wall seconds) of BenchMARL's MAPPO on VMAS navigation for ``frames`` frames, CPU."""
+    import torch
+    from benchmarl.algorithms import MappoConfig
+    from benchmarl.environments import VmasTask
+    from benchmarl.experiment import Experiment, ExperimentConfig
+    from benchmarl.models.mlp import MlpConfig
+
+    torch.set_num_threads(1)
+    config = ExperimentConfig.get_from_yaml()
+    config.sampling_device = config.train_device = "cpu"
+    config.max_n_frames, config.max_n_iters = frames, None
+    config.evaluation, config.render, config.loggers, config.create_json = False, False, [], False
+    config.checkpoint_interval = 0
+    task = VmasTask.NAVIGATION.get_from_yaml()
+    n_agents = int(task.config.get("n_agents", 3))
+    with tempfile.TemporaryDirectory() as tmp:
+        config.save_folder = tmp
+        experiment = Experiment(task=task, algorithm_config=MappoConfig.get_from_yaml(),
+                                model_config=MlpConfig.get_from_yaml(), critic_model_config=MlpConfig.get_from_yaml(),
+                                seed=0, config=config)
+        t0 = time.perf_counter()
+        experiment.run()
+        wall = time.perf_counter() - t0
+    return frames * n_agents / wall, wall
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--config", default="zoo/ours.yml", help="our training config")
+    parser.add_argument("--timesteps", type=int, default=40960,
+                        help="our agent-steps (whole rollouts: 8 x 256 x 4 = 8192 each)")
+    parser.add_argument("--frames", type=int, default=60000, help="BenchMARL frames (one batch of its navigation default)")
+    args = parser.parse_args()
+    one_core()
+    rate, wall = ours(args.config, args.timesteps)
+    print(f"{'ours':10s} {args.config:22s} {rate:>10,.0f} agent-steps/s  ({args.timesteps} agent-steps, {wall:.0f} s wall)")
+    if not benchmarl_available():
+        print(f"{'BenchMARL':10s} {'mappo / vmas navigation':22s} skipped: benchmarl and vmas are not installed "
+              "(a benchmark-only install: pip install benchmarl vmas)")
+        return 0
+    peer, wall = benchmarl(args.frames)
+    print(f"{'BenchMARL':10s} {'mappo / vmas navigation':22s} {peer:>10,.0f} agent-steps/s  "
+          f"({args.frames} frames, {wall:.0f} s wall)")
+    print(f"ratio: {rate / peer:.1f}x (goal >= 10x)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
