@@ -135,7 +135,11 @@ def test_task_rule_time_limit_grows_with_the_swap_ring_and_bad_rules_are_named()
     assert keys["t_max"] == math.ceil(train.t_max * 2.0) and keys["max_neighbours"] == 3 and keys["n_max"] == 4
     assert trip_bounds(load_scenario("swap", **keys)) == (2 * train.swap.radius * 2, 2 * train.swap.radius * 2)
     assert grown_world(load_scenario("random"), 16, max_neighbours=5)["n_max"] == 6  # density rule, nearest rows
-    with pytest.raises(ValueError, match=r"rule: 'tiles' is not one of \['density', 'task'\]"):
+    world_time = grown_world(train, 16, rule="task_world")
+    assert world_time["t_max"] == keys["t_max"]  # the ring's diameter grows as the side: the same limit
+    random = grown_world(load_scenario("random"), 64, rule="task_world")
+    assert random["t_max"] == 400 * 4 and random["random"]["tile"] == [6.0, 6.0] and random["max_neighbours"] == 7
+    with pytest.raises(ValueError, match=r"rule: 'tiles' is not one of \['density', 'task', 'task_world'\]"):
         grown_world(train, 16, rule="tiles")
     tiled = load_scenario("random", random={"tile": [3.0, 3.0]})
     with pytest.raises(ValueError, match="already tiled"):

@@ -25,6 +25,11 @@ task of every robot (``docs/evaluation.md``, "Zero-shot to many robots"):
   for the swap layout (``d_max = 2 * swap.radius``);
 - **the rows** are the ego and its K nearest robots within R_c (``max_neighbours``, default
   ``n_max_train - 1``: the trained layout's own slot count), O(N) per step instead of O(N^3).
+
+The ``task_world`` rule is the ``task`` rule with the time limit of the world instead of the trip,
+``t_max = t_max_train * sqrt(N / N_train)`` (the world's side): a team succeeds only when its
+slowest robot arrives, and the slowest of N robots that each wait in jams, or escape them
+(``liveness: escape``), needs more than the training time limit though no trip is longer.
 """
 
 from __future__ import annotations
@@ -41,8 +46,9 @@ from gbsrl_sb3.layout import ObsLayout
 
 CRITIC_PREFIXES = ("vf_features_extractor", "mlp_extractor.value_net", "value_net", "critic", "value_head")
 """State-dict keys of the value side of a policy, not needed to act."""
-RULES = ("density", "task")
-"""Rules of :func:`grown_world`: the training density alone, or the density and every robot's training task."""
+RULES = ("density", "task", "task_world")
+"""Rules of :func:`grown_world`: the training density alone; the density and every robot's training
+task; the same with the time limit grown with the world's side."""
 
 
 def grown_world(train: ScenarioConfig, n_agents: int, rule: str = "density",
@@ -51,8 +57,9 @@ def grown_world(train: ScenarioConfig, n_agents: int, rule: str = "density",
 
     :param train: the training scenario
     :param n_agents: robots in the grown world (more than ``train.n_agents``)
-    :param rule: ``density`` (today's protocol) or ``task`` (also every robot's training task:
-        tiles, the time limit of the longest trip, nearest rows; the module docstring)
+    :param rule: ``density`` (today's protocol), ``task`` (also every robot's training task:
+        tiles, the time limit of the longest trip, nearest rows; the module docstring) or
+        ``task_world`` (``task`` with ``t_max`` grown with the world's side)
     :param max_neighbours: K of the nearest rows (``n_max = K + 1``); None: full rows with
         ``density``, ``train.n_max - 1`` with ``task``
     :return: overrides for :func:`envs.scenario.load_scenario`: ``n_agents``, ``n_max``,
@@ -65,8 +72,10 @@ def grown_world(train: ScenarioConfig, n_agents: int, rule: str = "density",
     k = max_neighbours if max_neighbours is not None or rule == "density" else max(train.n_max - 1, 1)
     if k is not None:
         out.update(max_neighbours=k, n_max=k + 1)
-    if rule == "task":
+    if rule != "density":
         out.update(_task_keys(train, out))
+    if rule == "task_world":
+        out["t_max"] = max(out["t_max"], math.ceil(train.t_max * math.sqrt(n_agents / train.n_agents)))
     return out
 
 
