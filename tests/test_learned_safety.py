@@ -113,3 +113,24 @@ def test_the_controller_keeps_liveness_by_slot_and_resets_only_the_slots_asked()
     act.reset(np.arange(8, 10))
     assert (live.hold[8:10] == 0).all() and (live.hold[10:12] == 5).all()
     assert not np.abs(live.pose[8:10]).any() and np.abs(live.pose[10:12]).sum() > 0
+
+
+def test_worlds_of_more_robots_than_row_slots_keep_their_own_liveness_state():
+    """Rows of the K nearest robots (``max_neighbours``) let a world hold more robots than a row's
+    n_max slots; the worlds stepped together must still keep one liveness state per robot: two
+    worlds at once give the trials each gives alone."""
+    import dataclasses
+
+    from gbsrl_sb3.run.build import load_trained
+    from gbsrl_sb3.run.evaluate import EVAL_SEED_BASE, run_trials
+
+    cfg, model = load_trained(SHIPPED / "ours" / "seed0")
+    assert cfg.screen["liveness"] == "escape"
+    cfg = dataclasses.replace(cfg, env={"scenario": "random", "n_agents": 12, "max_neighbours": 7, "t_max": 150})
+    seeds = [EVAL_SEED_BASE + k for k in range(2)]
+    together = run_trials(model, cfg, seeds, n_parallel=2)
+    alone = [run_trials(model, cfg, [seed], n_parallel=1)[0] for seed in seeds]
+    key = lambda t: (t.outcome, t.length, t.interventions, t.moving_steps, t.unverified)  # noqa: E731
+    assert [key(t) for t in together] == [key(t) for t in alone]  # batched forward passes round apart in the 8th digit
+    assert [t.team_return for t in together] == pytest.approx([t.team_return for t in alone])
+    assert sum(t.interventions for t in together) > 0

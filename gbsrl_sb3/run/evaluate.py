@@ -130,7 +130,9 @@ def run_trials(model: Any, cfg: TrainConfig, seeds: Sequence[int], n_parallel: i
     active = {i: _start(envs, i, pending, env_of) for i in range(len(envs))}  # env index -> trial
     results: dict[int, Trial] = {}
     act = make_controller(model, cfg, envs[0], deterministic)
-    stride = envs[0].layout.n_max  # env i's robots hold the controller's slots i * stride + 0, 1, ...
+    # env i's robots hold the controller's slots i * stride + 0, 1, ...; a world may hold more robots
+    # than n_max slots of a row (rows of the K nearest robots, max_neighbours)
+    stride = max(envs[0].layout.n_max, len(envs[0].possible_agents))
     while active:
         order = sorted(active)
         index = np.concatenate([i * stride + np.arange(len(envs[i].agents)) for i in order])
