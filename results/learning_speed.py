@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 
+from gbsrl_sb3.report.efficiency import run_efficiency
 from gbsrl_sb3.store.rundir import read_monitor_rows
 
 
@@ -21,10 +22,11 @@ def main() -> None:
     print(f"{'run':<40} {'to 90%':>10} {'seconds':>8} {'succ@budget':>12} {'coll@budget':>12}")
     for run in args.run_dirs:
         rows = read_monitor_rows(f"{run}/monitor.csv").dicts()
-        outcomes = [r["outcome"] for r in rows]
-        hit = next((rows[k - 1] for k in range(100, len(rows) + 1) if outcomes[k - 100:k].count("success") >= 90), None)
+        fig = run_efficiency([float(r["timesteps"]) for r in rows], [float(r["t"]) for r in rows],
+                             [r["outcome"] for r in rows], budget=max(float(rows[-1]["timesteps"]), 1.0))
         window = [r["outcome"] for r in rows if int(r["timesteps"]) <= args.budget][-300:]
-        steps, secs = (f"{int(hit['timesteps']):,}", f"{float(hit['t']):.0f}") if hit else ("never", "-")
+        steps, secs = ((f"{int(fig['steps_to_90']):,}", f"{fig['seconds_to_90']:.0f}") if fig["reached_90"]
+                       else ("never", "-"))
         print(f"{run:<40} {steps:>10} {secs:>8} {window.count('success') / len(window):>12.0%} "
               f"{window.count('collision') / len(window):>12.0%}")
 

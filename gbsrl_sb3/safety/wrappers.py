@@ -63,6 +63,7 @@ from gbsrl_sb3.safety.cblf import CBLFConfig, CBLFWiringWarning, screen
 from gbsrl_sb3.safety.liveness import Liveness, screen_live
 
 COLLISION_KEYS = ("collided", "collision")
+"""Info keys read as "this robot collided in this step" (bool), in this order."""
 
 
 def _gap2(space: gym.spaces.Box, nominal: Any, executed: np.ndarray) -> np.ndarray:
@@ -70,7 +71,6 @@ def _gap2(space: gym.spaces.Box, nominal: Any, executed: np.ndarray) -> np.ndarr
     the env would have executed unscreened) against the executed one."""
     d = np.clip(np.asarray(nominal, dtype=np.float64), space.low, space.high) - executed
     return d * d
-"""Info keys read as "this robot collided in this step" (bool), in this order."""
 
 
 def _collision_flag(info: Any) -> tuple[bool, str] | None:
