@@ -168,8 +168,9 @@ class CoopNavEnv(ParallelEnv):
         self.batch.load([0], [self.sampler.draw(self.np_random)])
         self.agents = list(self.possible_agents)
         self.screen_flags = None
-        # empty reset infos: SuperSuit merges them over the last step's infos at auto-reset
-        return dict(zip(self.agents, self.batch.observe()[0])), {agent: {} for agent in self.agents}
+        # SuperSuit merges the reset infos over the last step's infos at auto-reset: empty, but with
+        # n_agents_choices every robot's absent flag of the new episode (what its row can do next)
+        return dict(zip(self.agents, self.batch.observe()[0])), dict(zip(self.agents, self.batch.absent_infos(0)))
 
     def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:

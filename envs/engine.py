@@ -38,7 +38,7 @@ from envs.geometry import (
     relative_pose_pairs,
 )
 from envs.neighbours import CellList, box_of_circles, box_of_segments, grid_shape, near_pairs
-from envs.scenario import ScenarioConfig
+from envs.scenario import ScenarioConfig, draws_n_agents
 from envs.worlds import World
 from gbsrl_sb3.layout import ObsLayout
 
@@ -84,10 +84,13 @@ class WorldBatch:
         self._tier_penalty = np.array([rc.beta1, rc.beta2, rc.beta3, 0.0])
         self._spin_v, self._spin_w = rc.spin_v * cfg.robot.v_max, rc.spin_w * self._w_scale
         self._stag_v = rc.stagnation_v * cfg.robot.v_max
+        self.varying = draws_n_agents(cfg)
+        """Whether episodes draw their robot count (``n_agents_choices``): robots may be absent."""
+        self.slot_order = cfg.slot_order
         if not self.sparse:  # the dense rows' [N, N] index arrays
             self._order = np.array([[i] + [j for j in range(n) if j != i] for i in range(n)], dtype=np.int64)  # [N, N]
             self._pairs = np.triu_indices(n, 1)  # robot pairs i < j
-            self._gather = self._gather_index()  # [N, layout.size]
+            self._gather = self._gather_index(self._order)  # [N, layout.size]
         self.worlds: list[World | None] = [None] * w
         """The static content of every world's current episode."""
         self.pose = np.zeros((w, n, 3))
@@ -96,6 +99,11 @@ class WorldBatch:
         """``[W, N, 2]`` last executed (v, w)."""
         self.goals = np.zeros((w, n, 2))
         self.arrived = np.zeros((w, n), dtype=bool)
+        self.present = np.ones((w, n), dtype=bool)
+        """``[W, N]`` robots of the current episode; the others are absent (``n_agents_choices``)."""
+        self.n_present = np.full(w, n)
+        """``[W]`` robots of every world's current episode."""
+        self._slot_keys = np.tile(np.arange(n), (w, 1))  # [W, N] every robot's rank in the slot order (shuffled)
         self.dist = np.zeros((w, n))
         """``[W, N]`` distance to goal."""
         self.t = np.zeros(w, dtype=np.int64)
@@ -172,7 +180,11 @@ class WorldBatch:
         self.pose[idx] = [w.starts for w in worlds]
         self.vel[idx] = 0.0
         self.goals[idx] = [w.goals for w in worlds]
-        self.arrived[idx] = False
+        self.n_present[idx] = [w.n_present or self.n_agents for w in worlds]
+        self.present[idx] = np.arange(self.n_agents) < self.n_present[idx, None]
+        self.arrived[idx] = ~self.present[idx]  # an absent robot never moves nor counts as one still travelling
+        if self.slot_order == "shuffled":
+            self._slot_keys[idx] = [w.slot_keys for w in worlds]
         self.t[idx] = 0
         self.team_return[idx] = 0.0
         for k in idx:
@@ -181,6 +193,8 @@ class WorldBatch:
         self._sense(idx)
         self.l_min[idx] = self.ranges[idx].min(axis=-1)
         self.min_separation[idx] = self._separation(idx) if self.n_agents > 1 else np.nan
+        if self.varying:
+            self.min_separation[idx[self.n_present[idx] < 2]] = np.nan
 
     # --- dynamics --------------------------------------------------------------------------
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -210,18 +224,26 @@ class WorldBatch:
         self.arrived |= newly
         if n > 1:
             np.fmin(self.min_separation, self._separation(everything), out=self.min_separation)
+            if self.varying:
+                self.min_separation[self.n_present < 2] = np.nan
 
         # reward eq. (2)-(6); a robot that had arrived keeps only the team terms
         own = ~was_arrived
         self.l_min = l_min = self.ranges.min(axis=-1)  # [W, N]
         r_task = rc.beta_A * newly + rc.beta_C * collided
-        team = rc.w2 * delta.sum(axis=-1, keepdims=True) / n + rc.w3 * delta.max(axis=-1, keepdims=True)
-        r_nav = (rc.w0 + rc.w4 * self.arrived.any(axis=-1, keepdims=True)) * delta - rc.w1 * own + team
+        n_w = self.n_present[:, None]  # [W, 1] the team: the episode's robots (absent ones never move: delta 0)
+        best = delta.max(axis=-1, keepdims=True) if not self.varying else \
+            np.max(delta, axis=-1, keepdims=True, where=self.present, initial=-np.inf)  # an absent robot's 0 is no progress
+        team = rc.w2 * delta.sum(axis=-1, keepdims=True) / n_w + rc.w3 * best
+        any_arrived = (self.arrived & self.present).any(axis=-1, keepdims=True)
+        r_nav = (rc.w0 + rc.w4 * any_arrived) * delta - rc.w1 * own + team
         r_obs = self._tier_penalty[np.searchsorted(self._tiers, l_min, side="right")]  # eq. (5)
         aw = np.abs(w)
         r_motion = rc.beta_w * aw + rc.beta_S * ((v < self._spin_v) & (aw > self._spin_w)) + rc.beta_st * (v < self._stag_v)
         reward = r_task + r_nav + (r_obs + r_motion) * own  # [W, N]
-        self.team_return += reward.sum(axis=-1) / n
+        if self.varying:
+            reward *= self.present  # an absent robot has no reward
+        self.team_return += reward.sum(axis=-1) / self.n_present
         terminated = collided.any(axis=-1) | self.arrived.all(axis=-1)
         truncated = ~terminated & (self.t >= self.t_max)
         return reward, collided, terminated, truncated
@@ -371,31 +393,47 @@ class WorldBatch:
         return hit
 
     # --- observations ----------------------------------------------------------------------
-    def _gather_index(self) -> np.ndarray:
+    def _gather_index(self, order: np.ndarray) -> np.ndarray:
         """Index of every entry of every observation row into the flat source vector of
-        :meth:`observe`, written through the layout's views (ego-first slot order, zero padding).
+        :meth:`observe`, written through the layout's views (the ego first, zero padding).
 
         The source is ``[ranges (N x n_beams), 8 state / goal columns (N each), E_x, E_y,
-        E_theta (N x N each), adjacency (N x N), 1, 0]``: columns, so that building it is a
-        single concatenation.
+        E_theta (N x N each), adjacency (N x N), presence (N), 0]``: columns, so that building it
+        is a single concatenation.
 
-        :return: ``[N, layout.size]`` int64
+        :param order: ``[..., N, N]`` the robot in slot j of ego i's row (``order[..., i, 0] = i``)
+        :return: ``[..., N, layout.size]`` int64
         """
         lay, n, nb = self.layout, self.n_agents, self.lidar.n_beams
-        o, rows = self._order, np.arange(n)[:, None]  # o[i, j]: robot in slot j of ego i
+        o, rows = order, np.arange(n)[:, None]  # o[..., i, j]: robot in slot j of ego i
         cols = n * nb + n * np.arange(lay.node_dim - nb)  # start of each state / goal column
         e0 = n * lay.node_dim  # start of E_x; E_y and E_theta follow, N x N each
         a0 = e0 + 3 * n * n
-        one, zero = a0 + n * n, a0 + n * n + 1
-        idx = np.full((n, lay.size), zero, dtype=np.int64)
+        presence, zero = a0 + n * n, a0 + n * n + n
+        idx = np.full((*o.shape[:-1], lay.size), zero, dtype=np.int64)
         p = lay.split(idx)
-        p.nodes[:, :n, :nb] = o[:, :, None] * nb + np.arange(nb)
-        p.nodes[:, :n, nb:] = cols + o[:, :, None]
-        p.poses[:, :n] = e0 + n * n * np.arange(3) + (rows * n + o)[:, :, None]
-        p.comm[:, :n] = a0 + rows * n + o
-        p.present[:, :n] = one
-        p.adjacency[:, :n, :n] = a0 + o[:, :, None] * n + o[:, None, :]
+        p.nodes[..., :n, :nb] = o[..., None] * nb + np.arange(nb)
+        p.nodes[..., :n, nb:] = cols + o[..., None]
+        p.poses[..., :n, :] = e0 + n * n * np.arange(3) + (rows * n + o)[..., None]
+        p.comm[..., :n] = a0 + rows * n + o
+        p.present[..., :n] = presence + o
+        p.adjacency[..., :n, :n] = a0 + o[..., :, :, None] * n + o[..., :, None, :]
         return idx
+
+    def _slot_order(self, sel: np.ndarray | slice) -> np.ndarray | None:
+        """``[w, N, N]`` the robot in every slot of every row of worlds ``sel`` (the ego, then the
+        others by :attr:`~envs.scenario.ScenarioConfig.slot_order`, absent robots last), or None
+        where that is the fixed index order."""
+        if self.slot_order == "index":
+            return None  # absent robots are the last indices: the index order puts them last already
+        n = self.n_agents
+        if self.slot_order == "distance":
+            key = self._dists[sel].copy()  # [w, N, N]
+        else:
+            key = np.broadcast_to(self._slot_keys[sel, None, :], (len(self.pose[sel]), n, n)).astype(np.float64)
+        key = np.where(self.present[sel, None, :], key, np.inf)
+        key[:, np.arange(n), np.arange(n)] = -1.0  # the ego first
+        return np.argsort(key, axis=-1, kind="stable")
 
     def observe(self, idx: np.ndarray | None = None) -> np.ndarray:
         """Observation rows of every robot of worlds ``idx`` (default all), ``[w, N, layout.size]``
@@ -408,13 +446,27 @@ class WorldBatch:
         pose = self.pose[sel]
         ex, ey, eth = relative_pose_components(pose)  # [w, N, N] each: E_ij of sec. IV-C, j in i's frame
         k, w = 1.0 / self._pos_scale[sel, None], len(pose)  # [w, 1]
+        ranges, nodes, adjacency = self.ranges[sel] / self.lidar.r_max, self._node_columns(sel, k), self._dists[sel] <= \
+            self.config.comm_range  # [N x N], diagonal True
+        present = self.present[sel]  # [w, N]
+        if self.varying:  # an absent robot's entries are zero, in every row
+            pair = present[:, :, None] & present[:, None, :]  # [w, N, N]
+            ranges, nodes, adjacency = ranges * present[..., None], [c * present for c in nodes], adjacency & pair
+            ex, ey, eth = ex * pair, ey * pair, eth * pair
         src = np.concatenate([
-            (self.ranges[sel] / self.lidar.r_max).reshape(w, -1), *self._node_columns(sel, k),
+            ranges.reshape(w, -1), *nodes,
             (ex * k[..., None]).reshape(w, -1), (ey * k[..., None]).reshape(w, -1), (eth / np.pi).reshape(w, -1),
-            (self._dists[sel] <= self.config.comm_range).reshape(w, -1),  # [N x N], diagonal True
-            np.broadcast_to(np.array([1.0, 0.0]), (w, 2)),
+            adjacency.reshape(w, -1), present, np.zeros((w, 1)),
         ], axis=1, dtype=np.float32)
-        return src[:, self._gather]
+        order = self._slot_order(sel)
+        if order is None:
+            rows = src[:, self._gather]
+        else:
+            gather = self._gather_index(order).reshape(w, -1)  # [w, N * layout.size]
+            rows = np.take_along_axis(src, gather, axis=1).reshape(w, self.n_agents, -1)
+        if self.varying:
+            rows[~present] = 0.0  # an absent robot's own row
+        return rows
 
     def _node_columns(self, sel: np.ndarray | slice, k: np.ndarray) -> list[np.ndarray]:
         """The 8 state and goal columns of every robot's node, ``[w, N]`` float64 each: own x, y about
@@ -484,6 +536,8 @@ class WorldBatch:
         pos = pose[src, :2]  # [w N, K + 1, 2]
         d = np.hypot(pos[:, :, None, 0] - pos[:, None, :, 0], pos[:, :, None, 1] - pos[:, None, :, 1])
         p.adjacency[:] = (d <= self.config.comm_range) & present[:, :, None] & present[:, None, :]
+        if self.varying:
+            rows[~self.present[sel].ravel()] = 0.0  # an absent robot's row (nobody else's holds it: it is never near)
         return rows.reshape(w, n, lay.size)
 
     def infos(self, collided: np.ndarray) -> list[dict]:
@@ -494,8 +548,18 @@ class WorldBatch:
         names = [name for world in self.collided_with for name in world]
         rows = zip(self.arrived.ravel().tolist(), collided.ravel().tolist(), names, self.dist.ravel().tolist(),
                    self.l_min.ravel().tolist())
-        return [{"arrived": arr, "collided": col, "collided_with": what, "dist_to_goal": d, "min_lidar": lm}
-                for arr, col, what, d, lm in rows]
+        infos = [{"arrived": arr, "collided": col, "collided_with": what, "dist_to_goal": d, "min_lidar": lm}
+                 for arr, col, what, d, lm in rows]
+        if self.varying:
+            for info, absent in zip(infos, (~self.present).ravel().tolist()):
+                info["absent"] = absent
+        return infos
+
+    def absent_infos(self, k: int) -> list[dict]:
+        """World k's reset infos: every robot's ``absent`` flag in the new episode (with
+        ``n_agents_choices``; empty infos otherwise), so that a row's last step before a reset says
+        whether it can act in the next episode (:func:`gbsrl_sb3.algos.active.can_act_next`)."""
+        return [{"absent": bool(a)} if self.varying else {} for a in ~self.present[k]]
 
     def episode_info(self, k: int, collided: bool, truncated: bool) -> dict:
         """What every robot's info holds on world k's last step: outcome, length, return, separation."""

@@ -111,9 +111,9 @@ def collision_text(env: Any) -> str:
 
 def status_text(env: Any, caption: str | None = None) -> str:
     """Second title line: the caption (e.g. where the actions come from), robots arrived, the outcome."""
-    n = env.config.n_agents
+    n = env.scene.n_agents if hasattr(env, "scene") else env.config.n_agents  # the episode's robots
     parts = [caption] if caption else []
-    parts.append(f"{int(np.sum(env.arrived))} / {n} arrived")
+    parts.append(f"{int(np.sum(env.arrived[:n]))} / {n} arrived")
     hit = collision_text(env)
     if hit:
         parts.append(f"collision: {hit}")
@@ -233,24 +233,24 @@ def draw(env: Any, fig: Any = None, show: bool = False, caption: str | None = No
 
     n, r_robot = cfg.n_agents, env.robot.radius
     colors = np.asarray([to_rgb(c) for c in matplotlib.colormaps[ROBOT_CMAP](np.arange(n) % 10)])  # [N, 3]
-    pos, th = env.pose[:, :2], env.pose[:, 2]
-    edges = [pos[[i, j]] for i, j in zip(*np.nonzero(np.triu(env.dists <= cfg.comm_range, 1)))]
+    pos, th, ranges = env.pose[:n, :2], env.pose[:n, 2], env.ranges[:n]  # the episode's robots (the rest are absent)
+    edges = [pos[[i, j]] for i, j in zip(*np.nonzero(np.triu(env.dists[:n, :n] <= cfg.comm_range, 1)))]
     if edges:
         ax.add_collection(LineCollection(edges, colors=EDGE_COLOR, linestyles="--", linewidths=1, alpha=0.8))
     angles = th[:, None] + env.lidar.angles  # [N, B]
-    hits = pos[:, None, :] + env.ranges[..., None] * np.stack([np.cos(angles), np.sin(angles)], -1)  # [N, B, 2]
+    hits = pos[:, None, :] + ranges[..., None] * np.stack([np.cos(angles), np.sin(angles)], -1)  # [N, B, 2]
     if lidar == "rays":
         rays = np.stack([np.broadcast_to(pos[:, None, :], hits.shape), hits], axis=2).reshape(-1, 2, 2)  # [N B, 2, 2]
         light = colors * (1 - RAY_LIGHTEN) + RAY_LIGHTEN  # [N, 3]
         ax.add_collection(LineCollection(rays, colors=np.repeat(light, hits.shape[1], axis=0), linewidths=0.5,
                                          antialiaseds=False))
     elif lidar == "hits":
-        seen = env.ranges < env.lidar.r_max - 1e-6  # [N, B] rays that hit something
+        seen = ranges < env.lidar.r_max - 1e-6  # [N, B] rays that hit something
         ax.scatter(hits[seen][:, 0], hits[seen][:, 1], s=6, c=np.repeat(colors, seen.sum(1), axis=0), linewidths=0,
                    zorder=3)
     flags = env.screen_flags if getattr(env, "screen_flags", None) is not None else np.zeros(n, dtype=bool)
     hit_with = list(getattr(env, "collided_with", None) or [""] * n)
-    ax.scatter(world.goals[:, 0], world.goals[:, 1], marker="x", c=colors, s=30, linewidths=1.2, zorder=3)
+    ax.scatter(world.goals[:n, 0], world.goals[:n, 1], marker="x", c=colors, s=30, linewidths=1.2, zorder=3)
     tips = pos + 1.6 * r_robot * np.stack([np.cos(th), np.sin(th)], -1)  # [N, 2]
     ax.add_collection(LineCollection(np.stack([pos, tips], 1), colors="k", linewidths=1, zorder=5))
     for i in range(n):

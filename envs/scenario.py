@@ -25,11 +25,13 @@ from gbsrl_sb3.dataclass_io import check_keys, from_dict, merge, read_yaml_mappi
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 LAYOUTS = ("random", "swap", "corridor", "sudden_stop", "crossing", "fixed", "mixture")
-SHARED_KEYS = ("n_agents", "n_max", "max_neighbours", "dt", "comm_range", "arrival_distance", "robot", "lidar",
-               "reward")
+SHARED_KEYS = ("n_agents", "n_max", "max_neighbours", "slot_order", "dt", "comm_range", "arrival_distance", "robot",
+               "lidar", "reward")
 """Keys of a mixture always applied to every component scenario (defaults included)."""
 OWN_KEYS = ("name", "layout", "mixture", "arrival_distances", "component_overrides")
 """Keys of a mixture that are its own; every other key it sets applies to its components too."""
+SLOT_ORDERS = ("index", "distance", "shuffled")
+"""How the other robots fill the slots of a row after the ego (:attr:`ScenarioConfig.slot_order`)."""
 
 
 @dataclass(frozen=True)
@@ -209,6 +211,10 @@ class MixtureItem:
     """A shipped scenario name or a YAML path (not itself a mixture)."""
     weight: float = 1.0
     """Relative probability that an episode draws this scenario."""
+    n_agents_choices: tuple[int, ...] | None = None
+    """This component's robot counts, drawn per episode (see :attr:`ScenarioConfig.n_agents_choices`)
+    when the mixture draws them (its own ``n_agents_choices`` is set; empty there: every component
+    has ``n_agents`` robots); None: the mixture's."""
 
     def __post_init__(self) -> None:
         if not self.weight > 0:
@@ -279,7 +285,20 @@ class ScenarioConfig:
     """Layout family: one of :data:`LAYOUTS` (``random``, ``swap``, ``corridor``, ``sudden_stop``,
     ``crossing``, ``fixed`` or ``mixture``)."""
     n_agents: int = 4
-    """Number of robots N (1 <= N <= n_max)."""
+    """Number of robots N (1 <= N <= n_max); with ``n_agents_choices``, the most an episode holds:
+    the rows a world has."""
+    n_agents_choices: tuple[int, ...] = ()
+    """Robot counts drawn uniformly per episode, each between 1 and ``n_agents`` (a range is the
+    list of its values, e.g. ``[2, 3, 4, 5, 6, 7, 8]``); empty: always ``n_agents``. A world keeps
+    ``n_agents`` rows: the robots beyond the episode's count are absent (parked far outside the
+    world, arrived from the start, every entry of their rows zero, invisible to every other
+    robot's LiDAR, rows and collisions, ``info["absent"]``), so that training meets a topology
+    that changes from one episode to the next."""
+    slot_order: str = "index"
+    """Which other robot fills each slot of a row after the ego: ``index`` (robot order),
+    ``distance`` (nearest first, ties by index) or ``shuffled`` (a random order drawn per episode
+    and world, so that no slot means a fixed robot); absent robots come last. Rows of
+    ``max_neighbours`` are always nearest first (``index`` or ``distance``)."""
     n_max: int = 8
     """Number of observation slots N_max: policies built for n_max run with any N <= n_max (with
     ``max_neighbours``: the ego and its neighbours, ``max_neighbours + 1``, for any N)."""
@@ -346,6 +365,15 @@ class ScenarioConfig:
         if not self.n_max >= 1:
             raise ValueError(f"n_max: must be >= 1, got {self.n_max}")
         self._check_neighbours()
+        if self.slot_order not in SLOT_ORDERS:
+            raise ValueError(f"slot_order: {self.slot_order!r} is not one of {SLOT_ORDERS}")
+        if self.slot_order == "shuffled" and self.max_neighbours is not None:
+            raise ValueError("slot_order: rows of max_neighbours are nearest first; shuffled needs max_neighbours: null")
+        bad = [n for n in self.n_agents_choices
+               if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= self.n_agents]
+        if bad:
+            raise ValueError(f"n_agents_choices: every count must be an integer between 1 and n_agents={self.n_agents} "
+                             f"(the rows of a world), got {list(self.n_agents_choices)}")
         if self.layout == "fixed" and len(self.fixed.robots) < self.n_agents:
             raise ValueError(f"n_agents: the fixed layout has {len(self.fixed.robots)} robots, n_agents is {self.n_agents}")
         for key in ("width", "height", "dt", "arrival_distance", "comm_range", "position_scale"):
@@ -388,6 +416,11 @@ def tile_sides(cfg: ScenarioConfig) -> tuple[float, float, int, int]:
     return cfg.width / nx, cfg.height / ny, nx, ny
 
 
+def draws_n_agents(cfg: ScenarioConfig) -> bool:
+    """Whether a scenario's episodes draw their robot count (its ``n_agents_choices``)."""
+    return bool(cfg.n_agents_choices)
+
+
 def mixture_components(cfg: ScenarioConfig) -> list[ScenarioConfig]:
     """The component scenarios of a mixture, each with the mixture's shared keys applied.
 
@@ -397,8 +430,10 @@ def mixture_components(cfg: ScenarioConfig) -> list[ScenarioConfig]:
     shared = merge({key: _as_data(getattr(cfg, key)) for key in SHARED_KEYS}, dict(cfg.component_overrides))
     out = []
     for k, item in enumerate(cfg.mixture):
+        own = {} if item.n_agents_choices is None or not cfg.n_agents_choices else {
+            "n_agents_choices": list(item.n_agents_choices)}
         try:
-            comp = load_scenario(item.scenario, **shared)
+            comp = load_scenario(item.scenario, **merge(shared, own))
         except (ValueError, TypeError, FileNotFoundError) as err:
             raise ValueError(f"mixture[{k}] ({item.scenario!r}): {err}") from err
         if comp.layout == "mixture":

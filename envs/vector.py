@@ -107,6 +107,10 @@ class CoopNavVectorEnv:
                 for i in range(n):
                     infos[k * n + i].update(last, terminal_observation=obs[k, i].copy())
             obs[ended] = self.reset_worlds(ended)
+            if b.varying:  # as SuperSuit merges the reset infos: the new episode's absent flags
+                for k in ended:
+                    for i, info in enumerate(b.absent_infos(k)):
+                        infos[k * n + i].update(info)
         return (obs.reshape(self.num_envs, -1), reward.astype(np.float32).ravel(), np.repeat(terminated, n),
                 np.repeat(truncated, n), infos)
 

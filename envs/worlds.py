@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from envs.geometry import point_segment_distance, points_in_polygon, polygon_segments, rectangle_vertices
 from envs.scenario import FixedObstacle, RandomLayout, ScenarioConfig, mixture_components, tile_sides
+
+PARKED = 1.0e6
+"""Metres: the scale of where absent robots park (:func:`absent_positions`)."""
 
 
 @dataclass
@@ -36,6 +39,11 @@ class World:
     origins: np.ndarray | None = None
     """``[N, 2]`` the point each robot's own position is observed about (its tile's centre with
     ``random.tile``); None = the world centre."""
+    n_present: int | None = None
+    """Robots of this episode (drawn from ``n_agents_choices``); the rows after them are absent
+    (:func:`pad_absent`). None: every robot is present."""
+    slot_keys: np.ndarray | None = None
+    """``[N]`` the rank of every robot in the rows' slot order (``slot_order: shuffled``); None: by index."""
 
     def __post_init__(self) -> None:
         segs, owner = [], []
@@ -299,13 +307,40 @@ def make_world(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
     return GENERATORS[cfg.layout](cfg, rng)
 
 
+def absent_positions(first: int, n: int) -> np.ndarray:
+    """``[n - first, 2]`` where absent robots ``first .. n - 1`` park: far outside every world
+    (beyond any LiDAR range and R_c) and far from each other, so that nothing ever meets them."""
+    k = np.arange(first, n, dtype=np.float64)
+    return np.column_stack([PARKED * (2.0 + k), np.full(len(k), PARKED)])
+
+
+def pad_absent(world: World, n: int) -> World:
+    """Give a world of ``len(world.starts)`` robots ``n`` rows: the extra robots are absent, at
+    :func:`absent_positions` with their goals where they stand.
+
+    :param world: a drawn world (modified in place)
+    :param n: the rows of the scenario (its ``n_agents``)
+    :return: the world
+    """
+    m = len(world.starts)
+    world.n_present = m
+    if m < n:
+        far = absent_positions(m, n)
+        world.starts = np.concatenate([world.starts, np.column_stack([far, np.zeros(n - m)])])
+        world.goals = np.concatenate([world.goals, far])
+        if world.origins is not None:
+            world.origins = np.concatenate([world.origins, far])
+    return world
+
+
 class WorldSampler:
     """Draws every episode's world of a scenario, a mixture included.
 
     A plain scenario draws exactly what :func:`make_world` draws (the same random numbers). A
-    mixture first draws its component (by weight), then that component's world; with
-    ``arrival_distances``, one of them is drawn last. The drawn world carries its component
-    (``World.config``) and arrival distance (``World.arrival_distance``).
+    mixture first draws its component (by weight); with ``n_agents_choices``, the episode's robot
+    count comes next; then the world; with ``arrival_distances``, one of them; with ``slot_order:
+    shuffled``, the slot ranks last. The drawn world carries its component (``World.config``,
+    with the drawn count as its ``n_agents``) and arrival distance (``World.arrival_distance``).
 
     :param cfg: the scenario
     """
@@ -315,6 +350,7 @@ class WorldSampler:
         self.components = mixture_components(cfg) if cfg.layout == "mixture" else [cfg]
         weights = np.array([item.weight for item in cfg.mixture] or [1.0])
         self._p = weights / weights.sum()
+        self._sized: dict[tuple[int, int], ScenarioConfig] = {}  # (component, N) -> that component with N robots
 
     def draw(self, rng: np.random.Generator) -> World:
         """One episode's world.
@@ -322,11 +358,21 @@ class WorldSampler:
         :param rng: the world's random generator
         """
         cfg = self.config
-        comp = self.components[int(rng.choice(len(self.components), p=self._p))] if cfg.layout == "mixture" else cfg
+        c = int(rng.choice(len(self.components), p=self._p)) if cfg.layout == "mixture" else 0
+        comp = self.components[c]
+        if comp.n_agents_choices:
+            n = int(comp.n_agents_choices[int(rng.integers(len(comp.n_agents_choices)))])
+            if (c, n) not in self._sized:
+                self._sized[c, n] = replace(comp, n_agents=n, n_agents_choices=())
+            comp = self._sized[c, n]
         world = make_world(comp, rng)
         world.config = comp if comp is not cfg else None
         if cfg.arrival_distances:
             world.arrival_distance = float(cfg.arrival_distances[int(rng.integers(len(cfg.arrival_distances)))])
+        if len(world.starts) < cfg.n_agents:
+            pad_absent(world, cfg.n_agents)
+        if cfg.slot_order == "shuffled":
+            world.slot_keys = rng.permutation(cfg.n_agents)
         return world
 
 
@@ -357,4 +403,5 @@ def check_world(world: World, cfg: ScenarioConfig, where: str) -> None:
         raise ValueError(f"{where}: {name(i, 'start')} and {name(j, 'start')} overlap (closer than 2 x radius)")
 
 
-__all__ = ["GENERATORS", "FixedObstacle", "World", "WorldSampler", "check_world", "make_world"]
+__all__ = ["GENERATORS", "FixedObstacle", "World", "WorldSampler", "absent_positions", "check_world", "make_world",
+           "pad_absent"]

@@ -311,7 +311,9 @@ def _sweep(args: argparse.Namespace) -> None:
 
     def tables(runs: list, out_dir: Path) -> dict:  # Tables I / II, and the generalisation matrix when asked
         matrix = build_generalisation(runs, out_dir)
-        return {**build_tables(runs, out_dir), **{f"generalisation_{k}": v for k, v in matrix.items()}}
+        beyond = _beyond(runs, out_dir)
+        return {**build_tables(runs, out_dir), **{f"generalisation_{k}": v for k, v in matrix.items()},
+                **{f"beyond_{k}": v for k, v in beyond.items()}}
 
     out = Path(args.output) if args.output else Path(args.runs_root) / "tables"
     spec = SweepSpec([zoo_config(c) for c in args.configs], parse_seeds(args.seeds), runs_root=Path(args.runs_root),
@@ -390,6 +392,16 @@ def _table(args: argparse.Namespace) -> None:
         print(path)
     for path in build_generalisation(args.run_dirs, args.output, reps=args.reps).values():  # runs with --scenario evals
         print(path)
+    for path in _beyond(args.run_dirs, args.output, reps=args.reps).values():  # runs evaluated on random beyond n_max
+        print(path)
+
+
+def _beyond(run_dirs: list, out_dir: str | Path, **kwargs: Any) -> dict:
+    """Table II beyond the training n_max (:mod:`gbsrl_sb3.report.beyond`) from the runs' ``eval_random.csv``."""
+    from gbsrl_sb3.report.beyond import build_beyond
+    from gbsrl_sb3.run.evaluate import training_n_max
+
+    return build_beyond(run_dirs, out_dir, {Path(d): training_n_max(d) for d in run_dirs}, **kwargs)
 
 
 def _render(args: argparse.Namespace) -> None:

@@ -321,7 +321,8 @@ def test_seed_reproduces_episode_bit_for_bit():
 @pytest.mark.parametrize("scenario", scenario_names())
 @pytest.mark.parametrize("n", [1, 2, 5, 8])
 def test_every_scenario_every_n_gives_valid_worlds(scenario, n):
-    env = coop_nav_v0.parallel_env(scenario, n_agents=n)
+    fixed_n = {"n_agents_choices": []} if load_scenario(scenario).n_agents_choices else {}  # N robots in every episode
+    env = coop_nav_v0.parallel_env(scenario, n_agents=n, **fixed_n)
     for seed in range(5):
         obs, _ = env.reset(seed=seed)
         w, r = env.world, env.robot.radius

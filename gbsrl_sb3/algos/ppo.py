@@ -44,7 +44,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.utils import explained_variance
 
-from gbsrl_sb3.algos.active import arrived_rows, can_act_next
+from gbsrl_sb3.algos.active import absent_rows, arrived_rows, can_act_next
 from gbsrl_sb3.algos.rollout import ActiveRolloutBuffer
 
 
@@ -177,7 +177,7 @@ class MAPPO(PPO):
         if dones is None or not isinstance(self.rollout_buffer, ActiveRolloutBuffer):
             return
         self.rollout_buffer.pending_active = self._last_active
-        self._last_active = can_act_next(arrived_rows(infos), dones).astype(np.float32)
+        self._last_active = can_act_next(arrived_rows(infos), dones, absent_rows(infos)).astype(np.float32)
 
     # --- the update -----------------------------------------------------------------------------
     def train(self) -> None:

@@ -25,7 +25,7 @@ import numpy as np
 from envs.scenario import ScenarioConfig, load_scenario
 from gbsrl_sb3.layout import ObsLayout
 from gbsrl_sb3.run.build import load_trained, make_controller, make_env_fn
-from gbsrl_sb3.run.config import TrainConfig
+from gbsrl_sb3.run.config import TrainConfig, read_run_config_file
 from gbsrl_sb3.run.irsim_eval import check_irsim_file, import_irsim, is_irsim_file, run_irsim_trials, seeded_env_fn
 from gbsrl_sb3.run.monitor import count_interventions, intervention_rate
 from gbsrl_sb3.run.scale import grown_world, with_layout
@@ -43,7 +43,7 @@ from gbsrl_sb3.store.records import (
     Cell,
     Trial,
 )
-from gbsrl_sb3.store.rundir import EVAL_FILE, NO_SCREEN, check_writable, write_csv
+from gbsrl_sb3.store.rundir import CONFIG_FILE, EVAL_FILE, NO_SCREEN, check_writable, write_csv
 
 EVAL_SEED_BASE = 1_000_000
 """Seed of trial 0; trial k uses EVAL_SEED_BASE + k."""
@@ -221,6 +221,14 @@ def world_config(cfg: TrainConfig, **overrides: Any) -> ScenarioConfig:
     return load_scenario(kwargs.pop("scenario"), **kwargs)
 
 
+def training_n_max(run_dir: str | Path) -> int:
+    """The slot count a run's policy was built for (``n_max`` of its training world).
+
+    :param run_dir: a run dir written by ``gbsrl train``
+    """
+    return world_config(read_run_config_file(Path(run_dir) / CONFIG_FILE)).n_max
+
+
 def _base_world(cfg: TrainConfig, train: ScenarioConfig, scenario: str | Path | None) -> tuple[ScenarioConfig, bool]:
     """The evaluation's world at its default robot count, and whether its layout fixes the count.
 
@@ -251,7 +259,8 @@ def _cell_overrides(base: ScenarioConfig, fixed: bool, n: int, scale_world: bool
             raise ValueError(f"--n-agents: {where} places {base.n_agents} robots (a fixed layout), got {n}")
         return {}
     grow = n > base.n_agents and (scale_world if scale_world is not None else n > base.n_max)
-    return grown_world(base, n) if grow else {"n_agents": n}
+    cell = grown_world(base, n) if grow else {"n_agents": n}
+    return {**cell, "n_agents_choices": []} if base.n_agents_choices else cell  # a cell has N robots in every trial
 
 
 def _check_sim(sim: str, scenario: str | Path | None) -> Path | None:

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from gbsrl_sb3.algos.active import arrived_rows, can_act_next
+from gbsrl_sb3.algos.active import absent_rows, arrived_rows, can_act_next
 from gbsrl_sb3.atomic import atomic_write
 from gbsrl_sb3.store.rundir import MONITOR_COLUMNS, read_monitor_rows
 
@@ -115,7 +115,7 @@ class WorldMonitor(VecEnvWrapper):
             if "cblf_unverified" in infos[0]:
                 bad = np.fromiter((info["cblf_unverified"] for info in infos), dtype=bool, count=self.num_envs)
                 self._unverified += count_interventions(bad.reshape(shape), self._arrived.reshape(shape))[0]
-            self._arrived = ~can_act_next(arrived_rows(infos), dones)  # a new episode starts with nobody arrived
+            self._arrived = ~can_act_next(arrived_rows(infos), dones, absent_rows(infos))  # a new episode: nobody arrived
         for k in np.flatnonzero(dones[:: self.n_agents]):
             info = infos[k * self.n_agents]
             length = int(info.get("episode_length", 0))

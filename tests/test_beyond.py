@@ -1,0 +1,56 @@
+"""Table II beyond the training n_max: means over seeds, and "cannot run" where the actor cannot act."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from gbsrl_sb3.report.beyond import beyond_rows, build_beyond
+from gbsrl_sb3.store.records import EVAL_COLUMNS
+from gbsrl_sb3.store.rundir import read_csv, write_csv
+
+
+def fake_run(root: Path, name: str, seed: int, actor: str, success: dict[int, float]) -> Path:
+    """A run dir with config.yml and eval_random.csv (arrival 1.0), one row per N."""
+    run = root / name / f"seed{seed}"
+    run.mkdir(parents=True)
+    config = {"name": name, "seed": seed, "env": {"scenario": "suite", "n_agents": 4}, "policy_kwargs": {"actor": actor}}
+    (run / "config.yml").write_text(yaml.safe_dump(config))
+    rows = [{"config": name, "seed": seed, "n_agents": n, "arrival_distance": 1.0, "episodes": 10,
+             "success_rate": rate, "collision_rate": 0.0, "timeout_rate": 1 - rate, "avg_steps": 100.0 + n,
+             "min_separation": 0.5, "intervention_rate": 0.1, "width": 6.0, "height": 6.0, "scenario": "random"}
+            for n, rate in success.items()]
+    write_csv(run / "eval_random.csv", rows, EVAL_COLUMNS)
+    return run
+
+
+def test_an_mlp_actor_cannot_run_beyond_its_slots_and_the_graph_actor_is_averaged(tmp_path):
+    ours = [fake_run(tmp_path, "ours", s, "attention", {4: 1.0, 8: 0.9, 16: 0.6 + 0.1 * s}) for s in range(3)]
+    mlp = [fake_run(tmp_path, "mlp", s, "mlp", {4: 0.9, 8: 0.8}) for s in range(2)]
+    n_max = {run: 8 for run in ours + mlp}
+    rows = beyond_rows(ours + mlp, n_max, reps=200)
+    at = {(r["config"], r["n_agents"]): r for r in rows}
+    assert sorted({n for _, n in at}) == [4, 8, 16]
+    assert at["ours", 16]["success_rate"] == pytest.approx(0.7) and at["ours", 16]["n_seeds"] == 3
+    assert at["ours", 16]["success_rate_lo"] <= 0.7 <= at["ours", 16]["success_rate_hi"]
+    assert at["mlp", 16]["status"] == "cannot run" and at["mlp", 8]["status"] == "ok"
+    assert at["mlp", 8]["avg_steps"] == pytest.approx(108.0)
+
+
+def test_a_cell_within_n_max_that_was_not_run_is_not_evaluated_and_the_files_say_so(tmp_path):
+    ours = [fake_run(tmp_path, "ours", 0, "attention", {4: 1.0, 6: 0.5})]
+    mlp = [fake_run(tmp_path, "mlp", 0, "mlp", {4: 0.9})]
+    paths = build_beyond(ours + mlp, tmp_path / "out", {ours[0]: 8, mlp[0]: 8}, reps=200)
+    rows = read_csv(paths["csv"])
+    assert [(r["config"], r["n_agents"], r["status"]) for r in rows] == [
+        ("ours", "4", "ok"), ("ours", "6", "ok"), ("mlp", "4", "ok"), ("mlp", "6", "not evaluated")]
+    text = paths["markdown"].read_text()
+    assert "| mlp (1) | 90% | not evaluated |" in text and "| ours (1) | 100% | 50% |" in text
+
+
+def test_nothing_is_written_without_evaluations_on_the_scenario(tmp_path):
+    run = fake_run(tmp_path, "ours", 0, "attention", {4: 1.0})
+    assert build_beyond([run], tmp_path / "out", {run: 8}, scenario="corridor") == {}
+    assert not (tmp_path / "out").exists()
