@@ -286,7 +286,8 @@ def _evaluate(args: argparse.Namespace) -> None:
                 world = irsim_world_for(scenario, Path(tmp)) if args.sim == "irsim" and scenario else scenario
                 evaluate_run(args.run_dir, episodes=args.episodes, arrivals=args.arrival, n_agents=args.n_agents,
                              out=out, checkpoint=checkpoint, progress=show, scale_world=args.scale_world, sim=args.sim,
-                             scenario=world, trust=args.trust, screen=not args.no_screen, trial_progress=cell)
+                             scenario=world, trust=args.trust, screen=not args.no_screen, trial_progress=cell,
+                             screen_overrides=_screen_sets(args.screen_set))
         except ImportError as err:  # ir-sim, an optional extra
             raise SystemExit(f"gbsrl evaluate: {err}") from None
         finally:
@@ -296,6 +297,19 @@ def _evaluate(args: argparse.Namespace) -> None:
 
         atomic_write(beside, (Path(args.run_dir) / beside.name).read_bytes(), mode="wb")
         print(f"{beside}: the run's config, so that `gbsrl table {beside.parent}` reads the folder as a run dir")
+
+
+def _screen_sets(assignments: list[str]) -> dict[str, Any]:
+    """``--screen-set KEY=VALUE`` (repeatable) as a mapping, values parsed as YAML."""
+    import yaml
+
+    out = {}
+    for text in assignments:
+        key, sep, value = text.partition("=")
+        if not sep or not key.strip() or "." in key:
+            raise ValueError(f"--screen-set {text!r}: expected KEY=VALUE with a key of the screen, e.g. liveness=escape")
+        out[key.strip()] = yaml.safe_load(value)
+    return out
 
 
 def _sweep(args: argparse.Namespace) -> None:
@@ -552,6 +566,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-screen", action="store_true",
                    help="evaluate the policy alone, without the run's screen: the safety it has learned (writes "
                         "eval_noscreen.csv, eval_<scenario>_noscreen.csv)")
+    p.add_argument("--screen-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="replace a key of the run's screen at evaluation (gbsrl_sb3.safety.cblf.CBLFConfig, value as "
+                        "YAML), e.g. liveness=escape: deploy with another screen than the one trained with; repeatable "
+                        "(writes eval_screen-<key>-<value>.csv, eval_<scenario>_screen-<key>-<value>.csv)")
     p.add_argument("--trust", action="store_true", help=TRUST_HELP)
     p.set_defaults(func=_evaluate)
 

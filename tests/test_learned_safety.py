@@ -134,3 +134,35 @@ def test_worlds_of_more_robots_than_row_slots_keep_their_own_liveness_state():
     assert [key(t) for t in together] == [key(t) for t in alone]  # batched forward passes round apart in the 8th digit
     assert [t.team_return for t in together] == pytest.approx([t.team_return for t in alone])
     assert sum(t.interventions for t in together) > 0
+
+
+# --- deploying with another screen than the one trained with -----------------------------------------
+@pytest.fixture
+def yields(tmp_path) -> Path:
+    """The shipped run trained with the paper's screen and the intervention penalty (no liveness)."""
+    run = tmp_path / "ours_yield"
+    shutil.copytree(SHIPPED / "ours_yield" / "seed0", run, ignore=shutil.ignore_patterns("eval*", "monitor.csv", "progress*"))
+    return run
+
+
+def test_screen_set_deploys_with_another_screen_into_its_own_file(yields):
+    """The same trials with the liveness layer switched on at evaluation: more trials end in
+    success in the door, none collides, and the files name the change; the tables skip them."""
+    from gbsrl_sb3.store.rundir import read_scenario_evals
+
+    trained = evaluate_run(yields, episodes=6, arrivals=[1.0], scenario="door")
+    escape = evaluate_run(yields, episodes=6, arrivals=[1.0], scenario="door", screen_overrides={"liveness": "escape"})
+    assert (yields / "eval_door_screen-liveness-escape.csv").is_file() and (yields / "eval_door.csv").is_file()
+    assert escape[0]["collision_rate"] == trained[0]["collision_rate"] == 0.0
+    assert escape[0]["success_rate"] > trained[0]["success_rate"]
+    assert [r.metrics["success_rate"] for r in read_scenario_evals(yields)] == [trained[0]["success_rate"]]
+
+
+def test_screen_set_names_a_bad_key_and_refuses_without_a_screen(yields):
+    with pytest.raises(ValueError, match="--screen-set.*liveliness"):
+        evaluate_run(yields, episodes=1, arrivals=[1.0], screen_overrides={"liveliness": "escape"})
+    with pytest.raises(ValueError, match="no screen to change"):
+        evaluate_run(yields, episodes=1, arrivals=[1.0], screen=False, screen_overrides={"liveness": "escape"})
+    res = subprocess.run([sys.executable, "-m", "gbsrl_sb3", "evaluate", str(yields), "--episodes", "1", "--arrival",
+                          "1.0", "--screen-set", "liveness"], capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode != 0 and "expected KEY=VALUE" in res.stderr

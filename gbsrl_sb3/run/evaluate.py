@@ -25,7 +25,7 @@ import numpy as np
 from envs.scenario import ScenarioConfig, load_scenario
 from gbsrl_sb3.layout import ObsLayout
 from gbsrl_sb3.run.build import load_trained, make_controller, make_env_fn
-from gbsrl_sb3.run.config import TrainConfig, read_run_config_file
+from gbsrl_sb3.run.config import TrainConfig, read_run_config_file, validate
 from gbsrl_sb3.run.irsim_eval import check_irsim_file, import_irsim, is_irsim_file, run_irsim_trials, seeded_env_fn
 from gbsrl_sb3.run.monitor import count_interventions, intervention_rate
 from gbsrl_sb3.run.scale import grown_world, with_layout
@@ -43,7 +43,7 @@ from gbsrl_sb3.store.records import (
     Cell,
     Trial,
 )
-from gbsrl_sb3.store.rundir import CONFIG_FILE, EVAL_FILE, NO_SCREEN, check_writable, write_csv
+from gbsrl_sb3.store.rundir import CONFIG_FILE, EVAL_FILE, NO_SCREEN, SCREEN_VARIANT, check_writable, write_csv
 
 EVAL_SEED_BASE = 1_000_000
 """Seed of trial 0; trial k uses EVAL_SEED_BASE + k."""
@@ -320,20 +320,29 @@ def _actor_for(model: Any, world: ScenarioConfig, train: ScenarioConfig, scenari
     return model
 
 
+def screen_variant(overrides: dict[str, Any]) -> str:
+    """The file-name part of an evaluation with screen overrides: ``screen-liveness-escape`` ("" without)."""
+    text = "-".join(f"{key}-{value}" for key, value in overrides.items())
+    return f"{SCREEN_VARIANT}{''.join(c if c.isalnum() or c in '-.' else '-' for c in text)}" if overrides else ""
+
+
 def default_out(run_dir: Path, model_path: Path | None, sim: str, scenario: str | Path | None,
-                screened: bool = True) -> Path:
+                screened: bool = True, screen_overrides: dict[str, Any] | None = None) -> Path:
     """``eval.csv`` in the run dir, or ``eval_<checkpoint>_irsim_<scenario>_noscreen.csv`` with the parts
-    that apply, so that no evaluation on another model, simulator, scenario or without the run's
-    screen overwrites the run's own ``eval.csv``.
+    that apply (``_screen-<key>-<value>`` with screen overrides), so that no evaluation on another
+    model, simulator, scenario, without the run's screen or with another one overwrites the run's own
+    ``eval.csv``.
 
     :param run_dir: the run dir
     :param model_path: a checkpoint, or None for the final model
     :param sim: the simulator
     :param scenario: the ``--scenario`` argument, or None
     :param screened: False for the policy alone, evaluated without the run's screen
+    :param screen_overrides: screen keys that replace the run's (:func:`screen_variant`)
     """
     parts = [model_path.stem if model_path is not None else "", "irsim" if sim == "irsim" else "",
-             Path(str(scenario)).stem if scenario is not None else "", "" if screened else NO_SCREEN]
+             Path(str(scenario)).stem if scenario is not None else "", "" if screened else NO_SCREEN,
+             screen_variant(screen_overrides or {})]
     name = Path(EVAL_FILE)
     return run_dir / (name.stem + "".join(f"_{p}" for p in parts if p) + name.suffix)
 
@@ -343,7 +352,8 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
                  checkpoint: str | int | None = None, progress: Callable[[dict], None] | None = None,
                  scale_world: bool | None = None, sim: str = "builtin", scenario: str | Path | None = None,
                  trust: bool = False, screen: bool = True,
-                 trial_progress: Callable[[int, int], None] | None = None) -> list[dict]:
+                 trial_progress: Callable[[int, int], None] | None = None,
+                 screen_overrides: dict[str, Any] | None = None) -> list[dict]:
     """The evaluation protocol on a finished run: every (N, arrival distance) pair over the
     same ``episodes`` seeds. Writes ``eval.csv`` and ``eval_episodes.csv`` (one row per trial).
 
@@ -374,6 +384,9 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
     :param trial_progress: called with (trials finished, trials) of the running cell each time one
         of its trials ends, for progress within a cell (built-in env only; ir-sim cells report
         through ``progress`` alone)
+    :param screen_overrides: screen keys (:class:`gbsrl_sb3.safety.cblf.CBLFConfig`) that replace
+        the run's at evaluation, e.g. ``{"liveness": "escape"}``: deploy a policy with another
+        screen than it was trained with (written to ``eval_screen-liveness-escape.csv`` by default)
     :return: the rows of ``eval.csv`` (``width`` / ``height``: the world's size)
     :raises PermissionError: before any trial, when the output files cannot be written
     """
@@ -385,7 +398,13 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
     cfg, model = load_trained(run_dir, model_path, trust)
     if not screen and cfg.screen is None:
         raise ValueError(f"--no-screen: {run_dir} was trained without a screen; its eval.csv is already the policy alone")
-    out = Path(out) if out is not None else default_out(run_dir, model_path, sim, scenario, screen)
+    if screen_overrides:
+        if not screen or cfg.screen is None:
+            raise ValueError(f"--screen-set: {run_dir} is evaluated without a screen (--no-screen, or trained without "
+                             "one); there is no screen to change")
+        cfg = dataclasses.replace(cfg, screen={**cfg.screen, **screen_overrides})
+        validate(cfg, "--screen-set")
+    out = Path(out) if out is not None else default_out(run_dir, model_path, sim, scenario, screen, screen_overrides)
     episodes_out = out.with_name(f"{out.stem}_episodes.csv")  # eval.csv -> eval_episodes.csv
     check_writable(out, episodes_out)  # before the protocol's minutes, not after
     train = world_config(cfg)

@@ -56,6 +56,9 @@ EVAL_FILE = "eval.csv"
 EVAL_EPISODES_FILE = "eval_episodes.csv"
 NO_SCREEN = "noscreen"
 """The file-name part of an evaluation of the policy alone, without its screen (``gbsrl evaluate --no-screen``)."""
+SCREEN_VARIANT = "screen-"
+"""The start of the file-name part of an evaluation with another screen than the run's
+(``gbsrl evaluate --screen-set``: ``eval_screen-liveness-escape.csv``); the tables leave such files out."""
 EVAL_NOSCREEN_FILE = f"eval_{NO_SCREEN}.csv"
 """The run's own evaluation of its policy without the screen."""
 LOCK_FILE = ".lock"
@@ -486,7 +489,7 @@ def read_scenario_evals(run_dir: str | Path, unscreened: bool = False) -> list[E
     for path in sorted(run_dir.glob("eval*.csv")):
         stem = path.stem
         if (stem.endswith("_episodes") or stem.endswith(f"_{NO_SCREEN}") != unscreened
-                or "_model_" in f"_{stem}_" or "_irsim" in stem):
+                or "_model_" in f"_{stem}_" or "_irsim" in stem or f"_{SCREEN_VARIANT}" in stem):
             continue
         for row in read_eval_file(path):
             key = (row.scenario, row.n_agents, row.arrival_distance)
