@@ -159,7 +159,7 @@ def test_screen_set_deploys_with_another_screen_into_its_own_file(yields):
 
 
 def test_screen_set_names_a_bad_key_and_refuses_without_a_screen(yields):
-    with pytest.raises(ValueError, match="--screen-set.*liveliness"):
+    with pytest.raises(ValueError, match=r"--screen-set.*liveliness"):
         evaluate_run(yields, episodes=1, arrivals=[1.0], screen_overrides={"liveliness": "escape"})
     with pytest.raises(ValueError, match="no screen to change"):
         evaluate_run(yields, episodes=1, arrivals=[1.0], screen=False, screen_overrides={"liveness": "escape"})
