@@ -12,8 +12,8 @@ from gbsrl_sb3.store.records import EVAL_COLUMNS
 from gbsrl_sb3.store.rundir import read_csv, write_csv
 
 
-def fake_run(root: Path, name: str, seed: int, actor: str, success: dict[int, float]) -> Path:
-    """A run dir with config.yml and eval_random.csv (arrival 1.0), one row per N."""
+def fake_run(root: Path, name: str, seed: int, actor: str, success: dict[int, float], file: str = "eval_random.csv") -> Path:
+    """A run dir with config.yml and an evaluation on random (arrival 1.0), one row per N."""
     run = root / name / f"seed{seed}"
     run.mkdir(parents=True)
     config = {"name": name, "seed": seed, "env": {"scenario": "suite", "n_agents": 4}, "policy_kwargs": {"actor": actor}}
@@ -22,7 +22,7 @@ def fake_run(root: Path, name: str, seed: int, actor: str, success: dict[int, fl
              "success_rate": rate, "collision_rate": 0.0, "timeout_rate": 1 - rate, "avg_steps": 100.0 + n,
              "min_separation": 0.5, "intervention_rate": 0.1, "width": 6.0, "height": 6.0, "scenario": "random"}
             for n, rate in success.items()]
-    write_csv(run / "eval_random.csv", rows, EVAL_COLUMNS)
+    write_csv(run / file, rows, EVAL_COLUMNS)
     return run
 
 
@@ -54,3 +54,16 @@ def test_nothing_is_written_without_evaluations_on_the_scenario(tmp_path):
     run = fake_run(tmp_path, "ours", 0, "attention", {4: 1.0})
     assert build_beyond([run], tmp_path / "out", {run: 8}, scenario="corridor") == {}
     assert not (tmp_path / "out").exists()
+
+
+def test_the_beyond_file_wins_over_the_generalisation_matrix_file(tmp_path):
+    """eval_random_beyond.csv holds the beyond-n_max protocol (all N, its trials): it is read where a
+    run has one, and the generalisation matrix does not read it."""
+    from gbsrl_sb3.store.rundir import read_scenario_evals
+
+    run = fake_run(tmp_path, "ours", 0, "attention", {4: 0.5})
+    fake_run(tmp_path / "other", "ours", 0, "attention", {4: 0.9, 16: 0.8}, file="eval_random_beyond.csv")
+    (run / "eval_random_beyond.csv").write_bytes((tmp_path / "other/ours/seed0/eval_random_beyond.csv").read_bytes())
+    rows = beyond_rows([run], {run: 8}, reps=200)
+    assert [(r["n_agents"], r["success_rate"]) for r in rows] == [(4, 0.9), (16, 0.8)]
+    assert [r.metrics["success_rate"] for r in read_scenario_evals(run)] == [0.5]

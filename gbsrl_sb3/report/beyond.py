@@ -1,8 +1,9 @@
 """Table II beyond the training ``n_max``: success where each config's actor can act, and
 "cannot run" where it cannot.
 
-Reads every run's evaluations on one scenario (``eval_<scenario>.csv``, written by ``gbsrl
-evaluate RUN --scenario random --n-agents 4 8 12 16 32``) at one arrival distance, and gives one
+Reads every run's evaluation beyond n_max on one scenario, ``eval_<scenario>_beyond.csv`` (written by
+``gbsrl evaluate RUN --scenario random --n-agents 4 8 12 16 32 -o RUN/eval_random_beyond.csv``; a
+run without one: its ``eval_<scenario>.csv``) at one arrival distance, and gives one
 row per (config, N) for every N that any config was evaluated at: the mean over seeds with its
 95% stratified-bootstrap interval (:func:`gbsrl_sb3.report.stats.seed_estimates`) of the
 success, collision and timeout rates and of the steps of the successful episodes. A config whose
@@ -20,7 +21,7 @@ from typing import Any
 from gbsrl_sb3.atomic import atomic_write
 from gbsrl_sb3.report.stats import BOOTSTRAP_REPS, BOOTSTRAP_SEED, MISSING, seed_estimates
 from gbsrl_sb3.store.runconfig import read_run_config, unique_run_dirs
-from gbsrl_sb3.store.rundir import read_scenario_evals
+from gbsrl_sb3.store.rundir import BEYOND, read_eval_file, read_scenario_evals
 
 SLOT_BOUND_ACTORS = ("mlp",)
 """Actors (``policy_kwargs.actor``) whose weights depend on ``n_max``: they cannot act on more slots."""
@@ -54,7 +55,8 @@ def beyond_rows(run_dirs: Iterable[str | Path], n_max: Mapping[Path, int], scena
     for run_dir in unique_run_dirs(run_dirs):
         config = read_run_config(run_dir)
         entry = configs.setdefault(config["name"], {"cells": {}, "actor": actor_of(config), "n_max": n_max[run_dir]})
-        for row in read_scenario_evals(run_dir):
+        own = Path(run_dir) / f"eval_{scenario}_{BEYOND}.csv"
+        for row in read_eval_file(own) if own.is_file() else read_scenario_evals(run_dir):
             if row.scenario == scenario and abs(row.arrival_distance - arrival) < 1e-9:
                 cell = entry["cells"].setdefault(row.n_agents, {f: [] for f in FIGURES})
                 for f in FIGURES:

@@ -59,6 +59,9 @@ NO_SCREEN = "noscreen"
 SCREEN_VARIANT = "screen-"
 """The start of the file-name part of an evaluation with another screen than the run's
 (``gbsrl evaluate --screen-set``: ``eval_screen-liveness-escape.csv``); the tables leave such files out."""
+BEYOND = "beyond"
+"""The file-name suffix of the evaluations beyond the training n_max (``eval_random_beyond.csv``,
+read by :mod:`gbsrl_sb3.report.beyond`; the generalisation matrix leaves them out)."""
 EVAL_NOSCREEN_FILE = f"eval_{NO_SCREEN}.csv"
 """The run's own evaluation of its policy without the screen."""
 LOCK_FILE = ".lock"
@@ -489,7 +492,8 @@ def read_scenario_evals(run_dir: str | Path, unscreened: bool = False) -> list[E
     for path in sorted(run_dir.glob("eval*.csv")):
         stem = path.stem
         if (stem.endswith("_episodes") or stem.endswith(f"_{NO_SCREEN}") != unscreened
-                or "_model_" in f"_{stem}_" or "_irsim" in stem or f"_{SCREEN_VARIANT}" in stem):
+                or "_model_" in f"_{stem}_" or "_irsim" in stem or f"_{SCREEN_VARIANT}" in stem
+                or stem.endswith(f"_{BEYOND}")):
             continue
         for row in read_eval_file(path):
             key = (row.scenario, row.n_agents, row.arrival_distance)
