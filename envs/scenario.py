@@ -430,8 +430,8 @@ def mixture_components(cfg: ScenarioConfig) -> list[ScenarioConfig]:
     shared = merge({key: _as_data(getattr(cfg, key)) for key in SHARED_KEYS}, dict(cfg.component_overrides))
     out = []
     for k, item in enumerate(cfg.mixture):
-        own = {} if item.n_agents_choices is None or not cfg.n_agents_choices else {
-            "n_agents_choices": list(item.n_agents_choices)}
+        own = {"n_agents_choices": []} if not cfg.n_agents_choices else {} if item.n_agents_choices is None else {
+            "n_agents_choices": list(item.n_agents_choices)}  # a mixture that draws no N: no component does
         try:
             comp = load_scenario(item.scenario, **merge(shared, own))
         except (ValueError, TypeError, FileNotFoundError) as err:

@@ -67,11 +67,12 @@ class CoopNavVectorEnv:
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, list[dict]]:
         """Reset every world; world k gets ``seed + k`` when a seed is given.
 
-        :return: ``([W * N, obs_dim] observations, W * N empty infos)``
+        :return: ``([W * N, obs_dim] observations, W * N infos)``: empty, but with
+            ``n_agents_choices`` every robot's ``absent`` flag, as the PettingZoo env's reset gives them
         """
         ks = list(range(self.n_worlds))
         obs = self.reset_worlds(ks, None if seed is None else [seed + k for k in ks])
-        return obs.reshape(self.num_envs, -1), [{} for _ in range(self.num_envs)]
+        return obs.reshape(self.num_envs, -1), [info for k in ks for info in self.batch.absent_infos(k)]
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = actions

@@ -177,3 +177,63 @@ def test_an_evaluation_cell_holds_its_robot_count():
     sampler = WorldSampler(cell)
     rng = np.random.default_rng(0)
     assert {len(w.starts) for w in (sampler.draw(rng) for _ in range(60))} == {4}
+
+
+# --- what the training stack does with absent rows -------------------------------------------------
+
+
+@pytest.mark.parametrize("liveness", ["escape", "none"])
+def test_the_screen_passes_absent_rows_through_unpenalised(liveness):
+    """An absent row holds no scan: the screen leaves its action alone, never counts it, takes no
+    penalty from its reward; the present rows are screened as before."""
+    from gbsrl_sb3.run.build import build_vec_env
+    from gbsrl_sb3.run.config import load_config
+
+    cfg = load_config("zoo/ours_varn.yml", [f"screen.liveness={liveness}"])
+    venv, _ = build_vec_env(cfg, 3, seed=0)
+    venv.reset()
+    rng = np.random.default_rng(0)
+    counted = 0
+    for _ in range(200):
+        absent = absent_rows(venv._infos)
+        actions = rng.uniform(-1, 1, (venv.num_envs, 2)).astype(np.float32)
+        venv.step_async(actions)
+        assert not venv.last_intervened[absent].any() and np.isinf(venv.last_h[absent]).all()
+        assert not venv.last_escape[absent].any()
+        _, rewards, _, infos = venv.step_wait()
+        assert all(info["cblf_penalty"] == 0.0 for info, a in zip(infos, absent) if a)
+        assert not rewards[absent].any()
+        counted += int((~absent).sum())
+    assert venv.n_steps == counted and venv.n_interventions > 0
+
+
+def test_mappo_starts_with_the_absent_rows_of_the_first_episodes_inactive():
+    from gbsrl_sb3.run.build import build_vec_env, make_model
+    from gbsrl_sb3.run.config import load_config
+
+    cfg = load_config("zoo/ours_varn.yml", ["hyperparams.n_steps=8", "hyperparams.batch_size=64"])
+    venv, probe = build_vec_env(cfg, 2, seed=3)
+    model = make_model(cfg, __import__("gbsrl_sb3.algos.ppo", fromlist=["MAPPO"]).MAPPO, venv, probe)
+    model._setup_learn(64)
+    assert np.array_equal(model._last_active, (~absent_rows(venv.reset_infos)).astype(np.float32))
+    assert (model._last_active == 0).any()
+
+
+def test_off_policy_algorithms_refuse_varying_n_and_slot_orders():
+    from gbsrl_sb3.run.config import load_config
+
+    with pytest.raises(ValueError, match="n_agents_choices: \\[\\] and slot_order: index"):
+        load_config("zoo/matd3.yml", ["env.scenario=suite_varn", "env.n_agents=8"])
+    with pytest.raises(ValueError, match="slot_order: index"):
+        load_config("zoo/masac.yml", ["env.slot_order=distance"])
+
+
+def test_a_component_lists_its_counts_only_where_the_mixture_draws(tmp_path):
+    """A mixture that draws no N gives every component n_agents robots, even one whose own file lists counts."""
+    comp = tmp_path / "few.yaml"
+    comp.write_text("name: few\nlayout: random\nn_agents: 4\nn_agents_choices: [2]\n")
+    mix = tmp_path / "mix.yaml"
+    mix.write_text(f"name: mix\nlayout: mixture\nn_agents: 4\nmixture:\n  - {{scenario: {comp}}}\n")
+    env = CoopNavVectorEnv(str(mix), n_worlds=2)
+    env.reset(seed=0)
+    assert not env.batch.varying and env.batch.present.all()

@@ -3,15 +3,16 @@ the training monitor's intervention rate.
 
 A robot that has arrived stays in its world, and the env ignores its actions until the world's
 episode ends; a reset world starts with every robot able to act, but for the robots absent from
-its new episode (``n_agents_choices``, ``info["absent"]``, which the reset infos carry). The
-first step after the vector env's own ``reset()`` (once per ``learn()``) counts every row as one
-that can act: SB3's wrappers do not hand the reset infos on. Envs without ``info["arrived"]``
+its new episode (``n_agents_choices``, ``info["absent"]``, which the reset infos carry). SB3's
+wrappers do not hand the reset infos on: after the vector env's own ``reset()`` they are read
+from the innermost env of the wrapper chain that keeps them (:func:`absent_after_reset`). Envs without ``info["arrived"]``
 have every robot active.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -33,6 +34,21 @@ def absent_rows(infos: Sequence[dict]) -> np.ndarray:
     :return: ``[rows]`` bool
     """
     return np.fromiter((bool(info.get("absent", False)) for info in infos), dtype=bool, count=len(infos))
+
+
+def absent_after_reset(venv: Any) -> np.ndarray | None:
+    """``info["absent"]`` of every row after the last ``reset()`` of a VecEnv, from the first env
+    down its wrapper chain (``.venv``) whose ``reset_infos`` report it; None when none does.
+
+    :param venv: an SB3 VecEnv, wrapped or not
+    """
+    env = venv
+    while env is not None:
+        infos = getattr(env, "reset_infos", None)
+        if infos and any("absent" in info for info in infos):
+            return absent_rows(infos)
+        env = getattr(env, "venv", None)
+    return None
 
 
 def can_act_next(arrived: np.ndarray, dones: np.ndarray, absent: np.ndarray | None = None) -> np.ndarray:

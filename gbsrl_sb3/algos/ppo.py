@@ -44,7 +44,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.utils import explained_variance
 
-from gbsrl_sb3.algos.active import absent_rows, arrived_rows, can_act_next
+from gbsrl_sb3.algos.active import absent_after_reset, absent_rows, arrived_rows, can_act_next
 from gbsrl_sb3.algos.rollout import ActiveRolloutBuffer
 
 
@@ -128,8 +128,10 @@ class MAPPO(PPO):
                      tb_log_name: str = "run", progress_bar: bool = False) -> tuple[int, Any]:
         fresh = reset_num_timesteps or self._last_obs is None
         out = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
-        if fresh or self._last_active is None:  # the env was reset: every robot can act
-            self._last_active = np.ones(self.env.num_envs, dtype=np.float32)
+        if fresh or self._last_active is None:  # the env was reset: every robot of its episodes can act
+            absent = absent_after_reset(self.env)
+            self._last_active = np.ones(self.env.num_envs, dtype=np.float32) if absent is None else \
+                (~absent).astype(np.float32)
         if isinstance(self.rollout_buffer, ActiveRolloutBuffer):
             self.rollout_buffer.world_size = self._world_size()
         return out
@@ -187,8 +189,11 @@ class MAPPO(PPO):
         clip_range = self.clip_range(self._current_progress_remaining)
         clip_range_vf = None if self.clip_range_vf is None else self.clip_range_vf(self._current_progress_remaining)
         head = self.policy.value_net if hasattr(self.policy.value_net, "norm") else None
-        if head is not None:
-            head.update(th.as_tensor(self.rollout_buffer.returns, device=self.device))
+        if head is not None:  # the statistics of the returns of the rows that could act
+            returns = self.rollout_buffer.returns
+            if self.use_active_masks and isinstance(self.rollout_buffer, ActiveRolloutBuffer):
+                returns = returns[self.rollout_buffer.active > 0]
+            head.update(th.as_tensor(returns, device=self.device))
             # values stored during the rollout are de-normalised with the old statistics; PopArt keeps them valid
         masked = self.use_active_masks and isinstance(self.rollout_buffer, ActiveRolloutBuffer)
 

@@ -75,7 +75,7 @@ def sample_rows(cfg: Any, counts: list[int], seeds: range = range(3)) -> np.ndar
     """
     rows = []
     for n in counts:
-        world = make_env_fn(cfg, n_agents=int(n))()
+        world = make_env_fn(cfg, n_agents=int(n), n_agents_choices=[])()  # n robots in every sample
         for seed in seeds:
             obs, _ = world.reset(seed=int(seed))
             rows.append(np.stack(list(obs.values())))

@@ -294,6 +294,13 @@ def validate(cfg: TrainConfig, where: str) -> None:
     except (TypeError, ValueError, FileNotFoundError) as err:
         raise type(err)(f"{where}: env: {err}") from None
     _check_rollout(cfg, algo, scenario.n_agents, where)
+    from gbsrl_sb3.algos.offpolicy import WorldOffPolicy
+
+    if isinstance(algo, type) and issubclass(algo, WorldOffPolicy) and (
+            scenario.n_agents_choices or scenario.slot_order != "index"):
+        raise ValueError(f"{where}: env: {cfg.algo} learns critics over the joint action of a world's robots in index "
+                         "order, every slot a robot: it needs n_agents_choices: [] and slot_order: index (got "
+                         f"{list(scenario.n_agents_choices)}, {scenario.slot_order!r}); train varying N with MAPPO")
     try:
         world = coop_nav_v0.parallel_env(scenario)
         world.reset(seed=cfg.seed)

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from gbsrl_sb3.algos.active import absent_rows, arrived_rows, can_act_next
+from gbsrl_sb3.algos.active import absent_after_reset, absent_rows, arrived_rows, can_act_next
 from gbsrl_sb3.atomic import atomic_write
 from gbsrl_sb3.store.rundir import MONITOR_COLUMNS, read_monitor_rows
 
@@ -100,8 +100,10 @@ class WorldMonitor(VecEnvWrapper):
         self._interventions[:] = 0
         self._moving[:] = 0
         self._unverified[:] = 0
-        self._arrived[:] = False
-        return self.venv.reset()
+        obs = self.venv.reset()
+        absent = absent_after_reset(self.venv)  # robots absent from the first episodes never move
+        self._arrived[:] = False if absent is None else absent
+        return obs
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()

@@ -401,12 +401,15 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         if self._obs is None:
             raise RuntimeError(f"{type(self).__name__}: call reset() before step(): the screen needs a scan")
         actions = np.asarray(actions)
-        if self.liveness is None:
+        absent = np.fromiter((bool(info.get("absent", False)) for info in self._infos), dtype=bool, count=self.num_envs)
+        if absent.any():
+            out, intervened, h = self._screen_present(actions, np.flatnonzero(~absent))
+        elif self.liveness is None:
             out, intervened, h = self.screen_actions(self._obs, self._infos, actions)
         else:
             out, intervened, h = self._screen_live(actions)
         self.last_intervened, self.last_h = intervened, h
-        self.n_steps += self.num_envs
+        self.n_steps += self.num_envs - int(absent.sum())
         self.n_interventions += int(intervened.sum())
         self.n_unverified += int((h < 0.0).sum())
         if self.config.intervention_penalty:
@@ -439,6 +442,26 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
             self.liveness, actions, lambda nominal, turn: self.screen_actions(self._obs, self._infos, nominal, turn),
             self.to_unicycle, self.from_unicycle)
         self.last_escape = escaping
+        return out, intervened, h
+
+    def _screen_present(self, actions: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The screen of the rows ``keep`` only: the others are robots absent from their episode
+        (``info["absent"]``, an env that draws its robot count), whose rows hold no scan and whose
+        actions the env ignores; they pass through, never count as intervened, and have h = +inf."""
+        obs, infos = self._obs[keep], [self._infos[i] for i in keep]
+        if self.liveness is None:
+            sub, hit, h_sub = self.screen_actions(obs, infos, actions[keep])
+            escaping = np.zeros(len(keep), dtype=bool)
+        else:
+            sub, hit, h_sub, escaping = screen_live(
+                self.liveness, actions[keep], lambda nominal, turn: self.screen_actions(obs, infos, nominal, turn),
+                self.to_unicycle, self.from_unicycle, rows=keep)
+        out = np.array(actions, dtype=np.result_type(actions, sub))
+        out[keep] = sub
+        intervened, h = np.zeros(self.num_envs, dtype=bool), np.full(self.num_envs, np.inf)
+        intervened[keep], h[keep] = hit, h_sub
+        self.last_escape = np.zeros(self.num_envs, dtype=bool)
+        self.last_escape[keep] = escaping
         return out, intervened, h
 
     def step_wait(self) -> tuple:
