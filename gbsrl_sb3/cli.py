@@ -287,7 +287,7 @@ def _evaluate(args: argparse.Namespace) -> None:
                 evaluate_run(args.run_dir, episodes=args.episodes, arrivals=args.arrival, n_agents=args.n_agents,
                              out=out, checkpoint=checkpoint, progress=show, scale_world=args.scale_world, sim=args.sim,
                              scenario=world, trust=args.trust, screen=not args.no_screen, trial_progress=cell,
-                             screen_overrides=_screen_sets(args.screen_set))
+                             screen_overrides=_screen_sets(args.screen_set), zero_shot_rule=args.zero_shot_rule)
         except ImportError as err:  # ir-sim, an optional extra
             raise SystemExit(f"gbsrl evaluate: {err}") from None
         finally:
@@ -566,6 +566,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-screen", action="store_true",
                    help="evaluate the policy alone, without the run's screen: the safety it has learned (writes "
                         "eval_noscreen.csv, eval_<scenario>_noscreen.csv)")
+    p.add_argument("--zero-shot-rule", choices=["density", "task", "task_world"], default="density",
+                   help="how a world grows with N beyond the training n_max: density (sides by sqrt(N / N_train), "
+                        "obstacles by N / N_train), task (also every robot's training trip, the time limit of the "
+                        "longest trip, the rows of the K = n_max - 1 nearest robots: any actor acts at any N) or "
+                        "task_world (task, the time limit grown with the world's side); docs/evaluation.md")
     p.add_argument("--screen-set", action="append", default=[], metavar="KEY=VALUE",
                    help="replace a key of the run's screen at evaluation (gbsrl_sb3.safety.cblf.CBLFConfig, value as "
                         "YAML), e.g. liveness=escape: deploy with another screen than the one trained with; repeatable "

@@ -67,3 +67,14 @@ def test_the_beyond_file_wins_over_the_generalisation_matrix_file(tmp_path):
     rows = beyond_rows([run], {run: 8}, reps=200)
     assert [(r["n_agents"], r["success_rate"]) for r in rows] == [(4, 0.9), (16, 0.8)]
     assert [r.metrics["success_rate"] for r in read_scenario_evals(run)] == [0.5]
+
+
+def test_another_rule_has_its_own_file_and_table(tmp_path):
+    """With the task rule's nearest rows an MLP actor acts beyond n_max: its cells are numbers there."""
+    mlp = fake_run(tmp_path, "mlp", 0, "mlp", {4: 0.9}, file="eval_random_beyond.csv")
+    fake_run(tmp_path / "t", "mlp", 0, "mlp", {12: 0.7}, file="eval_random_task_beyond.csv")
+    (mlp / "eval_random_task_beyond.csv").write_bytes((tmp_path / "t/mlp/seed0/eval_random_task_beyond.csv").read_bytes())
+    paths = build_beyond([mlp], tmp_path / "out", {mlp: 8}, reps=200)
+    assert sorted(paths) == ["csv", "csv_task", "markdown", "markdown_task"]
+    assert "the task rule" in paths["markdown_task"].read_text() and "| mlp (1) | 70% |" in paths["markdown_task"].read_text()
+    assert [r["rule"] for r in read_csv(paths["csv"])] == ["density"]

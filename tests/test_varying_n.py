@@ -237,3 +237,24 @@ def test_a_component_lists_its_counts_only_where_the_mixture_draws(tmp_path):
     env = CoopNavVectorEnv(str(mix), n_worlds=2)
     env.reset(seed=0)
     assert not env.batch.varying and env.batch.present.all()
+
+
+def test_an_evaluation_reads_rows_in_the_training_slot_order_and_records_the_rule(tmp_path):
+    """A run trained on nearest-first rows meets nearest-first rows on any scenario; a world grown by
+    a rule says so in every row (rule, t_max, max_neighbours)."""
+    import shutil
+
+    from gbsrl_sb3.run.evaluate import evaluate_run, trained_slot_order
+    from gbsrl_sb3.store.rundir import read_csv
+
+    train = load_scenario("suite_varn")
+    assert trained_slot_order(train, {}) == {"slot_order": "distance"}
+    assert trained_slot_order(load_scenario("suite"), {}) == {}
+    run = tmp_path / "ours"
+    shutil.copytree("results/runs/ours/seed0", run, ignore=shutil.ignore_patterns("eval*", "monitor.csv", "progress*"))
+    evaluate_run(run, episodes=2, arrivals=[1.0], n_agents=[4, 12], scenario="random", zero_shot_rule="task")
+    rows = read_csv(run / "eval_random.csv")
+    assert [(r["n_agents"], r["rule"], r["max_neighbours"]) for r in rows] == [("4", "", ""), ("12", "task", "7")]
+    assert rows[0]["t_max"] == "400"
+    with pytest.raises(ValueError, match="--zero-shot-rule: 'tile' is not one of"):
+        evaluate_run(run, episodes=1, arrivals=[1.0], zero_shot_rule="tile")

@@ -10,6 +10,10 @@ success, collision and timeout rates and of the steps of the successful episodes
 actor's weights depend on the slot count (:data:`SLOT_BOUND_ACTORS`: the MLP actor reads the
 flattened slots) has ``status`` ``cannot run`` at every N above its training ``n_max`` instead
 of a cell that silently vanishes; an N it could run but was not evaluated at is ``not evaluated``.
+
+A world grown by another rule than ``density`` (``gbsrl evaluate --zero-shot-rule task``: the rows of
+the K nearest robots, with which an MLP actor acts at any N) has its own file and table:
+``eval_<scenario>_<rule>_beyond.csv`` into ``beyond_nmax_<rule>.csv`` / ``.md``.
 """
 
 from __future__ import annotations
@@ -27,11 +31,16 @@ SLOT_BOUND_ACTORS = ("mlp",)
 """Actors (``policy_kwargs.actor``) whose weights depend on ``n_max``: they cannot act on more slots."""
 FIGURES = ("success_rate", "collision_rate", "timeout_rate", "avg_steps")
 """The eval.csv columns of the table, in order."""
-COLUMNS = ["config", "scenario", "n_agents", "arrival_distance", "n_seeds", "status"] + [
+COLUMNS = ["config", "scenario", "rule", "n_agents", "arrival_distance", "n_seeds", "status"] + [
     f"{f}{s}" for f in FIGURES for s in ("", "_lo", "_hi")]
 """Columns of ``beyond_nmax.csv``."""
 FILES = {"csv": "beyond_nmax.csv", "markdown": "beyond_nmax.md"}
-"""What :func:`build_beyond` writes into the output folder."""
+"""What :func:`build_beyond` writes into the output folder (``beyond_nmax_<rule>.*`` for another rule)."""
+
+
+def beyond_file(scenario: str, rule: str = "density") -> str:
+    """The name of a run's evaluation beyond n_max: ``eval_random_beyond.csv``, ``eval_random_task_beyond.csv``."""
+    return f"eval_{scenario}{'' if rule == 'density' else '_' + rule}_{BEYOND}.csv"
 
 
 def actor_of(config: Mapping[str, Any]) -> str:
@@ -40,7 +49,8 @@ def actor_of(config: Mapping[str, Any]) -> str:
 
 
 def beyond_rows(run_dirs: Iterable[str | Path], n_max: Mapping[Path, int], scenario: str = "random",
-                arrival: float = 1.0, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED) -> list[dict[str, Any]]:
+                arrival: float = 1.0, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED,
+                rule: str = "density") -> list[dict[str, Any]]:
     """The rows of the table (see the module docstring).
 
     :param run_dirs: run dirs (configs in order of first appearance)
@@ -49,14 +59,17 @@ def beyond_rows(run_dirs: Iterable[str | Path], n_max: Mapping[Path, int], scena
     :param arrival: the arrival distance read (metres)
     :param reps: bootstrap resamples
     :param seed: seed of the bootstrap
+    :param rule: the growth rule whose file is read (:func:`beyond_file`; ``density``: a run without
+        one is read from its ``eval_<scenario>.csv``)
     :return: one row per (config, N), N ascending
     """
     configs: dict[str, dict[str, Any]] = {}  # name -> {"cells": {n: {figure: [per seed]}}, "actor", "n_max"}
     for run_dir in unique_run_dirs(run_dirs):
         config = read_run_config(run_dir)
         entry = configs.setdefault(config["name"], {"cells": {}, "actor": actor_of(config), "n_max": n_max[run_dir]})
-        own = Path(run_dir) / f"eval_{scenario}_{BEYOND}.csv"
-        for row in read_eval_file(own) if own.is_file() else read_scenario_evals(run_dir):
+        own = Path(run_dir) / beyond_file(scenario, rule)
+        found = read_eval_file(own) if own.is_file() else read_scenario_evals(run_dir) if rule == "density" else []
+        for row in found:
             if row.scenario == scenario and abs(row.arrival_distance - arrival) < 1e-9:
                 cell = entry["cells"].setdefault(row.n_agents, {f: [] for f in FIGURES})
                 for f in FIGURES:
@@ -67,7 +80,8 @@ def beyond_rows(run_dirs: Iterable[str | Path], n_max: Mapping[Path, int], scena
         samples = {(f, n): entry["cells"][n][f] for n in entry["cells"] for f in FIGURES}
         estimates = seed_estimates(samples, reps, seed) if samples else {}
         for n in counts:
-            row: dict[str, Any] = {"config": name, "scenario": scenario, "n_agents": n, "arrival_distance": arrival}
+            row: dict[str, Any] = {"config": name, "scenario": scenario, "rule": rule, "n_agents": n,
+                                   "arrival_distance": arrival}
             if n in entry["cells"]:
                 row |= {"n_seeds": len(entry["cells"][n]["success_rate"]), "status": "ok"}
                 for f in FIGURES:
@@ -95,11 +109,11 @@ def beyond_markdown(rows: list[dict[str, Any]]) -> str:
     """The table as Markdown: success with its interval per (config, N), collisions and steps."""
     if not rows:
         return ""
-    scenario, arrival = rows[0]["scenario"], rows[0]["arrival_distance"]
+    scenario, arrival, rule = rows[0]["scenario"], rows[0]["arrival_distance"], rows[0]["rule"]
     counts = sorted({row["n_agents"] for row in rows})
     names = list(dict.fromkeys(row["config"] for row in rows))
     at = {(row["config"], row["n_agents"]): row for row in rows}
-    lines = [f"## Beyond the training n_max: `{scenario}`, arrival {arrival:g} m", "",
+    lines = [f"## Beyond the training n_max: `{scenario}`, arrival {arrival:g} m, the {rule} rule", "",
              "Mean over seeds [95% bootstrap interval]; seeds per cell in brackets after the config.", ""]
     for title, figure, percent in (("success", "success_rate", True), ("collisions", "collision_rate", True),
                                    ("steps of successful episodes", "avg_steps", False)):
@@ -121,18 +135,25 @@ def _csv(rows: list[dict[str, Any]]) -> str:
 
 def build_beyond(run_dirs: Iterable[str | Path], out_dir: str | Path, n_max: Mapping[Path, int],
                  scenario: str = "random", arrival: float = 1.0, reps: int = BOOTSTRAP_REPS,
-                 seed: int = BOOTSTRAP_SEED) -> dict[str, Path]:
-    """Write ``beyond_nmax.csv`` and ``beyond_nmax.md`` (see :func:`beyond_rows`); nothing when no
-    run was evaluated on ``scenario`` at ``arrival``.
+                 seed: int = BOOTSTRAP_SEED, rules: Iterable[str] = ("density", "task", "task_world")) -> dict[str, Path]:
+    """Write ``beyond_nmax.csv`` and ``beyond_nmax.md`` (see :func:`beyond_rows`), and
+    ``beyond_nmax_<rule>.*`` for every other rule some run was evaluated by; nothing for a rule no
+    run was evaluated by on ``scenario`` at ``arrival``.
 
-    :return: the written paths, keyed ``csv`` and ``markdown``
+    :return: the written paths, keyed ``csv`` and ``markdown`` (``csv_<rule>``, ``markdown_<rule>``)
     """
-    rows = beyond_rows(run_dirs, n_max, scenario, arrival, reps, seed)
-    if not rows:
-        return {}
-    out = Path(out_dir)
-    return {"csv": atomic_write(out / FILES["csv"], _csv(rows)),
-            "markdown": atomic_write(out / FILES["markdown"], beyond_markdown(rows) + "\n")}
+    run_dirs = list(run_dirs)
+    out, written = Path(out_dir), {}
+    for rule in rules:
+        rows = beyond_rows(run_dirs, n_max, scenario, arrival, reps, seed, rule)
+        if not any(row["status"] == "ok" for row in rows):
+            continue
+        tail = "" if rule == "density" else f"_{rule}"
+        for key, text in (("csv", _csv(rows)), ("markdown", beyond_markdown(rows) + "\n")):
+            name = FILES[key].replace(".", f"{tail}.", 1)
+            written[key + tail] = atomic_write(out / name, text)
+    return written
 
 
-__all__ = ["COLUMNS", "FILES", "SLOT_BOUND_ACTORS", "actor_of", "beyond_markdown", "beyond_rows", "build_beyond"]
+__all__ = ["COLUMNS", "FILES", "SLOT_BOUND_ACTORS", "actor_of", "beyond_file", "beyond_markdown", "beyond_rows",
+           "build_beyond"]

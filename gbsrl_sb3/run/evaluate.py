@@ -28,7 +28,7 @@ from gbsrl_sb3.run.build import load_trained, make_controller, make_env_fn
 from gbsrl_sb3.run.config import TrainConfig, read_run_config_file, validate
 from gbsrl_sb3.run.irsim_eval import check_irsim_file, import_irsim, is_irsim_file, run_irsim_trials, seeded_env_fn
 from gbsrl_sb3.run.monitor import count_interventions, intervention_rate
-from gbsrl_sb3.run.scale import grown_world, with_layout
+from gbsrl_sb3.run.scale import RULES, grown_world, with_layout
 from gbsrl_sb3.store.models import checkpoint_path, checkpoints
 from gbsrl_sb3.store.records import (
     AVG_STEPS,
@@ -229,6 +229,19 @@ def training_n_max(run_dir: str | Path) -> int:
     return world_config(read_run_config_file(Path(run_dir) / CONFIG_FILE)).n_max
 
 
+def trained_slot_order(train: ScenarioConfig, overrides: dict[str, Any]) -> dict[str, Any]:
+    """The training rows' slot order, for a cell on another scenario: the order of the slots is part
+    of what a policy reads, as their number is (rows of ``max_neighbours`` are nearest first anyway).
+
+    :param train: the run's training world
+    :param overrides: the cell's scenario overrides
+    :return: ``{"slot_order": ...}`` where it is not the default index order, else nothing
+    """
+    if train.slot_order == "index" or (train.slot_order == "shuffled" and overrides.get("max_neighbours")):
+        return {}
+    return {"slot_order": train.slot_order}
+
+
 def _base_world(cfg: TrainConfig, train: ScenarioConfig, scenario: str | Path | None) -> tuple[ScenarioConfig, bool]:
     """The evaluation's world at its default robot count, and whether its layout fixes the count.
 
@@ -245,7 +258,8 @@ def _base_world(cfg: TrainConfig, train: ScenarioConfig, scenario: str | Path | 
     return own, own.layout == "fixed"
 
 
-def _cell_overrides(base: ScenarioConfig, fixed: bool, n: int, scale_world: bool | None, where: str) -> dict[str, Any]:
+def _cell_overrides(base: ScenarioConfig, fixed: bool, n: int, scale_world: bool | None, where: str,
+                    rule: str = "density") -> dict[str, Any]:
     """Scenario overrides of the N-robot cells (see :func:`evaluate_run`'s ``scale_world``).
 
     :param base: the evaluation's world at its default N
@@ -253,13 +267,14 @@ def _cell_overrides(base: ScenarioConfig, fixed: bool, n: int, scale_world: bool
     :param n: the robot count asked for
     :param scale_world: grow the world with N (None: only beyond ``n_max``)
     :param where: the scenario, for messages
+    :param rule: how a grown world is grown (:func:`gbsrl_sb3.run.scale.grown_world`)
     """
     if fixed:
         if n != base.n_agents:
             raise ValueError(f"--n-agents: {where} places {base.n_agents} robots (a fixed layout), got {n}")
         return {}
     grow = n > base.n_agents and (scale_world if scale_world is not None else n > base.n_max)
-    cell = grown_world(base, n) if grow else {"n_agents": n}
+    cell = grown_world(base, n, rule) if grow else {"n_agents": n}
     return {**cell, "n_agents_choices": []} if base.n_agents_choices else cell  # a cell has N robots in every trial
 
 
@@ -353,7 +368,7 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
                  scale_world: bool | None = None, sim: str = "builtin", scenario: str | Path | None = None,
                  trust: bool = False, screen: bool = True,
                  trial_progress: Callable[[int, int], None] | None = None,
-                 screen_overrides: dict[str, Any] | None = None) -> list[dict]:
+                 screen_overrides: dict[str, Any] | None = None, zero_shot_rule: str = "density") -> list[dict]:
     """The evaluation protocol on a finished run: every (N, arrival distance) pair over the
     same ``episodes`` seeds. Writes ``eval.csv`` and ``eval_episodes.csv`` (one row per trial).
 
@@ -387,11 +402,19 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
     :param screen_overrides: screen keys (:class:`gbsrl_sb3.safety.cblf.CBLFConfig`) that replace
         the run's at evaluation, e.g. ``{"liveness": "escape"}``: deploy a policy with another
         screen than it was trained with (written to ``eval_screen-liveness-escape.csv`` by default)
+    :param zero_shot_rule: how a world grows with N (:data:`gbsrl_sb3.run.scale.RULES`): ``density``
+        (the default: sides by sqrt(N / N_train), obstacles by N / N_train), ``task`` (also every
+        robot's training trip, the time limit of the longest trip, the rows of the ``n_max - 1``
+        nearest robots: a policy of any actor then acts at any N) or ``task_world`` (``task`` with
+        the time limit grown with the world's side); every row says which (``rule``, ``t_max``,
+        ``max_neighbours``)
     :return: the rows of ``eval.csv`` (``width`` / ``height``: the world's size)
     :raises PermissionError: before any trial, when the output files cannot be written
     """
     if episodes < 1:
         raise ValueError(f"--episodes: must be >= 1, got {episodes}")
+    if zero_shot_rule not in RULES:
+        raise ValueError(f"--zero-shot-rule: {zero_shot_rule!r} is not one of {list(RULES)}")
     irsim_path = _check_sim(sim, scenario)
     run_dir = Path(run_dir)
     model_path = resolve_checkpoint(run_dir, checkpoint) if checkpoint is not None else None
@@ -415,14 +438,16 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
     rows, trials_out = [], []
     for n in list(n_agents) if n_agents else [base.n_agents]:
         n = int(n)
-        overrides = _cell_overrides(base, fixed, n, scale_world, str(scenario or cfg.env["scenario"]))
+        overrides = _cell_overrides(base, fixed, n, scale_world, str(scenario or cfg.env["scenario"]), zero_shot_rule)
+        overrides |= trained_slot_order(train, overrides)
         world = world_config(evaluated, **overrides)
         actor = _actor_for(model, world, train, scenario)
         for arrival in arrivals:
             on_trial = None if trial_progress is None else (lambda done: trial_progress(done, len(seeds)))
             trials = _cell_trials(actor, evaluated, sim, irsim_path, seeds, n_parallel, float(arrival), overrides,
                                   on_trial)
-            cell = Cell(cfg.name, cfg.seed, n, float(arrival), world.width, world.height, label)
+            cell = Cell(cfg.name, cfg.seed, n, float(arrival), world.width, world.height, label,
+                        zero_shot_rule if "width" in overrides else "", world.t_max, world.max_neighbours)
             rows.append(cell.row(summarise(trials, evaluated.screen is not None)))
             trials_out += [cell.row(trial) for trial in trials]
             if progress is not None:

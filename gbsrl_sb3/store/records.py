@@ -92,6 +92,13 @@ class Cell:
     """the world's height in metres"""
     scenario: str
     """the scenario evaluated on"""
+    rule: str = ""
+    """how the world was grown beyond the training N (``density``, ``task``, ``task_world``:
+    :func:`gbsrl_sb3.run.scale.grown_world`); "" where it was not grown"""
+    t_max: int | None = None
+    """the episode's time limit in steps"""
+    max_neighbours: int | None = None
+    """K of the rows of the K nearest robots; None: every robot in every row"""
 
     def row(self, values: Mapping[str, Any]) -> dict[str, Any]:
         """A CSV row of this cell: its key columns, ``values``, then its world's columns.
@@ -105,7 +112,7 @@ class Cell:
 
 CELL_KEY = ("config", "seed", "n_agents", "arrival_distance")
 """The columns that name a cell, first in both CSVs."""
-WORLD_COLUMNS = ("width", "height", "scenario")
+WORLD_COLUMNS = ("width", "height", "scenario", "rule", "t_max", "max_neighbours")
 """The columns of a cell's world, last in both CSVs."""
 
 
