@@ -326,7 +326,7 @@ def _sweep(args: argparse.Namespace) -> None:
     def tables(runs: list, out_dir: Path) -> dict:  # Tables I / II, and the generalisation matrix when asked
         matrix = build_generalisation(runs, out_dir)
         beyond = _beyond(runs, out_dir)
-        return {**build_tables(runs, out_dir), **{f"generalisation_{k}": v for k, v in matrix.items()},
+        return {**build_tables(runs, out_dir, varying=_varying(runs)), **{f"generalisation_{k}": v for k, v in matrix.items()},
                 **{f"beyond_{k}": v for k, v in beyond.items()}}
 
     out = Path(args.output) if args.output else Path(args.runs_root) / "tables"
@@ -402,7 +402,8 @@ def _plot(args: argparse.Namespace) -> None:
 def _table(args: argparse.Namespace) -> None:
     from gbsrl_sb3.report.tables import build_generalisation, build_tables
 
-    for path in build_tables(args.run_dirs, args.output, reference=args.reference, reps=args.reps).values():
+    for path in build_tables(args.run_dirs, args.output, reference=args.reference, reps=args.reps,
+                             varying=_varying(args.run_dirs)).values():
         print(path)
     for path in build_generalisation(args.run_dirs, args.output, reps=args.reps).values():  # runs with --scenario evals
         print(path)
@@ -410,12 +411,29 @@ def _table(args: argparse.Namespace) -> None:
         print(path)
 
 
+def _varying(run_dirs: list) -> list:
+    """The run dirs trained on varying N (Table I reports them at their smallest evaluated N)."""
+    from gbsrl_sb3.run.evaluate import trained_on_varying_n
+
+    return [d for d in run_dirs if _or_none(trained_on_varying_n, d)]
+
+
+def _or_none(read: Any, run_dir: Any) -> Any:
+    """``read(run_dir)``, or None where the run's training scenario no longer loads (a moved file):
+    the tables need the scenario only for these two facts (varying N, n_max)."""
+    try:
+        return read(run_dir)
+    except (FileNotFoundError, ValueError, TypeError):
+        return None
+
+
 def _beyond(run_dirs: list, out_dir: str | Path, **kwargs: Any) -> dict:
     """Table II beyond the training n_max (:mod:`gbsrl_sb3.report.beyond`) from the runs' ``eval_random.csv``."""
     from gbsrl_sb3.report.beyond import build_beyond
     from gbsrl_sb3.run.evaluate import training_n_max
 
-    return build_beyond(run_dirs, out_dir, {Path(d): training_n_max(d) for d in run_dirs}, **kwargs)
+    n_max = {Path(d): _or_none(training_n_max, d) for d in run_dirs}
+    return build_beyond(run_dirs, out_dir, {d: n for d, n in n_max.items() if n is not None}, **kwargs)
 
 
 def _render(args: argparse.Namespace) -> None:

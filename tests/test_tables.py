@@ -363,3 +363,14 @@ def test_table1_adds_interventions_and_collisions_without_the_screen(runs, tmp_p
 def test_unscreened_evaluations_stay_out_of_the_generalisation_matrix(runs):
     _noscreen(runs[0], {(4, 1.0): 0.30})
     assert rundir.read_scenario_evals(runs[0]) == []
+
+
+def test_a_run_trained_on_varying_n_is_in_table1_at_its_smallest_evaluated_n(tmp_path):
+    """With n_agents_choices a run has no one training N (env.n_agents is the most an episode held):
+    Table I reports it at the N the protocol evaluated it at."""
+    a = write_run(tmp_path, "a", "ours_varn", 0, [(4, 1.0, 0.9, 0.0, 100.0), (8, 1.0, 0.7, 0.0, 120.0)], train_n=8)
+    b = write_run(tmp_path, "b", "ours", 0, [(4, 1.0, 0.8, 0.0, 100.0)])
+    paths = build_tables([a, b], tmp_path / "t", varying=[a])
+    rows = {r["config"]: r for r in read_csv(paths["table1"])}
+    assert rows["ours_varn"]["n_agents"] == "4" and float(rows["ours_varn"]["success@1.0"]) == 0.9
+    assert [r["n_agents"] for r in read_csv(build_tables([a], tmp_path / "u")["table1"])] == ["8"]  # not told: N = 8

@@ -18,6 +18,7 @@ the K nearest robots, with which an MLP actor acts at any N) has its own file an
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -54,7 +55,8 @@ def beyond_rows(run_dirs: Iterable[str | Path], n_max: Mapping[Path, int], scena
     """The rows of the table (see the module docstring).
 
     :param run_dirs: run dirs (configs in order of first appearance)
-    :param n_max: every run dir's training slot count (the layout its policy was built for)
+    :param n_max: every run dir's training slot count (the layout its policy was built for); a run
+        missing here is never ``cannot run``
     :param scenario: the scenario column of the evaluations read
     :param arrival: the arrival distance read (metres)
     :param reps: bootstrap resamples
@@ -66,7 +68,8 @@ def beyond_rows(run_dirs: Iterable[str | Path], n_max: Mapping[Path, int], scena
     configs: dict[str, dict[str, Any]] = {}  # name -> {"cells": {n: {figure: [per seed]}}, "actor", "n_max"}
     for run_dir in unique_run_dirs(run_dirs):
         config = read_run_config(run_dir)
-        entry = configs.setdefault(config["name"], {"cells": {}, "actor": actor_of(config), "n_max": n_max[run_dir]})
+        entry = configs.setdefault(config["name"], {"cells": {}, "actor": actor_of(config),
+                                                    "n_max": n_max.get(Path(run_dir), math.inf)})
         own = Path(run_dir) / beyond_file(scenario, rule)
         found = read_eval_file(own) if own.is_file() else read_scenario_evals(run_dir) if rule == "density" else []
         for row in found:

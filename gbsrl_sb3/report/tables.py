@@ -119,10 +119,13 @@ class EvaluatedRun:
     """metrics of ``eval_noscreen.csv`` (the policy without its screen) per cell; empty when there is none"""
 
 
-def read_evaluated_run(run_dir: str | Path) -> EvaluatedRun:
+def read_evaluated_run(run_dir: str | Path, varying: bool = False) -> EvaluatedRun:
     """Read a run's ``config.yml`` and ``eval.csv``.
 
     :param run_dir: a trained and evaluated run dir
+    :param varying: the run was trained on episodes that draw their robot count
+        (``n_agents_choices``): it has no one training N, and Table I reports it at the smallest N
+        its ``eval.csv`` holds (the protocol's N = 4 of ``gbsrl sweep --n-agents 4``)
     :return: the run's evaluation, keyed by (N, arrival distance)
     :raises FileNotFoundError: when a file is missing
     :raises ValueError: for bad content (see :func:`read_eval`)
@@ -149,6 +152,8 @@ def read_evaluated_run(run_dir: str | Path) -> EvaluatedRun:
             raise ValueError(f"{run_dir / EVAL_NOSCREEN_FILE}: not of config {name!r}; re-run `gbsrl evaluate "
                              f"{run_dir} --no-screen`")
         unscreened = {(r.n_agents, r.arrival_distance): r.metrics for r in alone}
+    if varying and rows:
+        train_n = min(row.n_agents for row in rows)
     return EvaluatedRun(run_dir, name, config.get("seed"), train_n,
                         {(r.n_agents, r.arrival_distance): r.metrics for r in rows}, config, unscreened)
 
@@ -474,7 +479,8 @@ def output_paths(out_dir: str | Path) -> dict[str, Path]:
 
 
 def build_tables(run_dirs: Iterable[str | Path], out_dir: str | Path, reference: str = REFERENCE,
-                 reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED) -> dict[str, Path]:
+                 reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED,
+                 varying: Iterable[str | Path] = ()) -> dict[str, Path]:
     """Build the paper's Table I and Table II, with intervals over seeds, from evaluated run dirs.
 
     :param run_dirs: run dirs, each with ``config.yml`` and ``eval.csv``; their order is the row order
@@ -483,13 +489,16 @@ def build_tables(run_dirs: Iterable[str | Path], out_dir: str | Path, reference:
     :param reference: the config whose probability of improvement over every other config is reported
     :param reps: bootstrap resamples per interval
     :param seed: seed of the bootstrap (the same run dirs and seed give the same tables)
+    :param varying: the run dirs trained on varying N (see :func:`read_evaluated_run`)
     :return: the written paths, keyed ``table1``, ``table2``, ``improvement``, ``efficiency``, ``markdown``
     :raises FileNotFoundError: when a run dir, its ``config.yml`` or its ``eval.csv`` is missing
     :raises ValueError: for a missing column or a bad value (the message names the file), or bad ``reps``
     """
     check_reps(reps)
     paths = output_paths(out_dir)
-    runs = drop_duplicate_runs([read_evaluated_run(run_dir) for run_dir in unique_run_dirs(run_dirs)])
+    drawn = {Path(d).resolve() for d in varying}
+    runs = drop_duplicate_runs([read_evaluated_run(run_dir, run_dir.resolve() in drawn)
+                                for run_dir in unique_run_dirs(run_dirs)])
     groups: dict[str, list[tuple[Path, dict]]] = {}
     for run in runs:
         groups.setdefault(run.name, []).append((run.run_dir, run.config))
