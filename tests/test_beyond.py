@@ -12,7 +12,8 @@ from gbsrl_sb3.store.records import EVAL_COLUMNS
 from gbsrl_sb3.store.rundir import read_csv, write_csv
 
 
-def fake_run(root: Path, name: str, seed: int, actor: str, success: dict[int, float], file: str = "eval_random.csv") -> Path:
+def fake_run(root: Path, name: str, seed: int, actor: str, success: dict[int, float],
+             file: str = "eval_random_beyond.csv") -> Path:
     """A run dir with config.yml and an evaluation on random (arrival 1.0), one row per N."""
     run = root / name / f"seed{seed}"
     run.mkdir(parents=True)
@@ -61,7 +62,7 @@ def test_the_beyond_file_wins_over_the_generalisation_matrix_file(tmp_path):
     run has one, and the generalisation matrix does not read it."""
     from gbsrl_sb3.store.rundir import read_scenario_evals
 
-    run = fake_run(tmp_path, "ours", 0, "attention", {4: 0.5})
+    run = fake_run(tmp_path, "ours", 0, "attention", {4: 0.5}, file="eval_random.csv")
     fake_run(tmp_path / "other", "ours", 0, "attention", {4: 0.9, 16: 0.8}, file="eval_random_beyond.csv")
     (run / "eval_random_beyond.csv").write_bytes((tmp_path / "other/ours/seed0/eval_random_beyond.csv").read_bytes())
     rows = beyond_rows([run], {run: 8}, reps=200)

@@ -2,8 +2,8 @@
 "cannot run" where it cannot.
 
 Reads every run's evaluation beyond n_max on one scenario, ``eval_<scenario>_beyond.csv`` (written by
-``gbsrl evaluate RUN --scenario random --n-agents 4 8 12 16 32 -o RUN/eval_random_beyond.csv``; a
-run without one: its ``eval_<scenario>.csv``) at one arrival distance, and gives one
+``gbsrl evaluate RUN --scenario random --n-agents 4 8 12 16 32 -o RUN/eval_random_beyond.csv``) at
+one arrival distance, and gives one
 row per (config, N) for every N that any config was evaluated at: the mean over seeds with its
 95% stratified-bootstrap interval (:func:`gbsrl_sb3.report.stats.seed_estimates`) of the
 success, collision and timeout rates and of the steps of the successful episodes. A config whose
@@ -26,7 +26,7 @@ from typing import Any
 from gbsrl_sb3.atomic import atomic_write
 from gbsrl_sb3.report.stats import BOOTSTRAP_REPS, BOOTSTRAP_SEED, MISSING, seed_estimates
 from gbsrl_sb3.store.runconfig import read_run_config, unique_run_dirs
-from gbsrl_sb3.store.rundir import BEYOND, read_eval_file, read_scenario_evals
+from gbsrl_sb3.store.rundir import BEYOND, read_eval_file
 
 SLOT_BOUND_ACTORS = ("mlp",)
 """Actors (``policy_kwargs.actor``) whose weights depend on ``n_max``: they cannot act on more slots."""
@@ -61,9 +61,9 @@ def beyond_rows(run_dirs: Iterable[str | Path], n_max: Mapping[Path, int], scena
     :param arrival: the arrival distance read (metres)
     :param reps: bootstrap resamples
     :param seed: seed of the bootstrap
-    :param rule: the growth rule whose file is read (:func:`beyond_file`; ``density``: a run without
-        one is read from its ``eval_<scenario>.csv``)
-    :return: one row per (config, N), N ascending
+    :param rule: the growth rule whose file is read (:func:`beyond_file`)
+    :return: one row per (config, N), N ascending, for the configs evaluated on ``scenario`` by ``rule``
+        (the task rules' nearest rows keep the trained slot count: nothing is ``cannot run`` there)
     """
     configs: dict[str, dict[str, Any]] = {}  # name -> {"cells": {n: {figure: [per seed]}}, "actor", "n_max"}
     for run_dir in unique_run_dirs(run_dirs):
@@ -71,8 +71,7 @@ def beyond_rows(run_dirs: Iterable[str | Path], n_max: Mapping[Path, int], scena
         entry = configs.setdefault(config["name"], {"cells": {}, "actor": actor_of(config),
                                                     "n_max": n_max.get(Path(run_dir), math.inf)})
         own = Path(run_dir) / beyond_file(scenario, rule)
-        found = read_eval_file(own) if own.is_file() else read_scenario_evals(run_dir) if rule == "density" else []
-        for row in found:
+        for row in read_eval_file(own) if own.is_file() else []:
             if row.scenario == scenario and abs(row.arrival_distance - arrival) < 1e-9:
                 cell = entry["cells"].setdefault(row.n_agents, {f: [] for f in FIGURES})
                 for f in FIGURES:
@@ -80,6 +79,8 @@ def beyond_rows(run_dirs: Iterable[str | Path], n_max: Mapping[Path, int], scena
     counts = sorted({n for entry in configs.values() for n in entry["cells"]})
     rows = []
     for name, entry in configs.items():
+        if not entry["cells"]:
+            continue  # a config never evaluated on this scenario by this rule has no row
         samples = {(f, n): entry["cells"][n][f] for n in entry["cells"] for f in FIGURES}
         estimates = seed_estimates(samples, reps, seed) if samples else {}
         for n in counts:
@@ -91,7 +92,7 @@ def beyond_rows(run_dirs: Iterable[str | Path], n_max: Mapping[Path, int], scena
                     e = estimates.get((f, n), MISSING)
                     row |= {f: e.mean, f"{f}_lo": e.lo, f"{f}_hi": e.hi}
             else:
-                bound = entry["actor"] in SLOT_BOUND_ACTORS and n > entry["n_max"]
+                bound = rule == "density" and entry["actor"] in SLOT_BOUND_ACTORS and n > entry["n_max"]
                 row |= {"n_seeds": 0, "status": "cannot run" if bound else "not evaluated"}
             rows.append(row)
     return rows
