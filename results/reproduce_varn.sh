@@ -12,12 +12,11 @@ make install
 # training + Table I's evaluation (suite, N = 4, arrival 1.0 / 0.8 / 0.3 m, 100 trials each)
 time $G sweep zoo/ours_varn.yml zoo/ours_varn_no_attention.yml --seeds 0-4 --num-cpus 3 --n-agents 4 \
     --runs-root $R -o $R/tables
-# (zoo/ours_varn_no_gat.yml was not trained in this round: the GAT question is answered on the
-# 4-robot family, results/README.md)
+time $G sweep zoo/ours_varn_no_gat.yml --seeds 0-2 --num-cpus 3 --n-agents 4 --runs-root $R -o $R/tables
 # beyond n_max (8): random at N = 4 ... 32, the world grown at the training density above 8, 20 trials;
 # (eval_random_beyond.csv: a run's eval_random.csv of the generalisation matrix stays as it is); the MLP
 # actor cannot act on more slots than it was built for: its runs stop at N = 8
-for run in $R/ours_varn/seed* results/runs/ours/seed* results/runs/ours_no_gat/seed*; do
+for run in $R/ours_varn/seed* $R/ours_varn_no_gat/seed* results/runs/ours/seed* results/runs/ours_no_gat/seed*; do
   time $G evaluate $run --scenario random --n-agents 4 8 12 16 32 --arrival 1.0 --episodes 20 \
       -o $run/eval_random_beyond.csv
 done
