@@ -38,7 +38,7 @@ from envs.geometry import (
     relative_pose_pairs,
 )
 from envs.neighbours import CellList, box_of_circles, box_of_segments, grid_shape, near_pairs
-from envs.scenario import ScenarioConfig, draws_n_agents
+from envs.scenario import ScenarioConfig
 from envs.worlds import World
 from gbsrl_sb3.layout import ObsLayout
 
@@ -84,7 +84,7 @@ class WorldBatch:
         self._tier_penalty = np.array([rc.beta1, rc.beta2, rc.beta3, 0.0])
         self._spin_v, self._spin_w = rc.spin_v * cfg.robot.v_max, rc.spin_w * self._w_scale
         self._stag_v = rc.stagnation_v * cfg.robot.v_max
-        self.varying = draws_n_agents(cfg)
+        self.varying = bool(cfg.n_agents_choices)
         """Whether episodes draw their robot count (``n_agents_choices``): robots may be absent."""
         self.slot_order = cfg.slot_order
         if not self.sparse:  # the dense rows' [N, N] index arrays
@@ -430,7 +430,8 @@ class WorldBatch:
         if self.slot_order == "distance":
             key = self._dists[sel].copy()  # [w, N, N]
         else:
-            key = np.broadcast_to(self._slot_keys[sel, None, :], (len(self.pose[sel]), n, n)).astype(np.float64)
+            keys = self._slot_keys[sel]  # [w, N]
+            key = np.broadcast_to(keys[:, None, :], (len(keys), n, n)).astype(np.float64)
         key = np.where(self.present[sel, None, :], key, np.inf)
         key[:, np.arange(n), np.arange(n)] = -1.0  # the ego first
         return np.argsort(key, axis=-1, kind="stable")

@@ -416,11 +416,6 @@ def tile_sides(cfg: ScenarioConfig) -> tuple[float, float, int, int]:
     return cfg.width / nx, cfg.height / ny, nx, ny
 
 
-def draws_n_agents(cfg: ScenarioConfig) -> bool:
-    """Whether a scenario's episodes draw their robot count (its ``n_agents_choices``)."""
-    return bool(cfg.n_agents_choices)
-
-
 def mixture_components(cfg: ScenarioConfig) -> list[ScenarioConfig]:
     """The component scenarios of a mixture, each with the mixture's shared keys applied.
 

@@ -325,9 +325,10 @@ def _sweep(args: argparse.Namespace) -> None:
 
     def tables(runs: list, out_dir: Path) -> dict:  # Tables I / II, and the generalisation matrix when asked
         matrix = build_generalisation(runs, out_dir)
-        beyond = _beyond(runs, out_dir)
-        return {**build_tables(runs, out_dir, varying=_varying(runs)), **{f"generalisation_{k}": v for k, v in matrix.items()},
-                **{f"beyond_{k}": v for k, v in beyond.items()}}
+        worlds = _training_worlds(runs)
+        beyond = _beyond(runs, out_dir, worlds)
+        return {**build_tables(runs, out_dir, varying=_varying(worlds)),
+                **{f"generalisation_{k}": v for k, v in matrix.items()}, **{f"beyond_{k}": v for k, v in beyond.items()}}
 
     out = Path(args.output) if args.output else Path(args.runs_root) / "tables"
     spec = SweepSpec([zoo_config(c) for c in args.configs], parse_seeds(args.seeds), runs_root=Path(args.runs_root),
@@ -402,38 +403,40 @@ def _plot(args: argparse.Namespace) -> None:
 def _table(args: argparse.Namespace) -> None:
     from gbsrl_sb3.report.tables import build_generalisation, build_tables
 
+    worlds = _training_worlds(args.run_dirs)
     for path in build_tables(args.run_dirs, args.output, reference=args.reference, reps=args.reps,
-                             varying=_varying(args.run_dirs)).values():
+                             varying=_varying(worlds)).values():
         print(path)
     for path in build_generalisation(args.run_dirs, args.output, reps=args.reps).values():  # runs with --scenario evals
         print(path)
-    for path in _beyond(args.run_dirs, args.output, reps=args.reps).values():  # runs evaluated on random beyond n_max
+    for path in _beyond(args.run_dirs, args.output, worlds, reps=args.reps).values():  # random beyond n_max
         print(path)
 
 
-def _varying(run_dirs: list) -> list:
+def _training_worlds(run_dirs: list) -> dict:
+    """Every run dir's training world, left out where its scenario no longer loads (a moved file):
+    the tables read only two facts from it (varying N, n_max)."""
+    from gbsrl_sb3.run.evaluate import training_world
+
+    worlds = {}
+    for d in run_dirs:
+        try:
+            worlds[Path(d)] = training_world(d)
+        except (FileNotFoundError, ValueError, TypeError):
+            continue
+    return worlds
+
+
+def _varying(worlds: dict) -> list:
     """The run dirs trained on varying N (Table I reports them at their smallest evaluated N)."""
-    from gbsrl_sb3.run.evaluate import trained_on_varying_n
-
-    return [d for d in run_dirs if _or_none(trained_on_varying_n, d)]
+    return [d for d, world in worlds.items() if world.n_agents_choices]
 
 
-def _or_none(read: Any, run_dir: Any) -> Any:
-    """``read(run_dir)``, or None where the run's training scenario no longer loads (a moved file):
-    the tables need the scenario only for these two facts (varying N, n_max)."""
-    try:
-        return read(run_dir)
-    except (FileNotFoundError, ValueError, TypeError):
-        return None
-
-
-def _beyond(run_dirs: list, out_dir: str | Path, **kwargs: Any) -> dict:
-    """Table II beyond the training n_max (:mod:`gbsrl_sb3.report.beyond`) from the runs' ``eval_random.csv``."""
+def _beyond(run_dirs: list, out_dir: str | Path, worlds: dict, **kwargs: Any) -> dict:
+    """Table II beyond the training n_max (:mod:`gbsrl_sb3.report.beyond`) from the runs' ``eval_*_beyond.csv``."""
     from gbsrl_sb3.report.beyond import build_beyond
-    from gbsrl_sb3.run.evaluate import training_n_max
 
-    n_max = {Path(d): _or_none(training_n_max, d) for d in run_dirs}
-    return build_beyond(run_dirs, out_dir, {d: n for d, n in n_max.items() if n is not None}, **kwargs)
+    return build_beyond(run_dirs, out_dir, {d: world.n_max for d, world in worlds.items()}, **kwargs)
 
 
 def _render(args: argparse.Namespace) -> None:

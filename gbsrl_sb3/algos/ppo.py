@@ -188,14 +188,12 @@ class MAPPO(PPO):
         self._update_learning_rate(self.policy.optimizer)
         clip_range = self.clip_range(self._current_progress_remaining)
         clip_range_vf = None if self.clip_range_vf is None else self.clip_range_vf(self._current_progress_remaining)
+        masked = self.use_active_masks and isinstance(self.rollout_buffer, ActiveRolloutBuffer)
         head = self.policy.value_net if hasattr(self.policy.value_net, "norm") else None
         if head is not None:  # the statistics of the returns of the rows that could act
             returns = self.rollout_buffer.returns
-            if self.use_active_masks and isinstance(self.rollout_buffer, ActiveRolloutBuffer):
-                returns = returns[self.rollout_buffer.active > 0]
-            head.update(th.as_tensor(returns, device=self.device))
+            head.update(th.as_tensor(returns[self.rollout_buffer.active > 0] if masked else returns, device=self.device))
             # values stored during the rollout are de-normalised with the old statistics; PopArt keeps them valid
-        masked = self.use_active_masks and isinstance(self.rollout_buffer, ActiveRolloutBuffer)
 
         entropy_losses, pg_losses, value_losses, clip_fractions = [], [], [], []
         continue_training = True

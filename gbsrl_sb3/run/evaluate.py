@@ -221,20 +221,13 @@ def world_config(cfg: TrainConfig, **overrides: Any) -> ScenarioConfig:
     return load_scenario(kwargs.pop("scenario"), **kwargs)
 
 
-def trained_on_varying_n(run_dir: str | Path) -> bool:
-    """Whether a run's training episodes drew their robot count (``n_agents_choices``).
+def training_world(run_dir: str | Path) -> ScenarioConfig:
+    """A run's training world, from its ``config.yml`` (its slot count ``n_max``, whether its
+    episodes drew their robot count ``n_agents_choices``, ...).
 
     :param run_dir: a run dir written by ``gbsrl train``
     """
-    return bool(world_config(read_run_config_file(Path(run_dir) / CONFIG_FILE)).n_agents_choices)
-
-
-def training_n_max(run_dir: str | Path) -> int:
-    """The slot count a run's policy was built for (``n_max`` of its training world).
-
-    :param run_dir: a run dir written by ``gbsrl train``
-    """
-    return world_config(read_run_config_file(Path(run_dir) / CONFIG_FILE)).n_max
+    return world_config(read_run_config_file(Path(run_dir) / CONFIG_FILE))
 
 
 def trained_slot_order(train: ScenarioConfig, overrides: dict[str, Any]) -> dict[str, Any]:
