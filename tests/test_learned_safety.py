@@ -17,11 +17,16 @@ ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "results" / "runs"
 
 
+def shipped(tmp_path: Path, config: str) -> Path:
+    """A copy of the shipped seed-0 run of ``config`` without its evaluations and logs."""
+    run = tmp_path / config
+    shutil.copytree(SHIPPED / config / "seed0", run, ignore=shutil.ignore_patterns("eval*", "monitor.csv", "progress*"))
+    return run
+
+
 @pytest.fixture
 def ours(tmp_path) -> Path:
-    run = tmp_path / "ours"
-    shutil.copytree(SHIPPED / "ours" / "seed0", run, ignore=shutil.ignore_patterns("eval*", "monitor.csv", "progress*"))
-    return run
+    return shipped(tmp_path, "ours")
 
 
 def test_no_screen_evaluates_the_policy_alone_into_its_own_file(ours):
@@ -43,8 +48,7 @@ def test_no_screen_on_the_cli_writes_eval_noscreen(ours):
 
 
 def test_no_screen_on_a_run_without_a_screen_is_refused(tmp_path):
-    run = tmp_path / "mappo"
-    shutil.copytree(SHIPPED / "mappo" / "seed0", run, ignore=shutil.ignore_patterns("eval*", "monitor.csv", "progress*"))
+    run = shipped(tmp_path, "mappo")
     with pytest.raises(ValueError, match="trained without a screen"):
         evaluate_run(run, episodes=1, arrivals=[1.0], screen=False)
 
@@ -140,9 +144,7 @@ def test_worlds_of_more_robots_than_row_slots_keep_their_own_liveness_state():
 @pytest.fixture
 def yields(tmp_path) -> Path:
     """The shipped run trained with the paper's screen and the intervention penalty (no liveness)."""
-    run = tmp_path / "ours_yield"
-    shutil.copytree(SHIPPED / "ours_yield" / "seed0", run, ignore=shutil.ignore_patterns("eval*", "monitor.csv", "progress*"))
-    return run
+    return shipped(tmp_path, "ours_yield")
 
 
 def test_screen_set_deploys_with_another_screen_into_its_own_file(yields):
