@@ -17,6 +17,8 @@ from gbsrl_sb3.algos.ppo import MAPPO, masked_mean
 from gbsrl_sb3.algos.rollout import ActiveRolloutBuffer
 from gbsrl_sb3.nn.policies import GraphActorCriticPolicy
 from gbsrl_sb3.nn.value_norm import NormalisedValueHead, ValueNorm
+from gbsrl_sb3.safety.cblf import CBLFConfig
+from gbsrl_sb3.safety.wrappers import CBLFVecEnvWrapper
 from gbsrl_sb3.vec_env import make_vec_env
 
 th.set_num_threads(1)
@@ -300,3 +302,75 @@ def test_a_stopped_rollout_keeps_the_values_of_its_steps_and_chunks_hold_whole_s
     np.testing.assert_allclose(buf.values[:buf.pos].ravel(), whole, rtol=1e-5, atol=1e-6)
     for chunk in (1, 5, 6, 13):  # fewer rows than a vector step, and not a multiple of one
         np.testing.assert_allclose(model._values_of(obs, chunk=chunk), whole, rtol=1e-5, atol=1e-6)
+
+
+# --- executed actions: the screen's action in the buffer, with its log-probability -----------------
+
+
+def screened_model(**kwargs) -> MAPPO:
+    fn = lambda: coop_nav_v0.parallel_env("dense", n_agents=3, t_max=40)  # noqa: E731
+    venv = CBLFVecEnvWrapper(make_vec_env(fn, 2, seed=0), CBLFConfig.from_env(fn(), r_safe=0.6))  # a wide margin: often screened
+    return MAPPO(GraphActorCriticPolicy, venv, n_steps=32, batch_size=48, n_epochs=1, seed=0, device="cpu",
+                 policy_kwargs=dict(d_model=16), **kwargs)
+
+
+class ExecutedSeen(BaseCallback):
+    """Records, step by step, the screen's executed actions and intervened rows (from the infos)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.executed, self.intervened, self.sampled = [], [], []
+
+    def _on_step(self) -> bool:
+        infos = self.locals["infos"]
+        self.executed.append(np.stack([info["cblf_action"] for info in infos]))
+        self.intervened.append(np.array([info["cblf_intervened"] for info in infos]))
+        self.sampled.append(self.locals["actions"].copy())
+        return True
+
+
+@pytest.mark.parametrize("executed", [True, False])
+def test_executed_actions_store_the_screens_action_with_its_log_probability(executed: bool):
+    """With executed_actions the rows the screen intervened in hold its executed action, every
+    other row the policy's sample, and every stored log-probability is that of the stored action
+    under the rollout's policy; without it the buffer holds the samples, as SB3's PPO."""
+    model = screened_model(executed_actions=executed)
+    seen = ExecutedSeen()
+    model.learn(32 * 6, callback=seen)  # one rollout, then one update: the buffer is flattened env by env
+    buf = model.rollout_buffer
+    intervened = np.stack(seen.intervened)  # [n_steps, n_envs]
+    assert 0 < intervened.mean() < 1, "the dense scenario should make the screen intervene in some rows"
+    stored = buf.actions.reshape(6, 32, -1).transpose(1, 0, 2)  # back to [n_steps, n_envs, 2]
+    expected = np.where(intervened[..., None] & executed, np.stack(seen.executed), np.stack(seen.sampled))
+    np.testing.assert_array_equal(stored, expected.astype(np.float32))
+    assert (buf.replaced == (intervened & executed)).all()
+    assert buf.log_prob_fn is None and buf.value_fn is None  # nothing left set after the rollout
+
+
+def test_executed_log_probabilities_are_those_of_the_rollouts_policy():
+    """The log-probabilities of the replaced rows, computed once before GAE, equal the policy's
+    log-probability of the executed action at that step (the policy does not change in a rollout)."""
+    model = screened_model(executed_actions=True)
+    logged = {}
+
+    class BeforeUpdate(BaseCallback):
+        def _on_rollout_end(self) -> None:
+            b = self.model.rollout_buffer
+            obs = th.as_tensor(b.observations.reshape(-1, *b.obs_shape))
+            acts = th.as_tensor(b.actions.reshape(-1, b.action_dim))
+            with th.no_grad():
+                logged["expected"] = self.model.policy.get_distribution(obs).log_prob(acts).numpy()
+            logged["stored"], logged["replaced"] = b.log_probs.reshape(-1).copy(), b.replaced.reshape(-1).copy()
+
+        def _on_step(self) -> bool:
+            return True
+
+    model.learn(32 * 6, callback=BeforeUpdate())
+    assert logged["replaced"].any()
+    np.testing.assert_allclose(logged["stored"], logged["expected"], rtol=1e-5, atol=1e-5)  # every row
+
+
+def test_executed_actions_without_a_screen_say_what_is_missing():
+    model = world_model(executed_actions=True)
+    with pytest.raises(ValueError, match="cblf_action.*CBLFVecEnvWrapper"):
+        model.learn(16 * 6)

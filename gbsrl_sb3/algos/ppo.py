@@ -30,6 +30,17 @@ training run parts from the step-by-step one after its first update); the action
 log-probabilities and the random draws of a rollout are unchanged. During the rollout, the
 ``values`` a callback reads in ``locals`` (and any ``policy(obs)`` call) are NaN.
 
+**Executed actions.** Behind a safety screen the env executes ``u*`` where the screen
+intervened, while PPO stores the policy's ``u`` and its log-probability: the returns follow
+``u*``, the update credits ``u``. With ``executed_actions=True`` the rollout buffer stores
+``u*`` in those rows (``info["cblf_action"]`` where ``info["cblf_intervened"]``, from
+:mod:`gbsrl_sb3.safety.wrappers`), and before GAE their log-probabilities are recomputed under the
+rollout's policy, ``log pi_old(u* | o)``, in a few large calls (the policy does not change during a
+rollout, so they are those of the step). The ratio of the update is then ``pi(u*) / pi_old(u*)``,
+clipped as PPO's: the policy is pushed towards the screen's action where it paid and away where it
+did not. ``u*`` was not drawn from ``pi_old``, so those rows are off-policy; PPO's clip bounds each
+update, and the rows' share is the intervention rate.
+
 Everything else (clipping, GAE, bootstrapping on timeouts, logging) is SB3's PPO.
 """
 
@@ -72,6 +83,9 @@ class MAPPO(PPO):
     :param batched_values: with a policy that can defer its values (``policy.deferring_values``),
         compute the rollout's values in a few large critic calls before GAE instead of at every
         step (the same values to float rounding; NaN in a callback's ``locals["values"]``)
+    :param executed_actions: store the screen's executed action instead of the policy's where the
+        screen intervened, with its log-probability under the rollout's policy (see the module
+        docstring); needs an env whose infos carry ``cblf_action`` (a CBLF wrapper)
     """
 
     def __init__(
@@ -105,9 +119,10 @@ class MAPPO(PPO):
         use_active_masks: bool = True,
         world_minibatches: bool = True,
         batched_values: bool = True,
+        executed_actions: bool = False,
     ) -> None:
         self.use_active_masks, self.world_minibatches = use_active_masks, world_minibatches
-        self.batched_values = batched_values
+        self.batched_values, self.executed_actions = batched_values, executed_actions
         self._last_active: np.ndarray | None = None
         super().__init__(
             policy, env, learning_rate=learning_rate, n_steps=n_steps, batch_size=batch_size, n_epochs=n_epochs,
@@ -134,6 +149,9 @@ class MAPPO(PPO):
                 (~absent).astype(np.float32)
         if isinstance(self.rollout_buffer, ActiveRolloutBuffer):
             self.rollout_buffer.world_size = self._world_size()
+        elif self.executed_actions:
+            raise ValueError(f"MAPPO: executed_actions=True needs an ActiveRolloutBuffer, got rollout_buffer_class="
+                             f"{type(self.rollout_buffer).__name__}")
         return out
 
     def _world_size(self) -> int | None:
@@ -146,19 +164,25 @@ class MAPPO(PPO):
 
     def collect_rollouts(self, env: Any, callback: Any, rollout_buffer: RolloutBuffer, n_rollout_steps: int) -> bool:
         """SB3's rollout; with ``batched_values`` and a policy that can defer its values, the
-        critic runs once over the whole rollout (in the buffer, before GAE) instead of at every step."""
-        deferring = getattr(self.policy, "deferring_values", None)
-        if not self.batched_values or deferring is None or not isinstance(rollout_buffer, ActiveRolloutBuffer):
+        critic runs once over the whole rollout (in the buffer, before GAE) instead of at every
+        step; with ``executed_actions`` the buffer recomputes the log-probabilities of the
+        replaced rows there."""
+        if not isinstance(rollout_buffer, ActiveRolloutBuffer):
             return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
-        rollout_buffer.value_fn = self._values_of
+        deferring = getattr(self.policy, "deferring_values", None)
+        if self.executed_actions:
+            rollout_buffer.log_prob_fn = self._log_probs_of
         try:
+            if not self.batched_values or deferring is None:
+                return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
+            rollout_buffer.value_fn = self._values_of
             with deferring():
                 complete = super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
             if not complete:  # a callback stopped the rollout before GAE: the values of the steps taken
                 rollout_buffer.fill_values(rollout_buffer.pos)
             return complete
         finally:
-            rollout_buffer.value_fn = None
+            rollout_buffer.value_fn = rollout_buffer.log_prob_fn = None
 
     def _values_of(self, observations: np.ndarray, chunk: int = 16384) -> np.ndarray:
         """The policy's values of ``[B, ...]`` observations, in a few large no-grad calls."""
@@ -171,6 +195,31 @@ class MAPPO(PPO):
                 out.append(self.policy.predict_values(obs).flatten().cpu().numpy())
         return np.concatenate(out)
 
+    def _log_probs_of(self, observations: np.ndarray, actions: np.ndarray, chunk: int = 16384) -> np.ndarray:
+        """The policy's log-probabilities of ``[B, ...]`` actions after ``[B, ...]`` observations
+        (rows of the actor alone), in a few large no-grad calls."""
+        out = []
+        with th.no_grad():
+            for start in range(0, len(observations), chunk):
+                obs = th.as_tensor(observations[start:start + chunk], device=self.device)
+                distribution = self.policy.get_distribution(obs)
+                out.append(distribution.log_prob(th.as_tensor(actions[start:start + chunk], device=self.device)).cpu().numpy())
+        return np.concatenate(out)
+
+    def _executed_rows(self, infos: list[dict[str, Any]]) -> tuple[np.ndarray, np.ndarray]:
+        """The rows the screen intervened in and the actions it executed (``executed_actions``),
+        in the policy's action space."""
+        if "cblf_action" not in infos[0]:
+            raise ValueError("MAPPO: executed_actions=True needs a safety screen between the policy and the env: the "
+                             "step infos have no 'cblf_action' (wrap the env in gbsrl_sb3.safety.CBLFVecEnvWrapper)")
+        rows = np.fromiter((bool(info["cblf_intervened"]) for info in infos), dtype=bool, count=len(infos))
+        actions = np.zeros((len(infos), *self.action_space.shape), dtype=np.float32)
+        for i in np.flatnonzero(rows):
+            actions[i] = infos[i]["cblf_action"]
+        if self.policy.squash_output:
+            actions = self.policy.scale_action(actions)
+        return rows, actions
+
     def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
         # SB3's collect_rollouts calls this after env.step and right before rollout_buffer.add of
         # the observation that was stepped: hand that observation's active mask to the buffer,
@@ -180,6 +229,8 @@ class MAPPO(PPO):
             return
         self.rollout_buffer.pending_active = self._last_active
         self._last_active = can_act_next(arrived_rows(infos), dones, absent_rows(infos)).astype(np.float32)
+        if self.executed_actions:
+            self.rollout_buffer.pending_executed = self._executed_rows(infos)
 
     # --- the update -----------------------------------------------------------------------------
     def train(self) -> None:

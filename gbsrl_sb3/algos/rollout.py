@@ -11,6 +11,10 @@ an active mask, minibatches of whole world-steps and the rollout's values comput
   once per world.
 - **Deferred values.** With :attr:`ActiveRolloutBuffer.value_fn` set, the values of every stored
   observation are computed in a few large calls just before GAE, instead of at every step.
+- **Executed actions.** Rows handed over in :attr:`ActiveRolloutBuffer.pending_executed` store the
+  action the env executed instead of the policy's (``replaced [n_steps, n_envs]``); with
+  :attr:`ActiveRolloutBuffer.log_prob_fn` set, their log-probabilities under the rollout's policy
+  are computed in a few large calls just before GAE.
 
 Without any of them set the buffer samples as SB3's.
 """
@@ -54,24 +58,53 @@ class ActiveRolloutBuffer(RolloutBuffer):
     """``value_fn(observations [n_steps * n_envs, ...]) -> values [n_steps * n_envs]``: set by
     :class:`~gbsrl_sb3.algos.ppo.MAPPO` while the rollout's values are deferred;
     :meth:`compute_returns_and_advantage` then fills :attr:`values` with it first."""
+    log_prob_fn: Any = None
+    """``log_prob_fn(observations [B, ...], actions [B, ...]) -> [B]``: set by
+    :class:`~gbsrl_sb3.algos.ppo.MAPPO` with ``executed_actions``; :meth:`compute_returns_and_advantage`
+    then gives the :attr:`replaced` rows the log-probabilities of their stored actions."""
 
     def reset(self) -> None:
         self.active = np.ones((self.buffer_size, self.n_envs), dtype=np.float32)
+        self.replaced = np.zeros((self.buffer_size, self.n_envs), dtype=bool)
         self.pending_active: np.ndarray | None = None
+        self.pending_executed: tuple[np.ndarray, np.ndarray] | None = None
+        """``(rows [n_envs] bool, actions [n_envs, ...])``: the next :meth:`add` stores ``actions``
+        in those rows instead of the policy's (their log-probabilities are then stale until
+        :meth:`fill_log_probs`)."""
         super().reset()
 
     def add(self, *args: Any, **kwargs: Any) -> None:
         if self.pending_active is not None:
             self.active[self.pos] = self.pending_active
             self.pending_active = None
+        pos = self.pos
         super().add(*args, **kwargs)
+        if self.pending_executed is not None:
+            rows, actions = self.pending_executed
+            self.actions[pos][rows] = np.asarray(actions, dtype=self.actions.dtype).reshape(self.actions[pos].shape)[rows]
+            self.replaced[pos] = rows
+            self.pending_executed = None
 
     def compute_returns_and_advantage(self, last_values: th.Tensor, dones: np.ndarray) -> None:
         """SB3's GAE, after the values of every step from :attr:`value_fn` when it is set (the
-        rollout forward left them out)."""
+        rollout forward left them out), and the log-probabilities of the replaced rows from
+        :attr:`log_prob_fn` when it is set."""
         if self.value_fn is not None:
             self.fill_values(self.buffer_size)
+        if self.log_prob_fn is not None:
+            self.fill_log_probs(self.buffer_size)
         super().compute_returns_and_advantage(last_values, dones)
+
+    def fill_log_probs(self, steps: int) -> None:
+        """:attr:`log_probs` of the :attr:`replaced` rows of the first ``steps`` steps, from
+        :attr:`log_prob_fn` on their stored (executed) actions.
+
+        :param steps: how many steps of the rollout are stored
+        """
+        step, env = np.nonzero(self.replaced[:steps])
+        if len(step):
+            self.log_probs[step, env] = np.asarray(
+                self.log_prob_fn(self.observations[step, env], self.actions[step, env]), dtype=np.float32)
 
     def fill_values(self, steps: int) -> None:
         """:attr:`values` of the first ``steps`` steps from :attr:`value_fn`, in a few large calls.

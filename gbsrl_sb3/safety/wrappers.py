@@ -18,7 +18,8 @@ they are read, :class:`~gbsrl_sb3.safety.adapter.ScreenAdapter` and
 :meth:`CBLFConfig.from_env` build the defaults. The wrappers never write to the env they wrap.
 
 Both wrappers put ``cblf_intervened`` (bool: the nominal action failed the check and the screen
-chose the executed one), ``cblf_h`` (float, h of eq. 8 of the executed action, metres;
+chose the executed one), ``cblf_action`` (the executed action, in the env's action space),
+``cblf_h`` (float, h of eq. 8 of the executed action, metres;
 negative only when the fallback stop could not be verified either) and ``cblf_unverified``
 (bool: ``cblf_h < 0``, the executed action is not verified; ``docs/screen.md``, "When the stop
 cannot be verified") into every step's info, and count ``n_steps``, ``n_interventions``,
@@ -47,6 +48,8 @@ had ``h >= 0``, or, for an env whose info has neither key, a range of the next s
 .. note:: An RL algorithm on top stores the *policy's* action (PPO keeps ``u_t`` and its
    log-probability in the rollout buffer), while the env executes the screened ``u_t*``. That
    is intended (``docs/design.md``, "Data flow"): the screen is part of the environment seen by the policy.
+   :class:`~gbsrl_sb3.algos.ppo.MAPPO` with ``executed_actions=True`` stores ``info["cblf_action"]``
+   instead where the screen intervened.
 """
 
 from __future__ import annotations
@@ -283,8 +286,10 @@ class CBLFActionWrapper(gym.ActionWrapper):
         return out
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
-        obs, reward, terminated, truncated, info = self.env.step(self.action(action))
-        info = {**info, "cblf_intervened": self.last_intervened, "cblf_h": self.last_h, "cblf_unverified": self.last_h < 0.0}
+        executed = self.action(action)
+        obs, reward, terminated, truncated, info = self.env.step(executed)
+        info = {**info, "cblf_intervened": self.last_intervened, "cblf_action": executed, "cblf_h": self.last_h,
+                "cblf_unverified": self.last_h < 0.0}
         if self.liveness is not None:
             info["cblf_escape"] = self.last_escape
         if self.config.intervention_penalty:
@@ -343,6 +348,8 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         """``[num_envs]`` rows that held an escape at the last step (liveness)."""
         self.last_penalty = np.zeros(self.num_envs, dtype=np.float32)
         """``[num_envs]`` reward taken from each row at the last step (``config.intervention_penalty``)."""
+        self.last_executed: np.ndarray | None = None
+        """``[num_envs, ...]`` the actions executed at the last step (``info["cblf_action"]``)."""
         self.liveness = Liveness(self.config, self.num_envs) if self.config.liveness == "escape" else None
         """The liveness state of every row (``config.liveness == "escape"``), else None."""
         self.n_steps = 0
@@ -408,7 +415,7 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
             out, intervened, h = self.screen_actions(self._obs, self._infos, actions)
         else:
             out, intervened, h = self._screen_live(actions)
-        self.last_intervened, self.last_h = intervened, h
+        self.last_intervened, self.last_h, self.last_executed = intervened, h, out
         self.n_steps += self.num_envs - int(absent.sum())
         self.n_interventions += int(intervened.sum())
         self.n_unverified += int((h < 0.0).sum())
@@ -466,10 +473,11 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
 
     def step_wait(self) -> tuple:
         obs, rewards, dones, infos = self.venv.step_wait()
-        for info, iv, h in zip(infos, self.last_intervened.tolist(), self.last_h.tolist()):
+        for info, iv, h, a in zip(infos, self.last_intervened.tolist(), self.last_h.tolist(), self.last_executed):
             info["cblf_intervened"] = iv
             info["cblf_h"] = h
             info["cblf_unverified"] = h < 0.0
+            info["cblf_action"] = a
         if self.liveness is not None:
             for info, esc in zip(infos, self.last_escape.tolist()):
                 info["cblf_escape"] = esc
