@@ -1,17 +1,22 @@
 """End-to-end training throughput on one core: ``gbsrl train zoo/ours.yml`` beside BenchMARL's MAPPO on VMAS navigation.
 
-Run: ``.venv/bin/python benchmarks/benchmarl_peer.py [--timesteps 40960] [--frames 60000] [--config zoo/ours.yml]``.
+Run: ``.venv/bin/python benchmarks/benchmarl_peer.py [--timesteps 40960] [--frames 60000] [--config zoo/ours.yml]
+[--benchmarl-python PATH]``.
 
 Both sides train from scratch, one process each, pinned to one core where the OS allows it
 (``os.sched_setaffinity``), with one torch / OpenMP thread, and the figure is **agent-steps per
 second** of the whole training loop (rollouts, the screen, the updates):
 
-- **ours**: ``gbsrl train CONFIG --timesteps T`` into a temporary run dir; the rate is SB3's own
-  ``time/fps`` of the last row of ``progress.csv`` (agent-steps: a row per robot);
+- **ours**: ``gbsrl train CONFIG --timesteps T`` into a temporary run dir; the rate is the agent-steps
+  trained (a row per robot) over the training's ``wall_seconds`` in ``meta.json``: every rollout and
+  every update, the last one included (SB3's ``time/fps`` is logged before the last update);
 - **BenchMARL** (1.5.2, with VMAS and TorchRL; a benchmark-only install, ``pip install benchmarl vmas``,
   never a dependency of this package): ``Experiment(task=VmasTask.NAVIGATION, MappoConfig,
   MlpConfig, MlpConfig)`` on CPU for ``--frames`` frames (BenchMARL's frames are env steps of one
   agent team), no evaluation, no logger, no rendering; the rate is ``frames x n_agents / wall``.
+  ``--benchmarl-python`` names the interpreter of a separate virtual environment that holds them
+  (``python -m venv bm && bm/bin/pip install -c constraints.txt torch benchmarl==1.5.2 vmas``, so that
+  pip keeps the torch on disk), run as a child process on the same core.
 
 Without BenchMARL (as in this package's own environment) its row says so and the script still
 measures ours, exit status 0. The issue-29 figures to beat: ours 5,834 agent-steps/s vs BenchMARL
@@ -21,8 +26,8 @@ measures ours, exit status 0. The issue-29 figures to beat: ours 5,834 agent-ste
 from __future__ import annotations
 
 import argparse
-import csv
 import importlib.util
+import json
 import os
 import subprocess
 import sys
@@ -50,14 +55,23 @@ def ours(config: str, timesteps: int) -> tuple[float, float]:
                         str(run_dir), "--no-progress", "--log-every", "-1"], check=True, cwd=ROOT,
                        env={**os.environ, **ONE_THREAD}, stdout=subprocess.DEVNULL)
         wall = time.perf_counter() - t0
-        with open(run_dir / "progress.csv", newline="") as f:
-            last = list(csv.DictReader(f))[-1]
-        return float(last["time/fps"]), wall
+        segment = json.loads((run_dir / "meta.json").read_text())["segments"][-1]
+        return segment["timesteps"] / segment["wall_seconds"], wall
 
 
-def benchmarl_available() -> bool:
-    """Whether BenchMARL and VMAS import here."""
-    return all(importlib.util.find_spec(name) is not None for name in ("benchmarl", "vmas"))
+def benchmarl_available(python: str | None = None) -> bool:
+    """Whether BenchMARL and VMAS import here, or in the interpreter ``python``."""
+    if python is None:
+        return all(importlib.util.find_spec(name) is not None for name in ("benchmarl", "vmas"))
+    return subprocess.run([python, "-c", "import benchmarl, vmas"], capture_output=True).returncode == 0
+
+
+def benchmarl_in(python: str, frames: int) -> tuple[float, float]:
+    """:func:`benchmarl` in the interpreter ``python`` (a child process of this one, on its core)."""
+    out = subprocess.run([python, __file__, "--only-benchmarl", "--frames", str(frames)], check=True, text=True,
+                         capture_output=True, env={**os.environ, **ONE_THREAD}).stdout
+    rate, wall = json.loads(out.strip().splitlines()[-1])
+    return rate, wall
 
 
 def benchmarl(frames: int) -> tuple[float, float]:
@@ -93,15 +107,22 @@ def main() -> int:
     parser.add_argument("--timesteps", type=int, default=40960,
                         help="our agent-steps (whole rollouts: 8 x 256 x 4 = 8192 each)")
     parser.add_argument("--frames", type=int, default=60000, help="BenchMARL frames (one batch of its navigation default)")
+    parser.add_argument("--benchmarl-python", default=None,
+                        help="the interpreter of a separate venv with benchmarl and vmas (default: this one)")
+    parser.add_argument("--only-benchmarl", action="store_true", help=argparse.SUPPRESS)  # the child of --benchmarl-python
     args = parser.parse_args()
     one_core()
+    if args.only_benchmarl:
+        print(json.dumps(benchmarl(args.frames)))
+        return 0
     rate, wall = ours(args.config, args.timesteps)
     print(f"{'ours':10s} {args.config:22s} {rate:>10,.0f} agent-steps/s  ({args.timesteps} agent-steps, {wall:.0f} s wall)")
-    if not benchmarl_available():
-        print(f"{'BenchMARL':10s} {'mappo / vmas navigation':22s} skipped: benchmarl and vmas are not installed "
-              "(a benchmark-only install: pip install benchmarl vmas)")
+    if not benchmarl_available(args.benchmarl_python):
+        where = args.benchmarl_python or sys.executable
+        print(f"{'BenchMARL':10s} {'mappo / vmas navigation':22s} skipped: benchmarl and vmas do not import in {where} "
+              "(a benchmark-only install: pip install benchmarl vmas, or --benchmarl-python)")
         return 0
-    peer, wall = benchmarl(args.frames)
+    peer, wall = benchmarl(args.frames) if args.benchmarl_python is None else benchmarl_in(args.benchmarl_python, args.frames)
     print(f"{'BenchMARL':10s} {'mappo / vmas navigation':22s} {peer:>10,.0f} agent-steps/s  "
           f"({args.frames} frames, {wall:.0f} s wall)")
     print(f"ratio: {rate / peer:.1f}x (goal >= 10x)")

@@ -309,7 +309,7 @@ def test_a_stopped_rollout_keeps_the_values_of_its_steps_and_chunks_hold_whole_s
 
 def screened_model(**kwargs) -> MAPPO:
     fn = lambda: coop_nav_v0.parallel_env("dense", n_agents=3, t_max=40)  # noqa: E731
-    venv = CBLFVecEnvWrapper(make_vec_env(fn, 2, seed=0), CBLFConfig.from_env(fn(), r_safe=0.6))  # a wide margin: often screened
+    venv = CBLFVecEnvWrapper(make_vec_env(fn, 2, seed=0), CBLFConfig.from_env(fn(), r_safe=0.6))  # wide: often screened
     return MAPPO(GraphActorCriticPolicy, venv, n_steps=32, batch_size=48, n_epochs=1, seed=0, device="cpu",
                  policy_kwargs=dict(d_model=16), **kwargs)
 
@@ -372,5 +372,5 @@ def test_executed_log_probabilities_are_those_of_the_rollouts_policy():
 
 def test_executed_actions_without_a_screen_say_what_is_missing():
     model = world_model(executed_actions=True)
-    with pytest.raises(ValueError, match="cblf_action.*CBLFVecEnvWrapper"):
+    with pytest.raises(ValueError, match=r"cblf_action.*CBLFVecEnvWrapper"):
         model.learn(16 * 6)
