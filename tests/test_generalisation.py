@@ -87,6 +87,23 @@ def test_the_matrix_shows_learned_safety_where_runs_were_evaluated_without_the_s
     assert "## Learned safety" in text and "| ours | suite | 2 | 10% / - | 10% / 50% |" in text
 
 
+def test_the_matrix_gives_the_steps_of_successful_episodes_over_the_seeds_with_a_success(tmp_path):
+    """Steps per scenario: the mean over seeds of each seed's mean length of successful episodes,
+    with its interval; a seed without a success (avg_steps nan) is left out and the cell says how
+    many seeds it holds."""
+    runs = [fake_run(tmp_path, "ours", s, "suite", {"swap": 0.9, "door": 0.5}) for s in range(3)]
+    for s, run in enumerate(runs):
+        for scenario, steps in (("swap", 100.0 + 10 * s), ("door", float("nan") if s == 2 else 300.0 + 30 * s)):
+            row = read_csv(run / f"eval_{scenario}.csv")[0]
+            write_csv(run / f"eval_{scenario}.csv", [{**row, "avg_steps": steps}], EVAL_COLUMNS)
+    _, (row,), _ = generalisation_rows(runs, reps=200)
+    assert row["steps@swap"] == pytest.approx(110.0) and row["steps_lo@swap"] <= 110.0 <= row["steps_hi@swap"]
+    assert (row["steps@door"], row["steps_seeds@door"], row["steps_seeds@swap"]) == (pytest.approx(315.0), 2, 3)
+    text = build_generalisation(runs, tmp_path / "out", reps=200)["markdown"].read_text()
+    steps = text.split("## Steps of the successful episodes")[1]
+    assert "| ours | suite | 3 | 315 [" in steps and "(2 seeds)" in steps and "| 110 [" in steps
+
+
 def test_no_learned_safety_table_without_unscreened_evaluations(tmp_path):
     runs = [fake_run(tmp_path, "ours", 0, "suite", {"swap": 0.9})]
     assert "Learned safety" not in build_generalisation(runs, tmp_path / "out", reps=200)["markdown"].read_text()

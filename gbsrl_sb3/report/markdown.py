@@ -182,10 +182,11 @@ def improvement_markdown(columns: Sequence[str], rows: Sequence[dict], reference
 
 
 def generalisation_markdown(rows: Sequence[dict], scenarios: Sequence[str], arrival: float, success: str,
-                            collisions: str, need: str | None = None, alone: str | None = None) -> str:
+                            collisions: str, need: str | None = None, alone: str | None = None,
+                            steps: str | None = None) -> str:
     """The generalisation matrix: the success rate with its interval, the collision rate in brackets;
-    then, when some run was evaluated without its screen, the learned safety: the intervention rate /
-    the collision rate without the screen.
+    then the steps of the successful episodes; then, when some run was evaluated without its screen,
+    the learned safety: the intervention rate / the collision rate without the screen.
 
     :param rows: its rows (:func:`gbsrl_sb3.report.tables.generalisation_rows`)
     :param scenarios: its scenarios, in column order
@@ -194,6 +195,7 @@ def generalisation_markdown(rows: Sequence[dict], scenarios: Sequence[str], arri
     :param collisions: the collision rate's
     :param need: the intervention rate's (None: no learned-safety table)
     :param alone: the unscreened collision rate's
+    :param steps: the mean steps' (``steps@<scenario>``, ``_lo``, ``_hi``, ``_seeds``; None: no steps table)
     :return: the text
     """
     head = "| config | trained on | seeds | " + " | ".join(scenarios) + " |"
@@ -207,6 +209,13 @@ def generalisation_markdown(rows: Sequence[dict], scenarios: Sequence[str], arri
             coll = row[f"{collisions}@{s}"]
             cells.append(text if math.isnan(coll) else f"{text} ({percent(coll)})")
         lines.append(f"| {row['config']} | {row['train_scenario']} | {row['n_seeds']} | " + " | ".join(cells) + " |")
+    if steps:
+        lines += ["", "## Steps of the successful episodes, mean over the seeds with a success [95% interval]", "",
+                  head, "|" + "---|" * (3 + len(scenarios))]
+        for row in rows:
+            cells = [with_interval(lambda v: f"{v:.0f}", row[f"{steps}@{s}"], row[f"{steps}_lo@{s}"],
+                                   row[f"{steps}_hi@{s}"], row[f"{steps}_seeds@{s}"], row["n_seeds"]) for s in scenarios]
+            lines.append(f"| {row['config']} | {row['train_scenario']} | {row['n_seeds']} | " + " | ".join(cells) + " |")
     if need and alone and any(not math.isnan(row.get(f"{alone}@{s}", math.nan)) for row in rows for s in scenarios):
         lines += ["", "## Learned safety: interventions of the screen / collisions without it (`--no-screen`), "
                   "mean over seeds", "", head, "|" + "---|" * (3 + len(scenarios))]

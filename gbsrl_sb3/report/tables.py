@@ -533,9 +533,10 @@ def _one_n_per_scenario(rows: Sequence[Any], train_n: int) -> list[Any]:
     return [r for r in rows if r.n_agents == keep[r.scenario]]
 
 
-GENERALISATION_METRICS = (SUCCESS_RATE, COLLISION_RATE, SCREEN_NEED)
-"""The figures of the generalisation matrix from the screened evaluations: the success rate with
-its interval, the means of the collision and intervention rates."""
+GENERALISATION_METRICS = (SUCCESS_RATE, COLLISION_RATE, SCREEN_NEED, AVG_STEPS)
+"""The figures of the generalisation matrix from the screened evaluations: the success rate and
+the steps of the successful episodes with their intervals, the means of the collision and
+intervention rates."""
 
 
 @dataclass
@@ -587,6 +588,7 @@ def generalisation_rows(run_dirs: Iterable[str | Path], arrival: float = SCALABI
     scenario it was evaluated on (``gbsrl evaluate RUN --scenario ...``), mean over seeds with 95%
     intervals, at one arrival distance and one N per scenario: the training N where the run was
     evaluated at it (its own scenario next to the N of Table II), else the scenario's smallest N.
+    The mean steps of the successful episodes with their interval (over the seeds with a success).
     Its learned safety beside them: the screen's intervention rate (nan without a screen) and,
     where the runs were also evaluated with ``--no-screen`` on that scenario, the collision rate
     of the policy alone (mean over the seeds that have it; nan where none has).
@@ -601,23 +603,25 @@ def generalisation_rows(run_dirs: Iterable[str | Path], arrival: float = SCALABI
     check_reps(reps)
     per_config, scenarios = _scenario_scores(run_dirs, arrival)
     success, collisions = SUCCESS_RATE.name, COLLISION_RATE.name
-    need, alone = SCREEN_NEED.name, UNSCREENED_COLLISIONS.name
+    need, alone, steps = SCREEN_NEED.name, UNSCREENED_COLLISIONS.name, AVG_STEPS.name
     columns = ["config", "train_scenario", "n_seeds", "arrival_distance"]
     for s in scenarios:
         columns += [f"{success}@{s}", f"{success}_lo@{s}", f"{success}_hi@{s}", f"{collisions}@{s}", f"{need}@{s}",
-                    f"{alone}@{s}"]
+                    f"{alone}@{s}", f"{steps}@{s}", f"{steps}_lo@{s}", f"{steps}_hi@{s}", f"{steps}_seeds@{s}"]
     out = []
     for name, entry in per_config.items():
         est = {m: seed_estimates(entry.scores[m.column], reps, seed) for m in GENERALISATION_METRICS}
         row: dict[str, Any] = {"config": name, "train_scenario": entry.train, "n_seeds": len(entry.seeds),
                                "arrival_distance": arrival}
         for s in scenarios:
-            ok = est[SUCCESS_RATE].get(s, MISSING)
+            ok, length = est[SUCCESS_RATE].get(s, MISSING), est[AVG_STEPS].get(s, MISSING)
             unscreened = entry.unscreened.get(s)
             row.update({f"{success}@{s}": ok.mean, f"{success}_lo@{s}": ok.lo, f"{success}_hi@{s}": ok.hi,
                         f"{collisions}@{s}": est[COLLISION_RATE].get(s, MISSING).mean,
                         f"{need}@{s}": est[SCREEN_NEED].get(s, MISSING).mean,
-                        f"{alone}@{s}": float(np.mean(unscreened)) if unscreened else math.nan})
+                        f"{alone}@{s}": float(np.mean(unscreened)) if unscreened else math.nan,
+                        f"{steps}@{s}": length.mean, f"{steps}_lo@{s}": length.lo, f"{steps}_hi@{s}": length.hi,
+                        f"{steps}_seeds@{s}": length.n_seeds})
         out.append(row)
     return columns, out, scenarios
 
@@ -638,5 +642,5 @@ def build_generalisation(run_dirs: Iterable[str | Path], out_dir: str | Path, ar
         return {}
     texts = {"csv": to_csv(columns, rows),
              "markdown": generalisation_markdown(rows, scenarios, arrival, SUCCESS_RATE.name, COLLISION_RATE.name,
-                                                 SCREEN_NEED.name, UNSCREENED_COLLISIONS.name)}
+                                                 SCREEN_NEED.name, UNSCREENED_COLLISIONS.name, AVG_STEPS.name)}
     return {key: atomic_write(Path(out_dir) / GENERALISATION_FILES[key], text) for key, text in texts.items()}
