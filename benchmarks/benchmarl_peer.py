@@ -9,7 +9,9 @@ second** of the whole training loop (rollouts, the screen, the updates):
 
 - **ours**: ``gbsrl train CONFIG --timesteps T`` into a temporary run dir; the rate is the agent-steps
   trained (a row per robot) over the training's ``wall_seconds`` in ``meta.json``: every rollout and
-  every update, the last one included (SB3's ``time/fps`` is logged before the last update);
+  every update, the last one included (SB3's ``time/fps`` is logged before the last update), after a
+  short first run that leaves numba's compiled screen in its cache (a one-off of about 20 s on a fresh
+  checkout, which would otherwise count in a 40k-step measurement);
 - **BenchMARL** (1.5.2, with VMAS and TorchRL; a benchmark-only install, ``pip install benchmarl vmas``,
   never a dependency of this package): ``Experiment(task=VmasTask.NAVIGATION, MappoConfig,
   MlpConfig, MlpConfig)`` on CPU for ``--frames`` frames (BenchMARL's frames are env steps of one
@@ -109,12 +111,16 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=60000, help="BenchMARL frames (one batch of its navigation default)")
     parser.add_argument("--benchmarl-python", default=None,
                         help="the interpreter of a separate venv with benchmarl and vmas (default: this one)")
+    parser.add_argument("--no-warmup", action="store_true",
+                        help="measure ours without a first short run (that fills numba's cache of the compiled screen)")
     parser.add_argument("--only-benchmarl", action="store_true", help=argparse.SUPPRESS)  # the child of --benchmarl-python
     args = parser.parse_args()
     one_core()
     if args.only_benchmarl:
         print(json.dumps(benchmarl(args.frames)))
         return 0
+    if not args.no_warmup:  # numba compiles the screen's loops on their first call and caches them: a one-off
+        ours(args.config, 8192)
     rate, wall = ours(args.config, args.timesteps)
     print(f"{'ours':10s} {args.config:22s} {rate:>10,.0f} agent-steps/s  ({args.timesteps} agent-steps, {wall:.0f} s wall)")
     if not benchmarl_available(args.benchmarl_python):
