@@ -12,7 +12,9 @@ screen settings are replaced (``dataclasses.replace(cfg, screen={**cfg.screen, *
 - ``old``: the run's own screen (``liveness="none"``, the paper's, for the runs of ``zoo/`` before 0.3);
 - ``paper``: the paper's screen whatever the run trained with (``liveness="none"``, ``keep_r_safe=False``);
 - ``new``: ``liveness="escape"`` (:mod:`gbsrl_sb3.safety.liveness`), its default parameters, ``keep_r_safe=False``;
-- ``new+keep``: ``new`` with ``keep_r_safe=True`` (the stop stays verifiable, ``docs/screen.md``).
+- ``new+keep``: ``new`` with ``keep_r_safe=True`` (the stop stays verifiable, ``docs/screen.md``);
+- ``open``: the run's own screen with ``liveness="escape"`` and ``escape_side="open"`` (an escape
+  turns toward the clearly more open half of the scan, else to the right).
 
 Scenarios: the suite's components (``envs/scenarios/suite.yaml``) and the held-out,
 evaluation-only ``corridor_long``, ``swap_crowd`` and ``door`` (``envs/scenarios``).
@@ -58,7 +60,8 @@ from gbsrl_sb3.run.build import load_trained  # noqa: E402
 HELD_OUT = ("corridor_long", "swap_crowd", "door")
 """Evaluation-only scenarios (``envs/scenarios``, not in ``suite.yaml``)."""
 VARIANTS = {"old": {}, "paper": {"liveness": "none", "keep_r_safe": False},
-            "new": {"liveness": "escape", "keep_r_safe": False}, "new+keep": {"liveness": "escape", "keep_r_safe": True}}
+            "new": {"liveness": "escape", "keep_r_safe": False}, "new+keep": {"liveness": "escape", "keep_r_safe": True},
+            "open": {"liveness": "escape", "escape_side": "open"}}
 """Screen settings laid over the run's own, by name."""
 COLUMNS = ("run", "scenario", "variant", "n_agents", "episodes", "success", "collision", "timeout", "avg_steps",
            "unverified", "escapes", "min_h", "wall_s")

@@ -539,7 +539,8 @@ def test_fallback_turns_as_asked_per_row():
 
 @pytest.mark.parametrize("kwargs, match", [
     (dict(liveness="always"), r"CBLFConfig\.liveness: must be one of \['none', 'escape'\]"),
-    (dict(escape_side="up"), r"escape_side: must be 'right' or 'left'"),
+    (dict(escape_side="up"), r"escape_side: must be one of \['right', 'left', 'open'\]"),
+    (dict(escape_open_ratio=0.9), r"escape_open_ratio: must be >= 1"),
     (dict(stall_steps=0), r"stall_steps: must be an integer >= 1"),
     (dict(escape_steps=2.5), r"escape_steps: must be an integer >= 1"),
     (dict(stall_distance=0.0), r"stall_distance: must be > 0"),

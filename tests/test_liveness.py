@@ -168,6 +168,42 @@ def test_the_escape_turns_toward_its_heading_and_never_reverses():
     assert live.plan(v, w)[1][0] == pytest.approx(0.0, abs=1e-12)
 
 
+def test_the_open_side_is_the_left_only_where_the_left_half_is_clearly_more_open():
+    """``escape_side="open"``: hand-made scans (36 beams over the front 180 degrees): a doorway on
+    the left (long ranges there, a wall 0.3 m away on the right) turns left; the mirror image, an
+    open scan and one only slightly more open on the left keep the convention's right."""
+    cfg = dataclasses.replace(LIVE, escape_side="open")
+    left = cfg.angles > 0  # [36]
+    door_left = np.where(left, 3.0, 0.3)
+    slightly = np.where(left, 1.4, 1.0)  # 1.4 < 1.5 x 1.0
+    scans = np.stack([door_left, door_left[::-1], np.full(36, 3.5), slightly])
+    assert cfg.escape_signs(scans).tolist() == [1.0, -1.0, -1.0, -1.0]
+    assert CBLFConfig(escape_side="left").escape_signs(scans).tolist() == [1.0] * 4
+    assert LIVE.escape_signs(scans).tolist() == [-1.0] * 4
+
+
+def test_an_open_side_escape_turns_toward_the_open_half_and_holds_it():
+    """Two rows stall together, one with a doorway on its left and one on its right: the first
+    escapes to the left (its fallback turns left, its heading target escape_angle to the left), the
+    second to the right, each for its whole escape; without the scans the state says what it needs."""
+    cfg = dataclasses.replace(LIVE, escape_side="open")
+    left = cfg.angles > 0
+    scans = np.stack([np.where(left, 3.0, 0.3), np.where(left, 0.3, 3.0)])  # [2, 36]
+    live = Liveness(cfg, 2)
+    for _ in range(cfg.stall_steps):
+        _, _, turn, esc = live.plan(np.full(2, 0.22), np.zeros(2))
+        stalled = live.update(np.zeros(2), np.zeros(2), np.ones(2, dtype=bool), esc, scans=lambda k: scans[k])
+    assert stalled.all() and live.sign.tolist() == [1.0, -1.0]
+    np.testing.assert_allclose(live.target, [cfg.escape_angle, -cfg.escape_angle])
+    for _ in range(cfg.escape_steps):
+        v, w, turn, esc = live.plan(np.zeros(2), np.zeros(2))
+        assert esc.all() and turn.tolist() == [cfg.escape_turn, -cfg.escape_turn]
+        live.update(np.zeros(2), np.zeros(2), np.ones(2, dtype=bool), esc, scans=lambda k: scans[k])
+    fresh = Liveness(cfg, 1)
+    with pytest.raises(ValueError, match="escape_side='open' needs the stalled rows' scans"):
+        stuck(fresh, cfg.stall_steps)
+
+
 def test_progress_or_an_unscreened_step_is_no_stall():
     live = Liveness(LIVE, 2)
     for _ in range(5 * LIVE.stall_steps):  # screened, but moving at full speed; not screened, standing still
@@ -256,10 +292,11 @@ def pocket_env():
 def test_the_action_wrapper_escapes_a_dead_end():
     """Full speed ahead into a dead end, the fallback turning as the policy asks (not at all): the
     paper's screen stops the robot for good; the liveness layer's escape turns it round, always to
-    the right, and it drives out. Every step verified."""
-    for liveness in ("none", "escape"):
+    the right (with ``escape_side="open"`` too: the dead end is as closed on both sides), and it
+    drives out. Every step verified."""
+    for liveness, side in (("none", "right"), ("escape", "right"), ("escape", "open")):
         env = CBLFActionWrapper(pocket_env(), CBLFConfig.from_env(pocket_env(), horizon_steps=5, fallback_turn="nominal",
-                                                                  liveness=liveness))
+                                                                  liveness=liveness, escape_side=side))
         env.reset(seed=0)
         flags = []
         for _ in range(60):
@@ -272,17 +309,20 @@ def test_the_action_wrapper_escapes_a_dead_end():
         else:
             assert not any(flags[: env.config.stall_steps]) and flags[env.config.stall_steps] and env.n_escapes >= 1
             assert x < 0.9  # out of the dead end, backwards from where it faced
+            assert env.liveness.sign[0] == -1.0  # to the right
             env.reset(seed=0)
             assert not env.liveness.escaping.any()
 
 
-@pytest.mark.parametrize("scenario", ["swap", "corridor"])
-def test_no_collision_with_liveness_under_a_policy_that_never_yields(scenario):
+@pytest.mark.parametrize("scenario, side", [("swap", "right"), ("corridor", "right"), ("door", "open"),
+                                            ("corridor", "open")])
+def test_no_collision_with_liveness_under_a_policy_that_never_yields(scenario, side):
     """The escape is a nominal action the same screen checks: robots that drive at their goals at
-    full speed, never yielding, do not collide with the liveness layer on; every executed action
-    is verified (h >= 0) or the fallback stop."""
+    full speed, never yielding, do not collide with the liveness layer on, whichever side it
+    escapes to; every executed action is verified (h >= 0) or the fallback stop."""
     fn = lambda: coop_nav_v0.parallel_env(scenario, t_max=150)  # noqa: E731
-    venv = CBLFVecEnvWrapper(make_vec_env(fn, 4, seed=0), CBLFConfig.from_env(fn(), horizon_steps=5, liveness="escape"))
+    venv = CBLFVecEnvWrapper(make_vec_env(fn, 4, seed=0),
+                             CBLFConfig.from_env(fn(), horizon_steps=5, liveness="escape", escape_side=side))
     obs = venv.reset()
     for _ in range(450):
         scans = venv.scan_fn(obs, None)

@@ -272,7 +272,7 @@ class Controller:
         executed, intervened, h, _ = screen_live(
             live, actions, lambda nominal, turn: screen_rows(nominal, scan, self.screen, a.to_unicycle, a.from_unicycle,
                                                              turn),
-            a.to_unicycle, a.from_unicycle, index)
+            a.to_unicycle, a.from_unicycle, index, scans=lambda k: np.asarray(scan)[k])
         self.last_h = h
         return Screened(executed, intervened, h < 0.0)
 

@@ -24,6 +24,7 @@ class CBLFWiringWarning(UserWarning):
 
 _TWO_PI = 2.0 * np.pi
 LIVENESS = ("none", "escape")
+ESCAPE_SIDES = ("right", "left", "open")
 """The values of :attr:`CBLFConfig.liveness`."""
 
 
@@ -211,7 +212,13 @@ class CBLFConfig:
     escape_steps: int = 20
     """Steps an escape is held (hysteresis: it is not dropped when the policy's action becomes safe)."""
     escape_side: str = "right"
-    """The side every robot clears to: ``"right"`` (clockwise) or ``"left"``, the same for all robots."""
+    """The side every robot clears to: ``"right"`` (clockwise) or ``"left"``, the same for all robots;
+    or ``"open"``: to the left where the left half of the scan at the stall is clearly more open
+    (its mean range more than ``escape_open_ratio`` times the right half's, e.g. a doorway beside a
+    robot stalled at a wall), else to the right, as with ``"right"``."""
+    escape_open_ratio: float = 1.5
+    """With ``escape_side="open"``: how much more open (mean range) the left half of the scan must be
+    than the right half for an escape to turn left; near-symmetric scans keep the right."""
     escape_angle: float = 1.2
     """How far the escape's heading lies to ``escape_side`` of the heading at the stall, radians."""
     escape_speed: float = 0.5
@@ -281,26 +288,26 @@ class CBLFConfig:
             set_(self, name, bool(getattr(self, name)))
         if self.liveness not in LIVENESS:
             _fail("liveness", f"must be one of {list(LIVENESS)}, got {self.liveness!r}")
-        if self.escape_side not in ("right", "left"):
-            _fail("escape_side", f"must be 'right' or 'left', got {self.escape_side!r}")
+        if self.escape_side not in ESCAPE_SIDES:
+            _fail("escape_side", f"must be one of {list(ESCAPE_SIDES)}, got {self.escape_side!r}")
         for name in ("stall_steps", "escape_steps"):
             n = getattr(self, name)
             if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
                 _fail(name, f"must be an integer >= 1, got {n!r}")
             set_(self, name, int(n))
-        for name in ("stall_distance", "escape_angle", "escape_speed", "escape_turn", "intervention_penalty"):
+        for name in ("stall_distance", "escape_angle", "escape_speed", "escape_turn", "intervention_penalty",
+                     "escape_open_ratio"):
             set_(self, name, _real(name, getattr(self, name)))
-        if self.intervention_penalty < 0:
-            _fail("intervention_penalty",
-                  f"must be >= 0 (a reward lost per unit of ||a - a*||^2), got {self.intervention_penalty}")
-        if self.stall_distance <= 0:
-            _fail("stall_distance", f"must be > 0 metres, got {self.stall_distance}")
-        if not 0 < self.escape_speed <= 1:
-            _fail("escape_speed", f"must be a fraction of v_max in (0, 1], got {self.escape_speed}")
-        if not 0 <= self.escape_angle <= np.pi:
-            _fail("escape_angle", f"must be in [0, pi] radians, got {self.escape_angle}")
-        if self.escape_turn <= 0:
-            _fail("escape_turn", f"must be > 0 rad/s, got {self.escape_turn}")
+        for name, ok, allowed in (
+            ("intervention_penalty", self.intervention_penalty >= 0, ">= 0 (a reward lost per unit of ||a - a*||^2)"),
+            ("stall_distance", self.stall_distance > 0, "> 0 metres"),
+            ("escape_speed", 0 < self.escape_speed <= 1, "a fraction of v_max in (0, 1]"),
+            ("escape_angle", 0 <= self.escape_angle <= np.pi, "in [0, pi] radians"),
+            ("escape_turn", self.escape_turn > 0, "> 0 rad/s"),
+            ("escape_open_ratio", self.escape_open_ratio >= 1, ">= 1 (the left half at least as open as the right)"),
+        ):
+            if not ok:
+                _fail(name, f"must be {allowed}, got {getattr(self, name)}")
         try:
             speeds = tuple(_real("escape_speeds", f) for f in self.escape_speeds)
         except TypeError:
@@ -311,8 +318,22 @@ class CBLFConfig:
 
     @property
     def escape_sign(self) -> float:
-        """The sign of a turn toward ``escape_side``: -1 (clockwise) for ``"right"``, +1 for ``"left"``."""
-        return -1.0 if self.escape_side == "right" else 1.0
+        """The sign of a turn toward ``escape_side``: -1 (clockwise) for ``"right"`` (and the default
+        of ``"open"``), +1 for ``"left"``."""
+        return 1.0 if self.escape_side == "left" else -1.0
+
+    def escape_signs(self, ranges: np.ndarray) -> np.ndarray:
+        """The escape's turn sign per row from its scan at the stall (:attr:`escape_side`).
+
+        :param ranges: ``[R, n_beams]`` the rows' scans, metres, along :attr:`angles`
+        :return: ``[R]`` -1 (right) or +1 (left)
+        """
+        angles = self.angles
+        ranges = np.asarray(ranges, dtype=np.float64).reshape(-1, len(angles))
+        if self.escape_side != "open":
+            return np.full(len(ranges), self.escape_sign)
+        left, right = ranges[:, angles > 0].mean(axis=1), ranges[:, angles < 0].mean(axis=1)  # [R] each
+        return np.where(left > self.escape_open_ratio * right, 1.0, -1.0)
 
     def _set_beams(self) -> None:
         set_ = object.__setattr__

@@ -26,6 +26,12 @@ Escape
     escape is dropped after ``escape_steps`` only (hysteresis), then the policy acts again and a
     new stall needs ``stall_steps`` more screened steps.
 
+    With ``escape_side="open"`` the side is chosen once per escape, from the scan at the stall
+    (:meth:`~gbsrl_sb3.safety.config.CBLFConfig.escape_signs`): the left where the left half of the
+    scan is clearly more open than the right (a robot pushed against a wall beside a doorway turns
+    toward the doorway, not along the wall away from it), else the right. It is held for the whole
+    escape, so it does not chatter either.
+
 The screen's own part of the mode is in :func:`gbsrl_sb3.safety.cblf.screen`: the escape
 candidates (``escape_speeds`` along every beam), which an escaping row tries before its fallback
 (with ``stop_last``, the default, every row does), and the fallback's per-row ``turn``.
@@ -73,10 +79,12 @@ class Liveness:
         """``[rows]`` escape steps left (0: the policy acts)."""
         self.target = np.zeros(rows)
         """``[rows]`` heading the escape turns toward (dead-reckoned frame)."""
+        self.sign = np.zeros(rows)
+        """``[rows]`` the side of the escape held: -1 right, +1 left (0: none held yet)."""
         self.n_escapes = 0
         """Escapes begun since construction."""
 
-    STATE = ("pose", "anchor", "count", "hold", "target")
+    STATE = ("pose", "anchor", "count", "hold", "target", "sign")
     """The per-row state arrays (what :meth:`reset` clears and :meth:`resized` carries over)."""
 
     def resized(self, rows: int) -> Liveness:
@@ -132,11 +140,11 @@ class Liveness:
             error = np.mod(self.target[at] - self.pose[at, 2] + np.pi, 2 * np.pi) - np.pi  # [E] in [-pi, pi)
             v[esc] = min(max(c.escape_speed * c.v_max, c.v_min), c.v_max)
             w[esc] = np.clip(2.0 * error / c.horizon, -c.escape_turn, c.escape_turn)
-            turn[esc] = c.escape_sign * c.escape_turn
+            turn[esc] = self.sign[at] * c.escape_turn
         return v, w, turn, esc
 
     def update(self, v: np.ndarray, w: np.ndarray, intervened: np.ndarray, escaping: np.ndarray,
-               rows: Any = None) -> np.ndarray:
+               rows: Any = None, scans: Any = None) -> np.ndarray:
         """Read one step's executed actions: dead reckoning, the escapes' countdown, new stalls.
 
         :param v: ``[R]`` executed linear velocities
@@ -144,6 +152,8 @@ class Liveness:
         :param intervened: ``[R]`` the screen changed the row's action (escaping rows count)
         :param escaping: ``[R]`` the rows that held an escape at this step (from :meth:`plan`)
         :param rows: ``[R]`` the rows they belong to (indices, as given to :meth:`plan`); None: every row
+        :param scans: ``scans(k) -> [len(k), n_beams]``, the scans (metres) of the rows at positions
+            ``k`` of this call, this step's, read only when one stalls with ``escape_side="open"``
         :return: ``[R]`` the rows that stalled at this step (they escape from the next one)
         """
         c = self.config
@@ -172,7 +182,15 @@ class Liveness:
         hold[escaping] -= 1
         if stalled.any():
             hold[stalled] = c.escape_steps
-            self.target[sel[stalled] if rows is not None else stalled] = pose[stalled, 2] + c.escape_sign * c.escape_angle
+            at = sel[stalled] if rows is not None else stalled
+            if c.escape_side == "open":
+                if scans is None:
+                    raise ValueError("Liveness.update: escape_side='open' needs the stalled rows' scans (scans=)")
+                sign = c.escape_signs(scans(np.flatnonzero(stalled)))
+            else:
+                sign = np.full(int(stalled.sum()), c.escape_sign)
+            self.sign[at] = sign
+            self.target[at] = pose[stalled, 2] + sign * c.escape_angle
             count[stalled] = 0
             self.n_escapes += int(stalled.sum())
         if rows is not None:  # fancy indexing gave copies: write them back
@@ -181,7 +199,7 @@ class Liveness:
 
 
 def screen_live(live: Liveness, actions: np.ndarray, screen_fn: Any, to_unicycle: Any, from_unicycle: Any,
-                rows: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                rows: Any = None, scans: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One screened step behind the liveness layer: the escaping rows' actions replaced by their
     escapes, all of them checked by the same screen, then the executed actions read back into
     the state. The wrappers and the evaluation's controller both step so.
@@ -192,6 +210,8 @@ def screen_live(live: Liveness, actions: np.ndarray, screen_fn: Any, to_unicycle
     :param to_unicycle: env action -> (v, w)
     :param from_unicycle: (v, w) -> env action
     :param rows: ``[R]`` the rows of ``live`` they belong to (indices); None: every row, in order
+    :param scans: ``scans(k) -> [len(k), n_beams]`` the scans of the rows at positions ``k`` (for
+        ``escape_side="open"``, :meth:`Liveness.update`)
     :return: ``(executed actions, intervened [R] (escaping rows included), h [R], escaping [R])``
     """
     v_n, w_n, turn, escaping = live.plan(*to_unicycle(actions), rows)
@@ -201,7 +221,7 @@ def screen_live(live: Liveness, actions: np.ndarray, screen_fn: Any, to_unicycle
         nominal[escaping] = np.asarray(from_unicycle(v_n[escaping], w_n[escaping]), dtype=actions.dtype)
     out, intervened, h = screen_fn(nominal, turn)
     intervened = intervened | escaping
-    live.update(*to_unicycle(out), intervened, escaping, rows)
+    live.update(*to_unicycle(out), intervened, escaping, rows, scans)
     return out, intervened, h, escaping
 
 

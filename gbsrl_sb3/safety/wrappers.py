@@ -272,7 +272,8 @@ class CBLFActionWrapper(gym.ActionWrapper):
         v_s, w_s, intervened, h = screen(ranges, v, w, self.config, turn)
         intervened = bool(intervened) or escape
         if self.liveness is not None:
-            self.liveness.update(np.atleast_1d(v_s), np.atleast_1d(w_s), np.array([intervened]), np.array([escape]))
+            self.liveness.update(np.atleast_1d(v_s), np.atleast_1d(w_s), np.array([intervened]), np.array([escape]),
+                                 scans=lambda k: ranges.reshape(1, -1)[k])
         self.last_intervened, self.last_escape, self.last_h = intervened, escape, float(h)
         self.n_steps += 1
         self.n_interventions += self.last_intervened
@@ -447,7 +448,7 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         their escapes (checked by the same screen), then the executed actions read back."""
         out, intervened, h, escaping = screen_live(
             self.liveness, actions, lambda nominal, turn: self.screen_actions(self._obs, self._infos, nominal, turn),
-            self.to_unicycle, self.from_unicycle)
+            self.to_unicycle, self.from_unicycle, scans=lambda k: np.asarray(self.scan_fn(self._obs, self._infos))[k])
         self.last_escape = escaping
         return out, intervened, h
 
@@ -462,7 +463,7 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         else:
             sub, hit, h_sub, escaping = screen_live(
                 self.liveness, actions[keep], lambda nominal, turn: self.screen_actions(obs, infos, nominal, turn),
-                self.to_unicycle, self.from_unicycle, rows=keep)
+                self.to_unicycle, self.from_unicycle, rows=keep, scans=lambda k: np.asarray(self.scan_fn(obs, infos))[k])
         out = np.array(actions, dtype=np.result_type(actions, sub))
         out[keep] = sub
         intervened, h = np.zeros(self.num_envs, dtype=bool), np.full(self.num_envs, np.inf)
