@@ -196,7 +196,7 @@ def test_an_open_side_escape_turns_toward_the_open_half_and_holds_it():
     assert stalled.all() and live.sign.tolist() == [1.0, -1.0]
     np.testing.assert_allclose(live.target, [cfg.escape_angle, -cfg.escape_angle])
     for _ in range(cfg.escape_steps):
-        v, w, turn, esc = live.plan(np.zeros(2), np.zeros(2))
+        _, _, turn, esc = live.plan(np.zeros(2), np.zeros(2))
         assert esc.all() and turn.tolist() == [cfg.escape_turn, -cfg.escape_turn]
         live.update(np.zeros(2), np.zeros(2), np.ones(2, dtype=bool), esc, scans=lambda k: scans[k])
     fresh = Liveness(cfg, 1)
