@@ -122,6 +122,28 @@ def test_runtime_executes_what_the_builtin_controller_does(rows, ours, exported)
     assert np.abs(cmd.action - actions).max() <= TOL
 
 
+def test_runtime_keeps_the_liveness_state_of_the_builtin_controller(ours, exported):
+    """The shipped ``ours`` screens with the liveness layer, which keeps state from step to step:
+    through a door episode, where robots jam and escape, the runtime executes what the built-in
+    controller does at every step, escapes included, and reset starts its robots afresh."""
+    cfg, model = ours
+    assert cfg.screen["liveness"] == "escape"
+    world = make_env_fn(cfg, scenario="door", arrival_distance=1.0)()
+    builtin, runtime = make_controller(model, cfg, world), Controller.load(exported["ours"])
+    obs, _ = world.reset(seed=1_000_000)
+    for _ in range(300):
+        r = np.stack(list(obs.values()))
+        actions, intervened = builtin(r)
+        cmd = runtime.act(r)
+        assert np.array_equal(cmd.intervened, intervened) and np.abs(cmd.action - actions).max() <= TOL
+        obs = world.step(dict(zip(world.agents, actions)))[0]
+        if not world.agents:
+            break
+    assert runtime.liveness.n_escapes == builtin.liveness.n_escapes > 0
+    runtime.reset()
+    assert not runtime.liveness.state.escaping.any() and not runtime.liveness.state.pose.any()
+
+
 def test_runtime_without_screen_executes_the_policy(rows, exported):
     cfg, model = load_trained(RUNS / "masac" / "seed0")
     assert cfg.screen is None

@@ -108,9 +108,9 @@ def test_the_controller_keeps_liveness_by_slot_and_resets_only_the_slots_asked()
     rows = np.stack(list(obs.values()))
     act = make_controller(model, cfg, world)
     act.step(rows, index=np.arange(4))  # slots 0 .. 3
-    kept = act.liveness.pose[:4].copy()
+    kept = act.liveness.state.pose[:4].copy()
     act.step(rows, index=np.arange(4) + 8)  # slots 8 .. 11: the state grows to hold them, keeping 0 .. 3
-    live = act.liveness
+    live = act.liveness.state
     assert live.rows >= 12 and np.abs(live.pose[8:12]).sum() > 0 and not np.abs(live.pose[4:8]).any()
     np.testing.assert_array_equal(live.pose[:4], kept)
     live.hold[8:12] = 5

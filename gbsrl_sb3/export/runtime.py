@@ -14,6 +14,11 @@ the action ``model.predict(row, deterministic=True)`` would; with a screen, the 
 read from the row and the action screened (``screen_rows``: safe rows keep their action
 bitwise, the others get ``from_unicycle(v*, w*)``); the executed action is mapped to (v, w) by
 the robot's action map, as the env does. So (v, w) is what the simulated robot would execute.
+
+A screen with the liveness layer (``liveness: escape``, the zoo's default) keeps state from step
+to step: the controller holds each robot's (:class:`gbsrl_sb3.safety.liveness.SlotLiveness`, the
+evaluation controller's own), by the ``index`` given to :meth:`Controller.act` (default: the row's
+position); call :meth:`Controller.reset` when a robot's episode starts.
 """
 
 from __future__ import annotations
@@ -25,7 +30,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from gbsrl_sb3.export.sidecar import Sidecar, read_sidecar, sidecar_path
-from gbsrl_sb3.safety.cblf import CBLFConfig, screen
+from gbsrl_sb3.safety.cblf import CBLFConfig, screen_rows
+from gbsrl_sb3.safety.liveness import SlotLiveness
 
 
 class Command(NamedTuple):
@@ -63,6 +69,9 @@ class Controller:
     def __init__(self, session: Any, sidecar: Sidecar, name: str = "controller") -> None:
         self.session, self.sidecar, self.name = session, sidecar, name
         self._input, self._output = sidecar.onnx["input"], sidecar.onnx["output"]
+        screen = sidecar.screen
+        self.liveness = SlotLiveness(screen) if screen is not None and screen.liveness == "escape" else None
+        """The liveness state of every robot seen (a screen with ``liveness="escape"``), else None."""
 
     @classmethod
     def load(cls, path: str | Path, threads: int | None = None) -> Controller:
@@ -134,21 +143,34 @@ class Controller:
         actions = self.session.run([self._output], {self._input: rows})[0]
         return actions[0] if single else actions
 
-    def act(self, obs: Any) -> Command:
+    def reset(self, index: Any = None) -> None:
+        """Start the liveness state of these robots afresh (a new episode); None: every robot.
+        Nothing to do for a screen without the liveness layer.
+
+        :param index: the robots' indices, as given to :meth:`act`
+        """
+        if self.liveness is not None:
+            self.liveness.reset(index)
+
+    def act(self, obs: Any, index: Any = None) -> Command:
         """The executed command of observation rows: actor, screen (if any), action map.
 
         :param obs: one row ``[obs_dim]`` or a batch ``[B, obs_dim]`` (cast to float32)
+        :param index: ``[B]`` each row's robot, for the liveness state (default: the row's position)
         :return: :class:`Command` with 0-d values for one row, ``[B]`` (``action``: ``[B, 2]``) for a batch
         """
         rows, single = self._rows(obs)
         actions = self.session.run([self._output], {self._input: rows})[0]  # [B, 2] float32
         s, intervened = self.sidecar, None
-        if s.screen is not None:  # gbsrl_sb3.safety.wrappers.screen_rows, step for step
-            v, w = s.action_map.to_unicycle(actions)
-            v_s, w_s, intervened, _ = screen(np.asarray(s.scan.ranges(rows), dtype=np.float64), v, w, s.screen)
-            if intervened.any():
-                actions = actions.copy()
-                actions[intervened] = s.action_map.from_unicycle(v_s[intervened], w_s[intervened]).astype(actions.dtype)
+        if s.screen is not None:  # the evaluation controller's screen, step for step
+            scan = np.asarray(s.scan.ranges(rows), dtype=np.float64)
+            to_u, from_u = s.action_map.to_unicycle, s.action_map.from_unicycle
+            if self.liveness is None:
+                actions, intervened, _ = screen_rows(actions, scan, s.screen, to_u, from_u)
+            else:
+                actions, intervened, _, _ = self.liveness.step(
+                    actions, lambda nominal, turn: screen_rows(nominal, scan, s.screen, to_u, from_u, turn), to_u, from_u,
+                    None if index is None else np.atleast_1d(index), scans=lambda k: scan[k])
         v, w = s.action_map.to_unicycle(actions)  # [B] each, what the env executes
         if single:
             return Command(v[0], w[0], None if intervened is None else intervened[0], actions[0])

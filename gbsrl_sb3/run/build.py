@@ -210,7 +210,7 @@ class Controller:
 
     ``controller(rows)`` gives ``(executed actions, intervened)``, :meth:`step` the whole
     :class:`Screened` step. With a screen whose ``liveness`` is ``"escape"`` the controller keeps
-    each robot's liveness state (:class:`gbsrl_sb3.safety.liveness.Liveness`) by its *slot*: the
+    each robot's liveness state (:class:`gbsrl_sb3.safety.liveness.SlotLiveness`) by its *slot*: the
     ``index`` a caller gives each row (default: its position), started afresh by :meth:`reset`
     when that robot's episode starts.
 
@@ -225,28 +225,19 @@ class Controller:
         self.screen = screen_config(cfg, world)
         self._adapter = None if self.screen is None else ScreenAdapter.for_layout(world.layout, world.robot, world.lidar)
         self.liveness = None
-        """The liveness state of every slot seen so far (a screen with ``liveness="escape"``), else None."""
+        """The liveness state by slot (:class:`gbsrl_sb3.safety.liveness.SlotLiveness`; a screen with
+        ``liveness="escape"``), else None."""
+        if self.screen is not None and self.screen.liveness == "escape":
+            from gbsrl_sb3.safety.liveness import SlotLiveness
+
+            self.liveness = SlotLiveness(self.screen)
         self.last_h: np.ndarray | None = None
         """``[R]`` h of eq. (8) of the actions executed at the last :meth:`step`, metres (None without a screen)."""
 
     def reset(self, index: Any = None) -> None:
         """Start the liveness state of these slots afresh (a new episode); None: every slot."""
         if self.liveness is not None:
-            if index is None:
-                self.liveness.reset()
-            else:
-                index = np.asarray(index, dtype=np.int64)
-                self.liveness.reset(index[index < self.liveness.rows])  # slots not seen yet start afresh anyway
-
-    def _live(self, slots: int) -> Any:
-        """The liveness state, grown to hold ``slots`` slots (new ones start afresh)."""
-        from gbsrl_sb3.safety.liveness import Liveness
-
-        if self.liveness is None:
-            self.liveness = Liveness(self.screen, slots)
-        elif self.liveness.rows < slots:
-            self.liveness = self.liveness.resized(slots)
-        return self.liveness
+            self.liveness.reset(index)
 
     def step(self, rows: np.ndarray, index: Any = None) -> Screened:
         """The policy's actions for ``rows`` ``[R, obs]``, screened.
@@ -258,20 +249,16 @@ class Controller:
         actions = self.model.predict(rows, deterministic=self.deterministic)[0]
         if self.screen is None:
             return Screened(actions, None, None)
-        from gbsrl_sb3.safety.liveness import screen_live
-        from gbsrl_sb3.safety.wrappers import screen_rows
+        from gbsrl_sb3.safety.cblf import screen_rows
 
         a = self._adapter
         scan = a.scan_fn(rows, None)
-        if self.screen.liveness != "escape":
+        if self.liveness is None:
             executed, intervened, h = screen_rows(actions, scan, self.screen, a.to_unicycle, a.from_unicycle)
             self.last_h = h
             return Screened(executed, intervened, h < 0.0)
-        index = np.arange(len(rows)) if index is None else np.asarray(index, dtype=np.int64)
-        live = self._live(int(index.max()) + 1 if index.size else 0)
-        executed, intervened, h, _ = screen_live(
-            live, actions, lambda nominal, turn: screen_rows(nominal, scan, self.screen, a.to_unicycle, a.from_unicycle,
-                                                             turn),
+        executed, intervened, h, _ = self.liveness.step(
+            actions, lambda nominal, turn: screen_rows(nominal, scan, self.screen, a.to_unicycle, a.from_unicycle, turn),
             a.to_unicycle, a.from_unicycle, index, scans=lambda k: np.asarray(scan)[k])
         self.last_h = h
         return Screened(executed, intervened, h < 0.0)

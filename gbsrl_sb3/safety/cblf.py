@@ -501,4 +501,27 @@ def _screen_reference(r: np.ndarray, v: np.ndarray, w: np.ndarray, config: CBLFC
     return v_out, w_out, unsafe | bad, h_out
 
 
-__all__ = ["CBLFConfig", "CBLFWiringWarning", "candidates", "escape_candidates", "predict_arc", "safety_value", "screen"]
+def screen_rows(actions: np.ndarray, ranges: Any, config: CBLFConfig, to_unicycle: Any,
+                from_unicycle: Any, turn: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Screen a batch of env actions: the rows the screen changed are replaced, the others are
+    returned bitwise unchanged.
+
+    :param actions: ``[B, ...]`` the policy's actions in the env's action space
+    :param ranges: ``[B, n_beams]`` LiDAR ranges in metres, column ``i`` along ``config.angles[i]``
+    :param config: the screen's settings
+    :param to_unicycle: env action -> (v, w)
+    :param from_unicycle: (v, w) -> env action
+    :param turn: ``[B]`` the fallback's turn per row (:func:`gbsrl_sb3.safety.cblf.screen`), None: the config's
+    :return: ``(executed actions, intervened [B], h [B])``
+    """
+    v, w = to_unicycle(actions)  # [B] each
+    v_s, w_s, intervened, h = screen(np.asarray(ranges, dtype=np.float64), v, w, config, turn)
+    out = actions
+    if intervened.any():
+        out = actions.copy()
+        out[intervened] = np.asarray(from_unicycle(v_s[intervened], w_s[intervened]), dtype=actions.dtype)
+    return out, intervened, h
+
+
+__all__ = ["CBLFConfig", "CBLFWiringWarning", "candidates", "escape_candidates", "predict_arc", "safety_value", "screen",
+           "screen_rows"]

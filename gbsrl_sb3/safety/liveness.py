@@ -225,4 +225,48 @@ def screen_live(live: Liveness, actions: np.ndarray, screen_fn: Any, to_unicycle
     return out, intervened, h, escaping
 
 
-__all__ = ["Liveness", "screen_live"]
+class SlotLiveness:
+    """The liveness state of a controller that is handed rows of any count: one :class:`Liveness`
+    row per *slot* (the index a caller gives each robot), grown as slots appear, each started
+    afresh by :meth:`reset` when its robot's episode starts. The evaluation's controller
+    (:class:`gbsrl_sb3.run.build.Controller`) and the exported one
+    (:class:`gbsrl_sb3.export.runtime.Controller`) both keep it, so they step alike.
+
+    :param config: the screen's settings; its ``liveness`` must be ``"escape"``
+    """
+
+    def __init__(self, config: CBLFConfig) -> None:
+        self.config = config
+        self.state = Liveness(config, 0)
+        """The state of every slot seen so far."""
+
+    @property
+    def n_escapes(self) -> int:
+        """Escapes begun since construction, over every slot."""
+        return self.state.n_escapes
+
+    def reset(self, index: Any = None) -> None:
+        """Start these slots afresh (a new episode); None: every slot.
+
+        :param index: slot indices; slots not seen yet start afresh anyway
+        """
+        if index is None:
+            self.state.reset()
+        else:
+            index = np.asarray(index, dtype=np.int64)
+            self.state.reset(index[index < self.state.rows])
+
+    def step(self, actions: np.ndarray, screen_fn: Any, to_unicycle: Any, from_unicycle: Any, index: Any = None,
+             scans: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:func:`screen_live` of the rows at slots ``index`` (default ``0 .. R-1``), the state grown to hold them.
+
+        :return: ``(executed actions, intervened [R], h [R], escaping [R])``
+        """
+        index = np.arange(len(actions)) if index is None else np.asarray(index, dtype=np.int64)
+        slots = int(index.max()) + 1 if index.size else 0
+        if self.state.rows < slots:
+            self.state = self.state.resized(slots)
+        return screen_live(self.state, actions, screen_fn, to_unicycle, from_unicycle, index, scans)
+
+
+__all__ = ["Liveness", "SlotLiveness", "screen_live"]

@@ -62,7 +62,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from gbsrl_sb3.safety.adapter import SPEC_ATTRS, FromUnicycle, ScanFn, ScreenAdapter, ScreenObs, ToUnicycle, env_specs
-from gbsrl_sb3.safety.cblf import CBLFConfig, CBLFWiringWarning, screen
+from gbsrl_sb3.safety.cblf import CBLFConfig, CBLFWiringWarning, screen, screen_rows
 from gbsrl_sb3.safety.liveness import Liveness, screen_live
 
 COLLISION_KEYS = ("collided", "collision")
@@ -122,28 +122,6 @@ def _warn_wiring(who: str, config: CBLFConfig, how: str, h: float) -> None:
 def _inside_footprint(ranges: np.ndarray, config: CBLFConfig) -> np.ndarray:
     """``[...]`` the scan ``[..., n_beams]`` reads a range below robot_radius (NaN ignored)."""
     return np.fmin.reduce(np.asarray(ranges, dtype=np.float64), axis=-1) < config.robot_radius
-
-
-def screen_rows(actions: np.ndarray, ranges: Any, config: CBLFConfig, to_unicycle: ToUnicycle,
-                from_unicycle: FromUnicycle, turn: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Screen a batch of env actions: the rows the screen changed are replaced, the others are
-    returned bitwise unchanged.
-
-    :param actions: ``[B, ...]`` the policy's actions in the env's action space
-    :param ranges: ``[B, n_beams]`` LiDAR ranges in metres, column ``i`` along ``config.angles[i]``
-    :param config: the screen's settings
-    :param to_unicycle: env action -> (v, w)
-    :param from_unicycle: (v, w) -> env action
-    :param turn: ``[B]`` the fallback's turn per row (:func:`gbsrl_sb3.safety.cblf.screen`), None: the config's
-    :return: ``(executed actions, intervened [B], h [B])``
-    """
-    v, w = to_unicycle(actions)  # [B] each
-    v_s, w_s, intervened, h = screen(np.asarray(ranges, dtype=np.float64), v, w, config, turn)
-    out = actions
-    if intervened.any():
-        out = actions.copy()
-        out[intervened] = np.asarray(from_unicycle(v_s[intervened], w_s[intervened]), dtype=actions.dtype)
-    return out, intervened, h
 
 
 def _resolve(
