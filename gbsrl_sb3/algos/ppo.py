@@ -211,7 +211,7 @@ class MAPPO(PPO):
         in the policy's action space."""
         if "cblf_action" not in infos[0]:
             raise ValueError("MAPPO: executed_actions=True needs a safety screen between the policy and the env: the "
-                             "step infos have no 'cblf_action' (wrap the env in gbsrl_sb3.safety.CBLFVecEnvWrapper)")
+                             "step infos have no 'cblf_action' (wrap the env in gbsrl_sb3.safety.wrappers.CBLFVecEnvWrapper)")
         rows = np.fromiter((bool(info["cblf_intervened"]) for info in infos), dtype=bool, count=len(infos))
         actions = np.zeros((len(infos), *self.action_space.shape), dtype=np.float32)
         for i in np.flatnonzero(rows):
