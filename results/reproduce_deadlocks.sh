@@ -14,7 +14,7 @@ make install
 rm -rf $OUT && mkdir -p $OUT/levers
 # training + Table I's evaluation (suite mixture, N = 4, arrival 1.0 / 0.8 / 0.3 m, 100 trials each)
 time $G sweep zoo/ours.yml --seeds 0-4 --num-cpus 3 --runs-root $R -o $OUT/sweep_ours
-time $G sweep zoo/ours_paper.yml zoo/ours_yield.yml zoo/ours_no_attention.yml zoo/ours_no_gat.yml --seeds 0-2 \
+time $G sweep zoo/ours_paper.yml zoo/ours_yield.yml zoo/ours_no_attention.yml zoo/ours_no_gat.yml --seeds 0-4 \
     --num-cpus 3 --runs-root $R -o $OUT/sweep_rest
 HELD_OUT="corridor_long swap_crowd door"
 for k in 0 1 2 3 4; do
@@ -29,7 +29,7 @@ for k in 0 1 2 3 4; do
   # distance, 100 trials (rewrites eval.csv)
   time $G evaluate $run --n-agents 4 8 --episodes 100
 done
-for c in ours_paper ours_yield; do for k in 0 1 2; do
+for c in ours_paper ours_yield; do for k in 0 1 2 3 4; do
   # the lever table's (a) and (b): each run with its own screen (old) and with the liveness layer (new)
   time $PY benchmarks/liveness_eval.py --runs $R/$c/seed$k --episodes 30 --variant old new -o $OUT/levers/lever_${c}_seed$k.csv
 done; done

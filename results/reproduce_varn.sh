@@ -12,7 +12,7 @@ make install
 # training + Table I's evaluation (suite, N = 4, arrival 1.0 / 0.8 / 0.3 m, 100 trials each)
 time $G sweep zoo/ours_varn.yml zoo/ours_varn_no_attention.yml --seeds 0-4 --num-cpus 3 --n-agents 4 \
     --runs-root $R -o $R/tables
-time $G sweep zoo/ours_varn_no_gat.yml --seeds 0-2 --num-cpus 3 --n-agents 4 --runs-root $R -o $R/tables
+time $G sweep zoo/ours_varn_no_gat.yml --seeds 0-4 --num-cpus 3 --n-agents 4 --runs-root $R -o $R/tables
 # beyond n_max (8): random at N = 4 ... 32, the world grown at the training density above 8, 20 trials;
 # (eval_random_beyond.csv: a run's eval_random.csv of the generalisation matrix stays as it is); the MLP
 # actor cannot act on more slots than it was built for: its runs stop at N = 8
@@ -31,6 +31,14 @@ done
 # the held-out deadlock scenarios, 1.0 m, 20 trials
 for run in $R/*/seed*; do
   time $G evaluate $run --scenario corridor_long swap_crowd door --arrival 1.0 --episodes 20
+done
+# per method: each suite scenario and the held-out ones, 1.0 m, 50 trials, with the screen and without it
+for run in results/runs/ours_no_attention/seed* results/runs/ours_no_gat/seed*; do
+  time $G evaluate $run --scenario suite corridor_long swap_crowd door --arrival 1.0 --episodes 50
+  time $G evaluate $run --scenario suite corridor_long swap_crowd door --arrival 1.0 --episodes 50 --no-screen
+done
+for run in $R/*/seed*; do
+  time $G evaluate $run --scenario suite_varn corridor_long swap_crowd door --arrival 1.0 --episodes 20 --no-screen
 done
 # what is kept: configs, logs, evaluations and models (no checkpoints)
 for run in $R/*/seed*; do
