@@ -17,7 +17,7 @@ make install
 mkdir -p $OUT/levers
 # training; (d) with Table I's evaluation (suite mixture, N = 4, 100 trials per arrival distance)
 time $G sweep zoo/ours_executed.yml --seeds 0-4 --num-cpus 3 --runs-root $R -o $OUT/sweep_executed
-# (e) trains on another mixture: its Table I cells would be another distribution; it is evaluated on the suite's
+# (e) trains on another mixture; Table I evaluates it on the suite's (below)
 time $G sweep zoo/ours_hard.yml --seeds 0-2 --num-cpus 2 --runs-root $R --no-evaluate -o $OUT/sweep_hard
 for k in 0 1 2 3 4; do
   # the lever table: the run's own screen, 50 trials per scenario, 1.0 m
@@ -28,7 +28,9 @@ for k in 0 1 2 3 4; do
   if [ $k -le 2 ]; then
     time $PY benchmarks/liveness_eval.py --runs $R/ours_hard/seed$k --episodes 50 --variant old \
         -o $OUT/levers/lever_ours_hard_seed$k.csv
-    time $G evaluate $R/ours_hard/seed$k --scenario envs/scenarios/suite.yaml --arrival 1.0 0.8 0.3 --episodes 100
+    # Table I's cells on the suite's own mixture (not its training mixture): into the run's eval.csv
+    time $G evaluate $R/ours_hard/seed$k --scenario envs/scenarios/suite.yaml --arrival 1.0 0.8 0.3 --episodes 100 \
+        -o $R/ours_hard/seed$k/eval.csv
   fi
   # the open escape side at evaluation, no retraining
   time $PY benchmarks/liveness_eval.py --runs results/runs/ours/seed$k --episodes 50 --variant open \
