@@ -15,6 +15,7 @@ CONTRACTS = ("gbsrl_sb3.layout", "gbsrl_sb3.spec", "gbsrl_sb3.dataclass_io", "gb
 LOW = ("envs", *CONTRACTS)
 STORE = ("gbsrl_sb3.store", *CONTRACTS)
 SCREEN_CORE = ("gbsrl_sb3.safety.cblf", "gbsrl_sb3.safety.config")  # numpy (and numba) only
+LIVENESS = ("gbsrl_sb3.safety.liveness",)  # numpy and the screen's config only
 ALLOWED = {  # layer -> the project modules its files may import (prefixes)
     "gbsrl_sb3.layout": (),
     "gbsrl_sb3.spec": (),
@@ -32,7 +33,7 @@ ALLOWED = {  # layer -> the project modules its files may import (prefixes)
     "gbsrl_sb3.report": ("gbsrl_sb3.report", *STORE),
     "gbsrl_sb3.export": ("gbsrl_sb3.export", "gbsrl_sb3.run", "gbsrl_sb3.safety", *STORE),
     "gbsrl_sb3.export.sidecar": (*SCREEN_CORE, *CONTRACTS),  # read by the runtime: numpy and the screen only
-    "gbsrl_sb3.export.runtime": ("gbsrl_sb3.export.sidecar", *SCREEN_CORE, *CONTRACTS),  # no torch, no SB3
+    "gbsrl_sb3.export.runtime": ("gbsrl_sb3.export.sidecar", *SCREEN_CORE, *LIVENESS, *CONTRACTS),  # no torch, no SB3
     "gbsrl_sb3.cli": ("gbsrl_sb3", "envs"),
     "gbsrl_sb3.__main__": ("gbsrl_sb3.cli",),
 }
