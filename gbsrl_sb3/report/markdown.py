@@ -183,7 +183,7 @@ def improvement_markdown(columns: Sequence[str], rows: Sequence[dict], reference
 
 def generalisation_markdown(rows: Sequence[dict], scenarios: Sequence[str], arrival: float, success: str,
                             collisions: str, need: str | None = None, alone: str | None = None,
-                            steps: str | None = None) -> str:
+                            length: str | None = None) -> str:
     """The generalisation matrix: the success rate with its interval, the collision rate in brackets;
     then the steps of the successful episodes; then, when some run was evaluated without its screen,
     the learned safety: the intervention rate / the collision rate without the screen.
@@ -195,34 +195,33 @@ def generalisation_markdown(rows: Sequence[dict], scenarios: Sequence[str], arri
     :param collisions: the collision rate's
     :param need: the intervention rate's (None: no learned-safety table)
     :param alone: the unscreened collision rate's
-    :param steps: the mean steps' (``steps@<scenario>``, ``_lo``, ``_hi``, ``_seeds``; None: no steps table)
+    :param length: the mean steps' (``steps@<scenario>``, ``_lo``, ``_hi``, ``_seeds``; None: no steps table)
     :return: the text
     """
-    head = "| config | trained on | seeds | " + " | ".join(scenarios) + " |"
+    header = ["config", "trained on", "seeds", *scenarios]
+
+    def matrix(cell: Callable[[dict, str], str]) -> list[str]:  # one table: a row per config, a cell per scenario
+        return md_table(header, ([row["config"], row["train_scenario"], str(row["n_seeds"]),
+                                  *(cell(row, s) for s in scenarios)] for row in rows))
+
+    def success_cell(row: dict, s: str) -> str:
+        n = row["n_seeds"]
+        text = with_interval(percent, row[f"{success}@{s}"], row[f"{success}_lo@{s}"], row[f"{success}_hi@{s}"], n, n)
+        coll = row[f"{collisions}@{s}"]
+        return text if math.isnan(coll) else f"{text} ({percent(coll)})"
+
     lines = [f"# Generalisation: success (collisions) at arrival distance {arrival:g} m, mean over seeds [95% interval]",
-             "", head, "|" + "---|" * (3 + len(scenarios))]
-    for row in rows:
-        cells = []
-        for s in scenarios:
-            n = row["n_seeds"]
-            text = with_interval(percent, row[f"{success}@{s}"], row[f"{success}_lo@{s}"], row[f"{success}_hi@{s}"], n, n)
-            coll = row[f"{collisions}@{s}"]
-            cells.append(text if math.isnan(coll) else f"{text} ({percent(coll)})")
-        lines.append(f"| {row['config']} | {row['train_scenario']} | {row['n_seeds']} | " + " | ".join(cells) + " |")
-    if steps:
+             "", *matrix(success_cell)]
+    if length:
         lines += ["", "## Steps of the successful episodes, mean over the seeds with a success [95% interval]", "",
-                  head, "|" + "---|" * (3 + len(scenarios))]
-        for row in rows:
-            cells = [with_interval(lambda v: f"{v:.0f}", row[f"{steps}@{s}"], row[f"{steps}_lo@{s}"],
-                                   row[f"{steps}_hi@{s}"], row[f"{steps}_seeds@{s}"], row["n_seeds"]) for s in scenarios]
-            lines.append(f"| {row['config']} | {row['train_scenario']} | {row['n_seeds']} | " + " | ".join(cells) + " |")
+                  *matrix(lambda row, s: with_interval(steps, row[f"{length}@{s}"], row[f"{length}_lo@{s}"],
+                                                       row[f"{length}_hi@{s}"], row[f"{length}_seeds@{s}"],
+                                                       row["n_seeds"]))]
     if need and alone and any(not math.isnan(row.get(f"{alone}@{s}", math.nan)) for row in rows for s in scenarios):
         lines += ["", "## Learned safety: interventions of the screen / collisions without it (`--no-screen`), "
-                  "mean over seeds", "", head, "|" + "---|" * (3 + len(scenarios))]
-        for row in rows:
-            cells = [" / ".join("-" if math.isnan(v) else percent(v) for v in (row[f"{need}@{s}"], row[f"{alone}@{s}"]))
-                     for s in scenarios]
-            lines.append(f"| {row['config']} | {row['train_scenario']} | {row['n_seeds']} | " + " | ".join(cells) + " |")
+                  "mean over seeds", "",
+                  *matrix(lambda row, s: " / ".join("-" if math.isnan(v) else percent(v)
+                                                    for v in (row[f"{need}@{s}"], row[f"{alone}@{s}"])))]
     return "\n".join(lines) + "\n"
 
 

@@ -24,8 +24,9 @@ class CBLFWiringWarning(UserWarning):
 
 _TWO_PI = 2.0 * np.pi
 LIVENESS = ("none", "escape")
-ESCAPE_SIDES = ("right", "left", "open")
 """The values of :attr:`CBLFConfig.liveness`."""
+ESCAPE_SIDES = ("right", "left", "open")
+"""The values of :attr:`CBLFConfig.escape_side`."""
 
 
 def _fail(name: str, msg: str) -> None:
