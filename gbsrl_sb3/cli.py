@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import shlex
 import sys
@@ -247,11 +248,13 @@ def _evaluate(args: argparse.Namespace) -> None:
     import tempfile
 
     from gbsrl_sb3.run.build import check_trained
-    from gbsrl_sb3.run.evaluate import evaluate_run, resolve_checkpoint
+    from gbsrl_sb3.run.evaluate import default_out, evaluate_run, resolve_checkpoint
 
     # a wrong run dir is one line before anything is printed
     checkpoint = checkpoint_arg(args.run_dir, args.checkpoint)
-    check_trained(args.run_dir, resolve_checkpoint(args.run_dir, checkpoint) if checkpoint else None)
+    model_path = resolve_checkpoint(args.run_dir, checkpoint) if checkpoint else None
+    check_trained(args.run_dir, model_path)
+    overrides = _screen_sets(args.screen_set)
     scenarios = _expand_suite(args.scenario) if args.scenario else [None]
     if len(scenarios) > 1 and args.out and Path(args.out).suffix == ".csv":
         raise SystemExit(f"gbsrl evaluate: -o/--out {args.out}: with several scenarios -o/--out is a folder "
@@ -279,15 +282,17 @@ def _evaluate(args: argparse.Namespace) -> None:
             cell.start(done[0] + 1, cells)
 
         out = args.out
-        if out and len(scenarios) > 1:
-            out = Path(out) / f"eval_{Path(scenario).stem}.csv"
+        if out and (len(scenarios) > 1 or Path(out).is_dir() or str(out).endswith(("/", os.sep))):
+            # a folder: the file the run dir would get, so that screened, unscreened and overridden
+            # evaluations of one scenario never overwrite each other there
+            out = Path(out) / default_out(Path(), model_path, args.sim, scenario, not args.no_screen, overrides).name
         try:
             with tempfile.TemporaryDirectory(prefix="gbsrl-irsim-") as tmp, warnings.catch_warnings():
                 world = irsim_world_for(scenario, Path(tmp)) if args.sim == "irsim" and scenario else scenario
                 evaluate_run(args.run_dir, episodes=args.episodes, arrivals=args.arrival, n_agents=args.n_agents,
                              out=out, checkpoint=checkpoint, progress=show, scale_world=args.scale_world, sim=args.sim,
                              scenario=world, trust=args.trust, screen=not args.no_screen, trial_progress=cell,
-                             screen_overrides=_screen_sets(args.screen_set), zero_shot_rule=args.zero_shot_rule)
+                             screen_overrides=overrides, zero_shot_rule=args.zero_shot_rule)
         except ImportError as err:  # ir-sim, an optional extra
             raise SystemExit(f"gbsrl evaluate: {err}") from None
         finally:

@@ -47,6 +47,20 @@ def test_no_screen_on_the_cli_writes_eval_noscreen(ours):
     assert row.config == "ours" and math.isnan(row.metrics["intervention_rate"])
 
 
+def test_a_folder_output_keeps_screened_and_unscreened_files_apart(ours, tmp_path):
+    from gbsrl_sb3.cli import main as gbsrl_main
+
+    folder = tmp_path / "evals"
+    folder.mkdir()
+    base = ["evaluate", str(ours), "--scenario", "corridor", "--episodes", "2", "--arrival", "1.0", "-o", str(folder)]
+    gbsrl_main(base)
+    gbsrl_main([*base, "--no-screen"])
+    (screened,) = read_eval_file(folder / "eval_corridor.csv")
+    (alone,) = read_eval_file(folder / "eval_corridor_noscreen.csv")
+    assert screened.metrics["intervention_rate"] > 0 and math.isnan(alone.metrics["intervention_rate"])
+    assert (folder / "config.yml").read_bytes() == (ours / "config.yml").read_bytes()  # gbsrl table reads the folder
+
+
 def test_no_screen_on_a_run_without_a_screen_is_refused(tmp_path):
     run = shipped(tmp_path, "mappo")
     with pytest.raises(ValueError, match="trained without a screen"):
