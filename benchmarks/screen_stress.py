@@ -86,7 +86,8 @@ from envs import coop_nav_v0
 from envs.engine import position_scale
 from envs.geometry import point_segment_distance
 from envs.scenario import ScenarioConfig, load_scenario, mixture_components
-from gbsrl_sb3.algos.active import arrived_rows, can_act_next
+from gbsrl_sb3.algos.active import can_act_next
+from gbsrl_sb3.infos import info_flags
 from gbsrl_sb3.run.build import screen_config
 from gbsrl_sb3.run.config import TrainConfig, load_config
 from gbsrl_sb3.run.monitor import count_interventions
@@ -347,7 +348,7 @@ def run_cell(scenario: ScenarioConfig, policy: str, screen: TrainConfig | None, 
                 tally.coll_eps += outcome == "collision"
                 tally.success += outcome == "success"
                 tally.timeout += outcome == "timeout"
-            arrived = ~can_act_next(arrived_rows(infos), dones)
+            arrived = ~can_act_next(info_flags(infos, "arrived"), dones)
     tally.seconds = time.perf_counter() - t0
     tally.wiring = any(issubclass(w.category, CBLFWiringWarning) for w in caught)
     tally.min_rr, tally.min_ro = dist.min_rr, dist.min_ro

@@ -21,7 +21,8 @@ from envs.engine import WorldBatch
 from envs.scenario import load_scenario
 from envs.vector import CoopNavVectorEnv
 from envs.worlds import WorldSampler, make_world, pad_absent
-from gbsrl_sb3.algos.active import absent_rows, can_act_next
+from gbsrl_sb3.algos.active import can_act_next
+from gbsrl_sb3.infos import info_flags
 
 
 def _pair(scenario: str, n: int, alloc: int = 8, seed: int = 0, **keys):
@@ -72,7 +73,7 @@ def test_absent_robots_are_reported_and_inactive():
     resets = 0
     for _ in range(300):
         obs, _, term, trunc, infos = env.step(rng.uniform(-1, 1, (env.num_envs, 2)))
-        absent = absent_rows(infos)
+        absent = info_flags(infos, "absent")
         assert np.array_equal(absent, ~env.batch.present.ravel())  # after a reset: the new episode's
         can = can_act_next(np.array([i["arrived"] for i in infos]), term | trunc, absent)
         assert not can[absent].any()
@@ -195,7 +196,7 @@ def test_the_screen_passes_absent_rows_through_unpenalised(liveness):
     rng = np.random.default_rng(0)
     counted = 0
     for _ in range(200):
-        absent = absent_rows(venv._infos)
+        absent = info_flags(venv._infos, "absent")
         actions = rng.uniform(-1, 1, (venv.num_envs, 2)).astype(np.float32)
         venv.step_async(actions)
         assert not venv.last_intervened[absent].any() and np.isinf(venv.last_h[absent]).all()
@@ -215,7 +216,7 @@ def test_mappo_starts_with_the_absent_rows_of_the_first_episodes_inactive():
     venv, probe = build_vec_env(cfg, 2, seed=3)
     model = make_model(cfg, __import__("gbsrl_sb3.algos.ppo", fromlist=["MAPPO"]).MAPPO, venv, probe)
     model._setup_learn(64)
-    assert np.array_equal(model._last_active, (~absent_rows(venv.reset_infos)).astype(np.float32))
+    assert np.array_equal(model._last_active, (~info_flags(venv.reset_infos, "absent")).astype(np.float32))
     assert (model._last_active == 0).any()
 
 

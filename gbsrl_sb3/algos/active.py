@@ -11,29 +11,11 @@ have every robot active.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-
-def arrived_rows(infos: Sequence[dict]) -> np.ndarray:
-    """``info["arrived"]`` of every row after a step (False where the env does not report it).
-
-    :param infos: the step's infos, one per row
-    :return: ``[rows]`` bool
-    """
-    return np.fromiter((bool(info.get("arrived", False)) for info in infos), dtype=bool, count=len(infos))
-
-
-def absent_rows(infos: Sequence[dict]) -> np.ndarray:
-    """``info["absent"]`` of every row: a robot that is not part of the (next) episode, with
-    ``n_agents_choices`` (False where the env does not report it).
-
-    :param infos: the step's infos, one per row (at a reset: the new episode's flags)
-    :return: ``[rows]`` bool
-    """
-    return np.fromiter((bool(info.get("absent", False)) for info in infos), dtype=bool, count=len(infos))
+from gbsrl_sb3.infos import info_flags
 
 
 def absent_after_reset(venv: Any) -> np.ndarray | None:
@@ -46,7 +28,7 @@ def absent_after_reset(venv: Any) -> np.ndarray | None:
     while env is not None:
         infos = getattr(env, "reset_infos", None)
         if infos and any("absent" in info for info in infos):
-            return absent_rows(infos)
+            return info_flags(infos, "absent")
         env = getattr(env, "venv", None)
     return None
 
@@ -55,9 +37,9 @@ def can_act_next(arrived: np.ndarray, dones: np.ndarray, absent: np.ndarray | No
     """Rows whose action at the next step will act: not arrived, or their world was just reset,
     and not absent from the next step's episode.
 
-    :param arrived: ``[rows]`` arrived after this step (:func:`arrived_rows`)
+    :param arrived: ``[rows]`` arrived after this step (:func:`gbsrl_sb3.infos.info_flags` ``"arrived"``)
     :param dones: ``[rows]`` the world's episode ended at this step
-    :param absent: ``[rows]`` absent from the episode of the next step (:func:`absent_rows`); None: nobody
+    :param absent: ``[rows]`` absent from the episode of the next step (``"absent"``); None: nobody
     :return: ``[rows]`` bool
     """
     can = ~arrived | np.asarray(dones, dtype=bool)

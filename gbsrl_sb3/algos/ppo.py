@@ -55,8 +55,9 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.utils import explained_variance
 
-from gbsrl_sb3.algos.active import absent_after_reset, absent_rows, arrived_rows, can_act_next
+from gbsrl_sb3.algos.active import absent_after_reset, can_act_next
 from gbsrl_sb3.algos.rollout import ActiveRolloutBuffer
+from gbsrl_sb3.infos import info_flags
 
 
 def masked_mean(x: th.Tensor, mask: th.Tensor) -> th.Tensor:
@@ -212,7 +213,7 @@ class MAPPO(PPO):
         if "cblf_action" not in infos[0]:
             raise ValueError("MAPPO: executed_actions=True needs a safety screen between the policy and the env: the "
                              "step infos have no 'cblf_action' (wrap the env in gbsrl_sb3.safety.wrappers.CBLFVecEnvWrapper)")
-        rows = np.fromiter((bool(info["cblf_intervened"]) for info in infos), dtype=bool, count=len(infos))
+        rows = info_flags(infos, "cblf_intervened")
         actions = np.zeros((len(infos), *self.action_space.shape), dtype=np.float32)
         for i in np.flatnonzero(rows):
             actions[i] = infos[i]["cblf_action"]
@@ -228,7 +229,7 @@ class MAPPO(PPO):
         if dones is None or not isinstance(self.rollout_buffer, ActiveRolloutBuffer):
             return
         self.rollout_buffer.pending_active = self._last_active
-        self._last_active = can_act_next(arrived_rows(infos), dones, absent_rows(infos)).astype(np.float32)
+        self._last_active = can_act_next(info_flags(infos, "arrived"), dones, info_flags(infos, "absent")).astype(np.float32)
         if self.executed_actions:
             self.rollout_buffer.pending_executed = self._executed_rows(infos)
 

@@ -44,7 +44,8 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.vec_env import VecNormalize
 
-from gbsrl_sb3.algos.active import absent_rows, arrived_rows, can_act_next
+from gbsrl_sb3.algos.active import can_act_next
+from gbsrl_sb3.infos import info_flags
 from gbsrl_sb3.layout import ObsLayout
 
 
@@ -200,11 +201,11 @@ class WorldReplayBuffer(ReplayBuffer):
         if not self._checked:
             self._first_add(obs)
         pos = self.pos
-        arrived = arrived_rows(infos)  # [n_envs] after step t
+        arrived = info_flags(infos, "arrived")  # [n_envs] after step t
         self.active[pos] = ~self._arrived  # the action of step t acted
         self.next_active[pos] = ~arrived  # the action of step t + 1 will act
         super().add(obs, next_obs, action, reward, done, infos)
-        self._arrived = ~can_act_next(arrived, done, absent_rows(infos))  # a finished world starts afresh
+        self._arrived = ~can_act_next(arrived, done, info_flags(infos, "absent"))  # a finished world starts afresh
 
     # --- sampling ----------------------------------------------------------------------
     def sample(self, batch_size: int, env: VecNormalize | None = None) -> WorldReplaySamples:

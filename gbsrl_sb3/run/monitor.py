@@ -19,8 +19,9 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from gbsrl_sb3.algos.active import absent_after_reset, absent_rows, arrived_rows, can_act_next
+from gbsrl_sb3.algos.active import absent_after_reset, can_act_next
 from gbsrl_sb3.atomic import atomic_write
+from gbsrl_sb3.infos import info_flags
 from gbsrl_sb3.store.rundir import MONITOR_COLUMNS, read_monitor_rows
 
 
@@ -109,15 +110,16 @@ class WorldMonitor(VecEnvWrapper):
         obs, rewards, dones, infos = self.venv.step_wait()
         self.timesteps += self.num_envs
         if "cblf_intervened" in infos[0]:  # the rate counts robots that could still move, as evaluation does
-            hit = np.fromiter((info["cblf_intervened"] for info in infos), dtype=bool, count=self.num_envs)
+            hit = info_flags(infos, "cblf_intervened")
             shape = (self.n_worlds, self.n_agents)
             hits, moving = count_interventions(hit.reshape(shape), self._arrived.reshape(shape))
             self._interventions += hits
             self._moving += moving
             if "cblf_unverified" in infos[0]:
-                bad = np.fromiter((info["cblf_unverified"] for info in infos), dtype=bool, count=self.num_envs)
+                bad = info_flags(infos, "cblf_unverified")
                 self._unverified += count_interventions(bad.reshape(shape), self._arrived.reshape(shape))[0]
-            self._arrived = ~can_act_next(arrived_rows(infos), dones, absent_rows(infos))  # a new episode: nobody arrived
+            # a new episode: nobody arrived
+            self._arrived = ~can_act_next(info_flags(infos, "arrived"), dones, info_flags(infos, "absent"))
         for k in np.flatnonzero(dones[:: self.n_agents]):
             info = infos[k * self.n_agents]
             length = int(info.get("episode_length", 0))

@@ -61,6 +61,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from gbsrl_sb3.infos import info_flags
 from gbsrl_sb3.safety.adapter import SPEC_ATTRS, FromUnicycle, ScanFn, ScreenAdapter, ScreenObs, ToUnicycle, env_specs
 from gbsrl_sb3.safety.cblf import CBLFConfig, CBLFWiringWarning, screen, screen_rows
 from gbsrl_sb3.safety.liveness import Liveness, screen_live
@@ -387,7 +388,7 @@ class CBLFVecEnvWrapper(VecEnvWrapper):
         if self._obs is None:
             raise RuntimeError(f"{type(self).__name__}: call reset() before step(): the screen needs a scan")
         actions = np.asarray(actions)
-        absent = np.fromiter((bool(info.get("absent", False)) for info in self._infos), dtype=bool, count=self.num_envs)
+        absent = info_flags(self._infos, "absent")
         if absent.any():
             out, intervened, h = self._screen_present(actions, np.flatnonzero(~absent))
         elif self.liveness is None:
