@@ -155,6 +155,17 @@ class CorridorLayout:
     """Length of the corridor (thickness of the wall) in metres."""
     margin: float = 1.0
     """Distance of the start and goal rows from the world's left / right edges."""
+    offset: float = 0.0
+    """The corridor's centre line is drawn per episode within +- ``offset`` metres of the world's
+    (uniformly), while the robots' rows stay about the world's: a robot must find a gap that is
+    not on its way. 0: the corridor on the world's centre line (nothing drawn)."""
+
+    def __post_init__(self) -> None:
+        for key in ("gap", "length", "margin"):
+            if not getattr(self, key) > 0:
+                raise ValueError(f"corridor.{key}: must be > 0 metres, got {getattr(self, key)}")
+        if not self.offset >= 0:
+            raise ValueError(f"corridor.offset: must be >= 0 metres, got {self.offset}")
 
 
 @dataclass(frozen=True)

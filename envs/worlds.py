@@ -207,13 +207,18 @@ def _corridor(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
     n, p, r = cfg.n_agents, cfg.corridor, cfg.robot.radius
     xm, ym = cfg.width / 2, cfg.height / 2
     x0, x1 = xm - p.length / 2, xm + p.length / 2
-    walls = [np.array([[x0, 0.0], [x1, 0.0], [x1, ym - p.gap / 2], [x0, ym - p.gap / 2]]),
-             np.array([[x0, ym + p.gap / 2], [x1, ym + p.gap / 2], [x1, cfg.height], [x0, cfg.height]])]
+    if p.gap / 2 + p.offset >= ym:
+        raise ValueError(f"corridor: gap / 2 + offset ({p.gap / 2 + p.offset:g} m) must stay below half the world's "
+                         f"height ({ym:g} m), so that a wall stands on both sides of the corridor")
     left = np.arange(n) % 2 == 0
     k = np.arange(n) // 2
     n_rows = int(np.ceil(n / 2))
     ys = ym + (k - (n_rows - 1) / 2) * max(4 * r, min(0.8, (cfg.height - 2 * p.margin) / max(n_rows, 1)))
     ys = ys + rng.uniform(-0.05, 0.05, size=n)
+    # drawn after the robots (which an offset leaves where they were), and only with an offset: the same worlds
+    yc = ym + rng.uniform(-p.offset, p.offset) if p.offset > 0 else ym
+    walls = [np.array([[x0, 0.0], [x1, 0.0], [x1, yc - p.gap / 2], [x0, yc - p.gap / 2]]),
+             np.array([[x0, yc + p.gap / 2], [x1, yc + p.gap / 2], [x1, cfg.height], [x0, cfg.height]])]
     sx = np.where(left, p.margin, cfg.width - p.margin)
     gx = np.where(left, cfg.width - p.margin, p.margin)
     starts, goals = np.column_stack([sx, ys]), np.column_stack([gx, ys[::-1] if n > 1 else ys])

@@ -116,3 +116,30 @@ def test_batched_mixture_matches_one_world_at_a_time():
 def test_bad_mixtures_name_the_key(data, match):
     with pytest.raises(ValueError, match=match):
         coop_nav_v0.parallel_env("random", **data)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_an_offset_corridor_draws_its_gap_off_the_robots_way_and_none_keeps_the_worlds(seed):
+    cfg = load_scenario("corridor_offset")
+    p, ym = cfg.corridor, cfg.height / 2
+    w = make_world(cfg, np.random.default_rng(seed))
+    south, north = w.polygons
+    lo, hi = south[:, 1].max(), north[:, 1].min()  # the gap between the walls
+    assert hi - lo == pytest.approx(p.gap) and abs((lo + hi) / 2 - ym) <= p.offset + 1e-12
+    assert south[:, 1].min() == 0.0 and north[:, 1].max() == cfg.height  # walls on both sides, floor to ceiling
+    plain = make_world(load_scenario("corridor_offset", corridor={**vars(p), "offset": 0.0}), np.random.default_rng(seed))
+    ref = make_world(load_scenario("corridor"), np.random.default_rng(seed))
+    assert np.array_equal(plain.starts, ref.starts) and np.array_equal(plain.goals, ref.goals)
+    assert all(np.array_equal(a, b) for a, b in zip(plain.polygons, ref.polygons))  # no offset: the corridor's worlds
+    np.testing.assert_array_equal(w.starts, ref.starts)  # the robots' rows do not move with the gap
+
+
+@pytest.mark.parametrize("corridor, match", [
+    ({"offset": -0.1}, r"corridor\.offset: must be >= 0"),
+    ({"gap": 0.0}, r"corridor\.gap: must be > 0"),
+    ({"offset": 2.3}, r"gap / 2 \+ offset \(2\.7 m\) must stay below half the world's height"),
+])
+def test_bad_corridors_name_the_key(corridor, match):
+    with pytest.raises(ValueError, match=match):
+        coop_nav_v0.parallel_env("corridor", corridor=corridor).reset(seed=0)

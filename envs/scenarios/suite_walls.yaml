@@ -1,0 +1,20 @@
+# The harder suite (suite_hard.yaml) with walls whose gap is off the robots' way: two of its three
+# corridor draws keep the suite's corridor, the third becomes corridor_offset.yaml (the gap's centre
+# line drawn within +- 1.2 m of the world's), drawn twice as often. Same robots, LiDAR, reward, N
+# and arrival distances; the held-out corridor_long, swap_crowd and door stay out of it.
+# zoo/ours_walls.yml trains on it.
+name: suite_walls
+layout: mixture
+n_agents: 4
+n_max: 8
+arrival_distance: 0.3
+arrival_distances: [1.0, 0.8, 0.3]
+comm_range: 2.0
+mixture:
+  - {scenario: random, weight: 2}
+  - {scenario: swap, weight: 2}
+  - {scenario: corridor, weight: 2}
+  - {scenario: corridor_offset, weight: 2}
+  - {scenario: sudden_stop, weight: 1}
+  - {scenario: dense, weight: 2}
+  - {scenario: circle, weight: 1}
