@@ -4,7 +4,7 @@ Run: ``.venv/bin/python benchmarks/liveness_eval.py [--runs results/runs/ours/se
 [--episodes 50] [--arrival 1.0] [--scenarios corridor swap ...] [--variant old new ...] [-o liveness.csv]``.
 
 For every shipped run that has a ``model.zip``, every scenario and every *variant* of the
-screen, the evaluation protocol's trials (:func:`gbsrl_sb3.run.evaluate._cell_trials`, hence
+screen, the evaluation protocol's trials (:func:`gbsrl_sb3.run.evaluate.cell_setup` and ``cell_trials``, hence
 :func:`gbsrl_sb3.run.evaluate.run_trials`: the same seeds ``EVAL_SEED_BASE + k``, the policy's mean
 action, ``--arrival`` metres, the scenario's own robot count) with the run's configuration whose
 screen settings are replaced (``dataclasses.replace(cfg, screen={**cfg.screen, **variant})``):
@@ -99,15 +99,12 @@ def cell(run_dir: Path, cfg: Any, model: Any, scenario: str, variant: str, episo
     where = str(ROOT / "envs" / "scenarios" / f"{scenario}.yaml")
     run_cfg = dataclasses.replace(cfg, screen={**(cfg.screen or {}), **VARIANTS[variant]})
     evaluated = evaluate.eval_config(run_cfg, where)
-    base, fixed = evaluate._base_world(evaluated, evaluate.world_config(run_cfg), where)
-    overrides = evaluate._cell_overrides(base, fixed, base.n_agents, None, where)
-    world = evaluate.world_config(evaluated, **overrides)
-    actor = evaluate._actor_for(model, world, evaluate.world_config(run_cfg), where)
+    world, overrides, actor = evaluate.cell_setup(model, run_cfg, evaluated, where)
     seeds = [evaluate.EVAL_SEED_BASE + k for k in range(episodes)]
     controllers: list = []
     t0 = time.perf_counter()
     with observed(controllers):
-        trials = evaluate._cell_trials(actor, evaluated, "builtin", None, seeds, n_parallel, arrival, overrides)
+        trials = evaluate.cell_trials(actor, evaluated, "builtin", None, seeds, n_parallel, arrival, overrides)
     wall = time.perf_counter() - t0
     fig = evaluate.summarise(trials, True)
     escapes = sum(c.liveness.n_escapes for c in controllers if getattr(c, "liveness", None) is not None)

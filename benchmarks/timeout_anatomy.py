@@ -5,9 +5,10 @@ Run: ``.venv/bin/python benchmarks/timeout_anatomy.py [--runs results/runs/ours/
 
 Every trial of the evaluation protocol (seeds ``EVAL_SEED_BASE + k``, the policy's mean action,
 arrival at ``--arrival`` metres, the scenario's own robot count) is replayed one world at a time by
-the evaluation's own controller, with the run's screen (``old``) or ``--variant`` laid over it as in
-``benchmarks/liveness_eval.py``. For every robot that has not arrived when a trial times out,
-:func:`classify` says what holds it, from the last ``--window`` steps:
+the evaluation's own controller on the protocol's world (``gbsrl_sb3.run.evaluate.cell_setup``),
+with the run's screen (``old``) or ``--variant`` laid over it as in ``benchmarks/liveness_eval.py``.
+For every robot that has not arrived when a trial times out, :func:`classify` says what holds it,
+from the last ``--window`` steps:
 
 - ``jam``: another robot within ``--near`` metres of it (a deadlock between robots, which the
   screen's liveness layer and a yield rule address);
@@ -76,8 +77,9 @@ def cell(run_dir: Path, scenario: str, variant: str, episodes: int, arrival: flo
     run_cfg = dataclasses.replace(cfg, screen={**(cfg.screen or {}), **VARIANTS[variant]})
     where = scenario if Path(scenario).suffix else str(ROOT / "envs" / "scenarios" / f"{scenario}.yaml")
     evaluated = evaluate.eval_config(run_cfg, where)
-    env = make_env_fn(evaluated, arrival_distance=arrival)()
-    controller = make_controller(model, evaluated, env)
+    _, overrides, actor = evaluate.cell_setup(model, run_cfg, evaluated, where)
+    env = make_env_fn(evaluated, arrival_distance=arrival, arrival_distances=[], **overrides)()
+    controller = make_controller(actor, evaluated, env)
     counts = dict.fromkeys(KINDS, 0)
     timeouts = 0
     t0 = time.perf_counter()

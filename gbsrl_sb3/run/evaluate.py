@@ -18,7 +18,7 @@ import dataclasses
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -295,8 +295,8 @@ def _check_sim(sim: str, scenario: str | Path | None) -> Path | None:
     return Path(scenario) if is_irsim_file(scenario) else None
 
 
-def _cell_trials(actor: Any, cfg: TrainConfig, sim: str, irsim_path: Path | None, seeds: list[int], n_parallel: int,
-                 arrival: float, overrides: dict[str, Any], on_trial: Callable[[int], None] | None = None) -> list[Trial]:
+def cell_trials(actor: Any, cfg: TrainConfig, sim: str, irsim_path: Path | None, seeds: list[int], n_parallel: int,
+                arrival: float, overrides: dict[str, Any], on_trial: Callable[[int], None] | None = None) -> list[Trial]:
     """The trials of one (N, arrival distance) cell in the chosen simulator.
 
     :param actor: the model or rebuilt policy
@@ -334,6 +334,39 @@ def _actor_for(model: Any, world: ScenarioConfig, train: ScenarioConfig, scenari
     if world.n_max != train.n_max:
         return with_layout(model.policy, ObsLayout(world.n_max, world.lidar.n_beams))
     return model
+
+
+class CellSetup(NamedTuple):
+    """What one robot count of an evaluation plays: the cell's world, its scenario overrides, the actor."""
+
+    world: ScenarioConfig
+    """The cell's world (its N, size, time limit and rows)."""
+    overrides: dict[str, Any]
+    """The scenario keys that make it from the evaluated scenario (``n_agents``, a grown world, the slot order)."""
+    actor: Any
+    """The model, or its policy rebuilt for the world's layout (:func:`gbsrl_sb3.run.scale.with_layout`)."""
+
+
+def cell_setup(model: Any, cfg: TrainConfig, evaluated: TrainConfig, scenario: str | Path | None, n: int | None = None,
+               scale_world: bool | None = None, rule: str = "density") -> CellSetup:
+    """The world, overrides and actor of the ``n``-robot cells of an evaluation, as :func:`evaluate_run`
+    plays them (also for scripts that play the protocol's trials with their own tallies).
+
+    :param model: the run's model
+    :param cfg: the run's configuration (its training world)
+    :param evaluated: the evaluation's configuration (:func:`eval_config`; its screen is the one played)
+    :param scenario: the scenario evaluated on (None: the run's own)
+    :param n: the robot count (None: the scenario's own, or the training N)
+    :param scale_world: grow the world with N (None: only beyond ``n_max``), see :func:`evaluate_run`
+    :param rule: how a grown world grows (:data:`gbsrl_sb3.run.scale.RULES`)
+    """
+    train = world_config(cfg)
+    base, fixed = _base_world(evaluated, train, scenario)
+    n = base.n_agents if n is None else int(n)
+    overrides = _cell_overrides(base, fixed, n, scale_world, str(scenario or cfg.env["scenario"]), rule)
+    overrides |= trained_slot_order(train, overrides)
+    world = world_config(evaluated, **overrides)
+    return CellSetup(world, overrides, _actor_for(model, world, train, scenario))
 
 
 def screen_variant(overrides: dict[str, Any]) -> str:
@@ -431,23 +464,17 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
     out = Path(out) if out is not None else default_out(run_dir, model_path, sim, scenario, screen, screen_overrides)
     episodes_out = out.with_name(f"{out.stem}_episodes.csv")  # eval.csv -> eval_episodes.csv
     check_writable(out, episodes_out)  # before the protocol's minutes, not after
-    train = world_config(cfg)
     evaluated = eval_config(cfg if screen else dataclasses.replace(cfg, screen=None), scenario)
-    base, fixed = _base_world(evaluated, train, scenario)
     seeds = [EVAL_SEED_BASE + k for k in range(episodes)]
     label = Path(str(scenario or cfg.env["scenario"])).stem  # the scenario column
     rows, trials_out = [], []
-    for n in list(n_agents) if n_agents else [base.n_agents]:
-        n = int(n)
-        overrides = _cell_overrides(base, fixed, n, scale_world, str(scenario or cfg.env["scenario"]), zero_shot_rule)
-        overrides |= trained_slot_order(train, overrides)
-        world = world_config(evaluated, **overrides)
-        actor = _actor_for(model, world, train, scenario)
+    for n in list(n_agents) if n_agents else [None]:
+        world, overrides, actor = cell_setup(model, cfg, evaluated, scenario, n, scale_world, zero_shot_rule)
         for arrival in arrivals:
             on_trial = None if trial_progress is None else (lambda done: trial_progress(done, len(seeds)))
-            trials = _cell_trials(actor, evaluated, sim, irsim_path, seeds, n_parallel, float(arrival), overrides,
-                                  on_trial)
-            cell = Cell(cfg.name, cfg.seed, n, float(arrival), world.width, world.height, label,
+            trials = cell_trials(actor, evaluated, sim, irsim_path, seeds, n_parallel, float(arrival), overrides,
+                                 on_trial)
+            cell = Cell(cfg.name, cfg.seed, world.n_agents, float(arrival), world.width, world.height, label,
                         zero_shot_rule if "width" in overrides else "", world.t_max, world.max_neighbours)
             rows.append(cell.row(summarise(trials, evaluated.screen is not None)))
             trials_out += [cell.row(trial) for trial in trials]
