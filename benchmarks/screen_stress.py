@@ -333,7 +333,7 @@ def run_cell(scenario: ScenarioConfig, policy: str, screen: TrainConfig | None, 
             tally.robot_steps += venv.num_envs
             moving = ~arrived
             if screen is not None:
-                hit = np.fromiter((info["cblf_intervened"] for info in infos), dtype=bool, count=venv.num_envs)
+                hit = info_flags(infos, "cblf_intervened")
                 h = np.fromiter((info["cblf_h"] for info in infos), dtype=float, count=venv.num_envs)
                 iv, mv = count_interventions(hit.reshape(shape), arrived.reshape(shape))
                 tally.interventions += int(iv.sum())

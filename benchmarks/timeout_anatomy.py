@@ -10,8 +10,8 @@ with the run's screen (``old``) or ``--variant`` laid over it as in ``benchmarks
 For every robot that has not arrived when a trial times out, :func:`classify` says what holds it,
 from the last ``--window`` steps:
 
-- ``jam``: another robot within ``--near`` metres of it (a deadlock between robots, which the
-  screen's liveness layer and a yield rule address);
+- ``jam``: another robot within ``--near`` metres of it, moving or parked at its goal (a deadlock
+  between robots, or a robot stopped by a parked one: what the screen's liveness layer addresses);
 - ``alone``: no robot that close (the robot stands or wanders at an obstacle: the policy does not
   find its way round it, which no rule between robots can fix);
 
@@ -30,6 +30,7 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
@@ -40,11 +41,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from liveness_eval import VARIANTS  # noqa: E402  (the screen variants, by name)
+
 from gbsrl_sb3.run import evaluate  # noqa: E402
 from gbsrl_sb3.run.build import load_trained, make_controller, make_env_fn  # noqa: E402
+from gbsrl_sb3.store.rundir import check_writable  # noqa: E402
 
-VARIANTS = {"old": {}, "open": {"liveness": "escape", "escape_side": "open"}}
-"""Screen settings laid over the run's own, by name (those of ``benchmarks/liveness_eval.py``)."""
 KINDS = ("jam_stuck", "jam_moving", "alone_stuck", "alone_moving")
 COLUMNS = ("run", "scenario", "variant", "episodes", "timeouts", "robots_left", *KINDS, "wall_s")
 
@@ -70,10 +74,9 @@ def classify(positions: np.ndarray, earlier: np.ndarray, arrived: np.ndarray, ne
     return out
 
 
-def cell(run_dir: Path, scenario: str, variant: str, episodes: int, arrival: float, window: int, near: float,
-         stuck: float) -> dict:
+def cell(run_dir: Path, cfg: Any, model: Any, scenario: str, variant: str, episodes: int, arrival: float, window: int,
+         near: float, stuck: float) -> dict:
     """One (run, scenario, variant): the protocol's trials replayed, the robots left at each timeout classified."""
-    cfg, model = load_trained(run_dir)
     run_cfg = dataclasses.replace(cfg, screen={**(cfg.screen or {}), **VARIANTS[variant]})
     where = scenario if Path(scenario).suffix else str(ROOT / "envs" / "scenarios" / f"{scenario}.yaml")
     evaluated = evaluate.eval_config(run_cfg, where)
@@ -84,6 +87,7 @@ def cell(run_dir: Path, scenario: str, variant: str, episodes: int, arrival: flo
     timeouts = 0
     t0 = time.perf_counter()
     for k in range(episodes):
+        # one world at a time (run_trials steps ten, and keeps no trace of the poses)
         obs, _ = env.reset(seed=evaluate.EVAL_SEED_BASE + k)
         controller.reset()
         trace = []
@@ -125,13 +129,21 @@ def main(argv: list[str] | None = None) -> int:
     for name, value in (("--episodes", args.episodes), ("--window", args.window)):
         if value < 1:
             parser.error(f"{name} must be >= 1, got {value}")
-    rows = []
+    for name, value in (("--near", args.near), ("--stuck", args.stuck)):
+        if not value > 0:
+            parser.error(f"{name} must be > 0 metres, got {value}")
     for run in map(Path, args.runs):
         if not (run / "model.zip").is_file():
             parser.error(f"--runs {run}: no model.zip there")
+    if args.out:
+        check_writable(Path(args.out))  # before the trials, not after
+    rows = []
+    for run in map(Path, args.runs):
+        cfg, model = load_trained(run)
         for scenario in args.scenarios:
             for variant in args.variant:
-                r = cell(run, scenario, variant, args.episodes, args.arrival, args.window, args.near, args.stuck)
+                r = cell(run, cfg, model, scenario, variant, args.episodes, args.arrival, args.window, args.near,
+                         args.stuck)
                 rows.append(r)
                 print(f"{r['run']:24s} {r['scenario']:14s} {variant:5s} {r['timeouts']:3d}/{r['episodes']} timeouts, "
                       f"{r['robots_left']} robots left: " + ", ".join(f"{k} {r[k]}" for k in KINDS)

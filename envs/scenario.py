@@ -161,11 +161,12 @@ class CorridorLayout:
     not on its way. 0: the corridor on the world's centre line (nothing drawn)."""
 
     def __post_init__(self) -> None:
-        for key in ("gap", "length", "margin"):
-            if not getattr(self, key) > 0:
-                raise ValueError(f"corridor.{key}: must be > 0 metres, got {getattr(self, key)}")
-        if not self.offset >= 0:
-            raise ValueError(f"corridor.offset: must be >= 0 metres, got {self.offset}")
+        for key, low in (("gap", 0.0), ("length", 0.0), ("margin", 0.0), ("offset", None)):
+            value = getattr(self, key)
+            real = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not real or (value <= low if low is not None else value < 0):
+                need = "> 0" if low is not None else ">= 0"
+                raise ValueError(f"corridor.{key}: must be a number {need} (metres), got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -392,6 +393,10 @@ class ScenarioConfig:
                 raise ValueError(f"{key}: must be > 0, got {getattr(self, key)}")
         if self.t_max < 1:
             raise ValueError(f"t_max: must be >= 1, got {self.t_max}")
+        half, reach = self.height / 2, self.corridor.gap / 2 + self.corridor.offset
+        if self.layout == "corridor" and reach >= half:
+            raise ValueError(f"corridor: gap / 2 + offset ({reach:g} m) must stay below half the world's height "
+                             f"({half:g} m), so that a wall stands on both sides of the corridor")
         room = 2 * (self.random.clearance + self.robot.radius)
         if self.layout == "random" and min(self.width, self.height) <= room:
             raise ValueError(f"width/height: a random world needs both > 2 (random.clearance + robot.radius) = {room:g} m, "

@@ -207,9 +207,6 @@ def _corridor(cfg: ScenarioConfig, rng: np.random.Generator) -> World:
     n, p, r = cfg.n_agents, cfg.corridor, cfg.robot.radius
     xm, ym = cfg.width / 2, cfg.height / 2
     x0, x1 = xm - p.length / 2, xm + p.length / 2
-    if p.gap / 2 + p.offset >= ym:
-        raise ValueError(f"corridor: gap / 2 + offset ({p.gap / 2 + p.offset:g} m) must stay below half the world's "
-                         f"height ({ym:g} m), so that a wall stands on both sides of the corridor")
     left = np.arange(n) % 2 == 0
     k = np.arange(n) // 2
     n_rows = int(np.ceil(n / 2))

@@ -213,6 +213,12 @@ def irsim_world_for(scenario: str, folder: Path) -> str:
     return str(copy)
 
 
+def is_folder(out: str | Path) -> bool:
+    """Whether ``gbsrl evaluate -o OUT`` names a folder (which gets the file names the run dir would):
+    an existing folder, a path ending in ``/``, or any path that does not end in ``.csv``."""
+    return Path(out).is_dir() or str(out).endswith(("/", os.sep)) or Path(out).suffix != ".csv"
+
+
 def config_beside(run_dir: str | Path, out: str | Path | None) -> Path | None:
     """Where the run's ``config.yml`` goes when ``-o`` writes what ``gbsrl table`` reads (``eval.csv``,
     ``eval_<scenario>.csv``, or a folder of them) outside the run dir: beside it, so that
@@ -229,8 +235,8 @@ def config_beside(run_dir: str | Path, out: str | Path | None) -> Path | None:
         return None
     out = Path(out)
     name = Path(EVAL_FILE)
-    if out.suffix != name.suffix:
-        folder = out  # several scenarios: a folder of eval_<scenario>.csv
+    if is_folder(out):
+        folder = out  # a folder of eval_<scenario>.csv
     elif out.name == name.name or out.name.startswith(f"{name.stem}_"):
         folder = out.parent
     else:
@@ -256,9 +262,9 @@ def _evaluate(args: argparse.Namespace) -> None:
     check_trained(args.run_dir, model_path)
     overrides = _screen_sets(args.screen_set)
     scenarios = _expand_suite(args.scenario) if args.scenario else [None]
-    if len(scenarios) > 1 and args.out and Path(args.out).suffix == ".csv":
+    if len(scenarios) > 1 and args.out and not is_folder(args.out):
         raise SystemExit(f"gbsrl evaluate: -o/--out {args.out}: with several scenarios -o/--out is a folder "
-                         "(one eval_<scenario>.csv each)")
+                         "(one eval_<scenario>[_noscreen].csv each)")
     beside = config_beside(args.run_dir, args.out)
     cells = len(args.n_agents or [0]) * len(args.arrival)
     cell = CellProgress(None if args.log_every < 0 else args.log_every, not args.no_progress and sys.stderr.isatty())
@@ -282,7 +288,7 @@ def _evaluate(args: argparse.Namespace) -> None:
             cell.start(done[0] + 1, cells)
 
         out = args.out
-        if out and (len(scenarios) > 1 or Path(out).is_dir() or str(out).endswith(("/", os.sep))):
+        if out and is_folder(out):
             # a folder: the file the run dir would get, so that screened, unscreened and overridden
             # evaluations of one scenario never overwrite each other there
             out = Path(out) / default_out(Path(), model_path, args.sim, scenario, not args.no_screen, overrides).name
@@ -568,10 +574,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="grow the world with N at the training density for every N above the training N "
                         "(default: only above the training n_max)")
     p.add_argument("-o", "--output", "--out", dest="out",
-                   help="output CSV (a folder with several --scenario; --out: its old name); none = RUN_DIR/eval.csv "
-                                 "(RUN_DIR/eval_<checkpoint>.csv for a checkpoint, _irsim and _<scenario> added with "
-                                 "--sim irsim and --scenario). DIR/eval.csv or DIR/eval_<scenario>.csv elsewhere also "
-                                 "gets the run's config.yml, so that `gbsrl table DIR` reads DIR as a run dir")
+                   help="output CSV, or a folder (a path not ending in .csv; always with several --scenario) that "
+                        "gets the names the run dir would; --out: its old name. None = RUN_DIR/eval.csv "
+                        "(eval_<checkpoint>.csv for a checkpoint, _irsim, _<scenario>, _noscreen and "
+                        "_screen-<key>-<value> added with --sim irsim, --scenario, --no-screen and --screen-set). "
+                        "DIR/eval.csv or DIR/eval_<scenario>.csv elsewhere also gets the run's config.yml, so that "
+                        "`gbsrl table DIR` reads DIR as a run dir")
     p.add_argument("--checkpoint", help="evaluate a checkpoint instead of the final model: a timestep count "
                                         "(e.g. 400000), best (best_model.zip, kept by train --eval-freq) or a model "
                                         "file; the output is then eval_<model>.csv")

@@ -50,11 +50,10 @@ def test_no_screen_on_the_cli_writes_eval_noscreen(ours):
 def test_a_folder_output_keeps_screened_and_unscreened_files_apart(ours, tmp_path):
     from gbsrl_sb3.cli import main as gbsrl_main
 
-    folder = tmp_path / "evals"
-    folder.mkdir()
-    base = ["evaluate", str(ours), "--scenario", "corridor", "--episodes", "2", "--arrival", "1.0", "-o", str(folder)]
-    gbsrl_main(base)
-    gbsrl_main([*base, "--no-screen"])
+    folder = tmp_path / "evals"  # not there yet: a path without .csv is a folder
+    base = ["evaluate", str(ours), "--scenario", "corridor", "--episodes", "2", "--arrival", "1.0", "-o"]
+    gbsrl_main([*base, str(folder)])
+    gbsrl_main([*base, f"{folder}/", "--no-screen"])
     (screened,) = read_eval_file(folder / "eval_corridor.csv")
     (alone,) = read_eval_file(folder / "eval_corridor_noscreen.csv")
     assert screened.metrics["intervention_rate"] > 0 and math.isnan(alone.metrics["intervention_rate"])

@@ -135,11 +135,29 @@ def test_an_offset_corridor_draws_its_gap_off_the_robots_way_and_none_keeps_the_
     np.testing.assert_array_equal(w.starts, ref.starts)  # the robots' rows do not move with the gap
 
 
+def test_corridor_worlds_are_those_drawn_before_the_offset_existed():
+    import hashlib
+
+    digest = hashlib.sha256()
+    for name in ("corridor", "door", "corridor_long"):
+        for seed in range(20):
+            w = make_world(load_scenario(name), np.random.default_rng(seed))
+            for a in (w.starts, w.goals, *w.polygons):
+                digest.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    # the same 60 worlds drawn by the code of 846b6c6 (0.4, before corridor.offset)
+    assert digest.hexdigest() == "84fd02bfa22fe00521ce474205d05f8ace1171dece86222eb974fed7b1e9f5b2"
+
+
 @pytest.mark.parametrize("corridor, match", [
-    ({"offset": -0.1}, r"corridor\.offset: must be >= 0"),
-    ({"gap": 0.0}, r"corridor\.gap: must be > 0"),
+    ({"offset": -0.1}, r"corridor\.offset: must be a number >= 0 \(metres\), got -0\.1"),
+    ({"gap": 0.0}, r"corridor\.gap: must be a number > 0"),
     ({"offset": 2.3}, r"gap / 2 \+ offset \(2\.7 m\) must stay below half the world's height"),
 ])
-def test_bad_corridors_name_the_key(corridor, match):
+def test_bad_corridors_name_the_key_when_the_scenario_loads(corridor, match):
     with pytest.raises(ValueError, match=match):
-        coop_nav_v0.parallel_env("corridor", corridor=corridor).reset(seed=0)
+        load_scenario("corridor", corridor=corridor)
+
+
+def test_a_corridor_offset_that_is_no_number_names_the_file_and_the_key():
+    with pytest.raises(TypeError, match=r"corridor\.yaml: corridor\.offset: expected a number, got NoneType None"):
+        load_scenario("corridor", corridor={"offset": None})

@@ -354,11 +354,12 @@ def cell_setup(model: Any, cfg: TrainConfig, evaluated: TrainConfig, scenario: s
 
     :param model: the run's model
     :param cfg: the run's configuration (its training world)
-    :param evaluated: the evaluation's configuration (:func:`eval_config`; its screen is the one played)
+    :param evaluated: the evaluation's configuration (:func:`eval_config`: the world the cells grow from)
     :param scenario: the scenario evaluated on (None: the run's own)
     :param n: the robot count (None: the scenario's own, or the training N)
     :param scale_world: grow the world with N (None: only beyond ``n_max``), see :func:`evaluate_run`
     :param rule: how a grown world grows (:data:`gbsrl_sb3.run.scale.RULES`)
+    :return: the cell's world, its overrides (for :func:`cell_trials`) and the actor that reads its rows
     """
     train = world_config(cfg)
     base, fixed = _base_world(evaluated, train, scenario)
