@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-CONTRACTS = ("gbsrl_sb3.layout", "gbsrl_sb3.spec", "gbsrl_sb3.dataclass_io", "gbsrl_sb3.atomic")
+CONTRACTS = ("gbsrl_sb3.layout", "gbsrl_sb3.spec", "gbsrl_sb3.infos", "gbsrl_sb3.dataclass_io", "gbsrl_sb3.atomic")
 LOW = ("envs", *CONTRACTS)
 STORE = ("gbsrl_sb3.store", *CONTRACTS)
 SCREEN_CORE = ("gbsrl_sb3.safety.cblf", "gbsrl_sb3.safety.config")  # numpy (and numba) only
@@ -19,6 +19,7 @@ LIVENESS = ("gbsrl_sb3.safety.liveness",)  # numpy and the screen's config only
 ALLOWED = {  # layer -> the project modules its files may import (prefixes)
     "gbsrl_sb3.layout": (),
     "gbsrl_sb3.spec": (),
+    "gbsrl_sb3.infos": (),
     "gbsrl_sb3.dataclass_io": (),
     "gbsrl_sb3.atomic": (),
     "gbsrl_sb3.__init__": (),
