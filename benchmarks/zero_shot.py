@@ -36,7 +36,6 @@ from gbsrl_sb3.run.evaluate import EVAL_SEED_BASE
 from gbsrl_sb3.run.monitor import count_interventions, intervention_rate
 from gbsrl_sb3.run.scale import RULES, grown_world, trip_bounds
 
-th.set_num_threads(1)
 ROOT = Path(__file__).resolve().parents[1]
 VARIANTS = {"old": {}, "new": {"liveness": "escape", "keep_r_safe": False}}
 """Screen settings replaced on the run's own: none, or its liveness layer (``docs/screen.md``)."""
@@ -93,7 +92,26 @@ def cell(run: Path, cfg, model, variant: str, rule: str, n: int, episodes: int, 
             "wall_s": time.perf_counter() - t0}
 
 
+def start_csv(path: Path) -> None:
+    """Make ``path`` ready for rows to be appended: a new file gets the header; an existing one keeps
+    its rows (one call per seed into one file) when its header is :data:`COLUMNS`.
+
+    :raises SystemExit: when the file holds another table
+    """
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.is_file() and path.stat().st_size:
+        with open(path, newline="") as f:
+            header = next(csv.reader(f), [])
+        if header != list(COLUMNS):
+            raise SystemExit(f"-o {path}: the file holds another table (its header is not zero_shot.py's); "
+                             "choose a new file")
+        return
+    with open(path, "w", newline="") as f:
+        csv.DictWriter(f, fieldnames=COLUMNS).writeheader()
+
+
 def main() -> None:
+    th.set_num_threads(1)
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--run", type=Path, default=Path("results/runs/ours/seed0"))
     parser.add_argument("--n", type=int, nargs="+", default=[16, 64, 256, 1024])
@@ -101,7 +119,8 @@ def main() -> None:
     parser.add_argument("--variant", nargs="+", default=["old", "new"], choices=sorted(VARIANTS))
     parser.add_argument("--rule", default="task", choices=RULES)
     parser.add_argument("--arrival", type=float, default=1.0)
-    parser.add_argument("-o", "--out", type=Path, default=None, help="CSV to write (appends a row per cell as it ends)")
+    parser.add_argument("-o", "--out", type=Path, default=None,
+                        help="CSV to append a row per cell to as it ends (its header when new; earlier calls' rows kept)")
     args = parser.parse_args()
     episodes = args.episodes * len(args.n) if len(args.episodes) == 1 else args.episodes
     if len(episodes) != len(args.n):
@@ -109,9 +128,7 @@ def main() -> None:
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     cfg, model = load_trained(args.run)
     if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        with open(args.out, "w", newline="") as f:
-            csv.DictWriter(f, fieldnames=COLUMNS).writeheader()
+        start_csv(args.out)
     print(f"{'variant':7s} {'N':>5s} {'world':>9s} {'t_max':>5s} {'eps':>4s} {'success':>7s} {'coll':>5s} {'timeout':>7s} "
           f"{'steps':>6s} {'arrived':>8s} {'interv':>6s} {'wall_s':>7s}", flush=True)
     for variant in args.variant:
