@@ -93,13 +93,22 @@ def observed(controllers: list):
         evaluate.make_controller = make_controller
 
 
+def variant_cell(cfg: Any, model: Any, scenario: str, variant: str) -> tuple[Any, evaluate.CellSetup]:
+    """The evaluation's configuration with the screen ``variant`` laid over the run's, and its cell on
+    ``scenario`` at the scenario's own robot count (:func:`gbsrl_sb3.run.evaluate.cell_setup`).
+
+    :param scenario: a name of ``envs/scenarios`` or a YAML file
+    """
+    where = scenario if Path(scenario).suffix else str(ROOT / "envs" / "scenarios" / f"{scenario}.yaml")
+    run_cfg = dataclasses.replace(cfg, screen={**(cfg.screen or {}), **VARIANTS[variant]})
+    evaluated = evaluate.eval_config(run_cfg, where)
+    return evaluated, evaluate.cell_setup(model, run_cfg, evaluated, where)
+
+
 def cell(run_dir: Path, cfg: Any, model: Any, scenario: str, variant: str, episodes: int, arrival: float,
          n_parallel: int) -> dict:
     """One (run, scenario, variant) cell: the protocol's trials and their figures."""
-    where = str(ROOT / "envs" / "scenarios" / f"{scenario}.yaml")
-    run_cfg = dataclasses.replace(cfg, screen={**(cfg.screen or {}), **VARIANTS[variant]})
-    evaluated = evaluate.eval_config(run_cfg, where)
-    world, overrides, actor = evaluate.cell_setup(model, run_cfg, evaluated, where)
+    evaluated, (world, overrides, actor) = variant_cell(cfg, model, scenario, variant)
     seeds = [evaluate.EVAL_SEED_BASE + k for k in range(episodes)]
     controllers: list = []
     t0 = time.perf_counter()

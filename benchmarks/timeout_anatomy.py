@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import dataclasses
 import os
 import sys
 import time
@@ -40,10 +39,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from liveness_eval import VARIANTS  # noqa: E402  (the screen variants, by name)
+from liveness_eval import VARIANTS, variant_cell  # noqa: E402  (the screen variants, by name)
 
 from gbsrl_sb3.run import evaluate  # noqa: E402
 from gbsrl_sb3.run.build import load_trained, make_controller, make_env_fn  # noqa: E402
@@ -51,6 +49,17 @@ from gbsrl_sb3.store.rundir import check_writable  # noqa: E402
 
 KINDS = ("jam_stuck", "jam_moving", "alone_stuck", "alone_moving")
 COLUMNS = ("run", "scenario", "variant", "episodes", "timeouts", "robots_left", *KINDS, "wall_s")
+
+
+def nearest_robot(positions: np.ndarray) -> np.ndarray:
+    """``[N]`` each robot's distance to the nearest other robot (centre to centre), metres.
+
+    :param positions: ``[N, 2]`` the robots' positions
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    gaps = np.hypot(*(positions[:, None, :] - positions[None, :, :]).transpose(2, 0, 1))
+    np.fill_diagonal(gaps, np.inf)
+    return gaps.min(axis=1)
 
 
 def classify(positions: np.ndarray, earlier: np.ndarray, arrived: np.ndarray, near: float = 0.6,
@@ -65,22 +74,15 @@ def classify(positions: np.ndarray, earlier: np.ndarray, arrived: np.ndarray, ne
     :return: robot index -> one of :data:`KINDS`
     """
     positions, earlier = np.asarray(positions, dtype=np.float64), np.asarray(earlier, dtype=np.float64)
-    out = {}
-    for i in np.flatnonzero(~np.asarray(arrived, dtype=bool)):
-        gaps = np.hypot(*(positions - positions[i]).T)
-        gaps[i] = np.inf
-        moved = float(np.hypot(*(positions[i] - earlier[i])))
-        out[int(i)] = f"{'jam' if gaps.min() < near else 'alone'}_{'stuck' if moved < stuck else 'moving'}"
-    return out
+    nearest, moved = nearest_robot(positions), np.hypot(*(positions - earlier).T)
+    return {int(i): f"{'jam' if nearest[i] < near else 'alone'}_{'stuck' if moved[i] < stuck else 'moving'}"
+            for i in np.flatnonzero(~np.asarray(arrived, dtype=bool))}
 
 
 def cell(run_dir: Path, cfg: Any, model: Any, scenario: str, variant: str, episodes: int, arrival: float, window: int,
          near: float, stuck: float) -> dict:
     """One (run, scenario, variant): the protocol's trials replayed, the robots left at each timeout classified."""
-    run_cfg = dataclasses.replace(cfg, screen={**(cfg.screen or {}), **VARIANTS[variant]})
-    where = scenario if Path(scenario).suffix else str(ROOT / "envs" / "scenarios" / f"{scenario}.yaml")
-    evaluated = evaluate.eval_config(run_cfg, where)
-    _, overrides, actor = evaluate.cell_setup(model, run_cfg, evaluated, where)
+    evaluated, (_, overrides, actor) = variant_cell(cfg, model, scenario, variant)
     env = make_env_fn(evaluated, arrival_distance=arrival, arrival_distances=[], **overrides)()
     controller = make_controller(actor, evaluated, env)
     counts = dict.fromkeys(KINDS, 0)
@@ -100,11 +102,10 @@ def cell(run_dir: Path, cfg: Any, model: Any, scenario: str, variant: str, episo
         timeouts += 1
         positions = env.pose[:, :2]
         kinds = classify(positions, trace[max(0, len(trace) - window)], env.arrived, near, stuck)
+        nearest = nearest_robot(positions)
         for i, kind in kinds.items():
             counts[kind] += 1
-            gaps = np.hypot(*(positions - positions[i]).T)
-            gaps[i] = np.inf
-            print(f"  {scenario} trial {k} robot {i}: {kind}, nearest robot {gaps.min():.2f} m, "
+            print(f"  {scenario} trial {k} robot {i}: {kind}, nearest robot {nearest[i]:.2f} m, "
                   f"min LiDAR {float(env.ranges[i].min()):.2f} m, at ({positions[i, 0]:.2f}, {positions[i, 1]:.2f})",
                   flush=True)
     return {"run": f"{run_dir.parent.name}/{run_dir.name}", "scenario": Path(scenario).stem, "variant": variant,
