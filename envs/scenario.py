@@ -161,12 +161,11 @@ class CorridorLayout:
     not on its way. 0: the corridor on the world's centre line (nothing drawn)."""
 
     def __post_init__(self) -> None:
-        for key, low in (("gap", 0.0), ("length", 0.0), ("margin", 0.0), ("offset", None)):
-            value = getattr(self, key)
+        for key in ("gap", "length", "margin", "offset"):
+            value, zero_ok = getattr(self, key), key == "offset"
             real = isinstance(value, (int, float)) and not isinstance(value, bool)
-            if not real or (value <= low if low is not None else value < 0):
-                need = "> 0" if low is not None else ">= 0"
-                raise ValueError(f"corridor.{key}: must be a number {need} (metres), got {value!r}")
+            if not real or not (value >= 0 if zero_ok else value > 0):
+                raise ValueError(f"corridor.{key}: must be a number {'>=' if zero_ok else '>'} 0 (metres), got {value!r}")
 
 
 @dataclass(frozen=True)
