@@ -90,14 +90,10 @@ def cell(run_dir: Path, cfg: Any, model: Any, scenario: str, variant: str, episo
     t0 = time.perf_counter()
     for k in range(episodes):
         # one world at a time (run_trials steps ten, and keeps no trace of the poses)
-        obs, _ = env.reset(seed=evaluate.EVAL_SEED_BASE + k)
-        controller.reset()
-        trace = []
-        while env.agents:
-            trace.append(env.pose[:, :2].copy())
-            step = controller.step(np.stack(list(obs.values())))
-            obs, _, _, _, infos = env.step(dict(zip(env.agents, step.actions)))
-        if infos[env.possible_agents[0]].get("outcome") != "timeout":
+        trace: list[np.ndarray] = []
+        last = evaluate.play_episode(env, controller, evaluate.EVAL_SEED_BASE + k,
+                                     lambda env, _, trace=trace: trace.append(env.pose[:, :2].copy()))
+        if last.get("outcome") != "timeout":
             continue
         timeouts += 1
         positions = env.pose[:, :2]

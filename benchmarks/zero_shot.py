@@ -32,7 +32,7 @@ import torch as th
 from envs import coop_nav_v0
 from envs.scenario import load_scenario
 from gbsrl_sb3.run.build import load_trained, make_controller
-from gbsrl_sb3.run.evaluate import EVAL_SEED_BASE
+from gbsrl_sb3.run.evaluate import EVAL_SEED_BASE, play_episode
 from gbsrl_sb3.run.monitor import count_interventions, intervention_rate
 from gbsrl_sb3.run.scale import RULES, grown_world, trip_bounds
 
@@ -52,20 +52,19 @@ def world_keys(n: int, rule: str) -> dict:
 
 def trial(env, act, seed: int) -> dict:
     """One episode: outcome, length, robots arrived, trips drawn, screen counts."""
-    obs, _ = env.reset(seed=seed)
-    act.reset()
-    trips = np.linalg.norm(env.world.goals - env.world.starts[:, :2], axis=1)
-    hits = moving = 0
-    index = np.arange(len(env.possible_agents))
-    while env.agents:
-        step = act.step(np.stack(list(obs.values())), index)
+    counts = [0, 0]  # screened robot-steps, robot-steps of robots not arrived
+    trips: list[np.ndarray] = []  # every robot's start-goal distance, read at the first step
+
+    def count(env, step) -> None:
+        if not trips:
+            trips.append(np.linalg.norm(env.world.goals - env.world.starts[:, :2], axis=1))
         if step.intervened is not None:
             h, m = count_interventions(step.intervened, env.arrived)
-            hits, moving = hits + int(h), moving + int(m)
-        obs, _, _, _, infos = env.step(dict(zip(env.agents, step.actions)))
-    last = infos[env.possible_agents[0]]
+            counts[0], counts[1] = counts[0] + int(h), counts[1] + int(m)
+
+    last = play_episode(env, act, seed, count)
     return {"outcome": last["outcome"], "length": last["episode_length"], "arrived": float(env.arrived.mean()),
-            "trip": float(trips.mean()), "hits": hits, "moving": moving}
+            "trip": float(trips[0].mean()), "hits": counts[0], "moving": counts[1]}
 
 
 def cell(run: Path, cfg, model, variant: str, rule: str, n: int, episodes: int, arrival: float, commit: str) -> dict:

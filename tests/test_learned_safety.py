@@ -107,6 +107,33 @@ def test_an_escaping_screen_keeps_each_trials_state_in_the_evaluation():
     assert sum(t.interventions for t in together) > 0
 
 
+def test_play_episode_plays_the_protocols_trial_and_shows_every_step():
+    """One world played step by step (what the scripts that trace poses use) meets the trial that
+    run_trials records for the same seed, and its hook sees every executed step."""
+    import dataclasses
+
+    import numpy as np
+
+    from envs import coop_nav_v0
+    from gbsrl_sb3.run.build import load_trained, make_controller
+    from gbsrl_sb3.run.evaluate import EVAL_SEED_BASE, play_episode, run_trials, world_config
+
+    cfg, model = load_trained(SHIPPED / "ours" / "seed0")
+    cfg = dataclasses.replace(cfg, env={"scenario": "corridor"})
+    seed = EVAL_SEED_BASE + 1
+    [trial] = run_trials(model, cfg, [seed], n_parallel=1)
+    env = coop_nav_v0.parallel_env(world_config(cfg))
+    act = make_controller(model, cfg, env)
+    screened: list[int] = []  # per step: screened robots that had not arrived
+
+    def hook(env, step) -> None:
+        screened.append(int(np.asarray(step.intervened)[~env.arrived].sum()))
+
+    last = play_episode(env, act, seed, hook)
+    assert last["outcome"] == trial.outcome and last["episode_length"] == trial.length == len(screened)
+    assert sum(screened) == trial.interventions > 0
+
+
 def test_the_controller_keeps_liveness_by_slot_and_resets_only_the_slots_asked():
     import dataclasses
 

@@ -157,6 +157,29 @@ def run_trials(model: Any, cfg: TrainConfig, seeds: Sequence[int], n_parallel: i
     return [results[t] for t in range(len(seeds))]
 
 
+def play_episode(env: Any, controller: Any, seed: int, on_step: Callable[[Any, Any], None] | None = None) -> dict:
+    """One episode of one world (a parallel env) played by a controller, for scripts that look at every
+    step (:func:`run_trials` steps several worlds together and keeps only each trial's record).
+
+    :param env: a PettingZoo parallel env of this package (``envs.coop_nav_v0.parallel_env``)
+    :param controller: a :class:`gbsrl_sb3.run.build.Controller` (its liveness state is reset here)
+    :param seed: the episode's seed (the protocol's trial k: ``EVAL_SEED_BASE + k``)
+    :param on_step: called as ``on_step(env, screened)`` at every step before the env steps, with the
+        :class:`gbsrl_sb3.run.build.Screened` actions it will execute
+    :return: the last step's info dict of robot 0 (``outcome``, ``episode_length``, ...)
+    """
+    obs, _ = env.reset(seed=seed)
+    controller.reset()
+    index = np.arange(len(env.possible_agents))
+    infos: dict = {}
+    while env.agents:
+        step = controller.step(np.stack(list(obs.values())), index)
+        if on_step is not None:
+            on_step(env, step)
+        obs, _, _, _, infos = env.step(dict(zip(env.agents, step.actions)))
+    return infos[env.possible_agents[0]]
+
+
 def summarise(trials: Sequence[Trial], screened: bool) -> dict[str, float]:
     """A cell's figures: its number of trials, then every metric of :data:`gbsrl_sb3.store.records.METRICS`.
 
