@@ -9,8 +9,9 @@ screen, arrival at ``--arrival`` m), one world at a time, on the world that
 ``gbsrl evaluate`` cannot write: the rule's values in every row (``rule``, ``tile``, ``t_max``,
 ``max_neighbours``, the start-goal distances it allows and the mean drawn), the share of robots
 that arrived (a team succeeds only when all N do, so at N = 1024 a trial fails on one robot in a
-thousand), and the screen variant (``old``: the run's own screen; ``new``: the same with
-``liveness: escape``, ``docs/screen.md``, as in ``benchmarks/liveness_eval.py``). ``--episodes``
+thousand), and the screen variant (those of ``benchmarks/liveness_eval.py``: ``old``, the run's own screen; ``new``,
+the same with ``liveness: escape``, ``docs/screen.md``; ``open``, the run's own with the liveness
+layer's open escape side; ...). ``--episodes``
 gives the trials per N (one value for all, or one per N: fewer at the top).
 """
 
@@ -21,6 +22,7 @@ import csv
 import dataclasses
 import os
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -37,8 +39,10 @@ from gbsrl_sb3.run.monitor import count_interventions, intervention_rate
 from gbsrl_sb3.run.scale import RULES, grown_world, trip_bounds
 
 ROOT = Path(__file__).resolve().parents[1]
-VARIANTS = {"old": {}, "new": {"liveness": "escape", "keep_r_safe": False}}
-"""Screen settings replaced on the run's own: none, or its liveness layer (``docs/screen.md``)."""
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from liveness_eval import VARIANTS  # noqa: E402  (the screen variants laid over the run's own, by name)
+
 COLUMNS = ("run", "commit", "variant", "rule", "n_agents", "width", "height", "tile", "t_max", "max_neighbours",
            "trip_min", "trip_max", "trip_mean", "arrival_distance", "episodes", "success_rate", "collision_rate",
            "timeout_rate", "avg_steps", "robots_arrived", "intervention_rate", "wall_s")
