@@ -1,0 +1,36 @@
+# Lever (k) of the deadlock study: zoo/ours_hard.yml (lever (e)) with gamma 0.998 (about 500 steps,
+# 11 m at full speed): does the door, which lever (i) (gamma 0.995) took from 58% to 82%, keep rising
+# with the horizon? Everything else is (e)'s.
+# Table I: evaluate it on the suite's mixture, gbsrl evaluate RUN --scenario envs/scenarios/suite.yaml -o RUN/eval.csv.
+name: ours_hard_g998
+algo: gbsrl_sb3.algos.ppo.MAPPO
+policy: gbsrl_sb3.nn.policies.GraphActorCriticPolicy
+n_timesteps: 2000000
+n_worlds: 8
+seed: 0
+env:
+  scenario: suite_hard        # the suite, its corridor, swap and dense drawn more often
+  n_agents: 4
+screen:                       # gbsrl_sb3.safety.cblf.CBLFConfig keys; the rest are its defaults
+  horizon_steps: 5            # Delta T = 0.5 s (with 10 steps: more interventions and timeouts)
+  liveness: escape            # a stalled robot escapes to the right (docs/screen.md, "Liveness"); none = the paper's
+  intervention_penalty: 0.05  # reward lost per unit of ||u - u*||^2: the policy learns that it was overridden
+scale_reward: true
+checkpoint_freq: 100000
+hyperparams:
+  n_steps: 256
+  batch_size: 2048
+  n_epochs: 5
+  learning_rate: 3.0e-4
+  gamma: 0.998               # (e): 0.99, (i): 0.995
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+policy_kwargs:
+  actor: attention
+  critic: gat
+  d_model: 64
+  n_heads: 4
+  gat_layers: 2
+  critic_graph: full
