@@ -219,15 +219,38 @@ def is_folder(out: str | Path) -> bool:
     return Path(out).is_dir() or str(out).endswith(("/", os.sep)) or Path(out).suffix != ".csv"
 
 
-def config_beside(run_dir: str | Path, out: str | Path | None) -> Path | None:
+def evaluated_config(run_dir: str | Path, screen_overrides: dict | None = None) -> bytes:
+    """The ``config.yml`` of what an evaluation played: the run's own, or with ``--screen-set`` the run's
+    with those screen keys replaced, so that a folder of ``gbsrl evaluate -o`` never shows an
+    overridden screen's figures under the trained screen's config (``gbsrl table`` then also refuses to
+    average it with the run's own seeds: their configs differ in more than the seed).
+
+    :param run_dir: the evaluated run dir
+    :param screen_overrides: the ``--screen-set`` keys, or None
+    """
+    from gbsrl_sb3.store.rundir import CONFIG_FILE
+
+    text = (Path(run_dir) / CONFIG_FILE).read_bytes()
+    if not screen_overrides:
+        return text
+    import yaml
+
+    data = yaml.safe_load(text)
+    data["screen"] = {**(data.get("screen") or {}), **screen_overrides}
+    return yaml.safe_dump(data, sort_keys=False).encode()
+
+
+def config_beside(run_dir: str | Path, out: str | Path | None, screen_overrides: dict | None = None) -> Path | None:
     """Where the run's ``config.yml`` goes when ``-o`` writes what ``gbsrl table`` reads (``eval.csv``,
     ``eval_<scenario>.csv``, or a folder of them) outside the run dir: beside it, so that
-    ``gbsrl table FOLDER`` reads the folder as it reads a run dir. Checked before the evaluation.
+    ``gbsrl table FOLDER`` reads the folder as it reads a run dir (:func:`evaluated_config`: with
+    ``--screen-set``, the screen evaluated). Checked before the evaluation.
 
     :param run_dir: the evaluated run dir
     :param out: the ``-o`` argument (None: the run dir itself)
+    :param screen_overrides: the ``--screen-set`` keys, or None
     :return: the ``config.yml`` to write after the evaluation, or None
-    :raises FileExistsError: when the folder holds the ``config.yml`` of another run
+    :raises FileExistsError: when the folder holds the ``config.yml`` of another run (or of another screen)
     """
     from gbsrl_sb3.store.rundir import CONFIG_FILE, EVAL_FILE
 
@@ -244,9 +267,9 @@ def config_beside(run_dir: str | Path, out: str | Path | None) -> Path | None:
     there = folder / CONFIG_FILE
     if folder.resolve() == Path(run_dir).resolve():
         return None
-    if there.is_file() and there.read_bytes() != (Path(run_dir) / CONFIG_FILE).read_bytes():
-        raise FileExistsError(f"-o/--output {out}: {there} is another run's; one folder per evaluated run, as "
-                              "`gbsrl table` reads them (choose another folder)")
+    if there.is_file() and there.read_bytes() != evaluated_config(run_dir, screen_overrides):
+        raise FileExistsError(f"-o/--output {out}: {there} is another run's (or the same run's with another screen); "
+                              "one folder per evaluated run and screen, as `gbsrl table` reads them (choose another folder)")
     return there
 
 
@@ -265,7 +288,7 @@ def _evaluate(args: argparse.Namespace) -> None:
     if len(scenarios) > 1 and args.out and not is_folder(args.out):
         raise SystemExit(f"gbsrl evaluate: -o/--out {args.out}: with several scenarios -o/--out is a folder "
                          "(one eval_<scenario>[_noscreen].csv each)")
-    beside = config_beside(args.run_dir, args.out)
+    beside = config_beside(args.run_dir, args.out, overrides)
     cells = len(args.n_agents or [0]) * len(args.arrival)
     cell = CellProgress(None if args.log_every < 0 else args.log_every, not args.no_progress and sys.stderr.isatty())
     for scenario in scenarios:
@@ -306,8 +329,9 @@ def _evaluate(args: argparse.Namespace) -> None:
     if beside is not None:
         from gbsrl_sb3.atomic import atomic_write
 
-        atomic_write(beside, (Path(args.run_dir) / beside.name).read_bytes(), mode="wb")
-        print(f"{beside}: the run's config, so that `gbsrl table {beside.parent}` reads the folder as a run dir")
+        atomic_write(beside, evaluated_config(args.run_dir, overrides), mode="wb")
+        screen = f" with the screen evaluated ({', '.join(f'{k}={v}' for k, v in overrides.items())})" if overrides else ""
+        print(f"{beside}: the run's config{screen}, so that `gbsrl table {beside.parent}` reads the folder as a run dir")
 
 
 def _screen_sets(assignments: list[str]) -> dict[str, Any]:
@@ -578,8 +602,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "gets the names the run dir would; --out: its old name. None = RUN_DIR/eval.csv "
                         "(eval_<checkpoint>.csv for a checkpoint, _irsim, _<scenario>, _noscreen and "
                         "_screen-<key>-<value> added with --sim irsim, --scenario, --no-screen and --screen-set). "
-                        "DIR/eval.csv or DIR/eval_<scenario>.csv elsewhere also gets the run's config.yml, so that "
-                        "`gbsrl table DIR` reads DIR as a run dir")
+                        "DIR/eval.csv or DIR/eval_<scenario>.csv elsewhere also gets the run's config.yml (with "
+                        "--screen-set, the screen evaluated), so that `gbsrl table DIR` reads DIR as a run dir")
     p.add_argument("--checkpoint", help="evaluate a checkpoint instead of the final model: a timestep count "
                                         "(e.g. 400000), best (best_model.zip, kept by train --eval-freq) or a model "
                                         "file; the output is then eval_<model>.csv")

@@ -146,11 +146,35 @@ def test_evaluate_into_a_folder_of_its_own_that_table_reads_with_progress_in_a_l
 
     assert {r["config"] for r in read_csv(tmp_path / "tables" / "table1.csv")} == {"ours", "mappo"}
     res = gbsrl("evaluate", str(mappo), "--episodes", "1", "-o", str(mine / "eval.csv"))  # another run, same folder
-    assert res.returncode != 0 and "is another run's; one folder per evaluated run" in res.stderr
+    assert res.returncode != 0 and "is another run's (or the same run's with another screen); one folder" in res.stderr
     assert res.stdout == ""  # refused before anything ran
     res = gbsrl("evaluate", str(OURS), "--episodes", "1", "--arrival", "1.0", "--no-progress", "-o",
                 str(tmp_path / "loose.csv"))  # a file `gbsrl table` does not read: no config beside it
     assert res.returncode == 0 and not (tmp_path / "config.yml").exists(), res.stderr
+
+
+def test_a_folder_evaluated_with_another_screen_holds_that_screens_config(tmp_path):
+    """-o DIR/eval.csv with --screen-set: the config beside it is the run's with the screen evaluated, so
+    `gbsrl table` never shows the overridden screen's figures under the trained screen, and will not
+    average that folder with the run's own evaluation as if it were another seed of it."""
+    import yaml
+
+    mine = tmp_path / "open" / "seed0"
+    res = gbsrl("evaluate", str(OURS), "--episodes", "1", "--arrival", "1.0", "--no-progress", "--screen-set",
+                "escape_side=open", "-o", str(mine / "eval.csv"))
+    assert res.returncode == 0, res.stderr
+    trained, beside = (yaml.safe_load((d / "config.yml").read_text()) for d in (OURS, mine))
+    assert beside["screen"] == {**trained["screen"], "escape_side": "open"}
+    assert {k: v for k, v in beside.items() if k != "screen"} == {k: v for k, v in trained.items() if k != "screen"}
+    assert "with the screen evaluated (escape_side=open)" in res.stdout
+    res = gbsrl("evaluate", str(OURS), "--episodes", "1", "--arrival", "1.0", "--no-progress", "-o",
+                str(mine / "eval.csv"))  # the run's own screen into the folder of another screen: refused
+    assert res.returncode != 0 and "or the same run's with another screen" in res.stderr
+    own = tmp_path / "own" / "seed0"
+    assert gbsrl("evaluate", str(OURS), "--episodes", "1", "--arrival", "1.0", "--no-progress", "-o",
+                 str(own / "eval.csv")).returncode == 0
+    res = gbsrl("table", str(mine), str(own), "-o", str(tmp_path / "tables"))
+    assert res.returncode != 0 and "are not seeds of one configuration: screen.escape_side" in res.stderr, res.stderr
 
 
 def test_checkpoint_best_is_the_runs_best_model(tmp_path):

@@ -162,15 +162,18 @@ def drop_duplicate_runs(runs: Sequence[EvaluatedRun]) -> list[EvaluatedRun]:
     """One run per (config, seed): a copy of a run dir is not a second seed.
 
     :param runs: evaluated runs
-    :return: the runs, a repeat with identical evaluation dropped with a warning
-    :raises ValueError: when two runs claim the same config and seed but were evaluated differently
+    :return: the runs, a repeat with identical config and evaluation dropped with a warning
+    :raises ValueError: when two runs claim the same config name and seed but their configs differ
+        (e.g. the screen of ``gbsrl evaluate --screen-set`` into a folder) or they were evaluated differently
     """
     kept: dict[tuple[str, Any], EvaluatedRun] = {}
     for run in runs:
         key = (run.name, run.seed)
         if key not in kept:
             kept[key] = run
-        elif kept[key].cells == run.cells:
+            continue
+        check_seed_group([(kept[key].run_dir, kept[key].config), (run.run_dir, run.config)])  # not even a copy
+        if kept[key].cells == run.cells:
             warnings.warn(f"{run.run_dir}: same config {run.name!r} and seed {run.seed} as {kept[key].run_dir} with the "
                           "same evaluation: a copy; counted once")
         else:
