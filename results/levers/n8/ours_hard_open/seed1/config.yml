@@ -11,6 +11,7 @@ screen:
   horizon_steps: 5
   liveness: escape
   intervention_penalty: 0.05
+  escape_side: open
 hyperparams:
   n_steps: 256
   batch_size: 2048
