@@ -2,7 +2,7 @@
 # Re-creates the second and third passes of the deadlock study (results/README.md, "Deadlocks, second
 # pass" and "third pass"): four more levers beside zoo/ours.yml ((d) - (g), 5 seeds each), 2M agent-steps
 # per run, the open escape side at evaluation on the committed ours and ours_yield models, then the lever
-# table and the anatomy of the timeouts left.
+# table (built by results/reproduce_levers_fourth.sh over every pass) and the anatomy of the timeouts left.
 #   (d) zoo/ours_executed.yml: the screen's executed action in PPO's buffer, with its log-probability
 #   (e) zoo/ours_hard.yml: the suite with more weight on its deadlock-prone scenarios (5 seeds since the third pass)
 #   (f) zoo/ours_hard_open.yml: (e) trained with the open escape side
@@ -53,15 +53,7 @@ for run in $R/*/seed*; do
   cp $run/config.yml $run/meta.json $run/monitor.csv $run/progress*.csv $run/eval*.csv $run/model.zip $dst/
 done
 mv $OUT/levers/*.csv results/levers/
-$PY benchmarks/liveness_table.py results/levers/lever_*.csv -o results/levers.md \
-    --name "ours_paper:old=paper's screen (0.2)" --name "ours_paper:new=(a) liveness, no retraining" \
-    --name "ours_yield:old=(b) penalty, paper's screen" --name "ours_yield:new=(b) penalty + liveness at evaluation" \
-    --name "ours_yield:open=(b) penalty + liveness, open side, at evaluation" \
-    --name "ours:old=(c) both, trained with them (zoo/ours.yml)" --name "ours:open=(c) + open side at evaluation" \
-    --name "ours_executed:old=(d) (c) + executed actions in PPO's buffer" \
-    --name "ours_hard:old=(e) (c) on the harder mixture" --name "ours_hard:open=(e) + open side at evaluation" \
-    --name "ours_hard_open:old=(f) (e) trained with the open side" \
-    --name "ours_walls:old=(g) (f) on walls with the gap off the way"
+# the lever table over every pass: results/reproduce_levers_fourth.sh, run after this one, builds results/levers.md
 $G table results/runs/*/seed* -o results
 # what holds the robots of the timeouts left: a jam between robots or a robot alone at a wall
 $PY benchmarks/timeout_anatomy.py --runs results/runs/ours/seed{0,1,2,3,4} --scenarios corridor_long door \

@@ -23,7 +23,8 @@ time $G sweep zoo/ours_hard_walls.yml zoo/ours_hard_g995.yml zoo/ours_g995.yml -
 time $G sweep zoo/ours_hard_g998.yml --seeds 0-2 --num-cpus 1 --runs-root $R --no-evaluate -o $OUT/sweep_g998
 for k in 0 1 2 3 4; do
   # the lever cells, 50 trials per scenario at 1.0 m, with the open side ((h) seed 0 also with its own screen)
-  time $PY benchmarks/liveness_eval.py --runs $R/ours_hard_walls/seed$k --episodes 50 --variant open \
+  v=open; [ $k = 0 ] && v="old open"
+  time $PY benchmarks/liveness_eval.py --runs $R/ours_hard_walls/seed$k --episodes 50 --variant $v \
       -o $OUT/levers/lever_ours_hard_walls_seed$k.csv
   for c in ours_hard_g995 ours_g995; do
     time $PY benchmarks/liveness_eval.py --runs $R/$c/seed$k --episodes 50 --variant open -o $OUT/levers/lever_${c}_seed$k.csv
