@@ -9,10 +9,10 @@ screen, arrival at ``--arrival`` m), one world at a time, on the world that
 ``gbsrl evaluate`` cannot write: the rule's values in every row (``rule``, ``tile``, ``t_max``,
 ``max_neighbours``, the start-goal distances it allows and the mean drawn), the share of robots
 that arrived (a team succeeds only when all N do, so at N = 1024 a trial fails on one robot in a
-thousand), and the screen variant (those of ``benchmarks/liveness_eval.py``: ``old``, the run's own screen; ``new``,
-the same with ``liveness: escape``, ``docs/screen.md``; ``open``, the run's own with the liveness
-layer's open escape side; ...). ``--episodes``
-gives the trials per N (one value for all, or one per N: fewer at the top).
+thousand), and the screen variant (those of ``benchmarks/liveness_eval.py``: ``old``, the run's
+own screen; ``new``, the same with ``liveness: escape``, ``docs/screen.md``; ``open``, the run's own
+with the liveness layer's open escape side; ...). ``--episodes`` gives the trials per N (one value
+for all, or one per N: fewer at the top).
 """
 
 from __future__ import annotations
