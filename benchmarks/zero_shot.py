@@ -57,18 +57,16 @@ def world_keys(n: int, rule: str) -> dict:
 def trial(env, act, seed: int) -> dict:
     """One episode: outcome, length, robots arrived, trips drawn, screen counts."""
     counts = [0, 0]  # screened robot-steps, robot-steps of robots not arrived
-    trips: list[np.ndarray] = []  # every robot's start-goal distance, read at the first step
 
     def count(env, step) -> None:
-        if not trips:
-            trips.append(np.linalg.norm(env.world.goals - env.world.starts[:, :2], axis=1))
         if step.intervened is not None:
             h, m = count_interventions(step.intervened, env.arrived)
             counts[0], counts[1] = counts[0] + int(h), counts[1] + int(m)
 
     last = play_episode(env, act, seed, count)
+    trips = np.linalg.norm(env.world.goals - env.world.starts[:, :2], axis=1)  # the episode's world: set at its reset
     return {"outcome": last["outcome"], "length": last["episode_length"], "arrived": float(env.arrived.mean()),
-            "trip": float(trips[0].mean()), "hits": counts[0], "moving": counts[1]}
+            "trip": float(trips.mean()), "hits": counts[0], "moving": counts[1]}
 
 
 def cell(run: Path, cfg, model, variant: str, rule: str, n: int, episodes: int, arrival: float, commit: str) -> dict:
