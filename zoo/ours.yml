@@ -6,7 +6,7 @@
 # MAPPO's active masks: robots that have arrived (their actions are ignored) are left out of the
 # losses. The critic attends over every robot of the world (critic_graph: full), with the R_c
 # topology as an edge feature; critic_graph: comm is eq. (11) as printed (R_c edges only).
-# Trained on envs/scenarios/suite_hard.yaml (0.5): every episode of every world draws random, swap,
+# Trained on envs/scenarios/suite_hard.yaml (0.4): every episode of every world draws random, swap,
 # corridor, sudden_stop, dense or circle (4 robots each), the corridor three times and swap and dense
 # twice as often as in the suite, and one of the arrival distances 1.0 / 0.8 / 0.3 m; gamma 0.995
 # (0.99 before). Both are the deadlock study's lever (i), zoo/ours_hard_g995.yml. Table I evaluates
@@ -19,7 +19,7 @@ n_timesteps: 2000000
 n_worlds: 8
 seed: 0
 env:
-  scenario: suite_hard        # the suite, its corridor x3, swap and dense x2 (0.5; suite before)
+  scenario: suite_hard        # the suite, its corridor x3, swap and dense x2 (0.4; suite before)
   n_agents: 4
 screen:                       # gbsrl_sb3.safety.cblf.CBLFConfig keys; the rest are its defaults
   horizon_steps: 5            # Delta T = 0.5 s (with 10 steps: more interventions and timeouts)
@@ -32,7 +32,7 @@ hyperparams:
   batch_size: 2048
   n_epochs: 5
   learning_rate: 3.0e-4
-  gamma: 0.995               # about 200 steps of horizon (0.5; 0.99 before)
+  gamma: 0.995               # about 200 steps of horizon (0.4; 0.99 before)
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0

@@ -1,5 +1,5 @@
 # Ablation "w/o GAT critic": a centralised MLP critic instead of the GAT.
-# Everything else is zoo/ours.yml's: trained on envs/scenarios/suite_hard.yaml with gamma 0.995 (0.5); Table I
+# Everything else is zoo/ours.yml's: trained on envs/scenarios/suite_hard.yaml with gamma 0.995 (0.4); Table I
 # evaluates on the suite: gbsrl evaluate RUN --scenario envs/scenarios/suite.yaml -o RUN/eval.csv.
 name: ours_no_gat
 algo: gbsrl_sb3.algos.ppo.MAPPO
@@ -8,7 +8,7 @@ n_timesteps: 2000000
 n_worlds: 8
 seed: 0
 env:
-  scenario: suite_hard        # the suite, its corridor x3, swap and dense x2 (0.5; suite before)
+  scenario: suite_hard        # the suite, its corridor x3, swap and dense x2 (0.4; suite before)
   n_agents: 4
 screen:                       # gbsrl_sb3.safety.cblf.CBLFConfig keys; the rest are its defaults
   horizon_steps: 5            # Delta T = 0.5 s (with 10 steps: more interventions and timeouts)
@@ -21,7 +21,7 @@ hyperparams:
   batch_size: 2048
   n_epochs: 5
   learning_rate: 3.0e-4
-  gamma: 0.995               # about 200 steps of horizon (0.5; 0.99 before)
+  gamma: 0.995               # about 200 steps of horizon (0.4; 0.99 before)
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
