@@ -28,7 +28,7 @@ LAYOUTS = ("random", "swap", "corridor", "sudden_stop", "crossing", "fixed", "mi
 SHARED_KEYS = ("n_agents", "n_max", "max_neighbours", "slot_order", "dt", "comm_range", "arrival_distance", "robot",
                "lidar", "reward")
 """Keys of a mixture always applied to every component scenario (defaults included)."""
-OWN_KEYS = ("name", "layout", "mixture", "arrival_distances", "component_overrides")
+OWN_KEYS = ("name", "layout", "mixture", "arrival_distances", "component_overrides", "evaluate_on")
 """Keys of a mixture that are its own; every other key it sets applies to its components too."""
 SLOT_ORDERS = ("index", "distance", "shuffled")
 """How the other robots fill the slots of a row after the ego (:attr:`ScenarioConfig.slot_order`)."""
@@ -361,6 +361,10 @@ class ScenarioConfig:
     arrival_distances: tuple[float, ...] = ()
     """Arrival distances drawn uniformly per episode (empty: always ``arrival_distance``); e.g.
     the three of Table I, so that a policy meets robots parked at every distance from their goals."""
+    evaluate_on: str | None = None
+    """The scenario (a shipped name or YAML path) that a run trained on this one is evaluated on
+    when no other is asked for: a training mixture that reweights another names it, so that
+    Table I meets every method on the same episodes. None: the scenario itself."""
     component_overrides: dict[str, Any] = field(default_factory=dict)
     """A mixture's explicitly set keys (in its file or as overrides), applied to every component
     on top of :data:`SHARED_KEYS`; filled in by :func:`load_scenario`."""
@@ -373,6 +377,7 @@ class ScenarioConfig:
                              f"lists components (layout is {self.layout!r}, {len(self.mixture)} components)")
         if any(d <= 0 for d in self.arrival_distances):
             raise ValueError(f"arrival_distances: every distance must be > 0, got {list(self.arrival_distances)}")
+        _check_evaluate_on(self.evaluate_on)
         if not self.n_max >= 1:
             raise ValueError(f"n_max: must be >= 1, got {self.n_max}")
         self._check_neighbours()
@@ -457,6 +462,16 @@ def _as_data(value: Any) -> Any:
     from dataclasses import asdict, is_dataclass
 
     return asdict(value) if is_dataclass(value) else value
+
+
+def _check_evaluate_on(value: Any) -> None:
+    """Refuse an ``evaluate_on`` that names no scenario (:attr:`ScenarioConfig.evaluate_on`).
+
+    :param value: the key's value
+    """
+    if value is not None and not (isinstance(value, str)
+                                  and (value in scenario_names() or Path(value).suffix in (".yaml", ".yml"))):
+        raise ValueError(f"evaluate_on: {value!r} is neither a YAML path nor one of {scenario_names()}")
 
 
 def scenario_names() -> list[str]:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import collections
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +15,8 @@ from envs import coop_nav_v0
 from envs.scenario import load_scenario, mixture_components
 from envs.vector import CoopNavVectorEnv
 from envs.worlds import WorldSampler, make_world
+from gbsrl_sb3.run.evaluate import evaluate_run
+from gbsrl_sb3.store.rundir import read_eval_file
 
 
 @settings(max_examples=30, deadline=None)
@@ -161,3 +165,24 @@ def test_bad_corridors_name_the_key_when_the_scenario_loads(corridor, match):
 def test_a_corridor_offset_that_is_no_number_names_the_file_and_the_key():
     with pytest.raises(TypeError, match=r"corridor\.yaml: corridor\.offset: expected a number, got NoneType None"):
         load_scenario("corridor", corridor={"offset": None})
+
+
+def test_a_reweighted_mixture_names_the_suite_for_its_evaluation_and_keeps_it_from_its_components():
+    hard = load_scenario("suite_hard")
+    assert hard.evaluate_on == "suite" and load_scenario("suite").evaluate_on is None
+    assert "evaluate_on" not in hard.component_overrides  # the mixture's own key, not its corridors'
+    with pytest.raises(ValueError, match="evaluate_on: 'nowhere' is neither a YAML path nor one of"):
+        load_scenario("suite", evaluate_on="nowhere")
+
+
+def test_a_run_of_a_reweighted_mixture_is_evaluated_on_the_suite_into_eval_csv(tmp_path):
+    shipped = Path(__file__).resolve().parents[1] / "results" / "runs" / "ours_hard" / "seed0"
+    if not (shipped / "model.zip").is_file():
+        pytest.skip("the shipped ours_hard run is not here")
+    run = tmp_path / "ours_hard"  # trained on suite_hard, whose file says evaluate_on: suite
+    shutil.copytree(shipped, run, ignore=shutil.ignore_patterns("eval*", "monitor.csv", "progress*"))
+    own = evaluate_run(run, episodes=3, arrivals=[1.0])
+    asked = evaluate_run(run, episodes=3, arrivals=[1.0], scenario="suite", out=tmp_path / "asked.csv")
+    assert read_eval_file(run / "eval.csv")[0].metrics["success_rate"] == own[0]["success_rate"]
+    assert own[0]["scenario"] == "suite"
+    assert own == asked  # the same cells as --scenario suite, bit for bit

@@ -10,7 +10,7 @@
 # corridor, sudden_stop, dense or circle (4 robots each), the corridor three times and swap and dense
 # twice as often as in the suite, and one of the arrival distances 1.0 / 0.8 / 0.3 m; gamma 0.995
 # (0.99 before). Both are the deadlock study's lever (i), zoo/ours_hard_g995.yml. Table I evaluates
-# on the suite's own mixture: gbsrl evaluate RUN --scenario envs/scenarios/suite.yaml -o RUN/eval.csv.
+# on the suite's own mixture: gbsrl evaluate RUN does (the mixture file says evaluate_on: suite).
 # --set env.scenario=random trains on the random layout alone (0.2).
 name: ours
 algo: gbsrl_sb3.algos.ppo.MAPPO

@@ -1,7 +1,7 @@
 # Lever (e) of the deadlock study: zoo/ours.yml (liveness layer and intervention penalty) trained on
 # envs/scenarios/suite_hard.yaml, the suite with more weight on its deadlock-prone scenarios (corridor
 # x3, swap and dense x2, random 2/3). Its own mixture is another distribution than the suite's: for
-# Table I evaluate it on the suite's, gbsrl evaluate RUN --scenario envs/scenarios/suite.yaml -o RUN/eval.csv.
+# Table I evaluate it on the suite's, gbsrl evaluate RUN does (the mixture file says evaluate_on: suite).
 name: ours_hard
 algo: gbsrl_sb3.algos.ppo.MAPPO
 policy: gbsrl_sb3.nn.policies.GraphActorCriticPolicy

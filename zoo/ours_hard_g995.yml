@@ -2,7 +2,7 @@
 # gamma 0.995 instead of 0.99 (about 200 steps, 4.4 m at full speed, instead of 100). The robots the
 # door leaves behind are alone and moving near the wall, 3.5 m from their goal: a way round it is a
 # detour longer than the 0.99 horizon. Everything else is (e)'s.
-# Table I: evaluate it on the suite's mixture, gbsrl evaluate RUN --scenario envs/scenarios/suite.yaml -o RUN/eval.csv.
+# Table I: evaluate it on the suite's mixture, gbsrl evaluate RUN does (the mixture file says evaluate_on: suite).
 name: ours_hard_g995
 algo: gbsrl_sb3.algos.ppo.MAPPO
 policy: gbsrl_sb3.nn.policies.GraphActorCriticPolicy

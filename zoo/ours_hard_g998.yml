@@ -1,7 +1,7 @@
 # Lever (k) of the deadlock study: zoo/ours_hard.yml (lever (e)) with gamma 0.998 (about 500 steps,
 # 11 m at full speed): does the door, which lever (i) (gamma 0.995) took from 58% to 82%, keep rising
 # with the horizon? Everything else is (e)'s.
-# Table I: evaluate it on the suite's mixture, gbsrl evaluate RUN --scenario envs/scenarios/suite.yaml -o RUN/eval.csv.
+# Table I: evaluate it on the suite's mixture, gbsrl evaluate RUN does (the mixture file says evaluate_on: suite).
 name: ours_hard_g998
 algo: gbsrl_sb3.algos.ppo.MAPPO
 policy: gbsrl_sb3.nn.policies.GraphActorCriticPolicy

@@ -1,7 +1,7 @@
 # Lever (f) of the deadlock study: zoo/ours_hard.yml (the harder mixture) trained with the open escape
 # side (escape_side: open): an escape turns toward the clearly more open half of the scan at the stall,
 # else to the right (docs/screen.md, "The open side"). Table I: evaluate it on the suite's mixture,
-# gbsrl evaluate RUN --scenario envs/scenarios/suite.yaml -o RUN/eval.csv.
+# gbsrl evaluate RUN does (the mixture file says evaluate_on: suite).
 name: ours_hard_open
 algo: gbsrl_sb3.algos.ppo.MAPPO
 policy: gbsrl_sb3.nn.policies.GraphActorCriticPolicy

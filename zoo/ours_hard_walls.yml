@@ -2,7 +2,7 @@
 # the harder mixture) trained on envs/scenarios/suite_hard_walls.yaml, which adds one draw in twelve
 # of a wall whose gap is off the robots' way (corridor_offset). The screen in training is (e)'s; the
 # open escape side is for evaluation (--screen-set escape_side=open), as (e) is best deployed.
-# Table I: evaluate it on the suite's mixture, gbsrl evaluate RUN --scenario envs/scenarios/suite.yaml -o RUN/eval.csv.
+# Table I: evaluate it on the suite's mixture, gbsrl evaluate RUN does (the mixture file says evaluate_on: suite).
 name: ours_hard_walls
 algo: gbsrl_sb3.algos.ppo.MAPPO
 policy: gbsrl_sb3.nn.policies.GraphActorCriticPolicy

@@ -1,6 +1,6 @@
 # Ablation "w/o attention actor": an MLP actor over the same decentralised (R_c-masked) input.
 # Everything else is zoo/ours.yml's: trained on envs/scenarios/suite_hard.yaml with gamma 0.995 (0.4); Table I
-# evaluates on the suite: gbsrl evaluate RUN --scenario envs/scenarios/suite.yaml -o RUN/eval.csv.
+# evaluates on the suite: gbsrl evaluate RUN does (the mixture file says evaluate_on: suite).
 name: ours_no_attention
 algo: gbsrl_sb3.algos.ppo.MAPPO
 policy: gbsrl_sb3.nn.policies.GraphActorCriticPolicy

@@ -1,7 +1,7 @@
 # Lever (g) of the deadlock study: zoo/ours_hard_open.yml (the harder mixture, the open escape side)
 # trained on envs/scenarios/suite_walls.yaml, where one corridor in two has its gap off the robots' way
 # (corridor_offset): the door's failures are lone robots that do not find the gap along the wall.
-# Table I: evaluate it on the suite's mixture, gbsrl evaluate RUN --scenario envs/scenarios/suite.yaml -o RUN/eval.csv.
+# Table I: evaluate it on the suite's mixture, gbsrl evaluate RUN does (the mixture file says evaluate_on: suite).
 name: ours_walls
 algo: gbsrl_sb3.algos.ppo.MAPPO
 policy: gbsrl_sb3.nn.policies.GraphActorCriticPolicy

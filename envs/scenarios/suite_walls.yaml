@@ -9,6 +9,7 @@ n_agents: 4
 n_max: 8
 arrival_distance: 0.3
 arrival_distances: [1.0, 0.8, 0.3]
+evaluate_on: suite           # Table I (gbsrl evaluate RUN, no --scenario) plays the suite's own mixture
 comm_range: 2.0
 mixture:
   - {scenario: random, weight: 2}

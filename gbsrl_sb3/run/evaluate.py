@@ -234,6 +234,16 @@ def eval_config(cfg: TrainConfig, scenario: str | Path | None) -> TrainConfig:
     return cfg if scenario is None else dataclasses.replace(cfg, env={"scenario": str(scenario)})
 
 
+def own_evaluation(cfg: TrainConfig) -> str | None:
+    """The scenario a run's own evaluation (no ``--scenario``) plays: its training scenario's
+    ``evaluate_on`` (a training mixture that reweights the suite names the suite), else None: the
+    training scenario itself.
+
+    :param cfg: the run's configuration
+    """
+    return world_config(cfg).evaluate_on
+
+
 def world_config(cfg: TrainConfig, **overrides: Any) -> ScenarioConfig:
     """The scenario that :func:`gbsrl_sb3.run.build.make_env_fn` builds its env of, without building it.
 
@@ -448,8 +458,10 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
     :param sim: ``builtin`` (this package's env) or ``irsim`` (ir-sim 2.12 drives the robots,
         :mod:`gbsrl_sb3.run.irsim_eval`; needs ``scenario``, an ir-sim world file)
     :param scenario: evaluate on this scenario (a name or YAML path, ir-sim worlds included)
-        instead of the run's own. An ir-sim world's random groups are drawn with each trial's
-        seed, as ``irsim.make(path, seed=seed)`` draws them, so both simulators meet the same worlds
+        instead of the run's own (None: the run's own, or the one its scenario names as
+        ``evaluate_on``, :func:`own_evaluation`; either way into ``eval.csv``). An ir-sim world's
+        random groups are drawn with each trial's seed, as ``irsim.make(path, seed=seed)`` draws
+        them, so both simulators meet the same worlds
     :param trust: let SB3 unpickle what the model file holds beyond what ``config.yml`` rebuilds
         (:func:`gbsrl_sb3.run.build.load_model`); only for a file you made yourself
     :param screen: False evaluates the policy alone, without the run's screen: the safety it has
@@ -488,6 +500,7 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
     out = Path(out) if out is not None else default_out(run_dir, model_path, sim, scenario, screen, screen_overrides)
     episodes_out = out.with_name(f"{out.stem}_episodes.csv")  # eval.csv -> eval_episodes.csv
     check_writable(out, episodes_out)  # before the protocol's minutes, not after
+    scenario = scenario if scenario is not None else own_evaluation(cfg)  # eval.csv keeps its name
     evaluated = eval_config(cfg if screen else dataclasses.replace(cfg, screen=None), scenario)
     seeds = [EVAL_SEED_BASE + k for k in range(episodes)]
     label = Path(str(scenario or cfg.env["scenario"])).stem  # the scenario column
