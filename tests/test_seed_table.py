@@ -1,0 +1,57 @@
+"""``benchmarks/seed_table.py``: success per seed and scenario, before against after."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+import yaml
+
+from gbsrl_sb3.store.records import EVAL_COLUMNS
+from gbsrl_sb3.store.rundir import write_csv
+
+ROOT = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("seed_table", ROOT / "benchmarks" / "seed_table.py")
+seed_table = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(seed_table)
+
+
+def fake_run(root: Path, name: str, seed: int, train: str, success: dict[str, float]) -> Path:
+    """A run dir with one eval_<scenario>.csv per scenario (arrival 1.0, N = 4, collisions 1 - success)."""
+    run = root / name / f"seed{seed}"
+    run.mkdir(parents=True)
+    (run / "config.yml").write_text(yaml.safe_dump({"name": name, "seed": seed, "env": {"scenario": train}}))
+    for scenario, rate in success.items():
+        row = {"config": name, "seed": seed, "n_agents": 4, "arrival_distance": 1.0, "episodes": 10,
+               "success_rate": rate, "collision_rate": 1 - rate, "timeout_rate": 0.0, "avg_steps": 100.0,
+               "min_separation": 0.5, "intervention_rate": 0.1, "width": 6.0, "height": 6.0, "scenario": scenario}
+        write_csv(run / f"eval_{scenario}.csv", [row], EVAL_COLUMNS)
+    return run
+
+
+def test_each_seed_is_a_row_and_the_group_gets_its_mean_interval_and_worst_seed(tmp_path, capsys):
+    for s, door in enumerate([0.2, 0.4, 0.6]):
+        fake_run(tmp_path / "before", "ours", s, "suite", {"door": door, "swap": 1.0, "suite": 0.9})
+    fake_run(tmp_path / "after", "ours", 0, "suite_hard", {"door": 0.8})
+    out = tmp_path / "seeds.md"
+    assert seed_table.main(["--runs", f"before={tmp_path}/before/ours/seed*", "--runs", f"after={tmp_path}/after/ours/seed*",
+                            "-o", str(out)]) == 0
+    lines = out.read_text().splitlines()
+    assert lines[0] == "| runs | seed | door | swap |"  # the mixtures' own rows left out
+    assert lines[2:5] == ["| before | 0 | 20% | 100% |", "| before | 1 | 40% | 100% |", "| before | 2 | 60% | 100% |"]
+    mean = lines[5].split(" | ")
+    assert mean[1] == "mean [95%] (worst)" and mean[2].startswith("**40%** [") and mean[2].endswith("(20%)")
+    assert lines[6] == "| before | collisions, mean | 60% | 0% |"  # fake_run's collision rate is 1 - success
+    assert lines[7] == "| after | 0 | 80% | - |" and lines[8] == "| after | mean [95%] (worst) | 80% | - |"
+    assert capsys.readouterr().out == out.read_text()
+
+
+def test_no_evaluations_and_a_seed_held_twice_are_named(tmp_path):
+    (tmp_path / "empty" / "seed0").mkdir(parents=True)
+    with pytest.raises(SystemExit):
+        seed_table.main(["--runs", f"x={tmp_path}/empty/seed*"])
+    fake_run(tmp_path / "a", "ours", 0, "suite", {"door": 0.5})
+    fake_run(tmp_path / "b", "ours", 0, "suite", {"door": 0.5})
+    with pytest.raises(ValueError, match="holds seed 0, which another run dir of its group holds too"):
+        seed_table.main(["--runs", f"x={tmp_path}/[ab]/ours/seed0"])
