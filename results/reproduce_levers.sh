@@ -43,7 +43,7 @@ for k in 0 1 2 3 4; do
         -o $R/$c/seed$k/eval.csv
   done
   # the open escape side at evaluation, no retraining
-  time $PY benchmarks/liveness_eval.py --runs results/runs/ours/seed$k --episodes 50 --variant open \
+  time $PY benchmarks/liveness_eval.py --runs results/before_suite_hard/ours/seed$k --episodes 50 --variant open \
       -o $OUT/levers/lever_ours_open_eval_seed$k.csv
   time $PY benchmarks/liveness_eval.py --runs results/runs/ours_yield/seed$k --episodes 50 --variant open \
       -o $OUT/levers/lever_ours_yield_open_seed$k.csv
@@ -56,5 +56,5 @@ mv $OUT/levers/*.csv results/levers/
 # the lever table over every pass: results/reproduce_levers_fourth.sh, run after this one, builds results/levers.md
 $G table results/runs/*/seed* -o results
 # what holds the robots of the timeouts left: a jam between robots or a robot alone at a wall
-$PY benchmarks/timeout_anatomy.py --runs results/runs/ours/seed{0,1,2,3,4} --scenarios corridor_long door \
+$PY benchmarks/timeout_anatomy.py --runs results/before_suite_hard/ours/seed{0,1,2,3,4} --scenarios corridor_long door \
     --episodes 50 --variant open -o results/levers/anatomy_ours_open.csv

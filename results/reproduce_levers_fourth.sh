@@ -33,7 +33,7 @@ for k in 0 1 2 3 4; do
   time $G evaluate $R/ours_hard_g995/seed$k --scenario envs/scenarios/suite.yaml --arrival 1.0 0.8 0.3 --episodes 100 \
       -o $R/ours_hard_g995/seed$k/eval.csv
   # Table II at N = 8, 1.0 m, one folder per deployment and seed (gbsrl table reads each as a run dir)
-  time $G evaluate results/runs/ours/seed$k --n-agents 8 --arrival 1.0 --episodes 100 --screen-set escape_side=open \
+  time $G evaluate results/before_suite_hard/ours/seed$k --n-agents 8 --arrival 1.0 --episodes 100 --screen-set escape_side=open \
       -o $N8/ours_open/seed$k/eval.csv
   for c in ours_hard ours_hard_g995; do
     src=results/runs/$c/seed$k; [ $c = ours_hard_g995 ] && src=$R/$c/seed$k
@@ -44,7 +44,7 @@ for k in 0 1 2 3 4; do
   done
 done
 for k in 3 4; do  # ours seeds 0-2 hold N = 8 in their eval.csv already
-  time $G evaluate results/runs/ours/seed$k --n-agents 8 --arrival 1.0 --episodes 100 -o $N8/ours/seed$k/eval.csv
+  time $G evaluate results/before_suite_hard/ours/seed$k --n-agents 8 --arrival 1.0 --episodes 100 -o $N8/ours/seed$k/eval.csv
 done
 for k in 0 1 2; do
   time $PY benchmarks/liveness_eval.py --runs $R/ours_hard_g998/seed$k --episodes 50 --variant open \
@@ -79,6 +79,6 @@ $PY benchmarks/liveness_table.py results/levers/lever_*.csv -o results/levers.md
     --name "ours_hard_g998:open=(k) (e) with gamma 0.998, open side at evaluation"
 $G table results/runs/*/seed* -o results
 for d in ours ours_open ours_hard ours_hard_open ours_hard_g995 ours_hard_g995_open; do
-  runs=$N8/$d/seed*; [ $d = ours ] && runs="results/runs/ours/seed0 results/runs/ours/seed1 results/runs/ours/seed2 $N8/ours/seed*"
+  runs=$N8/$d/seed*; [ $d = ours ] && runs="results/before_suite_hard/ours/seed0 results/before_suite_hard/ours/seed1 results/before_suite_hard/ours/seed2 $N8/ours/seed*"
   $G table $runs -o $N8/tables_$d
 done

@@ -16,15 +16,15 @@ time $G sweep zoo/ours_varn_no_gat.yml --seeds 0-4 --num-cpus 3 --n-agents 4 --r
 # beyond n_max (8): random at N = 4 ... 32, the world grown at the training density above 8, 20 trials;
 # (eval_random_beyond.csv: a run's eval_random.csv of the generalisation matrix stays as it is); the MLP
 # actor cannot act on more slots than it was built for: its runs stop at N = 8
-for run in $R/ours_varn/seed* $R/ours_varn_no_gat/seed* results/runs/ours/seed* results/runs/ours_no_gat/seed*; do
+for run in $R/ours_varn/seed* $R/ours_varn_no_gat/seed* results/before_suite_hard/ours/seed* results/before_suite_hard/ours_no_gat/seed*; do
   time $G evaluate $run --scenario random --n-agents 4 8 12 16 32 --arrival 1.0 --episodes 20 \
       -o $run/eval_random_beyond.csv
 done
-for run in $R/ours_varn_no_attention/seed* results/runs/ours_no_attention/seed*; do
+for run in $R/ours_varn_no_attention/seed* results/before_suite_hard/ours_no_attention/seed*; do
   time $G evaluate $run --scenario random --n-agents 4 8 --arrival 1.0 --episodes 20 -o $run/eval_random_beyond.csv
 done
 # beyond n_max by the task rule (the rows of the 7 nearest robots: every actor acts), 20 trials
-for run in $R/*/seed* results/runs/ours/seed* results/runs/ours_no_attention/seed*; do
+for run in $R/*/seed* results/before_suite_hard/ours/seed* results/before_suite_hard/ours_no_attention/seed*; do
   time $G evaluate $run --scenario random --n-agents 12 16 32 --zero-shot-rule task --arrival 1.0 --episodes 20 \
       -o $run/eval_random_task_beyond.csv
 done
@@ -33,7 +33,7 @@ for run in $R/*/seed*; do
   time $G evaluate $run --scenario corridor_long swap_crowd door --arrival 1.0 --episodes 20
 done
 # per method: each suite scenario and the held-out ones, 1.0 m, 50 trials, with the screen and without it
-for run in results/runs/ours_no_attention/seed* results/runs/ours_no_gat/seed*; do
+for run in results/before_suite_hard/ours_no_attention/seed* results/before_suite_hard/ours_no_gat/seed*; do
   time $G evaluate $run --scenario suite corridor_long swap_crowd door --arrival 1.0 --episodes 50
   time $G evaluate $run --scenario suite corridor_long swap_crowd door --arrival 1.0 --episodes 50 --no-screen
 done

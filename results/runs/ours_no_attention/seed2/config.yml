@@ -5,7 +5,7 @@ n_timesteps: 2000000
 n_worlds: 8
 seed: 2
 env:
-  scenario: suite
+  scenario: suite_hard
   n_agents: 4
 screen:
   horizon_steps: 5
@@ -16,7 +16,7 @@ hyperparams:
   batch_size: 2048
   n_epochs: 5
   learning_rate: 0.0003
-  gamma: 0.99
+  gamma: 0.995
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
