@@ -127,7 +127,7 @@ def test_evaluate_on_several_scenarios_writes_one_file_each_with_the_scenario(tm
         assert [(r["scenario"], int(r["n_agents"])) for r in rows] == [(scenario, n)]
         assert {r["scenario"] for r in read_csv(run / f"eval_{scenario}_episodes.csv")} == {scenario}
     gbsrl_main(["table", str(run), "-o", str(tmp_path / "tables"), "--reps", "100"])
-    matrix = (tmp_path / "tables" / "generalisation.md").read_text()  # the shipped ours trained on the suite
-    assert "| ours | suite | 1 |" in matrix and "| circle | suite | swap |" in matrix
+    matrix = (tmp_path / "tables" / "generalisation.md").read_text()  # the shipped ours trained on suite_hard
+    assert "| ours | suite_hard | 1 |" in matrix and "| circle | suite | swap |" in matrix  # eval.csv: its suite column
     with pytest.raises(SystemExit, match="--out is a folder"):
         gbsrl_main(["evaluate", str(run), "--scenario", "swap", "circle", "--out", str(tmp_path / "x.csv")])
