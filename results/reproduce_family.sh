@@ -41,5 +41,6 @@ for c in ours ours_no_attention ours_no_gat ours_no_cblf; do
   done
 done
 $G table results/runs/*/seed* -o results
+$G table results/before_suite_hard/*/seed* -o results/before_suite_hard
 $G plot results/runs/{ours,ours_no_attention,ours_no_gat,ours_no_cblf,mappo,maddpg,matd3,masac}/seed* \
     -o results/learning_curves.png --title "scenario suite, N=4, 2M agent-steps per run"
