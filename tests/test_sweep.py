@@ -32,6 +32,7 @@ from gbsrl_sb3.run.sweep import (
     TRAINED,
     EvalSpec,
     SweepSpec,
+    eval_is_current,
     load_tasks,
     parse_seeds,
     sweep,
@@ -301,3 +302,24 @@ def test_an_address_that_answers_is_left_to_ray_at_once():
         assert time.monotonic() - t0 < 5
     with pytest.raises(ConnectionError, match=r"--address nosuchhost\.invalid:6379: unknown host"):
         wait_for_address("nosuchhost.invalid:6379")
+
+
+def test_an_eval_csv_is_current_at_the_n_of_the_scenario_the_run_is_evaluated_on(tmp_path):
+    from gbsrl_sb3.run.config import TrainConfig
+    from gbsrl_sb3.store.records import EVAL_COLUMNS
+    from gbsrl_sb3.store.rundir import write_csv
+
+    mixture = tmp_path / "three.yaml"  # trained with 3 robots, evaluated on the suite's 4
+    mixture.write_text("layout: mixture\nn_agents: 3\nmixture: [{scenario: random}]\nevaluate_on: suite\n")
+    cfg = TrainConfig(name="x", env={"scenario": str(mixture)})
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "model.zip").write_bytes(b"")
+    spec = EvalSpec(episodes=2, arrivals=(1.0,))
+    row = {"config": "x", "seed": 0, "n_agents": 4, "arrival_distance": 1.0, "episodes": 2, "success_rate": 1.0,
+           "collision_rate": 0.0, "timeout_rate": 0.0, "avg_steps": 100.0, "min_separation": 0.5,
+           "intervention_rate": 0.1, "width": 6.0, "height": 6.0, "scenario": "suite"}
+    write_csv(run / "eval.csv", [row], EVAL_COLUMNS)
+    assert eval_is_current(run, spec, cfg)  # the suite's N, as gbsrl evaluate wrote it
+    write_csv(run / "eval.csv", [{**row, "n_agents": 3}], EVAL_COLUMNS)
+    assert not eval_is_current(run, spec, cfg)

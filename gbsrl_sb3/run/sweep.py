@@ -487,13 +487,13 @@ def eval_is_current(run_dir: Path, spec: EvalSpec, cfg: TrainConfig) -> bool:
 
     :param run_dir: a finished run dir
     :param spec: the evaluation asked for
-    :param cfg: the run's configuration (its training N is the default robot count)
+    :param cfg: the run's configuration (the N of the world its own evaluation plays, its training
+        world or the one that names as ``evaluate_on``, is the default robot count)
     """
     if spec.n_agents is None:
-        from envs.scenario import load_scenario
+        from gbsrl_sb3.run.evaluate import eval_config, own_evaluation, world_config
 
-        env = dict(cfg.env)
-        counts: Sequence[int] = (load_scenario(env.pop("scenario"), **env).n_agents,)
+        counts: Sequence[int] = (world_config(eval_config(cfg, own_evaluation(cfg))).n_agents,)
     else:
         counts = spec.n_agents
     return _holds_protocol(run_dir / EVAL_FILE, run_dir / MODEL_FILE, spec, counts)
