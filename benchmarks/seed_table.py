@@ -21,6 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from envs.scenario import load_scenario, scenario_names  # noqa: E402
 from gbsrl_sb3.report.markdown import percent  # noqa: E402
 from gbsrl_sb3.report.stats import seed_estimates  # noqa: E402
 from gbsrl_sb3.store.rundir import read_scenario_evals  # noqa: E402
@@ -65,11 +66,17 @@ def markdown(groups: dict[str, dict[int, dict[str, dict[str, float]]]], scenario
                 e = est[s]
                 texts.append(f"**{percent(e.mean)}** [{percent(e.lo)}, {percent(e.hi)}] ({percent(min(values))})")
         lines.append(f"| {label} | mean [95%] (worst) | " + " | ".join(texts) + " |")
-        collisions = [sum(c[s]["collision_rate"] for c in seeds.values() if s in c) / max(len(success[s]), 1)
+        collisions = [sum(c[s]["collision_rate"] for c in seeds.values() if s in c) / len(success[s])
                       if success[s] else None for s in scenarios]
         lines.append(f"| {label} | collisions, mean | "
                      + " | ".join("-" if c is None else percent(c) for c in collisions) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _is_mixture(scenario: str) -> bool:
+    """Whether ``scenario`` (an evaluation's scenario column) is a shipped mixture: its row is the
+    run's Table I (``eval.csv``), not a column of the per-scenario table."""
+    return scenario in scenario_names() and load_scenario(scenario).layout == "mixture"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -95,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--runs {item!r}: no eval_<scenario>{'_noscreen' if args.no_screen else ''}.csv "
                          f"at {args.arrival} m in {len(runs)} run dir(s)")
     found = list(dict.fromkeys(s for seeds in groups.values() for cells in seeds.values() for s in cells))
-    scenarios = args.scenarios or [s for s in found if s not in ("suite", "suite_hard", "suite_varn")]
+    scenarios = args.scenarios or [s for s in found if not _is_mixture(s)]
     text = markdown(groups, scenarios)
     if args.output:
         Path(args.output).write_text(text)
