@@ -90,7 +90,7 @@ def measure(n: int, rows: str, run: Path, reps: int, clock: str = "wall") -> dic
     env = coop_nav_v0.parallel_env(scenario)
     obs, _ = env.reset(seed=0)
     block = np.stack(list(obs.values()))
-    pol = policy if rows == "nearest" else with_layout(policy, ObsLayout(scenario.n_max, scenario.lidar.n_beams))
+    pol = with_layout(policy, scenario.obs_layout)  # more slots, or nearest rows
     config = CBLFConfig.from_env(env, **screen_kwargs)
     adapter = ScreenAdapter.for_layout(env.layout, env.robot, env.lidar)
     actions = pol.predict(block, deterministic=True)[0]

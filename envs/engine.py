@@ -40,7 +40,6 @@ from envs.geometry import (
 from envs.neighbours import CellList, box_of_circles, box_of_segments, grid_shape, near_pairs
 from envs.scenario import ScenarioConfig
 from envs.worlds import World
-from gbsrl_sb3.layout import ObsLayout
 
 FAR = 1.0e6
 """Where padding shapes lie (metres): beyond any LiDAR range and any collision distance."""
@@ -67,7 +66,7 @@ class WorldBatch:
         self.max_neighbours = cfg.max_neighbours
         """K of the nearest-neighbour rows, or None: every robot in every row (the dense engine)."""
         self.sparse = cfg.max_neighbours is not None
-        self.layout = ObsLayout(cfg.n_max, cfg.lidar.n_beams, nearest=self.sparse)
+        self.layout = cfg.obs_layout
         rc = cfg.reward
         self._pos_scale = np.full(w, position_scale(cfg))  # [W] per world: a mixture's worlds differ
         self._centre = np.tile([cfg.width / 2, cfg.height / 2], (w, 1))  # [W, 2]
@@ -511,8 +510,8 @@ class WorldBatch:
     def _observe_nearest(self, sel: np.ndarray | slice) -> np.ndarray:
         """Rows over the ego and its ``max_neighbours`` nearest robots within R_c
         (:meth:`neighbour_slots`), in the layout's format with ``n_max = K + 1`` slots: per slot
-        the node and E_ij, the R_c mask (1 for every robot there), presence, and the R_c adjacency
-        among the slots. O(N K^2) numbers for N robots; the entries of a slot are those the dense
+        the node and E_ij, the R_c mask (1 for every robot there), presence, the R_c adjacency
+        among the slots and the robot's index + 1. O(N K^2) numbers for N robots; the entries of a slot are those the dense
         rows hold for that robot (a policy reads such a row as the dense row of the same
         neighbourhood, ``tests/test_neighbours.py``)."""
         lay, n = self.layout, self.n_agents
@@ -534,6 +533,7 @@ class WorldBatch:
         p.poses[present] = np.stack([ex * scale, ey * scale, eth / np.pi], axis=-1)
         p.comm[present] = 1.0  # every slot lies within R_c: M_i of eq. (9)
         p.present[present] = 1.0
+        p.robots[present] = slots[present] + 1  # who is in each slot, for a critic that reads the whole world
         pos = pose[src, :2]  # [w N, K + 1, 2]
         d = np.hypot(pos[:, :, None, 0] - pos[:, None, :, 0], pos[:, :, None, 1] - pos[:, None, :, 1])
         p.adjacency[:] = (d <= self.config.comm_range) & present[:, :, None] & present[:, None, :]

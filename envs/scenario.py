@@ -22,6 +22,7 @@ from typing import Any
 
 from envs.spec import LidarSpec, RobotSpec
 from gbsrl_sb3.dataclass_io import check_keys, from_dict, merge, read_yaml_mapping
+from gbsrl_sb3.layout import ObsLayout
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 LAYOUTS = ("random", "swap", "corridor", "sudden_stop", "crossing", "fixed", "mixture")
@@ -408,6 +409,12 @@ class ScenarioConfig:
         if self.layout == "random" and self.random.tile is not None and min(tile_sides(self)) <= room:
             raise ValueError(f"random.tile: a tile needs both sides > 2 (random.clearance + robot.radius) = {room:g} m, "
                              f"got {self.random.tile} ({tile_sides(self)[0]:g} x {tile_sides(self)[1]:g} m in this world)")
+
+    @property
+    def obs_layout(self) -> ObsLayout:
+        """The layout of this scenario's observation rows: ``n_max`` slots of the LiDAR's beams, nearest
+        rows (:class:`~gbsrl_sb3.layout.ObsLayout` ``nearest``) with ``max_neighbours``."""
+        return ObsLayout(self.n_max, self.lidar.n_beams, nearest=self.max_neighbours is not None)
 
     def _check_neighbours(self) -> None:
         """``n_agents`` against ``n_max``, and ``max_neighbours`` (see their docstrings)."""

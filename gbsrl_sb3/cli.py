@@ -279,6 +279,12 @@ def _evaluate(args: argparse.Namespace) -> None:
     from gbsrl_sb3.run.build import check_trained
     from gbsrl_sb3.run.evaluate import default_out, evaluate_run, resolve_checkpoint
 
+    if args.threads is not None:
+        if args.threads < 1:
+            raise SystemExit(f"gbsrl evaluate: --threads must be >= 1, got {args.threads}")
+        from gbsrl_sb3.run.sweep import set_threads
+
+        set_threads(args.threads)
     # a wrong run dir is one line before anything is printed
     checkpoint = checkpoint_arg(args.run_dir, args.checkpoint)
     model_path = resolve_checkpoint(args.run_dir, checkpoint) if checkpoint else None
@@ -633,6 +639,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="replace a key of the run's screen at evaluation (gbsrl_sb3.safety.cblf.CBLFConfig, value as "
                         "YAML), e.g. liveness=escape: deploy with another screen than the one trained with; repeatable "
                         "(writes eval_screen-<key>-<value>.csv, eval_<scenario>_screen-<key>-<value>.csv)")
+    p.add_argument("--threads", type=int, metavar="N",
+                   help="torch (OpenMP / MKL) threads; none = torch's default. The trials step a few robots at a "
+                        "time, so 1 loses nothing and keeps a second core for a training beside it; the trials are "
+                        "the same with any count")
     p.add_argument("--trust", action="store_true", help=TRUST_HELP)
     p.set_defaults(func=_evaluate)
 

@@ -25,8 +25,12 @@ The env builds rows with :meth:`ObsLayout.build`; policies slice them with
 the same blocks, but slot 0 is the ego and slots ``1 .. K`` its K nearest robots within R_c (by
 distance, ties by index), then padding; the adjacency is the R_c topology among those slots. A
 row's size is then independent of the number of robots N. The slots are no longer the world's
-robots in robot order, so a critic cannot read a whole world from one row
-(:func:`gbsrl_sb3.nn.extractors.rows_per_world` answers None).
+robots in robot order, so one row cannot hold a whole world; a sixth block says who they are::
+
+    robots    [n_max]             the robot in each slot, as its index in the world + 1 (0: padding)
+
+so that a centralised critic can put a world's rows back together into one graph, once per world
+(:func:`gbsrl_sb3.nn.extractors.nearest_rows_per_world`). Full rows have no such block.
 """
 
 from __future__ import annotations
@@ -58,6 +62,8 @@ class ObsParts(NamedTuple):
     """``[B, n_max]`` 1 for real agents, 0 for padding."""
     adjacency: Any
     """``[B, n_max, n_max]`` R_c topology among present slots with self-loops."""
+    robots: Any = None
+    """``[B, n_max]`` nearest rows only: the robot in each slot, its index in the world + 1 (0: padding)."""
 
 
 @dataclass(frozen=True)
@@ -67,7 +73,7 @@ class ObsLayout:
     :param n_max: number of agent slots (N_max >= N; with ``nearest``, the ego and its neighbours)
     :param n_beams: LiDAR beams per robot (36 in the paper)
     :param nearest: the slots hold the ego and its nearest robots within R_c, not every robot of
-        the world in robot order (the same blocks and size, see the module docstring)
+        the world in robot order (the same blocks and a sixth, ``robots``, see the module docstring)
     """
 
     n_max: int = 8
@@ -102,9 +108,9 @@ class ObsLayout:
         return slice(self.n_beams + STATE_DIM, self.node_dim)
 
     @property
-    def _sizes(self) -> tuple[int, int, int, int, int]:
+    def _sizes(self) -> tuple[int, ...]:
         n = self.n_max
-        return (n * self.node_dim, n * POSE_DIM, n, n, n * n)
+        return (n * self.node_dim, n * POSE_DIM, n, n, n * n, *((n,) if self.nearest else ()))
 
     @functools.cached_property
     def _cuts(self) -> tuple[int, ...]:
@@ -121,7 +127,7 @@ class ObsLayout:
 
         :param size: length of a flat observation row
         :param n_beams: LiDAR beams per robot
-        :return: the unique layout of that size
+        :return: the unique full-row layout of that size (nearest rows: pass their layout)
         """
         # size = n^2 + n * (node_dim + POSE_DIM + 2), solve the quadratic for n
         b = n_beams + STATE_DIM + GOAL_DIM + POSE_DIM + 2
@@ -138,19 +144,20 @@ class ObsLayout:
         """Slice a batch of rows into its blocks.
 
         :param obs: ``[B, size]`` numpy array or torch tensor
-        :return: views of the five blocks, shapes in :class:`ObsParts`
+        :return: views of the blocks (five, six for nearest rows), shapes in :class:`ObsParts`
         """
         if obs.shape[-1] != self.size:
             raise ValueError(f"observation rows have length {obs.shape[-1]}, {self} expects {self.size}")
         n, batch = self.n_max, obs.shape[:-1]
         c = self._cuts
-        blocks = [obs[..., c[k] : c[k + 1]] for k in range(5)]
+        blocks = [obs[..., c[k] : c[k + 1]] for k in range(len(c) - 1)]
         return ObsParts(
             nodes=blocks[0].reshape(*batch, n, self.node_dim),
             poses=blocks[1].reshape(*batch, n, POSE_DIM),
             comm=blocks[2],
             present=blocks[3],
             adjacency=blocks[4].reshape(*batch, n, n),
+            robots=blocks[5] if self.nearest else None,
         )
 
     def build(
@@ -160,6 +167,7 @@ class ObsLayout:
         comm: np.ndarray,
         present: np.ndarray,
         adjacency: np.ndarray,
+        robots: np.ndarray | None = None,
     ) -> np.ndarray:
         """Concatenate the blocks into flat rows (inverse of :meth:`split`).
 
@@ -168,8 +176,11 @@ class ObsLayout:
         :param comm: ``[B, n_max]`` boolean or 0/1
         :param present: ``[B, n_max]`` boolean or 0/1
         :param adjacency: ``[B, n_max, n_max]`` boolean or 0/1
+        :param robots: ``[B, n_max]`` nearest rows only (and required there): each slot's robot index + 1, 0 for padding
         :return: ``[B, size]`` float32 rows
         """
+        if (robots is not None) != self.nearest:
+            raise ValueError(f"ObsLayout.build: robots= is {'required' if self.nearest else 'only'} for nearest rows ({self})")
         b = nodes.shape[0]
-        parts = (nodes, poses, comm, present, adjacency)
+        parts = (nodes, poses, comm, present, adjacency, *(() if robots is None else (robots,)))
         return np.concatenate([np.asarray(p, dtype=np.float32).reshape(b, -1) for p in parts], axis=1)

@@ -206,3 +206,15 @@ def test_a_sweep_prints_each_task_as_it_starts_and_ends_and_a_status_line(tmp_pa
     old = tmp_path / "old.csv"  # a sweep.csv written before the column's rename
     old.write_text("config,name,seed,status,steps_per_s\nzoo/ours.yml,ours,0,trained,812.5\n")
     assert read_summary(old)[0]["learn_steps_per_s"] == "812.5"
+
+
+def test_evaluate_threads_change_no_trial_and_a_bad_count_is_named(tmp_path):
+    """--threads limits torch's threads (a second core stays free for a training); the trials are the same."""
+    for k in (1, 2):
+        res = gbsrl("evaluate", str(OURS), "--episodes", "2", "--arrival", "1.0", "--threads", str(k), "--no-progress",
+                    "-o", str(tmp_path / f"t{k}.csv"))
+        assert res.returncode == 0, res.stderr
+    for name in ("t{}.csv", "t{}_episodes.csv"):
+        assert (tmp_path / name.format(1)).read_bytes() == (tmp_path / name.format(2)).read_bytes()
+    with pytest.raises(SystemExit, match="gbsrl evaluate: --threads must be >= 1, got 0"):
+        cli.main(["evaluate", str(OURS), "--threads", "0"])

@@ -211,11 +211,49 @@ def test_a_full_row_policy_acts_the_same_on_nearest_rows():
     a, b = coop_nav_v0.parallel_env(dense), coop_nav_v0.parallel_env(sparse)
     obs_a, obs_b = a.reset(seed=3)[0], b.reset(seed=3)[0]
     assert (a.dists <= dense.comm_range).sum(axis=1).max() - 1 <= 7  # K covers every neighbourhood here
-    big = with_layout(model.policy, a.layout)
+    big, near = with_layout(model.policy, a.layout), with_layout(model.policy, b.layout)
     with th.no_grad():
         act_a = big.predict(np.stack(list(obs_a.values())), deterministic=True)[0]
-        act_b = model.policy.predict(np.stack(list(obs_b.values())), deterministic=True)[0]
+        act_b = near.predict(np.stack(list(obs_b.values())), deterministic=True)[0]
     np.testing.assert_allclose(act_b, act_a, atol=1e-5)
+
+
+def test_nearest_rows_name_their_robots_and_the_critic_reads_each_world_once():
+    """Nearest rows hold who is in each slot; the GAT critic puts a world back together from them: the
+    graph whose edges join every robot to the K it holds (both ways), hand-built here from the engine's
+    neighbour slots, and not the row-by-row GAT over each ego's neighbourhood."""
+    import torch as th
+
+    from gbsrl_sb3.layout import ObsLayout
+    from gbsrl_sb3.nn.extractors import GraphCriticExtractor, nearest_rows_per_world
+
+    dense, sparse = sparse_and_dense(10, 6.0, 2, comm_range=20.0)  # every robot within R_c, K = 2 of 9
+    a, b = coop_nav_v0.parallel_env(dense), coop_nav_v0.parallel_env(sparse)
+    full = np.stack(list(a.reset(seed=4)[0].values()))
+    rows = np.stack(list(b.reset(seed=4)[0].values()))
+    lay = ObsLayout(3, 36, nearest=True)
+    assert b.layout == lay and rows.shape == (10, lay.size)
+    slots = b.batch.neighbour_slots(slice(None))  # [10, 3] the ego, then its 2 nearest
+    np.testing.assert_array_equal(lay.split(rows).robots, slots + 1)
+    critic = GraphCriticExtractor(b.observation_space(b.agents[0]), layout=lay, d_model=8, n_heads=2, gat_layers=2)
+    adjacency = np.zeros((10, 10), np.float32)
+    adjacency[np.repeat(np.arange(10), 3), slots.ravel()] = 1.0
+    adjacency = np.maximum(adjacency, adjacency.T)
+    nodes = th.as_tensor(ObsLayout(10, 36).split(full).nodes[:1])  # [1, 10, F] every robot, from robot 0's full row
+    with th.no_grad():
+        want = critic.net.forward_nodes(nodes, th.ones(1, 10), th.as_tensor(adjacency)[None])[0]
+        got = critic(th.as_tensor(rows))
+        parts = critic.parts(th.as_tensor(rows))
+        alone = critic.net(parts.nodes, parts.present, parts.adjacency)  # each ego's neighbourhood only
+    np.testing.assert_allclose(got.numpy(), want.numpy(), atol=1e-5)
+    assert not np.allclose(got.numpy(), alone.numpy(), atol=1e-3)
+    two = th.as_tensor(np.concatenate([rows, rows]))
+    assert nearest_rows_per_world(critic.parts(two)) == 10
+    assert nearest_rows_per_world(critic.parts(two[th.randperm(20, generator=th.Generator().manual_seed(0))])) is None
+    swapped = rows.copy()
+    swapped[[3, 4]] = rows[[4, 3]]  # two robots' rows exchanged: their slots no longer name them
+    assert nearest_rows_per_world(critic.parts(th.as_tensor(swapped))) is None
+    assert nearest_rows_per_world(critic.parts(th.as_tensor(rows[:7]))) is None
 
 
 def test_sparse_engine_holds_no_n_by_n_array():

@@ -719,16 +719,22 @@ def test_rollout_caches_of_folded_weights_follow_every_weight_change():
 
 def test_mappo_trains_on_nearest_rows_of_more_robots_than_slots():
     """max_neighbours: 12 robots in rows of 4 slots; with the env's layout (as ``gbsrl train`` passes
-    it) MAPPO keeps row-by-row minibatches (nearest rows are not whole worlds) and learns."""
+    it) MAPPO samples whole world-steps for the GAT, which reads each world once, bootstraps the
+    truncated episodes (t_max 20) through values computed per world, and learns; a batch_size that
+    splits worlds is an error."""
     from envs import coop_nav_v0
     from gbsrl_sb3.algos.ppo import MAPPO
     from gbsrl_sb3.vec_env import make_vec_env
 
     fn = lambda: coop_nav_v0.parallel_env(n_agents=12, n_max=4, max_neighbours=3, width=10.4, height=10.4, t_max=20)  # noqa: E731
     venv = make_vec_env(fn, 2, seed=0)
-    assert venv.observation_space.shape == (ObsLayout(4, 36).size,)
+    assert venv.observation_space.shape == (ObsLayout(4, 36, nearest=True).size,)
     model = MAPPO(GraphActorCriticPolicy, venv, n_steps=8, batch_size=24, n_epochs=1, seed=0,
                   policy_kwargs={"d_model": 16, "gat_layers": 2, "layout": fn().layout})
-    model.learn(2 * 24 * 8)
-    assert model.rollout_buffer.world_size is None and model.policy.layout.nearest
-    assert np.isfinite(model.rollout_buffer.values).all()
+    model.learn(3 * 24 * 8)  # 24 steps: every world truncated once
+    assert model.rollout_buffer.world_size == 12 and model.policy.layout.nearest
+    assert np.isfinite(model.rollout_buffer.values).all() and not model.policy._known_values
+    bad = MAPPO(GraphActorCriticPolicy, venv, n_steps=8, batch_size=18, n_epochs=1, seed=0,
+                policy_kwargs={"d_model": 16, "layout": fn().layout})
+    with pytest.raises(ValueError, match=r"multiple of the robots per world \(12\)"):
+        bad.learn(24 * 8)

@@ -146,17 +146,29 @@ def test_task_rule_time_limit_grows_with_the_swap_ring_and_bad_rules_are_named()
         grown_world(tiled, 16, rule="task")
 
 
-def test_nearest_layout_rebuild_keeps_the_actor_and_reads_values_row_by_row():
-    """A policy rebuilt for nearest rows acts with the same weights; its GAT critic never reads a
-    batch of nearest rows as whole worlds (their slots are not the world's robots)."""
+@pytest.mark.parametrize("kwargs", [{}, {"gat_layers": 2, "critic_graph": "comm"}])
+def test_nearest_layout_rebuild_keeps_the_actor_and_reads_values_per_world(kwargs):
+    """A policy rebuilt for nearest rows acts with the same weights; its GAT critic puts a world back
+    together from the rows and gives the values of the full rows (K covers every robot here), and a
+    batch that is not whole worlds is an error, not another function's values."""
     import torch as th
 
     venv = make_vec_env(lambda: coop_nav_v0.parallel_env(n_agents=4), 1, seed=0)
-    model = PPO(GraphActorCriticPolicy, venv, policy_kwargs={"d_model": 16}, n_steps=8, batch_size=8, seed=0)
+    model = PPO(GraphActorCriticPolicy, venv, policy_kwargs={"d_model": 16, **kwargs}, n_steps=8, batch_size=8, seed=0)
     near = with_layout(model.policy, ObsLayout(8, 36, nearest=True))
-    rows = rows_of(8)
-    np.testing.assert_array_equal(near.predict(rows, deterministic=True)[0], model.policy.predict(rows, deterministic=True)[0])
-    assert model.policy.rows_per_world(th.as_tensor(rows)) == 4 and near.rows_per_world(th.as_tensor(rows)) is None
+    env = coop_nav_v0.parallel_env(n_agents=4, n_max=8, max_neighbours=7, comm_range=20.0)  # every robot near
+    rows = np.stack(list(env.reset(seed=5)[0].values()))
+    full = np.stack(list(coop_nav_v0.parallel_env(n_agents=4, n_max=8, comm_range=20.0).reset(seed=5)[0].values()))
+    np.testing.assert_allclose(near.predict(rows, deterministic=True)[0], model.policy.predict(full, deterministic=True)[0],
+                               atol=1e-6)  # the slots nearest first instead of in robot order: float rounding
+    assert model.policy.rows_per_world(th.as_tensor(full)) == 4 and near.rows_per_world(th.as_tensor(rows)) == 4
+    assert near.needs_whole_worlds and not model.policy.needs_whole_worlds
     with th.no_grad():
-        np.testing.assert_allclose(near.predict_values(th.as_tensor(rows)).numpy(),
-                                   model.policy.predict_values(th.as_tensor(rows)).numpy(), atol=1e-5)
+        np.testing.assert_allclose(near.predict_values(th.as_tensor(np.concatenate([rows, rows]))).numpy(),
+                                   np.tile(model.policy.predict_values(th.as_tensor(full)).numpy(), (2, 1)), atol=1e-5)
+        with pytest.raises(ValueError, match="reads whole worlds"):
+            near.predict_values(th.as_tensor(rows[1:]))
+        near.know_values(rows, np.arange(4.0))  # what MAPPO hands over for SB3's one-row bootstrap
+        assert float(near.predict_values(th.as_tensor(rows[2:3]))) == 2.0
+        with pytest.raises(ValueError, match="reads whole worlds"):
+            near.predict_values(th.as_tensor(rows[2:3] + 1.0))

@@ -41,6 +41,12 @@ clipped as PPO's: the policy is pushed towards the screen's action where it paid
 did not. ``u*`` was not drawn from ``pi_old``, so those rows are off-policy; PPO's clip bounds each
 update, and the rows' share is the intervention rate.
 
+**Nearest rows.** With rows of the K nearest robots (the env's ``max_neighbours``) the GAT critic
+puts each world back together from its rows (:func:`~gbsrl_sb3.nn.extractors.world_graph`) and
+has no value for a lone row: minibatches are whole world-steps (an error otherwise), and the
+values SB3 bootstraps a truncated episode with, which it asks for one row at a time, are computed
+first over their whole worlds (:meth:`MAPPO._know_terminal_values`).
+
 Everything else (clipping, GAE, bootstrapping on timeouts, logging) is SB3's PPO.
 """
 
@@ -156,11 +162,18 @@ class MAPPO(PPO):
         return out
 
     def _world_size(self) -> int | None:
-        """Robots per world for world-step minibatches (``world_minibatches``), or None."""
+        """Robots per world for world-step minibatches (``world_minibatches``), or None; an error
+        where the critic needs whole worlds (the GAT on nearest rows) and cannot have them."""
         rows_per_world = getattr(self.policy, "rows_per_world", None)
-        if not self.world_minibatches or rows_per_world is None or not isinstance(self._last_obs, np.ndarray):
+        whole = getattr(self.policy, "needs_whole_worlds", False)
+        if rows_per_world is None or not isinstance(self._last_obs, np.ndarray) or not (self.world_minibatches or whole):
             return None
         n = rows_per_world(th.as_tensor(self._last_obs, device=self.device))
+        if whole and (n is None or not self.world_minibatches or self.batch_size % n):
+            raise ValueError(
+                f"MAPPO: the GAT critic on nearest rows (max_neighbours) reads whole worlds; it needs world_minibatches="
+                f"True and a batch_size that is a multiple of the robots per world ({n}), got world_minibatches="
+                f"{self.world_minibatches}, batch_size={self.batch_size}")
         return n if n is not None and self.batch_size % n == 0 else None
 
     def collect_rollouts(self, env: Any, callback: Any, rollout_buffer: RolloutBuffer, n_rollout_steps: int) -> bool:
@@ -184,6 +197,8 @@ class MAPPO(PPO):
             return complete
         finally:
             rollout_buffer.value_fn = rollout_buffer.log_prob_fn = None
+            if getattr(self.policy, "needs_whole_worlds", False):
+                self.policy.forget_values()
 
     def _values_of(self, observations: np.ndarray, chunk: int = 16384) -> np.ndarray:
         """The policy's values of ``[B, ...]`` observations, in a few large no-grad calls."""
@@ -226,12 +241,29 @@ class MAPPO(PPO):
         # the observation that was stepped: hand that observation's active mask to the buffer,
         # then work out the mask of the new observation
         super()._update_info_buffer(infos, dones)
+        if dones is not None and getattr(self.policy, "needs_whole_worlds", False):
+            self._know_terminal_values(infos, dones)
         if dones is None or not isinstance(self.rollout_buffer, ActiveRolloutBuffer):
             return
         self.rollout_buffer.pending_active = self._last_active
         self._last_active = can_act_next(info_flags(infos, "arrived"), dones, info_flags(infos, "absent")).astype(np.float32)
         if self.executed_actions:
             self.rollout_buffer.pending_executed = self._executed_rows(infos)
+
+    def _know_terminal_values(self, infos: list[dict[str, Any]], dones: np.ndarray) -> None:
+        """The values SB3 bootstraps truncated episodes with, computed over whole worlds: SB3 asks
+        the policy for them one row at a time right after this step's :meth:`_update_info_buffer`,
+        and a critic that reads whole worlds has no value for one row. Every robot of a world ends its
+        episode at the same step, so the truncated rows are whole worlds, in robot order."""
+        rows = [i for i, done in enumerate(dones) if done and infos[i].get("terminal_observation") is not None
+                and infos[i].get("TimeLimit.truncated", False)]
+        if not rows:
+            self.policy.forget_values()
+            return
+        last = np.stack([infos[i]["terminal_observation"] for i in rows])
+        with th.no_grad():
+            values = self.policy.predict_values(th.as_tensor(last, device=self.device)).flatten().cpu().numpy()
+        self.policy.know_values(last, values)
 
     # --- the update -----------------------------------------------------------------------------
     def train(self) -> None:

@@ -93,7 +93,7 @@ def trim_padding(parts: ObsParts) -> ObsParts:
     if n == parts.present.shape[-1]:
         return parts
     return ObsParts(parts.nodes[:, :n], parts.poses[:, :n], parts.comm[:, :n], parts.present[:, :n],
-                    parts.adjacency[:, :n, :n])
+                    parts.adjacency[:, :n, :n], None if parts.robots is None else parts.robots[:, :n])
 
 
 def rows_per_world(parts: ObsParts) -> int | None:
@@ -122,6 +122,60 @@ def rows_per_world(parts: ObsParts) -> int | None:
     first = parts.nodes[::n, :n]  # [B / n, n, F]   every robot's node, from robot 0's row
     egos = parts.nodes[:, 0].reshape(b // n, n, -1)  # [B / n, n, F]   every row's own node
     return n if th.equal(first, egos) else None
+
+
+def nearest_rows_per_world(parts: ObsParts) -> int | None:
+    """N when a batch of nearest rows (:class:`~gbsrl_sb3.layout.ObsLayout` ``nearest``) is whole
+    worlds of N robots, each world's rows consecutive in robot order (as a VecEnv of this package
+    steps them and :class:`~gbsrl_sb3.algos.ppo.MAPPO` samples its minibatches); None otherwise.
+
+    Checked on the data, exactly: the ego slots' ``robots`` read ``1 .. N`` in every group of N rows
+    (0 for a robot absent from its episode, whose row is zeros), every slot's index lies in its
+    group, a slot is present exactly where it names a robot, and the node it holds is the one that
+    robot's own row holds in its ego slot.
+
+    :param parts: the blocks of a batch of nearest rows
+    :return: N, or None (also for full rows, which have no ``robots`` block)
+    """
+    if capturing_graph() or parts.robots is None:
+        return None
+    ids = parts.robots.long()  # [B, S]
+    b = ids.shape[0]
+    starts = (ids[:, 0] == 1).nonzero()[:, 0]
+    if not len(starts) or int(starts[0]) != 0:
+        return None
+    n = int(starts[1]) if len(starts) > 1 else b
+    if b % n or int(ids.min()) < 0 or int(ids.max()) > n:
+        return None
+    live = parts.present[:, 0] > 0
+    if not th.equal(ids[:, 0], th.arange(1, n + 1, device=ids.device).repeat(b // n) * live):
+        return None
+    keep = ids > 0
+    if not th.equal(keep, parts.present > 0):
+        return None
+    base = (th.arange(b, device=ids.device) // n * n)[:, None]  # [B, 1] the first row of each one's world
+    return n if th.equal(parts.nodes[keep], parts.nodes[(base + ids - 1)[keep], 0]) else None
+
+
+def world_graph(parts: ObsParts, n: int) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+    """A batch of whole worlds of nearest rows (:func:`nearest_rows_per_world`) put back together
+    into one graph per world: every robot's node (its row's ego slot), its presence, and an edge
+    between two robots where either holds the other in its row (so within R_c; every robot within
+    R_c when K covers them, the topology full rows hold), self-loops included.
+
+    :param parts: the blocks of ``[W N]`` nearest rows, world by world, robots in order
+    :param n: N, robots per world
+    :return: ``nodes [W, N, F]``, ``present [W, N]``, ``adjacency [W, N, N]`` (0/1, symmetric)
+    """
+    ids = parts.robots.long()
+    b, s = ids.shape
+    w = b // n
+    keep = ids > 0
+    row = th.arange(b, device=ids.device)[:, None].expand(b, s)[keep]  # [M] world * N + ego
+    adjacency = parts.nodes.new_zeros(w, n, n)
+    adjacency[row // n, row % n, (ids - 1)[keep]] = 1.0
+    adjacency = th.maximum(adjacency, adjacency.transpose(1, 2))
+    return parts.nodes[:, 0].reshape(w, n, -1), parts.present[:, 0].reshape(w, n), adjacency
 
 
 class _GraphExtractor(BaseFeaturesExtractor):
@@ -230,7 +284,10 @@ class GraphCriticExtractor(_GraphExtractor):
     """The centralised critic of sec. IV-D as an SB3 features extractor: the ego's features
     from the nodes of all present agents of the world and the R_c topology (eq. 11). On nearest
     rows (:class:`~gbsrl_sb3.layout.ObsLayout` ``nearest``) a row holds the ego's neighbourhood
-    only, and so does the value it reads: the GAT over the ego and its K neighbours, row by row.
+    only: the GAT then reads a batch of whole worlds (:func:`nearest_rows_per_world`), puts each
+    world's rows back together into one graph (:func:`world_graph`) and runs once per world, O(N^2)
+    per world and nothing copied into the rows; a batch that is not whole worlds is an error (its
+    values would be those of another function). The MLP critic reads nearest rows row by row.
 
     :param observation_space: a flat Box of ObsLayout rows
     :param layout: the observation layout; None recovers it from the space's size and ``n_beams``
@@ -280,8 +337,18 @@ class GraphCriticExtractor(_GraphExtractor):
         :param parts: the blocks of ``[B]`` rows, passed through :func:`trim_padding` when :attr:`trims`
         :return: ``[B, features_dim]``
         """
+        if self.kind == "gat" and self.layout.nearest:  # the world's graph from its rows, the GAT once per world
+            n = nearest_rows_per_world(parts)
+            if n is None:
+                raise ValueError(
+                    f"GraphCriticExtractor: the GAT critic on nearest rows (max_neighbours) reads whole worlds, each "
+                    f"world's N rows consecutive in robot order (as the VecEnv steps them and MAPPO samples them), "
+                    f"and these {len(parts.nodes)} rows are not; train with MAPPO (world minibatches, batch_size a "
+                    "multiple of N) or use critic='mlp'")
+            out = self.net.forward_nodes(*world_graph(parts, n))  # [W, N, D]
+            return out.reshape(-1, out.shape[-1])  # [B, D]
         if self.kind == "gat":
-            n = None if self.layout.nearest else rows_per_world(parts)
+            n = rows_per_world(parts)
             if n is not None:  # whole worlds: the GAT once per world, read at every robot's node
                 nodes, present, adjacency = parts.nodes[::n, :n], parts.present[::n, :n], parts.adjacency[::n, :n, :n]
                 out = self.net.forward_nodes(nodes, present, adjacency)  # [B / n, n, D]
@@ -293,12 +360,17 @@ class GraphCriticExtractor(_GraphExtractor):
         worlds of N robots, see :func:`rows_per_world`); None when it reads them row by row.
 
         :param observations: ``[B, layout.size]`` rows
-        :return: N, or None (also for nearest rows, :class:`~gbsrl_sb3.layout.ObsLayout`: each row's
-            critic reads the ego's neighbourhood)
+        :return: N, or None (on nearest rows: :func:`nearest_rows_per_world`)
         """
-        if self.kind != "gat" or self.layout.nearest:
+        if self.kind != "gat":
             return None
-        return rows_per_world(self.parts(observations))
+        parts = self.parts(observations)
+        return nearest_rows_per_world(parts) if self.layout.nearest else rows_per_world(parts)
+
+    @property
+    def needs_whole_worlds(self) -> bool:
+        """Whether every batch must be whole worlds (the GAT on nearest rows, :meth:`forward_parts`)."""
+        return self.kind == "gat" and self.layout.nearest
 
 
 class GraphMlpExtractor(nn.Module):
@@ -352,4 +424,4 @@ class GraphMlpExtractor(nn.Module):
 
 
 __all__ = ["ACTORS", "CRITICS", "GraphActorExtractor", "GraphCriticExtractor", "GraphMlpExtractor", "check_choice",
-           "resolve_layout", "rows_per_world", "trim_padding"]
+           "nearest_rows_per_world", "resolve_layout", "rows_per_world", "trim_padding", "world_graph"]

@@ -24,6 +24,7 @@ import contextlib
 from collections.abc import Generator
 from typing import Any
 
+import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
@@ -127,6 +128,7 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
             )
         self.layout = resolve_layout(observation_space, layout, n_beams)
         self._values_deferred = False
+        self._known_values: dict[bytes, float] = {}
         self.actor_kind = check_choice("actor", actor, ACTORS)
         self.critic_kind = check_choice("critic", critic, CRITICS)
         self.d_model, self.n_heads, self.gat_layers, self.local_layers = d_model, n_heads, gat_layers, local_layers
@@ -223,6 +225,37 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
         log_prob = distribution.log_prob(actions)
         values = th.full((len(actions), 1), float("nan"), device=actions.device)
         return actions.reshape((-1, *self.action_space.shape)), values, log_prob
+
+    @property
+    def needs_whole_worlds(self) -> bool:
+        """Whether the critic reads every batch as whole worlds (the GAT on nearest rows: a single
+        row has no value of its own, see :class:`~gbsrl_sb3.nn.extractors.GraphCriticExtractor`)."""
+        return self.vf_features_extractor.needs_whole_worlds
+
+    def know_values(self, observations: np.ndarray, values: np.ndarray) -> None:
+        """Remember the values of these rows, computed over their whole worlds, for single-row
+        :meth:`predict_values` calls until the next call or :meth:`forget_values`. SB3's
+        on-policy rollout bootstraps a truncated episode one row at a time; with
+        :attr:`needs_whole_worlds` :class:`~gbsrl_sb3.algos.ppo.MAPPO` computes that world's values
+        first, in one call, and hands them over here.
+
+        :param observations: ``[B, layout.size]`` rows
+        :param values: ``[B]`` their values
+        """
+        rows = np.asarray(observations, dtype=np.float32)
+        self._known_values = {row.tobytes(): float(v) for row, v in zip(rows, np.asarray(values).ravel())}
+
+    def forget_values(self) -> None:
+        """Forget what :meth:`know_values` was given."""
+        self._known_values = {}
+
+    def predict_values(self, obs: th.Tensor) -> th.Tensor:
+        """SB3's values; a single row that :meth:`know_values` was given reads its world's value."""
+        if self._known_values and len(obs) == 1:
+            value = self._known_values.get(obs.detach().cpu().numpy().astype(np.float32).tobytes())
+            if value is not None:
+                return th.full((1, 1), value, dtype=th.float32, device=obs.device)
+        return super().predict_values(obs)
 
     def rows_per_world(self, observations: th.Tensor) -> int | None:
         """N when ``observations`` are whole worlds of N robots in robot order and the critic

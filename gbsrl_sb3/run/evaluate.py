@@ -23,7 +23,6 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from envs.scenario import ScenarioConfig, load_scenario
-from gbsrl_sb3.layout import ObsLayout
 from gbsrl_sb3.run.build import load_trained, make_controller, make_env_fn
 from gbsrl_sb3.run.config import TrainConfig, read_run_config_file, validate
 from gbsrl_sb3.run.irsim_eval import check_irsim_file, import_irsim, is_irsim_file, run_irsim_trials, seeded_env_fn
@@ -364,8 +363,8 @@ def _actor_for(model: Any, world: ScenarioConfig, train: ScenarioConfig, scenari
     if world.lidar.n_beams != train.lidar.n_beams:
         raise ValueError(f"--scenario {scenario}: its LiDAR has {world.lidar.n_beams} beams, the run's policy "
                          f"reads {train.lidar.n_beams}")
-    if world.n_max != train.n_max:
-        return with_layout(model.policy, ObsLayout(world.n_max, world.lidar.n_beams))
+    if world.obs_layout != train.obs_layout:  # more slots, or nearest rows (one block more)
+        return with_layout(model.policy, world.obs_layout)
     return model
 
 
