@@ -12,7 +12,8 @@ rebuilt for it with ``with_layout``), today's rows before issue 29. Timed on one
 ``--reps`` calls after two warm-up calls (``--clock cpu``: the process's CPU time instead of wall
 time, for a machine shared with other jobs): ``env`` = one ``step`` of the PettingZoo world (LiDAR,
 collisions, reward, the N rows), ``policy`` = ``predict`` of the N rows, ``screen`` = the screen
-of the N rows. Every N runs in its own process, whose peak resident memory (``ru_maxrss``) is
+of the N rows; ``critic`` = the values of the N rows (training only, not in ``total``: on nearest rows
+the GAT rebuilds the world's graph from the rows and runs once over it). Every N runs in its own process, whose peak resident memory (``ru_maxrss``) is
 the column ``MB``. ``x per robot`` is each cost per robot over that of the first N.
 Without the shipped run (``--run`` missing) a fresh ``GraphActorCriticPolicy`` with the zoo's
 settings is timed instead.
@@ -104,10 +105,14 @@ def measure(n: int, rows: str, run: Path, reps: int, clock: str = "wall") -> dic
     def screen() -> None:
         screen_rows(actions, adapter.scan_fn(block), config, adapter.to_unicycle, adapter.from_unicycle)
 
+    def critic() -> None:
+        with th.no_grad():
+            pol.predict_values(th.as_tensor(block))
+
     costs = [median_ms(fn, reps, warmup=2, clock=CLOCKS[clock])
-             for fn in (env_step, lambda: pol.predict(block, deterministic=True), screen)]
+             for fn in (env_step, lambda: pol.predict(block, deterministic=True), screen, critic)]
     return {"n": n, "rows": rows, "width": scenario.width, "row": block.shape[1], "env": costs[0], "policy": costs[1],
-            "screen": costs[2], "mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+            "screen": costs[2], "critic": costs[3], "mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
 def child(n: int, rows: str, run: Path, reps: int, clock: str) -> dict:
@@ -134,7 +139,7 @@ def main() -> None:
           f"one thread, median of {args.reps} calls, {args.clock} time")
     print(f"{'rows':>7} {'N':>5} {'world m':>8} {'row':>7} | {'env ms':>8} {'policy ms':>9} {'screen ms':>9} "
           f"{'total ms':>8} | {'us/robot-step':>13} | x per robot vs first N: {'env':>5} {'policy':>6} {'screen':>6} | "
-          f"{'MB':>6}")
+          f"{'critic ms':>9} | {'MB':>6}")
     for rows in args.rows:
         base = None
         for n in args.n:
@@ -148,7 +153,8 @@ def main() -> None:
             ratio = [p / b for p, b in zip(per, base)]
             print(f"{rows:>7} {n:>5} {r['width']:>8.1f} {r['row']:>7} | {r['env']:>8.2f} {r['policy']:>9.2f} "
                   f"{r['screen']:>9.2f} {r['env'] + r['policy'] + r['screen']:>8.2f} | {1000 * sum(per):>13.1f} | "
-                  f"{'':>23}{ratio[0]:>5.2f} {ratio[1]:>6.2f} {ratio[2]:>6.2f} | {r['mb']:>6.0f}", flush=True)
+                  f"{'':>23}{ratio[0]:>5.2f} {ratio[1]:>6.2f} {ratio[2]:>6.2f} | {r['critic']:>9.2f} | {r['mb']:>6.0f}",
+                  flush=True)
 
 
 if __name__ == "__main__":
