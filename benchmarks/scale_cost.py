@@ -7,15 +7,16 @@ Each N is one world grown at the training density by the zero-shot protocol's ``
 (``gbsrl_sb3.run.scale.grown_world``: 4 robots and 4 obstacles per 36 m^2, tiled into training
 worlds; N = 4 is the training world), the run's policy and its screen. ``--rows nearest``: the
 rows of the ego and its 7 nearest robots within R_c (``max_neighbours: 7``, the trained layout's 8
-slots: the policy as trained); ``--rows full``: every robot in every row (``n_max = N``, the policy
-rebuilt for it with ``with_layout``), today's rows before issue 29. Timed on one thread, median of
-``--reps`` calls after two warm-up calls (``--clock cpu``: the process's CPU time instead of wall
-time, for a machine shared with other jobs): ``env`` = one ``step`` of the PettingZoo world (LiDAR,
-collisions, reward, the N rows), ``policy`` = ``predict`` of the N rows, ``screen`` = the screen
-of the N rows; ``critic`` = the values of the N rows (training only, not in ``total``: on nearest rows
-the GAT rebuilds the world's graph from the rows and runs once over it). Every N runs in its own process, whose peak resident memory (``ru_maxrss``) is
-the column ``MB``. ``x per robot`` is each cost per robot over that of the first N.
-Without the shipped run (``--run`` missing) a fresh ``GraphActorCriticPolicy`` with the zoo's
+slots: the policy as trained, rebuilt for the rows' robots block); ``--rows full``: every robot in
+every row (``n_max = N``, the policy rebuilt for it with ``with_layout``), today's rows before issue 29.
+Timed on one thread, median of ``--reps`` calls after two warm-up calls (``--clock cpu``: the
+process's CPU time instead of wall time, for a machine shared with other jobs): ``env`` = one
+``step`` of the PettingZoo world (LiDAR, collisions, reward, the N rows), ``policy`` = ``predict``
+of the N rows, ``screen`` = the screen of the N rows; ``critic`` = the values of the N rows
+(training only, not in ``total``: on nearest rows the GAT rebuilds the world's graph from the rows
+and runs once over it). Every N runs in its own process, whose peak resident memory
+(``ru_maxrss``) is the column ``MB``. ``x per robot`` is each cost per robot over that of the first
+N. Without the shipped run (``--run`` missing) a fresh ``GraphActorCriticPolicy`` with the zoo's
 settings is timed instead.
 """
 
@@ -107,7 +108,7 @@ def measure(n: int, rows: str, run: Path, reps: int, clock: str = "wall") -> dic
 
     def critic() -> None:
         with th.no_grad():
-            pol.predict_values(th.as_tensor(block))
+            pol.predict_values(pol.obs_to_tensor(block)[0])
 
     costs = [median_ms(fn, reps, warmup=2, clock=CLOCKS[clock])
              for fn in (env_step, lambda: pol.predict(block, deterministic=True), screen, critic)]

@@ -4,7 +4,7 @@
 |--------------------|----------------------------------------------------------|
 | Agents             | ``robot_0`` ... ``robot_{N-1}``, N = 1 .. n_max            |
 | Action shape       | ``(2,)`` in [-1, 1]: normalised (v, w)                    |
-| Observation shape  | ``(ObsLayout(n_max, n_beams).size,)`` (456 for 8 x 36)    |
+| Observation shape  | ``(layout.size,)``: 456 for 8 x 36 (464 with max_neighbours) |
 | Parallel API       | yes; AEC through ``coop_nav_v0.env()``                    |
 
 Observations

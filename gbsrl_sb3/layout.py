@@ -4,7 +4,7 @@ Every agent's observation is one flat ``float32`` row (so SuperSuit and SB3 hand
 unchanged) built *ego-first* over ``n_max`` slots: slot 0 is the agent itself, slots
 ``1 .. n-1`` are the other agents, slots ``n .. n_max-1`` are zero padding.
 
-A row is the concatenation of five blocks::
+A row is the concatenation of five blocks (six for nearest rows, below)::
 
     nodes     [n_max, node_dim]   per slot: LiDAR ranges / R_max (n_beams), own state
                                   (x, y, theta, v, w) and relative goal (dx_g, dy_g, dtheta_g)

@@ -254,6 +254,10 @@ def test_nearest_rows_name_their_robots_and_the_critic_reads_each_world_once():
     swapped[[3, 4]] = rows[[4, 3]]  # two robots' rows exchanged: their slots no longer name them
     assert nearest_rows_per_world(critic.parts(th.as_tensor(swapped))) is None
     assert nearest_rows_per_world(critic.parts(th.as_tensor(rows[:7]))) is None
+    assert nearest_rows_per_world(critic.parts(th.as_tensor(rows)), 5) is None  # told N = 5: not worlds of 5
+    critic.world_size = 10  # as MAPPO tells it: a batch of another size is refused, whatever its rows hold
+    with pytest.raises(ValueError, match="reads whole worlds"):
+        critic(th.as_tensor(rows[:5]))
 
 
 def test_sparse_engine_holds_no_n_by_n_array():

@@ -129,6 +129,14 @@ def test_actor_ignores_robots_outside_comm_range(policy_class, actor):
     assert (act(near) - a0).abs().max() > 1e-6
 
 
+@pytest.mark.parametrize("policy_class", [MATD3Policy, MASACPolicy])
+def test_joint_critic_policies_refuse_nearest_rows(policy_class):
+    """The joint critic pairs every robot's row and action in robot order; nearest rows do not hold it."""
+    near = ObsLayout(3, 36, nearest=True)
+    with pytest.raises(ValueError, match="nearest rows"):
+        policy_class(obs_space(near), ACT, lambda _: 1e-3, layout=near, d_model=8, n_heads=2)
+
+
 # --- world-level replay ------------------------------------------------------------------------
 def tagged_actions(n_rows: int, step: int) -> np.ndarray:
     """``[rows, 2]``: v = -1 (stand still), w = (row + 1) / 10 + (step % 6) / 1000 tags the row and the step."""

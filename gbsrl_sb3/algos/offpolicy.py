@@ -91,6 +91,10 @@ class JointCriticPolicy:
             raise ValueError(f"{type(self).__name__}: share_features_extractor must be False "
                              "(the critic reads the global part of the row, the actor the R_c neighbourhood)")
         self.layout = resolve_layout(observation_space, layout, n_beams)
+        if self.layout.nearest:
+            raise ValueError(f"{type(self).__name__}: the joint critic reads every robot of the world in robot order, "
+                             "and nearest rows (max_neighbours) hold the K nearest; train it on full rows "
+                             "(max_neighbours: null), or use MAPPO")
         self.actor_kind, self.d_model, self.n_heads, self.local_layers = actor, d_model, n_heads, local_layers
         return _actor_extractor_kwargs(self.layout, actor, d_model, n_heads, local_layers, activation_fn)
 

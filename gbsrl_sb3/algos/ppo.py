@@ -174,6 +174,8 @@ class MAPPO(PPO):
                 f"MAPPO: the GAT critic on nearest rows (max_neighbours) reads whole worlds; it needs world_minibatches="
                 f"True and a batch_size that is a multiple of the robots per world ({n}), got world_minibatches="
                 f"{self.world_minibatches}, batch_size={self.batch_size}")
+        if whole:  # from now on every batch must be whole worlds of exactly n robots
+            self.policy.vf_features_extractor.world_size = n
         return n if n is not None and self.batch_size % n == 0 else None
 
     def collect_rollouts(self, env: Any, callback: Any, rollout_buffer: RolloutBuffer, n_rollout_steps: int) -> bool:
@@ -181,13 +183,11 @@ class MAPPO(PPO):
         critic runs once over the whole rollout (in the buffer, before GAE) instead of at every
         step; with ``executed_actions`` the buffer recomputes the log-probabilities of the
         replaced rows there."""
-        if not isinstance(rollout_buffer, ActiveRolloutBuffer):
-            return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
         deferring = getattr(self.policy, "deferring_values", None)
-        if self.executed_actions:
+        if self.executed_actions and isinstance(rollout_buffer, ActiveRolloutBuffer):
             rollout_buffer.log_prob_fn = self._log_probs_of
         try:
-            if not self.batched_values or deferring is None:
+            if not isinstance(rollout_buffer, ActiveRolloutBuffer) or not self.batched_values or deferring is None:
                 return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
             rollout_buffer.value_fn = self._values_of
             with deferring():
@@ -196,7 +196,8 @@ class MAPPO(PPO):
                 rollout_buffer.fill_values(rollout_buffer.pos)
             return complete
         finally:
-            rollout_buffer.value_fn = rollout_buffer.log_prob_fn = None
+            if isinstance(rollout_buffer, ActiveRolloutBuffer):
+                rollout_buffer.value_fn = rollout_buffer.log_prob_fn = None
             if getattr(self.policy, "needs_whole_worlds", False):
                 self.policy.forget_values()
 

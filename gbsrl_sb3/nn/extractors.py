@@ -124,7 +124,7 @@ def rows_per_world(parts: ObsParts) -> int | None:
     return n if th.equal(first, egos) else None
 
 
-def nearest_rows_per_world(parts: ObsParts) -> int | None:
+def nearest_rows_per_world(parts: ObsParts, n: int | None = None) -> int | None:
     """N when a batch of nearest rows (:class:`~gbsrl_sb3.layout.ObsLayout` ``nearest``) is whole
     worlds of N robots, each world's rows consecutive in robot order (as a VecEnv of this package
     steps them and :class:`~gbsrl_sb3.algos.ppo.MAPPO` samples its minibatches); None otherwise.
@@ -132,20 +132,24 @@ def nearest_rows_per_world(parts: ObsParts) -> int | None:
     Checked on the data, exactly: the ego slots' ``robots`` read ``1 .. N`` in every group of N rows
     (0 for a robot absent from its episode, whose row is zeros), every slot's index lies in its
     group, a slot is present exactly where it names a robot, and the node it holds is the one that
-    robot's own row holds in its ego slot.
+    robot's own row holds in its ego slot. Without ``n``, N is read from where robot 0's rows
+    recur, so the first rows of a world whose robots hold only each other also pass, as a smaller
+    world: a trainer that knows N passes it (:class:`~gbsrl_sb3.algos.ppo.MAPPO` does).
 
     :param parts: the blocks of a batch of nearest rows
+    :param n: the robots per world when known; None: read from the data
     :return: N, or None (also for full rows, which have no ``robots`` block)
     """
     if capturing_graph() or parts.robots is None:
         return None
     ids = parts.robots.long()  # [B, S]
     b = ids.shape[0]
-    starts = (ids[:, 0] == 1).nonzero()[:, 0]
-    if not len(starts) or int(starts[0]) != 0:
-        return None
-    n = int(starts[1]) if len(starts) > 1 else b
-    if b % n or int(ids.min()) < 0 or int(ids.max()) > n:
+    if n is None:
+        starts = (ids[:, 0] == 1).nonzero()[:, 0]
+        if not len(starts) or int(starts[0]) != 0:
+            return None
+        n = int(starts[1]) if len(starts) > 1 else b
+    if not b or b % n or int(ids.min()) < 0 or int(ids.max()) > n:
         return None
     live = parts.present[:, 0] > 0
     if not th.equal(ids[:, 0], th.arange(1, n + 1, device=ids.device).repeat(b // n) * live):
@@ -338,7 +342,7 @@ class GraphCriticExtractor(_GraphExtractor):
         :return: ``[B, features_dim]``
         """
         if self.kind == "gat" and self.layout.nearest:  # the world's graph from its rows, the GAT once per world
-            n = nearest_rows_per_world(parts)
+            n = nearest_rows_per_world(parts, self.world_size)
             if n is None:
                 raise ValueError(
                     f"GraphCriticExtractor: the GAT critic on nearest rows (max_neighbours) reads whole worlds, each "
@@ -366,6 +370,10 @@ class GraphCriticExtractor(_GraphExtractor):
             return None
         parts = self.parts(observations)
         return nearest_rows_per_world(parts) if self.layout.nearest else rows_per_world(parts)
+
+    world_size: int | None = None
+    """Robots per world of the rows it is handed, when the trainer knows it (nearest rows: MAPPO sets
+    it); None: read from the data (:func:`nearest_rows_per_world`)."""
 
     @property
     def needs_whole_worlds(self) -> bool:
