@@ -165,15 +165,20 @@ def test_worlds_of_more_robots_than_row_slots_keep_their_own_liveness_state():
     worlds at once give the trials each gives alone."""
     import dataclasses
 
+    from gbsrl_sb3.layout import ObsLayout
     from gbsrl_sb3.run.build import load_trained
     from gbsrl_sb3.run.evaluate import EVAL_SEED_BASE, run_trials
+    from gbsrl_sb3.run.scale import with_layout
 
     cfg, model = load_trained(SHIPPED / "ours" / "seed0")
     assert cfg.screen["liveness"] == "escape"
     cfg = dataclasses.replace(cfg, env={"scenario": "random", "n_agents": 12, "max_neighbours": 7, "t_max": 150})
+    with pytest.raises(ValueError, match=r"rebuild it for them with gbsrl_sb3.run.scale.with_layout"):
+        run_trials(model, cfg, [EVAL_SEED_BASE], n_parallel=1)  # full rows' policy, nearest rows' world
+    actor = with_layout(model.policy, ObsLayout(8, 36, nearest=True))  # the rows name their robots: one block more
     seeds = [EVAL_SEED_BASE + k for k in range(2)]
-    together = run_trials(model, cfg, seeds, n_parallel=2)
-    alone = [run_trials(model, cfg, [seed], n_parallel=1)[0] for seed in seeds]
+    together = run_trials(actor, cfg, seeds, n_parallel=2)
+    alone = [run_trials(actor, cfg, [seed], n_parallel=1)[0] for seed in seeds]
     key = lambda t: (t.outcome, t.length, t.interventions, t.moving_steps, t.unverified)  # noqa: E731
     assert [key(t) for t in together] == [key(t) for t in alone]  # batched forward passes round apart in the 8th digit
     assert [t.team_return for t in together] == pytest.approx([t.team_return for t in alone])

@@ -221,6 +221,10 @@ class Controller:
     """
 
     def __init__(self, model: Any, cfg: TrainConfig, world: Any, deterministic: bool = True) -> None:
+        reads = getattr(getattr(model, "policy", model), "layout", None)
+        if reads is not None and reads != getattr(world, "layout", reads):
+            raise ValueError(f"Controller: the policy reads rows of {reads}, the world's are {world.layout}; rebuild it for "
+                             "them with gbsrl_sb3.run.scale.with_layout(policy, layout) (the same weights)")
         self.model, self.deterministic = model, deterministic
         self.screen = screen_config(cfg, world)
         self._adapter = None if self.screen is None else ScreenAdapter.for_layout(world.layout, world.robot, world.lidar)
