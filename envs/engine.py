@@ -511,9 +511,9 @@ class WorldBatch:
         """Rows over the ego and its ``max_neighbours`` nearest robots within R_c
         (:meth:`neighbour_slots`), in the layout's format with ``n_max = K + 1`` slots: per slot
         the node and E_ij, the R_c mask (1 for every robot there), presence, the R_c adjacency
-        among the slots and the robot's index + 1. O(N K^2) numbers for N robots; the entries of a slot are those the dense
-        rows hold for that robot (a policy reads such a row as the dense row of the same
-        neighbourhood, ``tests/test_neighbours.py``)."""
+        among the slots and the robot's index + 1. O(N K^2) numbers for N robots; the entries of a
+        slot are those the dense rows hold for that robot (a policy reads such a row as the dense
+        row of the same neighbourhood, ``tests/test_neighbours.py``)."""
         lay, n = self.layout, self.n_agents
         k = 1.0 / self._pos_scale[sel, None]  # [w, 1]
         w = len(k)
