@@ -529,6 +529,34 @@ def test_no_nan_without_neighbours(actor: str, critic: str) -> None:
             assert th.isfinite(t).all()
 
 
+def test_rollout_forward_without_gradients_gives_the_numbers_of_the_forward_with_them() -> None:
+    """SB3's rollouts call the policy without gradients (it then runs in inference mode): the same
+    actions, values and log-probabilities, bit for bit, as with gradients; the deferred forward too."""
+    th.manual_seed(0)
+    policy = make_policy(gat_layers=2)
+    obs = rows(LAYOUT, random_blocks(LAYOUT, 12, np.array([1, 2, 3, 4] * 3), np.random.default_rng(3)))
+    with_grad = [t.detach() for t in policy(obs, deterministic=True)]
+    with th.no_grad():
+        without = policy(obs, deterministic=True)
+        with policy.deferring_values():
+            deferred = policy(obs, deterministic=True)
+    for a, b in zip(with_grad, without):
+        assert th.equal(a, b)
+    assert th.equal(deferred[0], with_grad[0]) and th.equal(deferred[2], with_grad[2]) and th.isnan(deferred[1]).all()
+    loss = policy.evaluate_actions(obs, without[0])[1].sum()  # a training step after it still has its graph
+    loss.backward()
+    assert policy.action_net.weight.grad is not None
+
+
+def test_non_finite_action_means_are_an_error() -> None:
+    policy = make_policy()
+    obs = rows(LAYOUT, random_blocks(LAYOUT, 4, 3, np.random.default_rng(0)))
+    with th.no_grad():
+        policy.action_net.bias[0] = float("nan")
+    with pytest.raises(ValueError, match="action means are not finite"):
+        policy.predict(obs.numpy(), deterministic=True)
+
+
 @pytest.mark.parametrize(
     "actor,critic,extra", [(a, c, {}) for a, c in VARIANTS] + [
         ("attention", "gat", dict(gat_layers=2, local_layers=2)), ("attention", "gat", dict(gat_version=2)),

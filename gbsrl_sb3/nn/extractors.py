@@ -86,7 +86,7 @@ def trim_padding(parts: ObsParts) -> ObsParts:
     :param parts: the blocks of a batch of rows (:meth:`gbsrl_sb3.layout.ObsLayout.split`)
     :return: the same blocks over the first ``n`` slots, ``n`` = 1 + the last slot present in any row
     """
-    if capturing_graph():
+    if capturing_graph() or bool(parts.present[:, -1].any()):  # the last slot is used: nothing to trim
         return parts
     used = parts.present.detach().amax(dim=0).nonzero()  # [k, 1] slots present in some row
     n = max(int(used[-1, 0]) + 1 if len(used) else 1, 1)  # the ego slot always stays

@@ -27,11 +27,13 @@ from typing import Any
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.distributions import DiagGaussianDistribution, Distribution
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.preprocessing import preprocess_obs
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
+from torch.distributions import Normal
 
 from gbsrl_sb3.layout import ObsLayout
 from gbsrl_sb3.nn.critic import GRAPHS
@@ -217,7 +219,14 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
 
     def forward(self, obs: th.Tensor, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """SB3's forward (actions, values, log-probabilities); the actor alone, with NaN values,
-        inside :meth:`deferring_values`."""
+        inside :meth:`deferring_values`. Called without gradients (SB3's rollouts), it runs in
+        ``torch.inference_mode``: the same numbers, with less of autograd's bookkeeping per op."""
+        if th.is_grad_enabled():
+            return self._forward(obs, deterministic)
+        with th.inference_mode():
+            return self._forward(obs, deterministic)
+
+    def _forward(self, obs: th.Tensor, deterministic: bool) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         if not self._values_deferred:
             return super().forward(obs, deterministic)
         distribution = self.get_distribution(obs)
@@ -225,6 +234,18 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
         log_prob = distribution.log_prob(actions)
         values = th.full((len(actions), 1), float("nan"), device=actions.device)
         return actions.reshape((-1, *self.action_space.shape)), values, log_prob
+
+    def _get_action_dist_from_latent(self, latent_pi: th.Tensor) -> Distribution:
+        """SB3's Gaussian of the actions, its parameters checked once: torch's argument validation
+        (three checks per call, each a host sync) is replaced by one test that the means are finite."""
+        if type(self.action_dist) is not DiagGaussianDistribution:
+            return super()._get_action_dist_from_latent(latent_pi)
+        mean = self.action_net(latent_pi)
+        if not bool(th.isfinite(mean).all()):
+            raise ValueError("GraphActorCriticPolicy: the action means are not finite (NaN or inf): the weights or the "
+                             "observations hold non-finite values")
+        self.action_dist.distribution = Normal(mean, th.ones_like(mean) * self.log_std.exp(), validate_args=False)
+        return self.action_dist
 
     @property
     def needs_whole_worlds(self) -> bool:
