@@ -37,8 +37,12 @@ def cfg_of(timesteps: int, *extra: str):
 
 
 def gbsrl_popen(*args: str) -> subprocess.Popen:
+    # the child starts with SIGINT's default action, as from a terminal, even when pytest was started in
+    # the background of a shell without job control (which starts it with SIGINT ignored, and Python then
+    # never raises KeyboardInterrupt)
     return subprocess.Popen([sys.executable, "-m", "gbsrl_sb3", *args], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 def wait_for(predicate, timeout: float = 120.0) -> None:
