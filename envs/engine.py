@@ -37,6 +37,7 @@ from envs.geometry import (
     relative_pose_components,
     relative_pose_pairs,
 )
+from envs.guide import GuideMap, build_guide, waypoints
 from envs.neighbours import CellList, box_of_circles, box_of_segments, grid_shape, near_pairs
 from envs.scenario import ScenarioConfig
 from envs.worlds import World
@@ -92,6 +93,9 @@ class WorldBatch:
             self._gather = self._gather_index(self._order)  # [N, layout.size]
         self.worlds: list[World | None] = [None] * w
         """The static content of every world's current episode."""
+        self.guides: list[GuideMap | None] = [None] * w
+        """Every world's map-based guide for its episode (``guide: map``, :mod:`envs.guide`), or None."""
+        self._guided = False  # whether any world has a guide
         self.pose = np.zeros((w, n, 3))
         """``[W, N, 3]`` poses (x, y, theta)."""
         self.vel = np.zeros((w, n, 2))
@@ -176,6 +180,8 @@ class WorldBatch:
             self._centre[k] = (comp.width / 2, comp.height / 2)
             self._origin[k] = self._centre[k] if world.origins is None else world.origins
             self._pos_scale[k] = position_scale(comp)
+            self.guides[k] = build_guide(world, comp.width, comp.height, comp.robot.radius) if comp.guide == "map" else None
+        self._guided = any(g is not None for g in self.guides)
         self.pose[idx] = [w.starts for w in worlds]
         self.vel[idx] = 0.0
         self.goals[idx] = [w.goals for w in worlds]
@@ -471,18 +477,34 @@ class WorldBatch:
     def _node_columns(self, sel: np.ndarray | slice, k: np.ndarray) -> list[np.ndarray]:
         """The 8 state and goal columns of every robot's node, ``[w, N]`` float64 each: own x, y about
         its origin (the world centre, or its tile's) and theta, v, w, the goal's dx, dy in its
-        frame and bearing, scaled as the node of :class:`gbsrl_sb3.layout.ObsLayout` is.
+        frame and bearing, scaled as the node of :class:`gbsrl_sb3.layout.ObsLayout` is. A world with a
+        map-based guide has a waypoint for the goal where its map hides the goal (:meth:`row_goals`).
 
         :param sel: the worlds
         :param k: ``[w, 1]`` 1 / position scale of every world
         """
-        pose, goals, vel, origin = self.pose[sel], self.goals[sel], self.vel[sel], self._origin[sel]
+        pose, goals, vel, origin = self.pose[sel], self.row_goals(sel), self.vel[sel], self._origin[sel]
         x, y, th = pose[..., 0], pose[..., 1], pose[..., 2]  # [w, N]
         c, s = np.cos(th), np.sin(th)
         gx, gy = goals[..., 0] - x, goals[..., 1] - y
         gx, gy = c * gx + s * gy, c * gy - s * gx  # goal in own frame
         return [(x - origin[..., 0]) * k, (y - origin[..., 1]) * k, th / np.pi, vel[..., 0] / self._v_scale,
                 vel[..., 1] / self._w_scale, gx * k, gy * k, np.arctan2(gy, gx) / np.pi]
+
+    def row_goals(self, sel: np.ndarray | slice) -> np.ndarray:
+        """``[w, N, 2]`` the goal every robot's row holds: its goal, or in a world with a guide
+        (``guide: map``) the waypoint of :func:`envs.guide.waypoints`.
+
+        :param sel: the worlds
+        """
+        goals = self.goals[sel]
+        if not self._guided:
+            return goals
+        goals = goals.copy()
+        for j, k in enumerate(np.arange(self.n_worlds)[sel]):
+            if self.guides[k] is not None:
+                goals[j] = waypoints(self.guides[k], self.pose[k, :, :2], self.goals[k])
+        return goals
 
     def neighbour_slots(self, sel: np.ndarray | slice) -> np.ndarray:
         """The robot in every slot of every row of worlds ``sel`` with ``max_neighbours = K``: the ego,

@@ -33,6 +33,8 @@ OWN_KEYS = ("name", "layout", "mixture", "arrival_distances", "component_overrid
 """Keys of a mixture that are its own; every other key it sets applies to its components too."""
 SLOT_ORDERS = ("index", "distance", "shuffled")
 """How the other robots fill the slots of a row after the ego (:attr:`ScenarioConfig.slot_order`)."""
+GUIDES = ("none", "map")
+"""What a row's goal is (:attr:`ScenarioConfig.guide`): the goal, or a waypoint of a map-based guide."""
 
 
 @dataclass(frozen=True)
@@ -334,6 +336,10 @@ class ScenarioConfig:
     """A robot has arrived once this close to its goal (1.0 / 0.8 / 0.3 m in table I)."""
     comm_range: float = 2.0
     """Communication range R_c: edge (i, j) iff ||p_i - p_j|| <= R_c."""
+    guide: str = "none"
+    """``none``: every row holds its robot's goal (the paper). ``map``: a robot whose straight way to its
+    goal is blocked by the static obstacles sees a waypoint of its shortest path instead
+    (:mod:`envs.guide`; a deployment option beyond the paper); the reward and arrival keep the goal."""
     position_scale: float | None = None
     """Metres per unit of the position features of an observation (own x, y about the world
     centre, relative goal, relative poses E_ij); None = half the larger world side. A policy
@@ -371,8 +377,9 @@ class ScenarioConfig:
     on top of :data:`SHARED_KEYS`; filled in by :func:`load_scenario`."""
 
     def __post_init__(self) -> None:
-        if self.layout not in LAYOUTS:
-            raise ValueError(f"layout: {self.layout!r} is not one of {LAYOUTS}")
+        for key, allowed in (("layout", LAYOUTS), ("slot_order", SLOT_ORDERS), ("guide", GUIDES)):
+            if getattr(self, key) not in allowed:
+                raise ValueError(f"{key}: {getattr(self, key)!r} is not one of {allowed}")
         if (self.layout == "mixture") != bool(self.mixture):
             raise ValueError("mixture: a mixture needs layout: mixture and at least one component, and only a mixture "
                              f"lists components (layout is {self.layout!r}, {len(self.mixture)} components)")
@@ -382,8 +389,6 @@ class ScenarioConfig:
         if not self.n_max >= 1:
             raise ValueError(f"n_max: must be >= 1, got {self.n_max}")
         self._check_neighbours()
-        if self.slot_order not in SLOT_ORDERS:
-            raise ValueError(f"slot_order: {self.slot_order!r} is not one of {SLOT_ORDERS}")
         if self.slot_order == "shuffled" and self.max_neighbours is not None:
             raise ValueError("slot_order: rows of max_neighbours are nearest first; shuffled needs max_neighbours: null")
         bad = [n for n in self.n_agents_choices

@@ -320,14 +320,15 @@ def _evaluate(args: argparse.Namespace) -> None:
         if out and is_folder(out):
             # a folder: the file the run dir would get, so that screened, unscreened and overridden
             # evaluations of one scenario never overwrite each other there
-            out = Path(out) / default_out(Path(), model_path, args.sim, scenario, not args.no_screen, overrides).name
+            out = Path(out) / default_out(Path(), model_path, args.sim, scenario, not args.no_screen, overrides,
+                                          args.guide).name
         try:
             with tempfile.TemporaryDirectory(prefix="gbsrl-irsim-") as tmp, warnings.catch_warnings():
                 world = irsim_world_for(scenario, Path(tmp)) if args.sim == "irsim" and scenario else scenario
                 evaluate_run(args.run_dir, episodes=args.episodes, arrivals=args.arrival, n_agents=args.n_agents,
                              out=out, checkpoint=checkpoint, progress=show, scale_world=args.scale_world, sim=args.sim,
                              scenario=world, trust=args.trust, screen=not args.no_screen, trial_progress=cell,
-                             screen_overrides=overrides, zero_shot_rule=args.zero_shot_rule)
+                             screen_overrides=overrides, zero_shot_rule=args.zero_shot_rule, guide=args.guide)
         except ImportError as err:  # ir-sim, an optional extra
             raise SystemExit(f"gbsrl evaluate: {err}") from None
         finally:
@@ -639,6 +640,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="replace a key of the run's screen at evaluation (gbsrl_sb3.safety.cblf.CBLFConfig, value as "
                         "YAML), e.g. liveness=escape: deploy with another screen than the one trained with; repeatable "
                         "(writes eval_screen-<key>-<value>.csv, eval_<scenario>_screen-<key>-<value>.csv)")
+    p.add_argument("--guide", choices=["none", "map"], default="none",
+                   help="map: where the static obstacles hide a robot's goal, its row holds a waypoint of its shortest "
+                        "path on the map instead (a deployment option beyond the paper; the reward and arrival keep "
+                        "the goal; docs/evaluation.md); writes eval_guide-map.csv, eval_<scenario>_guide-map.csv")
     p.add_argument("--threads", type=int, metavar="N",
                    help="torch (OpenMP / MKL) threads; none = torch's default. The trials step a few robots at a "
                         "time, so 1 loses nothing and keeps a second core for a training beside it; the trials are "

@@ -22,7 +22,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from envs.scenario import ScenarioConfig, load_scenario
+from envs.scenario import GUIDES, ScenarioConfig, load_scenario
 from gbsrl_sb3.run.build import load_trained, make_controller, make_env_fn
 from gbsrl_sb3.run.config import TrainConfig, read_run_config_file, validate
 from gbsrl_sb3.run.irsim_eval import check_irsim_file, import_irsim, is_irsim_file, run_irsim_trials, seeded_env_fn
@@ -409,11 +409,11 @@ def screen_variant(overrides: dict[str, Any]) -> str:
 
 
 def default_out(run_dir: Path, model_path: Path | None, sim: str, scenario: str | Path | None,
-                screened: bool = True, screen_overrides: dict[str, Any] | None = None) -> Path:
+                screened: bool = True, screen_overrides: dict[str, Any] | None = None, guide: str = "none") -> Path:
     """``eval.csv`` in the run dir, or ``eval_<checkpoint>_irsim_<scenario>_noscreen.csv`` with the parts
-    that apply (``_screen-<key>-<value>`` with screen overrides), so that no evaluation on another
-    model, simulator, scenario, without the run's screen or with another one overwrites the run's own
-    ``eval.csv``.
+    that apply (``_screen-<key>-<value>`` with screen overrides, ``_guide-map`` with the guide), so that no
+    evaluation on another model, simulator, scenario, without the run's screen or with another one, or
+    with the guide overwrites the run's own ``eval.csv``.
 
     :param run_dir: the run dir
     :param model_path: a checkpoint, or None for the final model
@@ -421,10 +421,11 @@ def default_out(run_dir: Path, model_path: Path | None, sim: str, scenario: str 
     :param scenario: the ``--scenario`` argument, or None
     :param screened: False for the policy alone, evaluated without the run's screen
     :param screen_overrides: screen keys that replace the run's (:func:`screen_variant`)
+    :param guide: the rows' goals (:data:`envs.scenario.GUIDES`)
     """
     parts = [model_path.stem if model_path is not None else "", "irsim" if sim == "irsim" else "",
              Path(str(scenario)).stem if scenario is not None else "", "" if screened else NO_SCREEN,
-             screen_variant(screen_overrides or {})]
+             screen_variant(screen_overrides or {}), "" if guide == "none" else f"guide-{guide}"]
     name = Path(EVAL_FILE)
     return run_dir / (name.stem + "".join(f"_{p}" for p in parts if p) + name.suffix)
 
@@ -435,7 +436,8 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
                  scale_world: bool | None = None, sim: str = "builtin", scenario: str | Path | None = None,
                  trust: bool = False, screen: bool = True,
                  trial_progress: Callable[[int, int], None] | None = None,
-                 screen_overrides: dict[str, Any] | None = None, zero_shot_rule: str = "density") -> list[dict]:
+                 screen_overrides: dict[str, Any] | None = None, zero_shot_rule: str = "density",
+                 guide: str = "none") -> list[dict]:
     """The evaluation protocol on a finished run: every (N, arrival distance) pair over the
     same ``episodes`` seeds. Writes ``eval.csv`` and ``eval_episodes.csv`` (one row per trial).
 
@@ -477,6 +479,9 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
         nearest robots: a policy of any actor then acts at any N) or ``task_world`` (``task`` with
         the time limit grown with the world's side); every row says which (``rule``, ``t_max``,
         ``max_neighbours``)
+    :param guide: ``map``: every robot's row holds a waypoint of its shortest path on the map where the
+        static obstacles hide its goal (:mod:`envs.guide`; built-in worlds only); ``none`` (default): its
+        goal. Every row says which (``guide``); written to ``eval_guide-map.csv`` by default
     :return: the rows of ``eval.csv`` (``width`` / ``height``: the world's size)
     :raises PermissionError: before any trial, when the output files cannot be written
     """
@@ -485,6 +490,10 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
     if zero_shot_rule not in RULES:
         raise ValueError(f"--zero-shot-rule: {zero_shot_rule!r} is not one of {list(RULES)}")
     irsim_path = _check_sim(sim, scenario)
+    if guide not in GUIDES:
+        raise ValueError(f"--guide: {guide!r} is not one of {list(GUIDES)}")
+    if guide != "none" and (sim == "irsim" or irsim_path is not None):
+        raise ValueError(f"--guide: the map-based guide reads the built-in env's worlds; {scenario} is an ir-sim world")
     run_dir = Path(run_dir)
     model_path = resolve_checkpoint(run_dir, checkpoint) if checkpoint is not None else None
     cfg, model = load_trained(run_dir, model_path, trust)
@@ -496,7 +505,8 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
                              "one); there is no screen to change")
         cfg = dataclasses.replace(cfg, screen={**cfg.screen, **screen_overrides})
         validate(cfg, "--screen-set")
-    out = Path(out) if out is not None else default_out(run_dir, model_path, sim, scenario, screen, screen_overrides)
+    out = Path(out) if out is not None else default_out(run_dir, model_path, sim, scenario, screen, screen_overrides,
+                                                        guide)
     episodes_out = out.with_name(f"{out.stem}_episodes.csv")  # eval.csv -> eval_episodes.csv
     check_writable(out, episodes_out)  # before the protocol's minutes, not after
     scenario = scenario if scenario is not None else own_evaluation(cfg)  # eval.csv keeps its name
@@ -506,12 +516,14 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, arrivals: Iterable[fl
     rows, trials_out = [], []
     for n in list(n_agents) if n_agents else [None]:
         world, overrides, actor = cell_setup(model, cfg, evaluated, scenario, n, scale_world, zero_shot_rule)
+        if guide != "none":
+            overrides = {**overrides, "guide": guide}
         for arrival in arrivals:
             on_trial = None if trial_progress is None else (lambda done: trial_progress(done, len(seeds)))
             trials = cell_trials(actor, evaluated, sim, irsim_path, seeds, n_parallel, float(arrival), overrides,
                                  on_trial)
             cell = Cell(cfg.name, cfg.seed, world.n_agents, float(arrival), world.width, world.height, label,
-                        zero_shot_rule if "width" in overrides else "", world.t_max, world.max_neighbours)
+                        zero_shot_rule if "width" in overrides else "", world.t_max, world.max_neighbours, guide)
             rows.append(cell.row(summarise(trials, evaluated.screen is not None)))
             trials_out += [cell.row(trial) for trial in trials]
             if progress is not None:

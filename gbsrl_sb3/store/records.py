@@ -99,6 +99,9 @@ class Cell:
     """the episode's time limit in steps"""
     max_neighbours: int | None = None
     """K of the rows of the K nearest robots; None: every robot in every row"""
+    guide: str = "none"
+    """what the rows held as each robot's goal: ``none`` (its goal) or ``map`` (a waypoint of the map-based
+    guide where the map hides the goal, ``envs.guide``)"""
 
     def row(self, values: Mapping[str, Any]) -> dict[str, Any]:
         """A CSV row of this cell: its key columns, ``values``, then its world's columns.
@@ -112,7 +115,7 @@ class Cell:
 
 CELL_KEY = ("config", "seed", "n_agents", "arrival_distance")
 """The columns that name a cell, first in both CSVs."""
-WORLD_COLUMNS = ("width", "height", "scenario", "rule", "t_max", "max_neighbours")
+WORLD_COLUMNS = ("width", "height", "scenario", "rule", "t_max", "max_neighbours", "guide")
 """The columns of a cell's world, last in both CSVs."""
 
 
