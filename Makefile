@@ -6,6 +6,8 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 CONFIG ?= zoo/ours.yml
 ARGS   ?=
+# pytest workers (pytest-xdist), each test file in one of them: two for the two cores of CI
+WORKERS ?= 2
 
 .PHONY: install train test lint bench clean
 
@@ -24,7 +26,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check gbsrl_sb3 envs tests benchmarks
 
 test: $(STAMP) lint
-	$(BIN)/python -m pytest -q $(ARGS)
+	$(BIN)/python -m pytest -q -n $(WORKERS) --dist loadfile $(ARGS)
 
 bench: $(STAMP)
 	for b in benchmarks/*.py; do $(BIN)/python $$b || exit 1; done

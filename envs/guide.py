@@ -44,7 +44,7 @@ _MOVES = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0),
 
 @dataclass(frozen=True)
 class GuideMap:
-    """One episode's map: its free cells and every robot's path lengths to its goal."""
+    """One episode's map: its free cells and every robot's path costs to its goal."""
 
     free: np.ndarray
     """``[ny, nx]`` bool: cells whose centre a robot's centre can occupy (row = y, column = x)."""

@@ -17,7 +17,7 @@ from pettingzoo.test import parallel_api_test
 
 from envs import coop_nav_v0
 from envs.engine import WorldBatch
-from envs.guide import GUIDE_CELL, build_guide, clear_lines, path_lengths, waypoints
+from envs.guide import GUIDE_CELL, build_guide, clear_lines, next_cells, path_lengths, waypoints
 from envs.scenario import load_scenario
 from envs.worlds import World, WorldSampler, make_world
 from gbsrl_sb3.store.rundir import read_csv
@@ -66,6 +66,11 @@ def test_a_wall_sends_the_path_through_its_gap_and_a_closed_room_is_unreachable(
     closed = free.copy()
     closed[4, 2] = False
     assert np.isinf(path_lengths(closed, np.array([[0, 0]]))[0][:, 3:]).all()
+
+
+def test_the_next_cell_is_the_cheapest_neighbour_and_a_blocked_cell_leads_out():
+    cost = np.array([[[0.0, 1.0, 2.0], [np.inf, np.inf, 3.0]]])  # a 2 x 3 grid; two blocked cells below
+    assert next_cells(cost)[0].tolist() == [0, 0, 1, 0, 0, 1]  # the target stays; (1, 0) and (1, 1) lead up
 
 
 def test_a_sight_line_is_clear_only_through_free_cells_inside_the_grid():

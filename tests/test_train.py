@@ -47,6 +47,21 @@ def gbsrl(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "gbsrl_sb3", *args], cwd=cwd, capture_output=True, text=True, timeout=600)
 
 
+def gbsrl_here(capsys, *args: str) -> subprocess.CompletedProcess:
+    """``gbsrl ARGS`` in this process, without an interpreter's start-up: its exit code, stdout and
+    stderr as the console script gives them (a ``SystemExit`` message goes to stderr)."""
+    from gbsrl_sb3 import cli
+
+    capsys.readouterr()
+    code, message = 0, ""
+    try:
+        cli.main(list(args))
+    except SystemExit as stop:
+        code, message = (stop.code, "") if isinstance(stop.code, int) else (1, f"{stop.code}\n")
+    out = capsys.readouterr()
+    return subprocess.CompletedProcess(args, code, out.out, out.err + message)
+
+
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory) -> dict[str, Path]:
     """ours and mappo, trained with two seeds each for a few hundred steps, then evaluated."""
@@ -159,11 +174,12 @@ def test_world_monitor_team_return_matches_env():
 
 
 # --- evaluate / plot / table / render through the CLI ---------------------------------
-def test_cli_evaluate_plot_table(trained, tmp_path):
+def test_cli_evaluate_plot_table(trained, tmp_path, capsys):
     from PIL import Image
 
-    for key, run in trained.items():
-        res = gbsrl("evaluate", str(run), "--episodes", "3", "--arrival", "1.0", "0.3", "--n-agents", "4", "5")
+    for key, run in trained.items():  # the console script once, the others in this process
+        argv = ("evaluate", str(run), "--episodes", "3", "--arrival", "1.0", "0.3", "--n-agents", "4", "5")
+        res = gbsrl(*argv) if key == "ours0" else gbsrl_here(capsys, *argv)
         assert res.returncode == 0, res.stderr
         rows = read_csv(run / "eval.csv")
         pairs = [(r["n_agents"], r["arrival_distance"]) for r in rows]
@@ -180,12 +196,12 @@ def test_cli_evaluate_plot_table(trained, tmp_path):
     assert [r["env_seed"] for r in a] == [r["env_seed"] for r in b]
 
     png = tmp_path / "curves.png"
-    res = gbsrl("plot", *map(str, trained.values()), "-o", str(png))
+    res = gbsrl_here(capsys, "plot", *map(str, trained.values()), "-o", str(png))
     assert res.returncode == 0, res.stderr
     with Image.open(png) as im:
         im.verify()
 
-    res = gbsrl("table", *map(str, trained.values()), "-o", str(tmp_path / "tables"))
+    res = gbsrl_here(capsys, "table", *map(str, trained.values()), "-o", str(tmp_path / "tables"))
     assert res.returncode == 0, res.stderr
     table = read_csv(tmp_path / "tables" / "table1.csv")
     assert {r["config"] for r in table} == {"ours", "mappo"}
@@ -312,7 +328,7 @@ def test_a_model_that_cannot_be_built_leaves_no_run_dir(tmp_path):
 
 
 # --- validation during training and the best model (gbsrl train --eval-freq) ------------------------
-def test_eval_freq_keeps_the_best_model_and_evaluate_takes_it(tmp_path):
+def test_eval_freq_keeps_the_best_model_and_evaluate_takes_it(tmp_path, capsys):
     """RL Zoo's --eval-freq / --eval-episodes end to end: validation.csv, best_model.zip, evaluate --checkpoint best."""
     path, run = ROOT / "zoo" / "ours.yml", tmp_path / "run"
     sets = [a for s in tiny(path, 2048, checkpoint_freq=1024) for a in ("--set", s)]
@@ -331,12 +347,12 @@ def test_eval_freq_keeps_the_best_model_and_evaluate_takes_it(tmp_path):
 
     last_best = max(int(r["timesteps"]) for r in rows if r["best"] == "1")
     assert model_timesteps(run / "best_model.zip") == last_best
-    res = gbsrl("evaluate", str(run), "--checkpoint", "best", "--episodes", "2", "--arrival", "1.0")
+    res = gbsrl_here(capsys, "evaluate", str(run), "--checkpoint", "best", "--episodes", "2", "--arrival", "1.0")
     assert res.returncode == 0, res.stderr
     assert len(read_csv(run / "eval_best_model.csv")) == 1 and not (run / "eval.csv").exists()
-    res = gbsrl("evaluate", str(run), "--checkpoint", "1024", "--episodes", "1", "--arrival", "1.0")
+    res = gbsrl_here(capsys, "evaluate", str(run), "--checkpoint", "1024", "--episodes", "1", "--arrival", "1.0")
     assert res.returncode == 0 and (run / "eval_model_1024.csv").is_file(), res.stderr
-    res = gbsrl("evaluate", str(run), "--checkpoint", "999", "--episodes", "1")
+    res = gbsrl_here(capsys, "evaluate", str(run), "--checkpoint", "999", "--episodes", "1")
     assert res.returncode != 0 and "checkpoints at: 1024, 2048" in res.stderr
 
 
