@@ -20,7 +20,7 @@ from envs.engine import WorldBatch
 from envs.guide import GUIDE_CELL, build_guide, clear_lines, next_cells, path_lengths, waypoints
 from envs.scenario import load_scenario
 from envs.worlds import World, WorldSampler, make_world
-from gbsrl_sb3.store.rundir import read_csv
+from gbsrl_sb3.store.rundir import read_csv, read_scenario_evals
 
 ROOT = Path(__file__).resolve().parents[1]
 OURS = ROOT / "results" / "runs" / "ours" / "seed0"
@@ -190,6 +190,7 @@ def test_evaluate_with_the_guide_writes_its_own_files_and_says_so_in_every_row(t
     rows = read_csv(tmp_path / "eval_door_guide-map.csv")
     trials = read_csv(tmp_path / "eval_door_guide-map_episodes.csv")
     assert [r["guide"] for r in rows] == ["map"] and [r["guide"] for r in trials] == ["map", "map"]
+    assert read_scenario_evals(tmp_path) == []  # the tables leave a guided evaluation out
     from gbsrl_sb3.run.evaluate import evaluate_run
 
     (row,) = evaluate_run(OURS, episodes=1, arrivals=[1.0], scenario=door, out=tmp_path / "plain.csv")

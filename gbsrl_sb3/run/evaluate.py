@@ -42,7 +42,15 @@ from gbsrl_sb3.store.records import (
     Cell,
     Trial,
 )
-from gbsrl_sb3.store.rundir import CONFIG_FILE, EVAL_FILE, NO_SCREEN, SCREEN_VARIANT, check_writable, write_csv
+from gbsrl_sb3.store.rundir import (
+    CONFIG_FILE,
+    EVAL_FILE,
+    GUIDE_VARIANT,
+    NO_SCREEN,
+    SCREEN_VARIANT,
+    check_writable,
+    write_csv,
+)
 
 EVAL_SEED_BASE = 1_000_000
 """Seed of trial 0; trial k uses EVAL_SEED_BASE + k."""
@@ -425,7 +433,7 @@ def default_out(run_dir: Path, model_path: Path | None, sim: str, scenario: str 
     """
     parts = [model_path.stem if model_path is not None else "", "irsim" if sim == "irsim" else "",
              Path(str(scenario)).stem if scenario is not None else "", "" if screened else NO_SCREEN,
-             screen_variant(screen_overrides or {}), "" if guide == "none" else f"guide-{guide}"]
+             screen_variant(screen_overrides or {}), "" if guide == "none" else f"{GUIDE_VARIANT}{guide}"]
     name = Path(EVAL_FILE)
     return run_dir / (name.stem + "".join(f"_{p}" for p in parts if p) + name.suffix)
 

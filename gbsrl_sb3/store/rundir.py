@@ -59,6 +59,9 @@ NO_SCREEN = "noscreen"
 SCREEN_VARIANT = "screen-"
 """The start of the file-name part of an evaluation with another screen than the run's
 (``gbsrl evaluate --screen-set``: ``eval_screen-liveness-escape.csv``); the tables leave such files out."""
+GUIDE_VARIANT = "guide-"
+"""The start of the file-name part of an evaluation with the map-based guide (``gbsrl evaluate --guide map``:
+``eval_guide-map.csv``); the tables leave such files out, as they leave out another screen's."""
 BEYOND = "beyond"
 """The file-name suffix of the evaluations beyond the training n_max (``eval_random_beyond.csv``,
 read by :mod:`gbsrl_sb3.report.beyond`; the generalisation matrix leaves them out)."""
@@ -479,8 +482,8 @@ def read_eval_file(path: str | Path) -> list[EvalRow]:
 def read_scenario_evals(run_dir: str | Path, unscreened: bool = False) -> list[EvalRow]:
     """Every row, of every scenario, of a run dir's evaluations on named scenarios: the files
     ``eval_<scenario>.csv`` that ``gbsrl evaluate --scenario`` writes (rows with a ``scenario``),
-    the run's own ``eval.csv`` included when it names its scenario. Checkpoint and ir-sim
-    evaluations are left out.
+    the run's own ``eval.csv`` included when it names its scenario. Checkpoint, ir-sim, other-screen
+    and guided evaluations are left out.
 
     :param run_dir: a run dir
     :param unscreened: read the evaluations of the policy without its screen (``--no-screen``:
@@ -492,7 +495,7 @@ def read_scenario_evals(run_dir: str | Path, unscreened: bool = False) -> list[E
     for path in sorted(run_dir.glob("eval*.csv")):
         stem = path.stem
         if (stem.endswith("_episodes") or stem.endswith(f"_{NO_SCREEN}") != unscreened
-                or "_model_" in f"_{stem}_" or "_irsim" in stem or f"_{SCREEN_VARIANT}" in stem
+                or "_model_" in f"_{stem}_" or "_irsim" in stem or f"_{SCREEN_VARIANT}" in stem or f"_{GUIDE_VARIANT}" in stem
                 or stem.endswith(f"_{BEYOND}")):
             continue
         for row in read_eval_file(path):
