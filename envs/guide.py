@@ -11,21 +11,20 @@ this package, not the paper's method) the static obstacles of every episode are 
 2. For every robot, the cost of the cheapest 8-connected path through free cells from every cell
    to its goal (:func:`path_lengths`): its length, with the cells closer than ``GUIDE_BUFFER`` to the
    free space's edge counted ``WALL_WEIGHT`` times, so that a path keeps to the middle of a gap.
-3. At every step (:func:`waypoints`), a robot whose straight way from its cell to its goal crosses
-   no blocked cell keeps its goal. Any other follows its cheapest path from its cell for up to
-   ``LOOKAHEAD_CELLS`` cells, and its row's goal becomes the farthest cell of that stretch in a
-   straight line through free cells from its cell (the next cell when none is). A robot's waypoint
-   depends only on its cell: it is worked out once per cell and episode.
+3. At every step (:func:`waypoints`), a robot whose straight way to its goal crosses no blocked cell
+   keeps its goal. Any other follows its cheapest path from its cell for up to ``LOOKAHEAD_CELLS``
+   cells, and its row's goal becomes the farthest cell of that stretch that it can reach in a
+   straight line through free cells (the path's first cell when none is).
 
 Only the goal the robot *observes* changes: the reward, the arrival rule, the episode's end and the
 screen all keep the real goal. Other robots are not part of the map. The cost is
-``O(N x cells x path length)`` at each episode's start, and ``O(LOOKAHEAD_CELLS^2)`` each time a robot
-enters a new cell: made for worlds of a few metres (``docs/evaluation.md``, "A map-based guide").
+``O(N x cells x path length)`` at each episode's start, and ``O(LOOKAHEAD_CELLS^2)`` per robot whose goal
+is hidden per step: made for worlds of a few metres (``docs/evaluation.md``, "A map-based guide").
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -55,8 +54,6 @@ class GuideMap:
     cell: its cheapest neighbour where that is cheaper than the cell, else the cell itself (:func:`next_cells`)."""
     cell: float = GUIDE_CELL
     """Side of a cell, metres."""
-    memo: dict = field(default_factory=dict, compare=False, repr=False)
-    """The waypoints worked out so far in the episode, by robot and cell (:func:`waypoints`)."""
 
 
 def clearances(world: World, width: float, height: float, cell: float = GUIDE_CELL) -> np.ndarray:
@@ -185,65 +182,40 @@ def clear_lines(free: np.ndarray, starts: np.ndarray, ends: np.ndarray, cell: fl
 
 
 def waypoints(guide: GuideMap, positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
-    """The point every robot's row holds as its goal (see the module docstring), a function of the
-    robot and the cell it stands in, worked out from the cell's centre the first time the robot
-    enters the cell in its episode (:func:`cell_waypoints`) and looked up afterwards.
+    """The point every robot's row holds as its goal: the goal itself when the robot can drive
+    straight to it through free cells, else the farthest cell of its cheapest path (within
+    :data:`LOOKAHEAD_CELLS`, from the robot's cell; from a blocked cell, from its cheapest neighbour)
+    that it can drive to in a straight line (the path's first cell when it can reach none).
 
-    A robot outside the grid (an absent one) keeps its goal.
+    A robot outside the grid (an absent one), or with no path to its goal, keeps its goal.
 
     :param guide: the episode's map (:func:`build_guide`, built for these goals)
     :param positions: ``[N, 2]`` the robots' positions, metres
     :param goals: ``[N, 2]`` their goals, metres
     :return: ``[N, 2]`` metres
     """
-    ny, nx = guide.free.shape
-    out = np.array(goals, dtype=np.float64)
-    robots = np.flatnonzero((positions[:, 0] >= 0) & (positions[:, 0] < nx * guide.cell) & (positions[:, 1] >= 0)
-                            & (positions[:, 1] < ny * guide.cell))
-    cells = _cells(positions[robots], (ny, nx), guide.cell)  # [M, 2]
-    keys = ((robots * ny + cells[:, 0]) * nx + cells[:, 1]).tolist()
-    new = [m for m, key in enumerate(keys) if key not in guide.memo]
-    if new:
-        for m, point in zip(new, cell_waypoints(guide, robots[new], cells[new], out[robots[new]])):
-            guide.memo[keys[m]] = point
-    if keys:
-        out[robots] = [guide.memo[key] for key in keys]
-    return out
-
-
-def cell_waypoints(guide: GuideMap, robots: np.ndarray, cells: np.ndarray, goals: np.ndarray) -> np.ndarray:
-    """The waypoint of each robot from the centre of a cell: its goal when the straight line from the
-    centre to the goal crosses free cells only, else the farthest cell of its shortest path (within
-    :data:`LOOKAHEAD_CELLS`) in sight of the centre (the next cell of the path when none is). From a
-    blocked cell the path starts at its cheapest neighbour; with no path at all, the goal.
-
-    :param guide: the episode's map
-    :param robots: ``[M]`` the robots
-    :param cells: ``[M, 2]`` (row, column) of the cell of each
-    :param goals: ``[M, 2]`` their goals, metres
-    :return: ``[M, 2]`` metres
-    """
     free, cell = guide.free, guide.cell
-    centres = (cells[:, ::-1] + 0.5) * cell  # [M, 2] (x, y)
+    ny, nx = free.shape
     out = np.array(goals, dtype=np.float64)
-    hidden = np.flatnonzero(~clear_lines(free, centres, goals, cell))
-    if not len(hidden):
+    robots = np.flatnonzero((positions[:, 0] >= 0) & (positions[:, 0] < nx * cell) & (positions[:, 1] >= 0)
+                            & (positions[:, 1] < ny * cell))
+    robots = robots[~clear_lines(free, positions[robots], goals[robots], cell)]  # those whose goal is hidden
+    if not len(robots):
         return out
-    nx = free.shape[1]
-    path = np.empty((len(hidden), LOOKAHEAD_CELLS), dtype=np.int64)  # flat cells of the path
-    who, here = robots[hidden], cells[hidden, 0] * nx + cells[hidden, 1]
+    here = _cells(positions[robots], (ny, nx), cell)
+    here = here[:, 0] * nx + here[:, 1]  # flat cells
+    path = np.empty((len(robots), LOOKAHEAD_CELLS), dtype=np.int64)
     for step in range(LOOKAHEAD_CELLS):
-        here = guide.next_cell[who, here]
+        here = guide.next_cell[robots, here]
         path[:, step] = here
-    reach = np.isfinite(guide.cost.reshape(len(guide.cost), -1)[who, path[:, 0]])
-    m = np.arange(len(hidden))
-    stretch = (np.stack([path % nx, path // nx], axis=-1) + 0.5) * cell  # [H, L, 2] (x, y) of every cell of the stretch
-    seen = clear_lines(free, centres[hidden, None], stretch, cell)  # [H, L]
+    reach = np.isfinite(guide.cost.reshape(len(guide.cost), -1)[robots, path[:, 0]])
+    stretch = (np.stack([path % nx, path // nx], axis=-1) + 0.5) * cell  # [M, L, 2] (x, y) of the path's cells
+    seen = clear_lines(free, positions[robots, None], stretch, cell)  # [M, L]
     pick = np.where(seen.any(axis=1), LOOKAHEAD_CELLS - 1 - seen[:, ::-1].argmax(axis=1), 0)
-    out[hidden[reach]] = stretch[m, pick][reach]
+    out[robots[reach]] = stretch[np.arange(len(robots)), pick][reach]
     return out
 
 
-__all__ = ["GUIDE_BUFFER", "GUIDE_CELL", "LOOKAHEAD_CELLS", "WALL_WEIGHT", "GuideMap", "build_guide", "cell_waypoints",
-           "clear_lines", "clearances", "next_cells", "path_lengths",
+__all__ = ["GUIDE_BUFFER", "GUIDE_CELL", "LOOKAHEAD_CELLS", "WALL_WEIGHT", "GuideMap", "build_guide", "clear_lines",
+            "clearances", "next_cells", "path_lengths",
            "waypoints"]

@@ -27,11 +27,6 @@ OURS = ROOT / "results" / "runs" / "ours" / "seed0"
 C = GUIDE_CELL
 
 
-def centre(point: np.ndarray) -> np.ndarray:
-    """The centre of the guide's cell that holds a point: where its waypoint is worked out from."""
-    return (np.floor(point / C) + 0.5) * C
-
-
 def corridor_world(name: str = "corridor") -> tuple[World, object]:
     cfg = load_scenario(name, n_agents=4)
     return make_world(cfg, np.random.default_rng(0)), cfg
@@ -91,8 +86,6 @@ def guide_for(world: World, cfg, pos: np.ndarray, goals: np.ndarray):
 
 
 def test_a_robot_that_sees_its_goal_keeps_it_and_one_behind_the_wall_gets_a_waypoint_in_sight_on_its_way():
-    """In sight of the centre of the robot's cell, and cheaper to the goal than that cell; worked out once
-    per robot and cell."""
     world, cfg = corridor_world()
     # 0: behind the wall's lower half; 1: straight through the gap; 2: absent (parked far away); 3: behind, above
     pos = np.array([[2.0, 1.0], [2.0, 2.5], [1.0e6, 1.0e6], [6.0, 4.0]])
@@ -103,14 +96,11 @@ def test_a_robot_that_sees_its_goal_keeps_it_and_one_behind_the_wall_gets_a_wayp
     assert wp[1].tolist() == goals[1].tolist() and wp[2].tolist() == goals[2].tolist()
     for i in (0, 3):
         assert not np.allclose(wp[i], goals[i])
-        assert clear_lines(g.free, centre(pos[i]), wp[i])  # in sight
+        assert clear_lines(g.free, pos[i], wp[i])  # in sight
         cell = tuple(np.floor(wp[i][::-1] / C).astype(int))
         start = tuple(np.floor(pos[i][::-1] / C).astype(int))
         assert g.cost[i][cell] < g.cost[i][start]  # nearer the goal along the path
         assert 3.4 < wp[i][0] < 4.6 or 2.1 < wp[i][1] < 2.9  # at or in the gap, not along the wall
-    assert len(g.memo) == 3  # robots 0, 1 and 3 in their cells
-    g.memo[next(iter(g.memo))] = np.array([-1.0, -1.0])  # a looked-up waypoint is not worked out again
-    assert (waypoints(g, pos, goals) == [-1.0, -1.0]).all(axis=1).sum() == 1
 
 
 @settings(max_examples=40, deadline=None)
@@ -124,10 +114,10 @@ def test_every_waypoint_is_the_goal_in_sight_or_a_cell_in_sight_nearer_the_goal(
     g = guide_for(world, cfg, pos, goal)
     (wp,) = waypoints(g, pos, goal)
     if np.array_equal(wp, goal[0]):
-        assert clear_lines(g.free, centre(pos), goal)[0]
+        assert clear_lines(g.free, pos, goal)[0]
     else:
         cell = tuple(np.floor(wp[::-1] / C).astype(int))
-        assert g.free[cell] and clear_lines(g.free, centre(pos), wp[None])[0]
+        assert g.free[cell] and clear_lines(g.free, pos, wp[None])[0]
         start = tuple(np.floor(np.array([y, x]) / C).astype(int))
         assert g.cost[0][cell] < g.cost[0][start] or not g.free[start]
 
