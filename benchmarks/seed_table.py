@@ -1,10 +1,12 @@
 """Success per seed and per scenario, for a before / after comparison of run dirs (issue 27).
 
 Run: ``.venv/bin/python benchmarks/seed_table.py --runs before='results/before_suite_hard/ours/seed*'
---runs after='results/runs/ours/seed*' [--arrival 1.0] [--no-screen] [-o seeds.md]``.
+--runs after='results/runs/ours/seed*' [--variant after=guide-map] [--arrival 1.0] [--no-screen] [-o seeds.md]``.
 
 Each group of run dirs is read from its ``eval_<scenario>.csv`` files (``gbsrl evaluate
---scenario ...``; with ``--no-screen``, ``eval_<scenario>_noscreen.csv``) at one arrival
+--scenario ...``; with ``--no-screen``, ``eval_<scenario>_noscreen.csv``; with ``--variant
+LABEL=PART``, that group's ``eval_<scenario>_PART.csv`` and ``eval_PART.csv``, e.g. ``PART`` =
+``screen-escape-side-open_guide-map`` for ``--screen-set escape_side=open --guide map``) at one arrival
 distance. The table has one row per seed of each group (the success rate of each scenario), then
 the group's mean over seeds with its 95% stratified-bootstrap interval and its worst seed
 (``gbsrl_sb3.report.stats.seed_estimates``, the tables' own statistics), then its collision rate.
@@ -24,20 +26,27 @@ sys.path.insert(0, str(ROOT))
 from envs.scenario import load_scenario, scenario_names  # noqa: E402
 from gbsrl_sb3.report.markdown import percent  # noqa: E402
 from gbsrl_sb3.report.stats import seed_estimates  # noqa: E402
-from gbsrl_sb3.store.rundir import read_scenario_evals  # noqa: E402
+from gbsrl_sb3.store.rundir import read_eval_file, read_scenario_evals  # noqa: E402
 
 
-def group_cells(run_dirs: list[Path], arrival: float, unscreened: bool) -> dict[int, dict[str, dict[str, float]]]:
+def group_cells(run_dirs: list[Path], arrival: float, unscreened: bool,
+                variant: str = "") -> dict[int, dict[str, dict[str, float]]]:
     """The metrics of each seed's cells at ``arrival``, by seed then scenario.
 
     :param run_dirs: the group's run dirs
     :param arrival: the arrival distance in metres
     :param unscreened: read the evaluations of the policy alone
+    :param variant: read the files ``eval_<scenario>_<variant>.csv`` and ``eval_<variant>.csv`` instead ("": the plain ones)
     :raises ValueError: when two run dirs of the group hold the same seed
     """
     out: dict[int, dict[str, dict[str, float]]] = {}
     for run in run_dirs:
-        rows = [r for r in read_scenario_evals(run, unscreened) if abs(r.arrival_distance - arrival) < 1e-6]
+        if variant:
+            paths = sorted({*run.glob(f"eval_*_{variant}.csv"), *run.glob(f"eval_{variant}.csv")})
+            found = [r for path in paths for r in read_eval_file(path)]
+        else:
+            found = read_scenario_evals(run, unscreened)
+        rows = [r for r in found if abs(r.arrival_distance - arrival) < 1e-6]
         seeds = {r.seed for r in rows}
         for seed in seeds:
             if seed in out:
@@ -83,12 +92,16 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", action="append", required=True, metavar="LABEL=GLOB",
                         help="a group of run dirs under a label, e.g. after='results/runs/ours/seed*'; repeatable")
+    parser.add_argument("--variant", action="append", default=[], metavar="LABEL=PART",
+                        help="the group LABEL's files are eval_<scenario>_PART.csv (and eval_PART.csv), e.g. "
+                             "guided=screen-escape-side-open_guide-map; repeatable")
     parser.add_argument("--arrival", type=float, default=1.0, help="arrival distance in metres (default: 1.0)")
     parser.add_argument("--no-screen", action="store_true", help="the policy alone (eval_<scenario>_noscreen.csv)")
     parser.add_argument("--scenarios", nargs="+", default=None,
                         help="columns, in order (default: every scenario found, first appearance first)")
     parser.add_argument("-o", "--output", default=None, help="Markdown file to write (default: print)")
     args = parser.parse_args(argv)
+    variants = dict(item.partition("=")[::2] for item in args.variant)
     groups = {}
     for item in args.runs:
         label, sep, pattern = item.partition("=")
@@ -97,10 +110,13 @@ def main(argv: list[str] | None = None) -> int:
         runs = sorted(Path(p) for p in glob.glob(pattern) if Path(p).is_dir())
         if not runs:
             parser.error(f"--runs {item!r}: no run dir matches {pattern!r}")
-        groups[label] = group_cells(runs, args.arrival, args.no_screen)
+        groups[label] = group_cells(runs, args.arrival, args.no_screen, variants.get(label, ""))
         if not groups[label]:
-            parser.error(f"--runs {item!r}: no eval_<scenario>{'_noscreen' if args.no_screen else ''}.csv "
-                         f"at {args.arrival} m in {len(runs)} run dir(s)")
+            part = f"_{variants[label]}" if label in variants else "_noscreen" if args.no_screen else ""
+            parser.error(f"--runs {item!r}: no eval_<scenario>{part}.csv at {args.arrival} m in {len(runs)} run dir(s)")
+    unknown = sorted(set(variants) - set(groups))
+    if unknown:
+        parser.error(f"--variant: no --runs group is labelled {unknown[0]!r} (groups: {list(groups)})")
     found = list(dict.fromkeys(s for seeds in groups.values() for cells in seeds.values() for s in cells))
     scenarios = args.scenarios or [s for s in found if not _is_mixture(s)]
     text = markdown(groups, scenarios)

@@ -17,16 +17,17 @@ seed_table = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(seed_table)
 
 
-def fake_run(root: Path, name: str, seed: int, train: str, success: dict[str, float]) -> Path:
-    """A run dir with one eval_<scenario>.csv per scenario (arrival 1.0, N = 4, collisions 1 - success)."""
+def fake_run(root: Path, name: str, seed: int, train: str, success: dict[str, float], part: str = "") -> Path:
+    """A run dir with one eval_<scenario>.csv per scenario (arrival 1.0, N = 4, collisions 1 - success),
+    or eval_<scenario>_<part>.csv."""
     run = root / name / f"seed{seed}"
-    run.mkdir(parents=True)
+    run.mkdir(parents=True, exist_ok=True)
     (run / "config.yml").write_text(yaml.safe_dump({"name": name, "seed": seed, "env": {"scenario": train}}))
     for scenario, rate in success.items():
         row = {"config": name, "seed": seed, "n_agents": 4, "arrival_distance": 1.0, "episodes": 10,
                "success_rate": rate, "collision_rate": 1 - rate, "timeout_rate": 0.0, "avg_steps": 100.0,
                "min_separation": 0.5, "intervention_rate": 0.1, "width": 6.0, "height": 6.0, "scenario": scenario}
-        write_csv(run / f"eval_{scenario}.csv", [row], EVAL_COLUMNS)
+        write_csv(run / f"eval_{scenario}{'_' + part if part else ''}.csv", [row], EVAL_COLUMNS)
     return run
 
 
@@ -55,3 +56,18 @@ def test_no_evaluations_and_a_seed_held_twice_are_named(tmp_path):
     fake_run(tmp_path / "b", "ours", 0, "suite", {"door": 0.5})
     with pytest.raises(ValueError, match="holds seed 0, which another run dir of its group holds too"):
         seed_table.main(["--runs", f"x={tmp_path}/[ab]/ours/seed0"])
+
+
+def test_a_variant_group_reads_its_own_files_and_a_plain_group_leaves_them_out(tmp_path):
+    for s in (0, 1):
+        fake_run(tmp_path, "ours", s, "suite", {"door": 0.5})
+        fake_run(tmp_path, "ours", s, "suite", {"door": 0.9}, part="guide-map")
+    out = tmp_path / "seeds.md"
+    runs = f"{tmp_path}/ours/seed*"
+    assert seed_table.main(["--runs", f"plain={runs}", "--runs", f"guided={runs}", "--variant", "guided=guide-map",
+                            "-o", str(out)]) == 0
+    lines = out.read_text().splitlines()
+    assert lines[2:4] == ["| plain | 0 | 50% |", "| plain | 1 | 50% |"]
+    assert lines[6:8] == ["| guided | 0 | 90% |", "| guided | 1 | 90% |"]
+    with pytest.raises(SystemExit):  # a variant of no group
+        seed_table.main(["--runs", f"plain={runs}", "--variant", "other=guide-map"])
