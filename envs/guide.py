@@ -14,7 +14,8 @@ this package, not the paper's method) the static obstacles of every episode are 
 3. At every step (:func:`waypoints`), a robot whose straight way to its goal crosses no blocked cell
    keeps its goal. Any other follows its cheapest path from its cell for up to ``LOOKAHEAD_CELLS``
    cells, and its row's goal becomes the farthest cell of that stretch that it can reach in a
-   straight line through free cells (the path's first cell when none is).
+   straight line through free cells (the path's first cell when none is), pushed out along its ray
+   to ``MIN_WAYPOINT_DISTANCE`` when nearer.
 
 Only the goal the robot *observes* changes: the reward, the arrival rule, the episode's end and the
 screen all keep the real goal. Other robots are not part of the map. The cost is
@@ -38,6 +39,11 @@ WALL_WEIGHT = 3.0
 """The weight of a free cell near an obstacle (:data:`GUIDE_BUFFER`) in a path's cost; 1 elsewhere."""
 LOOKAHEAD_CELLS = 40
 """How many cells of its shortest path a robot looks ahead for a waypoint (4 m at ``GUIDE_CELL``)."""
+MIN_WAYPOINT_DISTANCE = 1.5
+"""Metres: a waypoint nearer its robot is pushed out to this distance along the same ray, so that it never
+looks like a goal about to be reached (the policy slows down within its arrival distances, up to 1.0 m).
+Chosen among 1.5, 2.0 and 2.5 m on three seeds of the door and of the corridor with 8 robots
+(``results/README.md``, "Deadlocks, seventh pass"); 0 keeps the path's cell."""
 _MOVES = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)])  # (row, col) steps
 
 
@@ -181,17 +187,20 @@ def clear_lines(free: np.ndarray, starts: np.ndarray, ends: np.ndarray, cell: fl
     return ok.all(axis=-1) & inside_grid
 
 
-def waypoints(guide: GuideMap, positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
+def waypoints(guide: GuideMap, positions: np.ndarray, goals: np.ndarray,
+              min_distance: float = MIN_WAYPOINT_DISTANCE) -> np.ndarray:
     """The point every robot's row holds as its goal: the goal itself when the robot can drive
     straight to it through free cells, else the farthest cell of its cheapest path (within
     :data:`LOOKAHEAD_CELLS`, from the robot's cell; from a blocked cell, from its cheapest neighbour)
-    that it can drive to in a straight line (the path's first cell when it can reach none).
+    that it can drive to in a straight line (the path's first cell when it can reach none), pushed
+    out along its ray to ``min_distance`` when it is nearer.
 
     A robot outside the grid (an absent one), or with no path to its goal, keeps its goal.
 
     :param guide: the episode's map (:func:`build_guide`, built for these goals)
     :param positions: ``[N, 2]`` the robots' positions, metres
     :param goals: ``[N, 2]`` their goals, metres
+    :param min_distance: metres, :data:`MIN_WAYPOINT_DISTANCE` (0: the path's cell itself)
     :return: ``[N, 2]`` metres
     """
     free, cell = guide.free, guide.cell
@@ -212,10 +221,13 @@ def waypoints(guide: GuideMap, positions: np.ndarray, goals: np.ndarray) -> np.n
     stretch = (np.stack([path % nx, path // nx], axis=-1) + 0.5) * cell  # [M, L, 2] (x, y) of the path's cells
     seen = clear_lines(free, positions[robots, None], stretch, cell)  # [M, L]
     pick = np.where(seen.any(axis=1), LOOKAHEAD_CELLS - 1 - seen[:, ::-1].argmax(axis=1), 0)
-    out[robots[reach]] = stretch[np.arange(len(robots)), pick][reach]
+    point = stretch[np.arange(len(robots)), pick]  # [M, 2]
+    ray = point - positions[robots]
+    length = np.hypot(ray[:, 0], ray[:, 1])[:, None]
+    far = positions[robots] + ray * (min_distance / np.maximum(length, 1e-9))
+    out[robots[reach]] = np.where(length < min_distance, far, point)[reach]
     return out
 
 
-__all__ = ["GUIDE_BUFFER", "GUIDE_CELL", "LOOKAHEAD_CELLS", "WALL_WEIGHT", "GuideMap", "build_guide", "clear_lines",
-            "clearances", "next_cells", "path_lengths",
-           "waypoints"]
+__all__ = ["GUIDE_BUFFER", "GUIDE_CELL", "LOOKAHEAD_CELLS", "MIN_WAYPOINT_DISTANCE", "WALL_WEIGHT", "GuideMap", "build_guide",
+           "clear_lines", "clearances", "next_cells", "path_lengths", "waypoints"]

@@ -92,7 +92,7 @@ def test_a_robot_that_sees_its_goal_keeps_it_and_one_behind_the_wall_gets_a_wayp
     goals = np.array([[7.0, 1.0], [7.0, 2.5], [7.0, 1.0], [1.0, 4.0]])
     g = guide_for(world, cfg, pos, goals)
     assert g.free.shape == (50, 80) and not g.free[10, 40] and g.free[25, 40]  # the wall, its gap
-    wp = waypoints(g, pos, goals)
+    wp = waypoints(g, pos, goals, min_distance=0.0)  # the path's cells themselves
     assert wp[1].tolist() == goals[1].tolist() and wp[2].tolist() == goals[2].tolist()
     for i in (0, 3):
         assert not np.allclose(wp[i], goals[i])
@@ -112,7 +112,7 @@ def test_every_waypoint_is_the_goal_in_sight_or_a_cell_in_sight_nearer_the_goal(
         return  # a robot or goal inside a wall: not a place the env puts one
     pos, goal = np.array([[x, y]]), np.array([[gx, gy]])
     g = guide_for(world, cfg, pos, goal)
-    (wp,) = waypoints(g, pos, goal)
+    (wp,) = waypoints(g, pos, goal, min_distance=0.0)
     if np.array_equal(wp, goal[0]):
         assert clear_lines(g.free, pos, goal)[0]
     else:
@@ -120,6 +120,23 @@ def test_every_waypoint_is_the_goal_in_sight_or_a_cell_in_sight_nearer_the_goal(
         assert g.free[cell] and clear_lines(g.free, pos, wp[None])[0]
         start = tuple(np.floor(np.array([y, x]) / C).astype(int))
         assert g.cost[0][cell] < g.cost[0][start] or not g.free[start]
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(0.3, 3.2), st.floats(0.3, 4.7), st.floats(0.5, 3.0))
+def test_a_near_waypoint_is_pushed_out_along_its_ray_and_a_far_one_stays(x, y, reach):
+    world, cfg = corridor_world("door")
+    if world.clearance(np.array([[x, y]])).min() <= cfg.robot.radius:
+        return
+    pos, goal = np.array([[x, y]]), np.array([[7.0, 4.5]])  # in the other room, behind the wall
+    g = guide_for(world, cfg, pos, goal)
+    (cell,), (wp,) = waypoints(g, pos, goal, min_distance=0.0), waypoints(g, pos, goal, min_distance=reach)
+    if np.array_equal(cell, goal[0]):
+        assert np.array_equal(wp, goal[0])
+        return
+    ray, pushed = cell - pos[0], wp - pos[0]
+    assert np.hypot(*pushed) == pytest.approx(max(np.hypot(*ray), reach))
+    assert ray[0] * pushed[1] - ray[1] * pushed[0] == pytest.approx(0.0, abs=1e-9) and ray @ pushed > 0  # the same ray
 
 
 # --- the env ------------------------------------------------------------------------------------
