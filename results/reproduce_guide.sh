@@ -6,8 +6,8 @@
 # 100 trials; with the open side alone too); then the per-seed tables.
 # Run from the repository root: bash results/reproduce_guide.sh [SEEDS...]   (default: 0 1 2 3 4)
 # results/levers/guide_path_cell (the waypoint at the path's cell, no push-out) is this script as of commit
-# d6348cb, run in a checkout of that commit, its results/levers/guide copied there; its seed tables are the
-# last three commands below with L=results/levers/guide_path_cell and the label "open side + guide at the path's cell".
+# d6348cb, run in a checkout of that commit, its results/levers/guide copied there; its seed tables are the cells,
+# corridor_n8 and table2 commands below, with L=results/levers/guide_path_cell and the group "open side + guide at the path's cell".
 # Wall time on 2 CPU cores (two seeds at a time): about 8 min per seed without Table I, 20 min in all;
 # Table I adds about 6 min per seed.
 set -euo pipefail
