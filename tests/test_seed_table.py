@@ -62,6 +62,7 @@ def test_a_variant_group_reads_its_own_files_and_a_plain_group_leaves_them_out(t
     for s in (0, 1):
         fake_run(tmp_path, "ours", s, "suite", {"door": 0.5})
         fake_run(tmp_path, "ours", s, "suite", {"door": 0.9}, part="guide-map")
+        fake_run(tmp_path, "ours", s, "suite", {"door": 0.1}, part="screen-escape-side-open_guide-map")  # another screen
     out = tmp_path / "seeds.md"
     runs = f"{tmp_path}/ours/seed*"
     assert seed_table.main(["--runs", f"plain={runs}", "--runs", f"guided={runs}", "--variant", "guided=guide-map",
