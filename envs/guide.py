@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from envs.neighbours import _cells as grid_cells
 from envs.worlds import World
 
 GUIDE_CELL = 0.1
@@ -153,10 +154,8 @@ def next_cells(cost: np.ndarray) -> np.ndarray:
 
 
 def _cells(points: np.ndarray, shape: tuple[int, int], cell: float) -> np.ndarray:
-    """``[..., 2]`` (row, column) of the cell that holds each point, clipped to the grid."""
-    col = np.clip(np.floor(points[..., 0] / cell), 0, shape[1] - 1)
-    row = np.clip(np.floor(points[..., 1] / cell), 0, shape[0] - 1)
-    return np.stack([row, col], axis=-1).astype(np.int64)
+    """``[..., 2]`` (row, column) of the cell that holds each point, clipped to the grid (the neighbour grid's rule)."""
+    return np.stack([grid_cells(points[..., 1], cell, shape[0]), grid_cells(points[..., 0], cell, shape[1])], axis=-1)
 
 
 def clear_lines(free: np.ndarray, starts: np.ndarray, ends: np.ndarray, cell: float = GUIDE_CELL) -> np.ndarray:
