@@ -2,7 +2,8 @@
 
 Prints, per policy: parameters, forward + backward time of one PPO minibatch (evaluate_actions,
 the PPO loss, backward), rollout forward time for one vector step (the actor alone for the graph
-policy, whose values MAPPO computes after the rollout), and PPO training throughput
+policy, whose values MAPPO computes after the rollout; its action means from the numpy actor, and
+once from the torch modules), and PPO training throughput
 in agent-steps/s (rollouts + updates: the median of ``--rounds`` rounds, every policy in turn, so
 that the machine's drift hits them alike), with ratios to MlpPolicy. Every policy trains with the
 zoo's algorithm, MAPPO (SB3's PPO plus active masks); the graph policy once with MAPPO's
@@ -137,12 +138,14 @@ def main() -> None:
     n_steps = args.n_steps or max(args.batch // venv.num_envs, 8) * 4
     zoo = dict(layout=layout, gat_layers=2, critic_graph="full")  # zoo/ours.yml's networks
     rows = dict(world_minibatches=False)  # SB3's row-by-row shuffle
-    variants: list[tuple[str, Any, dict, dict]] = [
-        ("MlpPolicy", "MlpPolicy", {}, {}),
-        ("graph att+gat 1 layer", GraphActorCriticPolicy, dict(layout=layout), {}),
-        ("graph att+gat 2 layers (zoo)", GraphActorCriticPolicy, zoo, {}),
-        ("  same, row minibatches", GraphActorCriticPolicy, zoo, rows),
-        ("graph mlp+mlp", GraphActorCriticPolicy, dict(layout=layout, actor="mlp", critic="mlp"), {}),
+    torch_actor = dict(numpy_rollouts=False)  # the rollout's action means from the torch modules
+    variants: list[tuple[str, Any, dict, dict, dict]] = [
+        ("MlpPolicy", "MlpPolicy", {}, {}, {}),
+        ("graph att+gat 1 layer", GraphActorCriticPolicy, dict(layout=layout), {}, {}),
+        ("graph att+gat 2 layers (zoo)", GraphActorCriticPolicy, zoo, {}, {}),
+        ("  same, row minibatches", GraphActorCriticPolicy, zoo, rows, {}),
+        ("  same, torch rollout actor", GraphActorCriticPolicy, zoo, {}, torch_actor),
+        ("graph mlp+mlp", GraphActorCriticPolicy, dict(layout=layout, actor="mlp", critic="mlp"), {}, {}),
     ]
     rng = np.random.default_rng(0)
     obs_np = venv.reset()
@@ -152,10 +155,12 @@ def main() -> None:
     step_obs = th.as_tensor(obs_np)
 
     models, results = [], []
-    for name, policy, kwargs, algo_kwargs in variants:
+    for name, policy, kwargs, algo_kwargs, attributes in variants:
         th.manual_seed(0)
         ppo_kwargs = dict(n_steps=n_steps, batch_size=args.batch, n_epochs=args.epochs, seed=0, device="cpu")
         model = MAPPO(policy, venv, policy_kwargs=kwargs, **ppo_kwargs, **algo_kwargs)
+        for key, value in attributes.items():
+            setattr(model.policy, key, value)
         n_params = sum(p.numel() for p in model.policy.parameters())
         batch_obs = th.as_tensor(shuffled if algo_kwargs.get("world_minibatches") is False else pool)
         mb = minibatch_ms(model, batch_obs, batch_act, args.reps)

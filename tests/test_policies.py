@@ -529,23 +529,28 @@ def test_no_nan_without_neighbours(actor: str, critic: str) -> None:
             assert th.isfinite(t).all()
 
 
-def test_rollout_forward_without_gradients_gives_the_numbers_of_the_forward_with_them() -> None:
-    """SB3's rollouts call the policy without gradients (it then runs in inference mode): the same
-    actions, values and log-probabilities, bit for bit, as with gradients; the deferred forward too."""
+@pytest.mark.parametrize("deterministic", [True, False])
+def test_rollout_forward_without_gradients_gives_the_numbers_of_the_forward_with_them(deterministic: bool) -> None:
+    """SB3's rollouts call the policy without gradients (inference mode, action means from the numpy
+    actor): the same values bit for bit, and the same actions and log-probabilities from the same
+    random draws to float32 rounding, as with gradients; the deferred forward too."""
     th.manual_seed(0)
     policy = make_policy(gat_layers=2)
     obs = rows(LAYOUT, random_blocks(LAYOUT, 12, np.array([1, 2, 3, 4] * 3), np.random.default_rng(3)))
-    with_grad = [t.detach() for t in policy(obs, deterministic=True)]
+    th.manual_seed(1)
+    with_grad = [t.detach() for t in policy(obs, deterministic=deterministic)]
     with th.no_grad():
-        without = policy(obs, deterministic=True)
+        th.manual_seed(1)
+        without = policy(obs, deterministic=deterministic)
+        th.manual_seed(1)
         with policy.deferring_values():
-            deferred = policy(obs, deterministic=True)
-    for a, b in zip(with_grad, without):
-        assert th.equal(a, b)
-    assert th.equal(deferred[0], with_grad[0]) and th.equal(deferred[2], with_grad[2]) and th.isnan(deferred[1]).all()
-    loss = policy.evaluate_actions(obs, without[0])[1].sum()  # a training step after it still has its graph
-    loss.backward()
-    assert policy.action_net.weight.grad is not None
+            deferred = policy(obs, deterministic=deterministic)
+    assert th.equal(without[1], with_grad[1])  # the critic is torch's either way
+    for k in (0, 2):
+        th.testing.assert_close(without[k], with_grad[k], rtol=1e-5, atol=1e-6)
+        assert th.equal(deferred[k], without[k])
+    assert th.isnan(deferred[1]).all()
+    assert policy.evaluate_actions(obs, without[0])[1].requires_grad  # a training step after it still has its graph
 
 
 def test_non_finite_action_means_are_an_error() -> None:
@@ -766,3 +771,16 @@ def test_mappo_trains_on_nearest_rows_of_more_robots_than_slots():
                 policy_kwargs={"d_model": 16, "layout": fn().layout})
     with pytest.raises(ValueError, match=r"multiple of the robots per world \(12\)"):
         bad.learn(24 * 8)
+
+
+def test_sb3s_adam_runs_on_all_parameters_at_once_unless_the_user_chose() -> None:
+    """SB3's Adam with its eps=1e-5 when no optimizer_kwargs are given, with foreach=True; an
+    explicit fused / foreach, another eps or another optimizer are the user's."""
+    defaults = make_policy().optimizer.defaults
+    assert defaults["foreach"] is True and not defaults["fused"] and defaults["eps"] == 1e-5
+    mine = make_policy(optimizer_kwargs=dict(foreach=False, eps=1e-7)).optimizer.defaults
+    assert not mine["fused"] and mine["foreach"] is False and mine["eps"] == 1e-7
+    assert make_policy(optimizer_kwargs=dict(weight_decay=0.1)).optimizer.defaults["eps"] == 1e-8  # SB3: user kwargs win
+    assert isinstance(make_policy(optimizer_class=th.optim.SGD).optimizer, th.optim.SGD)
+    with pytest.raises(ValueError, match="fused=True is not supported"):  # it would leave the rollout's weights stale
+        make_policy(optimizer_kwargs=dict(fused=True))

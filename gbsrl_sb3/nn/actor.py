@@ -147,7 +147,7 @@ class AttentionActor(nn.Module):
         # the nodes outside M_i reach the scores only, which M replaces below; hidden local layers see them zeroed
         hid = self.phi(nodes * keep.unsqueeze(-1)) if self.local_layers > 1 else nodes  # [B, N, F']
         z_ego = self.w_loc(hid[:, 0])  # [B, D]   z_local,i
-        u = F.linear(z_ego, self._w_u()).view(b, h, -1)  # [B, H, F']
+        u = F.linear(z_ego, self.query_weights()).view(b, h, -1)  # [B, H, F']
         scores = permute_contiguous(th.bmm(u, hid.transpose(1, 2)), 1, 2, 0)  # [H, N, B]   Q.K / sqrt(d_k) + const in j
         scores = th.where(keep_t > 0, scores, -NEG)  # [H, N, B]   + M_ij of eq. (9): -inf outside
         attn = th.softmax(scores, dim=1)  # [H, N, B]   the ego is always kept
@@ -156,7 +156,7 @@ class AttentionActor(nn.Module):
         z_coord = th.bmm(e_bar.transpose(1, 2), w_v).transpose(0, 1).reshape(b, d)  # [B, D]   W^V_h on pool h
         return th.cat([z_ego, z_coord], dim=-1)  # [B, 2 D]
 
-    def _w_u(self) -> th.Tensor:
+    def query_weights(self) -> th.Tensor:
         """``[H F', D]``: u^h = W^loc^T W^K_h^T W^Q_h z_local,i / sqrt(d_k) is one matrix of the weights
         (kept between weight updates during rollouts, :class:`~gbsrl_sb3.nn.cache.DerivedWeights`)."""
         h, d_k, d = self.n_heads, self.d_k, self.d_model

@@ -36,6 +36,7 @@ from torch import nn
 from torch.distributions import Normal
 
 from gbsrl_sb3.layout import ObsLayout
+from gbsrl_sb3.nn.cache import DerivedWeights, capturing_graph
 from gbsrl_sb3.nn.critic import GRAPHS
 from gbsrl_sb3.nn.extractors import (
     ACTORS,
@@ -47,7 +48,11 @@ from gbsrl_sb3.nn.extractors import (
     resolve_layout,
     trim_padding,
 )
+from gbsrl_sb3.nn.numpy_actor import NumpyActor
 from gbsrl_sb3.nn.value_norm import VALUE_NORMS, NormalisedValueHead
+
+NON_FINITE = ("GraphActorCriticPolicy: the action means are not finite (NaN or inf): the weights or the observations "
+              "hold non-finite values")
 
 
 class GraphActorCriticPolicy(ActorCriticPolicy):
@@ -60,7 +65,11 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
     the GAT to R_c edges, as eq. 11 is printed). Weights are shared by all agents (one row per
     agent). Everything else (``log_std_init``, ``ortho_init``, ``use_sde``, optimizer ...) is
     SB3's; orthogonal init covers both extractors (gain sqrt 2), the GAT attention vectors keep
-    their Glorot init.
+    their Glorot init. SB3's Adam (``eps=1e-5`` when no ``optimizer_kwargs`` are given) runs with
+    ``foreach=True`` unless ``optimizer_kwargs`` choose ``foreach`` or ``fused``: the same update on
+    all parameters at once instead of a dozen small ops per parameter (2.9 ms -> 1.5 ms a step on one
+    core). Not ``fused``: torch's fused Adam does not advance the weights' version counters, by which
+    the weights derived for rollouts (:mod:`gbsrl_sb3.nn.cache`) know they changed.
 
     Default sizes (36 beams, F = 44, ``d_model=64``, ``n_heads=4``)::
 
@@ -95,6 +104,11 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
     :param kwargs: the other arguments of :class:`~stable_baselines3.common.policies.ActorCriticPolicy`
     """
 
+    numpy_rollouts: bool = True
+    """Whether the forward without gradients takes its action means from the numpy actor
+    (:mod:`gbsrl_sb3.nn.numpy_actor`); False: from the torch modules, bit for bit the numbers of the
+    forward with gradients (an attribute, not saved with the model)."""
+
     def __init__(
         self,
         observation_space: spaces.Space,
@@ -128,8 +142,20 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
                 "GraphActorCriticPolicy needs share_features_extractor=False: "
                 "the actor and the critic read the row through different extractors"
             )
+        if kwargs.get("optimizer_class", th.optim.Adam) is th.optim.Adam:
+            given = kwargs.get("optimizer_kwargs")
+            optimizer = {"eps": 1e-5} if given is None else dict(given)  # SB3's eps when none are given
+            if optimizer.get("fused"):
+                raise ValueError("policy_kwargs: optimizer_kwargs fused=True is not supported: torch's fused Adam does not "
+                                 "advance the weights' version counters, so the weights derived for rollouts would go "
+                                 "stale; leave it out (the default runs Adam with foreach=True) or pass foreach")
+            if "fused" not in optimizer and "foreach" not in optimizer:
+                optimizer["foreach"] = True
+            kwargs["optimizer_kwargs"] = optimizer
         self.layout = resolve_layout(observation_space, layout, n_beams)
         self._values_deferred = False
+        self._numpy_actor = DerivedWeights()  # the rollout's NumpyActor, made again after a weight update
+        self._actor_params: list[th.Tensor] | None = None  # the weights it is made from
         self._known_values: dict[bytes, float] = {}
         self.actor_kind = check_choice("actor", actor, ACTORS)
         self.critic_kind = check_choice("critic", critic, CRITICS)
@@ -220,30 +246,66 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
     def forward(self, obs: th.Tensor, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """SB3's forward (actions, values, log-probabilities); the actor alone, with NaN values,
         inside :meth:`deferring_values`. Called without gradients (SB3's rollouts), it runs in
-        ``torch.inference_mode``: the same numbers, with less of autograd's bookkeeping per op."""
+        ``torch.inference_mode`` and the action means come from the numpy actor
+        (:mod:`gbsrl_sb3.nn.numpy_actor`: the same function without torch's per-op cost, equal to
+        float32 rounding); the Gaussian, its draws and log-probabilities stay torch's."""
         if th.is_grad_enabled():
             return self._forward(obs, deterministic)
         with th.inference_mode():
             return self._forward(obs, deterministic)
 
     def _forward(self, obs: th.Tensor, deterministic: bool) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-        if not self._values_deferred:
+        fast = None if th.is_grad_enabled() else self._numpy_forward(obs, deterministic)
+        if fast is not None:
+            actions, log_prob = fast
+        elif not self._values_deferred:
             return super().forward(obs, deterministic)
-        distribution = self.get_distribution(obs)
-        actions = distribution.get_actions(deterministic=deterministic)
-        log_prob = distribution.log_prob(actions)
-        values = th.full((len(actions), 1), float("nan"), device=actions.device)
+        else:
+            distribution = self.get_distribution(obs)
+            actions = distribution.get_actions(deterministic=deterministic)
+            log_prob = distribution.log_prob(actions)
+        if self._values_deferred:
+            values = th.full((len(actions), 1), float("nan"), device=actions.device)
+        else:
+            values = ActorCriticPolicy.predict_values(self, obs)  # SB3's values (not the known ones of single rows)
         return actions.reshape((-1, *self.action_space.shape)), values, log_prob
+
+    def _numpy_forward(self, obs: th.Tensor, deterministic: bool) -> tuple[th.Tensor, th.Tensor] | None:
+        """Actions and log-probabilities from :class:`~gbsrl_sb3.nn.numpy_actor.NumpyActor` (a copy
+        of the weights, made again after every weight update) and torch's standard normal draws, or
+        None where it does not apply (another distribution, a part it does not compute, a graph
+        being captured, ``numpy_rollouts`` off)."""
+        if not self.numpy_rollouts or type(self.action_dist) is not DiagGaussianDistribution or capturing_graph():
+            return None
+        if self._actor_params is None:  # listed once: walking the modules costs as much as the actor's numpy
+            self._actor_params = [*self.pi_features_extractor.parameters(), *self.mlp_extractor.policy_net.parameters(),
+                                  *self.action_net.parameters(), self.log_std]
+        actor = self._numpy_actor.get(self._actor_params, lambda: NumpyActor.of(self))
+        if actor is None:
+            return None
+        mean = actor.mean(np.asarray(obs.detach().cpu().numpy(), dtype=np.float32))
+        if not np.isfinite(mean).all():
+            raise ValueError(NON_FINITE)
+        noise = None if deterministic else th.randn(mean.shape).numpy()  # the draws of torch's Normal.rsample
+        actions, log_prob = actor.gaussian(mean, noise)
+        return th.from_numpy(actions).to(obs.device), th.from_numpy(log_prob).to(obs.device)
+
+    def _apply(self, *args: Any, **kwargs: Any) -> GraphActorCriticPolicy:
+        """``nn.Module._apply`` (``to``, ``float``, ...), which may replace the parameters: list them again."""
+        self._actor_params = None
+        return super()._apply(*args, **kwargs)
 
     def _get_action_dist_from_latent(self, latent_pi: th.Tensor) -> Distribution:
         """SB3's Gaussian of the actions, its parameters checked once: torch's argument validation
         (three checks per call, each a host sync) is replaced by one test that the means are finite."""
         if type(self.action_dist) is not DiagGaussianDistribution:
             return super()._get_action_dist_from_latent(latent_pi)
-        mean = self.action_net(latent_pi)
+        return self._gaussian(self.action_net(latent_pi))
+
+    def _gaussian(self, mean: th.Tensor) -> Distribution:
+        """SB3's diagonal Gaussian around ``mean`` (``[B, action_dim]``), whose entries must be finite."""
         if not bool(th.isfinite(mean).all()):
-            raise ValueError("GraphActorCriticPolicy: the action means are not finite (NaN or inf): the weights or the "
-                             "observations hold non-finite values")
+            raise ValueError(NON_FINITE)
         self.action_dist.distribution = Normal(mean, th.ones_like(mean) * self.log_std.exp(), validate_args=False)
         return self.action_dist
 
