@@ -218,3 +218,14 @@ def test_evaluate_threads_change_no_trial_and_a_bad_count_is_named(tmp_path):
         assert (tmp_path / name.format(1)).read_bytes() == (tmp_path / name.format(2)).read_bytes()
     with pytest.raises(SystemExit, match="gbsrl evaluate: --threads must be >= 1, got 0"):
         cli.main(["evaluate", str(OURS), "--threads", "0"])
+
+
+def test_the_lists_the_parser_spells_out_are_the_librarys() -> None:
+    """The parser names some choices itself (importing the env and the runs would slow every
+    ``gbsrl --help``): they must be the values the library accepts."""
+    from envs.scenario import GUIDES
+    from gbsrl_sb3.run.scale import RULES
+
+    evaluate = cli.build_parser()._subparsers._group_actions[0].choices["evaluate"]
+    choices = {a.dest: tuple(a.choices or ()) for a in evaluate._actions}
+    assert choices["guide"] == GUIDES and choices["zero_shot_rule"] == RULES
