@@ -502,8 +502,9 @@ class WorldBatch:
             return goals
         goals = goals.copy()
         for j, k in enumerate(np.arange(self.n_worlds)[sel]):
-            if self.guides[k] is not None:
-                goals[j] = waypoints(self.guides[k], self.pose[k, :, :2], self.goals[k])
+            if self.guides[k] is not None:  # the episode's robots (the first n_present rows); absent rows are zeros
+                n = self.n_present[k]
+                goals[j, :n] = waypoints(self.guides[k], self.pose[k, :n, :2], self.goals[k, :n])
         return goals
 
     def neighbour_slots(self, sel: np.ndarray | slice) -> np.ndarray:

@@ -55,9 +55,10 @@ class GuideMap:
     free: np.ndarray
     """``[ny, nx]`` bool: cells whose centre a robot's centre can occupy (row = y, column = x)."""
     cost: np.ndarray
-    """``[N, ny, nx]`` cost in metres of the cheapest path through free cells to each robot's goal (inf: none)."""
+    """``[n, ny, nx]`` cost in metres of the cheapest path through free cells to each robot's goal (inf: none),
+    for the episode's ``n`` robots."""
     next_cell: np.ndarray
-    """``[N, ny * nx]`` the next cell (flat, ``row * nx + column``) of each robot's cheapest path from every
+    """``[n, ny * nx]`` the next cell (flat, ``row * nx + column``) of each robot's cheapest path from every
     cell: its cheapest neighbour where that is cheaper than the cell, else the cell itself (:func:`next_cells`)."""
     cell: float = GUIDE_CELL
     """Side of a cell, metres."""
@@ -119,7 +120,9 @@ def path_lengths(free: np.ndarray, targets: np.ndarray, cell: float = GUIDE_CELL
 
 
 def build_guide(world: World, width: float, height: float, radius: float, cell: float = GUIDE_CELL) -> GuideMap:
-    """The guide of one episode: its free cells and every robot's path costs to its goal.
+    """The guide of one episode: its free cells and the path costs of every robot of the episode
+    to its goal (the first ``world.n_present`` rows where the episode has fewer robots than rows:
+    an absent robot has no path).
 
     :param world: the episode (its obstacles and goals)
     :param width: the world's width, metres
@@ -130,7 +133,8 @@ def build_guide(world: World, width: float, height: float, radius: float, cell: 
     clear = clearances(world, width, height, cell)
     free = clear > radius
     weight = np.where(clear < radius + GUIDE_BUFFER, WALL_WEIGHT, 1.0)
-    cost = path_lengths(free, _cells(world.goals, free.shape, cell), cell, weight)
+    goals = world.goals if world.n_present is None else world.goals[:world.n_present]
+    cost = path_lengths(free, _cells(goals, free.shape, cell), cell, weight)
     return GuideMap(free, cost, next_cells(cost), cell)
 
 

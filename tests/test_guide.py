@@ -211,3 +211,18 @@ def test_the_guide_is_refused_on_an_irsim_world_before_any_trial(tmp_path):
     with pytest.raises(ValueError, match="--guide: the map-based guide reads the built-in env's worlds"):
         evaluate_run(OURS, episodes=1, arrivals=[1.0], scenario=world, guide="map", out=tmp_path / "e.csv")
     assert not list(tmp_path.iterdir())
+
+
+def test_an_episode_with_fewer_robots_than_rows_guides_only_its_robots():
+    """n_agents_choices: the guide holds paths for the episode's robots alone; absent rows stay zeros."""
+    cfg = load_scenario("door", n_agents=4, guide="map", n_agents_choices=[2])
+    batch, sampler = WorldBatch(cfg, 2), WorldSampler(cfg)
+    batch.load([0, 1], [sampler.draw(np.random.default_rng(k)) for k in range(2)])
+    assert [g.cost.shape[0] for g in batch.guides] == [2, 2] and list(batch.n_present) == [2, 2]
+    rng = np.random.default_rng(1)
+    hidden = 0
+    for _ in range(60):
+        batch.step(rng.uniform(-1, 1, (2, 4, 2)))
+        assert not batch.observe().reshape(2, 4, -1)[:, 2:].any()  # the absent robots' rows
+        hidden += int((batch.row_goals(slice(None))[:, :2] != batch.goals[:, :2]).any())
+    assert hidden > 0  # the wall hides some goals: the robots were guided
