@@ -1,7 +1,7 @@
 """End-to-end training throughput on one core: ``gbsrl train zoo/ours.yml`` beside BenchMARL's MAPPO on VMAS navigation.
 
 Run: ``.venv/bin/python benchmarks/benchmarl_peer.py [--timesteps 40960] [--frames 60000] [--config zoo/ours.yml]
-[--benchmarl-python PATH]``.
+[--benchmarl-python PATH] [--side-by-side]``.
 
 Both sides train from scratch, one process each, pinned to one core where the OS allows it
 (``os.sched_setaffinity``), with one torch / OpenMP thread, and the figure is **agent-steps per
@@ -23,6 +23,13 @@ second** of the whole training loop (rollouts, the screen, the updates):
 Without BenchMARL (as in this package's own environment) its row says so and the script still
 measures ours, exit status 0. The issue-29 figures to beat: ours 5,834 agent-steps/s vs BenchMARL
 856 on one core (6.8x); goal >= 10x. Timings on a shared machine vary: run both in one call.
+
+On a shared 2-core VM the machine's speed swings by 20-30% from minute to minute, and a 40k-step
+training of ours (15-25 s) samples one moment of it while BenchMARL's run (about 7 min) averages
+over many. ``--side-by-side`` times both over the same minutes: BenchMARL on the first core, and
+meanwhile ours on the second, trained again and again; ours' figure is the median of the trainings
+that ran entirely while BenchMARL ran. Both then share the machine (its memory, and its two cores
+where they are hyperthreads of one), so both run slower than alone.
 """
 
 from __future__ import annotations
@@ -36,6 +43,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 ONE_THREAD = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -70,10 +79,39 @@ def benchmarl_available(python: str | None = None) -> bool:
 
 def benchmarl_in(python: str, frames: int) -> tuple[float, float]:
     """:func:`benchmarl` in the interpreter ``python`` (a child process of this one, on its core)."""
-    out = subprocess.run([python, __file__, "--only-benchmarl", "--frames", str(frames)], check=True, text=True,
-                         capture_output=True, env={**os.environ, **ONE_THREAD}).stdout
-    rate, wall = json.loads(out.strip().splitlines()[-1])
+    return benchmarl_result(subprocess.run(benchmarl_command(python, frames), check=True, text=True, capture_output=True,
+                                           env={**os.environ, **ONE_THREAD}).stdout)
+
+
+def benchmarl_command(python: str, frames: int) -> list[str]:
+    """The command line of this script's BenchMARL child in the interpreter ``python``."""
+    return [python, __file__, "--only-benchmarl", "--frames", str(frames)]
+
+
+def benchmarl_result(stdout: str) -> tuple[float, float]:
+    """(agent-steps/s, wall seconds) from the last line the BenchMARL child printed."""
+    rate, wall = json.loads(stdout.strip().splitlines()[-1])
     return rate, wall
+
+
+def side_by_side(config: str, timesteps: int, python: str, frames: int, cores: list[int]) -> tuple[list[float], float]:
+    """BenchMARL on ``cores[0]`` and, meanwhile, ``gbsrl train`` again and again on ``cores[1]``, so
+    that both are timed over the same minutes of the machine.
+
+    :return: the agent-steps/s of each of our trainings that ran entirely while BenchMARL ran, and BenchMARL's
+    """
+    child = subprocess.Popen(benchmarl_command(python, frames), text=True, stdout=subprocess.PIPE,
+                             stderr=subprocess.DEVNULL, env={**os.environ, **ONE_THREAD})  # it pins itself to cores[0]
+    os.sched_setaffinity(0, {cores[1]})
+    rates = []
+    while child.poll() is None:
+        rate, _ = ours(config, timesteps)
+        if child.poll() is None:  # ended before BenchMARL did
+            rates.append(rate)
+    out, _ = child.communicate()
+    if child.returncode:
+        raise SystemExit(f"the BenchMARL child failed (exit status {child.returncode})")
+    return rates, benchmarl_result(out)[0]
 
 
 def benchmarl(frames: int) -> tuple[float, float]:
@@ -113,11 +151,31 @@ def main() -> int:
                         help="the interpreter of a separate venv with benchmarl and vmas (default: this one)")
     parser.add_argument("--no-warmup", action="store_true",
                         help="measure ours without a first short run (that fills numba's cache of the compiled screen)")
+    parser.add_argument("--side-by-side", action="store_true",
+                        help="BenchMARL on one core and ours, again and again, on a second one meanwhile: both timed over "
+                             "the same minutes (needs two cores and --benchmarl-python)")
     parser.add_argument("--only-benchmarl", action="store_true", help=argparse.SUPPRESS)  # the child of --benchmarl-python
     args = parser.parse_args()
+    cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else [0]
     one_core()
     if args.only_benchmarl:
         print(json.dumps(benchmarl(args.frames)))
+        return 0
+    if args.side_by_side:
+        if len(cores) < 2 or args.benchmarl_python is None or not benchmarl_available(args.benchmarl_python):
+            raise SystemExit("--side-by-side needs two cores and --benchmarl-python with benchmarl and vmas")
+        os.sched_setaffinity(0, {cores[1]})
+        ours(args.config, 8192)  # numba's cache, as below
+        os.sched_setaffinity(0, {cores[0]})  # the child inherits it, and pins itself to it
+        rates, peer = side_by_side(args.config, args.timesteps, args.benchmarl_python, args.frames, cores)
+        if not rates:
+            raise SystemExit("no training of ours ran entirely while BenchMARL ran: lower --timesteps")
+        rate = float(np.median(rates))
+        print(f"{'ours':10s} {args.config:22s} {rate:>10,.0f} agent-steps/s  (median of {len(rates)} trainings of "
+              f"{args.timesteps} agent-steps on core {cores[1]}: {', '.join(f'{r:,.0f}' for r in rates)})")
+        print(f"{'BenchMARL':10s} {'mappo / vmas navigation':22s} {peer:>10,.0f} agent-steps/s  "
+              f"({args.frames} frames on core {cores[0]}, meanwhile)")
+        print(f"ratio: {rate / peer:.1f}x (goal >= 10x)")
         return 0
     if not args.no_warmup:  # numba compiles the screen's loops on their first call and caches them: a one-off
         ours(args.config, 8192)
