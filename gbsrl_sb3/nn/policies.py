@@ -246,9 +246,9 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
     def forward(self, obs: th.Tensor, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """SB3's forward (actions, values, log-probabilities); the actor alone, with NaN values,
         inside :meth:`deferring_values`. Called without gradients (SB3's rollouts), it runs in
-        ``torch.inference_mode`` and the action means come from the numpy actor
+        ``torch.inference_mode`` and the actions and log-probabilities come from the numpy actor
         (:mod:`gbsrl_sb3.nn.numpy_actor`: the same function without torch's per-op cost, equal to
-        float32 rounding); the Gaussian, its draws and log-probabilities stay torch's."""
+        float32 rounding), with torch's standard normal draws and torch's Gaussian formulas."""
         if th.is_grad_enabled():
             return self._forward(obs, deterministic)
         with th.inference_mode():
