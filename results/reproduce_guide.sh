@@ -42,6 +42,10 @@ sed 's/^n_agents: 4/n_agents: 8\nguide: map/; s/^name: corridor/name: corridor_n
 sed 's/^n_agents: 4/n_agents: 8/; s/^name: corridor/name: corridor_n8/' envs/scenarios/corridor.yaml > $tmp/corridor_n8.yaml
 .venv/bin/python benchmarks/timeout_anatomy.py --runs results/runs/ours/seed0 --variant open --episodes 50 \
     --scenarios $tmp/corridor_n8_guided.yaml $tmp/corridor_n8.yaml -o $L/anatomy_corridor_n8_seed0.csv
+# the same for the door (added on 2026-12-25, commit 71ee786)
+sed 's/^name: door/name: door_guided/' envs/scenarios/door.yaml > $tmp/door_guided.yaml && echo "guide: map" >> $tmp/door_guided.yaml
+OMP_NUM_THREADS=1 .venv/bin/python benchmarks/timeout_anatomy.py --runs results/runs/ours/seed0 --variant open --episodes 50 \
+    --scenarios $tmp/door_guided.yaml door -o $L/anatomy_door_seed0.csv
 T=benchmarks/seed_table.py
 V=screen-escape-side-open
 .venv/bin/python $T --runs "open side + guide=$L/cells/seed*" --variant "open side + guide=${V}_guide-map" \
