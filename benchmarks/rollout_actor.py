@@ -24,11 +24,11 @@ import time
 
 import numpy as np
 import torch as th
-from stable_baselines3.common.vec_env import VecNormalize
 
 from gbsrl_sb3.run.build import build_vec_env, make_model
 from gbsrl_sb3.run.config import import_path, load_config
 from gbsrl_sb3.run.monitor import WorldMonitor
+from gbsrl_sb3.run.train import reward_scaling
 
 
 def main() -> int:
@@ -44,7 +44,7 @@ def main() -> int:
     venv, probe = build_vec_env(cfg, cfg.n_worlds, cfg.seed)
     venv = WorldMonitor(venv, probe.config.n_agents)
     if cfg.scale_reward:
-        venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=cfg.hyperparams.get("gamma", 0.99))
+        venv = reward_scaling(venv, cfg)
     model = make_model(cfg, import_path(cfg.algo, "algo"), venv, probe)
     policy = model.policy
     if not hasattr(policy, "numpy_rollouts"):

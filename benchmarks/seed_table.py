@@ -44,9 +44,8 @@ def group_cells(run_dirs: list[Path], arrival: float, unscreened: bool,
         if variant:
             # a row counts only in its scenario's own file, so that with PART = guide-map the files of
             # another screen with the guide (eval_door_screen-..._guide-map.csv) are not read as well
-            own = {f"eval_{variant}.csv"}
             found = [r for path in sorted(run.glob(f"eval*{variant}.csv")) for r in read_eval_file(path)
-                     if path.name in own | {f"eval_{r.scenario}_{variant}.csv"}]
+                     if path.name in (f"eval_{variant}.csv", f"eval_{r.scenario}_{variant}.csv")]
         else:
             found = read_scenario_evals(run, unscreened)
         rows = [r for r in found if abs(r.arrival_distance - arrival) < 1e-6]

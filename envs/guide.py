@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.neighbours import _cells as grid_cells
+from envs.neighbours import grid_cells
 from envs.worlds import World
 
 GUIDE_CELL = 0.1

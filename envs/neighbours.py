@@ -39,7 +39,7 @@ def grid_shape(size: np.ndarray, cell: float) -> tuple[float, int, int]:
     return side, max(1, math.ceil(width / side)), max(1, math.ceil(height / side))
 
 
-def _cells(x: np.ndarray, side: float, n: int) -> np.ndarray:
+def grid_cells(x: np.ndarray, side: float, n: int) -> np.ndarray:
     """The grid column (or row) of every coordinate, clamped to ``0 .. n - 1``."""
     return np.clip(np.floor(np.asarray(x, dtype=np.float64) / side), 0, n - 1).astype(np.int64)
 
@@ -72,8 +72,8 @@ class CellList:
         boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
         self.ids = np.arange(len(boxes)) if ids is None else np.asarray(ids, dtype=np.int64)
         self.side, self.nx, self.ny = side, nx, ny
-        i0, i1 = _cells(boxes[:, 0], side, nx), _cells(boxes[:, 2], side, nx)
-        j0, j1 = _cells(boxes[:, 1], side, ny), _cells(boxes[:, 3], side, ny)
+        i0, i1 = grid_cells(boxes[:, 0], side, nx), grid_cells(boxes[:, 2], side, nx)
+        j0, j1 = grid_cells(boxes[:, 1], side, ny), grid_cells(boxes[:, 3], side, ny)
         wide = i1 - i0 + 1
         box, k = expand_ranges(np.zeros(len(boxes), dtype=np.int64), wide * (j1 - j0 + 1))  # k-th cell of a box
         key = self._key(np.asarray(world, dtype=np.int64)[box], j0[box] + k // wide[box], i0[box] + k % wide[box])
@@ -92,8 +92,8 @@ class CellList:
         :return: ``(box id [M], point [M])``, by point, then box in ascending order
         """
         points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        key = self._key(np.asarray(world, dtype=np.int64), _cells(points[:, 1], self.side, self.ny),
-                        _cells(points[:, 0], self.side, self.nx))
+        key = self._key(np.asarray(world, dtype=np.int64), grid_cells(points[:, 1], self.side, self.ny),
+                        grid_cells(points[:, 0], self.side, self.nx))
         lo = np.searchsorted(self._keys, key, side="left")
         hi = np.searchsorted(self._keys, key, side="right")
         point, at = expand_ranges(lo, hi - lo)
@@ -151,4 +151,4 @@ def near_pairs(pos: np.ndarray, size: np.ndarray, radius: float) -> tuple[np.nda
 
 
 __all__ = ["DENSE_BELOW", "MAX_CELLS", "CellList", "box_of_circles", "box_of_points", "box_of_segments", "expand_ranges",
-           "grid_shape", "near_pairs"]
+           "grid_cells", "grid_shape", "near_pairs"]

@@ -37,9 +37,9 @@ def actor_keep(comm: th.Tensor, present: th.Tensor) -> th.Tensor:
     """The slots an actor may read, as a float 0/1 mask: inside the ego's communication range
     (eq. 9) and present. The ego (slot 0) is always kept, whatever the row says.
 
-    :param comm: ``[B, N]`` 0/1 communication mask M_i of eq. (9)
+    :param comm: ``[B, N]`` 0/1 communication mask M_i of eq. (9) (a torch tensor or a numpy array)
     :param present: ``[B, N]`` 0/1 presence mask
-    :return: ``[B, N]`` float, 1 = readable
+    :return: ``[B, N]`` float, 1 = readable (a new array: the inputs are not changed)
     """
     keep = comm * present  # [B, N]
     keep[:, 0] = 1.0  # the ego is always connected, M_ii = 0

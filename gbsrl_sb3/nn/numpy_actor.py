@@ -28,6 +28,7 @@ import torch as th
 from torch import nn
 
 from gbsrl_sb3.layout import ObsLayout
+from gbsrl_sb3.nn.actor import NEG, actor_keep
 
 ACTIVATIONS: dict[type[nn.Module], Callable[[np.ndarray], np.ndarray]] = {
     nn.Tanh: np.tanh,
@@ -38,8 +39,7 @@ with another one keeps the torch forward."""
 
 LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
 """The constant of the Gaussian's log-density, as torch's ``Normal.log_prob`` writes it."""
-NEG = np.float32(1e30)
-"""The finite ``-inf`` of the masks M (eq. 9), as in :data:`gbsrl_sb3.nn.actor.NEG`."""
+_NEG = np.float32(NEG)  # the finite -inf of the masks M (eq. 9), as the torch actor's
 
 
 def _dense(linear: nn.Linear) -> tuple[np.ndarray, np.ndarray | None]:
@@ -49,7 +49,7 @@ def _dense(linear: nn.Linear) -> tuple[np.ndarray, np.ndarray | None]:
     return weight, bias
 
 
-def _apply(x: np.ndarray, dense: tuple[np.ndarray, np.ndarray | None]) -> np.ndarray:
+def _affine(x: np.ndarray, dense: tuple[np.ndarray, np.ndarray | None]) -> np.ndarray:
     weight, bias = dense
     return x @ weight if bias is None else x @ weight + bias
 
@@ -132,8 +132,8 @@ class NumpyActor:
         parts = self.layout.split(obs)
         x = self._attention(parts) if self.kind == "attention" else self._mlp(parts)
         for dense, act in self.head:
-            x = act(_apply(x, dense))
-        return _apply(x, self.out)
+            x = act(_affine(x, dense))
+        return _affine(x, self.out)
 
     def gaussian(self, mean: np.ndarray, noise: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """Actions and their log-probabilities under SB3's diagonal Gaussian, with torch's formulas
@@ -155,16 +155,15 @@ class NumpyActor:
             used = np.flatnonzero(present.any(axis=0))
             n = int(used[-1]) + 1 if len(used) else 1
         nodes, poses = parts.nodes[:, :n], parts.poses[:, :n]  # [B, N, F], [B, N, 3]
-        keep = parts.comm[:, :n] * present[:, :n]  # [B, N]   eq. (9): inside R_c and present
-        keep[:, 0] = 1.0  # the ego
+        keep = actor_keep(parts.comm[:, :n], present[:, :n])  # [B, N]   eq. (9): inside R_c and present, the ego
         a = self.actor
         hid = nodes
         for dense, act in a["phi"]:  # hidden local layers (local_layers > 1) see the masked nodes zeroed
-            hid = act(_apply(nodes * keep[..., None] if hid is nodes else hid, dense))
-        z_ego = _apply(hid[:, 0], a["loc"])  # [B, D]   z_local,i
+            hid = act(_affine(nodes * keep[..., None] if hid is nodes else hid, dense))
+        z_ego = _affine(hid[:, 0], a["loc"])  # [B, D]   z_local,i
         u = (z_ego @ a["u"]).reshape(b, a["n_heads"], -1)  # [B, H, F']
         scores = u @ hid.transpose(0, 2, 1)  # [B, H, N]   Q.K / sqrt(d_k) + const in j
-        scores = np.where(keep[:, None] > 0, scores, -NEG)  # + M_ij: -inf outside
+        scores = np.where(keep[:, None] > 0, scores, -_NEG)  # + M_ij: -inf outside
         scores = np.exp(scores - scores.max(axis=-1, keepdims=True))
         attn = scores / scores.sum(axis=-1, keepdims=True)  # [B, H, N]   softmax over the slots
         e_bar = attn @ (poses * keep[..., None])  # [B, H, 3]   sum_j a_ij E_ij
@@ -173,12 +172,10 @@ class NumpyActor:
 
     def _mlp(self, parts: Any) -> np.ndarray:
         """:class:`~gbsrl_sb3.nn.actor.MlpActor`: one Linear + activation over the masked slots."""
-        keep = parts.comm * parts.present
-        keep[:, 0] = 1.0
-        keep = keep[..., None]  # [B, N, 1]
+        keep = actor_keep(parts.comm, parts.present)[..., None]  # [B, N, 1]
         x = np.concatenate([parts.nodes * keep, parts.poses * keep, keep], axis=-1).reshape(len(keep), -1)
         for dense, act in self.actor["layers"]:
-            x = act(_apply(x, dense))
+            x = act(_affine(x, dense))
         return x
 
 

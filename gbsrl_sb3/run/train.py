@@ -241,6 +241,12 @@ def reward_stats(model: Any) -> dict[str, Any] | None:
                 clip_reward=norm.clip_reward)
 
 
+def reward_scaling(venv: VecEnv, cfg: TrainConfig) -> VecNormalize:
+    """A new run's reward scaling around ``venv`` (``scale_reward: true``): SB3's return-based
+    reward normalisation at the run's discount, observations untouched."""
+    return VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=cfg.hyperparams.get("gamma", 0.99))
+
+
 def restore_reward_scaling(venv: VecEnv, model_path: Path, trust: bool) -> VecNormalize:
     """The reward scaling of a saved model around ``venv``: its statistics from inside the zip, or
     (a run dir of version 0.2) from the pickle beside it when ``trust``."""
@@ -384,7 +390,7 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, resume: bool, progress_bar: b
         say(f"{run_dir}: resuming from {from_path.relative_to(run_dir)} at {start} timesteps")
     else:
         if cfg.scale_reward:
-            venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=cfg.hyperparams.get("gamma", 0.99))
+            venv = reward_scaling(venv, cfg)
         model = make_model(cfg, algo, venv, probe)
     return _train_segment(cfg, run_dir, model, venv, monitor, start, resume, progress_bar, command, say, log)
 
