@@ -183,11 +183,13 @@ def clear_lines(free: np.ndarray, starts: np.ndarray, ends: np.ndarray, cell: fl
     n = int(np.ceil(max(longest - cell, 0.0) / (0.5 * cell))) + 1
     s = np.minimum(cell + 0.5 * cell * np.arange(n), length[..., None])  # [..., n] distance from the start
     t = np.divide(s, length[..., None], out=np.zeros_like(s), where=length[..., None] > 0)
-    pts = starts[..., None, :] + t[..., None] * delta[..., None, :]  # [..., n, 2]
-    col, row = np.floor(pts[..., 0] / cell).astype(np.int64), np.floor(pts[..., 1] / cell).astype(np.int64)
-    inside = (col >= 0) & (col < nx) & (row >= 0) & (row < ny)
-    ok = inside & free[np.clip(row, 0, ny - 1), np.clip(col, 0, nx - 1)]
-    return ok.all(axis=-1) & inside_grid
+    col = np.floor((starts[..., 0, None] + t * delta[..., 0, None]) / cell)  # [..., n] the samples' cells
+    row = np.floor((starts[..., 1, None] + t * delta[..., 1, None]) / cell)
+    # the grid in a ring of blocked cells: a sample outside it reads the ring
+    ring = np.zeros((ny + 2, nx + 2), dtype=bool)
+    ring[1:-1, 1:-1] = free
+    flat = np.clip(row, -1, ny).astype(np.int64) * (nx + 2) + np.clip(col, -1, nx).astype(np.int64) + (nx + 3)
+    return ring.ravel()[flat].all(axis=-1) & inside_grid
 
 
 def waypoints(guide: GuideMap, positions: np.ndarray, goals: np.ndarray,
@@ -217,8 +219,9 @@ def waypoints(guide: GuideMap, positions: np.ndarray, goals: np.ndarray,
     here = _cells(positions[robots], (ny, nx), cell)
     here = here[:, 0] * nx + here[:, 1]  # flat cells
     path = np.empty((len(robots), LOOKAHEAD_CELLS), dtype=np.int64)
+    steps, offset = guide.next_cell.ravel(), robots * (ny * nx)  # each robot's row of next_cell, flat
     for step in range(LOOKAHEAD_CELLS):
-        here = guide.next_cell[robots, here]
+        here = steps[offset + here]
         path[:, step] = here
     reach = np.isfinite(guide.cost.reshape(len(guide.cost), -1)[robots, path[:, 0]])
     stretch = (np.stack([path % nx, path // nx], axis=-1) + 0.5) * cell  # [M, L, 2] (x, y) of the path's cells
