@@ -14,7 +14,9 @@ screen settings are replaced (``dataclasses.replace(cfg, screen={**cfg.screen, *
 - ``new``: ``liveness="escape"`` (:mod:`gbsrl_sb3.safety.liveness`), its default parameters, ``keep_r_safe=False``;
 - ``new+keep``: ``new`` with ``keep_r_safe=True`` (the stop stays verifiable, ``docs/screen.md``);
 - ``open``: the run's own screen with ``liveness="escape"`` and ``escape_side="open"`` (an escape
-  turns toward the clearly more open half of the scan, else to the right).
+  turns toward the clearly more open half of the scan, else to the right);
+- ``open+r0.15``: ``open`` with the safety radius ``r_safe`` 0.15 m instead of 0.2 (a smaller margin
+  round the predicted centre; the footprint's checks, hence the collision guarantee, are unchanged).
 
 Scenarios: the suite's components (``envs/scenarios/suite.yaml``) and the held-out,
 evaluation-only ``corridor_long``, ``swap_crowd`` and ``door`` (``envs/scenarios``).
@@ -61,7 +63,8 @@ HELD_OUT = ("corridor_long", "swap_crowd", "door")
 """Evaluation-only scenarios (``envs/scenarios``, not in ``suite.yaml``)."""
 VARIANTS = {"old": {}, "paper": {"liveness": "none", "keep_r_safe": False},
             "new": {"liveness": "escape", "keep_r_safe": False}, "new+keep": {"liveness": "escape", "keep_r_safe": True},
-            "open": {"liveness": "escape", "escape_side": "open"}}
+            "open": {"liveness": "escape", "escape_side": "open"},
+            "open+r0.15": {"liveness": "escape", "escape_side": "open", "r_safe": 0.15}}
 """Screen settings laid over the run's own, by name."""
 COLUMNS = ("run", "scenario", "variant", "n_agents", "episodes", "success", "collision", "timeout", "avg_steps",
            "unverified", "escapes", "min_h", "wall_s")
