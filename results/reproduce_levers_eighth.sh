@@ -7,6 +7,8 @@
 #       trials per scenario at 1.0 m), the corridor with 8 robots (50 trials), Table II (the suite's mixture
 #       with 8 robots, 100 trials) and Table I (4 robots, 1.0 / 0.8 / 0.3 m, 100 trials); first the scan
 #       that chose 0.15 among 0.125, 0.15 and 0.175 on seeds 0 and 1
+#   (q) zoo/ours_r015.yml: ours trained with r_safe 0.15 (2M agent-steps, 5 seeds), deployed with its own
+#       screen and the open side: the lever cells, the corridor with 8 robots and Table II
 # then the lever table over every pass (run the earlier passes' scripts first) and the per-seed tables.
 # Run from the repository root: bash results/reproduce_levers_eighth.sh
 # Wall time on 2 CPU cores (two evaluations at a time): see results/README.md.
@@ -47,6 +49,10 @@ done
 wait
 # (o) trained with the guide, seeds 0 and 1
 OMP_NUM_THREADS=1 $G sweep zoo/ours_guided.yml --seeds 0-1 --num-cpus 2 --runs-root $R --no-evaluate -o $R/sweep_guided
+for k in 0 1; do
+  run=$R/ours_guided/seed$k dst=$L/runs/ours_guided/seed$k; mkdir -p $dst
+  cp $run/config.yml $run/meta.json $run/monitor.csv $run/progress*.csv $run/model.zip $dst/
+done
 guided() {
   local k=$1 run=$R/ours_guided/seed$1 S=(--screen-set escape_side=open --guide map)
   ev $run --scenario door corridor --arrival 1.0 --episodes 50 "${S[@]}" -o $L/guided/seed$k/
@@ -54,6 +60,22 @@ guided() {
 }
 guided 0 > $L/guided/seed0.log 2>&1 &
 guided 1 > $L/guided/seed1.log 2>&1
+wait
+# (q) trained with r_safe 0.15, five seeds
+OMP_NUM_THREADS=1 $G sweep zoo/ours_r015.yml --seeds 0-4 --num-cpus 2 --runs-root $R --no-evaluate -o $R/sweep_r015
+trained() {
+  local k=$1 run=$R/ours_r015/seed$1
+  OMP_NUM_THREADS=1 $PY benchmarks/liveness_eval.py --runs $run --episodes 50 --variant open \
+      -o $L/lever_ours_r015_seed$k.csv
+  ev $run --scenario corridor --n-agents 8 --arrival 1.0 --episodes 50 "${open[@]}" -o $L/r_safe/trained/corridor_n8/seed$k/
+  ev $run --n-agents 8 --arrival 1.0 --episodes 100 "${open[@]}" -o $L/r_safe/trained/table2/seed$k/
+}
+for k in 0 1 2 3 4; do
+  dst=$L/runs/ours_r015/seed$k; mkdir -p $dst
+  cp $R/ours_r015/seed$k/{config.yml,meta.json,monitor.csv,progress.csv,model.zip} $dst/
+  trained $k > $L/r_safe/trained_seed$k.log 2>&1 &
+  if (( $(jobs -r | wc -l) >= 2 )); then wait -n; fi
+done
 wait
 # the tables
 T=benchmarks/seed_table.py
