@@ -314,15 +314,18 @@ def test_the_action_wrapper_escapes_a_dead_end():
             assert not env.liveness.escaping.any()
 
 
-@pytest.mark.parametrize("scenario, side", [("swap", "right"), ("corridor", "right"), ("door", "open"),
-                                            ("corridor", "open")])
-def test_no_collision_with_liveness_under_a_policy_that_never_yields(scenario, side):
+@pytest.mark.parametrize("scenario, side, r_safe", [("swap", "right", 0.2), ("corridor", "right", 0.2), ("door", "open", 0.2),
+                                                    ("corridor", "open", 0.2), ("door", "open", 0.15),
+                                                    ("corridor", "open", 0.15)])
+def test_no_collision_with_liveness_under_a_policy_that_never_yields(scenario, side, r_safe):
     """The escape is a nominal action the same screen checks: robots that drive at their goals at
     full speed, never yielding, do not collide with the liveness layer on, whichever side it
-    escapes to; every executed action is verified (h >= 0) or the fallback stop."""
+    escapes to, and with the smaller safety radius the shipped models are deployed with (0.15 m:
+    the footprint's check does not read it); every executed action is verified (h >= 0) or the
+    fallback stop."""
     fn = lambda: coop_nav_v0.parallel_env(scenario, t_max=150)  # noqa: E731
     venv = CBLFVecEnvWrapper(make_vec_env(fn, 4, seed=0),
-                             CBLFConfig.from_env(fn(), horizon_steps=5, liveness="escape", escape_side=side))
+                             CBLFConfig.from_env(fn(), horizon_steps=5, liveness="escape", escape_side=side, r_safe=r_safe))
     obs = venv.reset()
     for _ in range(450):
         scans = venv.scan_fn(obs, None)
