@@ -47,6 +47,11 @@ for k in 0 1 2 3 4; do
   if (( $(jobs -r | wc -l) >= 2 )); then wait -n; fi
 done
 wait
+# (p) slow or stuck: the seeds whose dense and door cells fell short, with three times the time limit
+for k in 2 3 4; do
+  ev results/runs/ours/seed$k --scenario dense_t1800 door_t1800 --arrival 1.0 --episodes 50 --screen-set escape_side=open \
+      --screen-set r_safe=0.15 -o $L/r_safe/time_x3/seed$k/ > $L/r_safe/time_x3_seed$k.log 2>&1
+done
 # (o) trained with the guide, seeds 0 and 1
 OMP_NUM_THREADS=1 $G sweep zoo/ours_guided.yml --seeds 0-1 --num-cpus 2 --runs-root $R --no-evaluate -o $R/sweep_guided
 for k in 0 1; do
