@@ -52,6 +52,8 @@ for k in 2 3 4; do
   ev results/runs/ours/seed$k --scenario dense_t1800 door_t1800 --arrival 1.0 --episodes 50 --screen-set escape_side=open \
       --screen-set r_safe=0.15 -o $L/r_safe/time_x3/seed$k/ > $L/r_safe/time_x3_seed$k.log 2>&1
 done
+OMP_NUM_THREADS=1 $PY benchmarks/timeout_anatomy.py --runs results/runs/ours/seed3 results/runs/ours/seed4 --variant open+r0.15 \
+    --episodes 50 --scenarios dense door -o $L/r_safe/anatomy_seed3_4.csv
 # (o) trained with the guide, seeds 0 and 1
 OMP_NUM_THREADS=1 $G sweep zoo/ours_guided.yml --seeds 0-1 --num-cpus 2 --runs-root $R --no-evaluate -o $R/sweep_guided
 for k in 0 1; do
