@@ -45,20 +45,4 @@ for c in ours_walls_g995 ours_open ours_crowd; do  # the models beside their lev
     cp $run/config.yml $run/meta.json $run/monitor.csv $run/progress*.csv $run/model.zip $dst/
   done
 done
-$PY benchmarks/liveness_table.py results/levers/lever_*.csv -o results/levers.md \
-    --name "ours_paper:old=paper's screen (0.2)" --name "ours_paper:new=(a) liveness, no retraining" \
-    --name "ours_yield:old=(b) penalty, paper's screen" --name "ours_yield:new=(b) penalty + liveness at evaluation" \
-    --name "ours_yield:open=(b) penalty + liveness, open side, at evaluation" \
-    --name "ours:old=(c) both, trained with them (zoo/ours.yml)" --name "ours:open=(c) + open side at evaluation" \
-    --name "ours_executed:old=(d) (c) + executed actions in PPO's buffer" \
-    --name "ours_hard:old=(e) (c) on the harder mixture" --name "ours_hard:open=(e) + open side at evaluation" \
-    --name "ours_hard_open:old=(f) (e) trained with the open side" \
-    --name "ours_walls:old=(g) (f) on walls with the gap off the way" \
-    --name "ours_hard_walls:old=(h) (e) with a few walls off the way" \
-    --name "ours_hard_walls:open=(h) + open side at evaluation" \
-    --name "ours_hard_g995:open=(i) (e) with gamma 0.995, open side at evaluation" \
-    --name "ours_g995:open=(j) (c) with gamma 0.995, open side at evaluation" \
-    --name "ours_hard_g998:open=(k) (e) with gamma 0.998, open side at evaluation" \
-    --name "ours_walls_g995:open=(l) (i) with a few walls off the way, open side at evaluation" \
-    --name "ours_open:old=(m) (i) trained with the open side" \
-    --name "ours_crowd:open=(n) (i) with a corridor of 8 robots, open side at evaluation"
+# the lever table over every pass: results/reproduce_levers_eighth.sh, run after this one, builds results/levers.md
