@@ -113,6 +113,11 @@ $PY $T --runs "open side=$L/corridor_n8/ours_open_side/seed*" --variant "open si
     --scenarios corridor -o $L/r_safe/corridor_n8/seed_table.md
 $PY $T --runs "open side=$L/n8/ours_hard_g995_open/seed*" --runs "open side, r_safe 0.15=$L/r_safe/table2/seed*" \
     --variant "open side, r_safe 0.15=$VR" --scenarios suite -o $L/r_safe/table2/seed_table.md
+# (q) against (p)
+$PY $T --runs "(p)=$L/r_safe/corridor_n8/seed*" --variant "(p)=$VR" --runs "(q)=$L/r_safe/trained/corridor_n8/seed*" \
+    --variant "(q)=$V" --scenarios corridor -o $L/r_safe/trained/corridor_n8/seed_table.md
+$PY $T --runs "(p)=$L/r_safe/table2/seed*" --variant "(p)=$VR" --runs "(q)=$L/r_safe/trained/table2/seed*" \
+    --variant "(q)=$V" --scenarios suite -o $L/r_safe/trained/table2/seed_table.md
 for a in 1.0 0.8 0.3; do
   first=$L/guide/table1_open_side
   [[ $a == 0.8 ]] && first=$L/r_safe/table1_open_side_0.8
