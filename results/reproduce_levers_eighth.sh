@@ -54,6 +54,18 @@ for k in 2 3 4; do
 done
 OMP_NUM_THREADS=1 $PY benchmarks/timeout_anatomy.py --runs results/runs/ours/seed3 results/runs/ours/seed4 --variant open+r0.15 \
     --episodes 50 --scenarios dense door -o $L/r_safe/anatomy_seed3_4.csv
+# (p) with the map-based guide on top: the door, dense and the corridor with 8 robots
+pg() {
+  local k=$1 run=results/runs/ours/seed$1 S=(--screen-set escape_side=open --screen-set r_safe=0.15 --guide map)
+  ev $run --scenario door dense --arrival 1.0 --episodes 50 "${S[@]}" -o $L/r_safe/guide/seed$k/
+  ev $run --scenario corridor --n-agents 8 --arrival 1.0 --episodes 50 "${S[@]}" -o $L/r_safe/guide/n8_seed$k/
+}
+mkdir -p $L/r_safe/guide
+for k in 0 1 2 3 4; do
+  pg $k > $L/r_safe/guide/seed$k.log 2>&1 &
+  if (( $(jobs -r | wc -l) >= 2 )); then wait -n; fi
+done
+wait
 # (o) trained with the guide, seeds 0 and 1
 OMP_NUM_THREADS=1 $G sweep zoo/ours_guided.yml --seeds 0-1 --num-cpus 2 --runs-root $R --no-evaluate -o $R/sweep_guided
 for k in 0 1; do
@@ -113,6 +125,11 @@ $PY $T --runs "open side=$L/corridor_n8/ours_open_side/seed*" --variant "open si
     --scenarios corridor -o $L/r_safe/corridor_n8/seed_table.md
 $PY $T --runs "open side=$L/n8/ours_hard_g995_open/seed*" --runs "open side, r_safe 0.15=$L/r_safe/table2/seed*" \
     --variant "open side, r_safe 0.15=$VR" --scenarios suite -o $L/r_safe/table2/seed_table.md
+# (p) with the guide
+$PY $T --runs "(p) + guide=$L/r_safe/guide/seed*" --variant "(p) + guide=${VR}_guide-map" --scenarios door dense \
+    -o $L/r_safe/guide/seed_table.md
+$PY $T --runs "(p)=$L/r_safe/corridor_n8/seed*" --variant "(p)=$VR" --runs "(p) + guide=$L/r_safe/guide/n8_seed*" \
+    --variant "(p) + guide=${VR}_guide-map" --scenarios corridor -o $L/r_safe/guide/seed_table_corridor_n8.md
 # (q) against (p)
 $PY $T --runs "(p)=$L/r_safe/corridor_n8/seed*" --variant "(p)=$VR" --runs "(q)=$L/r_safe/trained/corridor_n8/seed*" \
     --variant "(q)=$V" --scenarios corridor -o $L/r_safe/trained/corridor_n8/seed_table.md
