@@ -12,6 +12,10 @@ Rows, each measured for W = 1, 8, 64 worlds on one thread:
   screen's share of that step (uniformly random actions: many need replacing); the screen's time
   is all of the wrapper's step but the engine's (scan read, action maps, eq. 9, the info entries
   and the wiring watch: :class:`InnerClock`);
+- ``screen + guide``: ``batched + screen`` with the map-based guide (``guide: map``, :mod:`envs.guide`):
+  the random layout's obstacles hide some goals, so those rows get waypoints (paths built at every
+  episode's start, sight lines every step). Episodes that end sooner cost more here: every start
+  builds the paths;
 - ``screen, trained``: the same share when the actions are those of a trained policy (``--run``,
   default the shipped ``results/runs/ours/seed0``; skipped without it), in a live rollout: each
   step the policy acts (not timed), then the wrapper steps;
@@ -120,9 +124,10 @@ def trained_share(worlds: int, run: str, steps: int = 64) -> float | None:
     return float(np.median(shares))
 
 
-def ours(worlds: int, engine: str, seconds: float, screened: bool = False) -> tuple[float, float]:
-    """(agent-steps/s, the screen's share of the step: :class:`InnerClock`) of ``worlds`` worlds of our env."""
-    fn = lambda: coop_nav_v0.parallel_env(n_agents=N)  # noqa: E731
+def ours(worlds: int, engine: str, seconds: float, screened: bool = False, guide: str = "none") -> tuple[float, float]:
+    """(agent-steps/s, the screen's share of the step: :class:`InnerClock`) of ``worlds`` worlds of our env
+    (``guide``: the scenario key, :mod:`envs.guide`)."""
+    fn = lambda: coop_nav_v0.parallel_env(n_agents=N, guide=guide)  # noqa: E731
     venv = make_vec_env(fn, worlds, seed=0, engine=engine)
     clock = None
     if screened:
@@ -210,6 +215,7 @@ def main() -> None:
         rows = [("batched", *ours(w, "batched", args.seconds)),
                 ("supersuit", *ours(w, "supersuit", args.seconds)),
                 ("batched + screen", *ours(w, "batched", args.seconds, screened=True)),
+                ("screen + guide", *ours(w, "batched", args.seconds, screened=True, guide="map")),
                 ("ir-sim", irsim(w, args.seconds) if w <= 8 else None, float("nan")),
                 ("vmas navigation", vmas(w, args.seconds), float("nan"))]
         ref = rows[-1][1] or rows[1][1]
