@@ -21,7 +21,8 @@ make install
 mkdir -p $L/r_safe $L/guided
 ev() { OMP_NUM_THREADS=1 $G evaluate "$@" --threads 1 --no-progress --log-every -1; }
 open=(--screen-set escape_side=open)
-# (p) the scan, seeds 0 and 1 (0.15 m: its door, corridor and corridor_n8 cells are the scan's too)
+# (p) the scan, seeds 0 and 1 (at 0.15 m the same trials as seeds 0-1 of the five-seed cells below: the scan's
+# table reads these folders)
 scan() {
   local k=$1 r=$2 run=results/runs/ours/seed$1 S=(--screen-set escape_side=open --screen-set r_safe=$2)
   ev $run --scenario door corridor dense random --arrival 1.0 --episodes 50 "${S[@]}" -o $L/r_safe/scan/r$r/seed$k/
