@@ -16,7 +16,9 @@ screen settings are replaced (``dataclasses.replace(cfg, screen={**cfg.screen, *
 - ``open``: the run's own screen with ``liveness="escape"`` and ``escape_side="open"`` (an escape
   turns toward the clearly more open half of the scan, else to the right);
 - ``open+r0.15``: ``open`` with the safety radius ``r_safe`` 0.15 m instead of 0.2 (a smaller margin
-  round the predicted centre; the footprint's checks, hence the collision guarantee, are unchanged).
+  round the predicted centre; the footprint's checks, hence the collision guarantee, are unchanged);
+- ``open+r0.15+sp``: ``open+r0.15`` with ``stall_count="since_progress"`` (a stall counts the screened
+  steps since the robot last made progress, not only those in a row).
 
 Scenarios: the suite's components (``envs/scenarios/suite.yaml``) and the held-out,
 evaluation-only ``corridor_long``, ``swap_crowd`` and ``door`` (``envs/scenarios``).
@@ -64,7 +66,8 @@ HELD_OUT = ("corridor_long", "swap_crowd", "door")
 VARIANTS = {"old": {}, "paper": {"liveness": "none", "keep_r_safe": False},
             "new": {"liveness": "escape", "keep_r_safe": False}, "new+keep": {"liveness": "escape", "keep_r_safe": True},
             "open": {"liveness": "escape", "escape_side": "open"},
-            "open+r0.15": {"liveness": "escape", "escape_side": "open", "r_safe": 0.15}}
+            "open+r0.15": {"liveness": "escape", "escape_side": "open", "r_safe": 0.15},
+            "open+r0.15+sp": {"liveness": "escape", "escape_side": "open", "r_safe": 0.15, "stall_count": "since_progress"}}
 """Screen settings laid over the run's own, by name."""
 COLUMNS = ("run", "scenario", "variant", "n_agents", "episodes", "success", "collision", "timeout", "avg_steps",
            "unverified", "escapes", "min_h", "wall_s")

@@ -27,6 +27,8 @@ LIVENESS = ("none", "escape")
 """The values of :attr:`CBLFConfig.liveness`."""
 ESCAPE_SIDES = ("right", "left", "open")
 """The values of :attr:`CBLFConfig.escape_side`."""
+STALL_COUNTS = ("in_a_row", "since_progress")
+"""The values of :attr:`CBLFConfig.stall_count`."""
 
 
 def _fail(name: str, msg: str) -> None:
@@ -207,7 +209,14 @@ class CBLFConfig:
     a fallback that turns in place toward that side. An escaping row (with ``stop_last``, every
     row) also tries ``escape_speeds`` before it falls back to the stop."""
     stall_steps: int = 10
-    """Screened steps in a row without progress after which a row is stalled (``liveness="escape"``)."""
+    """Screened steps without progress after which a row is stalled (``liveness="escape"``; which
+    steps count: :attr:`stall_count`)."""
+    stall_count: str = "in_a_row"
+    """Which screened steps make a stall: ``"in_a_row"``, ``stall_steps`` in a row (a step the
+    policy's action passes starts the count afresh); ``"since_progress"``, ``stall_steps`` since the
+    row last moved ``stall_distance``, whether or not steps the policy's action passes lie between
+    them (a robot that turns one way where its action passes and is turned back the other way where
+    it does not, every other step, stalls too)."""
     stall_distance: float = 0.05
     """Progress, metres: a row that moves this far from where its screened steps began is not stalled."""
     escape_steps: int = 20
@@ -291,6 +300,8 @@ class CBLFConfig:
             _fail("liveness", f"must be one of {list(LIVENESS)}, got {self.liveness!r}")
         if self.escape_side not in ESCAPE_SIDES:
             _fail("escape_side", f"must be one of {list(ESCAPE_SIDES)}, got {self.escape_side!r}")
+        if self.stall_count not in STALL_COUNTS:
+            _fail("stall_count", f"must be one of {list(STALL_COUNTS)}, got {self.stall_count!r}")
         for name in ("stall_steps", "escape_steps"):
             n = getattr(self, name)
             if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
@@ -510,4 +521,4 @@ class CBLFConfig:
         )
 
 
-__all__ = ["LIVENESS", "CBLFConfig", "CBLFWiringWarning"]
+__all__ = ["ESCAPE_SIDES", "LIVENESS", "STALL_COUNTS", "CBLFConfig", "CBLFWiringWarning"]

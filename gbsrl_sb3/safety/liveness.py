@@ -9,7 +9,10 @@ as the robot turns (issue 27). :class:`Liveness` remembers, per row:
 Stall
     A row is *stalled* when the screen changed its action on ``stall_steps`` steps in a row
     while it moved less than ``stall_distance`` from where that run of steps began (dead
-    reckoning of the executed actions along the arcs of eq. 7: the screen sees no pose). 
+    reckoning of the executed actions along the arcs of eq. 7: the screen sees no pose). With
+    ``stall_count="since_progress"`` the screened steps need not be in a row: ``stall_steps`` of
+    them since the row last moved ``stall_distance`` make a stall, so a robot that the policy
+    turns one way and the screen turns back, step after step, stalls too.
 
 Escape
     A stalled row holds an *escape* for ``escape_steps`` steps, whatever the policy asks:
@@ -173,10 +176,11 @@ class Liveness:
         pose[:, 2] += 2.0 * half
         begin = run & (count == 0)
         anchor[begin, 0], anchor[begin, 1] = x0[begin], y0[begin]
-        count[~run] = 0
+        if c.stall_count == "in_a_row":
+            count[~run] = 0
         count[run] += 1
         moved = np.hypot(pose[:, 0] - anchor[:, 0], pose[:, 1] - anchor[:, 1]) >= c.stall_distance  # [R] progress
-        count[run & moved] = 0
+        count[moved & (count > 0)] = 0
         stalled = count >= c.stall_steps
         hold = self.hold[sel]
         hold[escaping] -= 1
