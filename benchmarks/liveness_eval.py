@@ -18,7 +18,11 @@ screen settings are replaced (``dataclasses.replace(cfg, screen={**cfg.screen, *
 - ``open+r0.15``: ``open`` with the safety radius ``r_safe`` 0.15 m instead of 0.2 (a smaller margin
   round the predicted centre; the footprint's checks, hence the collision guarantee, are unchanged);
 - ``open+r0.15+sp``: ``open+r0.15`` with ``stall_count="since_progress"`` (a stall counts the screened
-  steps since the robot last made progress, not only those in a row).
+  steps since the robot last made progress, not only those in a row);
+- ``open+r0.15+nt``: ``open+r0.15`` with ``fallback_turn="nominal"`` (a robot the screen stops turns
+  in place the way its policy asks, not toward the most open beam; an escaping robot still turns
+  to its escape's side);
+- ``open+r0.15+sp+nt``: both.
 
 Scenarios: the suite's components (``envs/scenarios/suite.yaml``) and the held-out,
 evaluation-only ``corridor_long``, ``swap_crowd`` and ``door`` (``envs/scenarios``).
@@ -67,7 +71,10 @@ VARIANTS = {"old": {}, "paper": {"liveness": "none", "keep_r_safe": False},
             "new": {"liveness": "escape", "keep_r_safe": False}, "new+keep": {"liveness": "escape", "keep_r_safe": True},
             "open": {"liveness": "escape", "escape_side": "open"},
             "open+r0.15": {"liveness": "escape", "escape_side": "open", "r_safe": 0.15},
-            "open+r0.15+sp": {"liveness": "escape", "escape_side": "open", "r_safe": 0.15, "stall_count": "since_progress"}}
+            "open+r0.15+sp": {"liveness": "escape", "escape_side": "open", "r_safe": 0.15, "stall_count": "since_progress"},
+            "open+r0.15+nt": {"liveness": "escape", "escape_side": "open", "r_safe": 0.15, "fallback_turn": "nominal"},
+            "open+r0.15+sp+nt": {"liveness": "escape", "escape_side": "open", "r_safe": 0.15, "stall_count": "since_progress",
+                                 "fallback_turn": "nominal"}}
 """Screen settings laid over the run's own, by name."""
 COLUMNS = ("run", "scenario", "variant", "n_agents", "episodes", "success", "collision", "timeout", "avg_steps",
            "unverified", "escapes", "min_h", "wall_s")
