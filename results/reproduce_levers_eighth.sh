@@ -9,7 +9,7 @@
 #       that chose 0.15 among 0.125, 0.15 and 0.175 on seeds 0 and 1
 #   (q) zoo/ours_r015.yml: ours trained with r_safe 0.15 (2M agent-steps, 5 seeds), deployed with its own
 #       screen and the open side: the lever cells, the corridor with 8 robots and Table II
-# then the lever table over every pass (run the earlier passes' scripts first) and the per-seed tables.
+# then the per-seed tables (results/reproduce_levers_ninth.sh builds the lever table over every pass).
 # Run from the repository root: bash results/reproduce_levers_eighth.sh
 # Wall time on 2 CPU cores (two evaluations at a time): see results/README.md.
 set -euo pipefail
@@ -97,26 +97,7 @@ for k in 0 1 2 3 4; do
   if (( $(jobs -r | wc -l) >= 2 )); then wait -n; fi
 done
 wait
-# the lever table over every pass (results/reproduce_levers.sh, _fourth.sh and _fifth.sh first)
-$PY benchmarks/liveness_table.py results/levers/lever_*.csv -o results/levers.md \
-    --name "ours_paper:old=paper's screen (0.2)" --name "ours_paper:new=(a) liveness, no retraining" \
-    --name "ours_yield:old=(b) penalty, paper's screen" --name "ours_yield:new=(b) penalty + liveness at evaluation" \
-    --name "ours_yield:open=(b) penalty + liveness, open side, at evaluation" \
-    --name "ours:old=(c) both, trained with them (zoo/ours.yml)" --name "ours:open=(c) + open side at evaluation" \
-    --name "ours_executed:old=(d) (c) + executed actions in PPO's buffer" \
-    --name "ours_hard:old=(e) (c) on the harder mixture" --name "ours_hard:open=(e) + open side at evaluation" \
-    --name "ours_hard_open:old=(f) (e) trained with the open side" \
-    --name "ours_walls:old=(g) (f) on walls with the gap off the way" \
-    --name "ours_hard_walls:old=(h) (e) with a few walls off the way" \
-    --name "ours_hard_walls:open=(h) + open side at evaluation" \
-    --name "ours_hard_g995:open=(i) (e) with gamma 0.995, open side at evaluation" \
-    --name "ours_g995:open=(j) (c) with gamma 0.995, open side at evaluation" \
-    --name "ours_hard_g998:open=(k) (e) with gamma 0.998, open side at evaluation" \
-    --name "ours_walls_g995:open=(l) (i) with a few walls off the way, open side at evaluation" \
-    --name "ours_open:old=(m) (i) trained with the open side" \
-    --name "ours_crowd:open=(n) (i) with a corridor of 8 robots, open side at evaluation" \
-    --name "ours:open+r0.15=(p) (i) deployed with r_safe 0.15 and the open side" \
-    --name "ours_r015:open=(q) (i) trained with r_safe 0.15, open side at evaluation"
+# the lever table over every pass: results/reproduce_levers_ninth.sh builds it (run this script first)
 # the per-seed tables
 T=benchmarks/seed_table.py
 V=screen-escape-side-open

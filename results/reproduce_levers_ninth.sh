@@ -10,6 +10,7 @@
 #   (s) (r) with fallback_turn=nominal: a robot the screen stops turns in place the way its policy asks
 #       (an escaping robot to its escape's side), not toward the most open beam; and
 #   (t) (p) with fallback_turn=nominal alone: the lever cells, the corridor with 8 robots, Table II.
+# then the lever table over every pass (results/levers.md) and the per-seed tables.
 # Run from the repository root: bash results/reproduce_levers_ninth.sh
 # Wall time on 2 CPU cores (two evaluations at a time): see results/README.md.
 set -euo pipefail
@@ -50,3 +51,42 @@ for v in open+r0.15+sp+nt:open_r015_sp_nt open+r0.15+nt:open_r015_nt; do for k i
   if (( $(jobs -r | wc -l) >= 2 )); then wait -n; fi
 done; done
 wait
+# the lever table over every pass (results/reproduce_levers.sh, _fourth.sh, _fifth.sh and _eighth.sh first)
+$PY benchmarks/liveness_table.py results/levers/lever_*.csv -o results/levers.md \
+    --name "ours_paper:old=paper's screen (0.2)" --name "ours_paper:new=(a) liveness, no retraining" \
+    --name "ours_yield:old=(b) penalty, paper's screen" --name "ours_yield:new=(b) penalty + liveness at evaluation" \
+    --name "ours_yield:open=(b) penalty + liveness, open side, at evaluation" \
+    --name "ours:old=(c) both, trained with them (zoo/ours.yml)" --name "ours:open=(c) + open side at evaluation" \
+    --name "ours_executed:old=(d) (c) + executed actions in PPO's buffer" \
+    --name "ours_hard:old=(e) (c) on the harder mixture" --name "ours_hard:open=(e) + open side at evaluation" \
+    --name "ours_hard_open:old=(f) (e) trained with the open side" \
+    --name "ours_walls:old=(g) (f) on walls with the gap off the way" \
+    --name "ours_hard_walls:old=(h) (e) with a few walls off the way" \
+    --name "ours_hard_walls:open=(h) + open side at evaluation" \
+    --name "ours_hard_g995:open=(i) (e) with gamma 0.995, open side at evaluation" \
+    --name "ours_g995:open=(j) (c) with gamma 0.995, open side at evaluation" \
+    --name "ours_hard_g998:open=(k) (e) with gamma 0.998, open side at evaluation" \
+    --name "ours_walls_g995:open=(l) (i) with a few walls off the way, open side at evaluation" \
+    --name "ours_open:old=(m) (i) trained with the open side" \
+    --name "ours_crowd:open=(n) (i) with a corridor of 8 robots, open side at evaluation" \
+    --name "ours:open+r0.15=(p) (i) deployed with r_safe 0.15 and the open side" \
+    --name "ours_r015:open=(q) (i) trained with r_safe 0.15, open side at evaluation" \
+    --name "ours:open+r0.15+sp=(r) (p) with stalls counted since the last progress" \
+    --name "ours:open+r0.15+sp+nt=(s) (r) with the fallback turning the policy's way" \
+    --name "ours:open+r0.15+nt=(t) (p) with the fallback turning the policy's way"
+# the per-seed tables
+T=benchmarks/seed_table.py
+VR=screen-escape-side-open-r-safe-0.15
+VS=$VR-stall-count-since-progress
+VT=$VR-fallback-turn-nominal
+VST=$VR-stall-count-since-progress-fallback-turn-nominal
+$PY $T --runs "(p)=$L/r_safe/corridor_n8/seed*" --variant "(p)=$VR" --runs "(r)=$S/corridor_n8/seed*" --variant "(r)=$VS" \
+    --runs "(s)=$S/open_r015_sp_nt/corridor_n8/seed*" --variant "(s)=$VST" \
+    --runs "(t)=$S/open_r015_nt/corridor_n8/seed*" --variant "(t)=$VT" --scenarios corridor -o $S/seed_table_corridor_n8.md
+$PY $T --runs "(p)=$L/r_safe/table2/seed*" --variant "(p)=$VR" --runs "(r)=$S/table2/seed*" --variant "(r)=$VS" \
+    --runs "(s)=$S/open_r015_sp_nt/table2/seed*" --variant "(s)=$VST" \
+    --runs "(t)=$S/open_r015_nt/table2/seed*" --variant "(t)=$VT" --scenarios suite -o $S/seed_table_table2.md
+for a in 1.0 0.8 0.3; do
+  $PY $T --runs "(p)=$L/r_safe/table1/seed*" --variant "(p)=$VR" --runs "(r)=$S/table1/seed*" --variant "(r)=$VS" \
+      --scenarios suite --arrival $a -o $S/seed_table_table1_$a.md
+done

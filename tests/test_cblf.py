@@ -541,6 +541,7 @@ def test_fallback_turns_as_asked_per_row():
     (dict(liveness="always"), r"CBLFConfig\.liveness: must be one of \['none', 'escape'\]"),
     (dict(escape_side="up"), r"escape_side: must be one of \['right', 'left', 'open'\]"),
     (dict(escape_open_ratio=0.9), r"escape_open_ratio: must be >= 1"),
+    (dict(stall_count="ever"), r"stall_count: must be one of \['in_a_row', 'since_progress'\]"),
     (dict(stall_steps=0), r"stall_steps: must be an integer >= 1"),
     (dict(escape_steps=2.5), r"escape_steps: must be an integer >= 1"),
     (dict(stall_distance=0.0), r"stall_distance: must be > 0"),
