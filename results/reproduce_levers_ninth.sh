@@ -9,7 +9,8 @@
 #       1.0 / 0.8 / 0.3 m, 100 trials), the same cells as (p) in results/reproduce_levers_eighth.sh.
 #   (s) (r) with fallback_turn=nominal: a robot the screen stops turns in place the way its policy asks
 #       (an escaping robot to its escape's side), not toward the most open beam; and
-#   (t) (p) with fallback_turn=nominal alone: the lever cells, the corridor with 8 robots, Table II.
+#   (t) (p) with fallback_turn=nominal alone: the lever cells, the corridor with 8 robots, Table II;
+#       and (s) on Table I.
 # then the lever table over every pass (results/levers.md) and the per-seed tables.
 # Run from the repository root: bash results/reproduce_levers_ninth.sh
 # Wall time on 2 CPU cores (two evaluations at a time): see results/README.md.
@@ -51,6 +52,14 @@ for v in open+r0.15+sp+nt:open_r015_sp_nt open+r0.15+nt:open_r015_nt; do for k i
   if (( $(jobs -r | wc -l) >= 2 )); then wait -n; fi
 done; done
 wait
+# (s): Table I (4 robots, 1.0 / 0.8 / 0.3 m, 100 trials)
+for k in 0 1 2 3 4; do
+  ev results/runs/ours/seed$k --arrival 1.0 0.8 0.3 --episodes 100 --screen-set escape_side=open --screen-set r_safe=0.15 \
+      --screen-set stall_count=since_progress --screen-set fallback_turn=nominal -o $S/open_r015_sp_nt/table1/seed$k/ \
+      > $S/open_r015_sp_nt/table1_seed$k.log 2>&1 &
+  if (( $(jobs -r | wc -l) >= 2 )); then wait -n; fi
+done
+wait
 # the lever table over every pass (results/reproduce_levers.sh, _fourth.sh, _fifth.sh and _eighth.sh first)
 $PY benchmarks/liveness_table.py results/levers/lever_*.csv -o results/levers.md \
     --name "ours_paper:old=paper's screen (0.2)" --name "ours_paper:new=(a) liveness, no retraining" \
@@ -79,7 +88,8 @@ T=benchmarks/seed_table.py
 VR=screen-escape-side-open-r-safe-0.15
 VS=$VR-stall-count-since-progress
 VT=$VR-fallback-turn-nominal
-VST=$VR-stall-count-since-progress-fallback-turn-nominal
+VST=$VR-fallback-turn-nominal-stall-count-since-progress  # the order of the --screen-set flags of turns()
+VST1=$VR-stall-count-since-progress-fallback-turn-nominal  # (s)'s Table I: the flags in the deployment's order
 $PY $T --runs "(p)=$L/r_safe/corridor_n8/seed*" --variant "(p)=$VR" --runs "(r)=$S/corridor_n8/seed*" --variant "(r)=$VS" \
     --runs "(s)=$S/open_r015_sp_nt/corridor_n8/seed*" --variant "(s)=$VST" \
     --runs "(t)=$S/open_r015_nt/corridor_n8/seed*" --variant "(t)=$VT" --scenarios corridor -o $S/seed_table_corridor_n8.md
@@ -88,5 +98,6 @@ $PY $T --runs "(p)=$L/r_safe/table2/seed*" --variant "(p)=$VR" --runs "(r)=$S/ta
     --runs "(t)=$S/open_r015_nt/table2/seed*" --variant "(t)=$VT" --scenarios suite -o $S/seed_table_table2.md
 for a in 1.0 0.8 0.3; do
   $PY $T --runs "(p)=$L/r_safe/table1/seed*" --variant "(p)=$VR" --runs "(r)=$S/table1/seed*" --variant "(r)=$VS" \
-      --scenarios suite --arrival $a -o $S/seed_table_table1_$a.md
+      --runs "(s)=$S/open_r015_sp_nt/table1/seed*" --variant "(s)=$VST1" --scenarios suite --arrival $a \
+      -o $S/seed_table_table1_$a.md
 done

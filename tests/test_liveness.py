@@ -216,6 +216,27 @@ def test_progress_or_an_unscreened_step_is_no_stall():
     assert live.n_escapes == 0 and stuck(live, 1)[0].all()
 
 
+def test_since_progress_counts_screened_steps_between_passed_ones():
+    """A robot that stands and turns, its action screened every other step (the policy turns it
+    one way, the screen back): in a row that is no stall, ever; counted since the last progress it
+    stalls at its stall_steps-th screened step. Progress, on a screened step or not, starts afresh."""
+    since = dataclasses.replace(LIVE, stall_count="since_progress")
+    zeros, turn = np.zeros(1), np.ones(1)
+    for cfg, stalls_at in ((LIVE, None), (since, 2 * LIVE.stall_steps - 2)):
+        live, first = Liveness(cfg, 1), None
+        for t in range(6 * LIVE.stall_steps):
+            _, _, _, esc = live.plan(zeros, zeros)
+            if live.update(zeros, (-1) ** t * turn, np.array([t % 2 == 0]), esc).any() and first is None:
+                first = t
+        assert first == stalls_at
+    live = Liveness(since, 1)
+    for t in range(4 * LIVE.stall_steps):  # screened every other step, moving 0.022 m on the others
+        _, _, _, esc = live.plan(zeros, zeros)
+        screened = t % 2 == 0
+        assert not live.update(np.full(1, 0.0 if screened else 0.22), zeros, np.array([screened]), esc).any()
+    assert live.n_escapes == 0
+
+
 def test_rows_subsets_and_resets():
     whole, parts = Liveness(LIVE, 4), Liveness(LIVE, 4)
     stuck(whole, LIVE.stall_steps)
@@ -314,18 +335,23 @@ def test_the_action_wrapper_escapes_a_dead_end():
             assert not env.liveness.escaping.any()
 
 
-@pytest.mark.parametrize("scenario, side, r_safe", [("swap", "right", 0.2), ("corridor", "right", 0.2), ("door", "open", 0.2),
-                                                    ("corridor", "open", 0.2), ("door", "open", 0.15),
-                                                    ("corridor", "open", 0.15)])
-def test_no_collision_with_liveness_under_a_policy_that_never_yields(scenario, side, r_safe):
+DEPLOYED = dict(escape_side="open", r_safe=0.15, stall_count="since_progress", fallback_turn="nominal")
+"""The screen the shipped models are deployed with, over zoo/ours.yml's (docs/evaluation.md)."""
+
+
+@pytest.mark.parametrize("scenario, screen", [
+    ("swap", {}), ("corridor", {}), ("door", dict(escape_side="open")), ("corridor", dict(escape_side="open")),
+    ("door", dict(escape_side="open", r_safe=0.15)), ("corridor", dict(escape_side="open", r_safe=0.15)),
+    ("door", DEPLOYED), ("dense", DEPLOYED)])
+def test_no_collision_with_liveness_under_a_policy_that_never_yields(scenario, screen):
     """The escape is a nominal action the same screen checks: robots that drive at their goals at
     full speed, never yielding, do not collide with the liveness layer on, whichever side it
-    escapes to, and with the smaller safety radius the shipped models are deployed with (0.15 m:
-    the footprint's check does not read it); every executed action is verified (h >= 0) or the
-    fallback stop."""
+    escapes to, however its stalls are counted, whichever way its fallback turns, and with the
+    smaller safety radius the shipped models are deployed with (0.15 m: the footprint's check does
+    not read it); every executed action is verified (h >= 0) or the fallback stop."""
     fn = lambda: coop_nav_v0.parallel_env(scenario, t_max=150)  # noqa: E731
     venv = CBLFVecEnvWrapper(make_vec_env(fn, 4, seed=0),
-                             CBLFConfig.from_env(fn(), horizon_steps=5, liveness="escape", escape_side=side, r_safe=r_safe))
+                             CBLFConfig.from_env(fn(), horizon_steps=5, liveness="escape", **screen))
     obs = venv.reset()
     for _ in range(450):
         scans = venv.scan_fn(obs, None)
