@@ -10,7 +10,7 @@
 #   (s) (r) with fallback_turn=nominal: a robot the screen stops turns in place the way its policy asks
 #       (an escaping robot to its escape's side), not toward the most open beam; and
 #   (t) (p) with fallback_turn=nominal alone: the lever cells, the corridor with 8 robots, Table II;
-#       and (s) on Table I.
+#       and (s) on Table I; then (s) against (p) on 150 trials of the door and dense.
 # then the lever table over every pass (results/levers.md) and the per-seed tables.
 # Run from the repository root: bash results/reproduce_levers_ninth.sh
 # Wall time on 2 CPU cores (two evaluations at a time): see results/README.md.
@@ -59,6 +59,18 @@ for k in 0 1 2 3 4; do
       > $S/open_r015_sp_nt/table1_seed$k.log 2>&1 &
   if (( $(jobs -r | wc -l) >= 2 )); then wait -n; fi
 done
+wait
+# (s) against (p) on fresh trials: 150 trials of the door and dense per seed (trials 50-149 were not
+# looked at when (s) was chosen)
+P=(--screen-set escape_side=open --screen-set r_safe=0.15)
+D=("${P[@]}" --screen-set stall_count=since_progress --screen-set fallback_turn=nominal)
+mkdir -p $S/confirm
+for k in 0 1 2 3 4; do for v in s p; do
+  if [[ $v == s ]]; then X=("${D[@]}"); else X=("${P[@]}"); fi
+  ev results/runs/ours/seed$k --scenario door dense --arrival 1.0 --episodes 150 "${X[@]}" -o $S/confirm/$v/seed$k/ \
+      > $S/confirm/${v}_seed$k.log 2>&1 &
+  if (( $(jobs -r | wc -l) >= 2 )); then wait -n; fi
+done; done
 wait
 # the lever table over every pass (results/reproduce_levers.sh, _fourth.sh, _fifth.sh and _eighth.sh first)
 $PY benchmarks/liveness_table.py results/levers/lever_*.csv -o results/levers.md \
