@@ -113,3 +113,8 @@ for a in 1.0 0.8 0.3; do
       --runs "(s)=$S/open_r015_sp_nt/table1/seed*" --variant "(s)=$VST1" --scenarios suite --arrival $a \
       -o $S/seed_table_table1_$a.md
 done
+# the confirmation: all 150 trials, then trials 50-149 alone (not played by the 50-trial cells (s) was chosen on)
+for t in 0:150 50:150; do
+  $PY $T --runs "(p)=$S/confirm/p/seed*" --variant "(p)=$VR" --runs "(s)=$S/confirm/s/seed*" --variant "(s)=$VST1" \
+      --scenarios door dense --trials $t -o $S/confirm/seed_table_trials_${t/:/-}.md
+done

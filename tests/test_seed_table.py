@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import importlib.util
 from pathlib import Path
 
@@ -72,3 +73,27 @@ def test_a_variant_group_reads_its_own_files_and_a_plain_group_leaves_them_out(t
     assert lines[6:8] == ["| guided | 0 | 90% |", "| guided | 1 | 90% |"]
     with pytest.raises(SystemExit):  # a variant of no group
         seed_table.main(["--runs", f"plain={runs}", "--variant", "other=guide-map"])
+
+
+def test_trials_reads_the_per_trial_file_for_a_range_of_trials(tmp_path):
+    """``--trials 2:6`` counts the outcomes of trials 2-5 of each cell, from the _episodes.csv beside its
+    file; a group without a variant, or a file without its per-trial file, is an error that says so."""
+    part = "screen-r-safe-0.15"
+    run = fake_run(tmp_path, "ours", 0, "suite", {"door": 0.5}, part=part)
+    outcomes = ["timeout", "timeout", "success", "success", "collision", "success", "timeout", "timeout"]
+    with open(run / f"eval_door_{part}_episodes.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["config", "seed", "arrival_distance", "trial", "outcome", "scenario"])
+        writer.writerows(["ours", 0, 1.0, k, outcome, "door"] for k, outcome in enumerate(outcomes))
+    out = tmp_path / "seeds.md"
+    runs = f"{tmp_path}/ours/seed*"
+    assert seed_table.main(["--runs", f"x={runs}", "--variant", f"x={part}", "--trials", "2:6", "-o", str(out)]) == 0
+    lines = out.read_text().splitlines()
+    assert lines[2] == "| x | 0 | 75% |" and lines[4] == "| x | collisions, mean | 25% |"
+    with pytest.raises(ValueError, match="give the group a --variant"):
+        seed_table.main(["--runs", f"x={runs}", "--trials", "2:6"])
+    with pytest.raises(SystemExit):
+        seed_table.main(["--runs", f"x={runs}", "--variant", f"x={part}", "--trials", "6:2"])
+    (run / f"eval_door_{part}_episodes.csv").unlink()
+    with pytest.raises(ValueError, match="has no per-trial file"):
+        seed_table.main(["--runs", f"x={runs}", "--variant", f"x={part}", "--trials", "2:6"])
