@@ -118,3 +118,12 @@ for t in 0:150 50:150; do
   $PY $T --runs "(p)=$S/confirm/p/seed*" --variant "(p)=$VR" --runs "(s)=$S/confirm/s/seed*" --variant "(s)=$VST1" \
       --scenarios door dense --trials $t -o $S/confirm/seed_table_trials_${t/:/-}.md
 done
+# (s) slow or stuck: the corridor with 8 robots with three times the time limit
+for k in 0 1 2 3 4; do
+  ev results/runs/ours/seed$k --scenario corridor_t1800 --n-agents 8 --arrival 1.0 --episodes 50 "${D[@]}" \
+      -o $S/confirm/corridor_n8_t1800/seed$k/ > $S/confirm/corridor_n8_t1800_seed$k.log 2>&1 &
+  if (( $(jobs -r | wc -l) >= 2 )); then wait -n; fi
+done
+wait
+$PY $T --runs "(s), 1,800 steps=$S/confirm/corridor_n8_t1800/seed*" --variant "(s), 1,800 steps=$VST1" --scenarios corridor_t1800 \
+    -o $S/confirm/seed_table_corridor_n8_t1800.md
