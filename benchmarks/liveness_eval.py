@@ -106,16 +106,17 @@ def observed(controllers: list):
         evaluate.make_controller = make_controller
 
 
-def variant_cell(cfg: Any, model: Any, scenario: str, variant: str) -> tuple[Any, evaluate.CellSetup]:
+def variant_cell(cfg: Any, model: Any, scenario: str, variant: str, n: int | None = None) -> tuple[Any, evaluate.CellSetup]:
     """The evaluation's configuration with the screen ``variant`` laid over the run's, and its cell on
-    ``scenario`` at the scenario's own robot count (:func:`gbsrl_sb3.run.evaluate.cell_setup`).
+    ``scenario`` (:func:`gbsrl_sb3.run.evaluate.cell_setup`).
 
     :param scenario: a name of ``envs/scenarios`` or a YAML file
+    :param n: the robot count (None: the scenario's own)
     """
     where = scenario if Path(scenario).suffix else str(ROOT / "envs" / "scenarios" / f"{scenario}.yaml")
     run_cfg = dataclasses.replace(cfg, screen={**(cfg.screen or {}), **VARIANTS[variant]})
     evaluated = evaluate.eval_config(run_cfg, where)
-    return evaluated, evaluate.cell_setup(model, run_cfg, evaluated, where)
+    return evaluated, evaluate.cell_setup(model, run_cfg, evaluated, where, n=n)
 
 
 def cell(run_dir: Path, cfg: Any, model: Any, scenario: str, variant: str, episodes: int, arrival: float,

@@ -1,10 +1,10 @@
 """What holds the robots of a timed-out trial: a jam between robots, or a robot alone at an obstacle.
 
 Run: ``.venv/bin/python benchmarks/timeout_anatomy.py [--runs results/runs/ours/seed0 ...]
-[--scenarios door corridor_long ...] [--episodes 50] [--variant old|open ...] [-o anatomy.csv]``.
+[--scenarios door corridor_long ...] [--n-agents 8] [--episodes 50] [--variant old|open ...] [-o anatomy.csv]``.
 
 Every trial of the evaluation protocol (seeds ``EVAL_SEED_BASE + k``, the policy's mean action,
-arrival at ``--arrival`` metres, the scenario's own robot count) is replayed one world at a time by
+arrival at ``--arrival`` metres, the scenario's own robot count or ``--n-agents``) is replayed one world at a time by
 the evaluation's own controller on the protocol's world (``gbsrl_sb3.run.evaluate.cell_setup``),
 with the run's screen (``old``) or ``--variant`` laid over it as in ``benchmarks/liveness_eval.py``.
 For every robot that has not arrived when a trial times out, :func:`classify` says what holds it,
@@ -80,9 +80,10 @@ def classify(positions: np.ndarray, earlier: np.ndarray, arrived: np.ndarray, ne
 
 
 def cell(run_dir: Path, cfg: Any, model: Any, scenario: str, variant: str, episodes: int, arrival: float, window: int,
-         near: float, stuck: float) -> dict:
-    """One (run, scenario, variant): the protocol's trials replayed, the robots left at each timeout classified."""
-    evaluated, (_, overrides, actor) = variant_cell(cfg, model, scenario, variant)
+         near: float, stuck: float, n: int | None = None) -> dict:
+    """One (run, scenario, variant): the protocol's trials replayed, the robots left at each timeout classified
+    (``n`` robots; None: the scenario's own count)."""
+    evaluated, (_, overrides, actor) = variant_cell(cfg, model, scenario, variant, n)
     env = make_env_fn(evaluated, arrival_distance=arrival, arrival_distances=[], **overrides)()
     controller = make_controller(actor, evaluated, env)
     counts = dict.fromkeys(KINDS, 0)
@@ -117,12 +118,15 @@ def main(argv: list[str] | None = None) -> int:
                         help="scenario names (envs/scenarios) or YAML files")
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--arrival", type=float, default=1.0)
+    parser.add_argument("--n-agents", type=int, default=None, help="robots per trial (default: the scenario's own)")
     parser.add_argument("--variant", nargs="+", default=["old"], choices=sorted(VARIANTS))
     parser.add_argument("--window", type=int, default=150, help="steps before the time limit over which progress counts")
     parser.add_argument("--near", type=float, default=0.6, help="metres: a robot this close makes a jam")
     parser.add_argument("--stuck", type=float, default=0.1, help="metres: moved less over the window is stuck")
     parser.add_argument("-o", "--out", default=None, help="CSV to write")
     args = parser.parse_args(argv)
+    if args.n_agents is not None and args.n_agents < 1:
+        parser.error(f"--n-agents must be >= 1, got {args.n_agents}")
     for name, value in (("--episodes", args.episodes), ("--window", args.window)):
         if value < 1:
             parser.error(f"{name} must be >= 1, got {value}")
@@ -140,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         for scenario in args.scenarios:
             for variant in args.variant:
                 r = cell(run, cfg, model, scenario, variant, args.episodes, args.arrival, args.window, args.near,
-                         args.stuck)
+                         args.stuck, args.n_agents)
                 rows.append(r)
                 print(f"{r['run']:24s} {r['scenario']:14s} {variant:5s} {r['timeouts']:3d}/{r['episodes']} timeouts, "
                       f"{r['robots_left']} robots left: " + ", ".join(f"{k} {r[k]}" for k in KINDS)

@@ -127,3 +127,5 @@ done
 wait
 $PY $T --runs "(s), 1,800 steps=$S/confirm/corridor_n8_t1800/seed*" --variant "(s), 1,800 steps=$VST1" --scenarios corridor_t1800 \
     -o $S/confirm/seed_table_corridor_n8_t1800.md
+OMP_NUM_THREADS=1 $PY benchmarks/timeout_anatomy.py --runs results/runs/ours/seed2 --scenarios corridor --n-agents 8 \
+    --variant open+r0.15+sp+nt --episodes 50 -o $S/confirm/anatomy_corridor_n8_seed2.csv > $S/confirm/anatomy_corridor_n8_seed2.log

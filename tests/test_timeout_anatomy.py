@@ -39,3 +39,16 @@ def test_a_timed_out_door_trial_is_classified_and_written(tmp_path):
     assert sum(int(row[k]) for k in anatomy.KINDS) == 4
     with pytest.raises(SystemExit):
         anatomy.main(["--runs", str(tmp_path), "--episodes", "1"])  # no model.zip there
+
+
+def test_n_agents_sets_the_robot_count_of_the_trials(tmp_path):
+    out = tmp_path / "anatomy.csv"
+    door = tmp_path / "door.yaml"
+    door.write_text((ROOT / "envs/scenarios/door.yaml").read_text().replace("t_max: 600", "t_max: 60"))
+    run = str(ROOT / "results/runs/ours/seed0")
+    assert anatomy.main(["--runs", run, "--scenarios", str(door), "--n-agents", "2", "--episodes", "1", "--window", "30",
+                         "-o", str(out)]) == 0
+    (row,) = list(csv.DictReader(out.open()))
+    assert (row["timeouts"], row["robots_left"]) == ("1", "2")
+    with pytest.raises(SystemExit):
+        anatomy.main(["--runs", run, "--n-agents", "0"])
