@@ -180,7 +180,7 @@ class Liveness:
             count[~run] = 0
         count[run] += 1
         moved = np.hypot(pose[:, 0] - anchor[:, 0], pose[:, 1] - anchor[:, 1]) >= c.stall_distance  # [R] progress
-        count[moved & (count > 0)] = 0
+        count[moved] = 0
         stalled = count >= c.stall_steps
         hold = self.hold[sel]
         hold[escaping] -= 1
