@@ -70,12 +70,11 @@ HELD_OUT = ("corridor_long", "swap_crowd", "door")
 VARIANTS = {"old": {}, "paper": {"liveness": "none", "keep_r_safe": False},
             "new": {"liveness": "escape", "keep_r_safe": False}, "new+keep": {"liveness": "escape", "keep_r_safe": True},
             "open": {"liveness": "escape", "escape_side": "open"},
-            "open+r0.15": {"liveness": "escape", "escape_side": "open", "r_safe": 0.15},
-            "open+r0.15+sp": {"liveness": "escape", "escape_side": "open", "r_safe": 0.15, "stall_count": "since_progress"},
-            "open+r0.15+nt": {"liveness": "escape", "escape_side": "open", "r_safe": 0.15, "fallback_turn": "nominal"},
-            "open+r0.15+sp+nt": {"liveness": "escape", "escape_side": "open", "r_safe": 0.15, "stall_count": "since_progress",
-                                 "fallback_turn": "nominal"}}
+            "open+r0.15": {"liveness": "escape", "escape_side": "open", "r_safe": 0.15}}
 """Screen settings laid over the run's own, by name."""
+VARIANTS |= {"open+r0.15+sp": {**VARIANTS["open+r0.15"], "stall_count": "since_progress"},
+             "open+r0.15+nt": {**VARIANTS["open+r0.15"], "fallback_turn": "nominal"},
+             "open+r0.15+sp+nt": {**VARIANTS["open+r0.15"], "stall_count": "since_progress", "fallback_turn": "nominal"}}
 COLUMNS = ("run", "scenario", "variant", "n_agents", "episodes", "success", "collision", "timeout", "avg_steps",
            "unverified", "escapes", "min_h", "wall_s")
 

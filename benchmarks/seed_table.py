@@ -76,10 +76,9 @@ def group_cells(run_dirs: list[Path], arrival: float, unscreened: bool,
         if variant:
             # a row counts only in its scenario's own file, so that with PART = guide-map the files of
             # another screen with the guide (eval_door_screen-..._guide-map.csv) are not read as well
-            found = []
+            found, mixture = [], f"eval_{variant}.csv"
             for path in sorted(run.glob(f"eval*{variant}.csv")):
-                own = (f"eval_{variant}.csv",)
-                rows = [r for r in read_eval_file(path) if path.name in (*own, f"eval_{r.scenario}_{variant}.csv")]
+                rows = [r for r in read_eval_file(path) if path.name in (mixture, f"eval_{r.scenario}_{variant}.csv")]
                 if rows and trials is not None:
                     some = trial_metrics(path, arrival, trials)
                     rows = [dataclasses.replace(r, metrics=some[r.scenario]) for r in rows if r.scenario in some]
